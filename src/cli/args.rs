@@ -1,0 +1,90 @@
+//! Options shared by every command that reads SEG-Y.
+
+use clap::{Args, ValueEnum};
+
+use seisocc::segy::{DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat};
+
+fn parse_format(s: &str) -> Result<SampleFormat, String> {
+    s.parse::<i64>()
+        .ok()
+        .and_then(SampleFormat::from_code)
+        .ok_or_else(|| format!("'{s}' is not a SEG-Y sample format code (1-12, 15, 16)"))
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum EndianArg {
+    Auto,
+    Big,
+    Little,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DuplicatesArg {
+    Error,
+    First,
+    Last,
+}
+
+/// How to read a SEG-Y file.
+#[derive(Args, Clone)]
+pub struct SegyReadArgs {
+    /// Trace header byte (1-based) of the 4-byte inline number.
+    #[arg(long, default_value_t = 189, value_name = "BYTE")]
+    pub iline_byte: usize,
+    /// Trace header byte (1-based) of the 4-byte crossline number.
+    #[arg(long, default_value_t = 193, value_name = "BYTE")]
+    pub xline_byte: usize,
+    /// Trace header byte (1-based) of the 4-byte offset.
+    #[arg(long, default_value_t = 37, value_name = "BYTE")]
+    pub offset_byte: usize,
+    /// In a pre-stack file, read only the traces of this offset.
+    #[arg(long, value_name = "VALUE", allow_negative_numbers = true)]
+    pub offset: Option<i32>,
+    /// Which of two traces at the same inline/crossline to keep (default: refuse the file).
+    #[arg(long, value_enum, default_value_t = DuplicatesArg::Error)]
+    pub duplicates: DuplicatesArg,
+    /// Read the traces as one line in file order, ignoring inline/crossline numbers.
+    #[arg(long)]
+    pub unstructured: bool,
+    /// Byte order (detected by default).
+    #[arg(long, value_enum, default_value_t = EndianArg::Auto)]
+    pub endian: EndianArg,
+    /// Sample format code to use instead of the binary header's (for example 1 for files that
+    /// declare format 4 but hold IBM floats).
+    #[arg(long, value_name = "CODE", value_parser = parse_format)]
+    pub sample_format: Option<SampleFormat>,
+    /// Read with positioned reads instead of a memory map (also: SEISOCC_NO_MMAP=1).
+    #[arg(long)]
+    pub no_mmap: bool,
+}
+
+impl SegyReadArgs {
+    pub fn read_options(&self) -> ReadOptions {
+        let mut o = ReadOptions::default();
+        o.endian = match self.endian {
+            EndianArg::Auto => None,
+            EndianArg::Big => Some(Endian::Big),
+            EndianArg::Little => Some(Endian::Little),
+        };
+        o.format = self.sample_format;
+        if self.no_mmap {
+            o.mmap = false;
+        }
+        o
+    }
+
+    pub fn geometry_options(&self) -> GeometryOptions {
+        GeometryOptions {
+            iline_byte: self.iline_byte,
+            xline_byte: self.xline_byte,
+            offset_byte: self.offset_byte,
+            duplicates: match self.duplicates {
+                DuplicatesArg::Error => DuplicatePolicy::Error,
+                DuplicatesArg::First => DuplicatePolicy::First,
+                DuplicatesArg::Last => DuplicatePolicy::Last,
+            },
+            offset: self.offset,
+            unstructured: self.unstructured,
+        }
+    }
+}

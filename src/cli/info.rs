@@ -1,0 +1,44 @@
+//! `seisocc info FILE [--json]`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+use seisocc::info::{survey_info, InfoOptions};
+
+use super::args::SegyReadArgs;
+use super::progress::bytes_bar;
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc info survey.sgy
+  seisocc info survey.sgy --json
+  seisocc info gathers.sgy --offset 250          one offset of a pre-stack file
+  seisocc info survey.sgy --iline-byte 9 --xline-byte 21")]
+pub struct InfoArgs {
+    /// The SEG-Y file.
+    pub file: PathBuf,
+    /// Print one JSON object instead of the report.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub read: SegyReadArgs,
+}
+
+pub fn run(args: InfoArgs) -> Result<()> {
+    let options = InfoOptions {
+        read: args.read.read_options(),
+        geometry: args.read.geometry_options(),
+    };
+    let size = std::fs::metadata(&args.file).map(|m| m.len()).unwrap_or(0);
+    let bar = bytes_bar(size, "scanning");
+    let report = survey_info(&args.file, &options, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.render());
+    }
+    Ok(())
+}

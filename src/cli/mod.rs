@@ -1,0 +1,58 @@
+//! Command-line parsing and dispatch. Each subcommand lives in its own file; all of them turn
+//! options into library calls and print what comes back.
+
+mod args;
+mod demo;
+mod info;
+mod progress;
+mod synth;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use seisocc::segy::SegyError;
+
+/// Inspect and classify large 3D seismic surveys on ordinary machines.
+#[derive(Parser)]
+#[command(name = "seisocc", version, about, long_about = None, after_help = EXAMPLES)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+const EXAMPLES: &str = "Examples:
+  seisocc demo                                   synthesise a survey and run the pipeline on it
+  seisocc synth layers --dims 200,150,500 -o layers.sgy
+  seisocc info survey.sgy                        headers, geometry, corners, amplitude statistics
+  seisocc info survey.sgy --json | jq .stats     the same as one JSON object";
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print a SEG-Y file's headers, geometry, world corners and amplitude statistics.
+    Info(info::InfoArgs),
+    /// Write a synthetic survey (channel, spheres or layers) as SEG-Y.
+    Synth(synth::SynthArgs),
+    /// Run the whole pipeline on a built-in synthetic survey.
+    Demo(demo::DemoArgs),
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => info::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Demo(a) => demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("seisocc: error: {e:#}");
+            let bad_input = e.chain().any(|c| {
+                c.downcast_ref::<SegyError>()
+                    .is_some_and(SegyError::is_bad_input)
+            });
+            ExitCode::from(if bad_input { 2 } else { 1 })
+        }
+    }
+}

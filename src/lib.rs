@@ -1,0 +1,13 @@
+//! seisocc: out-of-core inspection and occlusion-spectrum classification of 3D seismic surveys.
+//!
+//! The library holds every stage; the `seisocc` binary is a thin command line over it. Stages so
+//! far:
+//! - [`segy`]: SEG-Y reading, geometry and writing;
+//! - [`stats`]: amplitude statistics over every sample, in one parallel pass;
+//! - [`synth`]: deterministic synthetic surveys written as SEG-Y;
+//! - [`info`]: the survey report behind `seisocc info`.
+
+pub mod info;
+pub mod segy;
+pub mod stats;
+pub mod synth;

@@ -1,0 +1,529 @@
+//! Sample formats and byte order: decoding trace samples to `f32` and encoding them back.
+//!
+//! Owns the SEG-Y data sample format codes (binary header bytes 3225–3226), their sizes, and the
+//! conversions. Every format decodes to `f32` because every later stage works in `f32`; integer
+//! formats convert with round-to-nearest, exactly as `numpy.astype(float32)` and a C cast do.
+//!
+//! IBM System/360 floats (format 1) are converted bit for bit as segyio 1.9 converts them, range
+//! quirks included: magnitudes below `0x21200000` become +0, magnitudes above `0x611FFFFF`
+//! (beyond `f32`) become the bit pattern `0x7FFFFFFF` with the sign kept, which is a NaN and is
+//! then counted as invalid by the statistics rather than silently clipped. One deliberate
+//! difference: segyio's conversion assumes a normalised mantissa (leading hex digit non-zero) and
+//! returns wrong values for unnormalised ones, which real files contain (ObsPy's
+//! `00001034.sgy_first_trace` has 178 in 2001 samples); seisocc converts those exactly, as ObsPy
+//! does. On every normalised value the two agree bit for bit.
+//!
+//! Format 4 (fixed point with gain, obsolete since rev 1) is known but not decoded: files that
+//! carry the code often hold floats (segyio's test files hold IEEE floats under it), so the
+//! reader refuses it and says how to force a format.
+
+use std::fmt;
+
+/// Byte order of every binary field and sample in a file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Endian {
+    Big,
+    Little,
+}
+
+impl Endian {
+    pub fn name(self) -> &'static str {
+        match self {
+            Endian::Big => "big",
+            Endian::Little => "little",
+        }
+    }
+
+    pub fn u16(self, b: &[u8]) -> u16 {
+        let a = [b[0], b[1]];
+        match self {
+            Endian::Big => u16::from_be_bytes(a),
+            Endian::Little => u16::from_le_bytes(a),
+        }
+    }
+
+    pub fn i16(self, b: &[u8]) -> i16 {
+        self.u16(b) as i16
+    }
+
+    pub fn u32(self, b: &[u8]) -> u32 {
+        let a = [b[0], b[1], b[2], b[3]];
+        match self {
+            Endian::Big => u32::from_be_bytes(a),
+            Endian::Little => u32::from_le_bytes(a),
+        }
+    }
+
+    pub fn i32(self, b: &[u8]) -> i32 {
+        self.u32(b) as i32
+    }
+
+    pub fn u64(self, b: &[u8]) -> u64 {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[..8]);
+        match self {
+            Endian::Big => u64::from_be_bytes(a),
+            Endian::Little => u64::from_le_bytes(a),
+        }
+    }
+
+    pub fn f64(self, b: &[u8]) -> f64 {
+        f64::from_bits(self.u64(b))
+    }
+
+    pub fn put_u16(self, b: &mut [u8], v: u16) {
+        b[..2].copy_from_slice(&match self {
+            Endian::Big => v.to_be_bytes(),
+            Endian::Little => v.to_le_bytes(),
+        });
+    }
+
+    pub fn put_u32(self, b: &mut [u8], v: u32) {
+        b[..4].copy_from_slice(&match self {
+            Endian::Big => v.to_be_bytes(),
+            Endian::Little => v.to_le_bytes(),
+        });
+    }
+}
+
+impl fmt::Display for Endian {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A SEG-Y data sample format code.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SampleFormat {
+    /// 1: 4-byte IBM hexadecimal floating point.
+    Ibm32,
+    /// 2: 4-byte two's complement integer.
+    Int32,
+    /// 3: 2-byte two's complement integer.
+    Int16,
+    /// 4: 4-byte fixed point with gain (obsolete since rev 1); recognised, not decoded.
+    FixedGain32,
+    /// 5: 4-byte IEEE floating point.
+    Ieee32,
+    /// 6: 8-byte IEEE floating point.
+    Ieee64,
+    /// 7: 3-byte two's complement integer.
+    Int24,
+    /// 8: 1-byte two's complement integer.
+    Int8,
+    /// 9: 8-byte two's complement integer.
+    Int64,
+    /// 10: 4-byte unsigned integer.
+    UInt32,
+    /// 11: 2-byte unsigned integer.
+    UInt16,
+    /// 12: 8-byte unsigned integer.
+    UInt64,
+    /// 15: 3-byte unsigned integer.
+    UInt24,
+    /// 16: 1-byte unsigned integer.
+    UInt8,
+}
+
+impl SampleFormat {
+    pub const ALL: [SampleFormat; 14] = [
+        SampleFormat::Ibm32,
+        SampleFormat::Int32,
+        SampleFormat::Int16,
+        SampleFormat::FixedGain32,
+        SampleFormat::Ieee32,
+        SampleFormat::Ieee64,
+        SampleFormat::Int24,
+        SampleFormat::Int8,
+        SampleFormat::Int64,
+        SampleFormat::UInt32,
+        SampleFormat::UInt16,
+        SampleFormat::UInt64,
+        SampleFormat::UInt24,
+        SampleFormat::UInt8,
+    ];
+
+    /// The format for a binary-header code, or `None` for an unknown code.
+    pub fn from_code(code: i64) -> Option<SampleFormat> {
+        Self::ALL.into_iter().find(|f| f.code() as i64 == code)
+    }
+
+    pub fn code(self) -> u16 {
+        match self {
+            SampleFormat::Ibm32 => 1,
+            SampleFormat::Int32 => 2,
+            SampleFormat::Int16 => 3,
+            SampleFormat::FixedGain32 => 4,
+            SampleFormat::Ieee32 => 5,
+            SampleFormat::Ieee64 => 6,
+            SampleFormat::Int24 => 7,
+            SampleFormat::Int8 => 8,
+            SampleFormat::Int64 => 9,
+            SampleFormat::UInt32 => 10,
+            SampleFormat::UInt16 => 11,
+            SampleFormat::UInt64 => 12,
+            SampleFormat::UInt24 => 15,
+            SampleFormat::UInt8 => 16,
+        }
+    }
+
+    /// Bytes one sample occupies in the file.
+    pub fn size(self) -> usize {
+        match self {
+            SampleFormat::Int8 | SampleFormat::UInt8 => 1,
+            SampleFormat::Int16 | SampleFormat::UInt16 => 2,
+            SampleFormat::Int24 | SampleFormat::UInt24 => 3,
+            SampleFormat::Ieee64 | SampleFormat::Int64 | SampleFormat::UInt64 => 8,
+            _ => 4,
+        }
+    }
+
+    pub fn description(self) -> &'static str {
+        match self {
+            SampleFormat::Ibm32 => "4-byte IBM float",
+            SampleFormat::Int32 => "4-byte signed integer",
+            SampleFormat::Int16 => "2-byte signed integer",
+            SampleFormat::FixedGain32 => "4-byte fixed point with gain",
+            SampleFormat::Ieee32 => "4-byte IEEE float",
+            SampleFormat::Ieee64 => "8-byte IEEE float",
+            SampleFormat::Int24 => "3-byte signed integer",
+            SampleFormat::Int8 => "1-byte signed integer",
+            SampleFormat::Int64 => "8-byte signed integer",
+            SampleFormat::UInt32 => "4-byte unsigned integer",
+            SampleFormat::UInt16 => "2-byte unsigned integer",
+            SampleFormat::UInt64 => "8-byte unsigned integer",
+            SampleFormat::UInt24 => "3-byte unsigned integer",
+            SampleFormat::UInt8 => "1-byte unsigned integer",
+        }
+    }
+
+    /// Decodes `dst.len()` samples from `src` (which holds at least `dst.len() * size()` bytes).
+    pub fn decode(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        let n = dst.len();
+        let src = &src[..n * self.size()];
+        macro_rules! each {
+            ($w:literal, |$b:ident| $e:expr) => {
+                for (d, $b) in dst.iter_mut().zip(src.chunks_exact($w)) {
+                    *d = $e;
+                }
+            };
+        }
+        use Endian::{Big, Little};
+        match (self, endian) {
+            (SampleFormat::Ibm32, e) => each!(4, |b| ibm_to_f32(e.u32(b))),
+            (SampleFormat::Ieee32, Big) => {
+                each!(4, |b| f32::from_bits(u32::from_be_bytes([
+                    b[0], b[1], b[2], b[3]
+                ])))
+            }
+            (SampleFormat::Ieee32, Little) => {
+                each!(4, |b| f32::from_bits(u32::from_le_bytes([
+                    b[0], b[1], b[2], b[3]
+                ])))
+            }
+            (SampleFormat::Int32, e) => each!(4, |b| e.i32(b) as f32),
+            (SampleFormat::UInt32, e) => each!(4, |b| e.u32(b) as f32),
+            (SampleFormat::Int16, e) => each!(2, |b| e.i16(b) as f32),
+            (SampleFormat::UInt16, e) => each!(2, |b| e.u16(b) as f32),
+            (SampleFormat::Int8, _) => each!(1, |b| b[0] as i8 as f32),
+            (SampleFormat::UInt8, _) => each!(1, |b| b[0] as f32),
+            (SampleFormat::Ieee64, e) => each!(8, |b| e.f64(b) as f32),
+            (SampleFormat::Int64, e) => each!(8, |b| e.u64(b) as i64 as f32),
+            (SampleFormat::UInt64, e) => each!(8, |b| e.u64(b) as f32),
+            (SampleFormat::Int24, e) => each!(3, |b| ((u24(e, b) << 8) as i32 >> 8) as f32),
+            (SampleFormat::UInt24, e) => each!(3, |b| u24(e, b) as f32),
+            (SampleFormat::FixedGain32, _) => {
+                unreachable!("format 4 is refused when the file is opened")
+            }
+        }
+    }
+
+    /// Whether [`SampleFormat::decode`] can read this format.
+    pub fn readable(self) -> bool {
+        self != SampleFormat::FixedGain32
+    }
+
+    /// Whether [`SampleFormat::encode`] can write this format.
+    pub fn writable(self) -> bool {
+        matches!(self, SampleFormat::Ibm32 | SampleFormat::Ieee32)
+    }
+
+    /// Encodes `src` into `dst` (at least `src.len() * size()` bytes). Only IBM and IEEE 4-byte
+    /// floats are written; the writer refuses other formats before calling this.
+    pub fn encode(self, endian: Endian, src: &[f32], dst: &mut [u8]) {
+        let dst = &mut dst[..src.len() * 4];
+        for (s, d) in src.iter().zip(dst.chunks_exact_mut(4)) {
+            let bits = match self {
+                SampleFormat::Ibm32 => f32_to_ibm(*s),
+                SampleFormat::Ieee32 => s.to_bits(),
+                other => unreachable!("encode called for unwritable format {other:?}"),
+            };
+            endian.put_u32(d, bits);
+        }
+    }
+}
+
+impl fmt::Display for SampleFormat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} ({})", self.code(), self.description())
+    }
+}
+
+fn u24(e: Endian, b: &[u8]) -> u32 {
+    match e {
+        Endian::Big => (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32,
+        Endian::Little => (b[2] as u32) << 16 | (b[1] as u32) << 8 | b[0] as u32,
+    }
+}
+
+/// Smallest IBM magnitude that converts to a non-zero `f32` (segyio's threshold).
+const IBM_MIN_MAGNITUDE: u32 = 0x2120_0000;
+/// Largest IBM magnitude that fits in `f32`; larger ones become [`IBM_OVERFLOW_BITS`].
+const IBM_MAX_MAGNITUDE: u32 = 0x611F_FFFF;
+/// What segyio writes for an IBM magnitude beyond `f32` (a NaN bit pattern), sign kept.
+const IBM_OVERFLOW_BITS: u32 = 0x7FFF_FFFF;
+
+/// Converts an IBM float (its 32 bits in native order) to `f32`: bit for bit as segyio does for
+/// normalised values, exactly for unnormalised ones (see the module documentation).
+///
+/// The IBM mantissa is a 24-bit fraction with a base-16 exponent; its `shift` leading zero bits
+/// move into the binary exponent. segyio's formula (valid for shift ≤ 3) is written branch-free so
+/// that the compiler vectorises it; the rare unnormalised value takes the general path.
+#[inline]
+pub fn ibm_to_f32(u: u32) -> f32 {
+    let mantissa = u & 0x00FF_FFFF;
+    let shift = mantissa.leading_zeros().saturating_sub(8);
+    if shift > 3 {
+        return unnormalised_ibm_to_f32(u);
+    }
+    let exponent_bias = 0x20C0_0000u32.wrapping_add(shift * 0x0040_0000);
+    let exponent = (u & 0x7F00_0000).wrapping_sub(exponent_bias) << 1;
+    let magnitude = u & 0x7FFF_FFFF;
+    let mut bits = (mantissa << shift).wrapping_add(exponent);
+    if magnitude > IBM_MAX_MAGNITUDE {
+        bits = IBM_OVERFLOW_BITS;
+    }
+    bits |= u & 0x8000_0000;
+    if magnitude < IBM_MIN_MAGNITUDE {
+        bits = 0;
+    }
+    f32::from_bits(bits)
+}
+
+/// The exact conversion of an IBM float whose leading hex digit is zero (or whose mantissa is
+/// zero): flushed to +0 below `f32`'s normal range, the overflow pattern above it, as segyio does
+/// for normalised values.
+#[cold]
+fn unnormalised_ibm_to_f32(u: u32) -> f32 {
+    let mantissa = u & 0x00FF_FFFF;
+    if mantissa == 0 {
+        return 0.0;
+    }
+    let shift = mantissa.leading_zeros() - 8;
+    let exponent = 4 * ((u >> 24) & 0x7F) as i32 - 130 - shift as i32;
+    let sign = u & 0x8000_0000;
+    if exponent <= 0 {
+        return 0.0;
+    }
+    if exponent >= 255 {
+        return f32::from_bits(sign | IBM_OVERFLOW_BITS);
+    }
+    f32::from_bits(sign | (exponent as u32) << 23 | ((mantissa << shift) & 0x007F_FFFF))
+}
+
+/// Converts an `f32` to IBM float bits, exactly: every finite `f32` within IBM's range has an
+/// exact IBM representation except for the up to three low bits a hex-normalised mantissa loses
+/// at small exponents, which are rounded to nearest (ties to even). Infinities and NaN saturate to
+/// the largest IBM magnitude (IBM has neither); values below IBM's smallest normal become zero.
+pub fn f32_to_ibm(v: f32) -> u32 {
+    let bits = v.to_bits();
+    let sign = bits & 0x8000_0000;
+    if v == 0.0 {
+        return sign;
+    }
+    if !v.is_finite() {
+        return sign | 0x7FFF_FFFF;
+    }
+    // v = m · 2^e with m the integer significand, normalised to 2^23 ≤ m < 2^24.
+    let exp = ((bits >> 23) & 0xFF) as i32;
+    let frac = (bits & 0x007F_FFFF) as u64;
+    let (mut m, mut e) = if exp == 0 {
+        (frac, -149)
+    } else {
+        (frac | 0x0080_0000, exp - 150)
+    };
+    while m < (1 << 23) {
+        m <<= 1;
+        e -= 1;
+    }
+    // v = (m / 2^24) · 2^b with b = e + 24; IBM wants F · 16^x with 1/16 ≤ F < 1: take
+    // x = ceil(b / 4) and shift the significand right by r = 4x - b (0 to 3 bits, rounded to
+    // nearest, ties to even).
+    let b = e + 24;
+    let mut x = (b + 3).div_euclid(4);
+    let r = (4 * x - b) as u32;
+    if r != 0 {
+        let lost = m & ((1 << r) - 1);
+        let half = 1u64 << (r - 1);
+        m >>= r;
+        if lost > half || (lost == half && (m & 1) == 1) {
+            m += 1;
+        }
+    }
+    if m == (1 << 24) {
+        m >>= 4;
+        x += 1;
+    }
+    let ibm_exp = x + 64;
+    if ibm_exp > 127 {
+        return sign | 0x7FFF_FFFF;
+    }
+    if ibm_exp < 0 {
+        return sign;
+    }
+    sign | (ibm_exp as u32) << 24 | m as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// segyio's conversion transliterated with its lookup tables, as the reference for the
+    /// branch-free version.
+    fn ibm_to_f32_tables(u: u32) -> u32 {
+        const IT: [u32; 8] = [
+            0x21800000, 0x21400000, 0x21000000, 0x21000000, 0x20c00000, 0x20c00000, 0x20c00000,
+            0x20c00000,
+        ];
+        const MT: [u32; 8] = [8, 4, 2, 2, 1, 1, 1, 1];
+        let mut manthi = u & 0x00ff_ffff;
+        let ix = (manthi >> 21) as usize;
+        let iexp = (u & 0x7f00_0000).wrapping_sub(IT[ix]) << 1;
+        manthi = manthi.wrapping_mul(MT[ix]).wrapping_add(iexp);
+        let inabs = u & 0x7fff_ffff;
+        if inabs > IBM_MAX_MAGNITUDE {
+            manthi = IBM_OVERFLOW_BITS;
+        }
+        manthi |= u & 0x8000_0000;
+        if inabs < IBM_MIN_MAGNITUDE {
+            0
+        } else {
+            manthi
+        }
+    }
+
+    #[test]
+    fn ibm_matches_segyio_formula_on_every_normalised_value_of_a_dense_sweep() {
+        let mut u: u32 = 0;
+        loop {
+            let normalised = u & 0x00F0_0000 != 0;
+            if normalised {
+                assert_eq!(
+                    ibm_to_f32(u).to_bits(),
+                    ibm_to_f32_tables(u),
+                    "pattern {u:#010x}"
+                );
+            }
+            match u.checked_add(251) {
+                Some(n) => u = n,
+                None => break,
+            }
+        }
+    }
+
+    /// The value an IBM float denotes, in f64 (exact: 24-bit mantissa, power-of-two scale).
+    fn ibm_exact(u: u32) -> f64 {
+        let m = (u & 0x00FF_FFFF) as f64;
+        let e = ((u >> 24) & 0x7F) as i32 - 64;
+        let v = m / 16_777_216.0 * 16f64.powi(e);
+        if u & 0x8000_0000 != 0 {
+            -v
+        } else {
+            v
+        }
+    }
+
+    #[test]
+    fn unnormalised_ibm_values_convert_exactly() {
+        // From ObsPy's 00001034.sgy_first_trace, where segyio's formula is off by up to 4x.
+        assert_eq!(ibm_to_f32(0xB804_80CC), -4.0955572e-12);
+        for exponent in 0x22u32..0x60 {
+            for mantissa in [0x1u32, 0x7, 0xFF, 0x1234, 0xF_FFFF, 0x8_0001, 0x4_0000] {
+                let u = exponent << 24 | mantissa;
+                let exact = ibm_exact(u);
+                let v = ibm_to_f32(u);
+                if exact.abs() < f32::MIN_POSITIVE as f64 {
+                    assert_eq!(v, 0.0, "pattern {u:#010x} underflows to zero");
+                } else {
+                    assert_eq!(v as f64, exact, "pattern {u:#010x}");
+                    assert_eq!(ibm_to_f32(u | 0x8000_0000) as f64, -exact);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ibm_known_values() {
+        // 0x42640000 is 100.0; 0xC276A000 is -118.625 (the classic textbook example).
+        assert_eq!(ibm_to_f32(0x4264_0000), 100.0);
+        assert_eq!(ibm_to_f32(0xC276_A000), -118.625);
+        assert_eq!(ibm_to_f32(0x4110_0000), 1.0);
+        assert_eq!(ibm_to_f32(0), 0.0);
+        assert!(ibm_to_f32(0x7FFF_FFFF).is_nan());
+    }
+
+    #[test]
+    fn f32_to_ibm_round_trips_every_exactly_representable_value() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..2_000_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let v = f32::from_bits(state as u32);
+            if !v.is_finite() || v.abs() < 1e-37 {
+                continue;
+            }
+            let ibm = f32_to_ibm(v);
+            let back = ibm_to_f32(ibm);
+            // A value with at most 21 significant bits survives exactly; others within 3 bits.
+            let rel = ((back as f64 - v as f64) / v as f64).abs();
+            assert!(rel <= 2f64.powi(-21), "{v:e} -> {ibm:#x} -> {back:e}");
+        }
+        for v in [1.0f32, -1.0, 0.5, 100.0, -118.625, 1.2e-3, 3.4e38, -3.4e38] {
+            let back = ibm_to_f32(f32_to_ibm(v));
+            assert!(((back - v) / v).abs() <= 1e-6, "{v} -> {back}");
+        }
+    }
+
+    #[test]
+    fn integer_formats_decode_both_byte_orders() {
+        let mut out = [0f32; 2];
+        SampleFormat::Int24.decode(Endian::Big, &[0xFF, 0xFF, 0xFE, 0x00, 0x01, 0x00], &mut out);
+        assert_eq!(out, [-2.0, 256.0]);
+        SampleFormat::Int24.decode(
+            Endian::Little,
+            &[0xFE, 0xFF, 0xFF, 0x00, 0x01, 0x00],
+            &mut out,
+        );
+        assert_eq!(out, [-2.0, 256.0]);
+        SampleFormat::UInt24.decode(Endian::Big, &[0xFF, 0xFF, 0xFE, 0x00, 0x01, 0x00], &mut out);
+        assert_eq!(out, [16777214.0, 256.0]);
+        SampleFormat::Int16.decode(Endian::Little, &[0x00, 0x80, 0x01, 0x00], &mut out);
+        assert_eq!(out, [-32768.0, 1.0]);
+    }
+
+    #[test]
+    fn encode_then_decode_is_identity_for_ieee() {
+        let src = [1.5f32, -0.0, f32::MAX, f32::MIN_POSITIVE, f32::NAN];
+        for e in [Endian::Big, Endian::Little] {
+            let mut bytes = [0u8; 20];
+            SampleFormat::Ieee32.encode(e, &src, &mut bytes);
+            let mut back = [0f32; 5];
+            SampleFormat::Ieee32.decode(e, &bytes, &mut back);
+            for (a, b) in src.iter().zip(back) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+}

@@ -1,0 +1,30 @@
+//! SEG-Y: reading (memory-mapped, parallel, every standard sample format in both byte orders),
+//! geometry inference, and writing.
+//!
+//! The reader aims at segyio parity: the same decoded samples bit for bit (IBM floats included),
+//! the same header values and the same geometry on every file segyio opens, and a correct reading
+//! or a clear error on the files it does not (rev 2 extended headers, variable-count extended
+//! textual headers, formats 4, 7 and 15).
+//!
+//! - [`format`]: sample formats and byte order.
+//! - [`text`], [`binary`], [`header`]: the textual, binary and trace headers.
+//! - [`reader`]: opening a file, its trace layout, parallel trace access.
+//! - [`geometry`]: the inline × crossline grid and the world affine.
+//! - [`writer`]: writing files trace by trace.
+
+pub mod binary;
+pub mod error;
+pub mod format;
+pub mod geometry;
+pub mod header;
+pub mod reader;
+pub mod text;
+pub mod writer;
+
+pub use error::SegyError;
+pub use format::{Endian, SampleFormat};
+pub use geometry::{
+    infer_geometry, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting, SurveyKind,
+};
+pub use reader::{ReadOptions, SegyFile, TraceLayout};
+pub use writer::{SegyWriter, TraceHeaderBuilder, WriterSpec};

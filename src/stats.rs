@@ -1,0 +1,250 @@
+//! Amplitude statistics over every sample, in one pass and bounded memory.
+//!
+//! Owns the accumulator that `info` (and later the store's ingest) folds samples into: counts of
+//! finite, NaN and infinite samples, min, max, and the sum and sum of squares in `f64` (for the
+//! mean and RMS), plus a histogram over the order-preserving bit pattern of `f32` with
+//! 2^19 bins. Each bin spans a relative width of 2^-10 of its values (sign, exponent and the top
+//! 10 mantissa bits), so a percentile read from it, interpolated within its bin, is within 0.1 %
+//! of the exact order statistic (relative to its magnitude) whatever the data's range: no first
+//! pass for the range is needed. Accumulators merge, so threads fold independently.
+
+/// Percentiles reported by default (in percent).
+pub const DEFAULT_PERCENTILES: [f64; 5] = [0.1, 1.0, 50.0, 99.0, 99.9];
+
+const KEY_SHIFT: u32 = 13;
+const BINS: usize = 1 << (32 - KEY_SHIFT);
+
+/// Relative half-width of a histogram bin: the bound on a percentile's relative error.
+pub const PERCENTILE_RELATIVE_ERROR: f64 = 1.0 / 1024.0;
+
+/// Maps an `f32` to a `u32` that sorts as the floats do (negative below positive).
+#[inline]
+fn order_key(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+#[inline]
+fn key_value(k: u32) -> f32 {
+    let b = if k & 0x8000_0000 != 0 {
+        k & 0x7FFF_FFFF
+    } else {
+        !k
+    };
+    f32::from_bits(b)
+}
+
+/// Folds samples; merge several with [`StatsAccumulator::merge`].
+#[derive(Clone)]
+pub struct StatsAccumulator {
+    finite: u64,
+    nan: u64,
+    inf: u64,
+    min: f32,
+    max: f32,
+    sum: f64,
+    sum_sq: f64,
+    histogram: Vec<u64>,
+}
+
+impl Default for StatsAccumulator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StatsAccumulator {
+    pub fn new() -> StatsAccumulator {
+        StatsAccumulator {
+            finite: 0,
+            nan: 0,
+            inf: 0,
+            min: f32::INFINITY,
+            max: f32::NEG_INFINITY,
+            sum: 0.0,
+            sum_sq: 0.0,
+            histogram: vec![0; BINS],
+        }
+    }
+
+    pub fn add(&mut self, samples: &[f32]) {
+        let (mut sum, mut sum_sq) = (0.0f64, 0.0f64);
+        let (mut min, mut max) = (self.min, self.max);
+        let mut finite = 0u64;
+        for &v in samples {
+            if v.is_finite() {
+                finite += 1;
+                min = min.min(v);
+                max = max.max(v);
+                let d = v as f64;
+                sum += d;
+                sum_sq += d * d;
+                self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
+            } else if v.is_nan() {
+                self.nan += 1;
+            } else {
+                self.inf += 1;
+            }
+        }
+        self.finite += finite;
+        self.sum += sum;
+        self.sum_sq += sum_sq;
+        self.min = min;
+        self.max = max;
+    }
+
+    pub fn merge(&mut self, other: &StatsAccumulator) {
+        self.finite += other.finite;
+        self.nan += other.nan;
+        self.inf += other.inf;
+        self.min = self.min.min(other.min);
+        self.max = self.max.max(other.max);
+        self.sum += other.sum;
+        self.sum_sq += other.sum_sq;
+        for (a, b) in self.histogram.iter_mut().zip(&other.histogram) {
+            *a += b;
+        }
+    }
+
+    /// The value at percentile `p` (0–100) of the finite samples, by numpy's default (linear)
+    /// definition, to within [`PERCENTILE_RELATIVE_ERROR`].
+    pub fn percentile(&self, p: f64) -> Option<f64> {
+        if self.finite == 0 {
+            return None;
+        }
+        let rank = (p.clamp(0.0, 100.0) / 100.0) * (self.finite - 1) as f64;
+        let mut below = 0u64;
+        for (bin, &count) in self.histogram.iter().enumerate() {
+            if count == 0 {
+                continue;
+            }
+            if (below + count) as f64 > rank {
+                let lo = key_value((bin as u32) << KEY_SHIFT) as f64;
+                let hi = key_value(((bin as u32) << KEY_SHIFT) | ((1 << KEY_SHIFT) - 1)) as f64;
+                let within = ((rank - below as f64 + 0.5) / count as f64).clamp(0.0, 1.0);
+                let v = lo + (hi - lo) * within;
+                return Some(v.clamp(self.min as f64, self.max as f64));
+            }
+            below += count;
+        }
+        Some(self.max as f64)
+    }
+
+    pub fn finish(&self, percentiles: &[f64]) -> AmplitudeStats {
+        let n = self.finite;
+        let some = n > 0;
+        AmplitudeStats {
+            count: n,
+            nan: self.nan,
+            inf: self.inf,
+            min: some.then_some(self.min as f64),
+            max: some.then_some(self.max as f64),
+            mean: some.then(|| self.sum / n as f64),
+            rms: some.then(|| (self.sum_sq / n as f64).sqrt()),
+            std: some.then(|| {
+                (self.sum_sq / n as f64 - (self.sum / n as f64).powi(2))
+                    .max(0.0)
+                    .sqrt()
+            }),
+            percentiles: percentiles
+                .iter()
+                .filter_map(|&p| {
+                    Some(Percentile {
+                        percent: p,
+                        value: self.percentile(p)?,
+                    })
+                })
+                .collect(),
+        }
+    }
+}
+
+/// One percentile of the finite samples.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Percentile {
+    pub percent: f64,
+    pub value: f64,
+}
+
+/// Statistics of every sample: finite ones enter min, max, mean, RMS and percentiles; NaN and
+/// infinite ones are only counted. Values are `None` when no sample is finite.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AmplitudeStats {
+    /// Finite samples.
+    pub count: u64,
+    pub nan: u64,
+    pub inf: u64,
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+    pub mean: Option<f64>,
+    pub rms: Option<f64>,
+    pub std: Option<f64>,
+    pub percentiles: Vec<Percentile>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_key_sorts_like_floats() {
+        let vals = [
+            f32::NEG_INFINITY,
+            -3.0,
+            -1e-30,
+            -0.0,
+            0.0,
+            1e-42,
+            2.0,
+            f32::MAX,
+        ];
+        for w in vals.windows(2) {
+            assert!(order_key(w[0]) <= order_key(w[1]), "{} {}", w[0], w[1]);
+            assert_eq!(key_value(order_key(w[0])).to_bits(), w[0].to_bits());
+        }
+    }
+
+    #[test]
+    fn percentiles_within_bound_of_exact() {
+        let mut acc = StatsAccumulator::new();
+        let mut state = 12345u64;
+        let mut values = Vec::new();
+        for _ in 0..200_000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            values.push(((u - 0.3) * 1000.0) as f32);
+        }
+        acc.add(&values);
+        values.sort_by(f32::total_cmp);
+        for p in DEFAULT_PERCENTILES {
+            let rank = p / 100.0 * (values.len() - 1) as f64;
+            let (lo, hi) = (
+                values[rank.floor() as usize] as f64,
+                values[rank.ceil() as usize] as f64,
+            );
+            let exact = lo + (hi - lo) * rank.fract();
+            let got = acc.percentile(p).unwrap();
+            assert!(
+                (got - exact).abs() <= exact.abs() * 2.0 * PERCENTILE_RELATIVE_ERROR + 1e-3,
+                "p{p}: {got} vs {exact}"
+            );
+        }
+    }
+
+    #[test]
+    fn nan_and_inf_are_counted_not_summed() {
+        let mut acc = StatsAccumulator::new();
+        acc.add(&[1.0, f32::NAN, f32::INFINITY, -1.0, f32::NEG_INFINITY]);
+        let s = acc.finish(&[50.0]);
+        assert_eq!((s.count, s.nan, s.inf), (2, 1, 2));
+        assert_eq!(s.mean, Some(0.0));
+        assert_eq!(s.rms, Some(1.0));
+        assert_eq!(s.min, Some(-1.0));
+    }
+}

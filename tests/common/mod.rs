@@ -1,0 +1,109 @@
+//! Shared test plumbing: where the shared SEG-Y data and the Python oracles are, and the rule
+//! for when they are missing (fail under SEISOCC_REQUIRE_TEST_DATA / SEISOCC_REQUIRE_ORACLES,
+//! otherwise say the test was skipped).
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn required(var: &str) -> bool {
+    std::env::var(var).is_ok_and(|v| !v.is_empty() && v != "0")
+}
+
+/// The shared data folder (`$SEISOCC_TEST_DATA`, or `../shared/data` beside the repository).
+pub fn test_data(test: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("SEISOCC_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/data"));
+    if dir.join("segy").is_dir() {
+        return Some(dir);
+    }
+    if required("SEISOCC_REQUIRE_TEST_DATA") {
+        panic!(
+            "{test}: test data folder {} is missing (SEISOCC_REQUIRE_TEST_DATA is set)",
+            dir.display()
+        );
+    }
+    eprintln!(
+        "SKIPPED {test}: no test data at {} (set SEISOCC_TEST_DATA)",
+        dir.display()
+    );
+    None
+}
+
+/// The Python that has the oracles (segyio, numpy, scipy): `$SEISOCC_PYTHON`, else the
+/// repository's `.venv`. `None` (after printing that the test is skipped) when it is missing
+/// or cannot import `module`; a panic instead under SEISOCC_REQUIRE_ORACLES.
+pub fn oracle_python(test: &str, module: &str) -> Option<PathBuf> {
+    let python = std::env::var_os("SEISOCC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join(".venv/bin/python"));
+    let ok = python.exists()
+        && Command::new(&python)
+            .args(["-c", &format!("import {module}")])
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    if required("SEISOCC_REQUIRE_ORACLES") {
+        panic!("{test}: oracle '{module}' is not importable by {} (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)", python.display());
+    }
+    eprintln!(
+        "SKIPPED {test}: oracle '{module}' missing at {} (run scripts/test)",
+        python.display()
+    );
+    None
+}
+
+/// Runs an oracle script from tests/oracles with arguments; panics with its stderr on failure.
+pub fn run_oracle(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(python)
+        .arg(repo_root().join("tests/oracles").join(script))
+        .args(args)
+        .output()
+        .expect("run oracle");
+    assert!(
+        out.status.success(),
+        "oracle {script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Every file below `dir`, sorted.
+pub fn files_below(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).expect("read dir").flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Reads a little-endian f32 file.
+pub fn read_f32(path: &Path) -> Vec<f32> {
+    std::fs::read(path)
+        .expect("read f32 file")
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+/// The seisocc binary built for the tests.
+pub fn seisocc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_seisocc"))
+}
