@@ -111,27 +111,44 @@ impl StatsAccumulator {
     }
 
     /// The value at percentile `p` (0–100) of the finite samples, by numpy's default (linear)
-    /// definition, to within [`PERCENTILE_RELATIVE_ERROR`].
+    /// definition: interpolated between the order statistics at ranks ⌊r⌋ and ⌈r⌉ with
+    /// r = p/100 · (n − 1), each read from the histogram to within [`PERCENTILE_RELATIVE_ERROR`].
     pub fn percentile(&self, p: f64) -> Option<f64> {
         if self.finite == 0 {
             return None;
         }
         let rank = (p.clamp(0.0, 100.0) / 100.0) * (self.finite - 1) as f64;
+        let (lo, hi) = (rank.floor() as u64, rank.ceil() as u64);
+        let a = self.order_statistic(lo);
+        let b = if hi == lo {
+            a
+        } else {
+            self.order_statistic(hi)
+        };
+        Some(a + (b - a) * (rank - lo as f64))
+    }
+
+    /// The `rank`-th smallest finite sample (0-based), placed within its bin by its rank among
+    /// the bin's samples; the extreme ranks are the exact min and max.
+    fn order_statistic(&self, rank: u64) -> f64 {
+        if rank == 0 {
+            return self.min as f64;
+        }
+        if rank + 1 >= self.finite {
+            return self.max as f64;
+        }
         let mut below = 0u64;
         for (bin, &count) in self.histogram.iter().enumerate() {
-            if count == 0 {
-                continue;
-            }
-            if (below + count) as f64 > rank {
+            if below + count > rank {
                 let lo = key_value((bin as u32) << KEY_SHIFT) as f64;
                 let hi = key_value(((bin as u32) << KEY_SHIFT) | ((1 << KEY_SHIFT) - 1)) as f64;
-                let within = ((rank - below as f64 + 0.5) / count as f64).clamp(0.0, 1.0);
-                let v = lo + (hi - lo) * within;
-                return Some(v.clamp(self.min as f64, self.max as f64));
+                let within = (rank - below) as f64 / count.max(2).saturating_sub(1) as f64;
+                let v = lo + (hi - lo) * within.clamp(0.0, 1.0);
+                return v.clamp(self.min as f64, self.max as f64);
             }
             below += count;
         }
-        Some(self.max as f64)
+        self.max as f64
     }
 
     pub fn finish(&self, percentiles: &[f64]) -> AmplitudeStats {

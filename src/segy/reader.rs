@@ -56,6 +56,7 @@ impl Default for ReadOptions {
 enum Source {
     Map(Mmap),
     Read(File),
+    Bytes(Vec<u8>),
 }
 
 impl Source {
@@ -68,6 +69,7 @@ impl Source {
     ) -> std::io::Result<&'a [u8]> {
         match self {
             Source::Map(map) => Ok(&map[offset as usize..offset as usize + len]),
+            Source::Bytes(bytes) => Ok(&bytes[offset as usize..offset as usize + len]),
             Source::Read(file) => {
                 use std::os::unix::fs::FileExt;
                 buf.resize(len, 0);
@@ -148,19 +150,6 @@ impl SegyFile {
             .metadata()
             .map_err(|e| SegyError::io(&path, "cannot stat", e))?
             .len();
-        if len < FILE_HEADERS_SIZE {
-            let problem = format!("the file is {len} bytes, shorter than the 3600 bytes of textual and binary header: not a SEG-Y file");
-            let mut head = vec![0; (len as usize).min(TRACE_HEADER_SIZE)];
-            use std::os::unix::fs::FileExt;
-            file.read_exact_at(&mut head, 0)
-                .map_err(|e| SegyError::io(&path, "cannot read", e))?;
-            return Err(SegyError::malformed(
-                &path,
-                len,
-                "file headers",
-                with_seismic_unix_hint(&head, len, problem),
-            ));
-        }
         let source = if options.mmap {
             // SAFETY: see the module documentation: read-only map, the file is not expected to
             // change while it is read.
@@ -174,6 +163,34 @@ impl SegyFile {
         } else {
             Source::Read(file)
         };
+        Self::from_source(path, source, len, options)
+    }
+
+    /// Reads a SEG-Y file held in memory (`name` is used in messages).
+    pub fn from_bytes(
+        name: impl Into<PathBuf>,
+        bytes: Vec<u8>,
+        options: &ReadOptions,
+    ) -> Result<SegyFile> {
+        let len = bytes.len() as u64;
+        Self::from_source(name.into(), Source::Bytes(bytes), len, options)
+    }
+
+    fn from_source(
+        path: PathBuf,
+        source: Source,
+        len: u64,
+        options: &ReadOptions,
+    ) -> Result<SegyFile> {
+        if len < FILE_HEADERS_SIZE {
+            let problem = format!("the file is {len} bytes, shorter than the 3600 bytes of textual and binary header: not a SEG-Y file");
+            let mut buf = Vec::new();
+            let head = source
+                .read_at(0, (len as usize).min(TRACE_HEADER_SIZE), &mut buf)
+                .map_err(|e| SegyError::io(&path, "cannot read", e))?;
+            let problem = with_seismic_unix_hint(head, len, problem);
+            return Err(SegyError::malformed(&path, len, "file headers", problem));
+        }
         let mut buf = Vec::new();
         let head = source
             .read_at(0, FILE_HEADERS_SIZE as usize, &mut buf)
@@ -414,6 +431,7 @@ impl SegyFile {
         let len = self.layout.trace_bytes;
         Ok(match &self.source {
             Source::Map(map) => Cow::Borrowed(&map[offset as usize..offset as usize + len]),
+            Source::Bytes(bytes) => Cow::Borrowed(&bytes[offset as usize..offset as usize + len]),
             Source::Read(_) => {
                 let mut buf = Vec::new();
                 self.source
