@@ -20,12 +20,10 @@ pub const PERCENTILE_RELATIVE_ERROR: f64 = 1.0 / 1024.0;
 /// Maps an `f32` to a `u32` that sorts as the floats do (negative below positive).
 #[inline]
 fn order_key(v: f32) -> u32 {
+    // Negative: all bits flipped; positive: the sign bit set. Branch-free (signs alternate).
     let b = v.to_bits();
-    if b & 0x8000_0000 != 0 {
-        !b
-    } else {
-        b | 0x8000_0000
-    }
+    let negative = ((b as i32) >> 31) as u32;
+    b ^ (negative | 0x8000_0000)
 }
 
 #[inline]
@@ -71,30 +69,37 @@ impl StatsAccumulator {
         }
     }
 
+    /// Folds `samples` in.
+    ///
+    /// All-finite slices (the usual case) take a branch-free path (min, max and the f64 sums in
+    /// AVX2 lanes when the CPU has them, checked once at run time); a slice with NaN or
+    /// infinities takes the sample-by-sample path.
     pub fn add(&mut self, samples: &[f32]) {
-        let (mut sum, mut sum_sq) = (0.0f64, 0.0f64);
-        let (mut min, mut max) = (self.min, self.max);
-        let mut finite = 0u64;
+        let all_finite = samples.iter().fold(0u32, |acc, v| {
+            acc | ((v.to_bits() & 0x7F80_0000 == 0x7F80_0000) as u32)
+        }) == 0;
+        if !all_finite {
+            return self.add_with_invalid(samples);
+        }
+        let (sum, sum_sq) = moments(samples, &mut self.min, &mut self.max);
+        for &v in samples {
+            self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
+        }
+        self.sum += sum;
+        self.sum_sq += sum_sq;
+        self.finite += samples.len() as u64;
+    }
+
+    fn add_with_invalid(&mut self, samples: &[f32]) {
         for &v in samples {
             if v.is_finite() {
-                finite += 1;
-                min = min.min(v);
-                max = max.max(v);
-                let d = v as f64;
-                sum += d;
-                sum_sq += d * d;
-                self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
+                self.add(std::slice::from_ref(&v));
             } else if v.is_nan() {
                 self.nan += 1;
             } else {
                 self.inf += 1;
             }
         }
-        self.finite += finite;
-        self.sum += sum;
-        self.sum_sq += sum_sq;
-        self.min = min;
-        self.max = max;
     }
 
     pub fn merge(&mut self, other: &StatsAccumulator) {
@@ -180,6 +185,70 @@ impl StatsAccumulator {
     }
 }
 
+/// Updates `min` and `max` with finite `samples` and returns their sum and sum of squares in f64.
+fn moments(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { moments_avx2(samples, min, max) };
+    }
+    moments_scalar(samples, min, max)
+}
+
+fn moments_scalar(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
+    let (mut sum, mut sum_sq) = (0.0, 0.0);
+    for &v in samples {
+        *min = min.min(v);
+        *max = max.max(v);
+        sum += v as f64;
+        sum_sq += v as f64 * v as f64;
+    }
+    (sum, sum_sq)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn moments_avx2(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let chunks = samples.chunks_exact(8);
+    let rest = chunks.remainder();
+    let (mut vmin, mut vmax) = (_mm256_set1_ps(*min), _mm256_set1_ps(*max));
+    let (mut s0, mut s1, mut q0, mut q1) = (
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+        _mm256_setzero_pd(),
+    );
+    for c in chunks {
+        // SAFETY: `c` holds 8 f32; unaligned load.
+        let v = unsafe { _mm256_loadu_ps(c.as_ptr()) };
+        vmin = _mm256_min_ps(vmin, v);
+        vmax = _mm256_max_ps(vmax, v);
+        let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(v));
+        let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v));
+        s0 = _mm256_add_pd(s0, lo);
+        s1 = _mm256_add_pd(s1, hi);
+        q0 = _mm256_add_pd(q0, _mm256_mul_pd(lo, lo));
+        q1 = _mm256_add_pd(q1, _mm256_mul_pd(hi, hi));
+    }
+    let (mut lanes_min, mut lanes_max) = ([0f32; 8], [0f32; 8]);
+    let (mut sums, mut squares) = ([0f64; 4], [0f64; 4]);
+    // SAFETY: stores into local arrays of the right size.
+    unsafe {
+        _mm256_storeu_ps(lanes_min.as_mut_ptr(), vmin);
+        _mm256_storeu_ps(lanes_max.as_mut_ptr(), vmax);
+        _mm256_storeu_pd(sums.as_mut_ptr(), _mm256_add_pd(s0, s1));
+        _mm256_storeu_pd(squares.as_mut_ptr(), _mm256_add_pd(q0, q1));
+    }
+    *min = lanes_min.iter().copied().fold(*min, f32::min);
+    *max = lanes_max.iter().copied().fold(*max, f32::max);
+    let (rest_sum, rest_sq) = moments_scalar(rest, min, max);
+    (
+        sums.iter().sum::<f64>() + rest_sum,
+        squares.iter().sum::<f64>() + rest_sq,
+    )
+}
+
 /// One percentile of the finite samples.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Percentile {
@@ -252,6 +321,23 @@ mod tests {
                 "p{p}: {got} vs {exact}"
             );
         }
+    }
+
+    #[test]
+    fn vector_moments_match_the_scalar_loop() {
+        let values: Vec<f32> = (0..1003)
+            .map(|i| ((i * 7919) % 1000) as f32 * 0.37 - 150.0)
+            .collect();
+        let (mut a_min, mut a_max, mut b_min, mut b_max) = (
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        );
+        let a = moments(&values, &mut a_min, &mut a_max);
+        let b = moments_scalar(&values, &mut b_min, &mut b_max);
+        assert_eq!((a_min, a_max), (b_min, b_max));
+        assert!((a.0 - b.0).abs() <= 1e-9 * b.0.abs() && (a.1 - b.1).abs() <= 1e-12 * b.1);
     }
 
     #[test]

@@ -199,7 +199,28 @@ impl SampleFormat {
     }
 
     /// Decodes `dst.len()` samples from `src` (which holds at least `dst.len() * size()` bytes).
+    ///
+    /// On x86-64 with AVX2 (checked once, at run time) the same loops run compiled for AVX2:
+    /// byte swaps and the IBM conversion's per-lane shifts vectorise there and not in baseline
+    /// SSE2.
     pub fn decode(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.decode_avx2(endian, src, dst) };
+            return;
+        }
+        self.decode_portable(endian, src, dst)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn decode_avx2(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        self.decode_portable(endian, src, dst)
+    }
+
+    #[inline(always)]
+    fn decode_portable(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
         let n = dst.len();
         let src = &src[..n * self.size()];
         macro_rules! each {
@@ -211,7 +232,8 @@ impl SampleFormat {
         }
         use Endian::{Big, Little};
         match (self, endian) {
-            (SampleFormat::Ibm32, e) => each!(4, |b| ibm_to_f32(e.u32(b))),
+            (SampleFormat::Ibm32, Big) => decode_ibm::<true>(src, dst),
+            (SampleFormat::Ibm32, Little) => decode_ibm::<false>(src, dst),
             (SampleFormat::Ieee32, Big) => {
                 each!(4, |b| f32::from_bits(u32::from_be_bytes([
                     b[0], b[1], b[2], b[3]
@@ -286,17 +308,30 @@ const IBM_OVERFLOW_BITS: u32 = 0x7FFF_FFFF;
 
 /// Converts an IBM float (its 32 bits in native order) to `f32`: bit for bit as segyio does for
 /// normalised values, exactly for unnormalised ones (see the module documentation).
-///
-/// The IBM mantissa is a 24-bit fraction with a base-16 exponent; its `shift` leading zero bits
-/// move into the binary exponent. segyio's formula (valid for shift ≤ 3) is written branch-free so
-/// that the compiler vectorises it; the rare unnormalised value takes the general path.
 #[inline]
 pub fn ibm_to_f32(u: u32) -> f32 {
-    let mantissa = u & 0x00FF_FFFF;
-    let shift = mantissa.leading_zeros().saturating_sub(8);
-    if shift > 3 {
-        return unnormalised_ibm_to_f32(u);
+    if is_unnormalised(u) {
+        unnormalised_ibm_to_f32(u)
+    } else {
+        normalised_ibm_to_f32(u)
     }
+}
+
+/// Whether segyio's formula would be wrong for `u`: a leading hex digit of zero in a value that
+/// is not flushed to zero anyway.
+#[inline(always)]
+fn is_unnormalised(u: u32) -> bool {
+    u & 0x00F0_0000 == 0 && u & 0x7FFF_FFFF >= IBM_MIN_MAGNITUDE
+}
+
+/// segyio's formula, valid for a normalised mantissa (leading hex digit non-zero, so `shift`,
+/// its leading zero bits, is 0 to 3; they move into the binary exponent). Branch-free, so the
+/// compiler vectorises it.
+#[inline(always)]
+fn normalised_ibm_to_f32(u: u32) -> f32 {
+    let mantissa = u & 0x00FF_FFFF;
+    let top = mantissa >> 21;
+    let shift = (top < 4) as u32 + (top < 2) as u32 + (top < 1) as u32;
     let exponent_bias = 0x20C0_0000u32.wrapping_add(shift * 0x0040_0000);
     let exponent = (u & 0x7F00_0000).wrapping_sub(exponent_bias) << 1;
     let magnitude = u & 0x7FFF_FFFF;
@@ -309,6 +344,36 @@ pub fn ibm_to_f32(u: u32) -> f32 {
         bits = 0;
     }
     f32::from_bits(bits)
+}
+
+/// Decodes IBM samples: the vectorised formula over a block, then a scalar fix-up of the rare
+/// unnormalised words the block holds.
+#[inline(always)]
+fn decode_ibm<const BIG: bool>(src: &[u8], dst: &mut [f32]) {
+    const BLOCK: usize = 256;
+    let word = |b: [u8; 4]| {
+        if BIG {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        }
+    };
+    for (d, s) in dst.chunks_mut(BLOCK).zip(src.chunks(BLOCK * 4)) {
+        let mut any_unnormalised = false;
+        for (v, b) in d.iter_mut().zip(s.chunks_exact(4)) {
+            let u = word([b[0], b[1], b[2], b[3]]);
+            any_unnormalised |= (u & 0x00F0_0000 == 0) & (u & 0x7FFF_FFFF >= IBM_MIN_MAGNITUDE);
+            *v = normalised_ibm_to_f32(u);
+        }
+        if any_unnormalised {
+            for (v, b) in d.iter_mut().zip(s.chunks_exact(4)) {
+                let u = word([b[0], b[1], b[2], b[3]]);
+                if is_unnormalised(u) {
+                    *v = unnormalised_ibm_to_f32(u);
+                }
+            }
+        }
+    }
 }
 
 /// The exact conversion of an IBM float whose leading hex digit is zero (or whose mantissa is
@@ -417,8 +482,7 @@ mod tests {
     fn ibm_matches_segyio_formula_on_every_normalised_value_of_a_dense_sweep() {
         let mut u: u32 = 0;
         loop {
-            let normalised = u & 0x00F0_0000 != 0;
-            if normalised {
+            if !is_unnormalised(u) {
                 assert_eq!(
                     ibm_to_f32(u).to_bits(),
                     ibm_to_f32_tables(u),
