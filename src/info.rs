@@ -148,8 +148,17 @@ impl InfoReport {
     pub fn render(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "{}  ({} bytes)", self.path, self.file_bytes);
-        let _ = writeln!(s, "\nTextual header ({:?}):", self.text_encoding);
-        for line in &self.textual_header {
+        let encoding = match self.text_encoding {
+            crate::segy::text::TextEncoding::Ebcdic => "EBCDIC",
+            crate::segy::text::TextEncoding::Ascii => "ASCII",
+        };
+        let _ = writeln!(s, "\nTextual header ({encoding}):");
+        let used = self
+            .textual_header
+            .iter()
+            .rposition(|l| !l.trim().is_empty())
+            .map_or(0, |i| i + 1);
+        for line in &self.textual_header[..used] {
             let _ = writeln!(s, "  {line}");
         }
         let _ = writeln!(s, "\nFile");
@@ -171,7 +180,18 @@ impl InfoReport {
         );
         let b = &self.binary_header;
         let _ = writeln!(s, "  binary header     interval {} µs, samples {}, format {}, sorting code {}, measurement system {}", b["Interval"], b["Samples"], b["Format"], b["SortingCode"], b["MeasurementSystem"]);
-        let _ = writeln!(s, "\nGeometry ({:?}, {:?} sorted)", self.kind, self.sorting);
+        let kind = match self.kind {
+            SurveyKind::Volume3d => "3D",
+            SurveyKind::Line2d => "2D line",
+            SurveyKind::Unstructured => "unstructured",
+        };
+        let sorting = match self.sorting {
+            Sorting::Inline => ", inline-sorted",
+            Sorting::Crossline => ", crossline-sorted",
+            Sorting::Unsorted => ", unsorted",
+            Sorting::Unstructured => "",
+        };
+        let _ = writeln!(s, "\nGeometry ({kind}{sorting})");
         let _ = writeln!(s, "  inlines           {}", axis(&self.inlines));
         let _ = writeln!(s, "  crosslines        {}", axis(&self.crosslines));
         if self.offsets.len() > 1 {

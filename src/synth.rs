@@ -215,14 +215,15 @@ pub fn write_survey(
             ),
         });
     }
-    let text = vec![
+    let mut text = vec![
         format!("C 1 SEISOCC SYNTHETIC SURVEY: {}", spec.kind.name().to_uppercase()),
         format!("C 2 INLINES {ni} CROSSLINES {nx} SAMPLES {ns} SEED {}", spec.seed),
         format!("C 3 INLINE {FIRST_INLINE}.. (BYTES 189-192) CROSSLINE {FIRST_CROSSLINE}.. (BYTES 193-196)"),
         format!("C 4 SAMPLE INTERVAL {INTERVAL_US} US, FORMAT {}", spec.format.code()),
         format!("C 5 BINS {INLINE_SPACING} M X {CROSSLINE_SPACING} M ROTATED {ROTATION_DEG} DEG, CDP X/Y BYTES 181/185 SCALAR -100"),
-        "C40 END TEXTUAL HEADER".to_string(),
     ];
+    text.extend((6..40).map(|n| format!("C{n:>2}")));
+    text.push("C40 END TEXTUAL HEADER".to_string());
     let writer_spec = WriterSpec {
         format: spec.format,
         endian: spec.endian,
