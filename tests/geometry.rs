@@ -147,3 +147,52 @@ fn unsorted_files_are_indexed() {
         assert_eq!(g.trace_at(cell / 3, cell % 3), Some(t as u64));
     }
 }
+
+#[test]
+fn info_single_pass_geometry_equals_the_header_pass() {
+    let Some(data) = common::test_data("info_single_pass_geometry_equals_the_header_pass") else {
+        return;
+    };
+    let mut compared = 0;
+    for path in common::files_below(&data.join("segy")) {
+        let Ok(file) = SegyFile::open(&path, &ReadOptions::default()) else {
+            continue;
+        };
+        for options in [
+            GeometryOptions::default(),
+            GeometryOptions {
+                duplicates: seisocc::segy::DuplicatePolicy::Last,
+                ..Default::default()
+            },
+        ] {
+            let direct = infer_geometry(&file, &options);
+            let info = seisocc::info::survey_info(
+                &path,
+                &seisocc::info::InfoOptions {
+                    read: ReadOptions::default(),
+                    geometry: options,
+                },
+                &|_| {},
+            );
+            match (direct, info) {
+                (Ok(g), Ok(r)) => {
+                    assert_eq!(
+                        (g.inlines, g.crosslines, g.sorting, g.missing, g.kind),
+                        (r.inlines, r.crosslines, r.sorting, r.missing_traces, r.kind),
+                        "{}",
+                        path.display()
+                    );
+                    compared += 1;
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => panic!(
+                    "{}: {:?} vs {:?}",
+                    path.display(),
+                    a.map(|g| g.traces),
+                    b.map(|r| r.traces)
+                ),
+            }
+        }
+    }
+    assert!(compared > 100, "compared {compared}");
+}

@@ -11,6 +11,8 @@
 //! traces). The affine from (inline, crossline) to CDP X/Y is a least-squares fit over up to a few
 //! thousand traces spread over the grid, with the coordinate scalar applied.
 
+use std::path::Path;
+
 use super::error::{Result, SegyError};
 use super::header::{self, TraceHeader};
 use super::reader::SegyFile;
@@ -227,35 +229,79 @@ impl Geometry {
     }
 }
 
-/// Reads the geometry of `file`.
-pub fn infer_geometry(file: &SegyFile, options: &GeometryOptions) -> Result<Geometry> {
-    let path = file.path();
-    for (name, byte) in [
-        ("--iline-byte", options.iline_byte),
-        ("--xline-byte", options.xline_byte),
-        ("offset byte", options.offset_byte),
-    ] {
-        if !(1..=header::TRACE_HEADER_SIZE - 3).contains(&byte) {
-            return Err(SegyError::Option {
-                path: path.to_path_buf(),
-                problem: format!(
-                    "{name} {byte} is outside the trace header (1 to 237 for a 4-byte word)"
-                ),
-            });
+impl GeometryOptions {
+    /// Checks that the header bytes lie in the trace header.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        for (name, byte) in [
+            ("--iline-byte", self.iline_byte),
+            ("--xline-byte", self.xline_byte),
+            ("--offset-byte", self.offset_byte),
+        ] {
+            if !(1..=header::TRACE_HEADER_SIZE - 3).contains(&byte) {
+                return Err(SegyError::Option {
+                    path: path.to_path_buf(),
+                    problem: format!(
+                        "{name} {byte} is outside the trace header (1 to 237 for a 4-byte word)"
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The words of one trace header that geometry needs (options validated).
+    pub fn key(&self, h: &TraceHeader<'_>) -> TraceKey {
+        TraceKey {
+            il: h.word(self.iline_byte),
+            xl: h.word(self.xline_byte),
+            off: h.word(self.offset_byte),
+            cdp: h.word(header::byte::CDP),
         }
     }
+}
+
+/// The header words geometry is inferred from, for one trace.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraceKey {
+    pub il: i32,
+    pub xl: i32,
+    pub off: i32,
+    pub cdp: i32,
+}
+
+/// Reads the geometry of `file` (one pass over its trace headers).
+pub fn infer_geometry(file: &SegyFile, options: &GeometryOptions) -> Result<Geometry> {
+    options.validate(file.path())?;
+    let keys = if options.unstructured {
+        Vec::new()
+    } else {
+        file.map_headers(0..file.traces(), |_, h| options.key(&h))?
+    };
+    geometry_from_keys(file, &keys, options)
+}
+
+/// The geometry of `file` from its trace keys (one per trace, in file order), for callers that
+/// read the headers in a pass of their own.
+pub fn geometry_from_keys(
+    file: &SegyFile,
+    keys: &[TraceKey],
+    options: &GeometryOptions,
+) -> Result<Geometry> {
+    let path = file.path();
+    options.validate(path)?;
     let n = file.traces();
     let samples = sample_axis(file)?;
     if options.unstructured {
         return Ok(unstructured(n, samples));
     }
-    let keys = file.map_headers(0..n, |_, h| Key {
-        il: h.word(options.iline_byte),
-        xl: h.word(options.xline_byte),
-        off: h.word(options.offset_byte),
-    })?;
+    if keys.len() as u64 != n {
+        return Err(SegyError::geometry(
+            path,
+            format!("{} trace keys for {n} traces", keys.len()),
+        ));
+    }
     let offsets = distinct_in_order(keys.iter().map(|k| k.off));
-    let selected: Vec<(u64, Key)> = match options.offset {
+    let selected: Vec<(u64, TraceKey)> = match options.offset {
         Some(o) => {
             if !offsets.contains(&o) {
                 return Err(SegyError::Option {
@@ -280,16 +326,15 @@ pub fn infer_geometry(file: &SegyFile, options: &GeometryOptions) -> Result<Geom
             .map(|(t, k)| (t as u64, *k))
             .collect(),
     };
-    drop(keys);
-    let constant =
-        |sel: &[(u64, Key)], f: fn(&Key) -> i32| sel.iter().all(|(_, k)| f(k) == f(&sel[0].1));
+    let constant = |sel: &[(u64, TraceKey)], f: fn(&TraceKey) -> i32| {
+        sel.iter().all(|(_, k)| f(k) == f(&sel[0].1))
+    };
     let mut kind = SurveyKind::Volume3d;
     let mut selected = selected;
     if selected.len() > 1 && constant(&selected, |k| k.il) && constant(&selected, |k| k.xl) {
         // No inline/crossline numbers: a 2D line numbered by CDP, or no geometry at all.
-        let cdps = file.map_headers(0..n, |_, h| h.word(header::byte::CDP))?;
-        for (t, k) in selected.iter_mut() {
-            k.xl = cdps[*t as usize];
+        for (_, k) in selected.iter_mut() {
+            k.xl = k.cdp;
         }
         if constant(&selected, |k| k.xl) {
             return Ok(unstructured(n, samples));
@@ -324,10 +369,7 @@ pub fn infer_geometry(file: &SegyFile, options: &GeometryOptions) -> Result<Geom
             index[cell] = t;
             continue;
         }
-        if options.offset.is_none()
-            && offsets.len() > 1
-            && keys_offset(file, previous, options)? != k.off
-        {
+        if options.offset.is_none() && offsets.len() > 1 && keys[previous as usize].off != k.off {
             return Err(SegyError::geometry(
                 path,
                 format!(
@@ -369,18 +411,6 @@ pub fn infer_geometry(file: &SegyFile, options: &GeometryOptions) -> Result<Geom
     };
     geometry.affine = fit_affine(file, &geometry)?;
     Ok(geometry)
-}
-
-#[derive(Clone, Copy, Debug)]
-struct Key {
-    il: i32,
-    xl: i32,
-    off: i32,
-}
-
-fn keys_offset(file: &SegyFile, trace: u64, options: &GeometryOptions) -> Result<i32> {
-    let bytes = file.trace_bytes(trace)?;
-    Ok(TraceHeader::new(&bytes, file.layout.endian).word(options.offset_byte))
 }
 
 fn distinct_in_order(values: impl Iterator<Item = i32>) -> Vec<i32> {
@@ -429,8 +459,8 @@ fn unstructured(traces: u64, samples: SampleAxis) -> Geometry {
 /// Inline-sorted when every inline is one contiguous run of traces, crossline-sorted when every
 /// crossline is; a single trace or a single line of one trace per line counts as crossline-sorted,
 /// as segyio reports it.
-fn sorting(selected: &[(u64, Key)], inlines: &LineAxis, crosslines: &LineAxis) -> Sorting {
-    let runs = |f: fn(&Key) -> i32| {
+fn sorting(selected: &[(u64, TraceKey)], inlines: &LineAxis, crosslines: &LineAxis) -> Sorting {
+    let runs = |f: fn(&TraceKey) -> i32| {
         1 + selected
             .windows(2)
             .filter(|w| f(&w[0].1) != f(&w[1].1))
