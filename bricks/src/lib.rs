@@ -1,0 +1,19 @@
+//! bricks: chunked 3D volumes on disk, read and written brick by brick. Knows nothing of SEG-Y.
+//!
+//! - [`grid`]: how a volume is cut into bricks, level by level (the LOD pyramid's shapes);
+//! - [`halo`]: a brick with a halo of radius r, assembled from neighbours, with boundary modes;
+//! - [`lod`]: halving for the LOD pyramid, per-brick statistics;
+//! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
+//! - [`error`]: the typed errors.
+
+pub mod cache;
+pub mod error;
+pub mod grid;
+pub mod halo;
+pub mod lod;
+
+pub use cache::{BrickCache, CacheStats, CachedSource};
+pub use error::{BrickError, Result};
+pub use grid::{BrickGrid, BrickIndex};
+pub use halo::{brick_with_halo, Boundary, BrickSource, HaloBrick};
+pub use lod::{halve, BrickStats};
