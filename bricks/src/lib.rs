@@ -2,6 +2,7 @@
 //!
 //! - [`grid`]: how a volume is cut into bricks, level by level (the LOD pyramid's shapes);
 //! - [`halo`]: a brick with a halo of radius r, assembled from neighbours, with boundary modes;
+//! - [`store`]: the Zarr v3 store (zarrs): volumes of sharded brick columns, plain arrays;
 //! - [`lod`]: halving for the LOD pyramid, per-brick statistics;
 //! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
 //! - [`error`]: the typed errors.
@@ -11,9 +12,11 @@ pub mod error;
 pub mod grid;
 pub mod halo;
 pub mod lod;
+pub mod store;
 
 pub use cache::{BrickCache, CacheStats, CachedSource};
 pub use error::{BrickError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, Boundary, BrickSource, HaloBrick};
 pub use lod::{halve, BrickStats};
+pub use store::{Encoding, LevelSource, Store, Volume, VolumeSpec};

@@ -83,9 +83,10 @@ impl Source {
     fn release(&self, offset: u64, len: usize) {
         if let Source::Map(map) = self {
             #[cfg(unix)]
-            // SAFETY: the map is a read-only shared file mapping; DONTNEED on it discards no
-            // data (pages are re-read from the file on the next access) and no slice into the
-            // range is alive: callers release a window only after all its work has finished.
+            // SAFETY: the map is a read-only shared file mapping. DONTNEED on it only drops this
+            // process's page-table entries: the data stays in the page cache and the mapping
+            // stays valid, so any later access (even through a slice alive in another thread)
+            // faults the same bytes back in. Nothing is discarded that was not on disk.
             unsafe {
                 let _ = map.unchecked_advise_range(
                     memmap2::UncheckedAdvice::DontNeed,
@@ -453,6 +454,16 @@ impl SegyFile {
             });
         }
         Ok(())
+    }
+
+    /// Hands the mapped pages of `traces` back to the kernel (a no-op when not mapped). Call it
+    /// only when no slice into those traces is alive; a later read maps them again.
+    pub fn release_traces(&self, traces: Range<u64>) {
+        if traces.start < traces.end && traces.end <= self.layout.traces {
+            let start = self.layout.trace_offset(traces.start);
+            let len = (traces.end - traces.start) as usize * self.layout.trace_bytes;
+            self.source.release(start, len);
+        }
     }
 
     /// Decodes one trace's samples into `out` (`samples()` long).

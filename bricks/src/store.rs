@@ -1,0 +1,788 @@
+//! The store: a Zarr v3 hierarchy on the file system (zarrs), readable by zarr-python and xarray.
+//!
+//! Layout of `NAME.zarr`:
+//! - `/` group; its attributes carry what the writer records (geometry, source, …) and the
+//!   state under `bricks.state`: `"writing"` until [`Store::mark_complete`] has synced every file
+//!   and written `"complete"` last. [`Store::open`] refuses anything else.
+//! - `/{volume}` group (for example `amplitude`), attributes: shape, brick size, levels, encoding.
+//! - `/{volume}/{k}`: level k, an array of the volume's shape halved k times. Its chunks are
+//!   *shards*, one per column of bricks (brick × brick × all samples), holding bricks of brick³
+//!   as inner chunks: bytes → zstd → crc32c, with a crc32c-checked index. Bricks whose voxels are
+//!   all invalid are not stored; neither is a shard of such bricks.
+//! - anything else the writer adds with [`Store::write_plain`] (statistics, histograms, masks).
+//!
+//! Invalid voxels are NaN in f32 volumes (the canonical NaN: the fill value is compared bit for
+//! bit) and `MIN` in quantised ones, whose values are `q · scale_factor + add_offset` (the CF
+//! attributes, which xarray applies when it opens the array).
+
+use std::num::NonZeroU64;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use ndarray::{s, Array3, ArrayView3};
+use serde_json::{json, Map, Value};
+use zarrs::array::builder::ArrayBuilderFillValue;
+use zarrs::array::codec::{
+    BytesCodec, Crc32cCodec, ShardingCodecBuilder, ShardingIndexLocation, ZstdCodec,
+};
+use zarrs::array::{
+    data_type, Array, ArrayBuilder, ArrayShardedReadableExt, ArrayShardedReadableExtCache,
+    ArrayToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element, ElementOwned,
+    FromArrayBytes,
+};
+use zarrs::filesystem::FilesystemStore;
+use zarrs::group::{Group, GroupBuilder};
+use zarrs::storage::byte_range::ByteRange;
+
+use crate::error::{BrickError, Result};
+use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
+use crate::halo::BrickSource;
+
+/// How a volume's voxels are stored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Encoding {
+    F32,
+    /// value = q · scale + offset, q in -32767..=32767; -32768 is invalid.
+    I16 {
+        scale: f64,
+        offset: f64,
+    },
+    /// value = q · scale + offset, q in -127..=127; -128 is invalid.
+    I8 {
+        scale: f64,
+        offset: f64,
+    },
+}
+
+impl Encoding {
+    /// The quantisation that spans [min, max] with the given integer range.
+    pub fn quantised(bits: u32, min: f64, max: f64) -> Encoding {
+        let levels = if bits == 16 { 32767.0 } else { 127.0 };
+        let offset = (min + max) / 2.0;
+        let scale = ((max - min) / 2.0 / levels).max(f64::MIN_POSITIVE);
+        if bits == 16 {
+            Encoding::I16 { scale, offset }
+        } else {
+            Encoding::I8 { scale, offset }
+        }
+    }
+
+    /// Largest error quantisation can introduce on a value in range (half a step).
+    pub fn max_error(&self) -> f64 {
+        match self {
+            Encoding::F32 => 0.0,
+            Encoding::I16 { scale, .. } | Encoding::I8 { scale, .. } => scale / 2.0,
+        }
+    }
+
+    /// The value a voxel reads back as after being stored.
+    pub fn round_trip(&self, v: f32) -> f32 {
+        match *self {
+            Encoding::F32 => v,
+            Encoding::I16 { scale, offset } => dequantise(
+                quantise(v, scale, offset, 32767.0) as i64,
+                i16::MIN as i64,
+                scale,
+                offset,
+            ),
+            Encoding::I8 { scale, offset } => dequantise(
+                quantise(v, scale, offset, 127.0) as i64,
+                i8::MIN as i64,
+                scale,
+                offset,
+            ),
+        }
+    }
+
+    fn describe(&self) -> Value {
+        match *self {
+            Encoding::F32 => json!({"type": "float32"}),
+            Encoding::I16 { scale, offset } => {
+                json!({"type": "int16", "scale_factor": scale, "add_offset": offset, "invalid": i16::MIN})
+            }
+            Encoding::I8 { scale, offset } => {
+                json!({"type": "int8", "scale_factor": scale, "add_offset": offset, "invalid": i8::MIN})
+            }
+        }
+    }
+
+    fn parse(v: &Value) -> Option<Encoding> {
+        let f = |k: &str| v.get(k).and_then(Value::as_f64);
+        match v.get("type")?.as_str()? {
+            "float32" => Some(Encoding::F32),
+            "int16" => Some(Encoding::I16 {
+                scale: f("scale_factor")?,
+                offset: f("add_offset")?,
+            }),
+            "int8" => Some(Encoding::I8 {
+                scale: f("scale_factor")?,
+                offset: f("add_offset")?,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// NaN → the invalid code; values clamp to the range.
+fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
+    if v.is_nan() {
+        return -(limit as i32) - 1;
+    }
+    ((v as f64 - offset) / scale).round().clamp(-limit, limit) as i32
+}
+
+fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
+    if q == invalid {
+        f32::NAN
+    } else {
+        (q as f64 * scale + offset) as f32
+    }
+}
+
+/// Element types of plain arrays.
+pub trait PlainElement: Element + Copy + Into<ArrayBuilderFillValue> {
+    fn data_type() -> DataType;
+}
+
+macro_rules! plain {
+    ($($t:ty => $d:ident),*) => {$(
+        impl PlainElement for $t {
+            fn data_type() -> DataType {
+                data_type::$d()
+            }
+        }
+    )*};
+}
+plain!(f64 => float64, f32 => float32, u64 => uint64, u8 => uint8, i32 => int32);
+
+/// What to create.
+#[derive(Clone, Debug)]
+pub struct VolumeSpec {
+    pub name: String,
+    /// Level 0's grid.
+    pub grid: BrickGrid,
+    pub encoding: Encoding,
+    pub zstd_level: i32,
+    /// Extra group attributes (what produced the volume, with which parameters).
+    pub attributes: Map<String, Value>,
+}
+
+/// A Zarr v3 store on disk.
+pub struct Store {
+    path: PathBuf,
+    zarr: Arc<FilesystemStore>,
+}
+
+fn nz(v: [usize; 3]) -> Vec<NonZeroU64> {
+    v.iter()
+        .map(|&x| NonZeroU64::new(x as u64).expect("non-zero"))
+        .collect()
+}
+
+impl Store {
+    fn err(&self, problem: impl std::fmt::Display) -> BrickError {
+        BrickError::Format {
+            path: self.path.clone(),
+            problem: problem.to_string(),
+        }
+    }
+
+    fn at(path: &Path) -> Result<Store> {
+        let zarr = FilesystemStore::new(path).map_err(|e| BrickError::Format {
+            path: path.to_path_buf(),
+            problem: format!("cannot open the store: {e}"),
+        })?;
+        Ok(Store {
+            path: path.to_path_buf(),
+            zarr: Arc::new(zarr),
+        })
+    }
+
+    /// Creates a new, empty store (state `writing`); fails if `path` exists.
+    pub fn create(path: &Path, attributes: Map<String, Value>) -> Result<Store> {
+        if path.exists() {
+            return Err(BrickError::Request(format!(
+                "{} already exists",
+                path.display()
+            )));
+        }
+        std::fs::create_dir_all(path).map_err(|e| BrickError::Io {
+            path: path.to_path_buf(),
+            action: "cannot create",
+            source: e,
+        })?;
+        let store = Store::at(path)?;
+        let mut attrs = attributes;
+        attrs.insert(
+            "bricks".into(),
+            json!({"format_version": 1, "state": "writing"}),
+        );
+        store.write_root_attributes(attrs)?;
+        Ok(store)
+    }
+
+    /// Opens a finished store; an unfinished one is refused with `hint` (how to finish it).
+    pub fn open(path: &Path, hint: &str) -> Result<Store> {
+        let store = Store::open_any(path)?;
+        match store.state()?.as_str() {
+            "complete" => Ok(store),
+            _ => Err(BrickError::Incomplete {
+                path: path.to_path_buf(),
+                hint: hint.to_string(),
+            }),
+        }
+    }
+
+    /// Opens a store whatever its state (for resuming a writer).
+    pub fn open_any(path: &Path) -> Result<Store> {
+        if !path.join("zarr.json").exists() {
+            return Err(BrickError::Format {
+                path: path.to_path_buf(),
+                problem: "not a store (no zarr.json)".into(),
+            });
+        }
+        Store::at(path)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// `writing` or `complete`.
+    pub fn state(&self) -> Result<String> {
+        let attrs = self.root_attributes()?;
+        Ok(attrs
+            .get("bricks")
+            .and_then(|b| b.get("state"))
+            .and_then(Value::as_str)
+            .unwrap_or("unknown")
+            .to_string())
+    }
+
+    pub fn root_attributes(&self) -> Result<Map<String, Value>> {
+        let g = Group::open(self.zarr.clone(), "/")
+            .map_err(|e| self.err(format!("cannot read the root group: {e}")))?;
+        Ok(g.attributes().clone())
+    }
+
+    /// Replaces the root group's attributes (the `bricks` entry is kept).
+    pub fn set_root_attributes(&self, mut attrs: Map<String, Value>) -> Result<()> {
+        let old = self.root_attributes()?;
+        if let Some(b) = old.get("bricks") {
+            attrs.insert("bricks".into(), b.clone());
+        }
+        self.write_root_attributes(attrs)
+    }
+
+    fn write_root_attributes(&self, attrs: Map<String, Value>) -> Result<()> {
+        let g = GroupBuilder::new()
+            .attributes(attrs)
+            .build(self.zarr.clone(), "/")
+            .map_err(|e| self.err(e))?;
+        g.store_metadata()
+            .map_err(|e| self.err(format!("cannot write the root group: {e}")))
+    }
+
+    /// Syncs every file of the store to disk, then records the state `complete` (synced too).
+    pub fn mark_complete(&self) -> Result<()> {
+        sync_tree(&self.path)?;
+        let mut attrs = self.root_attributes()?;
+        attrs.insert(
+            "bricks".into(),
+            json!({"format_version": 1, "state": "complete"}),
+        );
+        self.write_root_attributes(attrs)?;
+        sync_file(&self.path.join("zarr.json"))?;
+        sync_file(&self.path)
+    }
+
+    /// Creates a volume: its group and one array per level.
+    pub fn create_volume(&self, spec: &VolumeSpec) -> Result<Volume> {
+        if !valid_brick_size(spec.grid.brick) {
+            return Err(BrickError::Request(format!(
+                "brick size {} is not a power of two from 16 to 256",
+                spec.grid.brick
+            )));
+        }
+        let levels = spec.grid.levels();
+        let mut attrs = spec.attributes.clone();
+        attrs.insert("shape".into(), json!(spec.grid.shape));
+        attrs.insert("brick".into(), json!(spec.grid.brick));
+        attrs.insert("levels".into(), json!(levels.len()));
+        attrs.insert("encoding".into(), spec.encoding.describe());
+        let g = GroupBuilder::new()
+            .attributes(attrs)
+            .build(self.zarr.clone(), &format!("/{}", spec.name))
+            .map_err(|e| self.err(e))?;
+        g.store_metadata().map_err(|e| self.err(e))?;
+        for (k, grid) in levels.iter().enumerate() {
+            let array = self
+                .level_builder(spec, grid)
+                .build(self.zarr.clone(), &format!("/{}/{k}", spec.name))
+                .map_err(|e| self.err(e))?;
+            array.store_metadata().map_err(|e| self.err(e))?;
+        }
+        self.volume(&spec.name)
+    }
+
+    fn level_builder(&self, spec: &VolumeSpec, grid: &BrickGrid) -> ArrayBuilder {
+        let b = grid.brick;
+        let depth = grid.shape[2].div_ceil(b) * b;
+        let (dtype, mut builder_attrs) = match spec.encoding {
+            Encoding::F32 => (data_type::float32(), Map::new()),
+            Encoding::I16 { scale, offset } | Encoding::I8 { scale, offset } => {
+                let t = if matches!(spec.encoding, Encoding::I16 { .. }) {
+                    data_type::int16()
+                } else {
+                    data_type::int8()
+                };
+                let mut m = Map::new();
+                m.insert("scale_factor".into(), json!(scale));
+                m.insert("add_offset".into(), json!(offset));
+                (t, m)
+            }
+        };
+        builder_attrs.insert("brick".into(), json!(b));
+        let sharding = ShardingCodecBuilder::new(nz([b, b, b]), &dtype)
+            .array_to_bytes_codec(Arc::new(BytesCodec::little()))
+            .bytes_to_bytes_codecs(vec![
+                Arc::new(ZstdCodec::new(spec.zstd_level, false)),
+                Arc::new(Crc32cCodec::new()),
+            ])
+            .index_array_to_bytes_codec(Arc::new(BytesCodec::little()))
+            .index_bytes_to_bytes_codecs(vec![Arc::new(Crc32cCodec::new())])
+            .index_location(ShardingIndexLocation::End)
+            .build_arc();
+        let shape: Vec<u64> = grid.shape.iter().map(|&n| n as u64).collect();
+        let mut builder = match spec.encoding {
+            Encoding::F32 => ArrayBuilder::new(
+                shape,
+                vec![b as u64, b as u64, depth as u64],
+                dtype,
+                f32::NAN,
+            ),
+            Encoding::I16 { .. } => ArrayBuilder::new(
+                shape,
+                vec![b as u64, b as u64, depth as u64],
+                dtype,
+                i16::MIN,
+            ),
+            Encoding::I8 { .. } => ArrayBuilder::new(
+                shape,
+                vec![b as u64, b as u64, depth as u64],
+                dtype,
+                i8::MIN,
+            ),
+        };
+        builder
+            .array_to_bytes_codec(sharding)
+            .dimension_names(Some(["inline", "crossline", "sample"]))
+            .attributes(builder_attrs);
+        builder
+    }
+
+    /// Opens volume `name`.
+    pub fn volume(&self, name: &str) -> Result<Volume> {
+        let g = Group::open(self.zarr.clone(), &format!("/{name}"))
+            .map_err(|e| self.err(format!("no volume '{name}': {e}")))?;
+        let a = g.attributes();
+        let shape: Vec<usize> = a
+            .get("shape")
+            .and_then(|v| serde_json::from_value(v.clone()).ok())
+            .ok_or_else(|| self.err(format!("volume '{name}' has no shape")))?;
+        let brick = a
+            .get("brick")
+            .and_then(Value::as_u64)
+            .ok_or_else(|| self.err(format!("volume '{name}' has no brick size")))?
+            as usize;
+        let encoding = a
+            .get("encoding")
+            .and_then(Encoding::parse)
+            .ok_or_else(|| self.err(format!("volume '{name}' has an unknown encoding")))?;
+        if shape.len() != 3 || !valid_brick_size(brick) {
+            return Err(self.err(format!("volume '{name}': shape {shape:?}, brick {brick}")));
+        }
+        let levels = BrickGrid::new([shape[0], shape[1], shape[2]], brick).levels();
+        let mut arrays = Vec::new();
+        for k in 0..levels.len() {
+            let array = Array::open(self.zarr.clone(), &format!("/{name}/{k}"))
+                .map_err(|e| self.err(format!("volume '{name}' level {k}: {e}")))?;
+            arrays.push(array);
+        }
+        let caches = arrays
+            .iter()
+            .map(ArrayShardedReadableExtCache::new)
+            .collect();
+        // The zstd level only matters for encoding; decoding reads any level.
+        let brick_codecs = CodecChain::new(
+            vec![],
+            Arc::new(BytesCodec::little()),
+            vec![
+                Arc::new(ZstdCodec::new(1, false)),
+                Arc::new(Crc32cCodec::new()),
+            ],
+        );
+        Ok(Volume {
+            path: self.path.clone(),
+            name: name.into(),
+            levels,
+            arrays,
+            caches,
+            encoding,
+            attributes: a.clone(),
+            brick_codecs,
+        })
+    }
+
+    /// Writes a small, plainly chunked array (statistics, histograms, masks, headers) with zstd.
+    pub fn write_plain<T: PlainElement>(
+        &self,
+        path: &str,
+        shape: &[usize],
+        chunks: &[usize],
+        data: Vec<T>,
+        fill: T,
+        attrs: Map<String, Value>,
+    ) -> Result<()> {
+        let dtype = T::data_type();
+        let array = ArrayBuilder::new(
+            shape.iter().map(|&n| n as u64).collect::<Vec<_>>(),
+            chunks.iter().map(|&n| n.max(1) as u64).collect::<Vec<_>>(),
+            dtype,
+            fill,
+        )
+        .bytes_to_bytes_codecs(vec![
+            Arc::new(ZstdCodec::new(3, false)),
+            Arc::new(Crc32cCodec::new()),
+        ])
+        .attributes(attrs)
+        .build(self.zarr.clone(), path)
+        .map_err(|e| self.err(e))?;
+        array.store_metadata().map_err(|e| self.err(e))?;
+        array
+            .store_array_subset(&array.subset_all(), data)
+            .map_err(|e| self.err(format!("{path}: {e}")))
+    }
+
+    /// Reads a plain array: (shape, values in C order, attributes).
+    pub fn read_plain<T: ElementOwned>(
+        &self,
+        path: &str,
+    ) -> Result<(Vec<usize>, Vec<T>, Map<String, Value>)> {
+        let array =
+            Array::open(self.zarr.clone(), path).map_err(|e| self.err(format!("{path}: {e}")))?;
+        let data: Vec<T> = array
+            .retrieve_array_subset(&array.subset_all())
+            .map_err(|e| self.err(format!("{path}: {e}")))?;
+        Ok((
+            array.shape().iter().map(|&n| n as usize).collect(),
+            data,
+            array.attributes().clone(),
+        ))
+    }
+
+    /// Whether a node (group or array) exists at `path`.
+    pub fn exists(&self, path: &str) -> bool {
+        self.path
+            .join(path.trim_start_matches('/'))
+            .join("zarr.json")
+            .exists()
+    }
+
+    /// Bytes of every file under the store.
+    pub fn bytes_on_disk(&self) -> u64 {
+        tree_bytes(&self.path)
+    }
+}
+
+/// One volume: its levels.
+pub struct Volume {
+    path: PathBuf,
+    name: Arc<str>,
+    levels: Vec<BrickGrid>,
+    arrays: Vec<Array<FilesystemStore>>,
+    caches: Vec<ArrayShardedReadableExtCache>,
+    encoding: Encoding,
+    attributes: Map<String, Value>,
+    /// The bricks' codecs (bytes → zstd → crc32c), to decode a brick's encoded bytes ourselves:
+    /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
+    brick_codecs: CodecChain,
+}
+
+impl Volume {
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn levels(&self) -> &[BrickGrid] {
+        &self.levels
+    }
+
+    pub fn encoding(&self) -> Encoding {
+        self.encoding
+    }
+
+    pub fn attributes(&self) -> &Map<String, Value> {
+        &self.attributes
+    }
+
+    fn corrupt(
+        &self,
+        level: usize,
+        brick: BrickIndex,
+        problem: impl std::fmt::Display,
+    ) -> BrickError {
+        BrickError::Corrupt {
+            path: self.path.clone(),
+            array: self.name.to_string(),
+            level,
+            brick,
+            problem: problem.to_string(),
+        }
+    }
+
+    fn check_level(&self, level: usize) -> Result<&BrickGrid> {
+        self.levels.get(level).ok_or_else(|| {
+            BrickError::Request(format!(
+                "volume '{}' has {} levels, not {}",
+                self.name,
+                self.levels.len(),
+                level + 1
+            ))
+        })
+    }
+
+    /// Writes the column of bricks (ci, cj) of `level`: `data` holds the column's voxels (its
+    /// extent: partial at the volume's edges; NaN = invalid). Bricks that hold no valid voxel
+    /// are not stored. Rewriting a column replaces it.
+    pub fn write_column(
+        &self,
+        level: usize,
+        column: [usize; 2],
+        data: ArrayView3<f32>,
+    ) -> Result<()> {
+        let grid = *self.check_level(level)?;
+        let e = grid.extent([column[0], column[1], 0]);
+        let want = [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]];
+        if data.shape() != want {
+            return Err(BrickError::Request(format!(
+                "column {column:?} of level {level} is {want:?}, got {:?}",
+                data.shape()
+            )));
+        }
+        let b = grid.brick;
+        let depth = grid.shape[2].div_ceil(b) * b;
+        let index = [column[0] as u64, column[1] as u64, 0];
+        let array = &self.arrays[level];
+        let result = match self.encoding {
+            Encoding::F32 => {
+                let mut shard = Array3::from_elem([b, b, depth], f32::NAN);
+                shard
+                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
+                    .zip_mut_with(&data, |d, &v| *d = if v.is_nan() { f32::NAN } else { v });
+                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
+            }
+            Encoding::I16 { scale, offset } => {
+                let mut shard = Array3::from_elem([b, b, depth], i16::MIN);
+                shard
+                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
+                    .zip_mut_with(&data, |d, &v| {
+                        *d = quantise(v, scale, offset, 32767.0) as i16
+                    });
+                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
+            }
+            Encoding::I8 { scale, offset } => {
+                let mut shard = Array3::from_elem([b, b, depth], i8::MIN);
+                shard
+                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
+                    .zip_mut_with(&data, |d, &v| *d = quantise(v, scale, offset, 127.0) as i8);
+                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
+            }
+        };
+        result.map_err(|e| BrickError::Format {
+            path: self.path.clone(),
+            problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
+        })
+    }
+
+    /// Whether brick `b` of `level` is stored (holds any valid voxel).
+    pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
+        self.check_level(level)?;
+        let idx = b.map(|i| i as u64);
+        let range = self.arrays[level]
+            .subchunk_byte_range(&self.caches[level], &idx)
+            .map_err(|e| self.corrupt(level, b, e))?;
+        // An empty brick inside a stored shard has the index entry (u64::MAX, u64::MAX).
+        Ok(!matches!(
+            range,
+            None | Some(ByteRange::FromStart(u64::MAX, _))
+        ))
+    }
+
+    /// Brick `b` of `level` (its extent's shape, values decoded), or `None` where not stored.
+    /// A brick whose checksum fails is an error naming it.
+    pub fn read_brick(&self, level: usize, b: BrickIndex) -> Result<Option<Array3<f32>>> {
+        let grid = *self.check_level(level)?;
+        if !self.is_stored(level, b)? {
+            return Ok(None);
+        }
+        let n = grid.brick;
+        let idx = b.map(|i| i as u64);
+        let array = &self.arrays[level];
+        let encoded = array
+            .retrieve_encoded_subchunk(&self.caches[level], &idx)
+            .map_err(|e| self.corrupt(level, b, e))?;
+        let Some(encoded) = encoded else {
+            return Ok(None);
+        };
+        let shape = nz([n, n, n]);
+        let decoded = self
+            .brick_codecs
+            .decode(
+                encoded.into(),
+                &shape,
+                array.data_type(),
+                array.fill_value(),
+                &CodecOptions::default(),
+            )
+            .map_err(|e| self.corrupt(level, b, e))?
+            .into_owned();
+        let dims = [n as u64, n as u64, n as u64];
+        let full: Vec<f32> = match self.encoding {
+            Encoding::F32 => Vec::<f32>::from_array_bytes(decoded, &dims, array.data_type())
+                .map_err(|e| self.corrupt(level, b, e))?,
+            Encoding::I16 { scale, offset } => {
+                Vec::<i16>::from_array_bytes(decoded, &dims, array.data_type())
+                    .map_err(|e| self.corrupt(level, b, e))?
+                    .into_iter()
+                    .map(|q| dequantise(q as i64, i16::MIN as i64, scale, offset))
+                    .collect()
+            }
+            Encoding::I8 { scale, offset } => {
+                Vec::<i8>::from_array_bytes(decoded, &dims, array.data_type())
+                    .map_err(|e| self.corrupt(level, b, e))?
+                    .into_iter()
+                    .map(|q| dequantise(q as i64, i8::MIN as i64, scale, offset))
+                    .collect()
+            }
+        };
+        let full =
+            Array3::from_shape_vec([n, n, n], full).map_err(|e| self.corrupt(level, b, e))?;
+        let e = grid.extent(b);
+        Ok(Some(
+            full.slice(s![..e[0].1 - e[0].0, ..e[1].1 - e[1].0, ..e[2].1 - e[2].0])
+                .to_owned(),
+        ))
+    }
+
+    /// The voxels of `level` in `start .. start + shape` (which must lie in the level).
+    pub fn read_region(
+        &self,
+        level: usize,
+        start: [usize; 3],
+        shape: [usize; 3],
+    ) -> Result<Array3<f32>> {
+        let grid = *self.check_level(level)?;
+        if (0..3).any(|a| start[a] + shape[a] > grid.shape[a]) {
+            return Err(BrickError::Request(format!(
+                "region {start:?} + {shape:?} is outside level {level} of shape {:?}",
+                grid.shape
+            )));
+        }
+        let mut out = Array3::from_elem(shape, f32::NAN);
+        let b = grid.brick;
+        let first = start.map(|s| s / b);
+        let last = [0, 1, 2].map(|a| (start[a] + shape[a]).saturating_sub(1) / b);
+        for bi in first[0]..=last[0] {
+            for bj in first[1]..=last[1] {
+                for bk in first[2]..=last[2] {
+                    if shape.contains(&0) {
+                        continue;
+                    }
+                    let Some(brick) = self.read_brick(level, [bi, bj, bk])? else {
+                        continue;
+                    };
+                    let o = [bi * b, bj * b, bk * b];
+                    let lo = [0, 1, 2].map(|a| start[a].max(o[a]));
+                    let hi = [0, 1, 2].map(|a| (start[a] + shape[a]).min(o[a] + brick.shape()[a]));
+                    out.slice_mut(s![
+                        lo[0] - start[0]..hi[0] - start[0],
+                        lo[1] - start[1]..hi[1] - start[1],
+                        lo[2] - start[2]..hi[2] - start[2]
+                    ])
+                    .assign(&brick.slice(s![
+                        lo[0] - o[0]..hi[0] - o[0],
+                        lo[1] - o[1]..hi[1] - o[1],
+                        lo[2] - o[2]..hi[2] - o[2]
+                    ]));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Level `level` as a brick source.
+    pub fn level(&self, level: usize) -> LevelSource<'_> {
+        LevelSource {
+            volume: self,
+            level,
+        }
+    }
+}
+
+/// One level of a volume, as a [`BrickSource`].
+pub struct LevelSource<'a> {
+    volume: &'a Volume,
+    level: usize,
+}
+
+impl BrickSource for LevelSource<'_> {
+    fn brick(&self, grid: &BrickGrid, b: BrickIndex) -> Result<Option<Arc<Array3<f32>>>> {
+        debug_assert_eq!(*grid, self.volume.levels[self.level]);
+        Ok(self.volume.read_brick(self.level, b)?.map(Arc::new))
+    }
+}
+
+fn sync_file(path: &Path) -> Result<()> {
+    std::fs::File::open(path)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| BrickError::Io {
+            path: path.to_path_buf(),
+            action: "cannot sync",
+            source: e,
+        })
+}
+
+fn sync_tree(path: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(path)
+        .map_err(|e| BrickError::Io {
+            path: path.to_path_buf(),
+            action: "cannot list",
+            source: e,
+        })?
+        .flatten()
+    {
+        let p = entry.path();
+        if p.is_dir() {
+            sync_tree(&p)?;
+        }
+        sync_file(&p)?;
+    }
+    Ok(())
+}
+
+fn tree_bytes(path: &Path) -> u64 {
+    std::fs::read_dir(path)
+        .map(|d| {
+            d.flatten()
+                .map(|e| {
+                    if e.path().is_dir() {
+                        tree_bytes(&e.path())
+                    } else {
+                        e.metadata().map_or(0, |m| m.len())
+                    }
+                })
+                .sum()
+        })
+        .unwrap_or(0)
+}

@@ -1,0 +1,187 @@
+//! The store on disk: columns written and read back as bricks and regions, sparse bricks,
+//! quantisation bounds, checksums naming the corrupt brick, the completion marker, and halo
+//! reads through the store equal to halo reads of the same volume in memory.
+
+use ndarray::{s, Array3};
+use serde_json::Map;
+
+use bricks::halo::InMemoryVolume;
+use bricks::{
+    brick_with_halo, Boundary, BrickCache, BrickError, BrickGrid, CachedSource, Encoding, Store,
+    VolumeSpec,
+};
+
+fn volume(shape: [usize; 3]) -> Array3<f32> {
+    Array3::from_shape_fn(shape, |(x, y, z)| {
+        if (x >= 20 && y < 16) || (16..32).contains(&z) {
+            f32::NAN // an empty corner and an empty slab: bricks there are not stored
+        } else {
+            ((x * 7 + y * 3) as f32 * 0.1).sin() * 100.0 + z as f32 * 0.01
+        }
+    })
+}
+
+fn write(store: &Store, name: &str, v: &Array3<f32>, encoding: Encoding) -> bricks::Volume {
+    let shape = [v.shape()[0], v.shape()[1], v.shape()[2]];
+    let spec = VolumeSpec {
+        name: name.into(),
+        grid: BrickGrid::new(shape, 16),
+        encoding,
+        zstd_level: 1,
+        attributes: Map::new(),
+    };
+    let vol = store.create_volume(&spec).unwrap();
+    let grid = vol.levels()[0];
+    let [nci, ncj, _] = grid.bricks();
+    for ci in 0..nci {
+        for cj in 0..ncj {
+            let e = grid.extent([ci, cj, 0]);
+            vol.write_column(0, [ci, cj], v.slice(s![e[0].0..e[0].1, e[1].0..e[1].1, ..]))
+                .unwrap();
+        }
+    }
+    vol
+}
+
+fn same(a: &Array3<f32>, b: &Array3<f32>) -> bool {
+    a.shape() == b.shape()
+        && a.iter()
+            .zip(b.iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+}
+
+#[test]
+fn columns_read_back_as_bricks_and_regions() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.zarr");
+    let store = Store::create(&path, Map::new()).unwrap();
+    let v = volume([37, 29, 41]);
+    let vol = write(&store, "amplitude", &v, Encoding::F32);
+    let grid = vol.levels()[0];
+    for b in grid.all_bricks() {
+        let e = grid.extent(b);
+        let want = v
+            .slice(s![e[0].0..e[0].1, e[1].0..e[1].1, e[2].0..e[2].1])
+            .to_owned();
+        let empty = want.iter().all(|x| x.is_nan());
+        assert_eq!(vol.is_stored(0, b).unwrap(), !empty, "{b:?}");
+        match vol.read_brick(0, b).unwrap() {
+            Some(got) => assert!(same(&got, &want), "{b:?}"),
+            None => assert!(empty),
+        }
+    }
+    let region = vol.read_region(0, [3, 5, 7], [30, 20, 33]).unwrap();
+    assert!(same(&region, &v.slice(s![3..33, 5..25, 7..40]).to_owned()));
+    // Reopened from disk (after marking complete) it reads the same.
+    store.mark_complete().unwrap();
+    let again = Store::open(&path, "resume it")
+        .unwrap()
+        .volume("amplitude")
+        .unwrap();
+    assert!(same(
+        &again.read_region(0, [0, 0, 0], [37, 29, 41]).unwrap(),
+        &v
+    ));
+}
+
+#[test]
+fn unfinished_stores_are_refused_with_the_hint() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.zarr");
+    Store::create(&path, Map::new()).unwrap();
+    match Store::open(&path, "run the ingest again with --resume") {
+        Err(e @ BrickError::Incomplete { .. }) => assert!(
+            e.to_string().contains("incomplete") && e.to_string().contains("--resume"),
+            "{e}"
+        ),
+        other => panic!("{:?}", other.map(|_| ())),
+    }
+    assert!(Store::open_any(&path).is_ok());
+}
+
+#[test]
+fn quantised_volumes_stay_within_half_a_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::create(&dir.path().join("q.zarr"), Map::new()).unwrap();
+    let v = volume([33, 18, 20]);
+    for bits in [16, 8] {
+        let enc = Encoding::quantised(bits, -100.0, 100.3);
+        let vol = write(&store, &format!("q{bits}"), &v, enc);
+        let back = vol.read_region(0, [0, 0, 0], [33, 18, 20]).unwrap();
+        for (a, b) in v.iter().zip(back.iter()) {
+            assert_eq!(a.is_nan(), b.is_nan());
+            if !a.is_nan() {
+                assert!(
+                    ((a - b) as f64).abs() <= enc.max_error() * (1.0 + 1e-6),
+                    "{bits} bits: {a} vs {b}, bound {}",
+                    enc.max_error()
+                );
+                assert_eq!(enc.round_trip(*a), *b);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_corrupt_brick_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.zarr");
+    let store = Store::create(&path, Map::new()).unwrap();
+    let vol = write(&store, "amplitude", &volume([20, 20, 40]), Encoding::F32);
+    // Flip a byte in the middle of column (0, 0)'s shard file: one of its bricks fails its crc32c.
+    let shard = path.join("amplitude/0/c/0/0/0");
+    let mut bytes = std::fs::read(&shard).unwrap();
+    let mid = bytes.len() / 3;
+    bytes[mid] ^= 0xFF;
+    std::fs::write(&shard, bytes).unwrap();
+    let vol = {
+        drop(vol);
+        store.volume("amplitude").unwrap()
+    };
+    let errors: Vec<String> = (0..3)
+        .filter_map(|k| vol.read_brick(0, [0, 0, k]).err().map(|e| e.to_string()))
+        .collect();
+    assert_eq!(errors.len(), 1, "exactly one brick fails: {errors:?}");
+    assert!(
+        errors[0].contains("array amplitude, level 0, brick [0, 0,"),
+        "{}",
+        errors[0]
+    );
+}
+
+#[test]
+fn halo_reads_through_the_store_equal_the_in_memory_volume() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::create(&dir.path().join("h.zarr"), Map::new()).unwrap();
+    let v = volume([37, 29, 41]);
+    let vol = write(&store, "amplitude", &v, Encoding::F32);
+    let grid = vol.levels()[0];
+    let memory = InMemoryVolume { volume: v };
+    let cache = BrickCache::new(8 << 20);
+    let level = vol.level(0);
+    let cached = CachedSource {
+        source: &level,
+        cache: &cache,
+        array: "amplitude".into(),
+        level: 0,
+    };
+    for boundary in [
+        Boundary::Zero,
+        Boundary::Clamp,
+        Boundary::Mirror,
+        Boundary::Invalid,
+    ] {
+        for r in [0, 3, 16, 32] {
+            for b in grid.all_bricks() {
+                let a = brick_with_halo(&cached, &grid, b, r, boundary).unwrap();
+                let m = brick_with_halo(&memory, &grid, b, r, boundary).unwrap();
+                assert!(same(&a.data, &m.data), "{boundary:?} {r} {b:?}");
+            }
+        }
+    }
+    let s = cache.stats();
+    assert!(
+        s.misses as usize <= grid.brick_count(),
+        "each brick decoded at most once: {s:?}"
+    );
+}
