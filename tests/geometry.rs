@@ -196,3 +196,23 @@ fn info_single_pass_geometry_equals_the_header_pass() {
     }
     assert!(compared > 100, "compared {compared}");
 }
+
+/// Regression (found by the fuzzer): two inline numbers 2^31 apart made the axis step wrap in
+/// i32 and geometry inference panic. Now the step is i64 and the grid reads.
+#[test]
+fn line_numbers_far_apart_do_not_overflow_the_step() {
+    let bytes =
+        std::fs::read(common::repo_root().join("fuzz/regressions/axis-step-overflow.bin")).unwrap();
+    let file = SegyFile::from_bytes("axis-step-overflow", bytes, &ReadOptions::default()).unwrap();
+    let g = infer_geometry(&file, &GeometryOptions::default()).unwrap();
+    assert_eq!(
+        (
+            g.inlines.first,
+            g.inlines.last,
+            g.inlines.step,
+            g.inlines.count
+        ),
+        (i32::MIN, 0, 1 << 31, 2)
+    );
+    assert_eq!((g.trace_at(0, 0), g.trace_at(1, 0)), (Some(0), Some(1)));
+}

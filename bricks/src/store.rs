@@ -188,6 +188,8 @@ impl Store {
     }
 
     fn at(path: &Path) -> Result<Store> {
+        // Keep zarr.json files to what the specification defines (no `_zarrs` attribute).
+        zarrs::config::global_config_mut().set_include_zarrs_metadata(false);
         let zarr = FilesystemStore::new(path).map_err(|e| BrickError::Format {
             path: path.to_path_buf(),
             problem: format!("cannot open the store: {e}"),
@@ -317,7 +319,7 @@ impl Store {
         g.store_metadata().map_err(|e| self.err(e))?;
         for (k, grid) in levels.iter().enumerate() {
             let array = self
-                .level_builder(spec, grid)
+                .level_builder(spec, grid, k)
                 .build(self.zarr.clone(), &format!("/{}/{k}", spec.name))
                 .map_err(|e| self.err(e))?;
             array.store_metadata().map_err(|e| self.err(e))?;
@@ -325,7 +327,10 @@ impl Store {
         self.volume(&spec.name)
     }
 
-    fn level_builder(&self, spec: &VolumeSpec, grid: &BrickGrid) -> ArrayBuilder {
+    /// Level k's array. Dimension names are `inline`, `crossline`, `sample` at level 0 and
+    /// `inline_k`… at coarser levels, so xarray can open a volume's group with every level as a
+    /// variable of its own shape.
+    fn level_builder(&self, spec: &VolumeSpec, grid: &BrickGrid, k: usize) -> ArrayBuilder {
         let b = grid.brick;
         let depth = grid.shape[2].div_ceil(b) * b;
         let (dtype, mut builder_attrs) = match spec.encoding {
@@ -339,6 +344,13 @@ impl Store {
                 let mut m = Map::new();
                 m.insert("scale_factor".into(), json!(scale));
                 m.insert("add_offset".into(), json!(offset));
+                // xarray masks the invalid code only through this CF attribute.
+                let invalid = if matches!(spec.encoding, Encoding::I16 { .. }) {
+                    i16::MIN as i64
+                } else {
+                    i8::MIN as i64
+                };
+                m.insert("_FillValue".into(), json!(invalid));
                 (t, m)
             }
         };
@@ -374,9 +386,18 @@ impl Store {
                 i8::MIN,
             ),
         };
+        let names: [String; 3] = if k == 0 {
+            ["inline".into(), "crossline".into(), "sample".into()]
+        } else {
+            [
+                format!("inline_{k}"),
+                format!("crossline_{k}"),
+                format!("sample_{k}"),
+            ]
+        };
         builder
             .array_to_bytes_codec(sharding)
-            .dimension_names(Some(["inline", "crossline", "sample"]))
+            .dimension_names(Some(names))
             .attributes(builder_attrs);
         builder
     }
@@ -464,6 +485,35 @@ impl Store {
             .map_err(|e| self.err(format!("{path}: {e}")))
     }
 
+    /// Creates a plain array to be written chunk by chunk.
+    pub fn create_plain<T: PlainElement>(
+        &self,
+        path: &str,
+        shape: &[usize],
+        chunks: &[usize],
+        fill: T,
+        attrs: Map<String, Value>,
+    ) -> Result<PlainArray> {
+        let array = ArrayBuilder::new(
+            shape.iter().map(|&n| n as u64).collect::<Vec<_>>(),
+            chunks.iter().map(|&n| n.max(1) as u64).collect::<Vec<_>>(),
+            T::data_type(),
+            fill,
+        )
+        .bytes_to_bytes_codecs(vec![
+            Arc::new(ZstdCodec::new(3, false)),
+            Arc::new(Crc32cCodec::new()),
+        ])
+        .attributes(attrs)
+        .build(self.zarr.clone(), path)
+        .map_err(|e| self.err(e))?;
+        array.store_metadata().map_err(|e| self.err(e))?;
+        Ok(PlainArray {
+            path: self.path.clone(),
+            array,
+        })
+    }
+
     /// Reads a plain array: (shape, values in C order, attributes).
     pub fn read_plain<T: ElementOwned>(
         &self,
@@ -492,6 +542,24 @@ impl Store {
     /// Bytes of every file under the store.
     pub fn bytes_on_disk(&self) -> u64 {
         tree_bytes(&self.path)
+    }
+}
+
+/// A plain array written chunk by chunk.
+pub struct PlainArray {
+    path: PathBuf,
+    array: Array<FilesystemStore>,
+}
+
+impl PlainArray {
+    /// Writes chunk `index` (a whole chunk's elements in C order; edge chunks padded).
+    pub fn store_chunk<T: Element>(&self, index: &[u64], data: Vec<T>) -> Result<()> {
+        self.array
+            .store_chunk(index, data)
+            .map_err(|e| BrickError::Format {
+                path: self.path.clone(),
+                problem: format!("cannot write {} chunk {index:?}: {e}", self.array.path()),
+            })
     }
 }
 

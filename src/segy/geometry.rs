@@ -57,7 +57,8 @@ impl Default for GeometryOptions {
 pub struct LineAxis {
     pub first: i32,
     pub last: i32,
-    pub step: i32,
+    /// i64: two line numbers may be more than i32::MAX apart.
+    pub step: i64,
     pub count: usize,
 }
 
@@ -89,14 +90,14 @@ impl LineAxis {
             LineAxis {
                 first: max,
                 last: min,
-                step: -step as i32,
+                step: -step,
                 count,
             }
         } else {
             LineAxis {
                 first: min,
                 last: max,
-                step: step as i32,
+                step,
                 count,
             }
         }
@@ -362,8 +363,16 @@ pub fn geometry_from_keys(
     let mut index = vec![NO_TRACE; cells as usize];
     let mut duplicates = 0u64;
     for &(t, k) in &selected {
-        let cell = inlines.index_of(k.il).expect("on axis") * crosslines.count
-            + crosslines.index_of(k.xl).expect("on axis");
+        let (Some(i), Some(j)) = (inlines.index_of(k.il), crosslines.index_of(k.xl)) else {
+            return Err(SegyError::geometry(
+                path,
+                format!(
+                    "trace {t}: inline {} / crossline {} is off the inferred grid",
+                    k.il, k.xl
+                ),
+            ));
+        };
+        let cell = i * crosslines.count + j;
         let previous = index[cell];
         if previous == NO_TRACE {
             index[cell] = t;
