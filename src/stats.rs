@@ -102,6 +102,11 @@ impl StatsAccumulator {
         }
     }
 
+    /// The histogram: counts of finite samples by their order-preserving bits >> 13.
+    pub fn histogram(&self) -> &[u64] {
+        &self.histogram
+    }
+
     pub fn merge(&mut self, other: &StatsAccumulator) {
         self.finite += other.finite;
         self.nan += other.nan;

@@ -17,7 +17,7 @@ use super::progress::bytes_bar;
   seisocc info gathers.sgy --offset 250          one offset of a pre-stack file
   seisocc info survey.sgy --iline-byte 9 --xline-byte 21")]
 pub struct InfoArgs {
-    /// The SEG-Y file.
+    /// The SEG-Y file, or a store written by `seisocc ingest`.
     pub file: PathBuf,
     /// Print one JSON object instead of the report.
     #[arg(long)]
@@ -27,6 +27,15 @@ pub struct InfoArgs {
 }
 
 pub fn run(args: InfoArgs) -> Result<()> {
+    if seisocc::store_info::is_store(&args.file) {
+        let report = seisocc::store_info::store_report(&args.file)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            print!("{}", report.render());
+        }
+        return Ok(());
+    }
     let options = InfoOptions {
         read: args.read.read_options(),
         geometry: args.read.geometry_options(),

@@ -493,7 +493,7 @@ fn sorting(selected: &[(u64, TraceKey)], inlines: &LineAxis, crosslines: &LineAx
 /// and 4000 µs is assumed, as when both are zero (then a rev 2 64-bit interval at 3273 is used
 /// if present). The first sample's time is the first trace's delay (109) with its scalar (215).
 fn sample_axis(file: &SegyFile) -> Result<SampleAxis> {
-    let first = file.trace_bytes(0)?;
+    let first = file.header_copy(0)?;
     let h = TraceHeader::new(&first, file.layout.endian);
     let binary = file.binary.field(super::binary::byte::INTERVAL, 2) as f64;
     let trace = h.sample_interval() as f64;
@@ -532,7 +532,7 @@ fn fit_affine(file: &SegyFile, g: &Geometry) -> Result<Option<Affine>> {
     let mut points = Vec::new();
     for (i, j) in cells {
         if let Some(t) = g.trace_at(i, j) {
-            let bytes = file.trace_bytes(t)?;
+            let bytes = file.header_copy(t)?;
             let h = TraceHeader::new(&bytes, file.layout.endian);
             let (il, xl) = (g.inlines.value(i), g.crosslines.value(j));
             points.push((il as f64, xl as f64, h.cdp_x(), h.cdp_y()));

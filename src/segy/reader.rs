@@ -54,7 +54,9 @@ impl Default for ReadOptions {
 
 /// Where trace bytes come from.
 enum Source {
-    Map(Mmap),
+    /// The map, and the file for positioned reads of scattered headers (which, mapped, would
+    /// fault in pages all over the file).
+    Map(Mmap, File),
     Read(File),
     Bytes(Vec<u8>),
 }
@@ -68,7 +70,7 @@ impl Source {
         buf: &'a mut Vec<u8>,
     ) -> std::io::Result<&'a [u8]> {
         match self {
-            Source::Map(map) => Ok(&map[offset as usize..offset as usize + len]),
+            Source::Map(map, _) => Ok(&map[offset as usize..offset as usize + len]),
             Source::Bytes(bytes) => Ok(&bytes[offset as usize..offset as usize + len]),
             Source::Read(file) => {
                 use std::os::unix::fs::FileExt;
@@ -81,7 +83,7 @@ impl Source {
 
     /// Drops our resident pages of a finished range (a no-op for reads).
     fn release(&self, offset: u64, len: usize) {
-        if let Source::Map(map) = self {
+        if let Source::Map(map, _) = self {
             #[cfg(unix)]
             // SAFETY: the map is a read-only shared file mapping. DONTNEED on it only drops this
             // process's page-table entries: the data stays in the page cache and the mapping
@@ -98,7 +100,7 @@ impl Source {
     }
 
     fn prefetch(&self, offset: u64, len: usize) {
-        if let Source::Map(map) = self {
+        if let Source::Map(map, _) = self {
             let _ = map.advise_range(memmap2::Advice::WillNeed, offset as usize, len);
         }
     }
@@ -155,10 +157,7 @@ impl SegyFile {
             // SAFETY: see the module documentation: read-only map, the file is not expected to
             // change while it is read.
             match unsafe { Mmap::map(&file) } {
-                Ok(map) => {
-                    let _ = map.advise(memmap2::Advice::Sequential);
-                    Source::Map(map)
-                }
+                Ok(map) => Source::Map(map, file),
                 Err(_) => Source::Read(file),
             }
         } else {
@@ -410,7 +409,7 @@ impl SegyFile {
     }
 
     pub fn is_mapped(&self) -> bool {
-        matches!(self.source, Source::Map(_))
+        matches!(self.source, Source::Map(..))
     }
 
     pub fn traces(&self) -> u64 {
@@ -431,7 +430,7 @@ impl SegyFile {
         let offset = self.layout.trace_offset(trace);
         let len = self.layout.trace_bytes;
         Ok(match &self.source {
-            Source::Map(map) => Cow::Borrowed(&map[offset as usize..offset as usize + len]),
+            Source::Map(map, _) => Cow::Borrowed(&map[offset as usize..offset as usize + len]),
             Source::Bytes(bytes) => Cow::Borrowed(&bytes[offset as usize..offset as usize + len]),
             Source::Read(_) => {
                 let mut buf = Vec::new();
@@ -454,6 +453,25 @@ impl SegyFile {
             });
         }
         Ok(())
+    }
+
+    /// A copy of trace `trace`'s standard 240-byte header, read without touching the map (for
+    /// scattered reads, which mapped would leave pages resident all over the file).
+    pub fn header_copy(&self, trace: u64) -> Result<[u8; TRACE_HEADER_SIZE]> {
+        self.check_trace(trace)?;
+        let offset = self.layout.trace_offset(trace);
+        let mut out = [0u8; TRACE_HEADER_SIZE];
+        match &self.source {
+            Source::Map(_, file) | Source::Read(file) => {
+                use std::os::unix::fs::FileExt;
+                file.read_exact_at(&mut out, offset)
+                    .map_err(|e| self.io_error(e))?;
+            }
+            Source::Bytes(bytes) => {
+                out.copy_from_slice(&bytes[offset as usize..offset as usize + TRACE_HEADER_SIZE])
+            }
+        }
+        Ok(out)
     }
 
     /// Hands the mapped pages of `traces` back to the kernel (a no-op when not mapped). Call it

@@ -1,0 +1,133 @@
+//! `seisocc ingest SURVEY.sgy -o SURVEY.zarr`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+
+use seisocc::ingest::{ingest, IngestOptions, Quantize};
+
+use super::args::SegyReadArgs;
+use super::progress::bytes_bar;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum QuantizeArg {
+    None,
+    I16,
+    I8,
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc ingest survey.sgy -o survey.zarr
+  seisocc ingest survey.sgy -o survey.zarr --brick 128 --quantize i16 --memory 4GiB
+  seisocc ingest survey.sgy -o survey.zarr --resume        continue an interrupted ingest")]
+pub struct IngestArgs {
+    /// The SEG-Y survey.
+    pub survey: PathBuf,
+    /// The store to write (a directory, NAME.zarr).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Brick edge in voxels: a power of two from 16 to 256.
+    #[arg(long, default_value_t = 64)]
+    pub brick: usize,
+    /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
+    #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
+    pub quantize: QuantizeArg,
+    /// zstd level of the bricks (1 is fast; up to 22).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(-7..=22))]
+    pub zstd_level: i32,
+    /// Memory budget for columns in flight (e.g. 512MiB, 4GiB).
+    #[arg(long, default_value = "1GiB", value_parser = parse_size)]
+    pub memory: u64,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue an unfinished ingest into OUTPUT.
+    #[arg(long)]
+    pub resume: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub read: SegyReadArgs,
+}
+
+/// Parses sizes like `1GiB`, `512M`, `300MB`, `1073741824`.
+pub fn parse_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !c.is_ascii_digit() && c != '.')
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let n: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size like 512MiB or 4GiB"))?;
+    let mult: f64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "kib" => 1024.0,
+        "m" | "mb" => 1e6,
+        "mib" => 1024.0 * 1024.0,
+        "g" | "gb" => 1e9,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        _ => {
+            return Err(format!(
+                "'{s}': unknown unit (use B, KiB, MiB, GiB, KB, MB, GB)"
+            ))
+        }
+    };
+    Ok((n * mult) as u64)
+}
+
+pub fn run(args: IngestArgs) -> Result<()> {
+    let options = IngestOptions {
+        read: args.read.read_options(),
+        geometry: args.read.geometry_options(),
+        brick: args.brick,
+        quantize: match args.quantize {
+            QuantizeArg::None => Quantize::None,
+            QuantizeArg::I16 => Quantize::I16,
+            QuantizeArg::I8 => Quantize::I8,
+        },
+        zstd_level: args.zstd_level,
+        memory: args.memory,
+        resume: args.resume,
+    };
+    let size = std::fs::metadata(&args.survey)
+        .map(|m| m.len())
+        .unwrap_or(0);
+    let bar = bytes_bar(size, "ingesting");
+    let start = std::time::Instant::now();
+    let work = || ingest(&args.survey, &args.output, &options, &|n| bar.inc(n));
+    let summary = match args.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .context("cannot start worker threads")?
+            .install(work),
+        None => work(),
+    }
+    .map_err(super::IngestFailure)?;
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    let secs = start.elapsed().as_secs_f64();
+    eprintln!(
+        "wrote {}: {} levels of {}³ bricks, {} stored, {} empty; {} bytes ({:.2}× smaller than f32) in {:.1} s ({:.0} MB/s of SEG-Y)",
+        summary.store, summary.levels, summary.brick, summary.bricks_stored, summary.bricks_empty, summary.store_bytes, summary.compression_ratio, secs, size as f64 / 1e6 / secs.max(1e-9)
+    );
+    if let Some(q) = summary.quantisation {
+        eprintln!(
+            "quantisation error against f32: max {:.6e}, rms {:.6e}",
+            q.max_abs,
+            q.rms()
+        );
+    }
+    if let Some(c) = summary.resumed_at_column {
+        eprintln!("resumed after column {c} of {}", summary.columns);
+    }
+    Ok(())
+}

@@ -1,0 +1,121 @@
+//! Columns of bricks: their order (Morton, so that LOD parents complete early and few are
+//! pending), and gathering one column's traces from the SEG-Y file.
+
+use ndarray::Array3;
+
+use bricks::BrickGrid;
+
+use crate::segy::{Geometry, SegyError, SegyFile};
+
+/// Interleaves the bits of (i, j): the Morton code. A level-k parent's code is a level-0 code
+/// shifted right by 2k, so visiting level-0 columns by code completes parents in code order.
+pub fn morton(i: usize, j: usize) -> u64 {
+    let spread = |mut v: u64| {
+        v &= 0xFFFF_FFFF;
+        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        (v | (v << 1)) & 0x5555_5555_5555_5555
+    };
+    spread(i as u64) << 1 | spread(j as u64)
+}
+
+/// The columns (ci, cj) of a grid in Morton order.
+pub fn columns_in_order(grid: &BrickGrid) -> Vec<[usize; 2]> {
+    let [ni, nj, _] = grid.bricks();
+    let mut cols: Vec<[usize; 2]> = (0..ni).flat_map(|i| (0..nj).map(move |j| [i, j])).collect();
+    cols.sort_by_key(|c| morton(c[0], c[1]));
+    cols
+}
+
+/// One column's voxels and trace headers, read from the file.
+pub struct ColumnData {
+    pub column: [usize; 2],
+    /// (inlines, crosslines, samples) of the column's extent; NaN where a trace is missing or a
+    /// sample is NaN or infinite (invalid).
+    pub voxels: Array3<f32>,
+    /// The raw headers (all of each trace's header bytes), zeros where a trace is missing,
+    /// padded to brick × brick traces.
+    pub headers: Vec<u8>,
+    /// Traces read.
+    pub traces: u64,
+}
+
+/// Reads column `column` of `grid` (level 0) from `file`, then hands the traces' mapped pages
+/// back.
+pub fn read_column(
+    file: &SegyFile,
+    geometry: &Geometry,
+    grid: &BrickGrid,
+    column: [usize; 2],
+) -> Result<ColumnData, SegyError> {
+    let e = grid.extent([column[0], column[1], 0]);
+    let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
+    let hb = file.layout.header_bytes;
+    let b = grid.brick;
+    let mut voxels = Array3::from_elem([ni, nj, ns], f32::NAN);
+    let mut headers = vec![0u8; b * b * hb];
+    let mut traces = 0;
+    let mut runs: Vec<std::ops::Range<u64>> = Vec::new();
+    for i in 0..ni {
+        for j in 0..nj {
+            let Some(t) = geometry.trace_at(e[0].0 + i, e[1].0 + j) else {
+                continue;
+            };
+            let raw = file.trace_bytes(t)?;
+            headers[(i * b + j) * hb..][..hb].copy_from_slice(&raw[..hb]);
+            let out = voxels
+                .slice_mut(ndarray::s![i, j, ..])
+                .into_slice()
+                .expect("contiguous trace");
+            file.layout
+                .format
+                .decode(file.layout.endian, &raw[hb..], out);
+            for v in out.iter_mut() {
+                if !v.is_finite() {
+                    *v = f32::NAN;
+                }
+            }
+            traces += 1;
+            match runs.last_mut() {
+                Some(r) if r.end == t => r.end = t + 1,
+                _ => runs.push(t..t + 1),
+            }
+        }
+    }
+    for r in runs {
+        file.release_traces(r);
+    }
+    Ok(ColumnData {
+        column,
+        voxels,
+        headers,
+        traces,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_codes_group_parents() {
+        assert_eq!(
+            [
+                morton(0, 0),
+                morton(0, 1),
+                morton(1, 0),
+                morton(1, 1),
+                morton(2, 0)
+            ],
+            [0, 1, 2, 3, 8]
+        );
+        for (i, j) in [(5, 9), (1000, 3), (77, 77)] {
+            assert_eq!(morton(i, j) >> 2, morton(i / 2, j / 2));
+        }
+        let cols = columns_in_order(&BrickGrid::new([100, 50, 10], 16));
+        assert_eq!(cols.len(), 7 * 4);
+        assert_eq!(cols[..4], [[0, 0], [0, 1], [1, 0], [1, 1]]);
+    }
+}

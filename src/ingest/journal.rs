@@ -1,0 +1,90 @@
+//! The ingest journal: how far an unfinished ingest got, written atomically after every batch
+//! (temporary file, fsync, rename), and removed when the store is complete.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use bricks::BrickError;
+
+/// Quantisation error against the f32 samples: max |error| and the sums for the RMS.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct QuantisationError {
+    pub max_abs: f64,
+    pub sum_sq: f64,
+    pub count: u64,
+}
+
+impl QuantisationError {
+    pub fn add(&mut self, original: f32, stored: f32) {
+        if !original.is_nan() {
+            let e = (original as f64 - stored as f64).abs();
+            self.max_abs = self.max_abs.max(e);
+            self.sum_sq += e * e;
+            self.count += 1;
+        }
+    }
+
+    pub fn merge(&mut self, o: &QuantisationError) {
+        self.max_abs = self.max_abs.max(o.max_abs);
+        self.sum_sq += o.sum_sq;
+        self.count += o.count;
+    }
+
+    pub fn rms(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            (self.sum_sq / self.count as f64).sqrt()
+        }
+    }
+}
+
+/// How far an ingest got.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Journal {
+    /// Level-0 columns done, in Morton order.
+    pub columns_done: usize,
+    pub quantisation: Option<QuantisationError>,
+    /// The source file and options the ingest was started with.
+    pub source: Value,
+}
+
+fn io<'a>(path: &'a Path, action: &'static str) -> impl FnOnce(std::io::Error) -> BrickError + 'a {
+    move |source| BrickError::Io {
+        path: path.to_path_buf(),
+        action,
+        source,
+    }
+}
+
+impl Journal {
+    pub fn path(store: &Path) -> PathBuf {
+        store.join("seisocc_ingest.json")
+    }
+
+    pub fn save(&self, store: &Path) -> Result<(), BrickError> {
+        let path = Journal::path(store);
+        let temp = path.with_extension("json.partial");
+        let mut f = std::fs::File::create(&temp).map_err(io(&temp, "cannot create"))?;
+        f.write_all(
+            serde_json::to_string_pretty(self)
+                .expect("serialisable")
+                .as_bytes(),
+        )
+        .map_err(io(&temp, "cannot write"))?;
+        f.sync_all().map_err(io(&temp, "cannot sync"))?;
+        std::fs::rename(&temp, &path).map_err(io(&path, "cannot rename into place"))
+    }
+
+    pub fn load(store: &Path) -> Result<Journal, BrickError> {
+        let path = Journal::path(store);
+        let text =
+            std::fs::read_to_string(&path).map_err(io(&path, "cannot read the ingest journal"))?;
+        serde_json::from_str(&text).map_err(|e| BrickError::Format {
+            path: path.clone(),
+            problem: format!("unreadable ingest journal: {e}"),
+        })
+    }
+}

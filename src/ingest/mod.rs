@@ -1,0 +1,680 @@
+//! `seisocc ingest`: a SEG-Y survey into a brick store, in one pass and bounded memory.
+//!
+//! Columns of bricks (brick × brick traces, all samples) are read from the memory-mapped file in
+//! Morton order, a batch in parallel; each is written to `amplitude/0` (its mapped pages handed
+//! back), its brick statistics and the global histogram updated, and its half fed to the LOD
+//! pyramid, whose completed coarse columns are written in turn. After each batch a journal
+//! records how many columns are done; the completion marker is written last, after every file
+//! is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
+//! coarse columns from what is stored, and continues, giving the values of an uninterrupted run.
+//!
+//! Quantised stores (i16, i8) span the survey's range, found by a first pass over the samples;
+//! every value stored, at every level, is what reads back (`Encoding::round_trip`), so that the
+//! pyramid and the statistics describe the store exactly.
+
+pub mod columns;
+pub mod journal;
+pub mod pyramid;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ndarray::{s, Array3};
+use rayon::prelude::*;
+use serde_json::{json, Map, Value};
+
+use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, Store, Volume, VolumeSpec};
+
+use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
+use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
+
+use columns::{columns_in_order, read_column};
+use journal::{Journal, QuantisationError};
+use pyramid::{Progress, Pyramid};
+
+/// The name of the amplitude volume in the store.
+pub const AMPLITUDE: &str = "amplitude";
+
+/// Sample storage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Quantize {
+    None,
+    I16,
+    I8,
+}
+
+/// What to ingest and how.
+#[derive(Clone, Debug)]
+pub struct IngestOptions {
+    pub read: ReadOptions,
+    pub geometry: GeometryOptions,
+    pub brick: usize,
+    pub quantize: Quantize,
+    pub zstd_level: i32,
+    /// Memory budget in bytes for columns in flight.
+    pub memory: u64,
+    pub resume: bool,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        IngestOptions {
+            read: ReadOptions::default(),
+            geometry: GeometryOptions::default(),
+            brick: 64,
+            quantize: Quantize::None,
+            zstd_level: 1,
+            memory: 1 << 30,
+            resume: false,
+        }
+    }
+}
+
+/// Errors of ingest.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    #[error(transparent)]
+    Segy(#[from] SegyError),
+    #[error(transparent)]
+    Store(#[from] BrickError),
+    #[error("{path}: {problem}")]
+    Refused { path: PathBuf, problem: String },
+}
+
+impl IngestError {
+    /// Whether the input (or the command) is at fault: exit code 2.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            IngestError::Segy(e) => e.is_bad_input(),
+            IngestError::Store(BrickError::Io { .. }) => false,
+            _ => true,
+        }
+    }
+}
+
+/// What an ingest did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct IngestSummary {
+    pub store: String,
+    pub levels: usize,
+    pub brick: usize,
+    pub bricks_stored: u64,
+    pub bricks_empty: u64,
+    pub traces: u64,
+    pub segy_sample_bytes: u64,
+    pub store_bytes: u64,
+    /// Uncompressed f32 bytes of every level over bytes on disk.
+    pub compression_ratio: f64,
+    pub quantisation: Option<QuantisationError>,
+    pub resumed_at_column: Option<usize>,
+    pub columns: usize,
+}
+
+/// Ingests `segy` into a new store at `out` (or resumes it). `progress` receives bytes of SEG-Y
+/// trace data done.
+pub fn ingest(
+    segy: &Path,
+    out: &Path,
+    options: &IngestOptions,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<IngestSummary, IngestError> {
+    if !bricks::grid::valid_brick_size(options.brick) {
+        return Err(IngestError::Refused {
+            path: out.to_path_buf(),
+            problem: format!(
+                "--brick {} is not a power of two from 16 to 256",
+                options.brick
+            ),
+        });
+    }
+    let file = SegyFile::open(segy, &options.read)?;
+    let geometry = infer_geometry(&file, &options.geometry)?;
+    let grid = BrickGrid::new(
+        [
+            geometry.inlines.count,
+            geometry.crosslines.count,
+            geometry.samples.count,
+        ],
+        options.brick,
+    );
+    let order = columns_in_order(&grid);
+    let source = source_record(segy, &file, options);
+
+    let (store, volume, journal) = if options.resume {
+        resume_store(out, &source)?
+    } else {
+        if out.exists() {
+            return Err(IngestError::Refused { path: out.to_path_buf(), problem: "already exists: remove it, choose another name, or continue an unfinished ingest with --resume".into() });
+        }
+        let encoding = match options.quantize {
+            Quantize::None => Encoding::F32,
+            q => {
+                let (min, max) = sample_range(&file)?;
+                Encoding::quantised(if q == Quantize::I16 { 16 } else { 8 }, min, max)
+            }
+        };
+        create_store(out, &file, &geometry, grid, encoding, options, &source)?
+    };
+    let levels = volume.levels().to_vec();
+    let encoding = volume.encoding();
+
+    // State rebuilt from the store (empty for a fresh ingest).
+    let done = journal.columns_done.min(order.len());
+    let mut brick_stats: Vec<Option<Vec<BrickStats>>> = vec![None; order.len()];
+    let accumulators = ThreadAccumulators::new();
+    let mut pyramid = Pyramid::new(levels.clone());
+    if done > 0 {
+        rebuild(&volume, &order[..done], &mut brick_stats, &accumulators)?;
+        rebuild_pyramid(&volume, &order, done, &mut pyramid)?;
+    }
+    let mut quant_error = journal.quantisation.unwrap_or_default();
+
+    let headers = store
+        .create_plain::<u8>(
+            "/trace_headers",
+            &[grid.shape[0], grid.shape[1], file.layout.header_bytes],
+            &[grid.brick, grid.brick, file.layout.header_bytes],
+            0,
+            Map::new(),
+        )
+        .map_err(IngestError::Store);
+    let headers = if options.resume {
+        reopen_headers(&store, &grid, &file)?
+    } else {
+        headers?
+    };
+    let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
+    let batch = ((options.memory / (4 * column_bytes).max(1)) as usize)
+        .clamp(1, 4 * rayon::current_num_threads());
+    let index = order
+        .iter()
+        .enumerate()
+        .map(|(n, c)| (*c, n))
+        .collect::<std::collections::HashMap<_, _>>();
+    let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok());
+
+    let mut next = done;
+    while next < order.len() {
+        let end = (next + batch).min(order.len());
+        let results: Vec<ColumnResult> = order[next..end]
+            .par_iter()
+            .map(|&c| {
+                process_column(
+                    &file,
+                    &geometry,
+                    &grid,
+                    &volume,
+                    &headers,
+                    encoding,
+                    c,
+                    &accumulators,
+                )
+            })
+            .collect::<Result<_, IngestError>>()?;
+        let mut children = Vec::new();
+        for r in results {
+            quant_error.merge(&r.quant_error);
+            progress(r.traces * file.layout.trace_bytes as u64);
+            brick_stats[index[&r.column]] = Some(r.stats);
+            children.push((r.column, r.halved));
+        }
+        cascade(&volume, &mut pyramid, children, 1)?;
+        next = end;
+        Journal {
+            columns_done: next,
+            quantisation: (encoding != Encoding::F32).then_some(quant_error),
+            ..journal.clone()
+        }
+        .save(out)?;
+        if pause_after.is_some_and(|n| next >= n && next < order.len()) {
+            // A test hook: stop here so that a test can kill the process part-way.
+            loop {
+                std::thread::sleep(std::time::Duration::from_secs(60));
+            }
+        }
+    }
+
+    let stats: Vec<BrickStats> = brick_stats
+        .into_iter()
+        .flat_map(|s| s.unwrap_or_default())
+        .collect();
+    let (stored, empty) = write_statistics(&store, &volume, &order, &stats, accumulators.total())?;
+    store.mark_complete()?;
+    let _ = std::fs::remove_file(Journal::path(out));
+    let store_bytes = store.bytes_on_disk();
+    let raw: u64 = levels
+        .iter()
+        .map(|l| l.shape.iter().product::<usize>() as u64 * 4)
+        .sum();
+    Ok(IngestSummary {
+        store: out.display().to_string(),
+        levels: levels.len(),
+        brick: grid.brick,
+        bricks_stored: stored,
+        bricks_empty: empty,
+        traces: geometry.traces,
+        segy_sample_bytes: geometry.traces * (file.samples() * file.layout.format.size()) as u64,
+        store_bytes,
+        compression_ratio: raw as f64 / store_bytes.max(1) as f64,
+        quantisation: (encoding != Encoding::F32).then_some(quant_error),
+        resumed_at_column: options.resume.then_some(done),
+        columns: order.len(),
+    })
+}
+
+struct ColumnResult {
+    column: [usize; 2],
+    stats: Vec<BrickStats>,
+    halved: Array3<f32>,
+    traces: u64,
+    quant_error: QuantisationError,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn process_column(
+    file: &SegyFile,
+    geometry: &Geometry,
+    grid: &BrickGrid,
+    volume: &Volume,
+    headers: &bricks::PlainArray,
+    encoding: Encoding,
+    column: [usize; 2],
+    accumulators: &ThreadAccumulators,
+) -> Result<ColumnResult, IngestError> {
+    let mut data = read_column(file, geometry, grid, column)?;
+    let mut quant_error = QuantisationError::default();
+    if encoding != Encoding::F32 {
+        data.voxels.mapv_inplace(|v| {
+            let r = encoding.round_trip(v);
+            quant_error.add(v, r);
+            r
+        });
+    }
+    volume.write_column(0, column, data.voxels.view())?;
+    if data.traces > 0 {
+        headers.store_chunk(&[column[0] as u64, column[1] as u64, 0], data.headers)?;
+    }
+    let stats = column_stats(grid, column, &data.voxels);
+    accumulators.add(&data.voxels);
+    let halved = halve(data.voxels.view());
+    Ok(ColumnResult {
+        column,
+        stats,
+        halved,
+        traces: data.traces,
+        quant_error,
+    })
+}
+
+/// Brick statistics of one column, brick by brick down the samples.
+fn column_stats(grid: &BrickGrid, column: [usize; 2], voxels: &Array3<f32>) -> Vec<BrickStats> {
+    (0..grid.bricks()[2])
+        .map(|k| {
+            let e = grid.extent([column[0], column[1], k]);
+            BrickStats::of(voxels.slice(s![.., .., e[2].0..e[2].1]).iter().copied())
+        })
+        .collect()
+}
+
+/// Feeds halved children into level `k` and writes every parent they complete (in parallel),
+/// then carries those parents' halves up.
+fn cascade(
+    volume: &Volume,
+    pyramid: &mut Pyramid,
+    mut children: Vec<([usize; 2], Array3<f32>)>,
+    first_level: usize,
+) -> Result<(), IngestError> {
+    let levels = volume.levels().len();
+    let encoding = volume.encoding();
+    for k in first_level..levels {
+        let completed: Vec<([usize; 2], Array3<f32>)> = children
+            .into_iter()
+            .filter_map(|(c, h)| pyramid.feed(k, c, h))
+            .collect();
+        children = completed
+            .into_par_iter()
+            .map(|(p, mut data)| {
+                if encoding != Encoding::F32 {
+                    data.mapv_inplace(|v| encoding.round_trip(v));
+                }
+                volume.write_column(k, p, data.view())?;
+                Ok((p, halve(data.view())))
+            })
+            .collect::<Result<_, BrickError>>()?;
+        if children.is_empty() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Per-thread histogram accumulators (4 MiB each), merged at the end.
+struct ThreadAccumulators {
+    slots: Vec<Mutex<Option<StatsAccumulator>>>,
+}
+
+impl ThreadAccumulators {
+    fn new() -> Self {
+        ThreadAccumulators {
+            slots: (0..rayon::current_num_threads() + 1)
+                .map(|_| Mutex::new(None))
+                .collect(),
+        }
+    }
+
+    fn add(&self, voxels: &Array3<f32>) {
+        let i = rayon::current_thread_index()
+            .unwrap_or(self.slots.len() - 1)
+            .min(self.slots.len() - 1);
+        let mut slot = self.slots[i].lock().unwrap_or_else(|p| p.into_inner());
+        let acc = slot.get_or_insert_with(StatsAccumulator::new);
+        let mut valid = Vec::new();
+        for trace in voxels.rows() {
+            let t = trace.as_slice().expect("contiguous");
+            // Invalid voxels (NaN: missing traces, NaN/Inf samples) are left out of the counts.
+            if t.iter().any(|v| v.is_nan()) {
+                valid.clear();
+                valid.extend(t.iter().copied().filter(|v| !v.is_nan()));
+                acc.add(&valid);
+            } else {
+                acc.add(t);
+            }
+        }
+    }
+
+    fn total(&self) -> StatsAccumulator {
+        let mut total = StatsAccumulator::new();
+        for s in &self.slots {
+            if let Some(a) = s.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+                total.merge(a);
+            }
+        }
+        total
+    }
+}
+
+/// Finite min and max of every sample (the quantisation range).
+fn sample_range(file: &SegyFile) -> Result<(f64, f64), IngestError> {
+    let parts = file.scan(
+        0..file.traces(),
+        || (f32::INFINITY, f32::NEG_INFINITY),
+        |(lo, hi), _, _, s| {
+            for &v in s {
+                if v.is_finite() {
+                    *lo = lo.min(v);
+                    *hi = hi.max(v);
+                }
+            }
+        },
+        &|_| {},
+    )?;
+    let (lo, hi) = parts
+        .into_iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |a, b| {
+            (a.0.min(b.0), a.1.max(b.1))
+        });
+    if lo > hi {
+        return Err(IngestError::Refused {
+            path: file.path().to_path_buf(),
+            problem: "no finite sample to set a quantisation range from".into(),
+        });
+    }
+    Ok((lo as f64, hi as f64))
+}
+
+fn source_record(segy: &Path, file: &SegyFile, options: &IngestOptions) -> Value {
+    json!({
+        "path": segy.display().to_string(),
+        "bytes": file.len(),
+        "format": file.layout.format.code(),
+        "byte_order": file.layout.endian.name(),
+        "brick": options.brick,
+        "quantize": options.quantize,
+        "zstd_level": options.zstd_level,
+        "iline_byte": options.geometry.iline_byte,
+        "xline_byte": options.geometry.xline_byte,
+    })
+}
+
+fn create_store(
+    out: &Path,
+    file: &SegyFile,
+    geometry: &Geometry,
+    grid: BrickGrid,
+    encoding: Encoding,
+    options: &IngestOptions,
+    source: &Value,
+) -> Result<(Store, Volume, Journal), IngestError> {
+    let mut attrs = Map::new();
+    attrs.insert(
+        "seisocc".into(),
+        json!({"version": env!("CARGO_PKG_VERSION"), "source": source}),
+    );
+    attrs.insert("geometry".into(), geometry_json(geometry, file));
+    attrs.insert("textual_header".into(), json!(file.text[0].lines()));
+    let store = Store::create(out, attrs)?;
+    let mut produced = Map::new();
+    produced.insert(
+        "produced_by".into(),
+        json!({"command": "ingest", "source": source}),
+    );
+    let volume = store.create_volume(&VolumeSpec {
+        name: AMPLITUDE.into(),
+        grid,
+        encoding,
+        zstd_level: options.zstd_level,
+        attributes: produced,
+    })?;
+    let mask: Vec<u8> = geometry.trace_mask().map(u8::from).collect();
+    let chunk = (4 * grid.brick).min(4096);
+    store.write_plain(
+        "/trace_mask",
+        &[grid.shape[0], grid.shape[1]],
+        &[chunk, chunk],
+        mask,
+        0u8,
+        Map::new(),
+    )?;
+    let journal = Journal {
+        columns_done: 0,
+        quantisation: None,
+        source: source.clone(),
+    };
+    journal.save(out)?;
+    Ok((store, volume, journal))
+}
+
+fn resume_store(out: &Path, source: &Value) -> Result<(Store, Volume, Journal), IngestError> {
+    let store = Store::open_any(out)?;
+    if store.state()? == "complete" {
+        return Err(IngestError::Refused {
+            path: out.to_path_buf(),
+            problem: "the store is complete: nothing to resume".into(),
+        });
+    }
+    let journal = Journal::load(out)?;
+    if &journal.source != source {
+        return Err(IngestError::Refused {
+            path: out.to_path_buf(),
+            problem: format!(
+                "was started from {} with other options; resume with the same file and options",
+                journal.source
+            ),
+        });
+    }
+    let volume = store.volume(AMPLITUDE)?;
+    Ok((store, volume, journal))
+}
+
+fn reopen_headers(
+    store: &Store,
+    grid: &BrickGrid,
+    file: &SegyFile,
+) -> Result<bricks::PlainArray, IngestError> {
+    // Recreating the array's metadata keeps the chunks already written.
+    Ok(store.create_plain::<u8>(
+        "/trace_headers",
+        &[grid.shape[0], grid.shape[1], file.layout.header_bytes],
+        &[grid.brick, grid.brick, file.layout.header_bytes],
+        0,
+        Map::new(),
+    )?)
+}
+
+/// Statistics and histogram of the columns already stored (resume).
+fn rebuild(
+    volume: &Volume,
+    done: &[[usize; 2]],
+    brick_stats: &mut [Option<Vec<BrickStats>>],
+    accumulators: &ThreadAccumulators,
+) -> Result<(), IngestError> {
+    let grid = volume.levels()[0];
+    let rebuilt: Vec<Vec<BrickStats>> = done
+        .par_iter()
+        .map(|&c| {
+            let e = grid.extent([c[0], c[1], 0]);
+            let voxels = volume.read_region(
+                0,
+                [e[0].0, e[1].0, 0],
+                [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]],
+            )?;
+            accumulators.add(&voxels);
+            Ok(column_stats(&grid, c, &voxels))
+        })
+        .collect::<Result<_, BrickError>>()?;
+    for (n, s) in rebuilt.into_iter().enumerate() {
+        brick_stats[n] = Some(s);
+    }
+    Ok(())
+}
+
+/// Pending coarse columns of a partly done ingest, from the stored complete children.
+fn rebuild_pyramid(
+    volume: &Volume,
+    order: &[[usize; 2]],
+    done: usize,
+    pyramid: &mut Pyramid,
+) -> Result<(), IngestError> {
+    let levels = volume.levels();
+    let progress = Progress::new(levels.len(), order, done);
+    for k in 1..levels.len() {
+        for parent in progress.partial(k) {
+            for child in pyramid.children(k, parent) {
+                if progress.is_complete(k - 1, child) {
+                    let g = levels[k - 1];
+                    let e = g.extent([child[0], child[1], 0]);
+                    let data = volume.read_region(
+                        k - 1,
+                        [e[0].0, e[1].0, 0],
+                        [e[0].1 - e[0].0, e[1].1 - e[1].0, g.shape[2]],
+                    )?;
+                    let completed = pyramid.feed(k, child, halve(data.view()));
+                    debug_assert!(
+                        completed.is_none(),
+                        "a partial parent cannot complete from stored children"
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes per-brick statistics of every level (coarse bricks merge their children) and the
+/// amplitude histogram with its summary; returns (bricks stored, bricks empty) over all levels.
+fn write_statistics(
+    store: &Store,
+    volume: &Volume,
+    order: &[[usize; 2]],
+    level0: &[BrickStats],
+    total: StatsAccumulator,
+) -> Result<(u64, u64), IngestError> {
+    let levels = volume.levels();
+    let nk = levels[0].bricks()[2];
+    let mut per_level: Vec<Array3<BrickStats>> = Vec::new();
+    let mut grid0 = Array3::from_elem(levels[0].bricks(), BrickStats::EMPTY);
+    for (n, c) in order.iter().enumerate() {
+        for k in 0..nk {
+            grid0[[c[0], c[1], k]] = level0[n * nk + k];
+        }
+    }
+    per_level.push(grid0);
+    for l in &levels[1..] {
+        let prev = per_level.last().expect("level 0");
+        let ps = prev.shape().to_vec();
+        per_level.push(Array3::from_shape_fn(l.bricks(), |(i, j, k)| {
+            let mut s = BrickStats::EMPTY;
+            for a in 2 * i..(2 * i + 2).min(ps[0]) {
+                for b in 2 * j..(2 * j + 2).min(ps[1]) {
+                    for c in 2 * k..(2 * k + 2).min(ps[2]) {
+                        s = s.merge(prev[[a, b, c]]);
+                    }
+                }
+            }
+            s
+        }));
+    }
+    let (mut stored, mut empty) = (0, 0);
+    for (k, st) in per_level.iter().enumerate() {
+        let mut flat = Vec::with_capacity(st.len() * 4);
+        for s in st.iter() {
+            let none = s.valid == 0;
+            flat.extend([
+                if none { f64::NAN } else { s.min as f64 },
+                if none { f64::NAN } else { s.max as f64 },
+                s.valid as f64,
+                s.sum,
+            ]);
+            if none {
+                empty += 1;
+            } else {
+                stored += 1;
+            }
+        }
+        let shape = st.shape();
+        let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": "coarse bricks: statistics of the level-0 voxels below them"});
+        store.write_plain(
+            &format!("/{AMPLITUDE}/brick_stats/{k}"),
+            &[shape[0], shape[1], shape[2], 4],
+            &[shape[0].min(64), shape[1].min(64), shape[2].min(64), 4],
+            flat,
+            f64::NAN,
+            attrs.as_object().cloned().unwrap_or_default(),
+        )?;
+    }
+    let summary = total.finish(&DEFAULT_PERCENTILES);
+    let attrs = json!({
+        "encoding": "order-preserving f32 bits >> 13 (sign, exponent, 10 mantissa bits), 2^19 bins",
+        "statistics": summary,
+    });
+    store.write_plain(
+        &format!("/{AMPLITUDE}/histogram"),
+        &[total.histogram().len()],
+        &[65536],
+        total.histogram().to_vec(),
+        0u64,
+        attrs.as_object().cloned().unwrap_or_default(),
+    )?;
+    Ok((stored, empty))
+}
+
+/// Geometry under the same keys as `info` on a SEG-Y file.
+pub fn geometry_json(g: &Geometry, file: &SegyFile) -> Value {
+    json!({
+        "kind": g.kind,
+        "sorting": g.sorting,
+        "inlines": g.inlines,
+        "crosslines": g.crosslines,
+        "samples": g.samples,
+        "traces": g.traces,
+        "missing_traces": g.missing,
+        "offsets": g.offsets,
+        "selected_offset": g.selected_offset,
+        "affine": g.affine,
+        "corners": g.corners().map(|cs| cs.iter().map(|&(il, xl, x, y)| json!({"inline": il, "crossline": xl, "x": x, "y": y})).collect::<Vec<_>>()),
+        "header_bytes": file.layout.header_bytes,
+    })
+}
