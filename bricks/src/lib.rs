@@ -19,4 +19,4 @@ pub use error::{BrickError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, Boundary, BrickSource, HaloBrick};
 pub use lod::{halve, BrickStats};
-pub use store::{Encoding, LevelSource, PlainArray, Store, Volume, VolumeSpec};
+pub use store::{Encoding, LevelSource, PlainArray, PlainSpec, Store, Volume, VolumeSpec};

@@ -67,11 +67,17 @@ impl Encoding {
         }
     }
 
-    /// Largest error quantisation can introduce on a value in range (half a step).
+    /// Largest error quantisation can introduce on a value in range: half a step, plus half an
+    /// f32 ulp of the largest magnitude for rounding the decoded value to f32.
     pub fn max_error(&self) -> f64 {
-        match self {
+        match *self {
             Encoding::F32 => 0.0,
-            Encoding::I16 { scale, .. } | Encoding::I8 { scale, .. } => scale / 2.0,
+            Encoding::I16 { scale, offset } => {
+                scale / 2.0 + (offset.abs() + 32767.0 * scale) * f64::powi(2.0, -24)
+            }
+            Encoding::I8 { scale, offset } => {
+                scale / 2.0 + (offset.abs() + 127.0 * scale) * f64::powi(2.0, -24)
+            }
         }
     }
 
@@ -137,6 +143,15 @@ fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
     } else {
         (q as f64 * scale + offset) as f32
     }
+}
+
+/// A plain array to create: its node path, shape, chunk shape, dimension names, attributes.
+pub struct PlainSpec<'a> {
+    pub path: &'a str,
+    pub shape: &'a [usize],
+    pub chunks: &'a [usize],
+    pub dims: &'a [&'a str],
+    pub attrs: Map<String, Value>,
 }
 
 /// Element types of plain arrays.
@@ -455,63 +470,67 @@ impl Store {
         })
     }
 
-    /// Writes a small, plainly chunked array (statistics, histograms, masks, headers) with zstd.
-    pub fn write_plain<T: PlainElement>(
-        &self,
-        path: &str,
-        shape: &[usize],
-        chunks: &[usize],
-        data: Vec<T>,
-        fill: T,
-        attrs: Map<String, Value>,
-    ) -> Result<()> {
-        let dtype = T::data_type();
-        let array = ArrayBuilder::new(
-            shape.iter().map(|&n| n as u64).collect::<Vec<_>>(),
-            chunks.iter().map(|&n| n.max(1) as u64).collect::<Vec<_>>(),
-            dtype,
-            fill,
-        )
-        .bytes_to_bytes_codecs(vec![
-            Arc::new(ZstdCodec::new(3, false)),
-            Arc::new(Crc32cCodec::new()),
-        ])
-        .attributes(attrs)
-        .build(self.zarr.clone(), path)
-        .map_err(|e| self.err(e))?;
-        array.store_metadata().map_err(|e| self.err(e))?;
-        array
-            .store_array_subset(&array.subset_all(), data)
-            .map_err(|e| self.err(format!("{path}: {e}")))
-    }
-
-    /// Creates a plain array to be written chunk by chunk.
+    /// Creates a plain (unsharded) array with zstd and crc32c, creating any missing parent
+    /// groups, and returns it to be written whole or chunk by chunk.
     pub fn create_plain<T: PlainElement>(
         &self,
-        path: &str,
-        shape: &[usize],
-        chunks: &[usize],
+        spec: &PlainSpec<'_>,
         fill: T,
-        attrs: Map<String, Value>,
     ) -> Result<PlainArray> {
-        let array = ArrayBuilder::new(
-            shape.iter().map(|&n| n as u64).collect::<Vec<_>>(),
-            chunks.iter().map(|&n| n.max(1) as u64).collect::<Vec<_>>(),
+        self.ensure_parent_groups(spec.path)?;
+        let mut builder = ArrayBuilder::new(
+            spec.shape.iter().map(|&n| n as u64).collect::<Vec<_>>(),
+            spec.chunks
+                .iter()
+                .map(|&n| n.max(1) as u64)
+                .collect::<Vec<_>>(),
             T::data_type(),
             fill,
-        )
-        .bytes_to_bytes_codecs(vec![
-            Arc::new(ZstdCodec::new(3, false)),
-            Arc::new(Crc32cCodec::new()),
-        ])
-        .attributes(attrs)
-        .build(self.zarr.clone(), path)
-        .map_err(|e| self.err(e))?;
+        );
+        builder
+            .bytes_to_bytes_codecs(vec![
+                Arc::new(ZstdCodec::new(3, false)),
+                Arc::new(Crc32cCodec::new()),
+            ])
+            .dimension_names(Some(spec.dims.to_vec()))
+            .attributes(spec.attrs.clone());
+        let array = builder
+            .build(self.zarr.clone(), spec.path)
+            .map_err(|e| self.err(e))?;
         array.store_metadata().map_err(|e| self.err(e))?;
         Ok(PlainArray {
             path: self.path.clone(),
             array,
         })
+    }
+
+    /// Writes a whole plain array (statistics, histograms, masks).
+    pub fn write_plain<T: PlainElement>(
+        &self,
+        spec: &PlainSpec<'_>,
+        data: Vec<T>,
+        fill: T,
+    ) -> Result<()> {
+        let a = self.create_plain(spec, fill)?;
+        a.array
+            .store_array_subset(&a.array.subset_all(), data)
+            .map_err(|e| self.err(format!("{}: {e}", spec.path)))
+    }
+
+    /// Creates the groups above `path` that do not exist yet.
+    fn ensure_parent_groups(&self, path: &str) -> Result<()> {
+        let parts: Vec<&str> = path.trim_matches('/').split('/').collect();
+        for n in 1..parts.len() {
+            let group = format!("/{}", parts[..n].join("/"));
+            if !self.exists(&group) {
+                GroupBuilder::new()
+                    .build(self.zarr.clone(), &group)
+                    .map_err(|e| self.err(e))?
+                    .store_metadata()
+                    .map_err(|e| self.err(e))?;
+            }
+        }
+        Ok(())
     }
 
     /// Reads a plain array: (shape, values in C order, attributes).

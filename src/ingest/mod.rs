@@ -23,7 +23,9 @@ use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, Store, Volume, VolumeSpec};
+use bricks::{
+    halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
+};
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
@@ -170,20 +172,7 @@ pub fn ingest(
     }
     let mut quant_error = journal.quantisation.unwrap_or_default();
 
-    let headers = store
-        .create_plain::<u8>(
-            "/trace_headers",
-            &[grid.shape[0], grid.shape[1], file.layout.header_bytes],
-            &[grid.brick, grid.brick, file.layout.header_bytes],
-            0,
-            Map::new(),
-        )
-        .map_err(IngestError::Store);
-    let headers = if options.resume {
-        reopen_headers(&store, &grid, &file)?
-    } else {
-        headers?
-    };
+    let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
     let batch = ((options.memory / (4 * column_bytes).max(1)) as usize)
         .clamp(1, 4 * rayon::current_num_threads());
@@ -470,14 +459,14 @@ fn create_store(
     })?;
     let mask: Vec<u8> = geometry.trace_mask().map(u8::from).collect();
     let chunk = (4 * grid.brick).min(4096);
-    store.write_plain(
-        "/trace_mask",
-        &[grid.shape[0], grid.shape[1]],
-        &[chunk, chunk],
-        mask,
-        0u8,
-        Map::new(),
-    )?;
+    let spec = PlainSpec {
+        path: "/trace_mask",
+        shape: &[grid.shape[0], grid.shape[1]],
+        chunks: &[chunk, chunk],
+        dims: &["inline", "crossline"],
+        attrs: Map::new(),
+    };
+    store.write_plain(&spec, mask, 0u8)?;
     let journal = Journal {
         columns_done: 0,
         quantisation: None,
@@ -509,19 +498,23 @@ fn resume_store(out: &Path, source: &Value) -> Result<(Store, Volume, Journal), 
     Ok((store, volume, journal))
 }
 
-fn reopen_headers(
+/// The raw trace headers, one chunk per column (re-creating the metadata on resume keeps the
+/// chunks already written).
+fn create_headers(
     store: &Store,
     grid: &BrickGrid,
     file: &SegyFile,
 ) -> Result<bricks::PlainArray, IngestError> {
-    // Recreating the array's metadata keeps the chunks already written.
-    Ok(store.create_plain::<u8>(
-        "/trace_headers",
-        &[grid.shape[0], grid.shape[1], file.layout.header_bytes],
-        &[grid.brick, grid.brick, file.layout.header_bytes],
-        0,
-        Map::new(),
-    )?)
+    let hb = file.layout.header_bytes;
+    let attrs = json!({"note": "raw trace header bytes (standard and additional), zeros where a trace is missing", "byte_order": file.layout.endian.name()});
+    let spec = PlainSpec {
+        path: "/trace_headers",
+        shape: &[grid.shape[0], grid.shape[1], hb],
+        chunks: &[grid.brick, grid.brick, hb],
+        dims: &["inline", "crossline", "header_byte"],
+        attrs: attrs.as_object().cloned().unwrap_or_default(),
+    };
+    Ok(store.create_plain::<u8>(&spec, 0)?)
 }
 
 /// Statistics and histogram of the columns already stored (resume).
@@ -636,28 +629,38 @@ fn write_statistics(
         }
         let shape = st.shape();
         let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": "coarse bricks: statistics of the level-0 voxels below them"});
-        store.write_plain(
-            &format!("/{AMPLITUDE}/brick_stats/{k}"),
-            &[shape[0], shape[1], shape[2], 4],
-            &[shape[0].min(64), shape[1].min(64), shape[2].min(64), 4],
-            flat,
-            f64::NAN,
-            attrs.as_object().cloned().unwrap_or_default(),
-        )?;
+        let path = format!("/{AMPLITUDE}/brick_stats/{k}");
+        let dims = [
+            format!("brick_inline_{k}"),
+            format!("brick_crossline_{k}"),
+            format!("brick_sample_{k}"),
+            "field".to_string(),
+        ];
+        let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
+        let chunks = [shape[0].min(64), shape[1].min(64), shape[2].min(64), 4];
+        let spec = PlainSpec {
+            path: &path,
+            shape: &[shape[0], shape[1], shape[2], 4],
+            chunks: &chunks,
+            dims: &dims,
+            attrs: attrs.as_object().cloned().unwrap_or_default(),
+        };
+        store.write_plain(&spec, flat, f64::NAN)?;
     }
     let summary = total.finish(&DEFAULT_PERCENTILES);
     let attrs = json!({
         "encoding": "order-preserving f32 bits >> 13 (sign, exponent, 10 mantissa bits), 2^19 bins",
         "statistics": summary,
     });
-    store.write_plain(
-        &format!("/{AMPLITUDE}/histogram"),
-        &[total.histogram().len()],
-        &[65536],
-        total.histogram().to_vec(),
-        0u64,
-        attrs.as_object().cloned().unwrap_or_default(),
-    )?;
+    let path = format!("/{AMPLITUDE}/histogram");
+    let spec = PlainSpec {
+        path: &path,
+        shape: &[total.histogram().len()],
+        chunks: &[65536],
+        dims: &["histogram_bin"],
+        attrs: attrs.as_object().cloned().unwrap_or_default(),
+    };
+    store.write_plain(&spec, total.histogram().to_vec(), 0u64)?;
     Ok((stored, empty))
 }
 
