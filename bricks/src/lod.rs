@@ -1,34 +1,57 @@
 //! The LOD pyramid's arithmetic: halving a region (mean of the existing, valid voxels of each
 //! 2×2×2 block, in f64, rounded once to f32) and per-brick statistics.
 
-use ndarray::{Array3, ArrayView3};
+use ndarray::{s, Array3, ArrayView3};
 
 /// Halves every axis of `src` (an even-aligned region of a level; NaN = invalid). A partial block
 /// at an odd edge averages the voxels that exist; a block with no valid voxel is NaN.
+///
+/// Works trace by trace: each output trace averages up to four input traces (contiguous along
+/// the last axis) pairwise, in f64, rounded once to f32.
 pub fn halve(src: ArrayView3<f32>) -> Array3<f32> {
     let [a, b, c] = [src.shape()[0], src.shape()[1], src.shape()[2]];
-    Array3::from_shape_fn(
-        [a.div_ceil(2), b.div_ceil(2), c.div_ceil(2)],
-        |(i, j, k)| {
-            let (mut sum, mut n) = (0f64, 0u32);
+    let src = src.as_standard_layout();
+    let (oa, ob, oc) = (a.div_ceil(2), b.div_ceil(2), c.div_ceil(2));
+    let mut out = Array3::from_elem([oa, ob, oc], f32::NAN);
+    let mut sum = vec![0f64; oc];
+    let mut count = vec![0u32; oc];
+    for i in 0..oa {
+        for j in 0..ob {
+            sum.iter_mut().for_each(|s| *s = 0.0);
+            count.iter_mut().for_each(|n| *n = 0);
             for x in 2 * i..(2 * i + 2).min(a) {
                 for y in 2 * j..(2 * j + 2).min(b) {
-                    for z in 2 * k..(2 * k + 2).min(c) {
-                        let v = src[[x, y, z]];
+                    let t = src.slice(s![x, y, ..]);
+                    let t = t.as_slice().expect("standard layout");
+                    let (pairs, odd) = t.split_at(c - c % 2);
+                    for (k, p) in pairs.chunks_exact(2).enumerate() {
+                        for &v in p {
+                            if !v.is_nan() {
+                                sum[k] += v as f64;
+                                count[k] += 1;
+                            }
+                        }
+                    }
+                    if let Some(&v) = odd.first() {
                         if !v.is_nan() {
-                            sum += v as f64;
-                            n += 1;
+                            sum[oc - 1] += v as f64;
+                            count[oc - 1] += 1;
                         }
                     }
                 }
             }
-            if n == 0 {
-                f32::NAN
-            } else {
-                (sum / n as f64) as f32
+            let o = out
+                .slice_mut(s![i, j, ..])
+                .into_slice()
+                .expect("standard layout");
+            for ((o, s), n) in o.iter_mut().zip(&sum).zip(&count) {
+                if *n > 0 {
+                    *o = (s / *n as f64) as f32;
+                }
             }
-        },
-    )
+        }
+    }
+    out
 }
 
 /// Statistics of one brick's valid voxels.

@@ -298,14 +298,18 @@ fn process_column(
     })
 }
 
-/// Brick statistics of one column, brick by brick down the samples.
-fn column_stats(grid: &BrickGrid, column: [usize; 2], voxels: &Array3<f32>) -> Vec<BrickStats> {
-    (0..grid.bricks()[2])
-        .map(|k| {
-            let e = grid.extent([column[0], column[1], k]);
-            BrickStats::of(voxels.slice(s![.., .., e[2].0..e[2].1]).iter().copied())
-        })
-        .collect()
+/// Brick statistics of one column, brick by brick down the samples (trace by trace, over
+/// contiguous segments).
+fn column_stats(grid: &BrickGrid, _column: [usize; 2], voxels: &Array3<f32>) -> Vec<BrickStats> {
+    let b = grid.brick;
+    let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
+    for trace in voxels.rows() {
+        let t = trace.to_slice().expect("standard layout");
+        for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
+            *s = s.merge(BrickStats::of(segment.iter().copied()));
+        }
+    }
+    stats
 }
 
 /// Feeds halved children into level `k` and writes every parent they complete (in parallel),
