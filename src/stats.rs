@@ -191,7 +191,7 @@ impl StatsAccumulator {
 }
 
 /// Updates `min` and `max` with finite `samples` and returns their sum and sum of squares in f64.
-fn moments(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
+pub fn moments(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.

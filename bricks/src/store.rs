@@ -582,6 +582,10 @@ impl PlainArray {
     }
 }
 
+thread_local! {
+    static SHARD_SCRATCH: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
 /// One volume: its levels.
 pub struct Volume {
     path: PathBuf,
@@ -662,13 +666,21 @@ impl Volume {
         let index = [column[0] as u64, column[1] as u64, 0];
         let array = &self.arrays[level];
         let result = match self.encoding {
-            Encoding::F32 => {
-                let mut shard = Array3::from_elem([b, b, depth], f32::NAN);
+            Encoding::F32 => SHARD_SCRATCH.with(|scratch| {
+                // A per-thread buffer: shards are tens of MB, and a fresh allocation each time
+                // costs page faults and zeroing.
+                let mut buf = scratch.take();
+                buf.clear();
+                buf.resize(b * b * depth, f32::NAN);
+                let mut shard =
+                    ndarray::ArrayViewMut3::from_shape([b, b, depth], &mut buf[..]).expect("sized");
                 shard
                     .slice_mut(s![..want[0], ..want[1], ..want[2]])
                     .zip_mut_with(&data, |d, &v| *d = if v.is_nan() { f32::NAN } else { v });
-                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
-            }
+                let r = array.store_chunk(&index, &buf[..]);
+                scratch.set(buf);
+                r
+            }),
             Encoding::I16 { scale, offset } => {
                 let mut shard = Array3::from_elem([b, b, depth], i16::MIN);
                 shard

@@ -19,7 +19,7 @@ pub mod pyramid;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use ndarray::{s, Array3};
+use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
@@ -306,7 +306,19 @@ fn column_stats(grid: &BrickGrid, _column: [usize; 2], voxels: &Array3<f32>) -> 
     for trace in voxels.rows() {
         let t = trace.to_slice().expect("standard layout");
         for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
-            *s = s.merge(BrickStats::of(segment.iter().copied()));
+            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
+            *s = s.merge(if has_nan {
+                BrickStats::of(segment.iter().copied())
+            } else {
+                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+                let (sum, _) = crate::stats::moments(segment, &mut min, &mut max);
+                BrickStats {
+                    min,
+                    max,
+                    valid: segment.len() as u64,
+                    sum,
+                }
+            });
         }
     }
     stats
