@@ -332,3 +332,51 @@ fn usage_errors_exit_2_and_leave_existing_files_alone() {
     assert_eq!(run.code, 1, "a system error, not bad input: {}", run.stderr);
     assert!(run.stderr.contains("cannot create"), "{}", run.stderr);
 }
+
+#[test]
+fn ingest_refuses_bad_options_and_existing_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "ok.sgy", &survey_bytes(dir.path()));
+    let out = dir.path().join("ok.zarr");
+    let ingest = |extra: &[&str]| {
+        let mut args: Vec<&std::ffi::OsStr> = vec![
+            "ingest".as_ref(),
+            p.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ];
+        args.extend(extra.iter().map(|s| s.as_ref() as &std::ffi::OsStr));
+        seisocc(&args)
+    };
+    let run = ingest(&["--brick", "48"]);
+    assert_eq!(run.code, 2, "{}", run.stderr);
+    assert!(
+        run.stderr.contains("--brick 48 is not a power of two"),
+        "{}",
+        run.stderr
+    );
+    assert!(!out.exists(), "nothing written for a refused ingest");
+    for memory in ["lots", "12XB"] {
+        assert_eq!(ingest(&["--memory", memory]).code, 2);
+    }
+    assert_eq!(ingest(&["--memory", "64MiB"]).code, 0);
+    let again = ingest(&[]);
+    assert_eq!(again.code, 2);
+    assert!(
+        again.stderr.contains("already exists") && again.stderr.contains("--resume"),
+        "{}",
+        again.stderr
+    );
+    let resume_complete = ingest(&["--resume"]);
+    assert_eq!(resume_complete.code, 2);
+    assert!(
+        resume_complete.stderr.contains("nothing to resume"),
+        "{}",
+        resume_complete.stderr
+    );
+    // A store that is not one is refused by info with a clear message.
+    std::fs::write(out.join("zarr.json"), b"{ not json").unwrap();
+    let info = seisocc(&["info".as_ref(), out.as_os_str()]);
+    assert_eq!(info.code, 2, "{}", info.stderr);
+    assert!(!info.stderr.contains("panicked"));
+}

@@ -39,7 +39,7 @@ const EXAMPLES: &str = "Examples:
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print a SEG-Y file's headers, geometry, world corners and amplitude statistics.
+    /// Describe a SEG-Y file (headers, geometry, world corners, amplitude statistics) or a store.
     Info(info::InfoArgs),
     /// Convert a SEG-Y survey into a brick store (Zarr v3: zstd bricks, LODs, statistics).
     Ingest(ingest::IngestArgs),
