@@ -5,10 +5,12 @@
 //! - [`store`]: the Zarr v3 store (zarrs): volumes of sharded brick columns, plain arrays;
 //! - [`lod`]: halving for the LOD pyramid, per-brick statistics;
 //! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
+//! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
 //! - [`error`]: the typed errors.
 
 pub mod cache;
 pub mod error;
+pub mod fs;
 pub mod grid;
 pub mod halo;
 pub mod lod;

@@ -19,6 +19,7 @@ use std::num::NonZeroU64;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::fs::UnsyncedFilesystem as FilesystemStore;
 use ndarray::{s, Array3, ArrayView3};
 use serde_json::{json, Map, Value};
 use zarrs::array::builder::ArrayBuilderFillValue;
@@ -30,7 +31,6 @@ use zarrs::array::{
     ArrayToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element, ElementOwned,
     FromArrayBytes,
 };
-use zarrs::filesystem::FilesystemStore;
 use zarrs::group::{Group, GroupBuilder};
 use zarrs::storage::byte_range::ByteRange;
 

@@ -1,5 +1,11 @@
 //! The ingest journal: how far an unfinished ingest got, written atomically after every batch
-//! (temporary file, fsync, rename), and removed when the store is complete.
+//! (temporary file, rename), and removed when the store is complete.
+//!
+//! It is not fsynced: a rename is atomic for a killed process, which is the failure resume is
+//! for, and an fsync per batch would flush every dirty shard with it (ext4's ordered mode). After
+//! a power loss the journal may count columns whose shards did not reach the disk; resume reads
+//! every counted column back (checksums verified) to rebuild statistics, so such a column is an
+//! error naming its brick, not a silent hole.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -74,7 +80,6 @@ impl Journal {
                 .as_bytes(),
         )
         .map_err(io(&temp, "cannot write"))?;
-        f.sync_all().map_err(io(&temp, "cannot sync"))?;
         std::fs::rename(&temp, &path).map_err(io(&path, "cannot rename into place"))
     }
 

@@ -1,0 +1,111 @@
+//! The file system under the store: zarrs' `FilesystemStore` for reads, listing and erasing, with
+//! whole-value writes that do not fsync.
+//!
+//! zarrs' store calls `sync_all` after every write, which makes each shard wait for the disk: an
+//! ingest writing thousands of shards becomes bound by sync latency. Here a value is written to a
+//! temporary file and renamed into place (so a crashed writer leaves either the old value or the
+//! new one, never a torn one), unsynced; [`crate::Store::mark_complete`] syncs the whole tree once
+//! before it writes the completion marker, which is when durability is promised.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use zarrs::filesystem::{FilesystemStore, FilesystemStoreOptions};
+use zarrs::storage::byte_range::ByteRangeIterator;
+use zarrs::storage::{
+    Bytes, ListableStorageTraits, MaybeBytesIterator, OffsetBytesIterator, ReadableStorageTraits,
+    StorageError, StoreKey, StoreKeys, StoreKeysPrefixes, StorePrefix, WritableStorageTraits,
+};
+
+/// A file-system store whose whole-value writes are atomic renames without fsync.
+#[derive(Debug)]
+pub struct UnsyncedFilesystem {
+    inner: FilesystemStore,
+    base: PathBuf,
+}
+
+impl UnsyncedFilesystem {
+    pub fn new(base: &std::path::Path) -> Result<UnsyncedFilesystem, String> {
+        let mut options = FilesystemStoreOptions::default();
+        // No cached read handles: values are replaced by renames behind the inner store's back.
+        options.file_handle_cache_size(0);
+        let inner = FilesystemStore::new_with_options(base, options).map_err(|e| e.to_string())?;
+        Ok(UnsyncedFilesystem {
+            inner,
+            base: base.to_path_buf(),
+        })
+    }
+}
+
+impl ReadableStorageTraits for UnsyncedFilesystem {
+    fn get_partial_many<'a>(
+        &'a self,
+        key: &StoreKey,
+        byte_ranges: ByteRangeIterator<'a>,
+    ) -> Result<MaybeBytesIterator<'a>, StorageError> {
+        self.inner.get_partial_many(key, byte_ranges)
+    }
+
+    fn size_key(&self, key: &StoreKey) -> Result<Option<u64>, StorageError> {
+        self.inner.size_key(key)
+    }
+
+    fn supports_get_partial(&self) -> bool {
+        self.inner.supports_get_partial()
+    }
+}
+
+impl ListableStorageTraits for UnsyncedFilesystem {
+    fn list(&self) -> Result<StoreKeys, StorageError> {
+        self.inner.list()
+    }
+
+    fn list_prefix(&self, prefix: &StorePrefix) -> Result<StoreKeys, StorageError> {
+        self.inner.list_prefix(prefix)
+    }
+
+    fn list_dir(&self, prefix: &StorePrefix) -> Result<StoreKeysPrefixes, StorageError> {
+        self.inner.list_dir(prefix)
+    }
+
+    fn size_prefix(&self, prefix: &StorePrefix) -> Result<u64, StorageError> {
+        self.inner.size_prefix(prefix)
+    }
+}
+
+impl WritableStorageTraits for UnsyncedFilesystem {
+    fn set(&self, key: &StoreKey, value: Bytes) -> Result<(), StorageError> {
+        let path = self.base.join(key.as_str());
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        let mut temp = path.clone().into_os_string();
+        temp.push(format!(".{}.partial", std::process::id()));
+        let temp = PathBuf::from(temp);
+        let mut f = std::fs::File::create(&temp)?;
+        f.write_all(&value)?;
+        drop(f);
+        std::fs::rename(&temp, &path)?;
+        Ok(())
+    }
+
+    fn set_partial_many(
+        &self,
+        key: &StoreKey,
+        offset_values: OffsetBytesIterator,
+    ) -> Result<(), StorageError> {
+        self.inner.set_partial_many(key, offset_values)
+    }
+
+    fn erase(&self, key: &StoreKey) -> Result<(), StorageError> {
+        self.inner.erase(key)
+    }
+
+    fn erase_prefix(&self, prefix: &StorePrefix) -> Result<(), StorageError> {
+        self.inner.erase_prefix(prefix)
+    }
+
+    fn supports_set_partial(&self) -> bool {
+        self.inner.supports_set_partial()
+    }
+}
