@@ -174,10 +174,11 @@ pub fn ingest(
 
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
-    // A column in flight holds about four column-sized buffers (its voxels, the shard being
-    // built, zarrs' encoded output, its mapped trace pages): the batch, which bounds how many run
-    // at once, is what the budget allows, at most one per thread.
-    let batch = ((options.memory / (4 * column_bytes).max(1)) as usize)
+    // A column in flight holds about six column-sized buffers at its peak (its voxels, the shard
+    // being built, zarrs' encoded bricks and output, its mapped trace pages, and the pages the
+    // kernel maps around them): the batch, which bounds how many run at once, is what the budget
+    // allows, at most one per thread. zarrs still encodes a column's bricks in parallel.
+    let batch = ((options.memory / (6 * column_bytes).max(1)) as usize)
         .clamp(1, rayon::current_num_threads());
     let index = order
         .iter()
