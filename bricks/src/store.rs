@@ -704,6 +704,28 @@ impl Volume {
         })
     }
 
+    /// Writes column (ci, cj) of an f32 volume from a buffer already in shard shape
+    /// (brick × brick × samples rounded up to bricks, C order, the canonical NaN outside the
+    /// volume and where invalid): no copy is made. Other encodings use [`Volume::write_column`].
+    pub fn write_shard(&self, level: usize, column: [usize; 2], shard: &[f32]) -> Result<()> {
+        let grid = *self.check_level(level)?;
+        let b = grid.brick;
+        let depth = grid.shape[2].div_ceil(b) * b;
+        if self.encoding != Encoding::F32 || shard.len() != b * b * depth {
+            return Err(BrickError::Request(format!(
+                "write_shard needs an f32 volume and {} values, got {}",
+                b * b * depth,
+                shard.len()
+            )));
+        }
+        self.arrays[level]
+            .store_chunk(&[column[0] as u64, column[1] as u64, 0], shard)
+            .map_err(|e| BrickError::Format {
+                path: self.path.clone(),
+                problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
+            })
+    }
+
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
     pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
         self.check_level(level)?;

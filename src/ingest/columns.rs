@@ -32,9 +32,12 @@ pub fn columns_in_order(grid: &BrickGrid) -> Vec<[usize; 2]> {
 /// One column's voxels and trace headers, read from the file.
 pub struct ColumnData {
     pub column: [usize; 2],
-    /// (inlines, crosslines, samples) of the column's extent; NaN where a trace is missing or a
-    /// sample is NaN or infinite (invalid).
+    /// In shard shape (brick × brick × samples rounded up to bricks), so that it is written as
+    /// it is; the canonical NaN outside the column's extent, where a trace is missing, and for
+    /// NaN or infinite samples (invalid).
     pub voxels: Array3<f32>,
+    /// (inlines, crosslines, samples) of the column inside the volume.
+    pub extent: [usize; 3],
     /// The raw headers (all of each trace's header bytes), zeros where a trace is missing,
     /// padded to brick × brick traces.
     pub headers: Vec<u8>,
@@ -54,7 +57,7 @@ pub fn read_column(
     let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
     let hb = file.layout.header_bytes;
     let b = grid.brick;
-    let mut voxels = Array3::from_elem([ni, nj, ns], f32::NAN);
+    let mut voxels = Array3::from_elem([b, b, ns.div_ceil(b) * b], f32::NAN);
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;
     let mut runs: Vec<std::ops::Range<u64>> = Vec::new();
@@ -66,7 +69,7 @@ pub fn read_column(
             let raw = file.trace_bytes(t)?;
             headers[(i * b + j) * hb..][..hb].copy_from_slice(&raw[..hb]);
             let out = voxels
-                .slice_mut(ndarray::s![i, j, ..])
+                .slice_mut(ndarray::s![i, j, ..ns])
                 .into_slice()
                 .expect("contiguous trace");
             file.layout
@@ -90,9 +93,18 @@ pub fn read_column(
     Ok(ColumnData {
         column,
         voxels,
+        extent: [ni, nj, ns],
         headers,
         traces,
     })
+}
+
+impl ColumnData {
+    /// The column's voxels inside the volume.
+    pub fn view(&self) -> ndarray::ArrayView3<'_, f32> {
+        let [a, b, c] = self.extent;
+        self.voxels.slice(ndarray::s![..a, ..b, ..c])
+    }
 }
 
 #[cfg(test)]

@@ -286,13 +286,20 @@ fn process_column(
             r
         });
     }
-    volume.write_column(0, column, data.voxels.view())?;
-    if data.traces > 0 {
-        headers.store_chunk(&[column[0] as u64, column[1] as u64, 0], data.headers)?;
+    if encoding == Encoding::F32 {
+        volume.write_shard(0, column, data.voxels.as_slice().expect("standard layout"))?;
+    } else {
+        volume.write_column(0, column, data.view())?;
     }
-    let stats = column_stats(grid, column, &data.voxels);
-    accumulators.add(&data.voxels);
-    let halved = halve(data.voxels.view());
+    if data.traces > 0 {
+        headers.store_chunk(
+            &[column[0] as u64, column[1] as u64, 0],
+            std::mem::take(&mut data.headers),
+        )?;
+    }
+    let stats = column_stats(grid, column, data.view());
+    accumulators.add(data.view());
+    let halved = halve(data.view());
     Ok(ColumnResult {
         column,
         stats,
@@ -304,7 +311,11 @@ fn process_column(
 
 /// Brick statistics of one column, brick by brick down the samples (trace by trace, over
 /// contiguous segments).
-fn column_stats(grid: &BrickGrid, _column: [usize; 2], voxels: &Array3<f32>) -> Vec<BrickStats> {
+fn column_stats(
+    grid: &BrickGrid,
+    _column: [usize; 2],
+    voxels: ndarray::ArrayView3<f32>,
+) -> Vec<BrickStats> {
     let b = grid.brick;
     let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
     for trace in voxels.rows() {
@@ -374,7 +385,7 @@ impl ThreadAccumulators {
         }
     }
 
-    fn add(&self, voxels: &Array3<f32>) {
+    fn add(&self, voxels: ndarray::ArrayView3<f32>) {
         let i = rayon::current_thread_index()
             .unwrap_or(self.slots.len() - 1)
             .min(self.slots.len() - 1);
@@ -554,8 +565,8 @@ fn rebuild(
                 [e[0].0, e[1].0, 0],
                 [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]],
             )?;
-            accumulators.add(&voxels);
-            Ok(column_stats(&grid, c, &voxels))
+            accumulators.add(voxels.view());
+            Ok(column_stats(&grid, c, voxels.view()))
         })
         .collect::<Result<_, BrickError>>()?;
     for (n, s) in rebuilt.into_iter().enumerate() {
