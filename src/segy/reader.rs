@@ -477,17 +477,20 @@ impl SegyFile {
     /// Hands the mapped pages of `traces` back to the kernel (a no-op when not mapped). Call it
     /// only when no slice into those traces is alive; a later read maps them again.
     ///
-    /// The range is widened by the kernel's fault-around window (64 KiB each side): a fault maps
-    /// the cached pages around it too, and those would otherwise stay mapped. Releasing pages
-    /// another thread still reads is harmless: they fault back in.
+    /// The range is widened to 2 MiB boundaries: a fault maps the cached pages around it too (the
+    /// kernel's fault-around, and whole large folios of a file that was just written), and those
+    /// would otherwise stay mapped. Releasing pages another thread still reads is harmless: they
+    /// fault back in.
     pub fn release_traces(&self, traces: Range<u64>) {
-        const FAULT_AROUND: u64 = 64 << 10;
+        const ALIGN: u64 = 2 << 20;
         if traces.start < traces.end && traces.end <= self.layout.traces {
-            let start = self
+            let start = self.layout.trace_offset(traces.start) / ALIGN * ALIGN;
+            let end = self
                 .layout
-                .trace_offset(traces.start)
-                .saturating_sub(FAULT_AROUND);
-            let end = (self.layout.trace_offset(traces.end) + FAULT_AROUND).min(self.len);
+                .trace_offset(traces.end)
+                .div_ceil(ALIGN)
+                .saturating_mul(ALIGN)
+                .min(self.len);
             self.source.release(start, (end - start) as usize);
         }
     }
