@@ -13,15 +13,21 @@ in /proc/PID/status, sampled every 20 ms (the child process only; a spike
 shorter than that can be missed). MB here means 10^6 bytes.
 
 Also importable: measure(cmd) returns the same dict plus the child's stdout
-and stderr, for the section scripts.
+and stderr, for the section scripts, and so are the helpers they share:
+timed()/summarize() for repeated runs, warm_read()/residency() for the page
+cache, rm() for tool outputs.
 """
 import json
 import os
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+
+import report
 
 SAMPLE_S = 0.02
 
@@ -71,6 +77,58 @@ def measure(cmd, cwd=None, env=None):
             "stdout": out.read().decode(errors="replace"),
             "stderr": err.read().decode(errors="replace"),
         }
+
+
+def summarize(runs):
+    """Collapse repeated measure() results: median wall, peak memory over the
+    runs, the last run (for its output); the first failure wins instead."""
+    for r in runs:
+        if r["rc"] != 0:
+            return {"error": f"rc={r['rc']}: "
+                             f"{report.error_summary(r['stderr'] + chr(10) + r['stdout'])}"}
+    walls = [r["wall_s"] for r in runs]
+    return {"walls": walls, "median": statistics.median(walls),
+            "rss": max(r["max_rss_mb"] for r in runs),
+            "anon": max(r["anon_mb"] for r in runs),
+            "file": max(r["file_mb"] for r in runs), "last": runs[-1]}
+
+
+def timed(cmd, reps, cleanup=None, cwd=None):
+    """Run cmd reps times (stopping at a failure, calling cleanup() after each run)."""
+    runs = []
+    for _ in range(reps):
+        runs.append(measure(cmd, cwd=cwd))
+        if cleanup:
+            cleanup()
+        if runs[-1]["rc"] != 0:
+            break
+    return summarize(runs)
+
+
+def warm_read(path):
+    """Read the file once (16 MiB blocks) into the page cache; return seconds."""
+    t0 = time.perf_counter()
+    with open(path, "rb", buffering=0) as f:
+        while f.read(16 << 20):
+            pass
+    return time.perf_counter() - t0
+
+
+def residency(path):
+    """fincore's resident fraction of the file, e.g. '100%', or '?'."""
+    out = report.sh(f"fincore --bytes --noheadings --output RES,SIZE '{path}'").split()
+    try:
+        return f"{100 * int(out[0]) / int(out[1]):.0f}%"
+    except (IndexError, ValueError):
+        return "?"
+
+
+def rm(path):
+    """Delete a tool's output (a file or a directory store) if present."""
+    if os.path.isdir(path):
+        shutil.rmtree(path, ignore_errors=True)
+    elif os.path.exists(path):
+        os.remove(path)
 
 
 def main():

@@ -3,7 +3,7 @@
 
 Called by bench/run after the surveys exist (it generates nothing itself):
 
-    segy_bench.py --seisocc BIN --reps N --ingest-reps M --out BLOCK.md IBM.sgy IEEE.sgy
+    segy_bench.py --seisocc BIN --reps N --out BLOCK.md IBM.sgy IEEE.sgy
 
 For each survey (IBM float, IEEE float):
   1. warm-up: read the whole file once so every tool then reads from the page
@@ -11,55 +11,23 @@ For each survey (IBM float, IEEE float):
   2. one untimed run of each statistics tool (also a warm-up), whose numbers
      cross-check seisocc's statistics against numpy's;
   3. N timed repetitions, alternating segyio / seisocc, each a fresh child
-     measured by measure.py (wall time, ru_maxrss);
-  4. ingest peers for context: OpenVDS SEGYImport -> .vds and MDIO
-     segy_to_mdio -> .mdio, M runs each, output deleted after every run.
+     measured by measure.py (wall time, ru_maxrss).
+(Conversion into stores, seisocc ingest and its peers, is section `ingest`.)
 Writes the Markdown block for RESULTS.md to --out; exit 1 if a statistics
 tool (segyio or seisocc) failed, after writing the block.
 """
 import argparse
 import json
 import os
-import shutil
-import statistics
 import sys
-import time
 
 import report
-from measure import measure
+from measure import measure, residency, summarize, warm_read
+from report import ROOT, mbps, rel, rss_split, shell_line
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
 PY = sys.executable  # the bench venv's python
 GOAL = "seisocc ≥ segyio speed on IEEE, ≥ 2× on IBM; seisocc peak RSS < 100 MB"
-
-
-def rel(p):
-    """A path as shown in the report: relative to the repo root when inside it."""
-    p = os.path.abspath(p)
-    return os.path.relpath(p, ROOT) if p.startswith(ROOT + os.sep) else p
-
-
-def shell_line(cmd):
-    return " ".join(rel(c) if os.path.exists(c) or c.startswith(ROOT) else c for c in cmd)
-
-
-def warm_read(path):
-    """Read the file once (16 MiB blocks) into the page cache; return seconds."""
-    t0 = time.perf_counter()
-    with open(path, "rb", buffering=0) as f:
-        while f.read(16 << 20):
-            pass
-    return time.perf_counter() - t0
-
-
-def residency(path):
-    """fincore's resident fraction of the file, e.g. '100%', or '?'."""
-    out = report.sh(f"fincore --bytes --noheadings --output RES,SIZE '{path}'").split()
-    try:
-        return f"{100 * int(out[0]) / int(out[1]):.0f}%"
-    except (IndexError, ValueError):
-        return "?"
 
 
 def find_stats(obj):
@@ -98,26 +66,6 @@ def cross_check(seisocc_out, segyio_out):
     return "; ".join(parts) or "not compared: no numeric min/max/mean/rms"
 
 
-def timed(cmd, reps, cleanup=None):
-    """Run cmd reps times (stopping at a failure), then summarize()."""
-    runs = []
-    for _ in range(reps):
-        runs.append(measure(cmd, cwd=ROOT))
-        if cleanup:
-            cleanup()
-        if runs[-1]["rc"] != 0:
-            break
-    return summarize(runs)
-
-
-def rm(path):
-    """Delete an ingest output (a file or a directory store) if present."""
-    if os.path.isdir(path):
-        shutil.rmtree(path, ignore_errors=True)
-    elif os.path.exists(path):
-        os.remove(path)
-
-
 def bench_one(path, a, cmds):
     """All measurements for one survey file; returns a result dict."""
     size = os.path.getsize(path)
@@ -142,39 +90,7 @@ def bench_one(path, a, cmds):
         seg_runs.append(measure(seg_cmd, cwd=ROOT))
         sei_runs.append(measure(sei_cmd, cwd=ROOT))
     res["segyio"], res["seisocc"] = summarize(seg_runs), summarize(sei_runs)
-
-    # Ingest peers, for context only; their outputs go to bench/work and are deleted.
-    stem = os.path.splitext(path)[0]
-    vds, mdio = stem + ".vds", stem + ".mdio"
-    vds_cmd = [os.path.join(os.path.dirname(PY), "SEGYImport"), "--vdsfile", vds,
-               "-q", "--disable-print-text-header", path]
-    mdio_cmd = [PY, os.path.join(HERE, "mdio_ingest.py"), path, mdio]
-    cmds += [shell_line(vds_cmd), shell_line(mdio_cmd)]
-    res["openvds"] = timed(vds_cmd, a.ingest_reps, cleanup=lambda: rm(vds))
-    res["mdio"] = timed(mdio_cmd, a.ingest_reps, cleanup=lambda: rm(mdio))
     return res
-
-
-def summarize(runs):
-    """Collapse repeated measure() results; the first failure wins."""
-    for r in runs:
-        if r["rc"] != 0:
-            return {"error": f"rc={r['rc']}: "
-                             f"{report.error_summary(r['stderr'] + chr(10) + r['stdout'])}"}
-    walls = [r["wall_s"] for r in runs]
-    return {"walls": walls, "median": statistics.median(walls),
-            "rss": max(r["max_rss_mb"] for r in runs),
-            "anon": max(r["anon_mb"] for r in runs),
-            "file": max(r["file_mb"] for r in runs), "last": runs[-1]}
-
-
-def rss_split(t):
-    """The sampled anonymous / file-backed peaks as one cell."""
-    return f"{t['anon']:.1f} / {t['file']:.1f}"
-
-
-def mbps(size, t):
-    return size / 1e6 / t["median"]
 
 
 def stat_rows(res):
@@ -194,25 +110,6 @@ def stat_rows(res):
             ratio = f"{res['segyio']['median'] / t['median']:.2f}×"
         rows.append([fmt, label, t["median"], ", ".join(f"{w:.2f}" for w in t["walls"]),
                      mbps(size, t), t["rss"], rss_split(t), ratio])
-    return rows
-
-
-def ingest_rows(res):
-    rows = []
-    for tool, label in (("openvds", "OpenVDS `SEGYImport` → .vds"),
-                        ("mdio", "MDIO `segy_to_mdio` → .mdio")):
-        t = res[tool]
-        if "error" in t:
-            rows.append([res["label"], label, t["error"], "", "", "", "", ""])
-            continue
-        notes = ""
-        if tool == "mdio":
-            try:
-                notes = "; ".join(json.loads(t["last"]["stdout"].strip().splitlines()[-1])["notes"])
-            except (ValueError, KeyError, IndexError):
-                pass
-        rows.append([res["label"], label, t["median"], ", ".join(f"{w:.2f}" for w in t["walls"]),
-                     mbps(res["size"], t), t["rss"], rss_split(t), notes])
     return rows
 
 
@@ -245,31 +142,10 @@ def goals(results):
     return [f"Goal: {GOAL}. Overall: **{'met' if all_ok else 'NOT met'}**."] + lines
 
 
-def versions(seisocc):
-    from importlib.metadata import version, PackageNotFoundError
-    out = []
-    for pkg in ("segyio", "numpy", "openvds", "multidimio"):
-        try:
-            out.append(f"{pkg} {version(pkg)}")
-        except PackageNotFoundError:
-            out.append(f"{pkg} **NOT INSTALLED**")
-    sv = report.sh(f"'{seisocc}' --version") or "(no --version output)"
-    git = report.sh(f"git -C '{ROOT}' rev-parse --short HEAD 2>/dev/null") or "no commit"
-    if report.sh(f"git -C '{ROOT}' status --porcelain -- src Cargo.toml Cargo.lock"):
-        git += ", uncommitted changes in src/Cargo"
-    lines = [f"- versions: {sv} (git {git}), " + ", ".join(out) + f", Python {sys.version.split()[0]}"]
-    failures = os.path.join(sys.prefix, ".install-failures")  # written by bench/run
-    if os.path.exists(failures) and open(failures).read().strip():
-        lines.append("- **WARNING: these peers could not be installed, their rows below are "
-                     f"errors: {', '.join(open(failures).read().split())}**")
-    return lines
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seisocc", required=True)
     ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--ingest-reps", type=int, default=3)
     ap.add_argument("--out", required=True)
     ap.add_argument("ibm")
     ap.add_argument("ieee")
@@ -294,7 +170,8 @@ def main():
     hdr = ["format", "tool", "median wall s", "runs (s)", "MB/s", "peak RSS MB",
            "anon / file MB", "seisocc/segyio speed"]
     out = ["## segy: whole-survey read, seisocc vs segyio", ""]
-    out += report.machine_lines() + [report.load_line(load_start)] + versions(a.seisocc) + [""]
+    out += report.machine_lines() + [report.load_line(load_start)]
+    out += report.versions(a.seisocc, ("segyio", "numpy")) + [""]
     out += [f"Survey: synthetic `layers`, {dims}; {sizes}.",
             f"Each tool: one untimed warm-up run, then {a.reps} timed runs (median shown), "
             "each in a fresh child process; wall time is the whole process "
@@ -314,12 +191,7 @@ def main():
     out += ["Statistics cross-check (seisocc vs numpy float64 on segyio's cube):", ""]
     out += [f"- {r['label']}: {r['check']}" for r in results] + [""]
     out += goals(results) + [""]
-    out += ["### ingest peers (for the store issue)", "",
-            f"Conversion tools, not statistics: SEG-Y → their own store, {a.ingest_reps} "
-            "run(s) each, output written to bench/work and deleted after each run.", ""]
-    out += [report.md_table(["format", "tool", "median wall s", "runs (s)", "MB/s",
-                             "peak RSS MB", "anon / file MB", "notes"],
-                            [row for r in results for row in ingest_rows(r)])]
+    out += ["Conversion into stores (seisocc ingest, OpenVDS, MDIO) is section `ingest`."]
     with open(a.out, "w") as f:
         f.write("\n".join(out))
     failed = any("error" in r[t] for r in results for t in ("segyio", "seisocc"))
