@@ -297,7 +297,7 @@ fn process_column(
             std::mem::take(&mut data.headers),
         )?;
     }
-    let stats = column_stats(grid, column, data.view());
+    let stats = column_stats(grid, data.view());
     accumulators.add(data.view());
     let halved = halve(data.view());
     Ok(ColumnResult {
@@ -311,11 +311,7 @@ fn process_column(
 
 /// Brick statistics of one column, brick by brick down the samples (trace by trace, over
 /// contiguous segments).
-fn column_stats(
-    grid: &BrickGrid,
-    _column: [usize; 2],
-    voxels: ndarray::ArrayView3<f32>,
-) -> Vec<BrickStats> {
+fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<BrickStats> {
     let b = grid.brick;
     let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
     for trace in voxels.rows() {
@@ -566,7 +562,7 @@ fn rebuild(
                 [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]],
             )?;
             accumulators.add(voxels.view());
-            Ok(column_stats(&grid, c, voxels.view()))
+            Ok(column_stats(&grid, voxels.view()))
         })
         .collect::<Result<_, BrickError>>()?;
     for (n, s) in rebuilt.into_iter().enumerate() {
