@@ -5,12 +5,14 @@
 //! - [`segy`]: SEG-Y reading, geometry and writing;
 //! - [`stats`]: amplitude statistics over every sample, in one parallel pass;
 //! - [`synth`]: deterministic synthetic surveys written as SEG-Y;
+//! - [`per_thread`]: per-thread accumulators for parallel folds;
 //! - [`info`]: the survey report behind `seisocc info`;
 //! - [`store_info`]: the report behind `seisocc info STORE.zarr`;
 //! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics.
 
 pub mod info;
 pub mod ingest;
+pub mod per_thread;
 pub mod segy;
 pub mod stats;
 pub mod store_info;

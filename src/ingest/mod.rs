@@ -17,7 +17,6 @@ pub mod journal;
 pub mod pyramid;
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 use ndarray::Array3;
 use rayon::prelude::*;
@@ -27,6 +26,7 @@ use bricks::{
     halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
 };
 
+use crate::per_thread::PerThread;
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
 
@@ -368,45 +368,35 @@ fn cascade(
 }
 
 /// Per-thread histogram accumulators (4 MiB each), merged at the end.
-struct ThreadAccumulators {
-    slots: Vec<Mutex<Option<StatsAccumulator>>>,
-}
+#[derive(Default)]
+struct ThreadAccumulators(PerThread<StatsAccumulator>);
 
 impl ThreadAccumulators {
     fn new() -> Self {
-        ThreadAccumulators {
-            slots: (0..rayon::current_num_threads() + 1)
-                .map(|_| Mutex::new(None))
-                .collect(),
-        }
+        Self::default()
     }
 
     fn add(&self, voxels: ndarray::ArrayView3<f32>) {
-        let i = rayon::current_thread_index()
-            .unwrap_or(self.slots.len() - 1)
-            .min(self.slots.len() - 1);
-        let mut slot = self.slots[i].lock().unwrap_or_else(|p| p.into_inner());
-        let acc = slot.get_or_insert_with(StatsAccumulator::new);
-        let mut valid = Vec::new();
-        for trace in voxels.rows() {
-            let t = trace.as_slice().expect("contiguous");
-            // Invalid voxels (NaN: missing traces, NaN/Inf samples) are left out of the counts.
-            if t.iter().any(|v| v.is_nan()) {
-                valid.clear();
-                valid.extend(t.iter().copied().filter(|v| !v.is_nan()));
-                acc.add(&valid);
-            } else {
-                acc.add(t);
+        self.0.with(StatsAccumulator::new, |acc| {
+            let mut valid = Vec::new();
+            for trace in voxels.rows() {
+                let t = trace.as_slice().expect("contiguous");
+                // Invalid voxels (NaN: missing traces, NaN/Inf samples) are left out of the counts.
+                if t.iter().any(|v| v.is_nan()) {
+                    valid.clear();
+                    valid.extend(t.iter().copied().filter(|v| !v.is_nan()));
+                    acc.add(&valid);
+                } else {
+                    acc.add(t);
+                }
             }
-        }
+        })
     }
 
-    fn total(&self) -> StatsAccumulator {
+    fn total(self) -> StatsAccumulator {
         let mut total = StatsAccumulator::new();
-        for s in &self.slots {
-            if let Some(a) = s.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
-                total.merge(a);
-            }
+        for a in self.0.into_values() {
+            total.merge(&a);
         }
         total
     }

@@ -524,9 +524,7 @@ impl SegyFile {
         let tb = layout.trace_bytes as u64;
         let per_window = (WINDOW_BYTES / tb).max(1);
         let per_task = (TASK_BYTES / tb).max(1);
-        let slots: Vec<Mutex<Option<A>>> = (0..rayon::current_num_threads() + 1)
-            .map(|_| Mutex::new(None))
-            .collect();
+        let accumulators = crate::per_thread::PerThread::new();
         let failure: Mutex<Option<std::io::Error>> = Mutex::new(None);
         let mut start = traces.start;
         while start < traces.end {
@@ -541,11 +539,6 @@ impl SegyFile {
                 .map(|s| s..(s + per_task).min(end))
                 .collect();
             tasks.into_par_iter().for_each(|task| {
-                let slot = &slots[rayon::current_thread_index()
-                    .unwrap_or(slots.len() - 1)
-                    .min(slots.len() - 1)];
-                let mut guard = slot.lock().unwrap_or_else(|p| p.into_inner());
-                let acc = guard.get_or_insert_with(&init);
                 let mut buf = Vec::new();
                 let mut samples = vec![0f32; layout.samples];
                 let bytes = match self.source.read_at(
@@ -562,19 +555,21 @@ impl SegyFile {
                         return;
                     }
                 };
-                for (k, trace) in bytes.chunks_exact(tb as usize).enumerate() {
-                    layout.format.decode(
-                        layout.endian,
-                        &trace[layout.header_bytes..],
-                        &mut samples,
-                    );
-                    fold(
-                        acc,
-                        task.start + k as u64,
-                        TraceHeader::new(trace, layout.endian),
-                        &samples,
-                    );
-                }
+                accumulators.with(&init, |acc| {
+                    for (k, trace) in bytes.chunks_exact(tb as usize).enumerate() {
+                        layout.format.decode(
+                            layout.endian,
+                            &trace[layout.header_bytes..],
+                            &mut samples,
+                        );
+                        fold(
+                            acc,
+                            task.start + k as u64,
+                            TraceHeader::new(trace, layout.endian),
+                            &samples,
+                        );
+                    }
+                });
             });
             if let Some(e) = failure.lock().unwrap_or_else(|p| p.into_inner()).take() {
                 return Err(self.io_error(e));
@@ -584,10 +579,7 @@ impl SegyFile {
             progress((end - start) * tb);
             start = end;
         }
-        Ok(slots
-            .into_iter()
-            .filter_map(|m| m.into_inner().unwrap_or_else(|p| p.into_inner()))
-            .collect())
+        Ok(accumulators.into_values())
     }
 
     /// Reads `f(trace, header)` for every trace header in `traces`, in parallel and in order,
