@@ -276,15 +276,7 @@ def main():
     load_start = os.getloadavg()
     budget_text, budget = default_budget(a.seisocc)
 
-    cmds, results = [], []
-    for label, path in (("IBM", a.ibm), ("IEEE", a.ieee)):
-        gen = path + ".cmd"  # written by bench/run next to the survey it generated
-        if os.path.exists(gen):
-            cmds.append(open(gen).read().strip())
-        print(f"ingest: {label} {rel(path)} ...", file=sys.stderr, flush=True)
-        r = bench_one(os.path.abspath(path), a, cmds)
-        r["label"] = label
-        results.append(r)
+    cmds, results = report.run_surveys("ingest", a, bench_one)
 
     sizes = ", ".join(f"{r['label']} {rel(r['path'])} {r['size'] / 1e6:.1f} MB "
                       f"(data rms {r['data_rms'] or float('nan'):.4g})" for r in results)

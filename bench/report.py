@@ -158,3 +158,21 @@ def main():
 
 if __name__ == "__main__":
     main()
+
+
+def run_surveys(section, a, bench_one):
+    """Runs bench_one over the IBM and IEEE surveys of `a`; returns (commands, results).
+
+    The commands start with the `seisocc synth` lines bench/run recorded beside each survey.
+    """
+    cmds, results = [], []
+    for label, path in (("IBM", a.ibm), ("IEEE", a.ieee)):
+        gen = path + ".cmd"  # written by bench/run next to the survey it generated
+        if os.path.exists(gen):
+            with open(gen) as fh:
+                cmds.append(fh.read().strip())
+        print(f"{section}: {label} {rel(path)} ...", file=sys.stderr, flush=True)
+        r = bench_one(os.path.abspath(path), a, cmds)
+        r["label"] = label
+        results.append(r)
+    return cmds, results

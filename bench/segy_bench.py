@@ -153,15 +153,7 @@ def main():
     a.seisocc = os.path.abspath(a.seisocc)
     load_start = os.getloadavg()
 
-    cmds, results = [], []
-    for label, path in (("IBM", a.ibm), ("IEEE", a.ieee)):
-        gen = path + ".cmd"  # written by bench/run next to the survey it generated
-        if os.path.exists(gen):
-            cmds.append(open(gen).read().strip())
-        print(f"segy: {label} {rel(path)} ...", file=sys.stderr, flush=True)
-        r = bench_one(os.path.abspath(path), a, cmds)
-        r["label"] = label
-        results.append(r)
+    cmds, results = report.run_surveys("segy", a, bench_one)
 
     sizes = ", ".join(f"{r['label']} {rel(r['path'])} {r['size'] / 1e6:.1f} MB" for r in results)
     shape = next((r["shape"] for r in results if r["shape"]), None)
