@@ -63,6 +63,17 @@ def cross_check(seisocc_out, segyio_out):
             a, b = float(mine[k]), ref[k]
             ok = abs(a - b) <= 1e-5 * max(1.0, abs(b))
             parts.append(f"{k} {a:.6g} vs {b:.6g} {'ok' if ok else 'MISMATCH'}")
+    # Percentiles come from seisocc's histogram (a fast path): report how far they are from
+    # numpy's, relative to the data's range, against the documented bound (2^-10 relative).
+    worst = None
+    for p in mine.get("percentiles", []):
+        want = ref.get("percentiles", {}).get(str(float(p["percent"])))
+        if want is not None:
+            rel_err = abs(p["value"] - want) / max(abs(want), 1e-30)
+            worst = rel_err if worst is None else max(worst, rel_err)
+    if worst is not None:
+        parts.append(f"percentiles 0.1/1/50/99/99.9: worst relative error {worst:.2e} "
+                     f"{'ok' if worst <= 2 ** -10 else 'ABOVE the 2^-10 bound'}")
     return "; ".join(parts) or "not compared: no numeric min/max/mean/rms"
 
 

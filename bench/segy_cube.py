@@ -5,7 +5,7 @@
 
 Prints one JSON line: the cube shape and dtype, and the in-process seconds of
 the cube() call alone (the harness times the whole process from outside).
-With --stats it also prints min/max/mean/rms in float64 (used once, untimed,
+With --stats it also prints min/max/mean/rms in float64 and the percentiles (used once, untimed,
 to cross-check seisocc's numbers; not part of the timed runs).
 """
 import json
@@ -14,6 +14,9 @@ import time
 
 import numpy as np
 import segyio
+
+
+PERCENTILES = [0.1, 1.0, 50.0, 99.0, 99.9]
 
 
 def main():
@@ -25,7 +28,10 @@ def main():
     if "--stats" in sys.argv[2:]:
         d = cube.astype(np.float64)
         out["stats"] = {"min": float(d.min()), "max": float(d.max()),
-                        "mean": float(d.mean()), "rms": float(np.sqrt((d * d).mean()))}
+                        "mean": float(d.mean()), "rms": float(np.sqrt((d * d).mean())),
+                        # numpy's linear percentiles, the definition seisocc approximates
+                        "percentiles": {str(p): float(v) for p, v in zip(
+                            PERCENTILES, np.percentile(cube.ravel(), PERCENTILES))}}
     print(json.dumps(out))
 
 
