@@ -8,11 +8,16 @@
 //! - [`per_thread`]: per-thread accumulators for parallel folds;
 //! - [`info`]: the survey report behind `seisocc info`;
 //! - [`store_info`]: the report behind `seisocc info STORE.zarr`;
-//! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics.
+//! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics;
+//! - [`region`]: subvolumes in survey units, resolved to voxel ranges;
+//! - [`occlusion`]: the occlusion attribute (mappings, masks, algorithms, brick by brick);
+//! - [`spectrum`]: the occlusion spectrum, a 2D histogram of (intensity, occlusion).
 
 pub mod info;
 pub mod ingest;
+pub mod occlusion;
 pub mod per_thread;
+pub mod region;
 pub mod segy;
 pub mod stats;
 pub mod store_info;

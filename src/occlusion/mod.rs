@@ -1,0 +1,412 @@
+//! The occlusion attribute (Correa & Ma 2009; the thesis, ch. 1.2, 5, 6.2):
+//! `O(x) = Σ_y w(y−x)·M(S(y)) / Σ_y w(y−x)` over a mask, M a visibility mapping of the
+//! normalised intensity S.
+//!
+//! This module owns the parameters and one entry point per unit of work:
+//! [`occlusion_tile`] computes the interior of a tile that carries a halo of the mask's radii
+//! (what the store driver in [`volume`] feeds it brick by brick), and [`occlusion_of`] a whole
+//! in-memory volume. The kernels:
+//! - [`brute`]: f64, any mask — the reference;
+//! - [`cached`]: the thesis's cached sweep, box masks, with a choice of accumulator;
+//! - [`separable`]: running sums (box, O(1) per voxel) and 1D convolutions (Gaussian, distance
+//!   weights);
+//! - [`columns`]: ellipsoids and spheres by column prefix sums, O(r²) per voxel.
+//!
+//! Invalid voxels (missing traces, NaN, ±Inf, and outside the volume) never enter a sum; an
+//! invalid centre gives NaN. `zero` divides by the full mask weight, `normalized` by the weight
+//! of the valid voxels.
+
+pub mod brute;
+pub mod cached;
+pub mod columns;
+pub mod mapping;
+pub mod mask;
+pub mod prepare;
+pub mod separable;
+pub mod volume;
+
+use ndarray::{Array3, ArrayView3};
+
+pub use cached::Accumulator;
+pub use mapping::{Mapping, MappingError, Normalisation};
+pub use mask::{Mask, MaskShape};
+pub use prepare::Tile;
+
+use brute::Window;
+use prepare::{axis_counts, finish, fixed_point_scale, prepare, Denominator};
+use separable::{separable, Pass};
+
+/// What lies outside the volume, and what divides.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoundaryMode {
+    /// Outside counts as 0 and the divisor is the full mask weight (the thesis, OpenVDB).
+    Zero,
+    /// The divisor is the weight of the valid voxels (VTK).
+    Normalized,
+}
+
+/// Which kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// The fastest exact kernel for the mask.
+    Auto,
+    Brute,
+    Cached(Accumulator),
+    /// Separable running sums (box) or convolutions (Gaussian, distance weights).
+    Separable,
+    /// Column prefix sums (ellipsoid, sphere).
+    Columns,
+}
+
+impl Algorithm {
+    /// The name recorded in attributes and reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Algorithm::Auto => "auto",
+            Algorithm::Brute => "brute",
+            Algorithm::Cached(_) => "cached",
+            Algorithm::Separable => "separable",
+            Algorithm::Columns => "columns",
+        }
+    }
+}
+
+/// Everything that defines an occlusion volume.
+#[derive(Clone, Debug)]
+pub struct Params {
+    pub norm: Normalisation,
+    pub mapping: Mapping,
+    pub mask: Mask,
+    pub boundary: BoundaryMode,
+    pub algorithm: Algorithm,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ParamsError {
+    #[error(
+        "--algorithm {algorithm} works with box masks without distance weights; use brute, or auto"
+    )]
+    CachedNeedsBox { algorithm: &'static str },
+    #[error("--algorithm {algorithm} does not compute a {mask} mask; use auto or brute")]
+    Unsupported {
+        algorithm: &'static str,
+        mask: &'static str,
+    },
+    #[error("radius {0} is larger than the largest supported ({max})", max = mask::MAX_RADIUS)]
+    Radius(usize),
+}
+
+impl Params {
+    /// The kernel `auto` stands for, or an error if the chosen one cannot do this mask.
+    pub fn resolved_algorithm(&self) -> Result<Algorithm, ParamsError> {
+        if let Some(&r) = self.mask.radii.iter().find(|&&r| r > mask::MAX_RADIUS) {
+            return Err(ParamsError::Radius(r));
+        }
+        let weighted = self.mapping.distance_sigma().is_some();
+        let mask_name = match self.mask.shape {
+            MaskShape::Box => "box",
+            MaskShape::Ellipsoid => "ellipsoid",
+            MaskShape::Gauss { .. } => "gauss",
+        };
+        let exact_box = self.mask.shape == MaskShape::Box && !weighted;
+        match self.algorithm {
+            Algorithm::Auto => Ok(match self.mask.shape {
+                MaskShape::Ellipsoid if !weighted => Algorithm::Columns,
+                MaskShape::Ellipsoid => Algorithm::Brute,
+                _ => Algorithm::Separable,
+            }),
+            Algorithm::Cached(_) if !exact_box => Err(ParamsError::CachedNeedsBox {
+                algorithm: "cached",
+            }),
+            Algorithm::Columns if self.mask.shape != MaskShape::Ellipsoid || weighted => {
+                Err(ParamsError::Unsupported {
+                    algorithm: "columns",
+                    mask: mask_name,
+                })
+            }
+            Algorithm::Separable if self.mask.shape == MaskShape::Ellipsoid => {
+                Err(ParamsError::Unsupported {
+                    algorithm: "separable",
+                    mask: mask_name,
+                })
+            }
+            a => Ok(a),
+        }
+    }
+
+    /// The numerator's separable 1D passes (x, y, z), when the mask is separable.
+    fn weights_1d(&self) -> Option<[Vec<f64>; 3]> {
+        let sigma = match (self.mask.shape, self.mapping.distance_sigma()) {
+            (MaskShape::Gauss { sigma }, None) => sigma,
+            (MaskShape::Box, Some(s)) => s,
+            // A Gaussian mask with a distance weight: the product of two Gaussians.
+            (MaskShape::Gauss { sigma }, Some(s)) => {
+                1.0 / (1.0 / (sigma * sigma) + 1.0 / (s * s)).sqrt()
+            }
+            _ => return None,
+        };
+        Some([0, 1, 2].map(|a| self.mask.axis_weights(a, sigma)))
+    }
+}
+
+/// Counters from one tile: what was computed, and what was skipped as invalid.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TileReport {
+    /// Output voxels written (valid or NaN).
+    pub voxels: u64,
+    /// Invalid voxels (NaN/Inf, missing traces) inside the volume that the tile read.
+    pub invalid_read: u64,
+    /// Samples the kernel took (brute and cached: the thesis's "texture samples").
+    pub samples: u64,
+    /// Cached sweep: steps in each of the four phases.
+    pub phases: [u64; 4],
+}
+
+/// Occlusion of the tile's interior: `tile.data` must carry a halo of the mask's radii on every
+/// side (NaN outside the volume). Returns the interior (shape: tile − 2·radii).
+pub fn occlusion_tile(
+    tile: &Tile,
+    params: &Params,
+) -> Result<(Array3<f32>, TileReport), ParamsError> {
+    let r = params.mask.radii;
+    let window = Window {
+        offset: r,
+        shape: [0, 1, 2].map(|a| tile.data.shape()[a].saturating_sub(2 * r[a])),
+    };
+    compute(tile, params, window)
+}
+
+/// Occlusion of a whole in-memory volume (tests, benches, small surveys). The brute force and
+/// the cached sweep read it as it is, as the thesis did (the mask starts outside the volume);
+/// the other kernels get a NaN halo.
+pub fn occlusion_of(
+    volume: ArrayView3<f32>,
+    params: &Params,
+) -> Result<(Array3<f32>, TileReport), ParamsError> {
+    let shape = [volume.shape()[0], volume.shape()[1], volume.shape()[2]];
+    match params.resolved_algorithm()? {
+        Algorithm::Brute | Algorithm::Cached(_) => compute(
+            &Tile {
+                data: volume,
+                origin: [0; 3],
+                volume: shape,
+            },
+            params,
+            Window {
+                offset: [0; 3],
+                shape,
+            },
+        ),
+        _ => {
+            let r = params.mask.radii;
+            let mut padded = Array3::from_elem([0, 1, 2].map(|a| shape[a] + 2 * r[a]), f32::NAN);
+            padded
+                .slice_mut(ndarray::s![
+                    r[0]..r[0] + shape[0],
+                    r[1]..r[1] + shape[1],
+                    r[2]..r[2] + shape[2]
+                ])
+                .assign(&volume);
+            occlusion_tile(
+                &Tile {
+                    data: padded.view(),
+                    origin: r.map(|r| -(r as isize)),
+                    volume: shape,
+                },
+                params,
+            )
+        }
+    }
+}
+
+fn compute(
+    tile: &Tile,
+    params: &Params,
+    window: Window,
+) -> Result<(Array3<f32>, TileReport), ParamsError> {
+    let algorithm = params.resolved_algorithm()?;
+    let mask = &params.mask;
+    let normalized = params.boundary == BoundaryMode::Normalized;
+    let exact = matches!(
+        algorithm,
+        Algorithm::Columns | Algorithm::Cached(Accumulator::Integer)
+    ) || (algorithm == Algorithm::Separable && params.weights_1d().is_none());
+    let scale = exact.then(|| fixed_point_scale(mask.box_voxels()));
+    let p = prepare(tile, params.norm, &params.mapping, scale, true);
+    let mut report = TileReport {
+        voxels: window.shape.iter().product::<usize>() as u64,
+        invalid_read: p.invalid_inside,
+        ..TileReport::default()
+    };
+    let mut den_field: Option<Vec<f64>> = None;
+    let num: Vec<f64> = match algorithm {
+        Algorithm::Brute => {
+            let (num, den, samples) = brute::brute_sums(
+                &p.v,
+                normalized.then_some(&p.valid[..]),
+                p.shape,
+                window,
+                mask,
+            );
+            report.samples = samples;
+            if normalized {
+                den_field = Some(den);
+            }
+            num
+        }
+        Algorithm::Cached(acc) => {
+            let (num, phases) =
+                cached::cached_sums(&p.v, p.shape, window, mask.radii, acc, mask.full_weight());
+            report.samples = phases.samples;
+            report.phases = phases.steps;
+            if acc == Accumulator::F32 {
+                // The thesis's arithmetic already divided by N.
+                let mut out = Array3::from_elem(window.shape, f32::NAN);
+                let div = if normalized {
+                    Some(
+                        cached::cached_sums(
+                            &p.valid,
+                            p.shape,
+                            window,
+                            mask.radii,
+                            Accumulator::Integer,
+                            1.0,
+                        )
+                        .0,
+                    )
+                } else {
+                    None
+                };
+                finish_into(
+                    &mut out,
+                    &num,
+                    match &div {
+                        Some(d) => Denominator::Field(d),
+                        None => Denominator::Constant(1.0),
+                    },
+                    1.0 / if normalized { mask.full_weight() } else { 1.0 },
+                    &p,
+                    window,
+                );
+                return Ok((out, report));
+            }
+            if normalized {
+                den_field = Some(box_counts(&p, tile, window, mask.radii, || {
+                    cached::cached_sums(
+                        &p.valid,
+                        p.shape,
+                        window,
+                        mask.radii,
+                        Accumulator::Integer,
+                        1.0,
+                    )
+                    .0
+                }));
+            }
+            num
+        }
+        Algorithm::Separable => match params.weights_1d() {
+            None => {
+                let passes = mask.radii.map(Pass::Running);
+                let (num, _) = separable(&p.v, p.shape, passes);
+                if normalized {
+                    den_field = Some(box_counts(&p, tile, window, mask.radii, || {
+                        separable(&p.valid, p.shape, passes).0
+                    }));
+                }
+                num
+            }
+            Some(w) => {
+                let passes = [Pass::Conv(&w[0]), Pass::Conv(&w[1]), Pass::Conv(&w[2])];
+                let (num, _) = separable(&p.v, p.shape, passes);
+                if normalized {
+                    den_field = Some(match mask.shape {
+                        MaskShape::Box => box_counts(&p, tile, window, mask.radii, || {
+                            separable(&p.valid, p.shape, mask.radii.map(Pass::Running)).0
+                        }),
+                        _ => separable(&p.valid, p.shape, passes).0,
+                    });
+                }
+                num
+            }
+        },
+        Algorithm::Columns => {
+            let (num, _) = columns::ellipsoid_sums(&p.v, p.shape, mask);
+            if normalized {
+                den_field = Some(if p.invalid_inside == 0 && p.outside == 0 {
+                    vec![mask.full_weight(); num.len()]
+                } else {
+                    columns::ellipsoid_sums(&p.valid, p.shape, mask).0
+                });
+            }
+            num
+        }
+        Algorithm::Auto => unreachable!("resolved"),
+    };
+    let mut out = Array3::from_elem(window.shape, f32::NAN);
+    let den = match &den_field {
+        Some(d) => Denominator::Field(d),
+        None => Denominator::Constant(mask.full_weight()),
+    };
+    finish_into(&mut out, &num, den, p.scale, &p, window);
+    Ok((out, report))
+}
+
+fn finish_into(
+    out: &mut Array3<f32>,
+    num: &[f64],
+    den: Denominator,
+    scale: f64,
+    p: &prepare::Prepared,
+    window: Window,
+) {
+    let [_, wy, wz] = window.shape;
+    let [_, ay, az] = p.shape;
+    let o = window.offset;
+    let valid = &p.valid;
+    finish(
+        num,
+        den,
+        scale,
+        |i| {
+            let (x, y, z) = (i / (wy * wz), (i / wz) % wy, i % wz);
+            valid[((x + o[0]) * ay + y + o[1]) * az + z + o[2]] > 0.0
+        },
+        out.as_slice_mut().expect("standard layout"),
+    );
+}
+
+/// Valid-voxel counts of a box: the product of per-axis in-volume counts when the tile holds
+/// no invalid voxel inside the volume (exact integers either way), else `count`.
+fn box_counts(
+    p: &prepare::Prepared,
+    tile: &Tile,
+    window: Window,
+    radii: [usize; 3],
+    count: impl FnOnce() -> Vec<f64>,
+) -> Vec<f64> {
+    if p.invalid_inside > 0 {
+        return count();
+    }
+    let c: Vec<Vec<f64>> = (0..3)
+        .map(|a| {
+            axis_counts(
+                tile.origin[a] + window.offset[a] as isize,
+                window.shape[a],
+                radii[a],
+                tile.volume[a],
+            )
+        })
+        .collect();
+    let mut out = Vec::with_capacity(window.shape.iter().product());
+    for &cx in &c[0] {
+        for &cy in &c[1] {
+            for &cz in &c[2] {
+                out.push(cx * cy * cz);
+            }
+        }
+    }
+    out
+}
