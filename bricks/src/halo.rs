@@ -95,6 +95,19 @@ pub fn brick_with_halo(
     let extent = grid.extent(b);
     let origin = [0, 1, 2].map(|a| extent[a].0 as isize - r as isize);
     let shape = [0, 1, 2].map(|a| extent[a].1 - extent[a].0 + 2 * r);
+    window(source, grid, origin, shape, boundary)
+}
+
+/// Any box of voxels, `shape` voxels from `origin` (which may lie outside the volume, in any
+/// part), assembled from the bricks it touches with `boundary` outside the volume: a brick
+/// with per-axis halos, or a compute tile larger than a brick.
+pub fn window(
+    source: &dyn BrickSource,
+    grid: &BrickGrid,
+    origin: [isize; 3],
+    shape: [usize; 3],
+    boundary: Boundary,
+) -> Result<HaloBrick> {
     let outside = if boundary == Boundary::Zero {
         0.0
     } else {
@@ -108,13 +121,25 @@ pub fn brick_with_halo(
         for (bj, ys) in &segments[1] {
             for (bk, zs) in &segments[2] {
                 let brick = source.brick(grid, [*bi, *bj, *bk])?;
+                // Runs of consecutive samples on both sides copy as slices.
+                let runs = runs(zs);
                 for &(ox, sx) in xs {
                     for &(oy, sy) in ys {
-                        for &(oz, sz) in zs {
-                            data[[ox, oy, oz]] = match &brick {
-                                Some(v) => v[[sx, sy, sz]],
-                                None => f32::NAN,
-                            };
+                        let mut dst = data.slice_mut(ndarray::s![ox, oy, ..]);
+                        let dst = dst.as_slice_mut().expect("contiguous rows");
+                        match &brick {
+                            Some(v) => {
+                                let src = v.slice(ndarray::s![sx, sy, ..]);
+                                let src = src.as_slice().expect("contiguous rows");
+                                for &(o, s, n) in &runs {
+                                    dst[o..o + n].copy_from_slice(&src[s..s + n]);
+                                }
+                            }
+                            None => {
+                                for &(o, _, n) in &runs {
+                                    dst[o..o + n].fill(f32::NAN);
+                                }
+                            }
                         }
                     }
                 }
@@ -127,6 +152,18 @@ pub fn brick_with_halo(
         data,
         valid,
     })
+}
+
+/// (output offset, source offset, length) runs where both offsets advance together.
+fn runs(pairs: &[(usize, usize)]) -> Vec<(usize, usize, usize)> {
+    let mut out: Vec<(usize, usize, usize)> = Vec::new();
+    for &(o, s) in pairs {
+        match out.last_mut() {
+            Some((lo, ls, n)) if *lo + *n == o && *ls + *n == s => *n += 1,
+            _ => out.push((o, s, 1)),
+        }
+    }
+    out
 }
 
 /// A whole volume held in memory, as a brick source (for tests and small volumes).

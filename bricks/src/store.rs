@@ -417,6 +417,39 @@ impl Store {
         builder
     }
 
+    /// Replaces volume `name`'s group attributes (what produced it, its state), keeping the
+    /// layout entries (shape, brick, levels, encoding).
+    pub fn set_volume_attributes(&self, name: &str, mut attrs: Map<String, Value>) -> Result<()> {
+        let g = Group::open(self.zarr.clone(), &format!("/{name}"))
+            .map_err(|e| self.err(format!("no volume '{name}': {e}")))?;
+        for key in ["shape", "brick", "levels", "encoding"] {
+            if let Some(v) = g.attributes().get(key) {
+                attrs.insert(key.into(), v.clone());
+            }
+        }
+        GroupBuilder::new()
+            .attributes(attrs)
+            .build(self.zarr.clone(), &format!("/{name}"))
+            .map_err(|e| self.err(e))?
+            .store_metadata()
+            .map_err(|e| self.err(format!("cannot write volume '{name}': {e}")))
+    }
+
+    /// Deletes volume `name` (its group and every level) from disk.
+    pub fn remove_volume(&self, name: &str) -> Result<()> {
+        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+            return Err(BrickError::Request(format!(
+                "'{name}' is not a volume name"
+            )));
+        }
+        let dir = self.path.join(name);
+        std::fs::remove_dir_all(&dir).map_err(|e| BrickError::Io {
+            path: dir,
+            action: "cannot remove",
+            source: e,
+        })
+    }
+
     /// Opens volume `name`.
     pub fn volume(&self, name: &str) -> Result<Volume> {
         let g = Group::open(self.zarr.clone(), &format!("/{name}"))

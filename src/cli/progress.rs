@@ -18,3 +18,20 @@ pub fn bytes_bar(total: u64, message: &'static str) -> ProgressBar {
     bar.set_message(message);
     bar
 }
+
+/// A bar counting `total` items (voxels, bricks), shown only for work worth watching.
+pub fn count_bar(total: u64, message: &'static str) -> ProgressBar {
+    if total < 1 << 24 {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>10} [{bar:40}] {human_pos}/{human_len} voxels eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(message);
+    bar
+}

@@ -1,5 +1,5 @@
-//! Columns of bricks: their order (Morton, so that LOD parents complete early and few are
-//! pending), and gathering one column's traces from the SEG-Y file.
+//! Gathering one column of bricks' traces from the SEG-Y file (the column order, Morton, is
+//! [`crate::levels::columns_in_order`]).
 
 use ndarray::Array3;
 
@@ -7,27 +7,7 @@ use bricks::BrickGrid;
 
 use crate::segy::{Geometry, SegyError, SegyFile};
 
-/// Interleaves the bits of (i, j): the Morton code. A level-k parent's code is a level-0 code
-/// shifted right by 2k, so visiting level-0 columns by code completes parents in code order.
-pub fn morton(i: usize, j: usize) -> u64 {
-    let spread = |mut v: u64| {
-        v &= 0xFFFF_FFFF;
-        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
-        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
-        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
-        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
-        (v | (v << 1)) & 0x5555_5555_5555_5555
-    };
-    spread(i as u64) << 1 | spread(j as u64)
-}
-
-/// The columns (ci, cj) of a grid in Morton order.
-pub fn columns_in_order(grid: &BrickGrid) -> Vec<[usize; 2]> {
-    let [ni, nj, _] = grid.bricks();
-    let mut cols: Vec<[usize; 2]> = (0..ni).flat_map(|i| (0..nj).map(move |j| [i, j])).collect();
-    cols.sort_by_key(|c| morton(c[0], c[1]));
-    cols
-}
+pub use crate::levels::{columns_in_order, morton};
 
 /// One column's voxels and trace headers, read from the file.
 pub struct ColumnData {

@@ -26,13 +26,12 @@ use bricks::{
     halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
 };
 
-use crate::per_thread::PerThread;
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
-use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
 
+use crate::levels::{cascade, column_stats, write_statistics, Histograms, Pyramid};
 use columns::{columns_in_order, read_column};
 use journal::{Journal, QuantisationError};
-use pyramid::{Progress, Pyramid};
+use pyramid::Progress;
 
 /// The name of the amplitude volume in the store.
 pub const AMPLITUDE: &str = "amplitude";
@@ -164,7 +163,7 @@ pub fn ingest(
     // State rebuilt from the store (empty for a fresh ingest).
     let done = journal.columns_done.min(order.len());
     let mut brick_stats: Vec<Option<Vec<BrickStats>>> = vec![None; order.len()];
-    let accumulators = ThreadAccumulators::new();
+    let accumulators = Histograms::new();
     let mut pyramid = Pyramid::new(levels.clone());
     if done > 0 {
         rebuild(&volume, &order[..done], &mut brick_stats, &accumulators)?;
@@ -230,11 +229,14 @@ pub fn ingest(
         }
     }
 
-    let stats: Vec<BrickStats> = brick_stats
-        .into_iter()
-        .flat_map(|s| s.unwrap_or_default())
-        .collect();
-    let (stored, empty) = write_statistics(&store, &volume, &order, &stats, accumulators.total())?;
+    let nk = grid.bricks()[2];
+    let mut grid0 = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
+    for (c, s) in order.iter().zip(brick_stats) {
+        for (k, s) in s.unwrap_or_default().into_iter().enumerate().take(nk) {
+            grid0[[c[0], c[1], k]] = s;
+        }
+    }
+    let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &accumulators.total())?;
     store.mark_complete()?;
     let _ = std::fs::remove_file(Journal::path(out));
     let store_bytes = store.bytes_on_disk();
@@ -275,7 +277,7 @@ fn process_column(
     headers: &bricks::PlainArray,
     encoding: Encoding,
     column: [usize; 2],
-    accumulators: &ThreadAccumulators,
+    accumulators: &Histograms,
 ) -> Result<ColumnResult, IngestError> {
     let mut data = read_column(file, geometry, grid, column)?;
     let mut quant_error = QuantisationError::default();
@@ -307,99 +309,6 @@ fn process_column(
         traces: data.traces,
         quant_error,
     })
-}
-
-/// Brick statistics of one column, brick by brick down the samples (trace by trace, over
-/// contiguous segments).
-fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<BrickStats> {
-    let b = grid.brick;
-    let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
-    for trace in voxels.rows() {
-        let t = trace.to_slice().expect("standard layout");
-        for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
-            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
-            *s = s.merge(if has_nan {
-                BrickStats::of(segment.iter().copied())
-            } else {
-                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-                let (sum, _) = crate::stats::moments(segment, &mut min, &mut max);
-                BrickStats {
-                    min,
-                    max,
-                    valid: segment.len() as u64,
-                    sum,
-                }
-            });
-        }
-    }
-    stats
-}
-
-/// Feeds halved children into level `k` and writes every parent they complete (in parallel),
-/// then carries those parents' halves up.
-fn cascade(
-    volume: &Volume,
-    pyramid: &mut Pyramid,
-    mut children: Vec<([usize; 2], Array3<f32>)>,
-    first_level: usize,
-) -> Result<(), IngestError> {
-    let levels = volume.levels().len();
-    let encoding = volume.encoding();
-    for k in first_level..levels {
-        let completed: Vec<([usize; 2], Array3<f32>)> = children
-            .into_iter()
-            .filter_map(|(c, h)| pyramid.feed(k, c, h))
-            .collect();
-        children = completed
-            .into_par_iter()
-            .map(|(p, mut data)| {
-                if encoding != Encoding::F32 {
-                    data.mapv_inplace(|v| encoding.round_trip(v));
-                }
-                volume.write_column(k, p, data.view())?;
-                Ok((p, halve(data.view())))
-            })
-            .collect::<Result<_, BrickError>>()?;
-        if children.is_empty() {
-            break;
-        }
-    }
-    Ok(())
-}
-
-/// Per-thread histogram accumulators (4 MiB each), merged at the end.
-#[derive(Default)]
-struct ThreadAccumulators(PerThread<StatsAccumulator>);
-
-impl ThreadAccumulators {
-    fn new() -> Self {
-        Self::default()
-    }
-
-    fn add(&self, voxels: ndarray::ArrayView3<f32>) {
-        self.0.with(StatsAccumulator::new, |acc| {
-            let mut valid = Vec::new();
-            for trace in voxels.rows() {
-                let t = trace.as_slice().expect("contiguous");
-                // Invalid voxels (NaN: missing traces, NaN/Inf samples) are left out of the counts.
-                if t.iter().any(|v| v.is_nan()) {
-                    valid.clear();
-                    valid.extend(t.iter().copied().filter(|v| !v.is_nan()));
-                    acc.add(&valid);
-                } else {
-                    acc.add(t);
-                }
-            }
-        })
-    }
-
-    fn total(self) -> StatsAccumulator {
-        let mut total = StatsAccumulator::new();
-        for a in self.0.into_values() {
-            total.merge(&a);
-        }
-        total
-    }
 }
 
 /// Finite min and max of every sample (the quantisation range).
@@ -539,7 +448,7 @@ fn rebuild(
     volume: &Volume,
     done: &[[usize; 2]],
     brick_stats: &mut [Option<Vec<BrickStats>>],
-    accumulators: &ThreadAccumulators,
+    accumulators: &Histograms,
 ) -> Result<(), IngestError> {
     let grid = volume.levels()[0];
     let rebuilt: Vec<Vec<BrickStats>> = done
@@ -591,94 +500,6 @@ fn rebuild_pyramid(
         }
     }
     Ok(())
-}
-
-/// Writes per-brick statistics of every level (coarse bricks merge their children) and the
-/// amplitude histogram with its summary; returns (bricks stored, bricks empty) over all levels.
-fn write_statistics(
-    store: &Store,
-    volume: &Volume,
-    order: &[[usize; 2]],
-    level0: &[BrickStats],
-    total: StatsAccumulator,
-) -> Result<(u64, u64), IngestError> {
-    let levels = volume.levels();
-    let nk = levels[0].bricks()[2];
-    let mut per_level: Vec<Array3<BrickStats>> = Vec::new();
-    let mut grid0 = Array3::from_elem(levels[0].bricks(), BrickStats::EMPTY);
-    for (n, c) in order.iter().enumerate() {
-        for k in 0..nk {
-            grid0[[c[0], c[1], k]] = level0[n * nk + k];
-        }
-    }
-    per_level.push(grid0);
-    for l in &levels[1..] {
-        let prev = per_level.last().expect("level 0");
-        let ps = prev.shape().to_vec();
-        per_level.push(Array3::from_shape_fn(l.bricks(), |(i, j, k)| {
-            let mut s = BrickStats::EMPTY;
-            for a in 2 * i..(2 * i + 2).min(ps[0]) {
-                for b in 2 * j..(2 * j + 2).min(ps[1]) {
-                    for c in 2 * k..(2 * k + 2).min(ps[2]) {
-                        s = s.merge(prev[[a, b, c]]);
-                    }
-                }
-            }
-            s
-        }));
-    }
-    let (mut stored, mut empty) = (0, 0);
-    for (k, st) in per_level.iter().enumerate() {
-        let mut flat = Vec::with_capacity(st.len() * 4);
-        for s in st.iter() {
-            let none = s.valid == 0;
-            flat.extend([
-                if none { f64::NAN } else { s.min as f64 },
-                if none { f64::NAN } else { s.max as f64 },
-                s.valid as f64,
-                s.sum,
-            ]);
-            if none {
-                empty += 1;
-            } else {
-                stored += 1;
-            }
-        }
-        let shape = st.shape();
-        let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": "coarse bricks: statistics of the level-0 voxels below them"});
-        let path = format!("/{AMPLITUDE}/brick_stats/{k}");
-        let dims = [
-            format!("brick_inline_{k}"),
-            format!("brick_crossline_{k}"),
-            format!("brick_sample_{k}"),
-            "field".to_string(),
-        ];
-        let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
-        let chunks = [shape[0].min(64), shape[1].min(64), shape[2].min(64), 4];
-        let spec = PlainSpec {
-            path: &path,
-            shape: &[shape[0], shape[1], shape[2], 4],
-            chunks: &chunks,
-            dims: &dims,
-            attrs: attrs.as_object().cloned().unwrap_or_default(),
-        };
-        store.write_plain(&spec, flat, f64::NAN)?;
-    }
-    let summary = total.finish(&DEFAULT_PERCENTILES);
-    let attrs = json!({
-        "encoding": "order-preserving f32 bits >> 13 (sign, exponent, 10 mantissa bits), 2^19 bins",
-        "statistics": summary,
-    });
-    let path = format!("/{AMPLITUDE}/histogram");
-    let spec = PlainSpec {
-        path: &path,
-        shape: &[total.histogram().len()],
-        chunks: &[65536],
-        dims: &["histogram_bin"],
-        attrs: attrs.as_object().cloned().unwrap_or_default(),
-    };
-    store.write_plain(&spec, total.histogram().to_vec(), 0u64)?;
-    Ok((stored, empty))
 }
 
 /// Geometry under the same keys as `info` on a SEG-Y file.

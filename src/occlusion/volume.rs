@@ -1,1 +1,471 @@
-//! (driver: in progress)
+//! Occlusion of a stored volume, brick by brick: `seisocc occlusion STORE.zarr`.
+//!
+//! The unit of work is a *tile*: g × g columns of bricks of the chosen level (g = 2 when the
+//! memory budget allows, since a larger tile reads relatively less halo), cut along the samples
+//! into slabs of whole bricks. Each slab is read with a halo of the mask's radii through the
+//! brick cache (`bricks::window`, invalid outside the volume), computed by
+//! [`super::occlusion_tile`], and placed in the tile's output columns; finished columns are
+//! written to `NAME/K` with their brick statistics, fed to the histogram, and halved into the
+//! coarser levels (`crate::levels`). Tiles run in parallel, a batch at a time, in Morton order.
+//!
+//! The exact kernels make the result independent of the tile and slab sizes (tests check it),
+//! so the bricking is only a matter of memory and speed. A `--region` computes only the
+//! columns and bricks it touches; `--level K` works on LOD level K with radii scaled by 2^-K.
+//! The volume's attributes record every parameter; `state` is `computing` until the end.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use ndarray::{s, Array3};
+use rayon::prelude::*;
+use serde_json::{json, Map, Value};
+
+use bricks::{
+    window, Boundary, BrickCache, BrickError, BrickGrid, BrickStats, CachedSource, Encoding, Store,
+    Volume, VolumeSpec,
+};
+
+use super::{
+    occlusion_tile, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
+    Params, ParamsError, Tile,
+};
+use crate::levels::{
+    cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
+};
+use crate::region::{RegionError, RegionSpec, VoxelRegion};
+
+/// What to compute.
+#[derive(Clone, Debug)]
+pub struct Job {
+    /// The input volume (amplitude or an attribute).
+    pub input: String,
+    /// The output volume.
+    pub name: String,
+    pub level: usize,
+    pub region: Option<RegionSpec>,
+    /// The amplitude range mapped to [0, 1] (default: the 0.1 and 99.9 percentiles).
+    pub range: Option<(f64, f64)>,
+    pub mapping: Mapping,
+    /// The mask at level 0 (radii and σ in level-0 voxels).
+    pub mask: Mask,
+    pub boundary: BoundaryMode,
+    pub algorithm: Algorithm,
+    pub memory: u64,
+    pub zstd_level: i32,
+    /// Replace an existing output volume.
+    pub overwrite: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum OcclusionError {
+    #[error(transparent)]
+    Store(#[from] BrickError),
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    Region(#[from] RegionError),
+    #[error(transparent)]
+    Mapping(#[from] MappingError),
+    #[error("{path}: {problem}")]
+    Refused { path: PathBuf, problem: String },
+}
+
+impl OcclusionError {
+    /// Whether the user's input is at fault (exit code 2).
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, OcclusionError::Store(BrickError::Io { .. }))
+    }
+}
+
+/// What was done, for the report and `--json`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    pub store: String,
+    pub name: String,
+    pub input: String,
+    pub level: usize,
+    pub shape: [usize; 3],
+    pub radii: [usize; 3],
+    pub mask: Mask,
+    pub mapping: String,
+    pub boundary: BoundaryMode,
+    pub algorithm: &'static str,
+    pub range: [f64; 2],
+    pub region: Option<VoxelRegion>,
+    pub tile_columns: usize,
+    pub slab_samples: usize,
+    pub columns: usize,
+    pub voxels: u64,
+    pub invalid_voxels_read: u64,
+    /// Input voxels read per output voxel (the halo's cost).
+    pub read_per_output: f64,
+    pub bricks_decoded: u64,
+    pub seconds: f64,
+}
+
+/// The amplitude range (0.1 / 99.9 percentiles) and median recorded at ingest.
+pub fn stored_range(store: &Store, input: &str) -> Option<(f64, f64, Option<f64>)> {
+    let path = store.path().join(input).join("histogram").join("zarr.json");
+    let meta: Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    let pct = meta["attributes"]["statistics"]["percentiles"].as_array()?;
+    let at = |p: f64| {
+        pct.iter()
+            .find(|e| e["percent"].as_f64() == Some(p))
+            .and_then(|e| e["value"].as_f64())
+    };
+    Some((at(0.1)?, at(99.9)?, at(50.0)))
+}
+
+/// The mask at LOD level k: radii and σ scaled by 2^-k.
+pub fn mask_at_level(mask: &Mask, k: usize) -> Mask {
+    let f = (1u64 << k) as f64;
+    let mut m = *mask;
+    m.radii = mask.radii.map(|r| (r as f64 / f).round() as usize);
+    if let MaskShape::Gauss { sigma } = mask.shape {
+        m.shape = MaskShape::Gauss { sigma: sigma / f };
+    }
+    m.distance_sigma = mask.distance_sigma.map(|s| s / f);
+    m
+}
+
+fn refused(path: &Path, problem: impl Into<String>) -> OcclusionError {
+    OcclusionError::Refused {
+        path: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+/// Computes `job` on the store at `path`. `progress` receives output voxels as they finish.
+pub fn run(
+    path: &Path,
+    job: &Job,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Summary, OcclusionError> {
+    let start = Instant::now();
+    let store = Store::open_any(path)?;
+    if store.state()? != "complete" {
+        return Err(refused(path, "the store is not complete (an ingest did not finish): run `seisocc ingest --resume` first"));
+    }
+    let input = store.volume(&job.input)?;
+    let levels = input.levels().to_vec();
+    let k = job.level;
+    if k >= levels.len() {
+        return Err(refused(
+            path,
+            format!(
+                "--level {k}: '{}' has levels 0 to {}",
+                job.input,
+                levels.len() - 1
+            ),
+        ));
+    }
+    let (lo, hi, median) = match job.range {
+        Some((lo, hi)) => (lo, hi, None),
+        None => stored_range(&store, &job.input).ok_or_else(|| {
+            refused(
+                path,
+                format!(
+                    "'{}' has no histogram to take the range from: give --range LO:HI",
+                    job.input
+                ),
+            )
+        })?,
+    };
+    let norm = Normalisation { lo, hi };
+    let median = median.map(|m| norm.apply(m));
+    let mask = mask_at_level(&job.mask, k);
+    let params = Params {
+        norm,
+        mapping: job.mapping.clone().resolved(median),
+        mask,
+        boundary: job.boundary,
+        algorithm: job.algorithm,
+    };
+    let algorithm = params.resolved_algorithm()?;
+    let grid = levels[k];
+    let region = match &job.region {
+        Some(spec) => Some(
+            spec.resolve(
+                &store
+                    .root_attributes()?
+                    .get("geometry")
+                    .cloned()
+                    .unwrap_or(Value::Null),
+                levels[0].shape,
+            )?,
+        ),
+        None => None,
+    };
+    let region_k = region
+        .map(|r| r.at_level(k))
+        .unwrap_or(VoxelRegion::all(grid.shape));
+
+    if store.exists(&job.name) {
+        if !job.overwrite {
+            return Err(refused(
+                path,
+                format!(
+                    "a volume '{}' exists: choose another --name, or --overwrite",
+                    job.name
+                ),
+            ));
+        }
+        if job.name == job.input {
+            return Err(refused(path, "--name must differ from --input"));
+        }
+        store.remove_volume(&job.name)?;
+    }
+    let record = json!({
+        "input": job.input,
+        "range": [lo, hi],
+        "mapping": params.mapping.describe(),
+        "mask": mask,
+        "mask_level0": job.mask,
+        "boundary": job.boundary,
+        "algorithm": algorithm.name(),
+        "level": k,
+        "region": region,
+        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact)",
+    });
+    let mut attrs = Map::new();
+    attrs.insert("occlusion".into(), record.clone());
+    attrs.insert("base_level".into(), json!(k));
+    attrs.insert("state".into(), json!("computing"));
+    let out = store.create_volume(&VolumeSpec {
+        name: job.name.clone(),
+        grid: levels[0],
+        encoding: Encoding::F32,
+        zstd_level: job.zstd_level,
+        attributes: attrs.clone(),
+    })?;
+
+    // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
+    let b = grid.brick;
+    let r = mask.radii;
+    let threads = rayon::current_num_threads().max(1);
+    let cache = BrickCache::new((job.memory / 4) as usize);
+    let per_thread = (job.memory as f64 * 0.6 / threads as f64).max(1.0);
+    let cost = |g: usize, h: usize| -> f64 {
+        let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
+        halo * 44.0 + (g * b * g * b * grid.shape[2]) as f64 * 8.0
+    };
+    let depth = grid.shape[2].div_ceil(b) * b;
+    let g = if cost(2, b) <= per_thread && grid.bricks()[0] * grid.bricks()[1] >= 4 * threads {
+        2
+    } else {
+        1
+    };
+    let mut h = b;
+    while h < depth && cost(g, h + b) <= per_thread {
+        h += b;
+    }
+
+    let needed: Vec<[usize; 2]> = columns_in_order(&grid)
+        .into_iter()
+        .filter(|c| {
+            let e = grid.extent([c[0], c[1], 0]);
+            region_k.overlaps(
+                [e[0].0, e[1].0, region_k.lo[2]],
+                [e[0].1, e[1].1, region_k.hi[2]],
+            )
+        })
+        .collect();
+    let mut tiles: Vec<[usize; 2]> = needed.iter().map(|c| [c[0] / g, c[1] / g]).collect();
+    tiles.sort_by_key(|t| morton(t[0], t[1]));
+    tiles.dedup();
+    let needed_set: std::collections::HashSet<[usize; 2]> = needed.iter().copied().collect();
+    let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
+
+    let source = input.level(k);
+    let cached = CachedSource {
+        source: &source,
+        cache: &cache,
+        array: job.input.as_str().into(),
+        level: k,
+    };
+    let ctx = TileContext {
+        grid,
+        params: &params,
+        input: &input,
+        source: &cached,
+        g,
+        slab: h,
+        z_bricks,
+    };
+    let histograms = Histograms::new();
+    let mut pyramid = Pyramid::for_columns(levels.clone(), k, &needed);
+    let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
+    let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
+    for batch in tiles.chunks(threads) {
+        let results: Vec<TileOutput> = batch
+            .par_iter()
+            .map(|&t| {
+                let o = compute_tile(&ctx, t, &needed_set)?;
+                for (c, data) in &o.columns {
+                    out.write_column(k, *c, data.view())?;
+                }
+                progress(o.voxels);
+                Ok(o)
+            })
+            .collect::<Result<_, OcclusionError>>()?;
+        let mut children = Vec::new();
+        for o in results {
+            voxels += o.voxels;
+            invalid += o.invalid;
+            read += o.read;
+            for (c, data) in o.columns {
+                for (kz, s) in column_stats(&grid, data.view()).into_iter().enumerate() {
+                    base_stats[[c[0], c[1], kz]] = s;
+                }
+                histograms.add(data.view());
+                children.push((c, bricks::halve(data.view())));
+            }
+        }
+        cascade(&out, &mut pyramid, children, k + 1)?;
+    }
+    write_statistics(&store, &out, k, base_stats, &histograms.total())?;
+    let summary = Summary {
+        store: path.display().to_string(),
+        name: job.name.clone(),
+        input: job.input.clone(),
+        level: k,
+        shape: grid.shape,
+        radii: r,
+        mask,
+        mapping: params.mapping.describe(),
+        boundary: job.boundary,
+        algorithm: algorithm.name(),
+        range: [lo, hi],
+        region,
+        tile_columns: g,
+        slab_samples: h,
+        columns: needed.len(),
+        voxels,
+        invalid_voxels_read: invalid,
+        read_per_output: read as f64 / voxels.max(1) as f64,
+        bricks_decoded: cache.stats().misses,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    attrs.insert("state".into(), json!("complete"));
+    attrs.insert(
+        "summary".into(),
+        serde_json::to_value(&summary).unwrap_or(Value::Null),
+    );
+    store.set_volume_attributes(&job.name, attrs)?;
+    store.mark_complete()?;
+    Ok(summary)
+}
+
+struct TileContext<'a> {
+    grid: BrickGrid,
+    params: &'a Params,
+    input: &'a Volume,
+    source: &'a CachedSource<'a, bricks::LevelSource<'a>>,
+    g: usize,
+    slab: usize,
+    /// Bricks along the samples to compute: [first, end).
+    z_bricks: (usize, usize),
+}
+
+struct TileOutput {
+    columns: Vec<([usize; 2], Array3<f32>)>,
+    voxels: u64,
+    invalid: u64,
+    read: u64,
+}
+
+/// One tile: its needed columns, computed slab by slab.
+fn compute_tile(
+    ctx: &TileContext,
+    tile: [usize; 2],
+    needed: &std::collections::HashSet<[usize; 2]>,
+) -> Result<TileOutput, OcclusionError> {
+    let grid = ctx.grid;
+    let b = grid.brick;
+    let [ni, nj, nk] = grid.bricks();
+    let cols: Vec<[usize; 2]> = (tile[0] * ctx.g..((tile[0] + 1) * ctx.g).min(ni))
+        .flat_map(|i| (tile[1] * ctx.g..((tile[1] + 1) * ctx.g).min(nj)).map(move |j| [i, j]))
+        .filter(|c| needed.contains(c))
+        .collect();
+    let lo = [0, 1].map(|a| cols.iter().map(|c| c[a]).min().unwrap_or(0) * b);
+    let hi =
+        [0, 1].map(|a| ((cols.iter().map(|c| c[a]).max().unwrap_or(0) + 1) * b).min(grid.shape[a]));
+    let r = ctx.params.mask.radii;
+    let mut data = Array3::from_elem([hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]], f32::NAN);
+    let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
+    let slab_bricks = ctx.slab / b;
+    let mut kz = ctx.z_bricks.0;
+    while kz < ctx.z_bricks.1.min(nk) {
+        let kz_end = (kz + slab_bricks).min(ctx.z_bricks.1).min(nk);
+        let (z0, z1) = (kz * b, (kz_end * b).min(grid.shape[2]));
+        kz = kz_end;
+        // Nothing stored in or around the slab: every output is invalid.
+        if !any_stored(ctx, lo, hi, (z0, z1))? {
+            continue;
+        }
+        let origin = [
+            lo[0] as isize - r[0] as isize,
+            lo[1] as isize - r[1] as isize,
+            z0 as isize - r[2] as isize,
+        ];
+        let shape = [
+            hi[0] - lo[0] + 2 * r[0],
+            hi[1] - lo[1] + 2 * r[1],
+            z1 - z0 + 2 * r[2],
+        ];
+        let halo = window(ctx.source, &grid, origin, shape, Boundary::Invalid)?;
+        let t = Tile {
+            data: halo.data.view(),
+            origin,
+            volume: grid.shape,
+        };
+        let (o, report) = occlusion_tile(&t, ctx.params)?;
+        voxels += report.voxels;
+        invalid += report.invalid_read;
+        read += shape.iter().product::<usize>() as u64;
+        data.slice_mut(s![.., .., z0..z1]).assign(&o);
+    }
+    let columns = cols
+        .iter()
+        .map(|c| {
+            let e = grid.extent([c[0], c[1], 0]);
+            let v = data.slice(s![
+                e[0].0 - lo[0]..e[0].1 - lo[0],
+                e[1].0 - lo[1]..e[1].1 - lo[1],
+                ..
+            ]);
+            (*c, v.to_owned())
+        })
+        .collect();
+    Ok(TileOutput {
+        columns,
+        voxels,
+        invalid,
+        read,
+    })
+}
+
+/// Whether any brick of the slab holds data (where none does, every centre is invalid).
+fn any_stored(
+    ctx: &TileContext,
+    lo: [usize; 2],
+    hi: [usize; 2],
+    z: (usize, usize),
+) -> Result<bool, BrickError> {
+    let grid = ctx.grid;
+    let b = grid.brick;
+    let range = |l: usize, h: usize| (l / b, h.div_ceil(b));
+    let (x0, x1) = range(lo[0], hi[0]);
+    let (y0, y1) = range(lo[1], hi[1]);
+    let (z0, z1) = range(z.0, z.1);
+    for i in x0..x1 {
+        for j in y0..y1 {
+            for kz in z0..z1 {
+                if ctx.input.is_stored(ctx.source.level, [i, j, kz])? {
+                    return Ok(true);
+                }
+            }
+        }
+    }
+    Ok(false)
+}

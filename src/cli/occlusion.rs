@@ -1,0 +1,240 @@
+//! `seisocc occlusion SURVEY.zarr --radius R …`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+
+use seisocc::occlusion::volume::{run as compute, Job};
+use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::region::RegionSpec;
+
+use super::ingest::parse_size;
+use super::progress::count_bar;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum MaskArg {
+    /// The thesis's (2r+1)³ cube (anisotropic with --radii).
+    Box,
+    /// An ellipsoid with --radii (or --radius): flatter masks suit layered strata.
+    Ellipsoid,
+    /// The exact sphere of --radius (Correa & Ma).
+    Sphere,
+    /// Gaussian weights of --sigma, truncated at --radius on each axis.
+    Gauss,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum AlgorithmArg {
+    /// The fastest exact kernel for the mask.
+    Auto,
+    /// f64 over every mask voxel: the reference.
+    Brute,
+    /// The thesis's cached sweep (box masks).
+    Cached,
+    /// The fastest exact kernel for the mask (separable running sums or column prefix sums).
+    Fast,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DeviceArg {
+    Cpu,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum BoundaryArg {
+    /// Outside counts as 0; divide by the full mask weight (the thesis, OpenVDB).
+    Zero,
+    /// Divide by the weight of the valid voxels.
+    Normalized,
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc occlusion survey.zarr --radius 8
+  seisocc occlusion survey.zarr --mask ellipsoid --radii 12,12,4 --mapping seismic-ramp:0.05,0.3
+  seisocc occlusion survey.zarr --radius 16 --level 2 --name occlusion_preview
+  seisocc occlusion survey.zarr --radius 6 --region 1200:1300,2000:2200,800:1600 --json
+  seisocc occlusion survey.zarr --mask gauss --sigma 3 --radius 9 --boundary normalized
+
+Mappings: linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M],
+lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles).")]
+pub struct OcclusionArgs {
+    /// The store (from `seisocc ingest`).
+    pub store: PathBuf,
+    /// Mask radius in voxels (all three axes).
+    #[arg(long, short = 'r')]
+    pub radius: Option<usize>,
+    /// Per-axis radii RX,RY,RZ (inline, crossline, sample).
+    #[arg(long, value_parser = parse_radii)]
+    pub radii: Option<[usize; 3]>,
+    #[arg(long, value_enum, default_value_t = MaskArg::Box)]
+    pub mask: MaskArg,
+    /// Gaussian σ in voxels (--mask gauss; default radius / 3).
+    #[arg(long)]
+    pub sigma: Option<f64>,
+    /// The visibility mapping (see below).
+    #[arg(long, default_value = "linear")]
+    pub mapping: String,
+    #[arg(long, value_enum, default_value_t = BoundaryArg::Zero)]
+    pub boundary: BoundaryArg,
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::Auto)]
+    pub algorithm: AlgorithmArg,
+    /// Where to compute (the GPU path comes with a later release).
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    pub device: DeviceArg,
+    /// Only the bricks of IL0:IL1,XL0:XL1,T0:T1 (survey units; parts may be empty).
+    #[arg(long)]
+    pub region: Option<RegionSpec>,
+    /// Amplitude range LO:HI mapped to 0..1 (default: the 0.1 and 99.9 percentiles).
+    #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
+    pub range: Option<(f64, f64)>,
+    /// Compute on LOD level K, with the radius scaled by 2^-K (a fast preview).
+    #[arg(long, default_value_t = 0)]
+    pub level: usize,
+    /// The input volume.
+    #[arg(long, default_value = "amplitude")]
+    pub input: String,
+    /// The output volume.
+    #[arg(long, default_value = "occlusion")]
+    pub name: String,
+    /// Replace an existing output volume of that name.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Memory budget (tiles in flight and the brick cache).
+    #[arg(long, default_value = "1GiB", value_parser = parse_size)]
+    pub memory: u64,
+    /// zstd level of the output bricks.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(-7..=22))]
+    pub zstd_level: i32,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_radii(s: &str) -> Result<[usize; 3], String> {
+    let v: Vec<usize> = s
+        .split(',')
+        .map(|p| p.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{s}' is not RX,RY,RZ (three whole numbers of voxels)"))?;
+    <[usize; 3]>::try_from(v).map_err(|_| format!("'{s}': give three radii RX,RY,RZ"))
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s
+        .split_once(':')
+        .ok_or_else(|| format!("'{s}' is not LO:HI"))?;
+    let lo: f64 = lo
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{lo}' is not a number"))?;
+    let hi: f64 = hi
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{hi}' is not a number"))?;
+    if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+        return Err(format!("'{s}': need finite LO < HI"));
+    }
+    Ok((lo, hi))
+}
+
+/// The job an invocation asks for.
+pub fn job(args: &OcclusionArgs) -> Result<Job> {
+    let radii = match (args.radius, args.radii) {
+        (_, Some(r)) => r,
+        (Some(r), None) => [r; 3],
+        (None, None) => bail!(BadInput("give --radius R or --radii RX,RY,RZ".into())),
+    };
+    let shape = match args.mask {
+        MaskArg::Box => MaskShape::Box,
+        MaskArg::Ellipsoid => MaskShape::Ellipsoid,
+        MaskArg::Sphere => {
+            if radii[0] != radii[1] || radii[1] != radii[2] {
+                bail!(BadInput(
+                    "--mask sphere takes one --radius (use --mask ellipsoid for --radii)".into()
+                ));
+            }
+            MaskShape::Ellipsoid
+        }
+        MaskArg::Gauss => {
+            let sigma = args
+                .sigma
+                .unwrap_or(radii.iter().copied().max().unwrap_or(0) as f64 / 3.0);
+            if !(sigma > 0.0 && sigma.is_finite()) {
+                bail!(BadInput(
+                    "--mask gauss needs --sigma > 0 (or a radius > 0)".into()
+                ));
+            }
+            MaskShape::Gauss { sigma }
+        }
+    };
+    let mapping: Mapping = args
+        .mapping
+        .parse()
+        .map_err(|e: seisocc::occlusion::MappingError| BadInput(e.to_string()))?;
+    let mut mask = Mask::new(shape, radii);
+    mask.distance_sigma = mapping.distance_sigma();
+    Ok(Job {
+        input: args.input.clone(),
+        name: args.name.clone(),
+        level: args.level,
+        region: args.region,
+        range: args.range,
+        mapping,
+        mask,
+        boundary: match args.boundary {
+            BoundaryArg::Zero => BoundaryMode::Zero,
+            BoundaryArg::Normalized => BoundaryMode::Normalized,
+        },
+        algorithm: match args.algorithm {
+            AlgorithmArg::Auto | AlgorithmArg::Fast => Algorithm::Auto,
+            AlgorithmArg::Brute => Algorithm::Brute,
+            AlgorithmArg::Cached => Algorithm::Cached(Accumulator::Integer),
+        },
+        memory: args.memory,
+        zstd_level: args.zstd_level,
+        overwrite: args.overwrite,
+    })
+}
+
+/// A usage mistake the clap layer cannot see (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+pub fn run(args: OcclusionArgs) -> Result<()> {
+    let job = job(&args)?;
+    let total = bricks::Store::open_any(&args.store)
+        .and_then(|s| s.volume(&args.input))
+        .ok()
+        .and_then(|v| {
+            v.levels()
+                .get(args.level)
+                .map(|g| g.shape.iter().product::<usize>() as u64)
+        })
+        .unwrap_or(0);
+    let bar = count_bar(total, "occlusion");
+    let work = || compute(&args.store, &job, &|n| bar.inc(n));
+    let summary = match args.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .context("cannot start worker threads")?
+            .install(work),
+        None => work(),
+    }?;
+    bar.finish_and_clear();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    eprintln!(
+        "wrote {}/{} (level {}): {} {:?} mask, radii {:?}, {} mapping, {:?} boundary, {} kernel; {} columns, {:.1} Mvoxels in {:.2} s ({:.0} Mvoxel/s); {} invalid voxels skipped; {:.2} voxels read per voxel",
+        summary.store, summary.name, summary.level, summary.algorithm, summary.mask.shape, summary.radii, summary.mapping, summary.boundary, summary.algorithm, summary.columns, summary.voxels as f64 / 1e6, summary.seconds, summary.voxels as f64 / 1e6 / summary.seconds.max(1e-9), summary.invalid_voxels_read, summary.read_per_output
+    );
+    Ok(())
+}

@@ -1,0 +1,339 @@
+//! Writing a volume's levels: the LOD pyramid built from columns of its base level, per-brick
+//! statistics, and the histogram — shared by every stage that stores a volume (ingest,
+//! occlusion, attributes).
+//!
+//! A level-k column (ci, cj) covers level k−1 columns (2ci + a, 2cj + b), a, b ∈ {0, 1}, those
+//! that exist. Each child, once complete, is halved and placed in its quadrant of the parent;
+//! when the last child arrives the parent is complete. Children that arrive in Morton order
+//! keep only a few parents per level pending.
+
+use std::collections::{HashMap, HashSet};
+
+use ndarray::{s, Array3};
+use rayon::prelude::*;
+use serde_json::json;
+
+use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume};
+
+use crate::per_thread::PerThread;
+use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
+
+/// Interleaves the bits of (i, j): the Morton code. A level-k parent's code is a level-0 code
+/// shifted right by 2k, so visiting level-0 columns by code completes parents in code order.
+pub fn morton(i: usize, j: usize) -> u64 {
+    let spread = |mut v: u64| {
+        v &= 0xFFFF_FFFF;
+        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        (v | (v << 1)) & 0x5555_5555_5555_5555
+    };
+    spread(i as u64) << 1 | spread(j as u64)
+}
+
+/// The columns (ci, cj) of a grid in Morton order.
+pub fn columns_in_order(grid: &BrickGrid) -> Vec<[usize; 2]> {
+    let [ni, nj, _] = grid.bricks();
+    let mut cols: Vec<[usize; 2]> = (0..ni).flat_map(|i| (0..nj).map(move |j| [i, j])).collect();
+    cols.sort_by_key(|c| morton(c[0], c[1]));
+    cols
+}
+
+struct Partial {
+    data: Array3<f32>,
+    remaining: usize,
+}
+
+/// Pending coarse columns.
+pub struct Pyramid {
+    levels: Vec<BrickGrid>,
+    pending: HashMap<(usize, [usize; 2]), Partial>,
+    /// Per level, the columns that will arrive (None: all of them).
+    needed: Option<Vec<HashSet<[usize; 2]>>>,
+}
+
+impl Pyramid {
+    pub fn new(levels: Vec<BrickGrid>) -> Pyramid {
+        Pyramid {
+            levels,
+            pending: HashMap::new(),
+            needed: None,
+        }
+    }
+
+    /// A pyramid above level `base` of which only `columns` will be fed (a region): a coarse
+    /// column waits for its children among those, and no others.
+    pub fn for_columns(levels: Vec<BrickGrid>, base: usize, columns: &[[usize; 2]]) -> Pyramid {
+        let mut needed = vec![HashSet::new(); levels.len()];
+        needed[base] = columns.iter().copied().collect();
+        for k in base + 1..levels.len() {
+            needed[k] = needed[k - 1].iter().map(|c| [c[0] / 2, c[1] / 2]).collect();
+        }
+        Pyramid {
+            levels,
+            pending: HashMap::new(),
+            needed: Some(needed),
+        }
+    }
+
+    /// The children of level-k column `parent` that exist at level k−1.
+    pub fn children(&self, k: usize, parent: [usize; 2]) -> Vec<[usize; 2]> {
+        let [ni, nj, _] = self.levels[k - 1].bricks();
+        let mut out = Vec::new();
+        for a in 0..2 {
+            for b in 0..2 {
+                let c = [2 * parent[0] + a, 2 * parent[1] + b];
+                let wanted = self.needed.as_ref().map_or(true, |n| n[k - 1].contains(&c));
+                if c[0] < ni && c[1] < nj && wanted {
+                    out.push(c);
+                }
+            }
+        }
+        out
+    }
+
+    /// Places `halved` (child column `child` of level k−1, halved) into its parent at level k.
+    /// Returns the parent and its voxels when this was its last child.
+    pub fn feed(
+        &mut self,
+        k: usize,
+        child: [usize; 2],
+        halved: Array3<f32>,
+    ) -> Option<([usize; 2], Array3<f32>)> {
+        let parent = [child[0] / 2, child[1] / 2];
+        let grid = self.levels[k];
+        let remaining = self.children(k, parent).len();
+        let entry = self.pending.entry((k, parent)).or_insert_with(|| {
+            let e = grid.extent([parent[0], parent[1], 0]);
+            Partial {
+                data: Array3::from_elem(
+                    [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]],
+                    f32::NAN,
+                ),
+                remaining,
+            }
+        });
+        let half = grid.brick / 2;
+        let (oi, oj) = ((child[0] % 2) * half, (child[1] % 2) * half);
+        let (hi, hj) = (halved.shape()[0], halved.shape()[1]);
+        entry
+            .data
+            .slice_mut(s![oi..oi + hi, oj..oj + hj, ..])
+            .assign(&halved);
+        entry.remaining -= 1;
+        if entry.remaining == 0 {
+            let done = self.pending.remove(&(k, parent)).expect("present");
+            return Some((parent, done.data));
+        }
+        None
+    }
+
+    /// Coarse columns still waiting for children.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+}
+
+/// Brick statistics of one column, brick by brick down the samples (trace by trace, over
+/// contiguous segments).
+pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<BrickStats> {
+    let b = grid.brick;
+    let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
+    for trace in voxels.rows() {
+        let t = trace.to_slice().expect("standard layout");
+        for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
+            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
+            *s = s.merge(if has_nan {
+                BrickStats::of(segment.iter().copied())
+            } else {
+                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+                let (sum, _) = crate::stats::moments(segment, &mut min, &mut max);
+                BrickStats {
+                    min,
+                    max,
+                    valid: segment.len() as u64,
+                    sum,
+                }
+            });
+        }
+    }
+    stats
+}
+
+/// Feeds halved children into level `k` and writes every parent they complete (in parallel),
+/// then carries those parents' halves up.
+pub fn cascade(
+    volume: &Volume,
+    pyramid: &mut Pyramid,
+    mut children: Vec<([usize; 2], Array3<f32>)>,
+    first_level: usize,
+) -> Result<(), BrickError> {
+    let levels = volume.levels().len();
+    let encoding = volume.encoding();
+    for k in first_level..levels {
+        let completed: Vec<([usize; 2], Array3<f32>)> = children
+            .into_iter()
+            .filter_map(|(c, h)| pyramid.feed(k, c, h))
+            .collect();
+        children = completed
+            .into_par_iter()
+            .map(|(p, mut data)| {
+                if encoding != Encoding::F32 {
+                    data.mapv_inplace(|v| encoding.round_trip(v));
+                }
+                volume.write_column(k, p, data.view())?;
+                Ok((p, halve(data.view())))
+            })
+            .collect::<Result<_, BrickError>>()?;
+        if children.is_empty() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Per-thread histogram accumulators (4 MiB each), merged at the end.
+#[derive(Default)]
+pub struct Histograms(PerThread<StatsAccumulator>);
+
+impl Histograms {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn add(&self, voxels: ndarray::ArrayView3<f32>) {
+        self.0.with(StatsAccumulator::new, |acc| {
+            let mut valid = Vec::new();
+            for trace in voxels.rows() {
+                let t = trace.as_slice().expect("contiguous");
+                // Invalid voxels (NaN: missing traces, NaN/Inf samples) are left out of the counts.
+                if t.iter().any(|v| v.is_nan()) {
+                    valid.clear();
+                    valid.extend(t.iter().copied().filter(|v| !v.is_nan()));
+                    acc.add(&valid);
+                } else {
+                    acc.add(t);
+                }
+            }
+        })
+    }
+
+    pub fn total(self) -> StatsAccumulator {
+        let mut total = StatsAccumulator::new();
+        for a in self.0.into_values() {
+            total.merge(&a);
+        }
+        total
+    }
+}
+
+/// Writes per-brick statistics of levels `base..` (from `base_stats`, level `base`'s bricks;
+/// coarse bricks merge their children) and the volume's histogram with its summary under
+/// `NAME/brick_stats/k` and `NAME/histogram`; returns (bricks stored, bricks empty) over those
+/// levels.
+pub fn write_statistics(
+    store: &Store,
+    volume: &Volume,
+    base: usize,
+    base_stats: Array3<BrickStats>,
+    total: &StatsAccumulator,
+) -> Result<(u64, u64), BrickError> {
+    let levels = volume.levels();
+    let name = volume.name();
+    let mut per_level: Vec<Array3<BrickStats>> = vec![base_stats];
+    for l in &levels[base + 1..] {
+        let prev = per_level.last().expect("level 0");
+        let ps = prev.shape().to_vec();
+        per_level.push(Array3::from_shape_fn(l.bricks(), |(i, j, k)| {
+            let mut s = BrickStats::EMPTY;
+            for a in 2 * i..(2 * i + 2).min(ps[0]) {
+                for b in 2 * j..(2 * j + 2).min(ps[1]) {
+                    for c in 2 * k..(2 * k + 2).min(ps[2]) {
+                        s = s.merge(prev[[a, b, c]]);
+                    }
+                }
+            }
+            s
+        }));
+    }
+    let (mut stored, mut empty) = (0, 0);
+    for (k, st) in (base..).zip(&per_level) {
+        let mut flat = Vec::with_capacity(st.len() * 4);
+        for s in st.iter() {
+            let none = s.valid == 0;
+            flat.extend([
+                if none { f64::NAN } else { s.min as f64 },
+                if none { f64::NAN } else { s.max as f64 },
+                s.valid as f64,
+                s.sum,
+            ]);
+            if none {
+                empty += 1;
+            } else {
+                stored += 1;
+            }
+        }
+        let shape = st.shape();
+        let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": format!("coarse bricks: statistics of the level-{base} voxels below them")});
+        let path = format!("/{name}/brick_stats/{k}");
+        let dims = [
+            format!("brick_inline_{k}"),
+            format!("brick_crossline_{k}"),
+            format!("brick_sample_{k}"),
+            "field".to_string(),
+        ];
+        let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
+        let chunks = [shape[0].min(64), shape[1].min(64), shape[2].min(64), 4];
+        let spec = PlainSpec {
+            path: &path,
+            shape: &[shape[0], shape[1], shape[2], 4],
+            chunks: &chunks,
+            dims: &dims,
+            attrs: attrs.as_object().cloned().unwrap_or_default(),
+        };
+        store.write_plain(&spec, flat, f64::NAN)?;
+    }
+    let summary = total.finish(&DEFAULT_PERCENTILES);
+    let attrs = json!({
+        "encoding": "order-preserving f32 bits >> 13 (sign, exponent, 10 mantissa bits), 2^19 bins",
+        "statistics": summary,
+    });
+    let path = format!("/{name}/histogram");
+    let spec = PlainSpec {
+        path: &path,
+        shape: &[total.histogram().len()],
+        chunks: &[65536],
+        dims: &["histogram_bin"],
+        attrs: attrs.as_object().cloned().unwrap_or_default(),
+    };
+    store.write_plain(&spec, total.histogram().to_vec(), 0u64)?;
+    Ok((stored, empty))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn assembled_parents_equal_halving_the_whole_level() {
+        let shape = [37, 21, 10];
+        let level0 = Array3::from_shape_fn(shape, |(x, y, z)| (x * 100 + y * 10 + z) as f32);
+        let grid = BrickGrid::new(shape, 16);
+        let levels = grid.levels();
+        let mut pyramid = Pyramid::new(levels.clone());
+        let mut level1 = Array3::from_elem(levels[1].shape, f32::NAN);
+        for c in columns_in_order(&grid) {
+            let e = grid.extent([c[0], c[1], 0]);
+            let col = level0.slice(s![e[0].0..e[0].1, e[1].0..e[1].1, ..]);
+            if let Some((p, data)) = pyramid.feed(1, c, halve(col)) {
+                let pe = levels[1].extent([p[0], p[1], 0]);
+                level1
+                    .slice_mut(s![pe[0].0..pe[0].1, pe[1].0..pe[1].1, ..])
+                    .assign(&data);
+            }
+        }
+        assert_eq!(pyramid.pending(), 0);
+        assert_eq!(level1, halve(level0.view()));
+    }
+}
