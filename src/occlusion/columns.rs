@@ -9,6 +9,7 @@
 use rayon::prelude::*;
 
 use super::mask::Mask;
+use super::scratch;
 
 /// Sums of `field` (fixed-point integers in f64, full halo of the mask's radii) over the mask
 /// around each interior voxel; returns the interior and its shape.
@@ -16,7 +17,7 @@ pub fn ellipsoid_sums(field: &[f64], shape: [usize; 3], mask: &Mask) -> (Vec<f64
     let [rx, ry, rz] = mask.radii;
     let [ax, ay, az] = shape;
     let n = [ax - 2 * rx, ay - 2 * ry, az - 2 * rz];
-    let mut out = vec![0.0; n.iter().product()];
+    let mut out = scratch::take(n.iter().product());
     if n.contains(&0) {
         return (out, n);
     }

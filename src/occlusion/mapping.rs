@@ -23,12 +23,13 @@ pub struct Normalisation {
 }
 
 impl Normalisation {
-    /// S(a): clamped to [0, 1]. A degenerate range (hi ≤ lo, a constant survey) is a step:
-    /// 1 at or above `lo`, 0 below.
+    /// S(a) = (a − lo)·(1 / (hi − lo)), clamped to [0, 1]. A degenerate range (hi ≤ lo, a
+    /// constant survey) is a step: 1 at or above `lo`, 0 below. (A reciprocal, not a division:
+    /// loops hoist it, and every kernel uses this one formula, so they agree bit for bit.)
     #[inline]
     pub fn apply(&self, a: f64) -> f64 {
         if self.hi > self.lo {
-            ((a - self.lo) / (self.hi - self.lo)).clamp(0.0, 1.0)
+            ((a - self.lo) * (1.0 / (self.hi - self.lo))).clamp(0.0, 1.0)
         } else if a >= self.lo {
             1.0
         } else {
@@ -158,6 +159,16 @@ impl Mapping {
             }
         }
         self
+    }
+
+    /// The mapping on LOD level k: a distance weight's σ (in voxels) scaled by 2^-k.
+    pub fn at_level(self, k: usize) -> Mapping {
+        match self {
+            Mapping::Distance { sigma } => Mapping::Distance {
+                sigma: sigma / (1u64 << k) as f64,
+            },
+            m => m,
+        }
     }
 
     /// M(S) for S ∈ [0, 1], in [0, 1].

@@ -22,7 +22,9 @@ pub mod columns;
 pub mod mapping;
 pub mod mask;
 pub mod prepare;
+pub mod scratch;
 pub mod separable;
+pub mod sweep;
 pub mod volume;
 
 use ndarray::{Array3, ArrayView3};
@@ -136,6 +138,13 @@ impl Params {
         }
     }
 
+    /// The mask with the distance weight of the mapping (the one place σ of `distance:` lives).
+    pub fn effective_mask(&self) -> Mask {
+        let mut m = self.mask;
+        m.distance_sigma = self.mapping.distance_sigma();
+        m
+    }
+
     /// The numerator's separable 1D passes (x, y, z), when the mask is separable.
     fn weights_1d(&self) -> Option<[Vec<f64>; 3]> {
         let sigma = match (self.mask.shape, self.mapping.distance_sigma()) {
@@ -156,8 +165,8 @@ impl Params {
 pub struct TileReport {
     /// Output voxels written (valid or NaN).
     pub voxels: u64,
-    /// Invalid voxels (NaN/Inf, missing traces) inside the volume that the tile read.
-    pub invalid_read: u64,
+    /// Output voxels whose centre is invalid (NaN/Inf samples, missing traces): NaN out.
+    pub invalid: u64,
     /// Samples the kernel took (brute and cached: the thesis's "texture samples").
     pub samples: u64,
     /// Cached sweep: steps in each of the four phases.
@@ -170,12 +179,22 @@ pub fn occlusion_tile(
     tile: &Tile,
     params: &Params,
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
+    occlusion_tile_in(tile, params, rayon::current_num_threads())
+}
+
+/// [`occlusion_tile`] with the box sweep cut into `strips` crossline strips (1 when tiles
+/// already run in parallel: each strip re-reads its own halo rows).
+pub fn occlusion_tile_in(
+    tile: &Tile,
+    params: &Params,
+    strips: usize,
+) -> Result<(Array3<f32>, TileReport), ParamsError> {
     let r = params.mask.radii;
     let window = Window {
         offset: r,
         shape: [0, 1, 2].map(|a| tile.data.shape()[a].saturating_sub(2 * r[a])),
     };
-    compute(tile, params, window)
+    compute(tile, params, window, strips)
 }
 
 /// Occlusion of a whole in-memory volume (tests, benches, small surveys). The brute force and
@@ -186,7 +205,23 @@ pub fn occlusion_of(
     params: &Params,
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
     let shape = [volume.shape()[0], volume.shape()[1], volume.shape()[2]];
-    match params.resolved_algorithm()? {
+    let algorithm = params.resolved_algorithm()?;
+    if algorithm == Algorithm::Separable && params.weights_1d().is_none() {
+        let scale = fixed_point_scale(params.mask.box_voxels());
+        let has_invalid = || volume.iter().any(|a| !prepare::is_valid(*a));
+        let strips = rayon::current_num_threads();
+        return Ok(box_by_sweep(
+            volume,
+            params.mask.radii,
+            [0; 3],
+            shape,
+            params,
+            scale,
+            strips,
+            has_invalid,
+        ));
+    }
+    match algorithm {
         Algorithm::Brute | Algorithm::Cached(_) => compute(
             &Tile {
                 data: volume,
@@ -198,6 +233,7 @@ pub fn occlusion_of(
                 offset: [0; 3],
                 shape,
             },
+            rayon::current_num_threads(),
         ),
         _ => {
             let r = params.mask.radii;
@@ -225,19 +261,43 @@ fn compute(
     tile: &Tile,
     params: &Params,
     window: Window,
+    strips: usize,
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
     let algorithm = params.resolved_algorithm()?;
-    let mask = &params.mask;
+    let mask = &params.effective_mask();
     let normalized = params.boundary == BoundaryMode::Normalized;
     let exact = matches!(
         algorithm,
         Algorithm::Columns | Algorithm::Cached(Accumulator::Integer)
     ) || (algorithm == Algorithm::Separable && params.weights_1d().is_none());
     let scale = exact.then(|| fixed_point_scale(mask.box_voxels()));
-    let p = prepare(tile, params.norm, &params.mapping, scale, true);
+    if algorithm == Algorithm::Separable && params.weights_1d().is_none() {
+        let start = [0, 1, 2].map(|a| tile.origin[a] + window.offset[a] as isize);
+        let has_invalid = || prepare::count_invalid(tile).0 > 0;
+        return Ok(box_by_sweep(
+            tile.data,
+            [0; 3],
+            start,
+            tile.volume,
+            params,
+            scale.expect("exact"),
+            strips,
+            has_invalid,
+        ));
+    }
+    let mut p = prepare(tile, params.norm, &params.mapping, scale, false);
+    let gauss = matches!(mask.shape, MaskShape::Gauss { .. });
+    if normalized
+        && (matches!(algorithm, Algorithm::Brute | Algorithm::Cached(_))
+            || gauss
+            || p.invalid_inside > 0
+            || p.outside > 0)
+    {
+        p.valid = prepare::validity(tile);
+    }
     let mut report = TileReport {
         voxels: window.shape.iter().product::<usize>() as u64,
-        invalid_read: p.invalid_inside,
+        invalid: 0,
         ..TileReport::default()
     };
     let mut den_field: Option<Vec<f64>> = None;
@@ -287,7 +347,7 @@ fn compute(
                         None => Denominator::Constant(1.0),
                     },
                     1.0 / if normalized { mask.full_weight() } else { 1.0 },
-                    &p,
+                    tile,
                     window,
                 );
                 return Ok((out, report));
@@ -326,7 +386,17 @@ fn compute(
                         MaskShape::Box => box_counts(&p, tile, window, mask.radii, || {
                             separable(&p.valid, p.shape, mask.radii.map(Pass::Running)).0
                         }),
-                        _ => separable(&p.valid, p.shape, passes).0,
+                        // The divisor carries the mask's weights only, not the distance's.
+                        MaskShape::Gauss { sigma } => {
+                            let g = [0, 1, 2].map(|a| mask.axis_weights(a, sigma));
+                            separable(
+                                &p.valid,
+                                p.shape,
+                                [Pass::Conv(&g[0]), Pass::Conv(&g[1]), Pass::Conv(&g[2])],
+                            )
+                            .0
+                        }
+                        MaskShape::Ellipsoid => unreachable!("not separable"),
                     });
                 }
                 num
@@ -350,7 +420,14 @@ fn compute(
         Some(d) => Denominator::Field(d),
         None => Denominator::Constant(mask.full_weight()),
     };
-    finish_into(&mut out, &num, den, p.scale, &p, window);
+    finish_into(&mut out, &num, den, p.scale, tile, window);
+    report.invalid = out.iter().filter(|o| o.is_nan()).count() as u64;
+    scratch::give(num);
+    if let Some(d) = den_field {
+        scratch::give(d);
+    }
+    scratch::give(std::mem::take(&mut p.v));
+    scratch::give(std::mem::take(&mut p.valid));
     Ok((out, report))
 }
 
@@ -359,23 +436,59 @@ fn finish_into(
     num: &[f64],
     den: Denominator,
     scale: f64,
-    p: &prepare::Prepared,
+    tile: &Tile,
     window: Window,
 ) {
-    let [_, wy, wz] = window.shape;
-    let [_, ay, az] = p.shape;
-    let o = window.offset;
-    let valid = &p.valid;
+    let (o, w) = (window.offset, window.shape);
+    let centre = tile.data.slice(ndarray::s![
+        o[0]..o[0] + w[0],
+        o[1]..o[1] + w[1],
+        o[2]..o[2] + w[2]
+    ]);
     finish(
         num,
         den,
         scale,
-        |i| {
-            let (x, y, z) = (i / (wy * wz), (i / wz) % wy, i % wz);
-            valid[((x + o[0]) * ay + y + o[1]) * az + z + o[2]] > 0.0
-        },
+        centre,
         out.as_slice_mut().expect("standard layout"),
     );
+}
+
+/// The box by the plane sweep ([`sweep`]), straight from the amplitudes: `data` seen with
+/// `pad` voxels of invalid halo; `start` is the volume coordinate of the first output voxel.
+#[allow(clippy::too_many_arguments)]
+fn box_by_sweep(
+    data: ArrayView3<f32>,
+    pad: [usize; 3],
+    start: [isize; 3],
+    volume: [usize; 3],
+    params: &Params,
+    scale: f64,
+    strips: usize,
+    has_invalid: impl FnOnce() -> bool,
+) -> (Array3<f32>, TileReport) {
+    let r = params.mask.radii;
+    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r[a]));
+    let counts: [Vec<f64>; 3] = [0, 1, 2].map(|a| axis_counts(start[a], n[a], r[a], volume[a]));
+    let divisor = match params.boundary {
+        BoundaryMode::Zero => sweep::Divisor::Constant(params.mask.full_weight()),
+        BoundaryMode::Normalized if !has_invalid() => sweep::Divisor::Separable(&counts),
+        BoundaryMode::Normalized => sweep::Divisor::Counted,
+    };
+    let spec = sweep::SweepSpec {
+        norm: params.norm,
+        mapping: &params.mapping,
+        scale,
+        radii: r,
+        divisor,
+    };
+    let (out, invalid) = sweep::box_sweep(data, pad, &spec, strips);
+    let report = TileReport {
+        voxels: out.len() as u64,
+        invalid,
+        ..TileReport::default()
+    };
+    (out, report)
 }
 
 /// Valid-voxel counts of a box: the product of per-axis in-volume counts when the tile holds

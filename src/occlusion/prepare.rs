@@ -5,12 +5,16 @@
 //! from the mask's size so that every partial sum stays below 2^53. Integer sums do not depend
 //! on the order of summation, so a running sum, a prefix sum, the cached sweep and a brute
 //! force give the same bits, whatever the bricking and the thread count. The quantisation
-//! costs at most 2^-(k+1) ≤ 1.2e-10 per value (k ≤ 32 up to masks of 2^20 voxels).
+//! costs at most 2^-(k+1) per value, absolute: 1.4e-14 at r = 2, 9e-13 at r = 8, 6e-11 at
+//! r = 32 (a (65)³ box). A constant region is therefore exact to that quantum: bit-exact
+//! wherever M is a multiple of 2^-k (every f32 visibility ≥ 2^(23−k)).
 
 use ndarray::ArrayView3;
 use rayon::prelude::*;
 
 use super::mapping::{Mapping, Normalisation};
+use super::scratch;
+use super::sweep::round_fixed;
 
 /// A tile of amplitudes: `data` (NaN or ±Inf = invalid, and NaN outside the volume) whose voxel
 /// (0,0,0) sits at `origin` in a volume of shape `volume`.
@@ -37,11 +41,11 @@ pub struct Prepared {
 }
 
 /// The fixed-point scale for sums over masks of `voxels` voxels: 2^k with
-/// k = min(32, 52 − ⌈log2 voxels⌉), so that a sum of `voxels` values ≤ 2^k stays exact in f64.
+/// k = 52 − ⌈log2 voxels⌉, so that a sum of `voxels` values ≤ 2^k stays exact in f64 (k = 45
+/// for r = 2, 39 for r = 8, 33 for r = 32: a quantum of 2^-k, at most 1.2e-10).
 pub fn fixed_point_scale(voxels: u64) -> f64 {
     let bits = 64 - (voxels.max(1) - 1).leading_zeros() as i32; // ⌈log2⌉
-    let k = (52 - bits).min(32);
-    2f64.powi(k)
+    2f64.powi(52 - bits)
 }
 
 /// Whether a raw amplitude is a valid sample.
@@ -50,7 +54,8 @@ pub fn is_valid(a: f32) -> bool {
     a.is_finite()
 }
 
-/// Maps the tile's amplitudes to visibility. `scale`: Some(2^k) for fixed point.
+/// Maps the tile's amplitudes to visibility. `scale`: Some(2^k) for fixed point. The validity
+/// field is built only when asked for (normalised divisors over invalid voxels).
 pub fn prepare(
     tile: &Tile,
     norm: Normalisation,
@@ -62,46 +67,69 @@ pub fn prepare(
     let shape = [d.shape()[0], d.shape()[1], d.shape()[2]];
     let plane = shape[1] * shape[2];
     let n = shape[0] * plane;
-    let mut v = vec![0.0; n];
-    let mut valid = if want_valid { vec![0.0; n] } else { Vec::new() };
+    let mut v = scratch::take(n);
     let s = scale.unwrap_or(1.0);
     let inside = |a: usize, i: usize| {
         let c = tile.origin[a] + i as isize;
         c >= 0 && (c as usize) < tile.volume[a]
     };
-    let valid_planes: Vec<&mut [f64]> = if want_valid {
-        valid.chunks_mut(plane.max(1)).collect()
+    let linear = matches!(mapping, Mapping::Linear | Mapping::Distance { .. });
+    let counts: Vec<(u64, u64)> = if n == 0 {
+        Vec::new()
     } else {
-        (0..shape[0]).map(|_| <&mut [f64]>::default()).collect()
-    };
-    let counts: Vec<(u64, u64)> = v
-        .par_chunks_mut(plane.max(1))
-        .zip(valid_planes.into_par_iter())
-        .enumerate()
-        .map(|(x, (vp, validp))| {
-            let (mut invalid, mut outside) = (0u64, 0u64);
-            let x_in = inside(0, x);
-            for y in 0..shape[1] {
-                let xy_in = x_in && inside(1, y);
-                let row = d.slice(ndarray::s![x, y, ..]);
-                for (z, &a) in row.iter().enumerate() {
-                    let i = y * shape[2] + z;
-                    if is_valid(a) {
-                        let m = mapping.visibility(norm.apply(a as f64));
-                        vp[i] = if scale.is_some() { (m * s).round() } else { m };
-                        if want_valid {
-                            validp[i] = 1.0;
+        v.par_chunks_mut(plane)
+            .enumerate()
+            .map(|(x, vp)| {
+                let (mut invalid, mut outside) = (0u64, 0u64);
+                let x_in = inside(0, x);
+                for y in 0..shape[1] {
+                    let xy_in = x_in && inside(1, y);
+                    let row = d.slice(ndarray::s![x, y, ..]);
+                    let out = &mut vp[y * shape[2]..(y + 1) * shape[2]];
+                    let mut bad = 0u64;
+                    for (o, &a) in out.iter_mut().zip(row.iter()) {
+                        let valid = is_valid(a);
+                        let m = if linear {
+                            norm.apply(a as f64)
+                        } else {
+                            mapping.visibility(norm.apply(a as f64))
+                        };
+                        let m = if valid { m } else { 0.0 };
+                        *o = if scale.is_some() {
+                            round_fixed(m * s)
+                        } else {
+                            m
+                        };
+                        bad += !valid as u64;
+                    }
+                    if bad > 0 {
+                        if xy_in {
+                            let (z_in, z_out) =
+                                row.iter().enumerate().fold((0, 0), |(i, o), (z, a)| {
+                                    if is_valid(*a) {
+                                        (i, o)
+                                    } else if inside(2, z) {
+                                        (i + 1, o)
+                                    } else {
+                                        (i, o + 1)
+                                    }
+                                });
+                            invalid += z_in;
+                            outside += z_out;
+                        } else {
+                            outside += bad;
                         }
-                    } else if xy_in && inside(2, z) {
-                        invalid += 1;
-                    } else {
-                        outside += 1;
                     }
                 }
-            }
-            (invalid, outside)
-        })
-        .collect();
+                (invalid, outside)
+            })
+            .collect()
+    };
+    let valid = if want_valid {
+        validity(tile)
+    } else {
+        Vec::new()
+    };
     Prepared {
         shape,
         v,
@@ -110,6 +138,68 @@ pub fn prepare(
         invalid_inside: counts.iter().map(|c| c.0).sum(),
         outside: counts.iter().map(|c| c.1).sum(),
     }
+}
+
+/// (invalid voxels inside the volume, voxels outside it) of a tile.
+pub fn count_invalid(tile: &Tile) -> (u64, u64) {
+    let d = tile.data;
+    let inside = |a: usize, i: usize| {
+        let c = tile.origin[a] + i as isize;
+        c >= 0 && (c as usize) < tile.volume[a]
+    };
+    let per_plane: Vec<(u64, u64)> = (0..d.shape()[0])
+        .into_par_iter()
+        .map(|x| {
+            let (mut invalid, mut outside) = (0u64, 0u64);
+            for y in 0..d.shape()[1] {
+                let row = d.slice(ndarray::s![x, y, ..]);
+                let bad = row.iter().filter(|a| !is_valid(**a)).count() as u64;
+                if bad == 0 {
+                    continue;
+                }
+                if inside(0, x) && inside(1, y) {
+                    for (z, a) in row.iter().enumerate() {
+                        if !is_valid(*a) {
+                            if inside(2, z) {
+                                invalid += 1;
+                            } else {
+                                outside += 1;
+                            }
+                        }
+                    }
+                } else {
+                    outside += bad;
+                }
+            }
+            (invalid, outside)
+        })
+        .collect();
+    per_plane.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
+/// 1 where the tile's voxel is valid, 0 where not.
+pub fn validity(tile: &Tile) -> Vec<f64> {
+    let d = tile.data;
+    let mut valid = scratch::take(d.len());
+    match d.as_slice() {
+        Some(data) => {
+            let rows = d.shape()[2].max(1);
+            valid
+                .par_chunks_mut(rows)
+                .zip(data.par_chunks(rows))
+                .for_each(|(o, a)| {
+                    for (o, &a) in o.iter_mut().zip(a) {
+                        *o = is_valid(a) as u8 as f64;
+                    }
+                });
+        }
+        None => {
+            for (o, &a) in valid.iter_mut().zip(d.iter()) {
+                *o = is_valid(a) as u8 as f64;
+            }
+        }
+    }
+    valid
 }
 
 /// The per-axis count of in-volume offsets of a box of radius r around interior index i, for
@@ -126,26 +216,35 @@ pub fn axis_counts(start: isize, len: usize, r: usize, n: usize) -> Vec<f64> {
 }
 
 /// O = (num / scale) / den where the centre voxel is valid, NaN where it is not (or where no
-/// weight is left to divide by).
+/// weight is left to divide by). `centre` is the tile's data over the output window.
 pub fn finish(
     num: &[f64],
     den: Denominator<'_>,
     scale: f64,
-    centre_valid: impl Fn(usize) -> bool + Sync,
+    centre: ArrayView3<f32>,
     out: &mut [f32],
 ) {
     let inv = 1.0 / scale; // a power of two: exact
-    out.par_iter_mut().enumerate().for_each(|(i, o)| {
-        let d = match &den {
-            Denominator::Constant(c) => *c,
-            Denominator::Field(f) => f[i],
-        };
-        *o = if centre_valid(i) && d > 0.0 {
-            ((num[i] * inv) / d) as f32
-        } else {
-            f32::NAN
-        };
-    });
+    let nz = centre.shape()[2].max(1);
+    let rows: Vec<_> = centre.rows().into_iter().collect();
+    out.par_chunks_mut(nz)
+        .zip(rows.into_par_iter())
+        .enumerate()
+        .for_each(|(r, (o, c))| {
+            let base = r * nz;
+            for (z, (o, &a)) in o.iter_mut().zip(c.iter()).enumerate() {
+                let i = base + z;
+                let d = match &den {
+                    Denominator::Constant(c) => *c,
+                    Denominator::Field(f) => f[i],
+                };
+                *o = if is_valid(a) && d > 0.0 {
+                    ((num[i] * inv) / d) as f32
+                } else {
+                    f32::NAN
+                };
+            }
+        });
 }
 
 /// The divisor: the full mask weight (`zero` boundary) or a per-voxel weight of valid voxels.
@@ -160,11 +259,10 @@ mod tests {
 
     #[test]
     fn scale_keeps_sums_below_2_53() {
-        assert_eq!(fixed_point_scale(125), 2f64.powi(32));
-        let big = 201u64.pow(3);
-        let s = fixed_point_scale(big);
-        assert!(big as f64 * s <= 2f64.powi(53));
-        assert!(s >= 2f64.powi(28));
+        assert_eq!(fixed_point_scale(125), 2f64.powi(45));
+        for big in [1u64, 2, 125, 201u64.pow(3), 2049u64.pow(3)] {
+            assert!(big as f64 * fixed_point_scale(big) <= 2f64.powi(52));
+        }
     }
 
     #[test]

@@ -12,6 +12,8 @@
 
 use rayon::prelude::*;
 
+use super::scratch;
+
 /// One 1D operation along an axis.
 #[derive(Clone, Copy)]
 pub enum Pass<'a> {
@@ -35,34 +37,62 @@ impl Pass<'_> {
 pub fn separable(field: &[f64], shape: [usize; 3], passes: [Pass; 3]) -> (Vec<f64>, [usize; 3]) {
     let (a, s1) = pass_z(field, shape, passes[2]);
     let (b, s2) = pass_y(&a, s1, passes[1]);
-    drop(a);
-    pass_x(&b, s2, passes[0])
+    scratch::give(a);
+    let out = pass_x(&b, s2, passes[0]);
+    scratch::give(b);
+    out
 }
 
-/// Along the sample axis, row by row.
+/// Along the sample axis, row by row: four rows at a time, so that the running sums' four
+/// dependency chains overlap.
 fn pass_z(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
     let r = p.radius();
     let n = shape[2];
     let m = n - 2 * r;
-    let mut out = vec![0.0; shape[0] * shape[1] * m];
+    let rows = shape[0] * shape[1];
+    let mut out = match p {
+        Pass::Running(_) => scratch::take(rows * m),
+        Pass::Conv(_) => scratch::zeroed(rows * m),
+    };
     if m == 0 {
         return (out, [shape[0], shape[1], 0]);
     }
-    out.par_chunks_mut(m)
-        .zip(f.par_chunks(n))
-        .for_each(|(o, row)| match p {
+    const G: usize = 4;
+    out.par_chunks_mut(m * G)
+        .zip(f.par_chunks(n * G))
+        .for_each(|(o, inp)| match p {
             Pass::Running(r) => {
-                let mut s: f64 = row[..2 * r + 1].iter().sum();
-                o[0] = s;
-                for k in 1..m {
-                    s += row[k + 2 * r] - row[k - 1];
-                    o[k] = s;
+                let g = o.len() / m;
+                if g == G {
+                    let mut s = [0.0f64; G];
+                    for (q, s) in s.iter_mut().enumerate() {
+                        *s = inp[q * n..q * n + 2 * r + 1].iter().sum();
+                        o[q * m] = *s;
+                    }
+                    for k in 1..m {
+                        for q in 0..G {
+                            s[q] += inp[q * n + k + 2 * r] - inp[q * n + k - 1];
+                            o[q * m + k] = s[q];
+                        }
+                    }
+                } else {
+                    for q in 0..g {
+                        let (row, o) = (&inp[q * n..(q + 1) * n], &mut o[q * m..(q + 1) * m]);
+                        let mut s: f64 = row[..2 * r + 1].iter().sum();
+                        o[0] = s;
+                        for k in 1..m {
+                            s += row[k + 2 * r] - row[k - 1];
+                            o[k] = s;
+                        }
+                    }
                 }
             }
             Pass::Conv(w) => {
-                for (d, &wd) in w.iter().enumerate() {
-                    for (ok, &v) in o.iter_mut().zip(&row[d..d + m]) {
-                        *ok += wd * v;
+                for (o, row) in o.chunks_mut(m).zip(inp.chunks(n)) {
+                    for (d, &wd) in w.iter().enumerate() {
+                        for (ok, &v) in o.iter_mut().zip(&row[d..d + m]) {
+                            *ok += wd * v;
+                        }
                     }
                 }
             }
@@ -97,7 +127,10 @@ fn pass_y(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
     let r = p.radius();
     let [nx, ny, nz] = shape;
     let my = ny - 2 * r;
-    let mut out = vec![0.0; nx * my * nz];
+    let mut out = match p {
+        Pass::Running(_) => scratch::take(nx * my * nz),
+        Pass::Conv(_) => scratch::zeroed(nx * my * nz),
+    };
     if my == 0 || nz == 0 {
         return (out, [nx, my, nz]);
     }
@@ -113,6 +146,7 @@ fn lines(out: &mut [f64], inp: &[f64], len: usize, m: usize, p: Pass) {
     match p {
         Pass::Running(r) => {
             let (first, _) = out.split_at_mut(len);
+            first.fill(0.0);
             for d in 0..=2 * r {
                 add(first, line(d));
             }
@@ -143,7 +177,10 @@ fn pass_x(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
     let [nx, ny, nz] = shape;
     let mx = nx - 2 * r;
     let plane = ny * nz;
-    let mut out = vec![0.0; mx * plane];
+    let mut out = match p {
+        Pass::Running(_) => scratch::take(mx * plane),
+        Pass::Conv(_) => scratch::zeroed(mx * plane),
+    };
     if mx == 0 || plane == 0 {
         return (out, [mx, ny, nz]);
     }
@@ -163,6 +200,7 @@ fn pass_x(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
         match p {
             Pass::Running(r) => {
                 let first = oline(0);
+                first.fill(0.0);
                 for d in 0..=2 * r {
                     add(first, iline(d));
                 }

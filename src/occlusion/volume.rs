@@ -26,8 +26,8 @@ use bricks::{
 };
 
 use super::{
-    occlusion_tile, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
-    Params, ParamsError, Tile,
+    occlusion_tile_in, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape,
+    Normalisation, Params, ParamsError, Tile,
 };
 use crate::levels::{
     cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
@@ -96,7 +96,8 @@ pub struct Summary {
     pub slab_samples: usize,
     pub columns: usize,
     pub voxels: u64,
-    pub invalid_voxels_read: u64,
+    /// Output voxels left invalid (their own sample is invalid: missing traces, NaN/Inf).
+    pub invalid_voxels: u64,
     /// Input voxels read per output voxel (the halo's cost).
     pub read_per_output: f64,
     pub bricks_decoded: u64,
@@ -116,7 +117,8 @@ pub fn stored_range(store: &Store, input: &str) -> Option<(f64, f64, Option<f64>
     Some((at(0.1)?, at(99.9)?, at(50.0)))
 }
 
-/// The mask at LOD level k: radii and σ scaled by 2^-k.
+/// The mask at LOD level k: radii and a Gaussian's σ scaled by 2^-k (a distance weight's σ
+/// lives in the mapping: [`Mapping::at_level`]).
 pub fn mask_at_level(mask: &Mask, k: usize) -> Mask {
     let f = (1u64 << k) as f64;
     let mut m = *mask;
@@ -124,7 +126,6 @@ pub fn mask_at_level(mask: &Mask, k: usize) -> Mask {
     if let MaskShape::Gauss { sigma } = mask.shape {
         m.shape = MaskShape::Gauss { sigma: sigma / f };
     }
-    m.distance_sigma = mask.distance_sigma.map(|s| s / f);
     m
 }
 
@@ -176,7 +177,7 @@ pub fn run(
     let mask = mask_at_level(&job.mask, k);
     let params = Params {
         norm,
-        mapping: job.mapping.clone().resolved(median),
+        mapping: job.mapping.clone().resolved(median).at_level(k),
         mask,
         boundary: job.boundary,
         algorithm: job.algorithm,
@@ -341,7 +342,7 @@ pub fn run(
         slab_samples: h,
         columns: needed.len(),
         voxels,
-        invalid_voxels_read: invalid,
+        invalid_voxels: invalid,
         read_per_output: read as f64 / voxels.max(1) as f64,
         bricks_decoded: cache.stats().misses,
         seconds: start.elapsed().as_secs_f64(),
@@ -419,9 +420,9 @@ fn compute_tile(
             origin,
             volume: grid.shape,
         };
-        let (o, report) = occlusion_tile(&t, ctx.params)?;
+        let (o, report) = occlusion_tile_in(&t, ctx.params, 1)?;
         voxels += report.voxels;
-        invalid += report.invalid_read;
+        invalid += report.invalid;
         read += shape.iter().product::<usize>() as u64;
         data.slice_mut(s![.., .., z0..z1]).assign(&o);
     }

@@ -1,0 +1,330 @@
+//! The box kernel as one cache-friendly sweep: running sums along the samples and the
+//! crosslines of each inline plane, then a running sum across planes through a ring of plane
+//! sums — O(1) per voxel whatever the radius, with amplitudes mapped and results divided on
+//! the fly, so that no field of the tile's size is ever written.
+//!
+//! Per input plane p: each row is mapped to fixed-point visibility and summed along the
+//! samples (four rows at a time, so the running sums' dependency chains overlap); the rows are
+//! summed along the crosslines into the plane sum B_p, kept in a ring of 2rx + 2 slots; the
+//! running total S = Σ B over the last 2rx + 1 planes gains B_p and loses B_{p−2rx−1}, and
+//! once full it is one output plane. All sums are integers below 2^53, so the result equals
+//! every other exact kernel bit for bit. Work splits into crossline strips (each with its own
+//! halo rows) when a tile runs alone.
+
+use ndarray::{s, Array3, ArrayView3, ArrayViewMut3};
+use rayon::prelude::*;
+
+use super::mapping::{Mapping, Normalisation};
+use super::prepare::is_valid;
+
+/// What the sweep needs besides the data.
+pub struct SweepSpec<'a> {
+    pub norm: Normalisation,
+    pub mapping: &'a Mapping,
+    /// The fixed-point scale 2^k.
+    pub scale: f64,
+    pub radii: [usize; 3],
+    /// The divisor: `None` for per-voxel valid counts (summed alongside), or a constant.
+    pub divisor: Divisor<'a>,
+}
+
+/// How the sweep divides.
+pub enum Divisor<'a> {
+    /// The full mask weight (`zero`), or counts that do not vary (no invalid voxel).
+    Constant(f64),
+    /// Per-axis in-volume counts, multiplied (`normalized` without invalid voxels inside).
+    Separable(&'a [Vec<f64>; 3]),
+    /// Valid voxels counted by the same sweep (`normalized` with invalid voxels).
+    Counted,
+}
+
+/// Crosslines per strip, about.
+const STRIP_ROWS: usize = 96;
+
+/// The box sums' interior: `data` seen with `pad` voxels of invalid halo on every side (0 when
+/// it carries its halo already, the radii for a bare volume), computed in `strips` crossline
+/// strips. Returns the output (the haloed shape less 2·radii) and its invalid centres.
+pub fn box_sweep(
+    data: ArrayView3<f32>,
+    pad: [usize; 3],
+    spec: &SweepSpec,
+    strips: usize,
+) -> (Array3<f32>, u64) {
+    let r = spec.radii;
+    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r[a]));
+    let mut out = Array3::zeros(n);
+    if n.contains(&0) {
+        return (out, 0);
+    }
+    // Strips of about STRIP_ROWS crosslines keep a plane's ring of sums in the core's L2
+    // (measured: 20% faster at 256³ than whole planes), at the cost of their halo rows.
+    let strips = strips.max(n[1].div_ceil(STRIP_ROWS)).clamp(1, n[1]);
+    let mut views = Vec::new();
+    let mut rest = out.view_mut();
+    let mut y0 = 0;
+    for i in 0..strips {
+        let y1 = (i + 1) * n[1] / strips;
+        let (part, tail) = rest.split_at(ndarray::Axis(1), y1 - y0);
+        views.push((y0, y1, part));
+        rest = tail;
+        y0 = y1;
+    }
+    let view = Padded { data, pad };
+    let invalid = views
+        .into_par_iter()
+        .filter(|(a, b, _)| a < b)
+        .map(|(y0, y1, part)| strip(&view, spec, y0, y1, part))
+        .sum();
+    (out, invalid)
+}
+
+/// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − pad.
+struct Padded<'a> {
+    data: ArrayView3<'a, f32>,
+    pad: [usize; 3],
+}
+
+impl Padded<'_> {
+    fn shape(&self) -> [usize; 3] {
+        [0, 1, 2].map(|a| self.data.shape()[a] + 2 * self.pad[a])
+    }
+
+    /// Haloed row (p, y) as (data row, offset of its first sample in the haloed row), if it
+    /// lies in the data.
+    #[inline(always)]
+    fn row(&self, p: usize, y: usize) -> Option<&[f32]> {
+        let (dp, dy) = (p.checked_sub(self.pad[0])?, y.checked_sub(self.pad[1])?);
+        if dp >= self.data.shape()[0] || dy >= self.data.shape()[1] {
+            return None;
+        }
+        let row = self.data.slice_move(s![dp, dy, ..]);
+        row.to_slice()
+    }
+}
+
+/// Output crosslines y0..y1 (interior coordinates), all inlines and samples, into `out`;
+/// returns the invalid centres. Compiled twice, for AVX2 (chosen at run time) and for
+/// baseline x86-64: both do the same IEEE operations in the same order (Rust never fuses a
+/// multiply and an add), so they give the same bits.
+fn strip(data: &Padded, spec: &SweepSpec, y0: usize, y1: usize, out: ArrayViewMut3<f32>) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { strip_avx2(data, spec, y0, y1, out) };
+    }
+    strip_impl(data, spec, y0, y1, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn strip_avx2(
+    data: &Padded,
+    spec: &SweepSpec,
+    y0: usize,
+    y1: usize,
+    out: ArrayViewMut3<f32>,
+) -> u64 {
+    strip_impl(data, spec, y0, y1, out)
+}
+
+#[inline(always)]
+fn strip_impl(
+    data: &Padded,
+    spec: &SweepSpec,
+    y0: usize,
+    y1: usize,
+    mut out: ArrayViewMut3<f32>,
+) -> u64 {
+    let [rx, ry, rz] = spec.radii;
+    let [ax, _, az] = data.shape();
+    let pz = data.pad[2];
+    let nz = az - 2 * rz;
+    let ny = y1 - y0;
+    let rows_in = ny + 2 * ry;
+    let counted = matches!(spec.divisor, Divisor::Counted);
+    let lanes = if counted { 2 } else { 1 };
+    let slots = 2 * rx + 2;
+    let plane = ny * nz;
+    // Row sums along the samples, plane sums in a ring, the running total (per lane).
+    let mut zrows = vec![0.0f64; lanes * rows_in * nz];
+    let mut ring = vec![0.0f64; lanes * slots * plane];
+    let mut total = vec![0.0f64; lanes * plane];
+    let mut mapped = vec![0.0f64; 4 * az];
+    let mut valid = vec![0.0f64; 4 * az];
+    let linear = matches!(spec.mapping, Mapping::Linear | Mapping::Distance { .. });
+    let inv = 1.0 / spec.scale;
+    let mut invalid = 0u64;
+    for p in 0..ax {
+        // 1. Map and sum along the samples, four rows at a time.
+        for q0 in (0..rows_in).step_by(4) {
+            let g = (rows_in - q0).min(4);
+            for q in 0..g {
+                let (m, v) = (
+                    &mut mapped[q * az..(q + 1) * az],
+                    &mut valid[q * az..(q + 1) * az],
+                );
+                let Some(row) = data.row(p, y0 + q0 + q) else {
+                    m.fill(0.0);
+                    v.fill(0.0);
+                    continue;
+                };
+                let (m, v) = (&mut m[pz..pz + row.len()], &mut v[pz..pz + row.len()]);
+                let map = |a: f32| -> f64 {
+                    let s = spec.norm.apply(a as f64);
+                    let vis = if linear {
+                        s
+                    } else {
+                        spec.mapping.visibility(s)
+                    };
+                    if is_valid(a) {
+                        round_fixed(vis * spec.scale)
+                    } else {
+                        0.0
+                    }
+                };
+                if counted {
+                    for ((m, v), &a) in m.iter_mut().zip(v.iter_mut()).zip(row) {
+                        *m = map(a);
+                        *v = is_valid(a) as u8 as f64;
+                    }
+                } else {
+                    for (m, &a) in m.iter_mut().zip(row) {
+                        *m = map(a);
+                    }
+                }
+            }
+            for lane in 0..lanes {
+                let src = if lane == 0 { &mapped } else { &valid };
+                let dst = &mut zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
+                running_rows(src, az, g, rz, &mut dst[q0 * nz..(q0 + g) * nz]);
+            }
+        }
+        // 2. Sum the rows along the crosslines into this plane's ring slot.
+        let slot = p % slots;
+        for lane in 0..lanes {
+            let z = &zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
+            let b = &mut ring[(lane * slots + slot) * plane..(lane * slots + slot + 1) * plane];
+            let line = |i: usize| &z[i * nz..(i + 1) * nz];
+            let (first, rest) = b.split_at_mut(nz);
+            first.copy_from_slice(line(0));
+            for d in 1..=2 * ry {
+                add(first, line(d));
+            }
+            let mut prev: &mut [f64] = first;
+            for (j, o) in rest.chunks_mut(nz).enumerate() {
+                let j = j + 1;
+                for (((o, p), a), b) in o
+                    .iter_mut()
+                    .zip(prev.iter())
+                    .zip(line(j + 2 * ry))
+                    .zip(line(j - 1))
+                {
+                    *o = p + (a - b);
+                }
+                prev = o;
+            }
+        }
+        // 3. The running total across planes, and an output plane once it spans 2rx + 1.
+        for lane in 0..lanes {
+            let t = &mut total[lane * plane..(lane + 1) * plane];
+            let new = &ring[(lane * slots + slot) * plane..(lane * slots + slot + 1) * plane];
+            if p == 0 {
+                t.copy_from_slice(new);
+            } else if p <= 2 * rx {
+                add(t, new);
+            } else {
+                let old_slot = (p - 2 * rx - 1) % slots;
+                let old =
+                    &ring[(lane * slots + old_slot) * plane..(lane * slots + old_slot + 1) * plane];
+                for ((t, a), b) in t.iter_mut().zip(new).zip(old) {
+                    *t += a - b;
+                }
+            }
+        }
+        if p < 2 * rx {
+            continue;
+        }
+        let x = p - 2 * rx;
+        for y in 0..ny {
+            let mut o = out.slice_mut(s![x, y, ..]);
+            let o = o.as_slice_mut().expect("contiguous rows");
+            let c = data
+                .row(p - rx, y0 + y + ry)
+                .expect("centres lie in the data");
+            let c = &c[rz - pz..rz - pz + nz];
+            let t = &total[y * nz..(y + 1) * nz];
+            let put = |sum: f64, a: f32, d: f64| -> f32 {
+                if is_valid(a) && d > 0.0 {
+                    ((sum * inv) / d) as f32
+                } else {
+                    f32::NAN
+                }
+            };
+            match &spec.divisor {
+                Divisor::Constant(d) => {
+                    for ((o, &a), &sum) in o.iter_mut().zip(c).zip(t) {
+                        *o = put(sum, a, *d);
+                    }
+                }
+                Divisor::Separable(cnt) => {
+                    let sep = cnt[0][x] * cnt[1][y0 + y];
+                    for (((o, &a), &sum), &cz) in o.iter_mut().zip(c).zip(t).zip(&cnt[2]) {
+                        *o = put(sum, a, sep * cz);
+                    }
+                }
+                Divisor::Counted => {
+                    let n = &total[plane + y * nz..plane + (y + 1) * nz];
+                    for (((o, &a), &sum), &d) in o.iter_mut().zip(c).zip(t).zip(n) {
+                        *o = put(sum, a, d);
+                    }
+                }
+            }
+            invalid += c.iter().filter(|a| !is_valid(**a)).count() as u64;
+        }
+    }
+    invalid
+}
+
+#[inline(always)]
+/// Window sums of width 2r+1 along `g` rows of `src` (rows of `len`), into rows of len − 2r.
+fn running_rows(src: &[f64], len: usize, g: usize, r: usize, dst: &mut [f64]) {
+    let m = len - 2 * r;
+    if g == 4 {
+        let mut s = [0.0f64; 4];
+        for (q, s) in s.iter_mut().enumerate() {
+            *s = src[q * len..q * len + 2 * r + 1].iter().sum();
+            dst[q * m] = *s;
+        }
+        for k in 1..m {
+            for q in 0..4 {
+                s[q] += src[q * len + k + 2 * r] - src[q * len + k - 1];
+                dst[q * m + k] = s[q];
+            }
+        }
+    } else {
+        for q in 0..g {
+            let row = &src[q * len..(q + 1) * len];
+            let o = &mut dst[q * m..(q + 1) * m];
+            let mut s: f64 = row[..2 * r + 1].iter().sum();
+            o[0] = s;
+            for k in 1..m {
+                s += row[k + 2 * r] - row[k - 1];
+                o[k] = s;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn add(o: &mut [f64], a: &[f64]) {
+    for (o, a) in o.iter_mut().zip(a) {
+        *o += a;
+    }
+}
+
+/// Nearest integer of a value in [0, 2^52) (ties to even), without a libm call.
+#[inline]
+pub fn round_fixed(x: f64) -> f64 {
+    const BIG: f64 = 4503599627370496.0; // 2^52
+    (x + BIG) - BIG
+}
