@@ -8,6 +8,7 @@
 //! - [`per_thread`]: per-thread accumulators for parallel folds;
 //! - [`info`]: the survey report behind `seisocc info`;
 //! - [`store_info`]: the report behind `seisocc info STORE.zarr`;
+//! - [`levels`]: a stored volume's LOD pyramid, brick statistics and histogram;
 //! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics;
 //! - [`region`]: subvolumes in survey units, resolved to voxel ranges;
 //! - [`occlusion`]: the occlusion attribute (mappings, masks, algorithms, brick by brick);
@@ -15,10 +16,12 @@
 
 pub mod info;
 pub mod ingest;
+pub mod levels;
 pub mod occlusion;
 pub mod per_thread;
 pub mod region;
 pub mod segy;
+pub mod spectrum;
 pub mod stats;
 pub mod store_info;
 pub mod synth;

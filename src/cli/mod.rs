@@ -5,7 +5,9 @@ mod args;
 mod demo;
 mod info;
 mod ingest;
+mod occlusion;
 mod progress;
+mod spectrum;
 mod synth;
 
 use std::process::ExitCode;
@@ -14,7 +16,9 @@ use clap::{Parser, Subcommand};
 
 use bricks::BrickError;
 use seisocc::ingest::IngestError;
+use seisocc::occlusion::volume::OcclusionError;
 use seisocc::segy::SegyError;
+use seisocc::spectrum::SpectrumError;
 
 /// An ingest error, kept whole so that its exit code can be chosen.
 #[derive(Debug, thiserror::Error)]
@@ -35,7 +39,9 @@ const EXAMPLES: &str = "Examples:
   seisocc info survey.sgy                        headers, geometry, corners, amplitude statistics
   seisocc info survey.sgy --json | jq .stats     the same as one JSON object
   seisocc ingest survey.sgy -o survey.zarr       bricks, LODs and statistics for the later stages
-  seisocc info survey.zarr                       what a store holds";
+  seisocc info survey.zarr                       what a store holds
+  seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
+  seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image";
 
 #[derive(Subcommand)]
 enum Command {
@@ -45,6 +51,10 @@ enum Command {
     Ingest(ingest::IngestArgs),
     /// Write a synthetic survey (channel, spheres or layers) as SEG-Y.
     Synth(synth::SynthArgs),
+    /// Compute the occlusion attribute of a store, brick by brick (written to the same store).
+    Occlusion(occlusion::OcclusionArgs),
+    /// Draw the occlusion spectrum: the 2D histogram of (intensity, occlusion) of a store.
+    Spectrum(spectrum::SpectrumArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
     Demo(demo::DemoArgs),
 }
@@ -56,6 +66,8 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Spectrum(a) => spectrum::run(a),
+        Command::Occlusion(a) => occlusion::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -66,6 +78,11 @@ pub fn main() -> ExitCode {
                     .is_some_and(SegyError::is_bad_input)
                     || c.downcast_ref::<IngestFailure>()
                         .is_some_and(|f| f.0.is_bad_input())
+                    || c.downcast_ref::<OcclusionError>()
+                        .is_some_and(OcclusionError::is_bad_input)
+                    || c.downcast_ref::<occlusion::BadInput>().is_some()
+                    || c.downcast_ref::<SpectrumError>()
+                        .is_some_and(SpectrumError::is_bad_input)
                     || c.downcast_ref::<BrickError>()
                         .is_some_and(|b| !matches!(b, BrickError::Io { .. }))
             });
