@@ -1,5 +1,6 @@
-//! `seisocc demo`: the whole pipeline on a built-in synthetic survey. For now: synthesise a
-//! `channel` survey as SEG-Y, report it as `info` does, and ingest it into a brick store; later
+//! `seisocc demo`: the whole pipeline on a built-in synthetic survey: synthesise a `channel`
+//! survey as SEG-Y, report it as `info` does, ingest it into a brick store, compute its
+//! occlusion (a seismic ramp, box mask) brick by brick, and draw its occlusion spectrum. Later
 //! stages join as they land.
 
 use std::path::PathBuf;
@@ -8,6 +9,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use seisocc::info::{survey_info, InfoOptions};
+use seisocc::occlusion::volume::{run as occlusion, Job};
+use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::spectrum::{self, SpectrumOptions};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::segy::{Endian, SampleFormat};
 use seisocc::synth::{write_survey, SynthKind, SynthSpec};
@@ -41,13 +45,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     };
     let [ni, nx, ns] = args.dims;
     eprintln!(
-        "[1/2] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
+        "[1/5] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
         survey.display()
     );
     let bar = bytes_bar(ni as u64 * nx as u64 * (240 + 4 * ns as u64), "writing");
     write_survey(&survey, &spec, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    eprintln!("[2/3] reading it back: headers, geometry, statistics");
+    eprintln!("[2/5] reading it back: headers, geometry, statistics");
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "scanning");
     let report = survey_info(&survey, &InfoOptions::default(), &|n| bar.inc(n))?;
     bar.finish_and_clear();
@@ -58,7 +62,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
             .with_context(|| format!("cannot replace {}", store.display()))?;
     }
     eprintln!(
-        "[3/3] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
+        "[3/5] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
         store.display()
     );
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "ingesting");
@@ -73,6 +77,49 @@ pub fn run(args: DemoArgs) -> Result<()> {
         summary.bricks_empty,
         summary.store_bytes,
         summary.compression_ratio
+    );
+
+    let radius = 4;
+    eprintln!("\n[4/5] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick on the CPU");
+    let job = Job {
+        input: "amplitude".into(),
+        name: "occlusion".into(),
+        level: 0,
+        region: None,
+        range: None,
+        mapping: "seismic-ramp:0.02,0.3".parse::<Mapping>().expect("valid mapping"),
+        mask: Mask::new(MaskShape::Box, [radius; 3]),
+        boundary: BoundaryMode::Zero,
+        algorithm: Algorithm::Auto,
+        memory: 1 << 30,
+        zstd_level: 1,
+        overwrite: true,
+    };
+    let occ = occlusion(&store, &job, &|_| {})?;
+    println!(
+        "Occlusion ({} kernel, device: CPU, {} threads): {:.1} Mvoxels in {:.2} s, range {:.1}..{:.1}",
+        occ.algorithm,
+        rayon::current_num_threads(),
+        occ.voxels as f64 / 1e6,
+        occ.seconds,
+        occ.range[0],
+        occ.range[1]
+    );
+    let png = args.dir.join("spectrum.png");
+    let csv = args.dir.join("spectrum.csv");
+    eprintln!("[5/5] occlusion spectrum -> {}", png.display());
+    let opened = bricks::Store::open_any(&store)?;
+    let spec = spectrum::compute(&opened, &SpectrumOptions::default(), &|_| {})?;
+    spectrum::render_png(&spec, &png)?;
+    spectrum::write_csv(&spec, &csv)?;
+    println!(
+        "Spectrum of {} voxels in {}×{} bins ({} non-empty): {} and {}",
+        spec.voxels,
+        spec.bins,
+        spec.bins,
+        spec.nonzero_bins,
+        png.display(),
+        csv.display()
     );
     Ok(())
 }
