@@ -121,23 +121,27 @@ pub fn window(
         for (bj, ys) in &segments[1] {
             for (bk, zs) in &segments[2] {
                 let brick = source.brick(grid, [*bi, *bj, *bk])?;
-                // Runs of consecutive samples on both sides copy as slices.
+                // Runs of consecutive samples on both sides copy as slices (by index: both
+                // arrays are in standard layout, and per-row ndarray slicing costs more than
+                // the copy).
                 let runs = runs(zs);
+                let dst = data.as_slice_mut().expect("standard layout");
+                let src = brick
+                    .as_ref()
+                    .map(|b| (b.shape().to_vec(), b.as_slice().expect("standard layout")));
                 for &(ox, sx) in xs {
                     for &(oy, sy) in ys {
-                        let mut dst = data.slice_mut(ndarray::s![ox, oy, ..]);
-                        let dst = dst.as_slice_mut().expect("contiguous rows");
-                        match &brick {
-                            Some(v) => {
-                                let src = v.slice(ndarray::s![sx, sy, ..]);
-                                let src = src.as_slice().expect("contiguous rows");
+                        let d0 = (ox * shape[1] + oy) * shape[2];
+                        match &src {
+                            Some((bs, v)) => {
+                                let s0 = (sx * bs[1] + sy) * bs[2];
                                 for &(o, s, n) in &runs {
-                                    dst[o..o + n].copy_from_slice(&src[s..s + n]);
+                                    dst[d0 + o..d0 + o + n].copy_from_slice(&v[s0 + s..s0 + s + n]);
                                 }
                             }
                             None => {
                                 for &(o, _, n) in &runs {
-                                    dst[o..o + n].fill(f32::NAN);
+                                    dst[d0 + o..d0 + o + n].fill(f32::NAN);
                                 }
                             }
                         }

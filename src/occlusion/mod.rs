@@ -28,6 +28,7 @@ pub mod sweep;
 pub mod volume;
 
 use ndarray::{Array3, ArrayView3};
+use rayon::prelude::*;
 
 pub use cached::Accumulator;
 pub use mapping::{Mapping, MappingError, Normalisation};
@@ -145,6 +146,11 @@ impl Params {
         m
     }
 
+    /// Whether the mask needs no 1D weights (a box without distance weights: the plane sweep).
+    pub fn weights_1d_free(&self) -> bool {
+        self.weights_1d().is_none()
+    }
+
     /// The numerator's separable 1D passes (x, y, z), when the mask is separable.
     fn weights_1d(&self) -> Option<[Vec<f64>; 3]> {
         let sigma = match (self.mask.shape, self.mapping.distance_sigma()) {
@@ -208,7 +214,10 @@ pub fn occlusion_of(
     let algorithm = params.resolved_algorithm()?;
     if algorithm == Algorithm::Separable && params.weights_1d().is_none() {
         let scale = fixed_point_scale(params.mask.box_voxels());
-        let has_invalid = || volume.iter().any(|a| !prepare::is_valid(*a));
+        let has_invalid = || match volume.as_slice() {
+            Some(v) => v.par_iter().any(|a| !prepare::is_valid(*a)),
+            None => volume.iter().any(|a| !prepare::is_valid(*a)),
+        };
         let strips = rayon::current_num_threads();
         return Ok(box_by_sweep(
             volume,

@@ -11,7 +11,7 @@
 //! every other exact kernel bit for bit. Work splits into crossline strips (each with its own
 //! halo rows) when a tile runs alone.
 
-use ndarray::{s, Array3, ArrayView3, ArrayViewMut3};
+use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
 use super::mapping::{Mapping, Normalisation};
@@ -58,7 +58,11 @@ pub fn box_sweep(
     }
     // Strips of about STRIP_ROWS crosslines keep a plane's ring of sums in the core's L2
     // (measured: 20% faster at 256³ than whole planes), at the cost of their halo rows.
-    let strips = strips.max(n[1].div_ceil(STRIP_ROWS)).clamp(1, n[1]);
+    // A multiple of the strips asked for, so that threads finish together.
+    // Wide masks get wider strips: their ring outgrows L2 anyway, and halo rows cost more.
+    let rows = STRIP_ROWS.max(4 * spec.radii[1]);
+    let per = n[1].div_ceil(rows).div_ceil(strips.max(1));
+    let strips = (strips.max(1) * per).clamp(1, n[1]);
     let mut views = Vec::new();
     let mut rest = out.view_mut();
     let mut y0 = 0;
@@ -69,7 +73,16 @@ pub fn box_sweep(
         rest = tail;
         y0 = y1;
     }
-    let view = Padded { data, pad };
+    let standard;
+    let data = match data.as_slice() {
+        Some(d) => d,
+        None => {
+            standard = data.as_standard_layout().into_owned();
+            standard.as_slice().expect("standard layout")
+        }
+    };
+    let dims = [0, 1, 2].map(|a| n[a] + 2 * r[a] - 2 * pad[a]);
+    let view = Padded { data, dims, pad };
     let invalid = views
         .into_par_iter()
         .filter(|(a, b, _)| a < b)
@@ -78,27 +91,29 @@ pub fn box_sweep(
     (out, invalid)
 }
 
-/// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − pad.
+/// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − pad. The
+/// data are in standard layout (rows found by index: per-row ndarray slicing costs more than
+/// a row's work).
 struct Padded<'a> {
-    data: ArrayView3<'a, f32>,
+    data: &'a [f32],
+    dims: [usize; 3],
     pad: [usize; 3],
 }
 
 impl Padded<'_> {
     fn shape(&self) -> [usize; 3] {
-        [0, 1, 2].map(|a| self.data.shape()[a] + 2 * self.pad[a])
+        [0, 1, 2].map(|a| self.dims[a] + 2 * self.pad[a])
     }
 
-    /// Haloed row (p, y) as (data row, offset of its first sample in the haloed row), if it
-    /// lies in the data.
+    /// Haloed row (p, y) of the data, if it lies in the data.
     #[inline(always)]
     fn row(&self, p: usize, y: usize) -> Option<&[f32]> {
         let (dp, dy) = (p.checked_sub(self.pad[0])?, y.checked_sub(self.pad[1])?);
-        if dp >= self.data.shape()[0] || dy >= self.data.shape()[1] {
+        if dp >= self.dims[0] || dy >= self.dims[1] {
             return None;
         }
-        let row = self.data.slice_move(s![dp, dy, ..]);
-        row.to_slice()
+        let start = (dp * self.dims[1] + dy) * self.dims[2];
+        Some(&self.data[start..start + self.dims[2]])
     }
 }
 
@@ -246,8 +261,7 @@ fn strip_impl(
         }
         let x = p - 2 * rx;
         for y in 0..ny {
-            let mut o = out.slice_mut(s![x, y, ..]);
-            let o = o.as_slice_mut().expect("contiguous rows");
+            let o = row_mut(&mut out, x, y);
             let c = data
                 .row(p - rx, y0 + y + ry)
                 .expect("centres lie in the data");
@@ -262,8 +276,16 @@ fn strip_impl(
             };
             match &spec.divisor {
                 Divisor::Constant(d) => {
+                    // One multiplication instead of a division: (sum·2^-k)·(1/d) differs from
+                    // (sum·2^-k)/d by at most an f64 ulp, which cannot move an f32 result that
+                    // is representable (a constant region stays exact).
+                    let f = inv * (1.0 / d);
                     for ((o, &a), &sum) in o.iter_mut().zip(c).zip(t) {
-                        *o = put(sum, a, *d);
+                        *o = if is_valid(a) {
+                            (sum * f) as f32
+                        } else {
+                            f32::NAN
+                        };
                     }
                 }
                 Divisor::Separable(cnt) => {
@@ -285,8 +307,19 @@ fn strip_impl(
     invalid
 }
 
+/// Output row (x, y) of a strip's view (rows are contiguous: the view splits only crosslines).
 #[inline(always)]
+fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [f32] {
+    let (st, nz) = (out.strides().to_vec(), out.shape()[2]);
+    debug_assert_eq!(st[2], 1);
+    let offset = x as isize * st[0] + y as isize * st[1];
+    // SAFETY: (x, y) lies in the view (callers loop over its shape), the row's nz values are
+    // contiguous (stride 1 along the samples), and the borrow of `out` is held for 'a.
+    unsafe { std::slice::from_raw_parts_mut(out.as_mut_ptr().offset(offset), nz) }
+}
+
 /// Window sums of width 2r+1 along `g` rows of `src` (rows of `len`), into rows of len − 2r.
+#[inline(always)]
 fn running_rows(src: &[f64], len: usize, g: usize, r: usize, dst: &mut [f64]) {
     let m = len - 2 * r;
     if g == 4 {

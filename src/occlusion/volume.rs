@@ -246,16 +246,26 @@ pub fn run(
     let threads = rayon::current_num_threads().max(1);
     let cache = BrickCache::new((job.memory / 4) as usize);
     let per_thread = (job.memory as f64 * 0.6 / threads as f64).max(1.0);
+    // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
+    // sweep; the fixed-point fields and passes of the other kernels.
+    let per_voxel = if algorithm == Algorithm::Separable && params.weights_1d_free() {
+        12.0
+    } else {
+        48.0
+    };
     let cost = |g: usize, h: usize| -> f64 {
         let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
-        halo * 44.0 + (g * b * g * b * grid.shape[2]) as f64 * 8.0
+        // The tile's output columns (f32), their halves and copies on the way to the store.
+        halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0
     };
     let depth = grid.shape[2].div_ceil(b) * b;
-    let g = if cost(2, b) <= per_thread && grid.bricks()[0] * grid.bricks()[1] >= 4 * threads {
-        2
-    } else {
-        1
-    };
+    // The widest tile that fits (halo overhead falls as (gB + 2r)/gB), no wider than the level;
+    // a tile's crossline strips run in parallel, so one tile still uses every thread.
+    let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
+    let g = [8, 4, 2, 1]
+        .into_iter()
+        .find(|&g| g <= widest && cost(g, b) <= per_thread)
+        .unwrap_or(1);
     let mut h = b;
     while h < depth && cost(g, h + b) <= per_thread {
         h += b;
