@@ -234,7 +234,12 @@ fn case07_radius_zero_is_the_mapped_volume_exactly() {
     // Uniform amplitudes in [−1, 1] map to S = (a + 1)/2 ∈ [0, 1], mostly ≥ 2^-8, where the f32
     // grid (≥ 2^-32) is no finer than the kernels' fixed point 2^-32: the rounding cannot move
     // the f32 (bar ties); small M(S) can (the ignored test below).
-    assert_none(radius_zero_failures(&random_volume([32, 32, 32], 8), -1.0, 1.0, 0.0));
+    assert_none(radius_zero_failures(
+        &random_volume([32, 32, 32], 8),
+        -1.0,
+        1.0,
+        0.0,
+    ));
 }
 
 /// M(S) spread over 1e-9..1 with r = 0: the fixed point is 2^-52, so a value is off by at most
@@ -242,8 +247,15 @@ fn case07_radius_zero_is_the_mapped_volume_exactly() {
 /// (`occlusion::prepare`), far inside 1e-6, and exact for every M ≥ 2^-29.
 #[test]
 fn case07_radius_zero_small_visibility_is_within_the_fixed_point_quantum() {
-    let v = volume_from([16, 16, 16], 18, |r, _| 10f64.powf(-9.0 * r.uniform()) as f32);
-    assert_none(radius_zero_failures(&v, 0.0, 1.0, 2f64.powi(-53) + 2f64.powi(-52)));
+    let v = volume_from([16, 16, 16], 18, |r, _| {
+        10f64.powf(-9.0 * r.uniform()) as f32
+    });
+    assert_none(radius_zero_failures(
+        &v,
+        0.0,
+        1.0,
+        2f64.powi(-53) + 2f64.powi(-52),
+    ));
 }
 
 // ---- the hard cases against the brute force -------------------------------------------------

@@ -9,11 +9,11 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use seisocc::info::{survey_info, InfoOptions};
+use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
-use seisocc::spectrum::{self, SpectrumOptions};
-use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::segy::{Endian, SampleFormat};
+use seisocc::spectrum::{self, SpectrumOptions};
 use seisocc::synth::{write_survey, SynthKind, SynthSpec};
 
 use super::progress::bytes_bar;
@@ -87,7 +87,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
         level: 0,
         region: None,
         range: None,
-        mapping: "seismic-ramp:0.02,0.3".parse::<Mapping>().expect("valid mapping"),
+        mapping: "seismic-ramp:0.02,0.3"
+            .parse::<Mapping>()
+            .expect("valid mapping"),
         mask: Mask::new(MaskShape::Box, [radius; 3]),
         boundary: BoundaryMode::Zero,
         algorithm: Algorithm::Auto,
