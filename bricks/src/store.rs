@@ -313,6 +313,14 @@ impl Store {
         sync_file(&self.path)
     }
 
+    /// Syncs volume `name`'s files to disk (and its folder): what a stage does before it
+    /// records the volume complete, without re-syncing the rest of the store.
+    pub fn sync_volume(&self, name: &str) -> Result<()> {
+        let dir = self.path.join(name);
+        sync_tree(&dir)?;
+        sync_file(&dir)
+    }
+
     /// Creates a volume: its group and one array per level.
     pub fn create_volume(&self, spec: &VolumeSpec) -> Result<Volume> {
         if !valid_brick_size(spec.grid.brick) {

@@ -221,7 +221,7 @@ pub fn occlusion_of(
         let strips = rayon::current_num_threads();
         return Ok(box_by_sweep(
             volume,
-            params.mask.radii,
+            [0; 3],
             [0; 3],
             shape,
             params,
@@ -285,7 +285,7 @@ fn compute(
         let has_invalid = || prepare::count_invalid(tile).0 > 0;
         return Ok(box_by_sweep(
             tile.data,
-            [0; 3],
+            params.mask.radii,
             start,
             tile.volume,
             params,
@@ -463,12 +463,14 @@ fn finish_into(
     );
 }
 
-/// The box by the plane sweep ([`sweep`]), straight from the amplitudes: `data` seen with
-/// `pad` voxels of invalid halo; `start` is the volume coordinate of the first output voxel.
+/// The box by the plane sweep ([`sweep`]), straight from the amplitudes: `data` carries
+/// `halo` voxels on each side (0: a bare volume, given a virtual invalid halo); `start` is the
+/// volume coordinate of the first output voxel. A radius beyond the volume's extent sums
+/// nothing more than extent − 1 does, so the sums use that (the divisor keeps the full mask).
 #[allow(clippy::too_many_arguments)]
 fn box_by_sweep(
     data: ArrayView3<f32>,
-    pad: [usize; 3],
+    halo: [usize; 3],
     start: [isize; 3],
     volume: [usize; 3],
     params: &Params,
@@ -477,7 +479,15 @@ fn box_by_sweep(
     has_invalid: impl FnOnce() -> bool,
 ) -> (Array3<f32>, TileReport) {
     let r = params.mask.radii;
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r[a]));
+    let r_sum = [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1)));
+    let trim = [0, 1, 2].map(|a| halo[a].saturating_sub(r_sum[a]));
+    let data = data.slice_move(ndarray::s![
+        trim[0]..data.shape()[0] - trim[0],
+        trim[1]..data.shape()[1] - trim[1],
+        trim[2]..data.shape()[2] - trim[2]
+    ]);
+    let pad = [0, 1, 2].map(|a| if halo[a] == 0 { r_sum[a] } else { 0 });
+    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r_sum[a]));
     let counts: [Vec<f64>; 3] = [0, 1, 2].map(|a| axis_counts(start[a], n[a], r[a], volume[a]));
     let divisor = match params.boundary {
         BoundaryMode::Zero => sweep::Divisor::Constant(params.mask.full_weight()),
@@ -488,7 +498,7 @@ fn box_by_sweep(
         norm: params.norm,
         mapping: &params.mapping,
         scale,
-        radii: r,
+        radii: r_sum,
         divisor,
     };
     let (out, invalid) = sweep::box_sweep(data, pad, &spec, strips);

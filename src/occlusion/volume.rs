@@ -308,28 +308,38 @@ pub fn run(
     let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
     let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
     for batch in tiles.chunks(threads) {
-        let results: Vec<TileOutput> = batch
+        // Per column, in parallel: write it, take its statistics and histogram, halve it.
+        let results: Vec<(TileOutput, Vec<ColumnDone>)> = batch
             .par_iter()
             .map(|&t| {
-                let o = compute_tile(&ctx, t, &needed_set)?;
-                for (c, data) in &o.columns {
-                    out.write_column(k, *c, data.view())?;
-                }
+                let mut o = compute_tile(&ctx, t, &needed_set)?;
+                let done = std::mem::take(&mut o.columns)
+                    .into_par_iter()
+                    .map(|(c, data)| {
+                        out.write_column(k, c, data.view())?;
+                        histograms.add(data.view());
+                        Ok(ColumnDone {
+                            column: c,
+                            stats: column_stats(&grid, data.view()),
+                            halved: bricks::halve(data.view()),
+                        })
+                    })
+                    .collect::<Result<Vec<_>, OcclusionError>>()?;
                 progress(o.voxels);
-                Ok(o)
+                Ok((o, done))
             })
             .collect::<Result<_, OcclusionError>>()?;
         let mut children = Vec::new();
-        for o in results {
+        for (o, done) in results {
             voxels += o.voxels;
             invalid += o.invalid;
             read += o.read;
-            for (c, data) in o.columns {
-                for (kz, s) in column_stats(&grid, data.view()).into_iter().enumerate() {
+            for d in done {
+                let c = d.column;
+                for (kz, s) in d.stats.into_iter().enumerate() {
                     base_stats[[c[0], c[1], kz]] = s;
                 }
-                histograms.add(data.view());
-                children.push((c, bricks::halve(data.view())));
+                children.push((c, d.halved));
             }
         }
         cascade(&out, &mut pyramid, children, k + 1)?;
@@ -362,8 +372,11 @@ pub fn run(
         "summary".into(),
         serde_json::to_value(&summary).unwrap_or(Value::Null),
     );
+    // The volume's files reach the disk before its state says complete (the rest of the store
+    // is untouched, and already synced by the stage that wrote it).
+    store.sync_volume(&job.name)?;
     store.set_volume_attributes(&job.name, attrs)?;
-    store.mark_complete()?;
+    store.sync_volume(&job.name)?;
     Ok(summary)
 }
 
@@ -376,6 +389,13 @@ struct TileContext<'a> {
     slab: usize,
     /// Bricks along the samples to compute: [first, end).
     z_bricks: (usize, usize),
+}
+
+/// A column written: its brick statistics and its half for the next level.
+struct ColumnDone {
+    column: [usize; 2],
+    stats: Vec<BrickStats>,
+    halved: Array3<f32>,
 }
 
 struct TileOutput {
