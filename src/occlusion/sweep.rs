@@ -39,7 +39,7 @@ pub enum Divisor<'a> {
 }
 
 /// Crosslines per strip, about.
-const STRIP_ROWS: usize = 96;
+const STRIP_ROWS: usize = 128;
 
 /// The box sums' interior: `data` seen with `pad` voxels of invalid halo on every side (0 when
 /// it carries its halo already, the radii for a bare volume), computed in `strips` crossline
