@@ -410,7 +410,10 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
             }
         }
     }
-    let parts: Vec<([usize; 3], Array3<f32>, u64)> = starts
+    // Each tile's interior goes into the output as soon as it is done (the copies overlap
+    // other tiles' work, as the store driver's writes do).
+    let out = std::sync::Mutex::new(Array3::from_elem(n, f32::NAN));
+    let read: u64 = starts
         .par_iter()
         .map(|&lo| {
             let size = [0, 1, 2].map(|a| tile[a].min(n[a] - lo[a]));
@@ -426,21 +429,19 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
                 p,
             )
             .expect("parameters accepted");
-            (lo, o, shape.iter().product::<usize>() as u64)
+            let d = o.shape().to_vec();
+            out.lock()
+                .expect("not poisoned")
+                .slice_mut(s![
+                    lo[0]..lo[0] + d[0],
+                    lo[1]..lo[1] + d[1],
+                    lo[2]..lo[2] + d[2]
+                ])
+                .assign(&o);
+            shape.iter().product::<usize>() as u64
         })
-        .collect();
-    let mut out = Array3::from_elem(n, f32::NAN);
-    let mut read = 0;
-    for (lo, o, halo) in parts {
-        let d = o.shape().to_vec();
-        out.slice_mut(s![
-            lo[0]..lo[0] + d[0],
-            lo[1]..lo[1] + d[1],
-            lo[2]..lo[2] + d[2]
-        ])
-        .assign(&o);
-        read += halo;
-    }
+        .sum();
+    let out = out.into_inner().expect("not poisoned");
     (out, read)
 }
 

@@ -181,11 +181,13 @@ pub struct TileReport {
 
 /// Occlusion of the tile's interior: `tile.data` must carry a halo of the mask's radii on every
 /// side (NaN outside the volume). Returns the interior (shape: tile − 2·radii).
+/// Tiles are meant to run in parallel, so the box sweep cuts a tile into strips only where it
+/// is wide (about 128 crosslines each); [`occlusion_tile_in`] asks for more.
 pub fn occlusion_tile(
     tile: &Tile,
     params: &Params,
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
-    occlusion_tile_in(tile, params, rayon::current_num_threads())
+    occlusion_tile_in(tile, params, 1)
 }
 
 /// [`occlusion_tile`] with the box sweep cut into `strips` crossline strips (1 when tiles

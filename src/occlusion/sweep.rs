@@ -16,6 +16,7 @@ use rayon::prelude::*;
 
 use super::mapping::{Mapping, Normalisation};
 use super::prepare::is_valid;
+use super::scratch;
 
 /// What the sweep needs besides the data.
 pub struct SweepSpec<'a> {
@@ -161,11 +162,13 @@ fn strip_impl(
     let slots = 2 * rx + 2;
     let plane = ny * nz;
     // Row sums along the samples, plane sums in a ring, the running total (per lane).
-    let mut zrows = vec![0.0f64; lanes * rows_in * nz];
-    let mut ring = vec![0.0f64; lanes * slots * plane];
-    let mut total = vec![0.0f64; lanes * plane];
-    let mut mapped = vec![0.0f64; 4 * az];
-    let mut valid = vec![0.0f64; 4 * az];
+    // Reused buffers (a fresh ring per tile costs a page fault per 4 KiB): each element of
+    // these three is written before it is read; `mapped` and `valid` keep zeros in the halo.
+    let mut zrows = scratch::take(lanes * rows_in * nz);
+    let mut ring = scratch::take(lanes * slots * plane);
+    let mut total = scratch::take(lanes * plane);
+    let mut mapped = scratch::zeroed(4 * az);
+    let mut valid = scratch::zeroed(4 * az);
     let linear = matches!(spec.mapping, Mapping::Linear | Mapping::Distance { .. });
     let inv = 1.0 / spec.scale;
     let mut invalid = 0u64;
@@ -303,6 +306,9 @@ fn strip_impl(
             }
             invalid += c.iter().filter(|a| !is_valid(**a)).count() as u64;
         }
+    }
+    for b in [zrows, ring, total, mapped, valid] {
+        scratch::give(b);
     }
     invalid
 }

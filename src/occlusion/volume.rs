@@ -21,8 +21,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    window, Boundary, BrickCache, BrickError, BrickGrid, BrickStats, CachedSource, Encoding, Store,
-    Volume, VolumeSpec,
+    window, Boundary, BrickCache, BrickError, BrickGrid, BrickSource, BrickStats, CachedSource,
+    Encoding, Store, Volume, VolumeSpec,
 };
 
 use super::{
@@ -245,31 +245,34 @@ pub fn run(
     let r = mask.radii;
     let threads = rayon::current_num_threads().max(1);
     let cache = BrickCache::new((job.memory / 4) as usize);
-    let per_thread = (job.memory as f64 * 0.6 / threads as f64).max(1.0);
+    let budget = (job.memory as f64 * 0.6).max(1.0);
     // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
     // sweep; the fixed-point fields and passes of the other kernels.
-    let per_voxel = if algorithm == Algorithm::Separable && params.weights_1d_free() {
-        12.0
-    } else {
-        48.0
+    let sweep = algorithm == Algorithm::Separable && params.weights_1d_free();
+    let per_voxel = if sweep { 12.0 } else { 48.0 };
+    // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
+    // share the threads, so fewer tiles run side by side.
+    let in_flight = |g: usize| {
+        let strips = if sweep { (g * b).div_ceil(128) } else { 1 };
+        threads.div_ceil(strips).max(1)
     };
     let cost = |g: usize, h: usize| -> f64 {
         let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
         // The tile's output columns (f32), their halves and copies on the way to the store.
-        halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0
+        (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
     };
     let depth = grid.shape[2].div_ceil(b) * b;
-    // The widest tile that fits (halo overhead falls as (gB + 2r)/gB), no wider than the level;
-    // a tile's crossline strips run in parallel, so one tile still uses every thread.
+    // The widest tile that fits (halo overhead falls as (gB + 2r)/gB), no wider than the level.
     let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
     let g = [8, 4, 2, 1]
         .into_iter()
-        .find(|&g| g <= widest && cost(g, b) <= per_thread)
+        .find(|&g| g <= widest && cost(g, b) <= budget)
         .unwrap_or(1);
     let mut h = b;
-    while h < depth && cost(g, h + b) <= per_thread {
+    while h < depth && cost(g, h + b) <= budget {
         h += b;
     }
+    let batch_size = in_flight(g);
 
     let needed: Vec<[usize; 2]> = columns_in_order(&grid)
         .into_iter()
@@ -302,12 +305,13 @@ pub fn run(
         g,
         slab: h,
         z_bricks,
+        in_flight: batch_size,
     };
     let histograms = Histograms::new();
     let mut pyramid = Pyramid::for_columns(levels.clone(), k, &needed);
     let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
     let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
-    for batch in tiles.chunks(threads) {
+    for batch in tiles.chunks(batch_size) {
         // Per column, in parallel: write it, take its statistics and histogram, halve it.
         let results: Vec<(TileOutput, Vec<ColumnDone>)> = batch
             .par_iter()
@@ -389,6 +393,8 @@ struct TileContext<'a> {
     slab: usize,
     /// Bricks along the samples to compute: [first, end).
     z_bricks: (usize, usize),
+    /// Tiles computed side by side.
+    in_flight: usize,
 }
 
 /// A column written: its brick statistics and its half for the next level.
@@ -444,13 +450,14 @@ fn compute_tile(
             hi[1] - lo[1] + 2 * r[1],
             z1 - z0 + 2 * r[2],
         ];
+        prefetch(ctx, origin, shape)?;
         let halo = window(ctx.source, &grid, origin, shape, Boundary::Invalid)?;
         let t = Tile {
             data: halo.data.view(),
             origin,
             volume: grid.shape,
         };
-        let (o, report) = occlusion_tile_in(&t, ctx.params, 1)?;
+        let (o, report) = occlusion_tile_in(&t, ctx.params, threads_per_tile(ctx))?;
         voxels += report.voxels;
         invalid += report.invalid;
         read += shape.iter().product::<usize>() as u64;
@@ -474,6 +481,29 @@ fn compute_tile(
         invalid,
         read,
     })
+}
+
+/// Decodes the bricks a window touches in parallel, into the cache (the window's assembly
+/// then copies from there).
+fn prefetch(ctx: &TileContext, origin: [isize; 3], shape: [usize; 3]) -> Result<(), BrickError> {
+    let grid = ctx.grid;
+    let b = grid.brick as isize;
+    let range = |a: usize| {
+        let lo = origin[a].max(0);
+        let hi = (origin[a] + shape[a] as isize).min(grid.shape[a] as isize);
+        (lo / b) as usize..((hi + b - 1) / b).max(lo / b) as usize
+    };
+    let bricks: Vec<[usize; 3]> = range(0)
+        .flat_map(|i| range(1).flat_map(move |j| range(2).map(move |k| [i, j, k])))
+        .collect();
+    bricks
+        .par_iter()
+        .try_for_each(|&bi| ctx.source.brick(&grid, bi).map(|_| ()))
+}
+
+/// Strips a tile asks for: its share of the threads.
+fn threads_per_tile(ctx: &TileContext) -> usize {
+    (rayon::current_num_threads() / ctx.in_flight).max(1)
 }
 
 /// Whether any brick of the slab holds data (where none does, every centre is invalid).
