@@ -84,7 +84,7 @@ pub struct OcclusionArgs {
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub device: DeviceArg,
     /// Only the bricks of IL0:IL1,XL0:XL1,T0:T1 (survey units; parts may be empty).
-    #[arg(long)]
+    #[arg(long, value_name = "IL0:IL1,XL0:XL1,T0:T1", allow_hyphen_values = true)]
     pub region: Option<RegionSpec>,
     /// Amplitude range LO:HI mapped to 0..1 (default: the 0.1 and 99.9 percentiles).
     #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
