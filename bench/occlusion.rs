@@ -381,10 +381,21 @@ fn part_b(cfg: &Config) -> Value {
 
 /// The box of `shape` voxels at `origin` of `v`, NaN where it lies outside.
 fn haloed(v: ArrayView3<f32>, origin: [isize; 3], shape: [usize; 3]) -> Array3<f32> {
-    let mut t = Array3::from_elem(shape, f32::NAN);
+    // As `bricks::window` does: zeroed memory, NaN only where the tile leaves the volume.
+    let mut t = Array3::zeros(shape);
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
     let lo = [0, 1, 2].map(|a| origin[a].max(0) as usize);
     let hi = [0, 1, 2].map(|a| (origin[a] + shape[a] as isize).clamp(0, n[a] as isize) as usize);
+    for a in 0..3 {
+        let (inside0, inside1) = (
+            (lo[a] as isize - origin[a]) as usize,
+            (hi[a] as isize - origin[a]) as usize,
+        );
+        t.slice_axis_mut(ndarray::Axis(a), (0..inside0).into())
+            .fill(f32::NAN);
+        t.slice_axis_mut(ndarray::Axis(a), (inside1.max(inside0)..shape[a]).into())
+            .fill(f32::NAN);
+    }
     if (0..3).all(|a| lo[a] < hi[a]) {
         let o = [0, 1, 2].map(|a| (lo[a] as isize - origin[a]) as usize);
         t.slice_mut(s![
@@ -412,7 +423,7 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
     }
     // Each tile's interior goes into the output as soon as it is done (the copies overlap
     // other tiles' work, as the store driver's writes do).
-    let out = std::sync::Mutex::new(Array3::from_elem(n, f32::NAN));
+    let out = std::sync::Mutex::new(Array3::zeros(n)); // every voxel is written
     let read: u64 = starts
         .par_iter()
         .map(|&lo| {
@@ -449,8 +460,13 @@ fn part_c(cfg: &Config) -> Value {
     let two = pool(2);
     let n = 256;
     let v = random_volume(n, SEED + n as u64); // part b's 256³ volume
-    let tilings: [(&str, [usize; 3]); 2] =
-        [("64^3", [64, 64, 64]), ("128x128x256", [128, 128, 256])];
+                                               // Storage bricks, 2×2 columns, and the store driver's own choice for a survey this wide at
+                                               // the default 1 GiB: 4×4 columns of 64² bricks, in slabs of two bricks down the samples.
+    let tilings: [(&str, [usize; 3]); 3] = [
+        ("64^3", [64, 64, 64]),
+        ("128x128x256", [128, 128, 256]),
+        ("256x256x128", [256, 256, 128]),
+    ];
     let mut rows = Vec::new();
     for r in [2, 8, 16, 32] {
         let p = params(boxm(r), 0.0, 1.0, Algorithm::Auto);

@@ -113,10 +113,41 @@ pub fn window(
     } else {
         f32::NAN
     };
-    let mut data = Array3::from_elem(shape, outside);
     let segments: Vec<_> = (0..3)
         .map(|a| axis_segments(origin[a], shape[a], grid.shape[a], grid.brick, boundary))
         .collect();
+    // Zeroed memory comes from the OS untouched (no fill pass); only the voxels that no
+    // brick supplies — outside the volume — get the outside value.
+    let mut data = Array3::zeros(shape);
+    if outside != 0.0 {
+        let covered: Vec<Vec<bool>> = (0..3)
+            .map(|a| {
+                let mut c = vec![false; shape[a]];
+                for (_, pairs) in &segments[a] {
+                    for &(o, _) in pairs {
+                        c[o] = true;
+                    }
+                }
+                c
+            })
+            .collect();
+        let dst = data.as_slice_mut().expect("standard layout");
+        for ox in 0..shape[0] {
+            for oy in 0..shape[1] {
+                let row =
+                    &mut dst[(ox * shape[1] + oy) * shape[2]..(ox * shape[1] + oy + 1) * shape[2]];
+                if !covered[0][ox] || !covered[1][oy] {
+                    row.fill(outside);
+                } else {
+                    for (v, &c) in row.iter_mut().zip(&covered[2]) {
+                        if !c {
+                            *v = outside;
+                        }
+                    }
+                }
+            }
+        }
+    }
     for (bi, xs) in &segments[0] {
         for (bj, ys) in &segments[1] {
             for (bk, zs) in &segments[2] {
