@@ -470,15 +470,12 @@ def notes(ks, peers, st):
                 f"- Brute force ran on {len(bf)} of {len(a['rows'])} grid points and was skipped on "
                 f"{skipped} (over {a['brute_max_samples']:.0e} samples; 250³ r = 10 would take "
                 "1.36·10¹¹). Its cost here is "
-                f"{ns[0]:.1f}–{ns[-1]:.1f} ns per sample on one thread, so it is slower than the "
-                f"thesis's 2012 CPU brute force on {len(slow)} of the {len(bf)} points it ran: "
-                "`brute.rs` walks every offset of the (2r+1)³ mask for every voxel, tests each "
-                "against the volume on all three axes and checks the optional divisor per "
-                "sample, so clipped offsets cost as much as taken ones and nothing vectorises "
-                "(clipping the offset ranges per voxel and summing contiguous z runs would fix "
-                "both). It is the reference, not a fast path; on a 2×2×6000 volume with radius 50 "
-                "on every axis it iterates 10⁶ offsets per voxel for ~400 samples (hence part e's "
-                "radii [1, 1, 50]).")
+                f"{ns[0]:.1f}–{ns[-1]:.1f} ns per sample on one thread; it is slower than the "
+                f"thesis's 2012 CPU brute force on {len(slow)} of the {len(bf)} points it ran. "
+                "`brute.rs` clips each mask row to the volume and sums it along the samples into "
+                "four f64 accumulators chosen by the offset (so tiles and the whole volume give "
+                "the same bits); the sum order is fixed, so it does not vectorise. It is the "
+                "reference, not a fast path.")
         cns = sorted(1e9 * t / s for t, s in ca if s)
         if cns:
             out.append(

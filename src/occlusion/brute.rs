@@ -80,6 +80,7 @@ pub fn brute_sums(
     } else {
         (0..wx).map(|_| <&mut [f64]>::default()).collect()
     };
+    // The four accumulators stay in registers: the aligned body names them by constant index.
     let sum_row = |field: &[f64],
                    w: &[f64],
                    base: usize,
@@ -87,10 +88,25 @@ pub fn brute_sums(
                    dz_hi: isize,
                    dz0: isize,
                    acc: &mut [f64; 4]| {
-        for dz in dz_lo..=dz_hi {
-            let k = ((dz + rz) & 3) as usize;
-            acc[k] += w[(dz - dz0) as usize] * field[(base as isize + dz) as usize];
+        let mut a = *acc;
+        let term = |dz: isize| w[(dz - dz0) as usize] * field[(base as isize + dz) as usize];
+        let mut dz = dz_lo;
+        while dz <= dz_hi && (dz + rz) & 3 != 0 {
+            a[((dz + rz) & 3) as usize] += term(dz);
+            dz += 1;
         }
+        while dz + 3 <= dz_hi {
+            a[0] += term(dz);
+            a[1] += term(dz + 1);
+            a[2] += term(dz + 2);
+            a[3] += term(dz + 3);
+            dz += 4;
+        }
+        while dz <= dz_hi {
+            a[((dz + rz) & 3) as usize] += term(dz);
+            dz += 1;
+        }
+        *acc = a;
     };
     let samples: u64 = num
         .par_chunks_mut(plane.max(1))
