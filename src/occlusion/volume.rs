@@ -262,16 +262,25 @@ pub fn run(
         (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
     };
     let depth = grid.shape[2].div_ceil(b) * b;
-    // The widest tile that fits (halo overhead falls as (gB + 2r)/gB), no wider than the level.
+    // The tile (g columns square, slabs of h samples) that fits and reads the least halo per
+    // voxel: (gB + 2r)²(h + 2r) / ((gB)² h), no wider than the level nor deeper than it.
     let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
-    let g = [8, 4, 2, 1]
-        .into_iter()
-        .find(|&g| g <= widest && cost(g, b) <= budget)
-        .unwrap_or(1);
-    let mut h = b;
-    while h < depth && cost(g, h + b) <= budget {
-        h += b;
+    let overhead = |g: usize, h: usize| {
+        let w = (g * b) as f64;
+        (w + 2.0 * r[0] as f64) * (w + 2.0 * r[1] as f64) * (h + 2 * r[2]) as f64
+            / (w * w * h as f64)
+    };
+    let mut best = (1, b);
+    for g in [1, 2, 4, 8].into_iter().filter(|&g| g <= widest) {
+        let mut h = b;
+        while h < depth && cost(g, h + b) <= budget {
+            h += b;
+        }
+        if cost(g, h) <= budget && overhead(g, h) < overhead(best.0, best.1) {
+            best = (g, h);
+        }
     }
+    let (g, h) = best;
     let batch_size = in_flight(g);
 
     let needed: Vec<[usize; 2]> = columns_in_order(&grid)
