@@ -233,8 +233,8 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
         return Ok(());
     }
     eprintln!(
-        "wrote {}/{} (level {}): {} {:?} mask, radii {:?}, {} mapping, {:?} boundary, {} kernel; {} columns, {:.1} Mvoxels in {:.2} s ({:.0} Mvoxel/s); {} invalid voxels (left NaN); {:.2} voxels read per voxel",
-        summary.store, summary.name, summary.level, summary.algorithm, summary.mask.shape, summary.radii, summary.mapping, summary.boundary, summary.algorithm, summary.columns, summary.voxels as f64 / 1e6, summary.seconds, summary.voxels as f64 / 1e6 / summary.seconds.max(1e-9), summary.invalid_voxels, summary.read_per_output
+        "wrote {}/{} (level {}): {} mask, radii {:?}, {} mapping, {} boundary, {} kernel; {} columns, {:.1} Mvoxels in {:.2} s ({:.1} Mvoxel/s); {} invalid voxels (left NaN); {:.2} voxels read per voxel",
+        summary.store, summary.name, summary.level, serde_json::to_value(summary.mask.shape).ok().and_then(|v| v["kind"].as_str().map(String::from)).unwrap_or_default(), summary.radii, summary.mapping, serde_json::to_value(summary.boundary).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(), summary.algorithm, summary.columns, summary.voxels as f64 / 1e6, summary.seconds, summary.voxels as f64 / 1e6 / summary.seconds.max(1e-9), summary.invalid_voxels, summary.read_per_output
     );
     Ok(())
 }
