@@ -7,8 +7,10 @@
 //! samples (four rows at a time, so the running sums' dependency chains overlap); the rows are
 //! summed along the crosslines into the plane sum B_p, kept in a ring of 2rx + 2 slots; the
 //! running total S = Σ B over the last 2rx + 1 planes gains B_p and loses B_{p−2rx−1}, and
-//! once full it is one output plane. All sums are integers below 2^53, so the result equals
-//! every other exact kernel bit for bit. Work splits into crossline strips (each with its own
+//! once full it is one output plane. All sums are integers below 2^53, equal to every other
+//! exact kernel's and independent of bricking; with a constant divisor the final step is a
+//! multiplication by its reciprocal (at most an f64 ulp from the others' division, invisible in
+//! the f32 result but at rounding ties). Work splits into crossline strips (each with its own
 //! halo rows) when a tile runs alone.
 
 use ndarray::{Array3, ArrayView3, ArrayViewMut3};
