@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use seisocc::ingest::{ingest, IngestOptions, Quantize};
@@ -100,15 +100,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
     let bar = bytes_bar(size, "ingesting");
     let start = std::time::Instant::now();
     let work = || ingest(&args.survey, &args.output, &options, &|n| bar.inc(n));
-    let summary = match args.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build()
-            .context("cannot start worker threads")?
-            .install(work),
-        None => work(),
-    }
-    .map_err(super::IngestFailure)?;
+    let summary = super::with_threads(args.threads, work)?.map_err(super::IngestFailure)?;
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -59,6 +59,22 @@ enum Command {
     Demo(demo::DemoArgs),
 }
 
+/// Runs `work` on `threads` worker threads (default: rayon's pool, one per core).
+pub fn with_threads<T>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> anyhow::Result<T>
+where
+    T: Send,
+{
+    use anyhow::Context;
+    Ok(match threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .context("cannot start worker threads")?
+            .install(work),
+        None => work(),
+    })
+}
+
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
 use seisocc::occlusion::volume::{run as compute, Job};
@@ -176,8 +176,8 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
         .mapping
         .parse()
         .map_err(|e: seisocc::occlusion::MappingError| BadInput(e.to_string()))?;
-    let mut mask = Mask::new(shape, radii);
-    mask.distance_sigma = mapping.distance_sigma();
+    // A distance mapping's σ reaches the mask through `Params::effective_mask`.
+    let mask = Mask::new(shape, radii);
     Ok(Job {
         input: args.input.clone(),
         name: args.name.clone(),
@@ -219,14 +219,7 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
         .unwrap_or(0);
     let bar = count_bar(total, "occlusion");
     let work = || compute(&args.store, &job, &|n| bar.inc(n));
-    let summary = match args.threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build()
-            .context("cannot start worker threads")?
-            .install(work),
-        None => work(),
-    }?;
+    let summary = super::with_threads(args.threads, work)??;
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

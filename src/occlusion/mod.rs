@@ -146,9 +146,10 @@ impl Params {
         m
     }
 
-    /// Whether the mask needs no 1D weights (a box without distance weights: the plane sweep).
-    pub fn weights_1d_free(&self) -> bool {
-        self.weights_1d().is_none()
+    /// Whether `algorithm` (resolved) runs as the box plane sweep ([`sweep`]): separable, and
+    /// a box without distance weights.
+    pub fn is_box_sweep(&self, algorithm: Algorithm) -> bool {
+        algorithm == Algorithm::Separable && self.weights_1d().is_none()
     }
 
     /// The numerator's separable 1D passes (x, y, z), when the mask is separable.
@@ -214,7 +215,7 @@ pub fn occlusion_of(
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
     let shape = [volume.shape()[0], volume.shape()[1], volume.shape()[2]];
     let algorithm = params.resolved_algorithm()?;
-    if algorithm == Algorithm::Separable && params.weights_1d().is_none() {
+    if params.is_box_sweep(algorithm) {
         let scale = fixed_point_scale(params.mask.box_voxels());
         let has_invalid = || match volume.as_slice() {
             Some(v) => v.par_iter().any(|a| !prepare::is_valid(*a)),
@@ -277,12 +278,14 @@ fn compute(
     let algorithm = params.resolved_algorithm()?;
     let mask = &params.effective_mask();
     let normalized = params.boundary == BoundaryMode::Normalized;
-    let exact = matches!(
-        algorithm,
-        Algorithm::Columns | Algorithm::Cached(Accumulator::Integer)
-    ) || (algorithm == Algorithm::Separable && params.weights_1d().is_none());
+    let box_sweep = params.is_box_sweep(algorithm);
+    let exact = box_sweep
+        || matches!(
+            algorithm,
+            Algorithm::Columns | Algorithm::Cached(Accumulator::Integer)
+        );
     let scale = exact.then(|| fixed_point_scale(mask.box_voxels()));
-    if algorithm == Algorithm::Separable && params.weights_1d().is_none() {
+    if box_sweep {
         let start = [0, 1, 2].map(|a| tile.origin[a] + window.offset[a] as isize);
         let has_invalid = || prepare::count_invalid(tile).0 > 0;
         return Ok(box_by_sweep(
@@ -296,7 +299,7 @@ fn compute(
             has_invalid,
         ));
     }
-    let mut p = prepare(tile, params.norm, &params.mapping, scale, false);
+    let mut p = prepare(tile, params.norm, &params.mapping, scale);
     let gauss = matches!(mask.shape, MaskShape::Gauss { .. });
     if normalized
         && (matches!(algorithm, Algorithm::Brute | Algorithm::Cached(_))
@@ -312,6 +315,10 @@ fn compute(
         ..TileReport::default()
     };
     let mut den_field: Option<Vec<f64>> = None;
+    // The constant divisor and the fixed-point scale the finish uses (the thesis's f32 sweep
+    // changes both).
+    let mut divide_by = mask.full_weight();
+    let mut finish_scale = p.scale;
     let num: Vec<f64> = match algorithm {
         Algorithm::Brute => {
             let (num, den, samples) = brute::brute_sums(
@@ -332,95 +339,55 @@ fn compute(
                 cached::cached_sums(&p.v, p.shape, window, mask.radii, acc, mask.full_weight());
             report.samples = phases.samples;
             report.phases = phases.steps;
+            let counts = || {
+                let i = Accumulator::Integer;
+                cached::cached_sums(&p.valid, p.shape, window, mask.radii, i, 1.0).0
+            };
             if acc == Accumulator::F32 {
-                // The thesis's arithmetic already divided by N.
-                let mut out = Array3::from_elem(window.shape, f32::NAN);
-                let div = if normalized {
-                    Some(
-                        cached::cached_sums(
-                            &p.valid,
-                            p.shape,
-                            window,
-                            mask.radii,
-                            Accumulator::Integer,
-                            1.0,
-                        )
-                        .0,
-                    )
+                // The thesis's arithmetic already divided by N: undo it only to divide by the
+                // valid count instead.
+                divide_by = 1.0;
+                finish_scale = if normalized {
+                    1.0 / mask.full_weight()
                 } else {
-                    None
+                    1.0
                 };
-                finish_into(
-                    &mut out,
-                    &num,
-                    match &div {
-                        Some(d) => Denominator::Field(d),
-                        None => Denominator::Constant(1.0),
-                    },
-                    1.0 / if normalized { mask.full_weight() } else { 1.0 },
-                    tile,
-                    window,
-                );
-                return Ok((out, report));
-            }
-            if normalized {
-                den_field = Some(box_counts(&p, tile, window, mask.radii, || {
-                    cached::cached_sums(
-                        &p.valid,
-                        p.shape,
-                        window,
-                        mask.radii,
-                        Accumulator::Integer,
-                        1.0,
-                    )
-                    .0
-                }));
+                if normalized {
+                    den_field = Some(counts());
+                }
+            } else if normalized {
+                den_field = Some(box_counts(&p, tile, window, mask.radii, counts));
             }
             num
         }
-        Algorithm::Separable => match params.weights_1d() {
-            None => {
-                let passes = mask.radii.map(Pass::Running);
-                let (num, _) = separable(&p.v, p.shape, passes);
-                if normalized {
-                    den_field = Some(box_counts(&p, tile, window, mask.radii, || {
+        Algorithm::Separable => {
+            // Unweighted boxes went to the sweep above: these are Gaussians or distance weights.
+            let w = params.weights_1d().expect("weighted separable mask");
+            let passes = [Pass::Conv(&w[0]), Pass::Conv(&w[1]), Pass::Conv(&w[2])];
+            let (num, _) = separable(&p.v, p.shape, passes);
+            if normalized {
+                den_field = Some(match mask.shape {
+                    MaskShape::Box => box_counts(&p, tile, window, mask.radii, || {
+                        separable(&p.valid, p.shape, mask.radii.map(Pass::Running)).0
+                    }),
+                    // The divisor carries the mask's weights only, not the distance's.
+                    MaskShape::Gauss { sigma } => {
+                        let g = [0, 1, 2].map(|a| mask.axis_weights(a, sigma));
+                        let passes = [Pass::Conv(&g[0]), Pass::Conv(&g[1]), Pass::Conv(&g[2])];
                         separable(&p.valid, p.shape, passes).0
-                    }));
-                }
-                num
+                    }
+                    MaskShape::Ellipsoid => unreachable!("not separable"),
+                });
             }
-            Some(w) => {
-                let passes = [Pass::Conv(&w[0]), Pass::Conv(&w[1]), Pass::Conv(&w[2])];
-                let (num, _) = separable(&p.v, p.shape, passes);
-                if normalized {
-                    den_field = Some(match mask.shape {
-                        MaskShape::Box => box_counts(&p, tile, window, mask.radii, || {
-                            separable(&p.valid, p.shape, mask.radii.map(Pass::Running)).0
-                        }),
-                        // The divisor carries the mask's weights only, not the distance's.
-                        MaskShape::Gauss { sigma } => {
-                            let g = [0, 1, 2].map(|a| mask.axis_weights(a, sigma));
-                            separable(
-                                &p.valid,
-                                p.shape,
-                                [Pass::Conv(&g[0]), Pass::Conv(&g[1]), Pass::Conv(&g[2])],
-                            )
-                            .0
-                        }
-                        MaskShape::Ellipsoid => unreachable!("not separable"),
-                    });
-                }
-                num
-            }
-        },
+            num
+        }
         Algorithm::Columns => {
             let (num, _) = columns::ellipsoid_sums(&p.v, p.shape, mask);
             if normalized {
-                den_field = Some(if p.invalid_inside == 0 && p.outside == 0 {
-                    vec![mask.full_weight(); num.len()]
-                } else {
-                    columns::ellipsoid_sums(&p.valid, p.shape, mask).0
-                });
+                // Without invalid voxels in the tile, every count is the full weight.
+                if p.invalid_inside > 0 || p.outside > 0 {
+                    den_field = Some(columns::ellipsoid_sums(&p.valid, p.shape, mask).0);
+                }
             }
             num
         }
@@ -429,9 +396,9 @@ fn compute(
     let mut out = Array3::from_elem(window.shape, f32::NAN);
     let den = match &den_field {
         Some(d) => Denominator::Field(d),
-        None => Denominator::Constant(mask.full_weight()),
+        None => Denominator::Constant(divide_by),
     };
-    finish_into(&mut out, &num, den, p.scale, tile, window);
+    finish_into(&mut out, &num, den, finish_scale, tile, window);
     report.invalid = out.iter().filter(|o| o.is_nan()).count() as u64;
     scratch::give(num);
     if let Some(d) = den_field {

@@ -54,89 +54,60 @@ pub fn is_valid(a: f32) -> bool {
     a.is_finite()
 }
 
+/// M(S(a)) of one amplitude, 0 where it is invalid: the one formula every kernel quantises
+/// (`linear`: the mapping is the identity, tested once by the caller, not per voxel).
+#[inline(always)]
+pub fn visibility_of(a: f32, norm: Normalisation, mapping: &Mapping, linear: bool) -> f64 {
+    let s = norm.apply(a as f64);
+    let m = if linear { s } else { mapping.visibility(s) };
+    if is_valid(a) {
+        m
+    } else {
+        0.0
+    }
+}
+
+/// Whether a mapping is the identity on S (so kernels skip calling it).
+pub fn is_linear(mapping: &Mapping) -> bool {
+    matches!(mapping, Mapping::Linear | Mapping::Distance { .. })
+}
+
 /// Maps the tile's amplitudes to visibility. `scale`: Some(2^k) for fixed point. The validity
-/// field is built only when asked for (normalised divisors over invalid voxels).
+/// field is left empty ([`validity`] builds it where a divisor needs it).
 pub fn prepare(
     tile: &Tile,
     norm: Normalisation,
     mapping: &Mapping,
     scale: Option<f64>,
-    want_valid: bool,
 ) -> Prepared {
     let d = tile.data;
     let shape = [d.shape()[0], d.shape()[1], d.shape()[2]];
     let plane = shape[1] * shape[2];
-    let n = shape[0] * plane;
-    let mut v = scratch::take(n);
-    let s = scale.unwrap_or(1.0);
-    let inside = |a: usize, i: usize| {
-        let c = tile.origin[a] + i as isize;
-        c >= 0 && (c as usize) < tile.volume[a]
-    };
-    let linear = matches!(mapping, Mapping::Linear | Mapping::Distance { .. });
-    let counts: Vec<(u64, u64)> = if n == 0 {
-        Vec::new()
-    } else {
-        v.par_chunks_mut(plane)
-            .enumerate()
-            .map(|(x, vp)| {
-                let (mut invalid, mut outside) = (0u64, 0u64);
-                let x_in = inside(0, x);
-                for y in 0..shape[1] {
-                    let xy_in = x_in && inside(1, y);
-                    let row = d.slice(ndarray::s![x, y, ..]);
-                    let out = &mut vp[y * shape[2]..(y + 1) * shape[2]];
-                    let mut bad = 0u64;
-                    for (o, &a) in out.iter_mut().zip(row.iter()) {
-                        let valid = is_valid(a);
-                        let m = if linear {
-                            norm.apply(a as f64)
-                        } else {
-                            mapping.visibility(norm.apply(a as f64))
-                        };
-                        let m = if valid { m } else { 0.0 };
-                        *o = if scale.is_some() {
-                            round_fixed(m * s)
-                        } else {
-                            m
-                        };
-                        bad += !valid as u64;
-                    }
-                    if bad > 0 {
-                        if xy_in {
-                            let (z_in, z_out) =
-                                row.iter().enumerate().fold((0, 0), |(i, o), (z, a)| {
-                                    if is_valid(*a) {
-                                        (i, o)
-                                    } else if inside(2, z) {
-                                        (i + 1, o)
-                                    } else {
-                                        (i, o + 1)
-                                    }
-                                });
-                            invalid += z_in;
-                            outside += z_out;
-                        } else {
-                            outside += bad;
-                        }
-                    }
+    let mut v = scratch::take(shape[0] * plane);
+    let linear = is_linear(mapping);
+    if plane > 0 {
+        v.par_chunks_mut(plane).enumerate().for_each(|(x, vp)| {
+            for y in 0..shape[1] {
+                let row = d.slice(ndarray::s![x, y, ..]);
+                let out = &mut vp[y * shape[2]..(y + 1) * shape[2]];
+                for (o, &a) in out.iter_mut().zip(row.iter()) {
+                    let m = visibility_of(a, norm, mapping, linear);
+                    *o = match scale {
+                        Some(s) => round_fixed(m * s),
+                        None => m,
+                    };
                 }
-                (invalid, outside)
-            })
-            .collect()
-    };
-    let valid = if want_valid {
-        validity(tile)
-    } else {
-        Vec::new()
-    };
+            }
+        });
+    }
+    let (invalid_inside, outside) = count_invalid(tile);
     Prepared {
         shape,
         v,
-        valid,
-        scale: s,
-        invalid_inside: counts.iter().map(|c| c.0).sum(),
-        outside: counts.iter().map(|c| c.1).sum(),
+        valid: Vec::new(),
+        scale: scale.unwrap_or(1.0),
+        invalid_inside,
+        outside,
     }
 }
 

@@ -13,6 +13,7 @@
 use rayon::prelude::*;
 
 use super::scratch;
+use super::sweep::running_rows;
 
 /// One 1D operation along an axis.
 #[derive(Clone, Copy)]
@@ -43,8 +44,8 @@ pub fn separable(field: &[f64], shape: [usize; 3], passes: [Pass; 3]) -> (Vec<f6
     out
 }
 
-/// Along the sample axis, row by row: four rows at a time, so that the running sums' four
-/// dependency chains overlap.
+/// Along the sample axis, row by row: four rows at a time (the sweep's own row sums), so that
+/// the running sums' four dependency chains overlap.
 fn pass_z(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
     let r = p.radius();
     let n = shape[2];
@@ -61,32 +62,7 @@ fn pass_z(f: &[f64], shape: [usize; 3], p: Pass) -> (Vec<f64>, [usize; 3]) {
     out.par_chunks_mut(m * G)
         .zip(f.par_chunks(n * G))
         .for_each(|(o, inp)| match p {
-            Pass::Running(r) => {
-                let g = o.len() / m;
-                if g == G {
-                    let mut s = [0.0f64; G];
-                    for (q, s) in s.iter_mut().enumerate() {
-                        *s = inp[q * n..q * n + 2 * r + 1].iter().sum();
-                        o[q * m] = *s;
-                    }
-                    for k in 1..m {
-                        for q in 0..G {
-                            s[q] += inp[q * n + k + 2 * r] - inp[q * n + k - 1];
-                            o[q * m + k] = s[q];
-                        }
-                    }
-                } else {
-                    for q in 0..g {
-                        let (row, o) = (&inp[q * n..(q + 1) * n], &mut o[q * m..(q + 1) * m]);
-                        let mut s: f64 = row[..2 * r + 1].iter().sum();
-                        o[0] = s;
-                        for k in 1..m {
-                            s += row[k + 2 * r] - row[k - 1];
-                            o[k] = s;
-                        }
-                    }
-                }
-            }
+            Pass::Running(r) => running_rows(inp, n, o.len() / m, r, o),
             Pass::Conv(w) => {
                 for (o, row) in o.chunks_mut(m).zip(inp.chunks(n)) {
                     for (d, &wd) in w.iter().enumerate() {

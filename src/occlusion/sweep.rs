@@ -17,7 +17,7 @@ use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
 use super::mapping::{Mapping, Normalisation};
-use super::prepare::is_valid;
+use super::prepare::{is_linear, is_valid, visibility_of};
 use super::scratch;
 
 /// What the sweep needs besides the data.
@@ -171,7 +171,7 @@ fn strip_impl(
     let mut total = scratch::take(lanes * plane);
     let mut mapped = scratch::zeroed(4 * az);
     let mut valid = scratch::zeroed(4 * az);
-    let linear = matches!(spec.mapping, Mapping::Linear | Mapping::Distance { .. });
+    let linear = is_linear(spec.mapping);
     let inv = 1.0 / spec.scale;
     let mut invalid = 0u64;
     for p in 0..ax {
@@ -190,17 +190,7 @@ fn strip_impl(
                 };
                 let (m, v) = (&mut m[pz..pz + row.len()], &mut v[pz..pz + row.len()]);
                 let map = |a: f32| -> f64 {
-                    let s = spec.norm.apply(a as f64);
-                    let vis = if linear {
-                        s
-                    } else {
-                        spec.mapping.visibility(s)
-                    };
-                    if is_valid(a) {
-                        round_fixed(vis * spec.scale)
-                    } else {
-                        0.0
-                    }
+                    round_fixed(visibility_of(a, spec.norm, spec.mapping, linear) * spec.scale)
                 };
                 if counted {
                     for ((m, v), &a) in m.iter_mut().zip(v.iter_mut()).zip(row) {
@@ -328,7 +318,7 @@ fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [
 
 /// Window sums of width 2r+1 along `g` rows of `src` (rows of `len`), into rows of len − 2r.
 #[inline(always)]
-fn running_rows(src: &[f64], len: usize, g: usize, r: usize, dst: &mut [f64]) {
+pub(super) fn running_rows(src: &[f64], len: usize, g: usize, r: usize, dst: &mut [f64]) {
     let m = len - 2 * r;
     if g == 4 {
         let mut s = [0.0f64; 4];

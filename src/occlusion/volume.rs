@@ -248,7 +248,7 @@ pub fn run(
     let budget = (job.memory as f64 * 0.6).max(1.0);
     // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
     // sweep; the fixed-point fields and passes of the other kernels.
-    let sweep = algorithm == Algorithm::Separable && params.weights_1d_free();
+    let sweep = params.is_box_sweep(algorithm);
     let per_voxel = if sweep { 12.0 } else { 48.0 };
     // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
     // share the threads, so fewer tiles run side by side.

@@ -211,15 +211,12 @@ pub fn resolve_region(
 /// Normalised intensity of amplitude `a` over `range` (lo, hi): clamp((a - lo)/(hi - lo), 0, 1),
 /// or a step at lo when hi <= lo.
 pub fn intensity(a: f32, range: (f64, f64)) -> f64 {
-    let (lo, hi) = range;
-    let a = a as f64;
-    if hi > lo {
-        ((a - lo) / (hi - lo)).clamp(0.0, 1.0)
-    } else if a >= lo {
-        1.0
-    } else {
-        0.0
+    // The occlusion's own normalisation, so that a voxel is binned at the S it was computed at.
+    crate::occlusion::Normalisation {
+        lo: range.0,
+        hi: range.1,
     }
+    .apply(a as f64)
 }
 
 /// The bin of `v` (clamped to [0, 1]) among `bins` equal bins over [0, 1]; 1 falls in the last.
