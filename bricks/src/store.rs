@@ -591,6 +591,25 @@ impl Store {
         ))
     }
 
+    /// Reads `start .. start + shape` of a plain array, in C order.
+    pub fn read_plain_region<T: ElementOwned>(
+        &self,
+        path: &str,
+        start: &[usize],
+        shape: &[usize],
+    ) -> Result<Vec<T>> {
+        let array =
+            Array::open(self.zarr.clone(), path).map_err(|e| self.err(format!("{path}: {e}")))?;
+        let subset = zarrs::array::ArraySubset::new_with_start_shape(
+            start.iter().map(|&n| n as u64).collect(),
+            shape.iter().map(|&n| n as u64).collect(),
+        )
+        .map_err(|e| self.err(format!("{path}: {e}")))?;
+        array
+            .retrieve_array_subset(&subset)
+            .map_err(|e| self.err(format!("{path}: {e}")))
+    }
+
     /// Whether a node (group or array) exists at `path`.
     pub fn exists(&self, path: &str) -> bool {
         self.path

@@ -3,6 +3,7 @@
 
 mod args;
 mod demo;
+mod export;
 mod info;
 mod ingest;
 mod occlusion;
@@ -15,6 +16,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use bricks::BrickError;
+use seisocc::export::ExportError;
 use seisocc::ingest::IngestError;
 use seisocc::occlusion::volume::OcclusionError;
 use seisocc::segy::SegyError;
@@ -41,7 +43,8 @@ const EXAMPLES: &str = "Examples:
   seisocc ingest survey.sgy -o survey.zarr       bricks, LODs and statistics for the later stages
   seisocc info survey.zarr                       what a store holds
   seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
-  seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image";
+  seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
+  seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools";
 
 #[derive(Subcommand)]
 enum Command {
@@ -55,6 +58,8 @@ enum Command {
     Occlusion(occlusion::OcclusionArgs),
     /// Draw the occlusion spectrum: the 2D histogram of (intensity, occlusion) of a store.
     Spectrum(spectrum::SpectrumArgs),
+    /// Export stored arrays as OpenVDB, SEG-Y or RAW, for cross-checking in other tools.
+    Export(export::ExportArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
     Demo(demo::DemoArgs),
 }
@@ -84,6 +89,7 @@ pub fn main() -> ExitCode {
         Command::Demo(a) => demo::run(a),
         Command::Spectrum(a) => spectrum::run(a),
         Command::Occlusion(a) => occlusion::run(a),
+        Command::Export(a) => export::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -97,6 +103,8 @@ pub fn main() -> ExitCode {
                     || c.downcast_ref::<OcclusionError>()
                         .is_some_and(OcclusionError::is_bad_input)
                     || c.downcast_ref::<occlusion::BadInput>().is_some()
+                    || c.downcast_ref::<ExportError>()
+                        .is_some_and(ExportError::is_bad_input)
                     || c.downcast_ref::<SpectrumError>()
                         .is_some_and(SpectrumError::is_bad_input)
                     || c.downcast_ref::<BrickError>()

@@ -370,6 +370,20 @@ fn create_store(
     );
     attrs.insert("geometry".into(), geometry_json(geometry, file));
     attrs.insert("textual_header".into(), json!(file.text[0].lines()));
+    // The source's own headers, for `seisocc export --format segy`.
+    let text_encoding = match file.text[0].encoding {
+        crate::segy::TextEncoding::Ebcdic => "ebcdic",
+        crate::segy::TextEncoding::Ascii => "ascii",
+    };
+    attrs.insert(
+        "segy_headers".into(),
+        json!({
+            "text_encoding": text_encoding,
+            "binary_hex": crate::segy::hex(file.binary.raw()),
+            "byte_order": file.layout.endian.name(),
+            "format": file.layout.format.code(),
+        }),
+    );
     let store = Store::create(out, attrs)?;
     let mut produced = Map::new();
     produced.insert(

@@ -27,4 +27,21 @@ pub use geometry::{
     infer_geometry, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting, SurveyKind,
 };
 pub use reader::{ReadOptions, SegyFile, TraceLayout};
+pub use text::TextEncoding;
 pub use writer::{SegyWriter, TraceHeaderBuilder, WriterSpec};
+
+/// Bytes as lowercase hexadecimal (headers kept in a store's attributes).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The bytes of [`hex`]'s text, or `None` where it is not hexadecimal.
+pub fn unhex(text: &str) -> Option<Vec<u8>> {
+    if text.len() % 2 != 0 {
+        return None;
+    }
+    (0..text.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok())
+        .collect()
+}

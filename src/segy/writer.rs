@@ -107,6 +107,17 @@ pub struct SegyWriter {
 
 impl SegyWriter {
     pub fn create(path: impl AsRef<Path>, spec: WriterSpec) -> Result<SegyWriter> {
+        Self::create_with(path, spec, None)
+    }
+
+    /// Like [`SegyWriter::create`], with a source's binary header kept (its fields as they
+    /// are) but for what this file changes: format, sample count and interval, and no extended
+    /// textual headers, additional trace headers or trailers.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        spec: WriterSpec,
+        binary: Option<[u8; BINARY_HEADER_SIZE]>,
+    ) -> Result<SegyWriter> {
         let path = path.as_ref().to_path_buf();
         if !spec.format.writable() {
             return Err(SegyError::Option {
@@ -136,7 +147,10 @@ impl SegyWriter {
             traces: 0,
         };
         let text = encode_text_header(&writer.spec.text, writer.spec.text_encoding);
-        let binary = binary_header(&writer.spec);
+        let binary = match binary {
+            Some(raw) => patched_binary_header(&writer.spec, raw),
+            None => binary_header(&writer.spec),
+        };
         writer.write(&text)?;
         writer.write(&binary)?;
         Ok(writer)
@@ -222,6 +236,32 @@ fn binary_header(spec: &WriterSpec) -> [u8; BINARY_HEADER_SIZE] {
     } else {
         raw[at(byte::REVISION)] = 1;
     }
+    e.put_u16(&mut raw[at(byte::FIXED_LENGTH)..], 1);
+    raw
+}
+
+fn patched_binary_header(
+    spec: &WriterSpec,
+    mut raw: [u8; BINARY_HEADER_SIZE],
+) -> [u8; BINARY_HEADER_SIZE] {
+    let e = spec.endian;
+    let at = |b: usize| b - 3201;
+    let short = if spec.samples <= u16::MAX as usize {
+        spec.samples as u16
+    } else {
+        0
+    };
+    e.put_u16(&mut raw[at(byte::INTERVAL)..], spec.interval_us);
+    e.put_u16(&mut raw[at(byte::INTERVAL + 2)..], spec.interval_us);
+    e.put_u16(&mut raw[at(byte::SAMPLES)..], short);
+    e.put_u16(&mut raw[at(byte::SAMPLES + 2)..], short);
+    e.put_u16(&mut raw[at(byte::FORMAT)..], spec.format.code());
+    if raw[at(byte::REVISION)] >= 2 || short == 0 {
+        e.put_u32(&mut raw[at(byte::EXT_SAMPLES)..], spec.samples as u32);
+    }
+    e.put_u16(&mut raw[at(byte::EXT_TEXT_HEADERS)..], 0);
+    e.put_u16(&mut raw[at(byte::ADDITIONAL_TRACE_HEADERS)..], 0);
+    e.put_u32(&mut raw[at(byte::TRAILER_STANZAS)..], 0);
     e.put_u16(&mut raw[at(byte::FIXED_LENGTH)..], 1);
     raw
 }
