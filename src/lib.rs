@@ -17,6 +17,7 @@
 //! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path).
 
 pub mod export;
+pub mod import_raw;
 pub mod info;
 pub mod ingest;
 pub mod levels;

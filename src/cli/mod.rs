@@ -4,6 +4,7 @@
 mod args;
 mod demo;
 mod export;
+mod import_raw;
 mod info;
 mod ingest;
 mod occlusion;
@@ -17,6 +18,7 @@ use clap::{Parser, Subcommand};
 
 use bricks::BrickError;
 use seisocc::export::ExportError;
+use seisocc::import_raw::ImportError;
 use seisocc::ingest::IngestError;
 use seisocc::occlusion::volume::OcclusionError;
 use seisocc::segy::SegyError;
@@ -60,6 +62,8 @@ enum Command {
     Spectrum(spectrum::SpectrumArgs),
     /// Export stored arrays as OpenVDB, SEG-Y or RAW, for cross-checking in other tools.
     Export(export::ExportArgs),
+    /// Import a RAW volume (C order, no header) into a store, or a subvolume of it.
+    ImportRaw(import_raw::ImportRawArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
     Demo(demo::DemoArgs),
 }
@@ -90,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Spectrum(a) => spectrum::run(a),
         Command::Occlusion(a) => occlusion::run(a),
         Command::Export(a) => export::run(a),
+        Command::ImportRaw(a) => import_raw::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -105,6 +110,9 @@ pub fn main() -> ExitCode {
                     || c.downcast_ref::<occlusion::BadInput>().is_some()
                     || c.downcast_ref::<ExportError>()
                         .is_some_and(ExportError::is_bad_input)
+                    || c.downcast_ref::<ImportError>()
+                        .is_some_and(ImportError::is_bad_input)
+                    || c.downcast_ref::<import_raw::BadInput>().is_some()
                     || c.downcast_ref::<SpectrumError>()
                         .is_some_and(SpectrumError::is_bad_input)
                     || c.downcast_ref::<BrickError>()

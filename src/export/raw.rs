@@ -30,7 +30,7 @@ pub fn grid_geometry(geometry: &Value, level: usize, region: VoxelRegion) -> Val
         let first = geometry[name]["first"].as_f64().unwrap_or(0.0);
         let step = geometry[name]["step"].as_f64().unwrap_or(1.0);
         let first = first + (region.lo[a] as f64 * f + c) * step;
-        json!({"first": first, "step": step * f, "count": dims[a], "last": first + (dims[a] as f64 - 1.0) * step * f})
+        json!({"first": super::number(first), "step": super::number(step * f), "count": dims[a], "last": super::number(first + (dims[a] as f64 - 1.0) * step * f)})
     };
     let s = &geometry["samples"];
     let dt = s["interval_us"].as_f64().unwrap_or(1000.0);

@@ -107,3 +107,90 @@ pub fn read_f32(path: &Path) -> Vec<f32> {
 pub fn seisocc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_seisocc"))
 }
+
+/// `/usr/bin/python3` when it imports Debian's pyopenvdb (the real OpenVDB library); `None`
+/// (after saying the test is skipped) where it does not, a panic under SEISOCC_REQUIRE_ORACLES.
+pub fn openvdb_python(test: &str) -> Option<PathBuf> {
+    let python = PathBuf::from("/usr/bin/python3");
+    let ok = Command::new(&python)
+        .args(["-c", "import pyopenvdb, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    if required("SEISOCC_REQUIRE_ORACLES") {
+        panic!("{test}: /usr/bin/python3 cannot import pyopenvdb (install python3-openvdb; scripts/test does)");
+    }
+    eprintln!("SKIPPED {test}: pyopenvdb missing (install python3-openvdb)");
+    None
+}
+
+/// A program of OpenVDB's tools (`vdb_print`), or `None`/a panic as for the other oracles.
+pub fn openvdb_tool(test: &str, tool: &str) -> Option<PathBuf> {
+    let path = PathBuf::from("/usr/bin").join(tool);
+    if path.exists() {
+        return Some(path);
+    }
+    if required("SEISOCC_REQUIRE_ORACLES") {
+        panic!("{test}: {tool} is missing (install libopenvdb-tools; scripts/test does)");
+    }
+    eprintln!("SKIPPED {test}: {tool} missing (install libopenvdb-tools)");
+    None
+}
+
+/// Builds the C++ oracle `tests/oracles/NAME.cpp` against the OpenVDB library (once per test
+/// binary build; under target/), or `None`/a panic when it cannot be built.
+pub fn openvdb_cpp_oracle(test: &str, name: &str) -> Option<PathBuf> {
+    static BUILD: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = BUILD.lock().unwrap_or_else(|e| e.into_inner());
+    let src = repo_root()
+        .join("tests/oracles")
+        .join(format!("{name}.cpp"));
+    let dir = repo_root().join("target/oracles");
+    std::fs::create_dir_all(&dir).expect("target/oracles");
+    let exe = dir.join(name);
+    let fresh = exe
+        .metadata()
+        .and_then(|m| m.modified())
+        .ok()
+        .zip(src.metadata().and_then(|m| m.modified()).ok())
+        .is_some_and(|(e, s)| e >= s);
+    if !fresh {
+        let tmp = dir.join(format!("{name}.{}", std::process::id()));
+        let out = Command::new("g++")
+            .args(["-std=c++17", "-O2"])
+            .arg(&src)
+            .arg("-o")
+            .arg(&tmp)
+            .args(["-lopenvdb", "-ltbb", "-lImath"])
+            .output();
+        match out {
+            Ok(o) if o.status.success() => std::fs::rename(&tmp, &exe).expect("place oracle"),
+            other => {
+                let why = match other {
+                    Ok(o) => String::from_utf8_lossy(&o.stderr).into_owned(),
+                    Err(e) => e.to_string(),
+                };
+                if required("SEISOCC_REQUIRE_ORACLES") {
+                    panic!("{test}: cannot build {} against OpenVDB (install libopenvdb-dev libboost-dev; scripts/test does):\n{why}", src.display());
+                }
+                eprintln!("SKIPPED {test}: cannot build the OpenVDB oracle: {why}");
+                return None;
+            }
+        }
+    }
+    Some(exe)
+}
+
+/// Runs the seisocc binary; panics with its stderr unless it succeeds.
+pub fn seisocc_ok(args: &[&std::ffi::OsStr]) -> String {
+    let out = seisocc().args(args).output().expect("run seisocc");
+    assert!(
+        out.status.success(),
+        "seisocc {:?} failed:\n{}",
+        args,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
