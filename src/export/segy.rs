@@ -147,6 +147,8 @@ pub fn write(
     };
     let mut writer = SegyWriter::create_with(output, spec, h.binary)?;
 
+    let all_samples = geometry["samples"]["count"].as_u64() == Some(dims[2] as u64);
+    let cut = (!all_samples).then_some((dims[2], t0));
     let crossline_sorted = geometry["sorting"].as_str() == Some("crossline");
     // (outer, inner) axes: traces go out with the inner axis fastest.
     let (outer, inner) = if crossline_sorted { (1, 0) } else { (0, 1) };
@@ -203,7 +205,7 @@ pub fn write(
                             [t * h.header_bytes..t * h.header_bytes + TRACE_HEADER_SIZE]
                             .try_into()
                             .expect("240 bytes");
-                        retimed(raw, h.endian, dims[2], interval_us, region.lo[2] > 0, t0)
+                        retimed(raw, h.endian, cut)
                     }
                     None => {
                         let xy = placement.world([i as f64, j as f64, 0.0]);
@@ -253,36 +255,34 @@ fn line(geometry: &Value, name: &str, i: usize) -> i32 {
     (first + i as i64 * step) as i32
 }
 
-/// A source trace header with this file's sample count and interval, and (when the samples
-/// start later than the source's) the delay of the first exported sample.
+/// A source trace header, as it is where the export keeps every sample (a stored header serves
+/// level 0 only, so the interval stays); where the region cuts the samples, with this file's
+/// sample count and the delay of its first sample.
 fn retimed(
     mut raw: [u8; TRACE_HEADER_SIZE],
     e: Endian,
-    samples: usize,
-    interval_us: u16,
-    moved: bool,
-    t0_ms: f64,
+    cut: Option<(usize, f64)>,
 ) -> [u8; TRACE_HEADER_SIZE] {
+    let Some((samples, t0_ms)) = cut else {
+        return raw;
+    };
     let at = |b: usize| b - 1;
     e.put_u16(
         &mut raw[at(byte::SAMPLE_COUNT)..],
         samples.min(u16::MAX as usize) as u16,
     );
-    e.put_u16(&mut raw[at(byte::SAMPLE_INTERVAL)..], interval_us);
-    if moved {
-        let scalar = e.i16(&raw[at(byte::TIME_SCALAR)..]) as f64;
-        let unit = if scalar > 0.0 {
-            scalar
-        } else if scalar < 0.0 {
-            1.0 / -scalar
-        } else {
-            1.0
-        };
-        let delay = (t0_ms / unit)
-            .round()
-            .clamp(i16::MIN as f64, i16::MAX as f64) as i16;
-        e.put_u16(&mut raw[at(byte::DELAY_RECORDING_TIME)..], delay as u16);
-    }
+    let scalar = e.i16(&raw[at(byte::TIME_SCALAR)..]) as f64;
+    let unit = if scalar > 0.0 {
+        scalar
+    } else if scalar < 0.0 {
+        1.0 / -scalar
+    } else {
+        1.0
+    };
+    let delay = (t0_ms / unit)
+        .round()
+        .clamp(i16::MIN as f64, i16::MAX as f64) as i16;
+    e.put_u16(&mut raw[at(byte::DELAY_RECORDING_TIME)..], delay as u16);
     raw
 }
 

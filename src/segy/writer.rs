@@ -111,8 +111,9 @@ impl SegyWriter {
     }
 
     /// Like [`SegyWriter::create`], with a source's binary header kept (its fields as they
-    /// are) but for what this file changes: format, sample count and interval, and no extended
-    /// textual headers, additional trace headers or trailers.
+    /// are, the original recording's count and interval among them) but for what this file
+    /// changes: format, sample count and interval, and no extended textual headers, additional
+    /// trace headers or trailers.
     pub fn create_with(
         path: impl AsRef<Path>,
         spec: WriterSpec,
@@ -252,9 +253,7 @@ fn patched_binary_header(
         0
     };
     e.put_u16(&mut raw[at(byte::INTERVAL)..], spec.interval_us);
-    e.put_u16(&mut raw[at(byte::INTERVAL + 2)..], spec.interval_us);
     e.put_u16(&mut raw[at(byte::SAMPLES)..], short);
-    e.put_u16(&mut raw[at(byte::SAMPLES + 2)..], short);
     e.put_u16(&mut raw[at(byte::FORMAT)..], spec.format.code());
     if raw[at(byte::REVISION)] >= 2 || short == 0 {
         e.put_u32(&mut raw[at(byte::EXT_SAMPLES)..], spec.samples as u32);
@@ -262,6 +261,5 @@ fn patched_binary_header(
     e.put_u16(&mut raw[at(byte::EXT_TEXT_HEADERS)..], 0);
     e.put_u16(&mut raw[at(byte::ADDITIONAL_TRACE_HEADERS)..], 0);
     e.put_u32(&mut raw[at(byte::TRAILER_STANZAS)..], 0);
-    e.put_u16(&mut raw[at(byte::FIXED_LENGTH)..], 1);
     raw
 }

@@ -37,6 +37,8 @@ def compare(src_path, out_path, endian, mode, expect=None):
                 fail("traces differ from the source's")
         else:
             cube = segyio.tools.cube(out).astype(np.float32)
+            if out.sorting == segyio.TraceSortingFormat.CROSSLINE_SORTING:
+                cube = cube.transpose(1, 0, 2)  # segyio's cube is (crossline, inline, sample)
             want = np.fromfile(expect, dtype="<f4").reshape(cube.shape)
             if not np.array_equal(cube.view(np.uint32), want.view(np.uint32)):
                 bad = np.argwhere(cube.view(np.uint32) != want.view(np.uint32))[0]
@@ -48,7 +50,7 @@ def compare(src_path, out_path, endian, mode, expect=None):
                 if k not in skip and hs[k] != ho[k]:
                     fail(f"trace {t}: header field {k} is {ho[k]}, the source's {hs[k]}")
         print(json.dumps({"traces": out.tracecount, "samples": len(out.samples), "format": int(out.format),
-                          "sorting": int(out.sorting), "text_line": segyio.tools.wrap(out.text[0].decode("latin-1"))[:0]}))
+                          "sorting": int(out.sorting)}))
 
 
 def crossline(src_path, out_path, endian):
