@@ -1,13 +1,15 @@
 //! `seisocc demo`: the whole pipeline on a built-in synthetic survey: synthesise a `channel`
 //! survey as SEG-Y, report it as `info` does, ingest it into a brick store, compute its
-//! occlusion (a seismic ramp, box mask) brick by brick, and draw its occlusion spectrum. Later
-//! stages join as they land.
+//! occlusion (a seismic ramp, box mask) brick by brick, draw its occlusion spectrum, and export
+//! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y. Later stages join as they land.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
 
+use seisocc::export::vdb::Compression;
+use seisocc::export::{ExportJob, Format, Prepared};
 use seisocc::info::{survey_info, InfoOptions};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Job};
@@ -45,13 +47,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     };
     let [ni, nx, ns] = args.dims;
     eprintln!(
-        "[1/5] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
+        "[1/6] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
         survey.display()
     );
     let bar = bytes_bar(ni as u64 * nx as u64 * (240 + 4 * ns as u64), "writing");
     write_survey(&survey, &spec, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    eprintln!("[2/5] reading it back: headers, geometry, statistics");
+    eprintln!("[2/6] reading it back: headers, geometry, statistics");
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "scanning");
     let report = survey_info(&survey, &InfoOptions::default(), &|n| bar.inc(n))?;
     bar.finish_and_clear();
@@ -62,7 +64,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
             .with_context(|| format!("cannot replace {}", store.display()))?;
     }
     eprintln!(
-        "[3/5] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
+        "[3/6] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
         store.display()
     );
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "ingesting");
@@ -80,7 +82,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
 
     let radius = 4;
-    eprintln!("\n[4/5] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick on the CPU");
+    eprintln!("\n[4/6] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick on the CPU");
     let job = Job {
         input: "amplitude".into(),
         name: "occlusion".into(),
@@ -109,7 +111,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
     let png = args.dir.join("spectrum.png");
     let csv = args.dir.join("spectrum.csv");
-    eprintln!("[5/5] occlusion spectrum -> {}", png.display());
+    eprintln!("[5/6] occlusion spectrum -> {}", png.display());
     let opened = bricks::Store::open_any(&store)?;
     let spec = spectrum::compute(&opened, &SpectrumOptions::default(), &|_| {})?;
     spectrum::render_png(&spec, &png)?;
@@ -122,6 +124,35 @@ pub fn run(args: DemoArgs) -> Result<()> {
         spec.nonzero_bins,
         png.display(),
         csv.display()
+    );
+    let vdb = args.dir.join("channel.vdb");
+    let occ_sgy = args.dir.join("occlusion.sgy");
+    eprintln!(
+        "[6/6] export for other tools -> {} (OpenVDB: amplitude, occlusion) and {} (SEG-Y)",
+        vdb.display(),
+        occ_sgy.display()
+    );
+    let job = |format, output: &PathBuf, arrays: Option<Vec<String>>| ExportJob {
+        store: store.clone(),
+        output: output.clone(),
+        format,
+        arrays,
+        level: 0,
+        region: None,
+        compression: Compression::Zlib,
+        half: false,
+        ibm: false,
+        overwrite: true,
+    };
+    let v = Prepared::new(job(Format::Vdb, &vdb, None))?.run(&|_| {})?;
+    let s = Prepared::new(job(Format::Segy, &occ_sgy, Some(vec!["occlusion".into()])))?.run(&|_| {})?;
+    println!(
+        "Exported {} ({} bytes, {:.0} MB/s) and the occlusion as SEG-Y with the survey's headers ({} traces, {} bytes)",
+        vdb.display(),
+        v.bytes,
+        v.mb_per_s,
+        s.segy.as_ref().map_or(0, |r| r.traces),
+        s.bytes
     );
     Ok(())
 }
