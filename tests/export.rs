@@ -520,62 +520,37 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         t0 + 3.0 * dt,
         t0 + 30.0 * dt
     );
-    let occ = dir.path().join("occ.sgy");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("segy"),
-        os("--arrays"),
-        os("occlusion"),
-        os("--region"),
-        os(&region),
-        os("-o"),
-        occ.as_os_str(),
-    ]);
-    let raw = dump(
-        &zarr,
-        "occlusion",
-        0,
-        [2, 5, 3],
-        [10, 21, 28],
-        &dir.path().join("occ.f32"),
-    );
-    let cut = dir.path().join("cut.sgy");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("segy"),
-        os("--region"),
-        os(&region),
-        os("-o"),
-        cut.as_os_str(),
-    ]);
-    let amp = dump(
-        &zarr,
-        "amplitude",
-        0,
-        [2, 5, 3],
-        [10, 21, 28],
-        &dir.path().join("cut.f32"),
-    );
-    check_region(
-        &python,
-        &occ,
-        &raw,
-        [il0 + 2, xl0 + 5],
-        t0 + 3.0 * dt,
-        [10, 21, 28],
-    );
-    check_region(
-        &python,
-        &cut,
-        &amp,
-        [il0 + 2, xl0 + 5],
-        t0 + 3.0 * dt,
-        [10, 21, 28],
-    );
+    for array in ["occlusion", "amplitude"] {
+        let out = dir.path().join(format!("{array}-cut.sgy"));
+        seisocc_ok(&[
+            os("export"),
+            zarr.as_os_str(),
+            os("--format"),
+            os("segy"),
+            os("--arrays"),
+            os(array),
+            os("--region"),
+            os(&region),
+            os("-o"),
+            out.as_os_str(),
+        ]);
+        let raw = dump(
+            &zarr,
+            array,
+            0,
+            [2, 5, 3],
+            [10, 21, 28],
+            &dir.path().join(format!("{array}-cut.f32")),
+        );
+        check_region(
+            &python,
+            &out,
+            &raw,
+            [il0 + 2, xl0 + 5],
+            t0 + 3.0 * dt,
+            [10, 21, 28],
+        );
+    }
 }
 
 /// segyio reads `file` as the region of `shape` starting at lines `first` and time `t0`, with
@@ -781,4 +756,72 @@ fn bad_requests_are_clear_errors_and_leave_no_partial_file() {
         &std::fs::read(&out).unwrap()[..8],
         &0x5644_4220i64.to_le_bytes()
     );
+}
+
+#[test]
+fn uniform_leaves_and_blocks_are_tiles_that_openvdb_reads_back() {
+    let test = "uniform_leaves_and_blocks_are_tiles_that_openvdb_reads_back";
+    let Some(python) = common::openvdb_python(test) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // 136 × 130 × 140 u8: one whole 128³ block of 7 (a tile of the upper node), two leaves of 3
+    // (tiles of their lower node), a ramp elsewhere.
+    let dims = [136usize, 130, 140];
+    let mut bytes = vec![0u8; dims.iter().product()];
+    for i in 0..dims[0] {
+        for j in 0..dims[1] {
+            for k in 0..dims[2] {
+                let v = if i < 128 && j < 128 && k < 128 {
+                    7
+                } else if i >= 128 && j < 16 && k < 8 {
+                    3
+                } else {
+                    ((i + 2 * j + 3 * k) % 200) as u8
+                };
+                bytes[(i * dims[1] + j) * dims[2] + k] = v;
+            }
+        }
+    }
+    let raw = dir.path().join("tiles.u8");
+    std::fs::write(&raw, &bytes).unwrap();
+    let zarr = dir.path().join("tiles.zarr");
+    seisocc_ok(&[
+        os("import-raw"),
+        raw.as_os_str(),
+        os("--dims"),
+        os("136,130,140"),
+        os("--dtype"),
+        os("u8"),
+        os("--spacing"),
+        os("12.5,25,4"),
+        os("-o"),
+        zarr.as_os_str(),
+    ]);
+    let vdb = dir.path().join("tiles.vdb");
+    let summary: Value = serde_json::from_str(&seisocc_ok(&[
+        os("export"),
+        zarr.as_os_str(),
+        os("--format"),
+        os("vdb"),
+        os("-o"),
+        vdb.as_os_str(),
+        os("--json"),
+    ]))
+    .unwrap();
+    assert_eq!(summary["grids"][0]["tiles"], 3, "{summary}");
+    let f32s = dump(
+        &zarr,
+        "amplitude",
+        0,
+        [0; 3],
+        dims,
+        &dir.path().join("tiles.f32"),
+    );
+    // Spacing 12.5 × 25 × 4 (ms) from the origin, without survey coordinates.
+    let far = [135.0 * 12.5, 129.0 * 25.0, 139.0 * 4.0];
+    let expect = json!({"grids": [{"name": "amplitude", "raw": f32s, "lo": [0, 0, 0], "shape": dims, "class": "unknown"}], "corners": [[[0, 0, 0], [0.0, 0.0, 0.0]], [[135, 129, 139], far]]});
+    let e = dir.path().join("tiles.json");
+    std::fs::write(&e, expect.to_string()).unwrap();
+    common::run_oracle(&python, "vdb_check.py", &[vdb.as_os_str(), e.as_os_str()]);
 }

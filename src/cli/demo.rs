@@ -145,7 +145,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
         overwrite: true,
     };
     let v = Prepared::new(job(Format::Vdb, &vdb, None))?.run(&|_| {})?;
-    let s = Prepared::new(job(Format::Segy, &occ_sgy, Some(vec!["occlusion".into()])))?.run(&|_| {})?;
+    let s =
+        Prepared::new(job(Format::Segy, &occ_sgy, Some(vec!["occlusion".into()])))?.run(&|_| {})?;
     println!(
         "Exported {} ({} bytes, {:.0} MB/s) and the occlusion as SEG-Y with the survey's headers ({} traces, {} bytes)",
         vdb.display(),

@@ -593,16 +593,15 @@ impl Prepared {
                     zip: job.compression == vdb::Compression::Zlib,
                     half: job.half,
                 };
-                summary.grids = Some(vdb::write(
-                    &self.layers,
-                    job.level,
-                    self.region,
-                    &placement,
-                    &self.geometry,
+                let grids = vdb::Grids {
+                    layers: &self.layers,
+                    level: job.level,
+                    region: self.region,
+                    placement: &placement,
+                    geometry: &self.geometry,
                     codec,
-                    &mut out,
-                    progress,
-                )?);
+                };
+                summary.grids = Some(vdb::write(&grids, &mut out, progress)?);
                 summary.bytes = out.commit()?;
             }
             Format::Raw => {

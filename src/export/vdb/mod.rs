@@ -29,6 +29,8 @@ pub const FILE_VERSION: u32 = 224;
 const GRID_TYPE: &str = "Tree_float_5_4_3";
 /// The largest finite half float.
 const HALF_MAX: f32 = 65504.0;
+/// The smallest normal half float: below it halves are subnormal, their relative error large.
+const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
 
 /// How grids are stored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -47,21 +49,27 @@ pub struct GridReport {
     pub census: Census,
     /// Largest |v − half(v)| over the active voxels (with --half).
     pub half_max_abs_error: Option<f64>,
-    /// Largest |v − half(v)| / |v| over the active non-zero voxels (with --half).
+    /// Largest |v − half(v)| / |v| over the active voxels in half's normal range, |v| ≥ 2^-14
+    /// (with --half; at most 2^-11).
     pub half_max_rel_error: Option<f64>,
     pub bytes: u64,
 }
 
-/// Writes `layers` at `level`, over `region`, as one VDB file into `out`. `progress` receives
-/// voxels done (each voxel is read twice: plan, then values).
-#[allow(clippy::too_many_arguments)]
+/// What a VDB file holds: `layers` at `level` over `region`, placed by `placement`.
+pub struct Grids<'a> {
+    pub layers: &'a [Layer],
+    pub level: usize,
+    pub region: VoxelRegion,
+    pub placement: &'a Placement,
+    /// The store's geometry, kept in each grid's metadata.
+    pub geometry: &'a Value,
+    pub codec: Codec,
+}
+
+/// Writes `grids` as one VDB file into `out`. `progress` receives voxels done (each voxel is
+/// read twice: plan, then values).
 pub fn write(
-    layers: &[Layer],
-    level: usize,
-    region: VoxelRegion,
-    placement: &Placement,
-    geometry: &Value,
-    codec: Codec,
+    grids: &Grids<'_>,
     out: &mut Staged,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<GridReport>, ExportError> {
@@ -73,13 +81,11 @@ pub fn write(
     head.push(1); // grid offsets follow each descriptor
     head.extend_from_slice(uuid().as_bytes());
     put_meta(&mut head, &[("creator".into(), Meta::String(creator()))]);
-    put(&mut head, (layers.len() as i32).to_le_bytes());
+    put(&mut head, (grids.layers.len() as i32).to_le_bytes());
     out.write(&head)?;
     let mut reports = Vec::new();
-    for layer in layers {
-        reports.push(write_grid(
-            layer, level, region, placement, geometry, codec, out, progress,
-        )?);
+    for layer in grids.layers {
+        reports.push(write_grid(grids, layer, out, progress)?);
     }
     Ok(reports)
 }
@@ -138,17 +144,20 @@ fn voxels_in(region: VoxelRegion, origin: [usize; 3]) -> u64 {
         .product()
 }
 
-#[allow(clippy::too_many_arguments)]
 fn write_grid(
+    grids: &Grids<'_>,
     layer: &Layer,
-    level: usize,
-    region: VoxelRegion,
-    placement: &Placement,
-    geometry: &Value,
-    codec: Codec,
     out: &mut Staged,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<GridReport, ExportError> {
+    let Grids {
+        level,
+        region,
+        placement,
+        geometry,
+        codec,
+        ..
+    } = *grids;
     // Pass 1: the plan.
     let planned = blocks(region)
         .into_par_iter()
@@ -279,7 +288,7 @@ fn encode_leaves(lower: &Lower, block: &Block, codec: Codec) -> (Vec<u8>, HalfEr
             for &v in &values {
                 let d = (v as f64 - through_half(v) as f64).abs();
                 e.abs = e.abs.max(d);
-                if v != 0.0 {
+                if v.abs() >= HALF_MIN_NORMAL {
                     e.rel = e.rel.max(d / (v as f64).abs());
                 }
             }

@@ -113,23 +113,6 @@ impl Census {
             (a, b) => a.or(b),
         };
     }
-
-    fn voxel(&mut self, v: f32, p: [i64; 3]) {
-        if self.active_voxels == 0 {
-            self.min = v;
-            self.max = v;
-        }
-        self.min = self.min.min(v);
-        self.max = self.max.max(v);
-        self.active_voxels += 1;
-        self.bbox = Some(match self.bbox {
-            Some((lo, hi)) => (
-                [0, 1, 2].map(|d| lo[d].min(p[d])),
-                [0, 1, 2].map(|d| hi[d].max(p[d])),
-            ),
-            None => (p, p),
-        });
-    }
 }
 
 /// The plan of one lower internal node.
@@ -161,18 +144,7 @@ pub fn plan_block(block: &Block) -> (Planned, Census) {
             continue;
         }
         let g = [0, 1, 2].map(|d| (block.origin[d] + l[d]) as i64);
-        let mut leaf = Census::default();
-        for (x, word) in mask.iter().enumerate() {
-            for yz in 0..64 {
-                if word >> yz & 1 == 1 {
-                    let (y, z) = (yz / 8, yz % 8);
-                    leaf.voxel(
-                        block.at(l[0] + x, l[1] + y, l[2] + z),
-                        [g[0] + x as i64, g[1] + y as i64, g[2] + z as i64],
-                    );
-                }
-            }
-        }
+        let mut leaf = leaf_census(block, l, &mask, count, g);
         let first = block.at(l[0], l[1], l[2]);
         if count == 512
             && leaf.min.to_bits() == leaf.max.to_bits()
@@ -210,6 +182,44 @@ pub fn plan_block(block: &Block) -> (Planned, Census) {
         }),
         census,
     )
+}
+
+/// The census of one leaf with `mask` (`count` active voxels) at global origin `g`: value
+/// range over the active voxels, bounding box from the mask's bits.
+fn leaf_census(block: &Block, l: [usize; 3], mask: &[u64; 8], count: u32, g: [i64; 3]) -> Census {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut values = Vec::with_capacity(512);
+    block.leaf_values(l, mask, &mut values);
+    for &v in &values {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    let union = mask.iter().fold(0u64, |a, w| a | w);
+    let xs: Vec<i64> = (0..8).filter(|&x| mask[x] != 0).map(|x| x as i64).collect();
+    let ys: Vec<i64> = (0..8)
+        .filter(|&y| union >> (8 * y) & 0xff != 0)
+        .map(|y| y as i64)
+        .collect();
+    let zbits = (0..8).fold(0u64, |a, y| a | (union >> (8 * y) & 0xff));
+    let zs: Vec<i64> = (0..8)
+        .filter(|&z| zbits >> z & 1 != 0)
+        .map(|z| z as i64)
+        .collect();
+    Census {
+        active_voxels: count as u64,
+        leaves: 0,
+        tiles: 0,
+        min: lo,
+        max: hi,
+        bbox: Some((
+            [g[0] + xs[0], g[1] + ys[0], g[2] + zs[0]],
+            [
+                g[0] + xs[xs.len() - 1],
+                g[1] + ys[ys.len() - 1],
+                g[2] + zs[zs.len() - 1],
+            ],
+        )),
+    }
 }
 
 fn all_bits_equal(block: &Block, l: [usize; 3], v: f32) -> bool {
