@@ -4,9 +4,9 @@
     export_bench.py --seisocc BIN --survey SURVEY.sgy --store STORE.zarr --reps N --out BLOCK.md
 
 1. `seisocc ingest SURVEY.sgy -o STORE.zarr` (deleted first and at the end);
-2. N rounds of every export (VDB none, zlib, half; SEG-Y IEEE; SEG-Y IBM; RAW), each a fresh
+2. N rounds of every export (VDB none, zlib, blosc, half; SEG-Y IEEE; SEG-Y IBM; RAW), each a fresh
    child measured by measure.py, the median wall time giving MB/s of f32 voxels exported;
-3. pyopenvdb (Debian's, under /usr/bin/python3) reading our zlib file, against reading a file
+3. pyopenvdb (Debian's, under /usr/bin/python3) reading our zlib and blosc files, against reading a file
    OpenVDB itself wrote from the same array (`copyFromArray` of the RAW export, then
    `pyopenvdb.write`), each read timed N times in a fresh process.
 """
@@ -24,6 +24,8 @@ VARIANTS = [  # key, file, extra args
     ("vdb none", "amp-none.vdb", ["--format", "vdb", "--compression", "none"]),
     ("vdb zlib", "amp-zlib.vdb", ["--format", "vdb", "--compression", "zlib"]),
     ("vdb zlib --half", "amp-half.vdb", ["--format", "vdb", "--compression", "zlib", "--half"]),
+    ("vdb blosc", "amp-blosc.vdb", ["--format", "vdb", "--compression", "blosc"]),
+    ("vdb blosc --half", "amp-blosc-half.vdb", ["--format", "vdb", "--compression", "blosc", "--half"]),
     ("segy (IEEE)", "amp.sgy", ["--format", "segy"]),
     ("segy --ibm", "amp-ibm.sgy", ["--format", "segy", "--ibm"]),
     ("raw", "amp.raw", ["--format", "raw"]),
@@ -110,7 +112,9 @@ def main():
         errors.append(f"pyopenvdb write failed: {w.stderr[-300:]}")
     else:
         commands.append(f"/usr/bin/python3 -c <copyFromArray of bench/work/amp.raw; pyopenvdb.write> ({float(w.stdout):.1f} s)")
-        for label, path in [("seisocc export (zlib)", ours), ("pyopenvdb.write (OpenVDB's default)", theirs)]:
+        ours_blosc = os.path.join(work, "amp-blosc.vdb")
+        for label, path in [("seisocc export (zlib)", ours), ("seisocc export (blosc)", ours_blosc),
+                            ("pyopenvdb.write (OpenVDB's default)", theirs)]:
             times, compression = [], "?"
             for _ in range(max(a.reps, 1)):
                 r = subprocess.run([py, "-c", READ, path, "amplitude"], capture_output=True, text=True)
@@ -123,8 +127,10 @@ def main():
             if times:
                 times.sort()
                 read_rows.append([label, compression, times[len(times) // 2], os.path.getsize(path) / 1e6])
-        if len(read_rows) == 2:
-            read_rows.append(["ours / theirs", "", read_rows[0][2] / read_rows[1][2], read_rows[0][3] / read_rows[1][3]])
+        if len(read_rows) == 3:
+            for n in (0, 1):
+                read_rows.append([f"{read_rows[n][0]} / OpenVDB's", "", read_rows[n][2] / read_rows[2][2],
+                                  read_rows[n][3] / read_rows[2][3]])
 
     lines = ["## export: `seisocc export` on the 1 GB synthetic store, and OpenVDB reading it", ""]
     lines += machine_lines() + versions(a.seisocc, []) + [load_line(start), ""]

@@ -114,7 +114,13 @@ fn openvdb_reads_every_grid_bit_for_bit_with_the_survey_transform() {
             )
         })
         .collect();
-    for (compression, half) in [("none", false), ("zlib", false), ("zlib", true)] {
+    for (compression, half) in [
+        ("none", false),
+        ("zlib", false),
+        ("zlib", true),
+        ("blosc", false),
+        ("blosc", true),
+    ] {
         let vdb = dir.path().join(format!("s-{compression}-{half}.vdb"));
         let mut args = vec![
             os("export"),

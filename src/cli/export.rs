@@ -27,13 +27,15 @@ pub enum CompressionArg {
     None,
     /// Active values, zlib per node (OpenVDB's ZIP).
     Zlib,
+    /// Active values, Blosc (byte shuffle + LZ4) per node, as OpenVDB writes by default.
+    Blosc,
 }
 
 #[derive(Args)]
 #[command(after_help = "Examples:
   seisocc export survey.zarr --format vdb -o survey.vdb
   seisocc export survey.zarr --format vdb -o part.vdb --arrays amplitude,occlusion,visibility --region 1200:1300,,500:1500
-  seisocc export survey.zarr --format vdb -o preview.vdb --level 2 --compression zlib --half
+  seisocc export survey.zarr --format vdb -o preview.vdb --level 2 --compression blosc --half
   seisocc export survey.zarr --format segy -o occlusion.sgy --arrays occlusion
   seisocc export survey.zarr --format segy -o amplitude.sgy --ibm
   seisocc export survey.zarr --format raw -o cube.raw --json
@@ -94,6 +96,7 @@ pub fn run(args: ExportArgs) -> Result<()> {
         compression: match args.compression {
             CompressionArg::None => Compression::None,
             CompressionArg::Zlib => Compression::Zlib,
+            CompressionArg::Blosc => Compression::Blosc,
         },
         half: args.half,
         ibm: args.ibm,

@@ -590,7 +590,7 @@ impl Prepared {
             Format::Vdb => {
                 let mut out = Staged::create(&job.output, job.overwrite)?;
                 let codec = vdb::values::Codec {
-                    zip: job.compression == vdb::Compression::Zlib,
+                    compression: job.compression,
                     half: job.half,
                 };
                 let grids = vdb::Grids {

@@ -20,6 +20,7 @@ use serde_json::Value;
 use super::{refused, ExportError, Layer, Placement, Staged};
 use crate::region::VoxelRegion;
 use tree::{leaf_origin, plan_block, Block, Census, Lower, Plan, N4};
+pub use values::Compression;
 use values::{put, put_meta, put_string, through_half, Codec, Meta};
 
 /// `OPENVDB_MAGIC`.
@@ -31,14 +32,6 @@ const GRID_TYPE: &str = "Tree_float_5_4_3";
 const HALF_MAX: f32 = 65504.0;
 /// The smallest normal half float: below it halves are subnormal, their relative error large.
 const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
-
-/// How grids are stored.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Compression {
-    None,
-    Zlib,
-}
 
 /// What was written for one grid.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -314,7 +307,7 @@ fn grid_metadata(
         ("creator".into(), Meta::String(creator())),
         ("name".into(), Meta::String(layer.name.clone())),
         ("is_saved_as_half_float".into(), Meta::Bool(codec.half)),
-        ("file_compression".into(), Meta::String(if codec.zip { "zip + active values" } else { "active values" }.into())),
+        ("file_compression".into(), Meta::String(codec.describe().into())),
         ("file_voxel_count".into(), Meta::Int64(census.active_voxels as i64)),
         ("file_mem_bytes".into(), Meta::Int64((census.leaves * (512 * 4 + 64 + 32)) as i64)),
         ("seisocc_array".into(), Meta::String(layer.description.clone())),
