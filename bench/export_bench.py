@@ -133,7 +133,7 @@ def main():
                                   read_rows[n][3] / read_rows[2][3]])
 
     lines = ["## export: `seisocc export` on the 1 GB synthetic store, and OpenVDB reading it", ""]
-    lines += machine_lines() + versions(a.seisocc, []) + [load_line(start), ""]
+    lines += machine_lines() + versions(a.seisocc, ["numpy"]) + [load_line(start), ""]
     lines += [f"Store: `{shell_line([a.store])}`, ingested from `{shell_line([a.survey])}` "
               f"({voxel_bytes / 1e6 if voxel_bytes else 0:.0f} MB of f32 voxels); median of {a.reps} runs, each a fresh process, all cores.", ""]
     lines.append(md_table(["export", "MB/s (f32 voxels)", "wall s", "file MB", "file / f32", "peak RSS MB",
@@ -141,6 +141,20 @@ def main():
     lines += ["", "pyopenvdb (the real OpenVDB library) reading the amplitude grid and visiting every value "
               "(`read` + `evalMinMax`), median of the runs; `file_compression` as OpenVDB reports it:", ""]
     lines.append(md_table(["file", "file_compression", "read s", "file MB"], read_rows))
+    speed = {r[0]: r[1] for r in rows if isinstance(r[1], float)}
+    size = {r[0]: r[3] for r in rows if isinstance(r[1], float)}
+    ratios = []
+    if "vdb blosc" in speed and "vdb zlib" in speed:
+        ratios.append(f"- blosc writes {speed['vdb blosc'] / speed['vdb zlib']:.2f}× as fast as zlib, for a file "
+                      f"{size['vdb blosc'] / size['vdb zlib']:.3f}× the size (zlib is OpenVDB's ZIP at zlib's default level).")
+    if "vdb none" in speed and "raw" in speed:
+        ratios.append(f"- VDB (none) runs at {speed['vdb none'] / speed['raw']:.2f}× the RAW export's speed: it reads the "
+                      "store twice (the tree's plan, then the leaves' values).")
+    if len(read_rows) == 5:
+        ratios.append(f"- OpenVDB reads our blosc file in {read_rows[4][2]:.2f}× the time of its own, which is "
+                      f"{1 / read_rows[4][3]:.3f}× ours in size (c-blosc splits each block into byte streams; we write one).")
+    if ratios:
+        lines += ["", "Ratios:", ""] + ratios
     lines += ["", "Commands:", ""] + [f"- `{c}`" for c in commands]
     if errors:
         lines += ["", "**Errors:**", ""] + [f"- {e}" for e in errors]

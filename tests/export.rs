@@ -85,6 +85,27 @@ fn corners(g: &Value, shape: [usize; 3]) -> Value {
     ])
 }
 
+/// The corners placed by line numbers: x = inline, y = crossline.
+fn line_corners(g: &Value, shape: [usize; 3]) -> Value {
+    let n = |axis: &str, end: &str| g[axis][end].as_f64().unwrap();
+    let t0 = g["samples"]["start"].as_f64().unwrap();
+    let dt = g["samples"]["interval_us"].as_f64().unwrap() / 1000.0;
+    json!([
+        [
+            [0, 0, 0],
+            [n("inlines", "first"), n("crosslines", "first"), t0]
+        ],
+        [
+            [shape[0] - 1, shape[1] - 1, shape[2] - 1],
+            [
+                n("inlines", "last"),
+                n("crosslines", "last"),
+                t0 + (shape[2] - 1) as f64 * dt
+            ]
+        ],
+    ])
+}
+
 #[test]
 fn openvdb_reads_every_grid_bit_for_bit_with_the_survey_transform() {
     let test = "openvdb_reads_every_grid_bit_for_bit_with_the_survey_transform";
@@ -190,8 +211,17 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    // A real survey with a rotated grid, and one with missing traces.
-    for (name, src) in [("acute", "segyio/acute-small.sgy"), ("f3", "segyio/f3.sgy")] {
+    // Real surveys: rotated, left- and right-handed grids, descending lines near i32::MAX.
+    for (name, src) in [
+        ("acute", "segyio/acute-small.sgy"),
+        ("left", "segyio/left-small.sgy"),
+        ("right", "segyio/right-small.sgy"),
+        ("decrement", "segyio/decrement.sgy"),
+        ("f3", "segyio/f3.sgy"),
+    ] {
+        // decrement.sgy's coordinates do not span a grid (every crossline at one place): its
+        // voxels are placed by line numbers.
+        let by_lines = name == "decrement";
         let zarr = dir.path().join(format!("{name}.zarr"));
         seisocc_ok(&[
             os("ingest"),
@@ -226,7 +256,12 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
             shape,
             &dir.path().join(format!("{name}.f32")),
         );
-        let expect = json!({"grids": [{"name": "amplitude", "raw": raw, "lo": [0, 0, 0], "shape": shape, "class": "unknown"}], "corners": corners(&g, shape)});
+        let corners = if by_lines {
+            line_corners(&g, shape)
+        } else {
+            corners(&g, shape)
+        };
+        let expect = json!({"grids": [{"name": "amplitude", "raw": raw, "lo": [0, 0, 0], "shape": shape, "class": "unknown"}], "corners": corners});
         let e = dir.path().join(format!("{name}.json"));
         std::fs::write(&e, expect.to_string()).unwrap();
         common::run_oracle(&python, "vdb_check.py", &[vdb.as_os_str(), e.as_os_str()]);
@@ -494,7 +529,7 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         }
     }
     // IEEE source → IEEE export: the trace bytes themselves.
-    let (sgy, zarr) = survey(dir.path(), "ieee", "spheres", "20,30,40", "ieee");
+    let (sgy, zarr) = survey(dir.path(), "ieee", "spheres", "70,80,90", "ieee");
     let out = dir.path().join("ieee-out.sgy");
     seisocc_ok(&[
         os("export"),
@@ -525,6 +560,34 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         xl0 + 25,
         t0 + 3.0 * dt,
         t0 + 30.0 * dt
+    );
+    // Level 1: headers built from the geometry, every other line, samples at their centres.
+    let coarse = dir.path().join("level1.sgy");
+    seisocc_ok(&[
+        os("export"),
+        zarr.as_os_str(),
+        os("--format"),
+        os("segy"),
+        os("--level"),
+        os("1"),
+        os("-o"),
+        coarse.as_os_str(),
+    ]);
+    let raw = dump(
+        &zarr,
+        "amplitude",
+        1,
+        [0; 3],
+        [35, 40, 45],
+        &dir.path().join("level1.f32"),
+    );
+    check_region(
+        &python,
+        &coarse,
+        &raw,
+        [il0, xl0],
+        t0 + 0.5 * dt,
+        [35, 40, 45],
     );
     for array in ["occlusion", "amplitude"] {
         let out = dir.path().join(format!("{array}-cut.sgy"));

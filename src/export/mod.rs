@@ -290,6 +290,8 @@ pub struct Placement {
     pub origin: [f64; 3],
     /// World step along each index axis: rows i, j, k.
     pub axes: [[f64; 3]; 3],
+    /// What x and y are.
+    pub world: &'static str,
 }
 
 impl Placement {
@@ -324,12 +326,30 @@ impl Placement {
                 pair(&a["per_crossline"])?,
             ))
         })();
-        let (base, pi, px) = match affine {
-            Some((i0, x0, o, pi, px)) => {
+        // An affine whose inline and crossline directions are parallel (coordinates that do
+        // not describe a grid) cannot place voxels: line numbers do instead.
+        let usable = |pi: [f64; 2], px: [f64; 2]| {
+            let det = pi[0] * px[1] - pi[1] * px[0];
+            let scale = pi[0].hypot(pi[1]) * px[0].hypot(px[1]);
+            det.is_finite() && det.abs() > 1e-9 * scale && scale > 0.0
+        };
+        let (base, pi, px, world) = match affine {
+            Some((i0, x0, o, pi, px)) if usable(pi, px) => {
                 let base = [0, 1].map(|d| o[d] + (il0 - i0) * pi[d] + (xl0 - x0) * px[d]);
-                (base, pi, px)
+                (base, pi, px, "survey coordinates (the fitted affine)")
             }
-            None => ([il0, xl0], [1.0, 0.0], [0.0, 1.0]),
+            Some(_) => (
+                [il0, xl0],
+                [1.0, 0.0],
+                [0.0, 1.0],
+                "line numbers (the survey's coordinates do not span a grid)",
+            ),
+            None => (
+                [il0, xl0],
+                [1.0, 0.0],
+                [0.0, 1.0],
+                "line numbers (the survey has no coordinates)",
+            ),
         };
         let step_i = [pi[0] * ils * f, pi[1] * ils * f, 0.0];
         let step_j = [px[0] * xls * f, px[1] * xls * f, 0.0];
@@ -342,6 +362,7 @@ impl Placement {
         Placement {
             origin,
             axes: [step_i, step_j, step_k],
+            world,
         }
     }
 

@@ -105,6 +105,7 @@ pub fn write(
         "spacing": spacing,
         "origin": placement.origin,
         "axes": placement.axes,
+        "world": placement.world,
         "geometry": grid_geometry(geometry, level, region),
     });
     Ok(RawReport {

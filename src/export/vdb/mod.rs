@@ -147,7 +147,6 @@ fn write_grid(
         level,
         region,
         placement,
-        geometry,
         codec,
         ..
     } = *grids;
@@ -189,10 +188,7 @@ fn write_grid(
 
     let mut body = Vec::new();
     put(&mut body, codec.flags().to_le_bytes());
-    put_meta(
-        &mut body,
-        &grid_metadata(layer, level, region, geometry, codec, &census),
-    );
+    put_meta(&mut body, &grid_metadata(grids, layer, &census));
     put_string(&mut body, "AffineMap");
     for row in 0..4 {
         let r = if row < 3 {
@@ -291,14 +287,15 @@ fn encode_leaves(lower: &Lower, block: &Block, codec: Codec) -> (Vec<u8>, HalfEr
     (out, e)
 }
 
-fn grid_metadata(
-    layer: &Layer,
-    level: usize,
-    region: VoxelRegion,
-    geometry: &Value,
-    codec: Codec,
-    census: &Census,
-) -> Vec<(String, Meta)> {
+fn grid_metadata(grids: &Grids<'_>, layer: &Layer, census: &Census) -> Vec<(String, Meta)> {
+    let Grids {
+        level,
+        region,
+        placement,
+        geometry,
+        codec,
+        ..
+    } = *grids;
     // Occlusion and visibility lie in [0, 1] over a background of 0: fog volumes.
     let fog = !layer.is_stored() || layer.name.starts_with("occlusion");
     let class = if fog { "fog volume" } else { "unknown" };
@@ -316,6 +313,7 @@ fn grid_metadata(
         ("seisocc_region_hi".into(), Meta::Vec3i(region.hi.map(|v| v as i32))),
         ("seisocc_axes".into(), Meta::String("index x: inline, y: crossline, z: sample; world z: the sample axis in its unit (ms for time), increasing downwards".into())),
         ("seisocc_geometry".into(), Meta::String(geometry.to_string())),
+        ("seisocc_world".into(), Meta::String(format!("world x, y: {}", placement.world))),
     ];
     if census.active_voxels > 0 {
         m.push(("seisocc_min".into(), Meta::Double(census.min as f64)));
