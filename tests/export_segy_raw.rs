@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 
 use bricks::Store;
 use common::{seisocc, seisocc_ok};
-use export_common::{dump, geometry, os, survey};
+use export_common::{dump, export, geometry, os, shape_of, survey};
 
 /// segyio's view of an export against its source.
 fn segy_compare(
@@ -74,16 +74,8 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         let zarr = dir.path().join(format!("{name}.zarr"));
         seisocc_ok(&[os("ingest"), src.as_os_str(), os("-o"), zarr.as_os_str()]);
         let ieee = dir.path().join(format!("{name}-ieee.sgy"));
-        let summary: Value = serde_json::from_str(&seisocc_ok(&[
-            os("export"),
-            zarr.as_os_str(),
-            os("--format"),
-            os("segy"),
-            os("-o"),
-            ieee.as_os_str(),
-            os("--json"),
-        ]))
-        .unwrap();
+        let summary: Value =
+            serde_json::from_str(&export(&zarr, "segy", &ieee, &["--json"])).unwrap();
         assert_eq!(summary["segy"]["headers"], "source");
         let expect_sorting = if name.contains("xline") {
             "crossline"
@@ -92,15 +84,7 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         };
         assert_eq!(summary["segy"]["sorting"], expect_sorting, "{name}");
         let g = geometry(&zarr);
-        let shape = [0, 1, 2].map(|a| {
-            [
-                &g["inlines"]["count"],
-                &g["crosslines"]["count"],
-                &g["samples"]["count"],
-            ][a]
-                .as_u64()
-                .unwrap() as usize
-        });
+        let shape = shape_of(&g);
         let raw = dump(
             &zarr,
             "amplitude",
@@ -114,15 +98,7 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
         let is_ibm = fmt == [0, 1] || fmt == [1, 0];
         if is_ibm {
             let ibm = dir.path().join(format!("{name}-ibm.sgy"));
-            seisocc_ok(&[
-                os("export"),
-                zarr.as_os_str(),
-                os("--format"),
-                os("segy"),
-                os("-o"),
-                ibm.as_os_str(),
-                os("--ibm"),
-            ]);
+            export(&zarr, "segy", &ibm, &["--ibm"]);
             segy_compare(&python, &src, &ibm, endian, None);
             assert!(
                 trace_bytes(&src) == trace_bytes(&ibm),
@@ -138,14 +114,7 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
     // IEEE source → IEEE export: the trace bytes themselves.
     let (sgy, zarr) = survey(dir.path(), "ieee", "spheres", "70,80,90", "ieee");
     let out = dir.path().join("ieee-out.sgy");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("segy"),
-        os("-o"),
-        out.as_os_str(),
-    ]);
+    export(&zarr, "segy", &out, &[]);
     assert!(
         trace_bytes(&sgy) == trace_bytes(&out),
         "IEEE exported as IEEE is bit-identical"
@@ -263,14 +232,7 @@ fn raw_export_and_import_round_trip_with_subvolumes() {
     let dir = tempfile::tempdir().unwrap();
     let (_, zarr) = survey(dir.path(), "r", "channel", "30,40,50", "ieee");
     let raw = dir.path().join("r.raw");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("raw"),
-        os("-o"),
-        raw.as_os_str(),
-    ]);
+    export(&zarr, "raw", &raw, &[]);
     let want = std::fs::read(dump(
         &zarr,
         "amplitude",
@@ -297,14 +259,7 @@ fn raw_export_and_import_round_trip_with_subvolumes() {
         back.as_os_str(),
     ]);
     let again = dir.path().join("again.raw");
-    seisocc_ok(&[
-        os("export"),
-        back.as_os_str(),
-        os("--format"),
-        os("raw"),
-        os("-o"),
-        again.as_os_str(),
-    ]);
+    export(&back, "raw", &again, &[]);
     assert!(std::fs::read(&again).unwrap() == want);
     assert_eq!(geometry(&back)["samples"], geometry(&zarr)["samples"]);
     // A subvolume, from --dims alone (no sidecar), of u8 samples.

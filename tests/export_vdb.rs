@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 
 use bricks::Store;
 use common::seisocc_ok;
-use export_common::{corners, dump, geometry, line_corners, os, survey};
+use export_common::{corners, dump, export, geometry, line_corners, os, shape_of, survey};
 
 #[test]
 fn openvdb_reads_every_grid_bit_for_bit_with_the_survey_transform() {
@@ -138,24 +138,9 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
             zarr.as_os_str(),
         ]);
         let g = geometry(&zarr);
-        let shape = [0, 1, 2].map(|a| {
-            [
-                &g["inlines"]["count"],
-                &g["crosslines"]["count"],
-                &g["samples"]["count"],
-            ][a]
-                .as_u64()
-                .unwrap() as usize
-        });
+        let shape = shape_of(&g);
         let vdb = dir.path().join(format!("{name}.vdb"));
-        seisocc_ok(&[
-            os("export"),
-            zarr.as_os_str(),
-            os("--format"),
-            os("vdb"),
-            os("-o"),
-            vdb.as_os_str(),
-        ]);
+        export(&zarr, "vdb", &vdb, &[]);
         let raw = dump(
             &zarr,
             "amplitude",
@@ -187,16 +172,7 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
     let xl0 = g["crosslines"]["first"].as_i64().unwrap();
     let region = format!("{}:{},{}:{},", il0 + 3, il0 + 30, xl0 + 8, xl0 + 44);
     let vdb = dir.path().join("region.vdb");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("vdb"),
-        os("-o"),
-        vdb.as_os_str(),
-        os("--region"),
-        os(&region),
-    ]);
+    export(&zarr, "vdb", &vdb, &["--region", &region]);
     let raw = dump(
         &zarr,
         "amplitude",
@@ -221,16 +197,7 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
     );
     // Level 1: voxel i lies at level-0 index 2i + 0.5.
     let vdb = dir.path().join("l1.vdb");
-    seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("vdb"),
-        os("-o"),
-        vdb.as_os_str(),
-        os("--level"),
-        os("1"),
-    ]);
+    export(&zarr, "vdb", &vdb, &["--level", "1"]);
     let raw = dump(
         &zarr,
         "amplitude",
@@ -272,16 +239,7 @@ fn openvdb_box_filter_of_the_visibility_is_our_box_occlusion() {
         ]);
         let vdb = dir.path().join(format!("{name}.vdb"));
         let arrays = format!("visibility:{name},{name}");
-        seisocc_ok(&[
-            os("export"),
-            zarr.as_os_str(),
-            os("--format"),
-            os("vdb"),
-            os("-o"),
-            vdb.as_os_str(),
-            os("--arrays"),
-            os(&arrays),
-        ]);
+        export(&zarr, "vdb", &vdb, &["--arrays", &arrays]);
         let out = std::process::Command::new(&oracle)
             .arg(&vdb)
             .args(["visibility", &name, &r.to_string()])
@@ -356,16 +314,7 @@ fn uniform_leaves_and_blocks_are_tiles_that_openvdb_reads_back() {
         zarr.as_os_str(),
     ]);
     let vdb = dir.path().join("tiles.vdb");
-    let summary: Value = serde_json::from_str(&seisocc_ok(&[
-        os("export"),
-        zarr.as_os_str(),
-        os("--format"),
-        os("vdb"),
-        os("-o"),
-        vdb.as_os_str(),
-        os("--json"),
-    ]))
-    .unwrap();
+    let summary: Value = serde_json::from_str(&export(&zarr, "vdb", &vdb, &["--json"])).unwrap();
     assert_eq!(summary["grids"][0]["tiles"], 3, "{summary}");
     let f32s = dump(
         &zarr,

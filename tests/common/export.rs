@@ -105,3 +105,22 @@ pub fn line_corners(g: &Value, shape: [usize; 3]) -> Value {
         ],
     ])
 }
+
+/// The level-0 shape of the store's geometry.
+pub fn shape_of(g: &Value) -> [usize; 3] {
+    ["inlines", "crosslines", "samples"].map(|a| g[a]["count"].as_u64().unwrap() as usize)
+}
+
+/// `seisocc export STORE --format FORMAT -o OUT EXTRA…`; its standard output.
+pub fn export(store: &Path, format: &str, out: &Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        os("export"),
+        store.as_os_str(),
+        os("--format"),
+        os(format),
+        os("-o"),
+        out.as_os_str(),
+    ];
+    args.extend(extra.iter().map(|s| os(s)));
+    seisocc_ok(&args)
+}
