@@ -14,9 +14,11 @@
 //!   2 threads, plus a plain copy of the volume's f32 bytes (the memory-bandwidth ceiling). With
 //!   `--work`, writes the volumes (and our 256³ r = 2 result) as raw little-endian f32 for
 //!   `occlusion_peers.py` (scipy), which times `uniform_filter` on the same bytes.
-//! - `c`: halo overhead of bricking: the 256³ volume whole (`occlusion_of`) vs cut into haloed
-//!   tiles (NaN outside the volume, `occlusion_tile`, tiles in parallel as the store driver runs
-//!   them), tiles 64³ and 128×128×256, r = 2, 8, 16, 32; and whether the bits are identical.
+//! - `c`: halo overhead of bricking: the 256³ volume whole (`occlusion_of`) vs cut into tiles,
+//!   each with the halo that lies inside the volume, computed by `occlusion_into` straight into
+//!   the output (tiles in parallel, as the store driver runs them), and, for comparison, each
+//!   copied out with a NaN halo and computed by `occlusion_tile`; tiles 64³, 128×128×256 and
+//!   256×256×128, r = 2, 8, 16, 32; and whether the bits are identical.
 //! - `d`: speed against error for the sphere (exact: `Algorithm::Columns`) on 128³ random and
 //!   layered volumes, r = 4, 8: brute-force sphere, box of the same radius, box of the same
 //!   volume, Gaussian σ = r/2 truncated at r.
@@ -36,8 +38,8 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use seisocc::occlusion::{
-    occlusion_of, occlusion_tile, Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape,
-    Normalisation, Params, Tile, TileReport,
+    occlusion_into, occlusion_of, occlusion_tile, Accumulator, Algorithm, BoundaryMode, Mapping,
+    Mask, MaskShape, Normalisation, Params, Tile, TileReport,
 };
 
 /// The seed of every generated volume (each adds its own offset).
@@ -456,6 +458,54 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
     (out, read)
 }
 
+/// The volume cut into tiles of `tile` voxels, each a view of the volume with the part of its
+/// halo inside the volume (the rest virtual), computed by `occlusion_into` straight into its
+/// part of the output, tiles in parallel: what bricking costs without copies.
+fn bricked_views(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) {
+    let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
+    let r = p.mask.radii;
+    let mut out = Array3::zeros(n);
+    let mut parts = Vec::new();
+    split_tiles(out.view_mut(), [0; 3], tile, &mut parts);
+    let read: u64 = parts
+        .into_par_iter()
+        .map(|(lo, part)| {
+            let size = [part.shape()[0], part.shape()[1], part.shape()[2]];
+            let a = [0, 1, 2].map(|d| lo[d].saturating_sub(r[d]));
+            let b = [0, 1, 2].map(|d| (lo[d] + size[d] + r[d]).min(n[d]));
+            let data = v.slice(s![a[0]..b[0], a[1]..b[1], a[2]..b[2]]);
+            let t = Tile {
+                data,
+                origin: a.map(|x| x as isize),
+                volume: n,
+            };
+            occlusion_into(&t, p, lo, part, 1).expect("parameters accepted");
+            (0..3).map(|d| (b[d] - a[d]) as u64).product::<u64>()
+        })
+        .sum();
+    (out, read)
+}
+
+/// `view` cut into disjoint tiles of at most `tile` voxels, with their origins.
+fn split_tiles<'a>(
+    view: ndarray::ArrayViewMut3<'a, f32>,
+    origin: [usize; 3],
+    tile: [usize; 3],
+    out: &mut Vec<([usize; 3], ndarray::ArrayViewMut3<'a, f32>)>,
+) {
+    for a in 0..3 {
+        if view.shape()[a] > tile[a] {
+            let (first, rest) = view.split_at(ndarray::Axis(a), tile[a]);
+            let mut next = origin;
+            next[a] += tile[a];
+            split_tiles(first, origin, tile, out);
+            split_tiles(rest, next, tile, out);
+            return;
+        }
+    }
+    out.push((origin, view));
+}
+
 fn part_c(cfg: &Config) -> Value {
     let two = pool(2);
     let n = 256;
@@ -473,17 +523,21 @@ fn part_c(cfg: &Config) -> Value {
         let (whole_t, whole, _) = time_of(&two, cfg.reps, v.view(), &p);
         let mut tiled = Vec::new();
         for (name, tile) in tilings {
-            let (t, (out, read)) = two.install(|| best_of(cfg.reps, || bricked(&v, &p, tile)));
+            let (t, (out, read)) =
+                two.install(|| best_of(cfg.reps, || bricked_views(&v, &p, tile)));
+            let (tc, (outc, _)) = two.install(|| best_of(cfg.reps, || bricked(&v, &p, tile)));
             eprintln!(
-                "occlusion c: 256^3 r={r}: whole {:.3} s, tiles {name} {:.3} s ({:.2}x)",
+                "occlusion c: 256^3 r={r}: whole {:.3} s, tiles {name} {:.3} s ({:.2}x; copied with a NaN halo {:.3} s, {:.2}x)",
                 whole_t.best,
                 t.best,
-                t.best / whole_t.best
+                t.best / whole_t.best,
+                tc.best,
+                tc.best / whole_t.best
             );
             tiled.push(json!({
-                "tiling": name, "tile": tile, "time": t.json(),
+                "tiling": name, "tile": tile, "time": t.json(), "copied": tc.json(),
                 "read_per_output": read as f64 / v.len() as f64,
-                "identical": identical_bits(&out, &whole),
+                "identical": identical_bits(&out, &whole) && identical_bits(&outc, &whole),
             }));
         }
         rows.push(json!({ "r": r, "whole": whole_t.json(), "tiled": tiled }));

@@ -236,10 +236,14 @@ def section_c(ks, st, goals):
     if c:
         out.append(
             f"The {c['n']}³ random volume of part b, box mask, fast path, {c['threads']} threads: "
-            "whole (`occlusion_of`) vs cut into tiles, each read with a NaN halo of the radii and "
-            "computed by `occlusion_tile`, tiles in parallel (as the store driver runs them), "
-            "interiors assembled; the times include building the haloed tiles. read/output = "
-            "haloed voxels ÷ output voxels. identical = bit-identical to the whole volume.\n")
+            "whole (`occlusion_of`) vs cut into tiles, tiles in parallel (as the store driver runs "
+            "them). *tiles*: each tile a view of the volume with the part of its halo inside the "
+            "volume (outside it the kernel sees a virtual invalid halo), computed by "
+            "`occlusion_into` straight into its part of the output — what the store driver does "
+            "with each window it assembles. *copied*: each tile first copied out with a NaN halo "
+            "and computed by `occlusion_tile`, its interior copied back (the driver before "
+            "`occlusion_into`). read/output = input voxels read ÷ output voxels. identical = "
+            "both bit-identical to the whole volume.\n")
         rows = []
         per = {}
         for r in c["rows"]:
@@ -247,17 +251,24 @@ def section_c(ks, st, goals):
             for t in r["tiled"]:
                 q = t["time"]["best"] / r["whole"]["best"]
                 per.setdefault(pretty(t["tiling"]), []).append((r["r"], q))
-                cells += [sec(t["time"]), ratio(q), f"{t['read_per_output']:.2f}",
-                          "yes" if t["identical"] else "**NO**"]
+                qc = t["copied"]["best"] / r["whole"]["best"] if t.get("copied") else None
+                cells += [sec(t["time"]), ratio(q), ratio(qc) if qc else DASH,
+                          f"{t['read_per_output']:.2f}", "yes" if t["identical"] else "**NO**"]
             rows.append(cells)
         heads = ["r", "whole s"]
         for t in c["rows"][0]["tiled"]:
-            heads += [f"{pretty(t['tiling'])} tiles s", "bricked / whole", "read / output",
-                      "identical"]
+            heads += [f"{pretty(t['tiling'])} tiles s", "tiles / whole", "copied / whole",
+                      "read / output", "identical"]
         out.append(md_table(heads, rows))
         for tiling, qs in per.items():
             small = [q for q in qs if q[0] <= 16]
             worst = max(small, key=lambda x: x[1])
+            if tiling == pretty("64^3"):
+                goals.append(
+                    f"(for reference, not a goal: compute tiles of one 64³ storage brick, worst "
+                    f"{worst[1]:.2f} at r ≤ 16 (r = {worst[0]}); the driver's tiles are larger, "
+                    f"as the issue suggests)")
+                continue
             goals.append(
                 f"c. bricked / whole ≤ 1.5 at r ≤ 16, {tiling} tiles: worst {worst[1]:.2f} "
                 f"(r = {worst[0]}; r = 32: {qs[-1][1]:.2f}) → {met(worst[1] <= 1.5)}")
@@ -433,7 +444,7 @@ def main():
     out += section_e(ks)
     out += section_f(st)
     errors = (st or {}).get("errors", [])
-    overall = all("**met**" in g for g in goals) and goals
+    overall = all("**met**" in g for g in goals if not g.startswith("(for reference")) and goals
     out.append(f"### Goals, computed from the tables above. Overall: {met(overall)}\n")
     out += [f"- {g}" for g in goals]
     if errors:
@@ -497,21 +508,16 @@ def notes(ks, peers, st):
             "output) with uniform_filter alone on a float32 volume already mapped.")
     c = (ks or {}).get("c")
     if c:
-        first = c["rows"][0]
-        fixed = "; ".join(
-            f"{pretty(x['tiling'])} at r = {first['r']}: reads {x['read_per_output']:.2f}×, takes "
-            f"{x['time']['best'] / first['whole']['best']:.2f}×" for x in first["tiled"])
         out.append(
-            "- Part c: bricked / whole grows with read / output (the haloed input voxels per output "
-            f"voxel), on top of a fixed cost of copying each tile in (NaN-filled, then the data) "
-            f"and its interior out again ({fixed}), which the whole volume does not pay. The box kernel maps every haloed input voxel and sums it along the samples, "
-            "sums every input plane along the crosslines, and only the last running sum (across "
-            "planes) is per output voxel, so a tile costs about its haloed size. A halo that lies outside the volume (NaN) is read and mapped like "
-            "data: the 128×128×256 tiles span the whole depth, yet carry 2r NaN samples per trace "
-            "(`occlusion_of` passes the outside as implicit padding instead). The store driver's "
-            "tiles are 2×2 columns of 64² bricks (128×128) × a slab of whole bricks, close to the "
-            "128×128×256 row; it calls `occlusion_tile_in(…, 1)` (no crossline strips inside a "
-            "tile), this bench the public `occlusion_tile` (strips = threads).")
+            "- Part c: a tile costs about its input size, the part of its haloed box inside the "
+            "volume (the box kernel maps and sums every input voxel along the samples and every "
+            "input plane along the crosslines; only the last running sum is per output voxel). "
+            "The halo outside the volume costs nothing to store: the kernel reads rows in place "
+            "from any view whose samples are contiguous and treats what lies outside as a virtual "
+            "invalid halo, so tiles that span whole axes pay only their inner halos. Copying each "
+            "tile out with a NaN halo (the *copied* column) cost up to twice the whole volume's "
+            "time in page faults and copies alone. The store driver's tiles are 4×4 columns of "
+            "64² bricks × slabs of whole bricks here, the 256×256×128 row.")
     e = (ks or {}).get("e")
     if e:
         f32 = [k["error"]["max_abs"] for row in e["rows"] for k in row["kernels"]

@@ -206,6 +206,69 @@ pub fn occlusion_tile_in(
     compute(tile, params, window, strips)
 }
 
+/// Occlusion of the box `out_start .. out_start + out.shape()` of a volume (global indices),
+/// written into `out`. `tile` holds the voxels around it: at least the part of the box grown
+/// by the mask's radii that lies inside the volume (what lies outside is invalid, stored or
+/// not). The same bits as [`occlusion_tile`] on the box with a NaN halo; the box sweep reads
+/// the tile in place, other kernels get a NaN-haloed copy.
+pub fn occlusion_into(
+    tile: &Tile,
+    params: &Params,
+    out_start: [usize; 3],
+    mut out: ndarray::ArrayViewMut3<f32>,
+    strips: usize,
+) -> Result<TileReport, ParamsError> {
+    let algorithm = params.resolved_algorithm()?;
+    if params.is_box_sweep(algorithm) {
+        let scale = fixed_point_scale(params.mask.box_voxels());
+        let has_invalid = || prepare::count_invalid(tile).0 > 0;
+        return Ok(box_by_sweep(
+            tile.data,
+            tile.origin,
+            out_start,
+            tile.volume,
+            params,
+            scale,
+            strips,
+            has_invalid,
+            out,
+        ));
+    }
+    let r = params.mask.radii;
+    let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
+    let origin = [0, 1, 2].map(|a| out_start[a] as isize - r[a] as isize);
+    let mut haloed = Array3::from_elem([0, 1, 2].map(|a| n[a] + 2 * r[a]), f32::NAN);
+    let span = |a: usize| {
+        let lo = origin[a].max(tile.origin[a]).max(0);
+        let hi = (origin[a] + (n[a] + 2 * r[a]) as isize)
+            .min(tile.origin[a] + tile.data.shape()[a] as isize)
+            .min(tile.volume[a] as isize)
+            .max(lo);
+        (lo, hi)
+    };
+    let [x, y, z] = [span(0), span(1), span(2)];
+    let at = |(lo, hi): (isize, isize), o: isize| (lo - o) as usize..(hi - o) as usize;
+    haloed
+        .slice_mut(ndarray::s![
+            at(x, origin[0]),
+            at(y, origin[1]),
+            at(z, origin[2])
+        ])
+        .assign(&tile.data.slice(ndarray::s![
+            at(x, tile.origin[0]),
+            at(y, tile.origin[1]),
+            at(z, tile.origin[2])
+        ]));
+    let t = Tile {
+        data: haloed.view(),
+        origin,
+        volume: tile.volume,
+    };
+    let (o, report) = occlusion_tile_in(&t, params, strips)?;
+    out.assign(&o);
+    Ok(report)
+}
+
 /// Occlusion of a whole in-memory volume (tests, benches, small surveys). The brute force and
 /// the cached sweep read it as it is, as the thesis did (the mask starts outside the volume);
 /// the other kernels get a NaN halo.
@@ -222,7 +285,8 @@ pub fn occlusion_of(
             None => volume.iter().any(|a| !prepare::is_valid(*a)),
         };
         let strips = rayon::current_num_threads();
-        return Ok(box_by_sweep(
+        let mut out = Array3::zeros(shape);
+        let report = box_by_sweep(
             volume,
             [0; 3],
             [0; 3],
@@ -231,7 +295,9 @@ pub fn occlusion_of(
             scale,
             strips,
             has_invalid,
-        ));
+            out.view_mut(),
+        );
+        return Ok((out, report));
     }
     match algorithm {
         Algorithm::Brute | Algorithm::Cached(_) => compute(
@@ -286,18 +352,21 @@ fn compute(
         );
     let scale = exact.then(|| fixed_point_scale(mask.box_voxels()));
     if box_sweep {
-        let start = [0, 1, 2].map(|a| tile.origin[a] + window.offset[a] as isize);
+        let start = [0, 1, 2].map(|a| (tile.origin[a] + window.offset[a] as isize).max(0) as usize);
         let has_invalid = || prepare::count_invalid(tile).0 > 0;
-        return Ok(box_by_sweep(
+        let mut out = Array3::zeros(window.shape);
+        let report = box_by_sweep(
             tile.data,
-            params.mask.radii,
+            tile.origin,
             start,
             tile.volume,
             params,
             scale.expect("exact"),
             strips,
             has_invalid,
-        ));
+            out.view_mut(),
+        );
+        return Ok((out, report));
     }
     let mut p = prepare(tile, params.norm, &params.mapping, scale);
     let gauss = matches!(mask.shape, MaskShape::Gauss { .. });
@@ -432,31 +501,57 @@ fn finish_into(
     );
 }
 
-/// The box by the plane sweep ([`sweep`]), straight from the amplitudes: `data` carries
-/// `halo` voxels on each side (0: a bare volume, given a virtual invalid halo); `start` is the
-/// volume coordinate of the first output voxel. A radius beyond the volume's extent sums
-/// nothing more than extent − 1 does, so the sums use that (the divisor keeps the full mask).
+/// The box sweep over the output box `out_start .. out_start + out.shape()` (global indices,
+/// inside the volume) from `data`, whose first voxel is global index `data_origin`. The data
+/// need hold only the part of the output's haloed box that lies inside the volume: the rest
+/// is invalid, and the sweep sees it as a virtual halo (never stored, summed as zeros), which
+/// gives the same sums as a stored halo of NaN.
 #[allow(clippy::too_many_arguments)]
 fn box_by_sweep(
     data: ArrayView3<f32>,
-    halo: [usize; 3],
-    start: [isize; 3],
+    data_origin: [isize; 3],
+    out_start: [usize; 3],
     volume: [usize; 3],
     params: &Params,
     scale: f64,
     strips: usize,
     has_invalid: impl FnOnce() -> bool,
-) -> (Array3<f32>, TileReport) {
+    out: ndarray::ArrayViewMut3<f32>,
+) -> TileReport {
     let r = params.mask.radii;
+    let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
+    // Sums never need more of an axis than the volume holds.
     let r_sum = [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1)));
-    let trim = [0, 1, 2].map(|a| halo[a].saturating_sub(r_sum[a]));
+    let mut keep = [(0usize, 0usize); 3];
+    let mut lo = [0usize; 3];
+    let mut hi = [0usize; 3];
+    for a in 0..3 {
+        let need = (
+            out_start[a] as isize - r_sum[a] as isize,
+            (out_start[a] + n[a] + r_sum[a]) as isize,
+        );
+        let end = data_origin[a] + data.shape()[a] as isize;
+        let k = (
+            need.0.max(0).max(data_origin[a]),
+            need.1.min(volume[a] as isize).min(end),
+        );
+        debug_assert!(
+            need.0.max(0) >= data_origin[a] && need.1.min(volume[a] as isize) <= end,
+            "the data hold the output's haloed box inside the volume"
+        );
+        keep[a] = (
+            (k.0 - data_origin[a]) as usize,
+            (k.1 - data_origin[a]).max(k.0 - data_origin[a]) as usize,
+        );
+        lo[a] = (k.0 - need.0) as usize;
+        hi[a] = (need.1 - k.1.max(k.0)) as usize;
+    }
     let data = data.slice_move(ndarray::s![
-        trim[0]..data.shape()[0] - trim[0],
-        trim[1]..data.shape()[1] - trim[1],
-        trim[2]..data.shape()[2] - trim[2]
+        keep[0].0..keep[0].1,
+        keep[1].0..keep[1].1,
+        keep[2].0..keep[2].1
     ]);
-    let pad = [0, 1, 2].map(|a| if halo[a] == 0 { r_sum[a] } else { 0 });
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r_sum[a]));
+    let start = out_start.map(|s| s as isize);
     let counts: [Vec<f64>; 3] = [0, 1, 2].map(|a| axis_counts(start[a], n[a], r[a], volume[a]));
     let divisor = match params.boundary {
         BoundaryMode::Zero => sweep::Divisor::Constant(params.mask.full_weight()),
@@ -470,13 +565,12 @@ fn box_by_sweep(
         radii: r_sum,
         divisor,
     };
-    let (out, invalid) = sweep::box_sweep(data, pad, &spec, strips);
-    let report = TileReport {
-        voxels: out.len() as u64,
+    let invalid = sweep::box_sweep_into(data, lo, hi, &spec, strips, out);
+    TileReport {
+        voxels: n.iter().product::<usize>() as u64,
         invalid,
         ..TileReport::default()
-    };
-    (out, report)
+    }
 }
 
 /// Valid-voxel counts of a box: the product of per-axis in-volume counts when the tile holds

@@ -44,20 +44,37 @@ pub enum Divisor<'a> {
 /// Crosslines per strip, about.
 const STRIP_ROWS: usize = 128;
 
-/// The box sums' interior: `data` seen with `pad` voxels of invalid halo on every side (0 when
-/// it carries its halo already, the radii for a bare volume), computed in `strips` crossline
+/// The box sums' interior: `data` seen with `lo[a]` voxels of invalid halo before it and `hi[a]`
+/// after it on axis a (virtual: never stored, summed as zeros), computed in `strips` crossline
 /// strips. Returns the output (the haloed shape less 2·radii) and its invalid centres.
 pub fn box_sweep(
     data: ArrayView3<f32>,
-    pad: [usize; 3],
+    lo: [usize; 3],
+    hi: [usize; 3],
     spec: &SweepSpec,
     strips: usize,
 ) -> (Array3<f32>, u64) {
     let r = spec.radii;
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + 2 * pad[a]).saturating_sub(2 * r[a]));
+    let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
     let mut out = Array3::zeros(n);
+    let invalid = box_sweep_into(data, lo, hi, spec, strips, out.view_mut());
+    (out, invalid)
+}
+
+/// [`box_sweep`] into `out` (of the output's shape; its rows contiguous along the samples).
+pub fn box_sweep_into(
+    data: ArrayView3<f32>,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    spec: &SweepSpec,
+    strips: usize,
+    out: ArrayViewMut3<f32>,
+) -> u64 {
+    let r = spec.radii;
+    let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
+    debug_assert_eq!(out.shape(), n);
     if n.contains(&0) {
-        return (out, 0);
+        return 0;
     }
     // Strips of about STRIP_ROWS crosslines keep a plane's ring of sums in the core's L2
     // (measured: 20% faster at 256³ than whole planes), at the cost of their halo rows.
@@ -67,7 +84,7 @@ pub fn box_sweep(
     let per = n[1].div_ceil(rows).div_ceil(strips.max(1));
     let strips = (strips.max(1) * per).clamp(1, n[1]);
     let mut views = Vec::new();
-    let mut rest = out.view_mut();
+    let mut rest = out;
     let mut y0 = 0;
     for i in 0..strips {
         let y1 = (i + 1) * n[1] / strips;
@@ -76,46 +93,63 @@ pub fn box_sweep(
         rest = tail;
         y0 = y1;
     }
+    let dims = [data.shape()[0], data.shape()[1], data.shape()[2]];
+    // Rows are read in place wherever the samples are contiguous (a tile's view of a larger
+    // volume included); anything else is copied to standard layout first.
     let standard;
-    let data = match data.as_slice() {
-        Some(d) => d,
-        None => {
-            standard = data.as_standard_layout().into_owned();
-            standard.as_slice().expect("standard layout")
-        }
+    let st = data.strides();
+    let (slice, strides) = if st[2] == 1 && st[0] >= 0 && st[1] >= 0 && !dims.contains(&0) {
+        let span = (dims[0] - 1) * st[0] as usize + (dims[1] - 1) * st[1] as usize + dims[2];
+        // SAFETY: the view's elements all lie in `span` elements from its first (strides are
+        // non-negative and the samples contiguous), inside the array it views, borrowed for
+        // the view's lifetime; they are only read.
+        let all = unsafe { std::slice::from_raw_parts(data.as_ptr(), span) };
+        (all, [st[0] as usize, st[1] as usize])
+    } else {
+        standard = data.as_standard_layout().into_owned();
+        (
+            standard.as_slice().expect("standard layout"),
+            [dims[1] * dims[2], dims[2]],
+        )
     };
-    let dims = [0, 1, 2].map(|a| n[a] + 2 * r[a] - 2 * pad[a]);
-    let view = Padded { data, dims, pad };
-    let invalid = views
+    let view = Padded {
+        data: slice,
+        strides,
+        dims,
+        lo,
+        hi,
+    };
+    views
         .into_par_iter()
         .filter(|(a, b, _)| a < b)
         .map(|(y0, y1, part)| strip(&view, spec, y0, y1, part))
-        .sum();
-    (out, invalid)
+        .sum()
 }
 
-/// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − pad. The
-/// data are in standard layout (rows found by index: per-row ndarray slicing costs more than
-/// a row's work).
+/// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − lo. Row
+/// (i, j) of the data starts at element i·strides[0] + j·strides[1] and is contiguous (rows
+/// found by index: per-row ndarray slicing costs more than a row's work).
 struct Padded<'a> {
     data: &'a [f32],
+    strides: [usize; 2],
     dims: [usize; 3],
-    pad: [usize; 3],
+    lo: [usize; 3],
+    hi: [usize; 3],
 }
 
 impl Padded<'_> {
     fn shape(&self) -> [usize; 3] {
-        [0, 1, 2].map(|a| self.dims[a] + 2 * self.pad[a])
+        [0, 1, 2].map(|a| self.dims[a] + self.lo[a] + self.hi[a])
     }
 
     /// Haloed row (p, y) of the data, if it lies in the data.
     #[inline(always)]
     fn row(&self, p: usize, y: usize) -> Option<&[f32]> {
-        let (dp, dy) = (p.checked_sub(self.pad[0])?, y.checked_sub(self.pad[1])?);
+        let (dp, dy) = (p.checked_sub(self.lo[0])?, y.checked_sub(self.lo[1])?);
         if dp >= self.dims[0] || dy >= self.dims[1] {
             return None;
         }
-        let start = (dp * self.dims[1] + dy) * self.dims[2];
+        let start = dp * self.strides[0] + dy * self.strides[1];
         Some(&self.data[start..start + self.dims[2]])
     }
 }
@@ -155,7 +189,7 @@ fn strip_impl(
 ) -> u64 {
     let [rx, ry, rz] = spec.radii;
     let [ax, _, az] = data.shape();
-    let pz = data.pad[2];
+    let pz = data.lo[2];
     let nz = az - 2 * rz;
     let ny = y1 - y0;
     let rows_in = ny + 2 * ry;

@@ -3,8 +3,9 @@
 //! The unit of work is a *tile*: g × g columns of bricks of the chosen level (g = 2 when the
 //! memory budget allows, since a larger tile reads relatively less halo), cut along the samples
 //! into slabs of whole bricks. Each slab is read with a halo of the mask's radii through the
-//! brick cache (`bricks::window`, invalid outside the volume), computed by
-//! [`super::occlusion_tile`], and placed in the tile's output columns; finished columns are
+//! brick cache (`bricks::window`), clipped to the volume (outside it the kernel sees a virtual
+//! invalid halo, never stored), computed by [`super::occlusion_into`] straight into the tile's
+//! output columns; finished columns are
 //! written to `NAME/K` with their brick statistics, fed to the histogram, and halved into the
 //! coarser levels (`crate::levels`). Tiles run in parallel, a batch at a time, in Morton order.
 //!
@@ -26,8 +27,8 @@ use bricks::{
 };
 
 use super::{
-    occlusion_tile_in, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape,
-    Normalisation, Params, ParamsError, Tile,
+    occlusion_into, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
+    Params, ParamsError, Tile,
 };
 use crate::levels::{
     cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
@@ -449,16 +450,17 @@ fn compute_tile(
         if !any_stored(ctx, lo, hi, (z0, z1))? {
             continue;
         }
-        let origin = [
-            lo[0] as isize - r[0] as isize,
-            lo[1] as isize - r[1] as isize,
-            z0 as isize - r[2] as isize,
-        ];
-        let shape = [
-            hi[0] - lo[0] + 2 * r[0],
-            hi[1] - lo[1] + 2 * r[1],
-            z1 - z0 + 2 * r[2],
-        ];
+        // The slab grown by the radii, clipped to the volume: outside it every voxel is
+        // invalid, which the kernel takes as a virtual halo rather than stored NaN.
+        let want = [(lo[0], hi[0]), (lo[1], hi[1]), (z0, z1)];
+        let span = |a: usize| {
+            let a0 = want[a].0.saturating_sub(r[a]);
+            let a1 = (want[a].1 + r[a]).min(grid.shape[a]);
+            (a0, a1 - a0)
+        };
+        let [(x0, sx), (y0, sy), (w0, sz)] = [span(0), span(1), span(2)];
+        let origin = [x0 as isize, y0 as isize, w0 as isize];
+        let shape = [sx, sy, sz];
         prefetch(ctx, origin, shape)?;
         let halo = window(ctx.source, &grid, origin, shape, Boundary::Invalid)?;
         let t = Tile {
@@ -466,11 +468,16 @@ fn compute_tile(
             origin,
             volume: grid.shape,
         };
-        let (o, report) = occlusion_tile_in(&t, ctx.params, threads_per_tile(ctx))?;
+        let report = occlusion_into(
+            &t,
+            ctx.params,
+            [lo[0], lo[1], z0],
+            data.slice_mut(s![.., .., z0..z1]),
+            threads_per_tile(ctx),
+        )?;
         voxels += report.voxels;
         invalid += report.invalid;
         read += shape.iter().product::<usize>() as u64;
-        data.slice_mut(s![.., .., z0..z1]).assign(&o);
     }
     let columns = cols
         .iter()
