@@ -1,5 +1,6 @@
 //! Reproducibility of the occlusion kernels, and an outside oracle:
-//! - bricking: `occlusion_tile` on haloed sub-tiles (NaN outside the volume) gives the same
+//! - bricking: `occlusion_tile` on haloed sub-tiles (NaN outside the volume), and
+//!   `occlusion_into` on views of the volume that leave out the halo outside it, give the same
 //!   bits as `occlusion_of` of the whole volume, for tile sizes 16 to 128;
 //! - threads: the same bits on 1, 2 and 8 rayon threads, every kernel;
 //! - scipy: Zero-boundary box results equal `scipy.ndimage.uniform_filter` of the mapped volume
@@ -12,7 +13,7 @@ mod occ;
 use ndarray::{s, Array3};
 use occ::*;
 use seisocc::occlusion::{
-    occlusion_tile, Accumulator, Algorithm, BoundaryMode, Mask, Params, Tile,
+    occlusion_into, occlusion_tile, Accumulator, Algorithm, BoundaryMode, Mask, Params, Tile,
 };
 
 /// ~130×70×90 random amplitudes with 2% missing traces, a NaN block across tile borders and a
@@ -78,6 +79,33 @@ fn bricked(volume: &Array3<f32>, p: &Params, t: usize) -> Array3<f32> {
     out
 }
 
+/// O computed tile by tile as the store driver does: each tile a view of the volume holding
+/// only the part of its haloed box inside the volume, written by `occlusion_into` straight
+/// into the output.
+fn bricked_in_place(volume: &Array3<f32>, p: &Params, t: [usize; 3]) -> Array3<f32> {
+    let n = [0, 1, 2].map(|a| volume.shape()[a]);
+    let r = p.mask.radii;
+    let mut out = Array3::from_elem(n, -1.0f32); // every voxel is overwritten
+    for ox in (0..n[0]).step_by(t[0]) {
+        for oy in (0..n[1]).step_by(t[1]) {
+            for oz in (0..n[2]).step_by(t[2]) {
+                let o = [ox, oy, oz];
+                let size = [0, 1, 2].map(|a| t[a].min(n[a] - o[a]));
+                let lo = [0, 1, 2].map(|a| o[a].saturating_sub(r[a]));
+                let hi = [0, 1, 2].map(|a| (o[a] + size[a] + r[a]).min(n[a]));
+                let tile = Tile {
+                    data: volume.slice(s![lo[0]..hi[0], lo[1]..hi[1], lo[2]..hi[2]]),
+                    origin: lo.map(|x| x as isize),
+                    volume: n,
+                };
+                let part = out.slice_mut(s![ox..ox + size[0], oy..oy + size[1], oz..oz + size[2]]);
+                occlusion_into(&tile, p, o, part, 2).unwrap();
+            }
+        }
+    }
+    out
+}
+
 /// Err with the first voxel whose bits differ.
 fn same_bits(a: &Array3<f32>, b: &Array3<f32>) -> Result<(), String> {
     assert_eq!(a.shape(), b.shape());
@@ -126,6 +154,13 @@ fn bricking_gives_the_same_bits() {
                 for t in [16, 32, 64, 128] {
                     if let Err(e) = same_bits(&bricked(v, &p, t), &whole) {
                         failures.push(format!("{survey}: {name} {alg:?} {b:?}, tiles of {t}: {e}"));
+                    }
+                }
+                for t in [[16, 16, 16], [64, 32, 90], [130, 70, 40], [7, 70, 90]] {
+                    if let Err(e) = same_bits(&bricked_in_place(v, &p, t), &whole) {
+                        failures.push(format!(
+                            "{survey}: {name} {alg:?} {b:?}, in place, tiles of {t:?}: {e}"
+                        ));
                     }
                 }
             }
