@@ -206,6 +206,14 @@ fn strip_impl(
     let mut mapped = scratch::zeroed(4 * az);
     let mut valid = scratch::zeroed(4 * az);
     let linear = is_linear(spec.mapping);
+    // (lo, 1 / (hi − lo)) of a proper range, for the mappings computed inline below.
+    let range =
+        (spec.norm.hi > spec.norm.lo).then(|| (spec.norm.lo, 1.0 / (spec.norm.hi - spec.norm.lo)));
+    let ramp = range.filter(|_| linear);
+    let seismic = match spec.mapping {
+        Mapping::SeismicRamp { c, s, middle } => Some((*c, *s, middle.unwrap_or(0.5))),
+        _ => None,
+    };
     let inv = 1.0 / spec.scale;
     let mut invalid = 0u64;
     for p in 0..ax {
@@ -231,6 +239,22 @@ fn strip_impl(
                         *m = map(a);
                         *v = is_valid(a) as u8 as f64;
                     }
+                } else if let Some((lo, k)) = ramp {
+                    // The linear mapping, branch-free so that it vectorises: the operations of
+                    // `visibility_of` in its order (the same bits), invalid amplitudes as 0.
+                    for (m, &a) in m.iter_mut().zip(row) {
+                        let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
+                        let q = round_fixed(s * spec.scale);
+                        *m = if is_valid(a) { q } else { 0.0 };
+                    }
+                } else if let (Some((lo, k)), Some((c, top, mid))) = (range, seismic) {
+                    // The seismic ramp, likewise branch-free.
+                    for (m, &a) in m.iter_mut().zip(row) {
+                        let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
+                        let v = (((s - mid).abs() - c) / (top - c)).clamp(0.0, 1.0);
+                        let q = round_fixed(v * spec.scale);
+                        *m = if is_valid(a) { q } else { 0.0 };
+                    }
                 } else {
                     for (m, &a) in m.iter_mut().zip(row) {
                         *m = map(a);
@@ -243,59 +267,64 @@ fn strip_impl(
                 running_rows(src, az, g, rz, &mut dst[q0 * nz..(q0 + g) * nz]);
             }
         }
-        // 2. Sum the rows along the crosslines into this plane's ring slot.
+        // 2–4, row by row while each row is in L1: sum the rows along the crosslines into
+        // this plane's ring slot, update the running total across planes with it, and once the
+        // total spans 2rx + 1 planes, divide it into an output row.
         let slot = p % slots;
-        for lane in 0..lanes {
-            let z = &zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
-            let b = &mut ring[(lane * slots + slot) * plane..(lane * slots + slot + 1) * plane];
-            let line = |i: usize| &z[i * nz..(i + 1) * nz];
-            let (first, rest) = b.split_at_mut(nz);
-            first.copy_from_slice(line(0));
-            for d in 1..=2 * ry {
-                add(first, line(d));
-            }
-            let mut prev: &mut [f64] = first;
-            for (j, o) in rest.chunks_mut(nz).enumerate() {
-                let j = j + 1;
-                for (((o, p), a), b) in o
-                    .iter_mut()
-                    .zip(prev.iter())
-                    .zip(line(j + 2 * ry))
-                    .zip(line(j - 1))
-                {
-                    *o = p + (a - b);
+        let old_slot = (p >= 2 * rx + 1).then(|| (p - 2 * rx - 1) % slots);
+        let emit = p >= 2 * rx;
+        let x = p.saturating_sub(2 * rx);
+        let f = match &spec.divisor {
+            Divisor::Constant(d) => inv * (1.0 / d),
+            _ => 0.0,
+        };
+        for j in 0..ny {
+            for lane in 0..lanes {
+                let z = &zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
+                let line = |i: usize| &z[i * nz..(i + 1) * nz];
+                let ring_at = |s: usize, j: usize| ((lane * slots + s) * ny + j) * nz;
+                let at = ring_at(slot, j);
+                if j == 0 {
+                    let o = &mut ring[at..at + nz];
+                    o.copy_from_slice(line(0));
+                    for d in 1..=2 * ry {
+                        add(o, line(d));
+                    }
+                } else {
+                    // This row from the previous one: + the line entering, − the line leaving.
+                    let (before, after) = ring.split_at_mut(at);
+                    let prev = &before[at - nz..];
+                    for (((o, p), a), b) in after[..nz]
+                        .iter_mut()
+                        .zip(prev)
+                        .zip(line(j + 2 * ry))
+                        .zip(line(j - 1))
+                    {
+                        *o = p + (a - b);
+                    }
                 }
-                prev = o;
-            }
-        }
-        // 3. The running total across planes, and an output plane once it spans 2rx + 1.
-        for lane in 0..lanes {
-            let t = &mut total[lane * plane..(lane + 1) * plane];
-            let new = &ring[(lane * slots + slot) * plane..(lane * slots + slot + 1) * plane];
-            if p == 0 {
-                t.copy_from_slice(new);
-            } else if p <= 2 * rx {
-                add(t, new);
-            } else {
-                let old_slot = (p - 2 * rx - 1) % slots;
-                let old =
-                    &ring[(lane * slots + old_slot) * plane..(lane * slots + old_slot + 1) * plane];
-                for ((t, a), b) in t.iter_mut().zip(new).zip(old) {
-                    *t += a - b;
+                let t = &mut total[(lane * ny + j) * nz..(lane * ny + j + 1) * nz];
+                let new = &ring[at..at + nz];
+                match old_slot {
+                    None if p == 0 => t.copy_from_slice(new),
+                    None => add(t, new),
+                    Some(os) => {
+                        let old = &ring[ring_at(os, j)..ring_at(os, j) + nz];
+                        for ((t, a), b) in t.iter_mut().zip(new).zip(old) {
+                            *t += a - b;
+                        }
+                    }
                 }
             }
-        }
-        if p < 2 * rx {
-            continue;
-        }
-        let x = p - 2 * rx;
-        for y in 0..ny {
-            let o = row_mut(&mut out, x, y);
+            if !emit {
+                continue;
+            }
+            let o = row_mut(&mut out, x, j);
             let c = data
-                .row(p - rx, y0 + y + ry)
+                .row(p - rx, y0 + j + ry)
                 .expect("centres lie in the data");
             let c = &c[rz - pz..rz - pz + nz];
-            let t = &total[y * nz..(y + 1) * nz];
+            let t = &total[j * nz..(j + 1) * nz];
             let put = |sum: f64, a: f32, d: f64| -> f32 {
                 if is_valid(a) && d > 0.0 {
                     ((sum * inv) / d) as f32
@@ -304,11 +333,10 @@ fn strip_impl(
                 }
             };
             match &spec.divisor {
-                Divisor::Constant(d) => {
+                Divisor::Constant(_) => {
                     // One multiplication instead of a division: (sum·2^-k)·(1/d) differs from
                     // (sum·2^-k)/d by at most an f64 ulp, which cannot move an f32 result that
                     // is representable (a constant region stays exact).
-                    let f = inv * (1.0 / d);
                     for ((o, &a), &sum) in o.iter_mut().zip(c).zip(t) {
                         *o = if is_valid(a) {
                             (sum * f) as f32
@@ -318,13 +346,13 @@ fn strip_impl(
                     }
                 }
                 Divisor::Separable(cnt) => {
-                    let sep = cnt[0][x] * cnt[1][y0 + y];
+                    let sep = cnt[0][x] * cnt[1][y0 + j];
                     for (((o, &a), &sum), &cz) in o.iter_mut().zip(c).zip(t).zip(&cnt[2]) {
                         *o = put(sum, a, sep * cz);
                     }
                 }
                 Divisor::Counted => {
-                    let n = &total[plane + y * nz..plane + (y + 1) * nz];
+                    let n = &total[(ny + j) * nz..(ny + j + 1) * nz];
                     for (((o, &a), &sum), &d) in o.iter_mut().zip(c).zip(t).zip(n) {
                         *o = put(sum, a, d);
                     }
