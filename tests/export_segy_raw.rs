@@ -358,6 +358,35 @@ fn bad_requests_are_clear_errors_and_leave_no_partial_file() {
     let o = run(&[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--overwrite"));
+    // A volume whose computation did not finish is refused.
+    let occ = dir.path().join("occ.sgy");
+    seisocc_ok(&[os("occlusion"), zarr.as_os_str(), os("--radius"), os("1")]);
+    let store = Store::open_any(&zarr).unwrap();
+    let mut attrs = store.volume("occlusion").unwrap().attributes().clone();
+    attrs.insert("state".into(), json!("computing"));
+    store.set_volume_attributes("occlusion", attrs.clone()).unwrap();
+    let o = seisocc()
+        .args([
+            os("export"),
+            zarr.as_os_str(),
+            os("--format"),
+            os("segy"),
+            os("--arrays"),
+            os("occlusion"),
+            os("-o"),
+            occ.as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not complete"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!occ.exists());
+    attrs.insert("state".into(), json!("complete"));
+    store.set_volume_attributes("occlusion", attrs).unwrap();
     // Amplitudes beyond half floats' range are refused after the file was started.
     let store = Store::open_any(&zarr).unwrap();
     let v = store.volume("amplitude").unwrap();

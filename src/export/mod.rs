@@ -126,6 +126,9 @@ impl Layer {
                 return Err(refused(path, format!("--arrays {name}: no occlusion volume '{occlusion}' (run `seisocc occlusion` first)")));
             }
             let occ = store.volume(occlusion)?;
+            if occ.attributes().get("state").and_then(|s| s.as_str()) == Some("computing") {
+                return Err(refused(path, format!("'{occlusion}' is not complete: compute it again before exporting its visibility")));
+            }
             let record = &occ.attributes()["occlusion"];
             let input = record["input"].as_str().unwrap_or("amplitude").to_string();
             let range = record["range"]
@@ -153,10 +156,14 @@ impl Layer {
             let known = volume_names(store);
             return Err(refused(path, format!("--arrays: no array '{name}' in the store (it holds: {}; and visibility, from an occlusion volume)", known.join(", "))));
         }
+        let volume = store.volume(name)?;
+        if volume.attributes().get("state").and_then(|s| s.as_str()) == Some("computing") {
+            return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again")));
+        }
         Ok(Layer {
             name: name.to_string(),
             description: format!("stored volume '{name}'"),
-            volume: store.volume(name)?,
+            volume,
             source: Source::Stored,
         })
     }
