@@ -271,7 +271,7 @@ fn strip_impl(
         // this plane's ring slot, update the running total across planes with it, and once the
         // total spans 2rx + 1 planes, divide it into an output row.
         let slot = p % slots;
-        let old_slot = (p >= 2 * rx + 1).then(|| (p - 2 * rx - 1) % slots);
+        let old_slot = (p > 2 * rx).then(|| (p - 2 * rx - 1) % slots);
         let emit = p >= 2 * rx;
         let x = p.saturating_sub(2 * rx);
         let f = match &spec.divisor {
