@@ -364,7 +364,9 @@ fn bad_requests_are_clear_errors_and_leave_no_partial_file() {
     let store = Store::open_any(&zarr).unwrap();
     let mut attrs = store.volume("occlusion").unwrap().attributes().clone();
     attrs.insert("state".into(), json!("computing"));
-    store.set_volume_attributes("occlusion", attrs.clone()).unwrap();
+    store
+        .set_volume_attributes("occlusion", attrs.clone())
+        .unwrap();
     let o = seisocc()
         .args([
             os("export"),

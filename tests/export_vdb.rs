@@ -331,3 +331,44 @@ fn uniform_leaves_and_blocks_are_tiles_that_openvdb_reads_back() {
     std::fs::write(&e, expect.to_string()).unwrap();
     common::run_oracle(&python, "vdb_check.py", &[vdb.as_os_str(), e.as_os_str()]);
 }
+
+#[test]
+fn a_grid_across_two_upper_nodes_reads_back() {
+    let test = "a_grid_across_two_upper_nodes_reads_back";
+    let Some(python) = common::openvdb_python(test) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // 4200 samples: the root holds two 4096³ internal nodes along z.
+    let dims = [3usize, 2, 4200];
+    let bytes: Vec<u8> = (0..dims.iter().product::<usize>())
+        .map(|n| (n % 251) as u8)
+        .collect();
+    let raw = dir.path().join("thin.u8");
+    std::fs::write(&raw, &bytes).unwrap();
+    let zarr = dir.path().join("thin.zarr");
+    seisocc_ok(&[
+        os("import-raw"),
+        raw.as_os_str(),
+        os("--dims"),
+        os("3,2,4200"),
+        os("--dtype"),
+        os("u8"),
+        os("-o"),
+        zarr.as_os_str(),
+    ]);
+    let vdb = dir.path().join("thin.vdb");
+    export(&zarr, "vdb", &vdb, &["--compression", "none"]);
+    let f32s = dump(
+        &zarr,
+        "amplitude",
+        0,
+        [0; 3],
+        dims,
+        &dir.path().join("thin.f32"),
+    );
+    let expect = json!({"grids": [{"name": "amplitude", "raw": f32s, "lo": [0, 0, 0], "shape": dims, "class": "unknown"}], "corners": [[[0, 0, 0], [0.0, 0.0, 0.0]], [[2, 1, 4199], [2.0, 1.0, 4199.0]]]});
+    let e = dir.path().join("thin.json");
+    std::fs::write(&e, expect.to_string()).unwrap();
+    common::run_oracle(&python, "vdb_check.py", &[vdb.as_os_str(), e.as_os_str()]);
+}
