@@ -11,7 +11,8 @@
 //! - [`levels`]: a stored volume's LOD pyramid, brick statistics and histogram;
 //! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics;
 //! - [`region`]: subvolumes in survey units, resolved to voxel ranges;
-//! - [`occlusion`]: the occlusion attribute (mappings, masks, algorithms, brick by brick);
+//! - [`occlusion`]: the occlusion attribute (mappings, masks, algorithms, brick by brick, on
+//!   the CPU or a GPU);
 //! - [`spectrum`]: the occlusion spectrum, a 2D histogram of (intensity, occlusion);
 //! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools;
 //! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path).

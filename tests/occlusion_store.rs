@@ -85,6 +85,8 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
         boundary,
         algorithm: Algorithm::Auto,
         memory,
+        device: seisocc::occlusion::volume::Device::Cpu,
+        vram: None,
         zstd_level: 1,
         overwrite: true,
     }

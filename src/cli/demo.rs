@@ -12,7 +12,7 @@ use seisocc::export::vdb::Compression;
 use seisocc::export::{ExportJob, Format, Prepared};
 use seisocc::info::{survey_info, InfoOptions};
 use seisocc::ingest::{ingest, IngestOptions};
-use seisocc::occlusion::volume::{run as occlusion, Job};
+use seisocc::occlusion::volume::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::segy::{Endian, SampleFormat};
 use seisocc::spectrum::{self, SpectrumOptions};
@@ -95,15 +95,17 @@ pub fn run(args: DemoArgs) -> Result<()> {
         mask: Mask::new(MaskShape::Box, [radius; 3]),
         boundary: BoundaryMode::Zero,
         algorithm: Algorithm::Auto,
+        device: Device::Auto,
+        vram: None,
         memory: 1 << 30,
         zstd_level: 1,
         overwrite: true,
     };
     let occ = occlusion(&store, &job, &|_| {})?;
     println!(
-        "Occlusion ({} kernel, device: CPU, {} threads): {:.1} Mvoxels in {:.2} s, range {:.1}..{:.1}",
+        "Occlusion ({} kernel, {}): {:.1} Mvoxels in {:.2} s, range {:.1}..{:.1}",
         occ.algorithm,
-        rayon::current_num_threads(),
+        occ.device,
         occ.voxels as f64 / 1e6,
         occ.seconds,
         occ.range[0],

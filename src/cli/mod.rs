@@ -4,6 +4,7 @@
 mod args;
 mod demo;
 mod export;
+mod gpu_info;
 mod import_raw;
 mod info;
 mod ingest;
@@ -64,6 +65,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Import a RAW volume (C order, no header) into a store, or a subvolume of it.
     ImportRaw(import_raw::ImportRawArgs),
+    /// List the GPU adapters, their limits and features.
+    GpuInfo(gpu_info::GpuInfoArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
     Demo(demo::DemoArgs),
 }
@@ -94,6 +97,7 @@ pub fn main() -> ExitCode {
         Command::Spectrum(a) => spectrum::run(a),
         Command::Occlusion(a) => occlusion::run(a),
         Command::Export(a) => export::run(a),
+        Command::GpuInfo(a) => gpu_info::run(a),
         Command::ImportRaw(a) => import_raw::run(a),
     };
     match result {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
-use seisocc::occlusion::volume::{run as compute, Job};
+use seisocc::occlusion::volume::{run as compute, Device, Job};
 use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::region::RegionSpec;
 
@@ -38,7 +38,12 @@ pub enum AlgorithmArg {
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum DeviceArg {
+    /// The CPU, every thread.
     Cpu,
+    /// A GPU (box masks), a software adapter such as lavapipe included.
+    Gpu,
+    /// A hardware GPU for box masks when there is one, else the CPU.
+    Auto,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -80,9 +85,12 @@ pub struct OcclusionArgs {
     pub boundary: BoundaryArg,
     #[arg(long, value_enum, default_value_t = AlgorithmArg::Auto)]
     pub algorithm: AlgorithmArg,
-    /// Where to compute (the GPU path comes with a later release).
+    /// Where to compute (`seisocc gpu-info` lists the adapters).
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub device: DeviceArg,
+    /// With a GPU: the bytes its buffers may hold at once (tiles are split to fit).
+    #[arg(long, value_parser = parse_size)]
+    pub vram: Option<u64>,
     /// Only the bricks of IL0:IL1,XL0:XL1,T0:T1 (survey units; parts may be empty).
     #[arg(long, value_name = "IL0:IL1,XL0:XL1,T0:T1", allow_hyphen_values = true)]
     pub region: Option<RegionSpec>,
@@ -196,6 +204,12 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             AlgorithmArg::Cached => Algorithm::Cached(Accumulator::Integer),
         },
         memory: args.memory,
+        device: match args.device {
+            DeviceArg::Cpu => Device::Cpu,
+            DeviceArg::Gpu => Device::Gpu,
+            DeviceArg::Auto => Device::Auto,
+        },
+        vram: args.vram,
         zstd_level: args.zstd_level,
         overwrite: args.overwrite,
     })
@@ -226,8 +240,8 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
         return Ok(());
     }
     eprintln!(
-        "wrote {}/{} (level {}): {} mask, radii {:?}, {} mapping, {} boundary, {} kernel; {} columns, {:.1} Mvoxels in {:.2} s ({:.1} Mvoxel/s); {} invalid voxels (left NaN); {:.2} voxels read per voxel",
-        summary.store, summary.name, summary.level, serde_json::to_value(summary.mask.shape).ok().and_then(|v| v["kind"].as_str().map(String::from)).unwrap_or_default(), summary.radii, summary.mapping, serde_json::to_value(summary.boundary).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(), summary.algorithm, summary.columns, summary.voxels as f64 / 1e6, summary.seconds, summary.voxels as f64 / 1e6 / summary.seconds.max(1e-9), summary.invalid_voxels, summary.read_per_output
+        "wrote {}/{} (level {}): {} mask, radii {:?}, {} mapping, {} boundary, {} kernel on {}; {} columns, {:.1} Mvoxels in {:.2} s ({:.1} Mvoxel/s); {} invalid voxels (left NaN); {:.2} voxels read per voxel",
+        summary.store, summary.name, summary.level, serde_json::to_value(summary.mask.shape).ok().and_then(|v| v["kind"].as_str().map(String::from)).unwrap_or_default(), summary.radii, summary.mapping, serde_json::to_value(summary.boundary).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(), summary.algorithm, summary.device, summary.columns, summary.voxels as f64 / 1e6, summary.seconds, summary.voxels as f64 / 1e6 / summary.seconds.max(1e-9), summary.invalid_voxels, summary.read_per_output
     );
     Ok(())
 }

@@ -19,6 +19,7 @@
 pub mod brute;
 pub mod cached;
 pub mod columns;
+pub mod gpu;
 pub mod mapping;
 pub mod mask;
 pub mod prepare;

@@ -26,6 +26,7 @@ use bricks::{
     Encoding, Store, Volume, VolumeSpec,
 };
 
+use super::gpu::{occlusion_into_gpu, Gpu, GpuError};
 use super::{
     occlusion_into, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
     Params, ParamsError, Tile,
@@ -55,6 +56,21 @@ pub struct Job {
     pub zstd_level: i32,
     /// Replace an existing output volume.
     pub overwrite: bool,
+    /// Where the box sums run.
+    pub device: Device,
+    /// Bytes the GPU may hold at once (default: three storage bindings' worth).
+    pub vram: Option<u64>,
+}
+
+/// Where to compute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Device {
+    Cpu,
+    /// A GPU, a software adapter (lavapipe) included: asked for by name.
+    Gpu,
+    /// A hardware GPU for box masks when there is one, else the CPU.
+    Auto,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -69,12 +85,18 @@ pub enum OcclusionError {
     Mapping(#[from] MappingError),
     #[error("{path}: {problem}")]
     Refused { path: PathBuf, problem: String },
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
 }
 
 impl OcclusionError {
     /// Whether the user's input is at fault (exit code 2).
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, OcclusionError::Store(BrickError::Io { .. }))
+        match self {
+            OcclusionError::Store(BrickError::Io { .. }) => false,
+            OcclusionError::Gpu(g) => g.is_bad_input(),
+            _ => true,
+        }
     }
 }
 
@@ -103,6 +125,8 @@ pub struct Summary {
     pub read_per_output: f64,
     pub bricks_decoded: u64,
     pub seconds: f64,
+    /// Where the sums ran: the CPU, or the GPU adapter's name, backend and type.
+    pub device: String,
 }
 
 /// The amplitude range (0.1 / 99.9 percentiles) and median recorded at ingest.
@@ -307,7 +331,29 @@ pub fn run(
         array: job.input.as_str().into(),
         level: k,
     };
+    let gpu = match job.device {
+        Device::Cpu => None,
+        Device::Gpu if !sweep => {
+            return Err(GpuError::Unsupported(format!(
+                "{:?} mask, {} kernel",
+                params.mask.shape,
+                algorithm.name()
+            ))
+            .into())
+        }
+        Device::Gpu => Some(Gpu::new(true, job.vram)?),
+        Device::Auto if sweep => Gpu::new(false, job.vram).ok(),
+        Device::Auto => None,
+    };
+    let device = match &gpu {
+        Some(g) => format!(
+            "GPU: {} ({}, {})",
+            g.adapter.name, g.adapter.backend, g.adapter.device_type
+        ),
+        None => format!("CPU ({threads} threads)"),
+    };
     let ctx = TileContext {
+        gpu: gpu.as_ref(),
         grid,
         params: &params,
         input: &input,
@@ -379,6 +425,7 @@ pub fn run(
         invalid_voxels: invalid,
         read_per_output: read as f64 / voxels.max(1) as f64,
         bricks_decoded: cache.stats().misses,
+        device,
         seconds: start.elapsed().as_secs_f64(),
     };
     attrs.insert("state".into(), json!("complete"));
@@ -395,6 +442,8 @@ pub fn run(
 }
 
 struct TileContext<'a> {
+    /// The GPU the box sums run on, if any.
+    gpu: Option<&'a Gpu>,
     grid: BrickGrid,
     params: &'a Params,
     input: &'a Volume,
@@ -468,13 +517,17 @@ fn compute_tile(
             origin,
             volume: grid.shape,
         };
-        let report = occlusion_into(
-            &t,
-            ctx.params,
-            [lo[0], lo[1], z0],
-            data.slice_mut(s![.., .., z0..z1]),
-            threads_per_tile(ctx),
-        )?;
+        let view = data.slice_mut(s![.., .., z0..z1]);
+        let report = match ctx.gpu {
+            Some(g) => occlusion_into_gpu(g, &t, ctx.params, [lo[0], lo[1], z0], view)?,
+            None => occlusion_into(
+                &t,
+                ctx.params,
+                [lo[0], lo[1], z0],
+                view,
+                threads_per_tile(ctx),
+            )?,
+        };
         voxels += report.voxels;
         invalid += report.invalid;
         read += shape.iter().product::<usize>() as u64;

@@ -1,0 +1,57 @@
+// Box occlusion sums on the GPU: one running window sum of width 2r + 1 along one axis of a
+// 3D grid, exact in emulated 64-bit integers (vec2<u32>: low word, high word), so that no
+// SHADER_INT64 is needed. Three dispatches (samples, crosslines, inlines) give the box sums of
+// the fixed-point visibility; every partial sum is an integer below 2^53, the same integers as
+// the CPU's box sweep (src/occlusion/sweep.rs, its CPU twin), which the CPU then divides.
+//
+// Invocation i handles line (u, v) = (i % lines_u, i / lines_u); the line's first input voxel
+// is u·in_u + v·in_v, its k-th is that + k·in_axis; outputs likewise with out_*.
+
+struct Pass {
+    lines_u: u32,
+    lines_v: u32,
+    in_u: u32,
+    in_v: u32,
+    in_axis: u32,
+    out_u: u32,
+    out_v: u32,
+    out_axis: u32,
+    len_out: u32,
+    r: u32,
+}
+
+@group(0) @binding(0) var<uniform> pass_: Pass;
+@group(0) @binding(1) var<storage, read> src: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read_write> dst: array<vec2<u32>>;
+
+fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    let lo = a.x + b.x;
+    let carry = select(0u, 1u, lo < a.x);
+    return vec2<u32>(lo, a.y + b.y + carry);
+}
+
+fn sub64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    let borrow = select(0u, 1u, a.x < b.x);
+    return vec2<u32>(a.x - b.x, a.y - b.y - borrow);
+}
+
+@compute @workgroup_size(64)
+fn running_sum(@builtin(global_invocation_id) id: vec3<u32>) {
+    let line = id.x + id.y * 65535u * 64u;
+    if (line >= pass_.lines_u * pass_.lines_v) {
+        return;
+    }
+    let u = line % pass_.lines_u;
+    let v = line / pass_.lines_u;
+    let i0 = u * pass_.in_u + v * pass_.in_v;
+    let o0 = u * pass_.out_u + v * pass_.out_v;
+    var s = vec2<u32>(0u, 0u);
+    for (var t = 0u; t <= 2u * pass_.r; t++) {
+        s = add64(s, src[i0 + t * pass_.in_axis]);
+    }
+    dst[o0] = s;
+    for (var k = 1u; k < pass_.len_out; k++) {
+        s = sub64(add64(s, src[i0 + (k + 2u * pass_.r) * pass_.in_axis]), src[i0 + (k - 1u) * pass_.in_axis]);
+        dst[o0 + k * pass_.out_axis] = s;
+    }
+}

@@ -1,0 +1,448 @@
+//! Box occlusion on the GPU through wgpu: the exact integer box sums of `shaders/occlusion_box.wgsl`
+//! (CPU twin: the box sweep of [`super::sweep`]), tiles split to fit the adapter's storage
+//! binding limit and `--vram`, the division done on the CPU.
+//!
+//! The visibility is quantised on the CPU exactly as the CPU kernels do (round(M·2^k), an
+//! integer below 2^53: the mapping runs in f64, which GPUs without SHADER_F64 lack), uploaded as
+//! 64-bit integers emulated in pairs of u32 (no SHADER_INT64 needed), summed by three running
+//! sums (samples, crosslines, inlines), and downloaded; the CPU divides with the CPU kernel's
+//! own formulas. The sums are the same integers, so the result is the CPU's bit for bit.
+
+use std::sync::Mutex;
+
+use ndarray::ArrayViewMut3;
+use wgpu::util::DeviceExt;
+
+use super::mapping::Normalisation;
+use super::prepare::{axis_counts, fixed_point_scale, is_linear, is_valid, visibility_of};
+use super::sweep::round_fixed;
+use super::{BoundaryMode, Params, Tile, TileReport};
+
+const SHADER: &str = include_str!("../../shaders/occlusion_box.wgsl");
+const WORKGROUP: u32 = 64;
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter{0}")]
+    NoAdapter(String),
+    #[error("GPU device: {0}")]
+    Device(String),
+    #[error("--device gpu computes box masks only (this is {0}): use --device cpu")]
+    Unsupported(String),
+}
+
+impl GpuError {
+    /// Whether the request is at fault (exit code 2), not the device.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, GpuError::Device(_))
+    }
+}
+
+/// An adapter as `seisocc gpu-info` lists it.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct AdapterReport {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub max_storage_buffer_binding_size: u64,
+    pub max_buffer_size: u64,
+    pub max_compute_workgroups_per_dimension: u32,
+    pub shader_f64: bool,
+    pub shader_int64: bool,
+}
+
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+/// Vulkan, Metal, DX12 (not GL: compute through GL adds nothing, and probing it without a
+/// display prints errors).
+const BACKENDS: wgpu::Backends = wgpu::Backends::PRIMARY;
+
+fn report(a: &wgpu::Adapter) -> AdapterReport {
+    let i = a.get_info();
+    let l = a.limits();
+    let f = a.features();
+    AdapterReport {
+        name: i.name,
+        backend: format!("{:?}", i.backend),
+        device_type: format!("{:?}", i.device_type),
+        driver: format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+        max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
+        max_buffer_size: l.max_buffer_size,
+        max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+        shader_f64: f.contains(wgpu::Features::SHADER_F64),
+        shader_int64: f.contains(wgpu::Features::SHADER_INT64),
+    }
+}
+
+/// Every adapter wgpu finds.
+pub fn adapters() -> Vec<AdapterReport> {
+    pollster::block_on(instance().enumerate_adapters(BACKENDS))
+        .iter()
+        .map(report)
+        .collect()
+}
+
+/// A device with the box-sum pipeline.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    pub adapter: AdapterReport,
+    /// Bytes one storage buffer may hold.
+    binding: u64,
+    /// Bytes the buffers of one dispatch may hold together (`--vram`).
+    vram: u64,
+    /// One tile at a time on the device.
+    busy: Mutex<()>,
+}
+
+impl Gpu {
+    /// The first hardware adapter (discrete before integrated), or with `software` also a
+    /// software one (lavapipe, llvmpipe, WARP). `vram`: a cap on the bytes resident at once.
+    pub fn new(software: bool, vram: Option<u64>) -> Result<Gpu, GpuError> {
+        let mut found = pollster::block_on(instance().enumerate_adapters(BACKENDS));
+        let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+            wgpu::DeviceType::DiscreteGpu => 0,
+            wgpu::DeviceType::IntegratedGpu => 1,
+            wgpu::DeviceType::VirtualGpu | wgpu::DeviceType::Other => 2,
+            wgpu::DeviceType::Cpu => 3,
+        };
+        found.retain(|a| software || rank(a) < 3);
+        found.sort_by_key(|a| (rank(a), a.get_info().backend != wgpu::Backend::Vulkan));
+        let adapter = found.into_iter().next().ok_or_else(|| {
+            GpuError::NoAdapter(if software {
+                String::new()
+            } else {
+                " (hardware; software adapters are used only when asked)".into()
+            })
+        })?;
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("seisocc"),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("occlusion_box"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty,
+            count: None,
+        };
+        let storage = |read_only| wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("occlusion_box"),
+            entries: &[
+                entry(
+                    0,
+                    wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                ),
+                entry(1, storage(true)),
+                entry(2, storage(false)),
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("occlusion_box"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("running_sum"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("running_sum"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let binding = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        Ok(Gpu {
+            device,
+            queue,
+            pipeline,
+            layout,
+            adapter: report(&adapter),
+            binding,
+            vram: vram.unwrap_or(3 * binding),
+            busy: Mutex::new(()),
+        })
+    }
+
+    /// Voxels of the largest haloed input one dispatch takes (two buffers of 8 bytes per voxel
+    /// and the readback).
+    pub fn max_voxels(&self) -> usize {
+        ((self.binding / 8).min(self.vram / 24)) as usize
+    }
+
+    /// The box sums (radii `r`) of `values` (C order, `dims`): dims − 2r of them, exact.
+    pub fn box_sums(
+        &self,
+        values: &[u64],
+        dims: [usize; 3],
+        r: [usize; 3],
+    ) -> Result<Vec<u64>, GpuError> {
+        let out = [0, 1, 2].map(|a| dims[a] - 2 * r[a]);
+        let n_out: usize = out.iter().product();
+        if n_out == 0 {
+            return Ok(Vec::new());
+        }
+        let _one = self.busy.lock().unwrap_or_else(|e| e.into_inner());
+        let bytes = (values.len() * 8) as u64;
+        let a = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("values"),
+                contents: bytemuck::cast_slice(values),
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            });
+        let b = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sums"),
+            size: bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: (n_out * 8) as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        // Pass shapes: samples, then crosslines, then inlines; each line along its axis.
+        let z = [dims[0], dims[1], out[2]];
+        let y = [dims[0], out[1], out[2]];
+        let passes = [
+            // (grid in, axis, grid out): strides of C order.
+            (dims, 2usize, z),
+            (z, 1usize, y),
+            (y, 0usize, out),
+        ];
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        let mut bind_groups = Vec::new();
+        for (n, &(gi, axis, go)) in passes.iter().enumerate() {
+            let si = [gi[1] * gi[2], gi[2], 1];
+            let so = [go[1] * go[2], go[2], 1];
+            let others: Vec<usize> = (0..3).filter(|&d| d != axis).collect();
+            let (u, v) = (others[1], others[0]); // u the faster of the two
+            let params: [u32; 10] = [
+                gi[u] as u32,
+                gi[v] as u32,
+                si[u] as u32,
+                si[v] as u32,
+                si[axis] as u32,
+                so[u] as u32,
+                so[v] as u32,
+                so[axis] as u32,
+                go[axis] as u32,
+                r[axis] as u32,
+            ];
+            let uniform = self
+                .device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("pass"),
+                    contents: bytemuck::cast_slice(&params),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+            let (src, dst) = if n % 2 == 0 { (&a, &b) } else { (&b, &a) };
+            let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("pass"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: src.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: dst.as_entire_binding(),
+                    },
+                ],
+            });
+            let lines = (gi[u] * gi[v]) as u32;
+            bind_groups.push((group, lines, uniform));
+        }
+        for (group, lines, _) in &bind_groups {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, group, &[]);
+            let groups = lines.div_ceil(WORKGROUP);
+            pass.dispatch_workgroups(groups.min(65535), groups.div_ceil(65535), 1);
+        }
+        // Three passes: the last wrote `b`.
+        encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, (n_out * 8) as u64);
+        self.queue.submit([encoder.finish()]);
+        let slice = readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| GpuError::Device(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| GpuError::Device(e.to_string()))?
+            .map_err(|e| GpuError::Device(e.to_string()))?;
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::Device(e.to_string()))?;
+        let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
+        drop(view);
+        readback.unmap();
+        Ok(sums)
+    }
+}
+
+/// [`super::occlusion_into`] for box masks on the GPU: the same contract and the same bits.
+pub fn occlusion_into_gpu(
+    gpu: &Gpu,
+    tile: &Tile,
+    params: &Params,
+    out_start: [usize; 3],
+    mut out: ArrayViewMut3<f32>,
+) -> Result<TileReport, GpuError> {
+    let algorithm = params
+        .resolved_algorithm()
+        .map_err(|e| GpuError::Unsupported(e.to_string()))?;
+    if !params.is_box_sweep(algorithm) {
+        return Err(GpuError::Unsupported(format!(
+            "{:?} mask, {} kernel",
+            params.mask.shape,
+            algorithm.name()
+        )));
+    }
+    let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
+    let r = params.mask.radii;
+    let volume = tile.volume;
+    let r_sum = [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1)));
+    let dims = [0, 1, 2].map(|a| n[a] + 2 * r_sum[a]);
+    // Too large for one dispatch: halves along the longest axis, each with its own halo.
+    if dims.iter().product::<usize>() > gpu.max_voxels() {
+        let a = (0..3).max_by_key(|&a| n[a]).expect("three axes");
+        if n[a] < 2 {
+            return Err(GpuError::Device(format!(
+                "a haloed voxel box of {dims:?} exceeds the GPU budget of {} voxels: raise --vram or use --device cpu",
+                gpu.max_voxels()
+            )));
+        }
+        let h = n[a] / 2;
+        let (first, second) = out.view_mut().split_at(ndarray::Axis(a), h);
+        let mut start2 = out_start;
+        start2[a] += h;
+        let x = occlusion_into_gpu(gpu, tile, params, out_start, first)?;
+        let y = occlusion_into_gpu(gpu, tile, params, start2, second)?;
+        return Ok(TileReport {
+            voxels: x.voxels + y.voxels,
+            invalid: x.invalid + y.invalid,
+            ..TileReport::default()
+        });
+    }
+    let scale = fixed_point_scale(params.mask.box_voxels());
+    let origin = [0, 1, 2].map(|a| out_start[a] as isize - r_sum[a] as isize);
+    let at = |p: [usize; 3]| -> Option<f32> {
+        let g = [0, 1, 2].map(|a| origin[a] + p[a] as isize);
+        if (0..3).any(|a| g[a] < 0 || g[a] >= volume[a] as isize) {
+            return None;
+        }
+        let l = [0, 1, 2].map(|a| g[a] - tile.origin[a]);
+        if (0..3).any(|a| l[a] < 0 || l[a] >= tile.data.shape()[a] as isize) {
+            return None;
+        }
+        Some(tile.data[[l[0] as usize, l[1] as usize, l[2] as usize]])
+    };
+    let linear = is_linear(&params.mapping);
+    let norm: Normalisation = params.norm;
+    let total: usize = dims.iter().product();
+    let mut values = vec![0u64; total];
+    let mut valid = vec![0u64; total];
+    let mut any_invalid = false;
+    for i in 0..dims[0] {
+        for j in 0..dims[1] {
+            for k in 0..dims[2] {
+                let idx = (i * dims[1] + j) * dims[2] + k;
+                match at([i, j, k]) {
+                    Some(a) => {
+                        values[idx] =
+                            round_fixed(visibility_of(a, norm, &params.mapping, linear) * scale)
+                                as u64;
+                        valid[idx] = is_valid(a) as u64;
+                        any_invalid |= !is_valid(a);
+                    }
+                    None => {
+                        let g = [0, 1, 2].map(|a| origin[a] + [i, j, k][a] as isize);
+                        any_invalid |= (0..3).all(|a| g[a] >= 0 && g[a] < volume[a] as isize);
+                    }
+                }
+            }
+        }
+    }
+    let sums = gpu.box_sums(&values, dims, r_sum)?;
+    let counted = params.boundary == BoundaryMode::Normalized && any_invalid;
+    let counts = if counted {
+        Some(gpu.box_sums(&valid, dims, r_sum)?)
+    } else {
+        None
+    };
+    let axis = [0, 1, 2].map(|a| axis_counts(out_start[a] as isize, n[a], r[a], volume[a]));
+    let inv = 1.0 / scale;
+    let full = params.mask.full_weight();
+    let f = inv * (1.0 / full);
+    let mut invalid = 0u64;
+    for x in 0..n[0] {
+        for y in 0..n[1] {
+            let sep = axis[0][x] * axis[1][y];
+            for z in 0..n[2] {
+                let idx = (x * n[1] + y) * n[2] + z;
+                let a = at([x + r_sum[0], y + r_sum[1], z + r_sum[2]]).unwrap_or(f32::NAN);
+                let sum = sums[idx] as f64;
+                let o = if !is_valid(a) {
+                    invalid += 1;
+                    f32::NAN
+                } else {
+                    match params.boundary {
+                        BoundaryMode::Zero => (sum * f) as f32,
+                        BoundaryMode::Normalized => {
+                            let d = match &counts {
+                                Some(c) => c[idx] as f64,
+                                None => sep * axis[2][z],
+                            };
+                            if d > 0.0 {
+                                ((sum * inv) / d) as f32
+                            } else {
+                                f32::NAN
+                            }
+                        }
+                    }
+                };
+                out[[x, y, z]] = o;
+            }
+        }
+    }
+    Ok(TileReport {
+        voxels: n.iter().product::<usize>() as u64,
+        invalid,
+        ..TileReport::default()
+    })
+}

@@ -1,0 +1,220 @@
+//! The GPU box occlusion (`shaders/occlusion_box.wgsl`) against its CPU twin, bit for bit, on
+//! the hard cases; on lavapipe where there is no GPU (CI). Every shader validated by naga.
+
+mod common;
+#[path = "common/occlusion.rs"]
+mod occ;
+
+use ndarray::{s, Array3};
+use occ::*;
+use seisocc::occlusion::gpu::{occlusion_into_gpu, Gpu, GpuError};
+use seisocc::occlusion::{Algorithm, Params, Tile};
+
+/// A GPU, software adapters included; `None` (skipped) without one, a panic under
+/// SEISOCC_REQUIRE_ORACLES (lavapipe, from Debian's mesa-vulkan-drivers, is the oracle in CI).
+fn gpu(test: &str, vram: Option<u64>) -> Option<Gpu> {
+    match Gpu::new(true, vram) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            if std::env::var("SEISOCC_REQUIRE_ORACLES").is_ok_and(|v| v == "1") {
+                panic!("{test}: {e} (install mesa-vulkan-drivers for lavapipe; scripts/test does)");
+            }
+            eprintln!("SKIPPED {test}: {e}");
+            None
+        }
+    }
+}
+
+/// O of the whole volume on the GPU.
+fn gpu_occ(g: &Gpu, v: &Array3<f32>, p: &Params) -> Array3<f32> {
+    let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
+    let mut out = Array3::from_elem(n, -1.0f32);
+    let tile = Tile {
+        data: v.view(),
+        origin: [0; 3],
+        volume: n,
+    };
+    occlusion_into_gpu(g, &tile, p, [0; 3], out.view_mut()).unwrap();
+    out
+}
+
+fn first_difference(a: &Array3<f32>, b: &Array3<f32>) -> Option<String> {
+    a.indexed_iter()
+        .find(|(x, v)| v.to_bits() != b[*x].to_bits())
+        .map(|(x, v)| format!("voxel {x:?}: gpu {v:e}, cpu {:e}", b[x]))
+}
+
+#[test]
+fn every_shader_validates_with_naga() {
+    let dir = common::repo_root().join("shaders");
+    let mut checked = 0;
+    for path in common::files_below(&dir) {
+        if path.extension().is_some_and(|e| e == "wgsl") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            let module = naga::front::wgsl::parse_str(&text)
+                .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&text)));
+            naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::empty(),
+            )
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 1, "no shaders under {}", dir.display());
+}
+
+#[test]
+fn gpu_box_occlusion_is_the_cpu_bit_for_bit() {
+    let test = "gpu_box_occlusion_is_the_cpu_bit_for_bit";
+    let Some(g) = gpu(test, None) else { return };
+    let mut holes = random_volume([40, 30, 50], 61);
+    drop_traces(&mut holes, &[(0, 0), (7, 9), (7, 10), (39, 29), (20, 15)]);
+    holes.slice_mut(s![10..14, 5..9, 20..30]).fill(f32::NAN);
+    holes[[3, 3, 3]] = f32::INFINITY;
+    let cases: Vec<(&str, Array3<f32>)> = vec![
+        ("random with holes", holes),
+        ("clean", random_volume([33, 17, 64], 62)),
+        ("constant", Array3::from_elem([20, 20, 20], 0.25)),
+        ("1x1xN", random_volume([1, 1, 90], 63)),
+        ("Nx1x1", random_volume([70, 1, 1], 64)),
+    ];
+    let mut failures = Vec::new();
+    for (name, v) in &cases {
+        for r in [[0, 0, 0], [1, 1, 1], [3, 2, 4], [6, 6, 6]] {
+            for b in BOUNDARIES {
+                let p = with(&params(boxm(r), -1.0, 1.0), b, Algorithm::Auto);
+                if let Some(d) = first_difference(&gpu_occ(&g, v, &p), &occ(v, &p)) {
+                    failures.push(format!("{name} r={r:?} {b:?}: {d}"));
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "GPU differs from CPU on {} ({}):\n{}",
+        g.adapter.name,
+        g.adapter.backend,
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn tiles_larger_than_the_vram_budget_give_the_same_bits() {
+    let test = "tiles_larger_than_the_vram_budget_give_the_same_bits";
+    // 24 KiB of buffers: the 48×20×30 volume is cut into many dispatches.
+    let Some(g) = gpu(test, Some(24 << 10)) else {
+        return;
+    };
+    let v = random_volume([48, 20, 30], 65);
+    for b in BOUNDARIES {
+        let p = with(&params(boxm([2, 3, 1]), -1.0, 1.0), b, Algorithm::Auto);
+        if let Some(d) = first_difference(&gpu_occ(&g, &v, &p), &occ(&v, &p)) {
+            panic!("{b:?}: {d}");
+        }
+    }
+}
+
+#[test]
+fn non_box_masks_are_refused_clearly() {
+    let test = "non_box_masks_are_refused_clearly";
+    let Some(g) = gpu(test, None) else { return };
+    let v = random_volume([8, 8, 8], 66);
+    let p = params(ellipsoid([2, 2, 2]), -1.0, 1.0);
+    let mut out = Array3::zeros([8, 8, 8]);
+    let tile = Tile {
+        data: v.view(),
+        origin: [0; 3],
+        volume: [8, 8, 8],
+    };
+    match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("Ellipsoid"), "{why}"),
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+}
+
+#[test]
+fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
+    let test = "seisocc_occlusion_on_the_gpu_stores_the_cpu_bits";
+    if gpu(test, None).is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("s.sgy");
+    let zarr = dir.path().join("s.zarr");
+    let run = |args: &[&str]| common::seisocc().args(args).output().unwrap();
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    assert!(
+        run(&["synth", "channel", "--dims", "70,50,90", "-o", &path(&sgy)])
+            .status
+            .success()
+    );
+    assert!(run(&["ingest", &path(&sgy), "-o", &path(&zarr)])
+        .status
+        .success());
+    for (name, device) in [("on_cpu", "cpu"), ("on_gpu", "gpu")] {
+        // A small --vram: every slab is split into several dispatches.
+        let o = run(&[
+            "occlusion",
+            &path(&zarr),
+            "--radius",
+            "3",
+            "--boundary",
+            "normalized",
+            "--name",
+            name,
+            "--device",
+            device,
+            "--vram",
+            "2MiB",
+            "--json",
+        ]);
+        assert!(
+            o.status.success(),
+            "{device}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(
+            summary["device"].as_str().unwrap().starts_with("GPU"),
+            device == "gpu",
+            "{summary}"
+        );
+    }
+    let store = bricks::Store::open_any(&zarr).unwrap();
+    let read = |name: &str| {
+        store
+            .volume(name)
+            .unwrap()
+            .read_region(0, [0; 3], [70, 50, 90])
+            .unwrap()
+    };
+    let (c, g) = (read("on_cpu"), read("on_gpu"));
+    assert!(
+        c.iter()
+            .zip(g.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "the GPU's store differs from the CPU's"
+    );
+    // Masks the GPU does not compute are refused (exit code 2), not silently moved to the CPU.
+    let o = run(&[
+        "occlusion",
+        &path(&zarr),
+        "--mask",
+        "sphere",
+        "--radius",
+        "2",
+        "--name",
+        "s",
+        "--device",
+        "gpu",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("box masks only"));
+}
