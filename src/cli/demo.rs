@@ -82,7 +82,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
 
     let radius = 4;
-    eprintln!("\n[4/6] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick on the CPU");
+    eprintln!("\n[4/6] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick (on a GPU where there is one)");
     let job = Job {
         input: "amplitude".into(),
         name: "occlusion".into(),
