@@ -96,8 +96,20 @@ pub struct Gpu {
     binding: u64,
     /// Bytes the buffers of one dispatch may hold together (`--vram`).
     vram: u64,
-    /// One tile at a time on the device.
-    busy: Mutex<()>,
+    /// One tile at a time on the device; the time spent on each stage so far.
+    busy: Mutex<GpuTimings>,
+}
+
+/// Seconds spent in the GPU stages (wall clock on the host, summed over dispatches).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct GpuTimings {
+    /// Creating and filling the input buffer.
+    pub upload: f64,
+    /// Submitting the three passes and the copy, until the device is done.
+    pub compute: f64,
+    /// Mapping the readback buffer and copying the sums out.
+    pub download: f64,
+    pub dispatches: u64,
 }
 
 impl Gpu {
@@ -181,8 +193,13 @@ impl Gpu {
             adapter: report(&adapter),
             binding,
             vram: vram.unwrap_or(3 * binding),
-            busy: Mutex::new(()),
+            busy: Mutex::new(GpuTimings::default()),
         })
+    }
+
+    /// The stage times since the last call, reset.
+    pub fn take_timings(&self) -> GpuTimings {
+        std::mem::take(&mut *self.busy.lock().unwrap_or_else(|e| e.into_inner()))
     }
 
     /// Voxels of the largest haloed input one dispatch takes (two buffers of 8 bytes per voxel
@@ -203,7 +220,8 @@ impl Gpu {
         if n_out == 0 {
             return Ok(Vec::new());
         }
-        let _one = self.busy.lock().unwrap_or_else(|e| e.into_inner());
+        let mut timings = self.busy.lock().unwrap_or_else(|e| e.into_inner());
+        let t0 = std::time::Instant::now();
         let bytes = (values.len() * 8) as u64;
         let a = self
             .device
@@ -290,6 +308,7 @@ impl Gpu {
         }
         // Three passes: the last wrote `b`.
         encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, (n_out * 8) as u64);
+        let t1 = std::time::Instant::now();
         self.queue.submit([encoder.finish()]);
         let slice = readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -305,12 +324,17 @@ impl Gpu {
         rx.recv()
             .map_err(|e| GpuError::Device(e.to_string()))?
             .map_err(|e| GpuError::Device(e.to_string()))?;
+        let t2 = std::time::Instant::now();
         let view = slice
             .get_mapped_range()
             .map_err(|e| GpuError::Device(e.to_string()))?;
         let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
         drop(view);
         readback.unmap();
+        timings.upload += (t1 - t0).as_secs_f64();
+        timings.compute += (t2 - t1).as_secs_f64();
+        timings.download += t2.elapsed().as_secs_f64();
+        timings.dispatches += 1;
         Ok(sums)
     }
 }
