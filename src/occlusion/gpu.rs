@@ -11,6 +11,7 @@
 use std::sync::Mutex;
 
 use ndarray::ArrayViewMut3;
+use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::mapping::Normalisation;
@@ -401,27 +402,62 @@ pub fn occlusion_into_gpu(
     let total: usize = dims.iter().product();
     let mut values = vec![0u64; total];
     let mut valid = vec![0u64; total];
-    let mut any_invalid = false;
-    for i in 0..dims[0] {
-        for j in 0..dims[1] {
-            for k in 0..dims[2] {
-                let idx = (i * dims[1] + j) * dims[2] + k;
-                match at([i, j, k]) {
-                    Some(a) => {
-                        values[idx] =
-                            round_fixed(visibility_of(a, norm, &params.mapping, linear) * scale)
-                                as u64;
-                        valid[idx] = is_valid(a) as u64;
-                        any_invalid |= !is_valid(a);
-                    }
-                    None => {
-                        let g = [0, 1, 2].map(|a| origin[a] + [i, j, k][a] as isize);
-                        any_invalid |= (0..3).all(|a| g[a] >= 0 && g[a] < volume[a] as isize);
-                    }
+    // The part of each haloed row that lies in the tile's data (outside it: 0, invalid).
+    let kspan = {
+        let lo = (0isize.max(tile.origin[2]) - origin[2]).max(0) as usize;
+        let hi = ((volume[2] as isize).min(tile.origin[2] + tile.data.shape()[2] as isize)
+            - origin[2])
+            .clamp(lo as isize, dims[2] as isize) as usize;
+        lo..hi
+    };
+    let row_of = |i: usize, j: usize| -> Option<ndarray::ArrayView1<'_, f32>> {
+        let g = [origin[0] + i as isize, origin[1] + j as isize];
+        if (0..2).any(|a| g[a] < 0 || g[a] >= volume[a] as isize) {
+            return None;
+        }
+        let l = [0, 1].map(|a| g[a] - tile.origin[a]);
+        if (0..2).any(|a| l[a] < 0 || l[a] >= tile.data.shape()[a] as isize) {
+            return None;
+        }
+        let k0 = (origin[2] + kspan.start as isize - tile.origin[2]) as usize;
+        Some(tile.data.slice(ndarray::s![
+            l[0] as usize,
+            l[1] as usize,
+            k0..k0 + kspan.len()
+        ]))
+    };
+    // Every voxel of the box inside the volume is valid data, or the box holds invalid voxels.
+    let inside = |a: usize, lo: isize| {
+        let start = lo.max(0);
+        let end = (lo + dims[a] as isize).min(volume[a] as isize);
+        (end - start).max(0) as usize
+    };
+    let in_volume = inside(0, origin[0]) * inside(1, origin[1]) * inside(2, origin[2]);
+    let plane = dims[1] * dims[2];
+    let valid_count: usize = values
+        .par_chunks_mut(plane)
+        .zip(valid.par_chunks_mut(plane))
+        .enumerate()
+        .map(|(i, (vals, oks))| {
+            let mut count = 0;
+            for j in 0..dims[1] {
+                let Some(row) = row_of(i, j) else { continue };
+                let at = j * dims[2] + kspan.start;
+                for ((v, ok), &a) in vals[at..at + kspan.len()]
+                    .iter_mut()
+                    .zip(&mut oks[at..at + kspan.len()])
+                    .zip(row.iter())
+                {
+                    *v =
+                        round_fixed(visibility_of(a, norm, &params.mapping, linear) * scale) as u64;
+                    *ok = is_valid(a) as u64;
+                    count += is_valid(a) as usize;
                 }
             }
-        }
-    }
+            count
+        })
+        .sum();
+    let any_invalid = valid_count < in_volume;
     let sums = gpu.box_sums(&values, dims, r_sum)?;
     let counted = params.boundary == BoundaryMode::Normalized && any_invalid;
     let counts = if counted {
