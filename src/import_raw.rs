@@ -13,10 +13,11 @@ use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, VolumeSpec};
+use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, Store, VolumeSpec};
 
 use crate::levels::{
-    cascade, column_stats, columns_in_order, write_statistics, Histograms, Pyramid,
+    cascade, column_stats, columns_in_order, stats_grid, write_statistics, write_trace_mask,
+    Histograms, Pyramid,
 };
 
 /// Sample types of a RAW file.
@@ -304,26 +305,9 @@ pub fn import_raw(
         }
         cascade(&volume, &mut pyramid, children, 1)?;
     }
-    let mut grid0 = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
-    for (n, s) in stats {
-        let c = order[n];
-        for (k, s) in s.into_iter().enumerate().take(grid.bricks()[2]) {
-            grid0[[c[0], c[1], k]] = s;
-        }
-    }
+    let grid0 = stats_grid(&grid, stats.into_iter().map(|(n, s)| (order[n], s)));
     let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &histograms.total())?;
-    let chunk = (4 * grid.brick).min(4096);
-    store.write_plain(
-        &PlainSpec {
-            path: "/trace_mask",
-            shape: &[shape[0], shape[1]],
-            chunks: &[chunk, chunk],
-            dims: &["inline", "crossline"],
-            attrs: Map::new(),
-        },
-        live,
-        0u8,
-    )?;
+    write_trace_mask(&store, &grid, live)?;
     store.mark_complete()?;
     Ok(ImportSummary {
         store: job.out.display().to_string(),

@@ -311,6 +311,34 @@ pub fn write_statistics(
     Ok((stored, empty))
 }
 
+/// Level-0 brick statistics of a volume from its columns' statistics (one per brick down the
+/// column; columns not given stay empty).
+pub fn stats_grid(
+    grid: &BrickGrid,
+    columns: impl IntoIterator<Item = ([usize; 2], Vec<BrickStats>)>,
+) -> Array3<BrickStats> {
+    let mut out = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
+    for (c, s) in columns {
+        for (k, s) in s.into_iter().enumerate().take(grid.bricks()[2]) {
+            out[[c[0], c[1], k]] = s;
+        }
+    }
+    out
+}
+
+/// Writes `/trace_mask` (inline × crossline, 1 where a trace is live).
+pub fn write_trace_mask(store: &Store, grid: &BrickGrid, mask: Vec<u8>) -> Result<(), BrickError> {
+    let chunk = (4 * grid.brick).min(4096);
+    let spec = PlainSpec {
+        path: "/trace_mask",
+        shape: &[grid.shape[0], grid.shape[1]],
+        chunks: &[chunk, chunk],
+        dims: &["inline", "crossline"],
+        attrs: serde_json::Map::new(),
+    };
+    store.write_plain(&spec, mask, 0u8)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

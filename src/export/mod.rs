@@ -148,15 +148,13 @@ impl Layer {
                 source: Source::Visibility { norm: Normalisation { lo, hi }, mapping },
             });
         }
-        if name.is_empty()
-            || name.contains('/')
-            || !store.exists(name)
-            || store.volume(name).is_err()
-        {
+        let opened = (!name.is_empty() && !name.contains('/') && store.exists(name))
+            .then(|| store.volume(name).ok())
+            .flatten();
+        let Some(volume) = opened else {
             let known = volume_names(store);
             return Err(refused(path, format!("--arrays: no array '{name}' in the store (it holds: {}; and visibility, from an occlusion volume)", known.join(", "))));
-        }
-        let volume = store.volume(name)?;
+        };
         if volume.attributes().get("state").and_then(|s| s.as_str()) == Some("computing") {
             return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again")));
         }

@@ -28,7 +28,9 @@ use bricks::{
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 
-use crate::levels::{cascade, column_stats, write_statistics, Histograms, Pyramid};
+use crate::levels::{
+    cascade, column_stats, stats_grid, write_statistics, write_trace_mask, Histograms, Pyramid,
+};
 use columns::{columns_in_order, read_column};
 use journal::{Journal, QuantisationError};
 use pyramid::Progress;
@@ -229,13 +231,13 @@ pub fn ingest(
         }
     }
 
-    let nk = grid.bricks()[2];
-    let mut grid0 = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
-    for (c, s) in order.iter().zip(brick_stats) {
-        for (k, s) in s.unwrap_or_default().into_iter().enumerate().take(nk) {
-            grid0[[c[0], c[1], k]] = s;
-        }
-    }
+    let grid0 = stats_grid(
+        &grid,
+        order
+            .iter()
+            .zip(brick_stats)
+            .map(|(c, s)| (*c, s.unwrap_or_default())),
+    );
     let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &accumulators.total())?;
     store.mark_complete()?;
     let _ = std::fs::remove_file(Journal::path(out));
@@ -397,16 +399,7 @@ fn create_store(
         zstd_level: options.zstd_level,
         attributes: produced,
     })?;
-    let mask: Vec<u8> = geometry.trace_mask().map(u8::from).collect();
-    let chunk = (4 * grid.brick).min(4096);
-    let spec = PlainSpec {
-        path: "/trace_mask",
-        shape: &[grid.shape[0], grid.shape[1]],
-        chunks: &[chunk, chunk],
-        dims: &["inline", "crossline"],
-        attrs: Map::new(),
-    };
-    store.write_plain(&spec, mask, 0u8)?;
+    write_trace_mask(&store, &grid, geometry.trace_mask().map(u8::from).collect())?;
     let journal = Journal {
         columns_done: 0,
         quantisation: None,

@@ -16,7 +16,7 @@ use wgpu::util::DeviceExt;
 
 use super::mapping::Normalisation;
 use super::prepare::{axis_counts, fixed_point_scale, is_linear, is_valid, visibility_of};
-use super::sweep::round_fixed;
+use super::sweep::{divided, round_fixed, scaled};
 use super::{BoundaryMode, Params, Tile, TileReport};
 
 const SHADER: &str = include_str!("../../shaders/occlusion_box.wgsl");
@@ -477,26 +477,18 @@ pub fn occlusion_into_gpu(
                 let idx = (x * n[1] + y) * n[2] + z;
                 let a = at([x + r_sum[0], y + r_sum[1], z + r_sum[2]]).unwrap_or(f32::NAN);
                 let sum = sums[idx] as f64;
-                let o = if !is_valid(a) {
-                    invalid += 1;
-                    f32::NAN
-                } else {
-                    match params.boundary {
-                        BoundaryMode::Zero => (sum * f) as f32,
-                        BoundaryMode::Normalized => {
-                            let d = match &counts {
-                                Some(c) => c[idx] as f64,
-                                None => sep * axis[2][z],
-                            };
-                            if d > 0.0 {
-                                ((sum * inv) / d) as f32
-                            } else {
-                                f32::NAN
-                            }
-                        }
+                invalid += !is_valid(a) as u64;
+                // The CPU sweep's own formulas, so that the bits agree.
+                out[[x, y, z]] = match params.boundary {
+                    BoundaryMode::Zero => scaled(sum, f, a),
+                    BoundaryMode::Normalized => {
+                        let d = match &counts {
+                            Some(c) => c[idx] as f64,
+                            None => sep * axis[2][z],
+                        };
+                        divided(sum, inv, a, d)
                     }
                 };
-                out[[x, y, z]] = o;
             }
         }
     }

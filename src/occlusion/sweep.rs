@@ -325,24 +325,14 @@ fn strip_impl(
                 .expect("centres lie in the data");
             let c = &c[rz - pz..rz - pz + nz];
             let t = &total[j * nz..(j + 1) * nz];
-            let put = |sum: f64, a: f32, d: f64| -> f32 {
-                if is_valid(a) && d > 0.0 {
-                    ((sum * inv) / d) as f32
-                } else {
-                    f32::NAN
-                }
-            };
+            let put = |sum: f64, a: f32, d: f64| divided(sum, inv, a, d);
             match &spec.divisor {
                 Divisor::Constant(_) => {
                     // One multiplication instead of a division: (sum·2^-k)·(1/d) differs from
                     // (sum·2^-k)/d by at most an f64 ulp, which cannot move an f32 result that
                     // is representable (a constant region stays exact).
                     for ((o, &a), &sum) in o.iter_mut().zip(c).zip(t) {
-                        *o = if is_valid(a) {
-                            (sum * f) as f32
-                        } else {
-                            f32::NAN
-                        };
+                        *o = scaled(sum, f, a);
                     }
                 }
                 Divisor::Separable(cnt) => {
@@ -365,6 +355,28 @@ fn strip_impl(
         scratch::give(b);
     }
     invalid
+}
+
+/// O of a centre amplitude `a` from its box sum (fixed point) with a constant divisor:
+/// `f` = 2^-k / divisor, one multiplication; NaN where the centre is invalid.
+#[inline(always)]
+pub(super) fn scaled(sum: f64, f: f64, a: f32) -> f32 {
+    if is_valid(a) {
+        (sum * f) as f32
+    } else {
+        f32::NAN
+    }
+}
+
+/// O of a centre amplitude `a` from its box sum (fixed point, `inv` = 2^-k) and its own
+/// divisor `d` (valid weight); NaN where the centre is invalid or nothing valid is around it.
+#[inline(always)]
+pub(super) fn divided(sum: f64, inv: f64, a: f32, d: f64) -> f32 {
+    if is_valid(a) && d > 0.0 {
+        ((sum * inv) / d) as f32
+    } else {
+        f32::NAN
+    }
 }
 
 /// Output row (x, y) of a strip's view (rows are contiguous: the view splits only crosslines).

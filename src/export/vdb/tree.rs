@@ -137,6 +137,7 @@ pub fn plan_block(block: &Block) -> (Planned, Census) {
     let mut uniform = BTreeMap::new();
     let mut partial = BTreeMap::new();
     let mut census = Census::default();
+    let mut values = Vec::with_capacity(512);
     for (n, kind) in kinds.iter_mut().enumerate() {
         let l = leaf_origin(n);
         let (mask, count) = block.leaf_mask(l);
@@ -144,7 +145,7 @@ pub fn plan_block(block: &Block) -> (Planned, Census) {
             continue;
         }
         let g = [0, 1, 2].map(|d| (block.origin[d] + l[d]) as i64);
-        let mut leaf = leaf_census(block, l, &mask, count, g);
+        let mut leaf = leaf_census(block, l, &mask, count, g, &mut values);
         let first = block.at(l[0], l[1], l[2]);
         if count == 512
             && leaf.min.to_bits() == leaf.max.to_bits()
@@ -186,25 +187,38 @@ pub fn plan_block(block: &Block) -> (Planned, Census) {
 
 /// The census of one leaf with `mask` (`count` active voxels) at global origin `g`: value
 /// range over the active voxels, bounding box from the mask's bits.
-fn leaf_census(block: &Block, l: [usize; 3], mask: &[u64; 8], count: u32, g: [i64; 3]) -> Census {
+fn leaf_census(
+    block: &Block,
+    l: [usize; 3],
+    mask: &[u64; 8],
+    count: u32,
+    g: [i64; 3],
+    values: &mut Vec<f32>,
+) -> Census {
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    let mut values = Vec::with_capacity(512);
-    block.leaf_values(l, mask, &mut values);
-    for &v in &values {
+    block.leaf_values(l, mask, values);
+    for &v in values.iter() {
         lo = lo.min(v);
         hi = hi.max(v);
     }
+    // The occupied range of each axis as the lowest and highest set bit of a byte: words (x),
+    // bytes of their union (y), bits of the bytes' union (z).
+    let xs = mask
+        .iter()
+        .enumerate()
+        .fold(0u8, |a, (x, w)| a | (((*w != 0) as u8) << x));
     let union = mask.iter().fold(0u64, |a, w| a | w);
-    let xs: Vec<i64> = (0..8).filter(|&x| mask[x] != 0).map(|x| x as i64).collect();
-    let ys: Vec<i64> = (0..8)
-        .filter(|&y| union >> (8 * y) & 0xff != 0)
-        .map(|y| y as i64)
-        .collect();
-    let zbits = (0..8).fold(0u64, |a, y| a | (union >> (8 * y) & 0xff));
-    let zs: Vec<i64> = (0..8)
-        .filter(|&z| zbits >> z & 1 != 0)
-        .map(|z| z as i64)
-        .collect();
+    let ys = (0..8).fold(0u8, |a, y| {
+        a | ((((union >> (8 * y)) & 0xff != 0) as u8) << y)
+    });
+    let zs = (0..8).fold(0u8, |a, y| a | (union >> (8 * y)) as u8);
+    let span = |bits: u8| {
+        (
+            bits.trailing_zeros() as i64,
+            7 - bits.leading_zeros() as i64,
+        )
+    };
+    let (x, y, z) = (span(xs), span(ys), span(zs));
     Census {
         active_voxels: count as u64,
         leaves: 0,
@@ -212,12 +226,8 @@ fn leaf_census(block: &Block, l: [usize; 3], mask: &[u64; 8], count: u32, g: [i6
         min: lo,
         max: hi,
         bbox: Some((
-            [g[0] + xs[0], g[1] + ys[0], g[2] + zs[0]],
-            [
-                g[0] + xs[xs.len() - 1],
-                g[1] + ys[ys.len() - 1],
-                g[2] + zs[zs.len() - 1],
-            ],
+            [g[0] + x.0, g[1] + y.0, g[2] + z.0],
+            [g[0] + x.1, g[1] + y.1, g[2] + z.1],
         )),
     }
 }
