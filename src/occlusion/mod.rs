@@ -286,7 +286,7 @@ pub fn occlusion_of(
             None => volume.iter().any(|a| !prepare::is_valid(*a)),
         };
         let strips = rayon::current_num_threads();
-        let mut out = Array3::zeros(shape);
+        let mut out = scratch::output_zeros(shape);
         let report = box_by_sweep(
             volume,
             [0; 3],
@@ -355,7 +355,7 @@ fn compute(
     if box_sweep {
         let start = [0, 1, 2].map(|a| (tile.origin[a] + window.offset[a] as isize).max(0) as usize);
         let has_invalid = || prepare::count_invalid(tile).0 > 0;
-        let mut out = Array3::zeros(window.shape);
+        let mut out = scratch::output_zeros(window.shape);
         let report = box_by_sweep(
             tile.data,
             tile.origin,

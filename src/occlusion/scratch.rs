@@ -57,3 +57,29 @@ pub fn give(v: Vec<f64>) {
         }
     });
 }
+
+/// A zeroed output volume whose pages the kernel backs with transparent huge pages where it
+/// can: an output is written once, in full, and at 4 KiB per fault its first touch costs
+/// about a fifth of a box run (measured at 512³); numpy asks for the same on its arrays.
+pub fn output_zeros(shape: [usize; 3]) -> ndarray::Array3<f32> {
+    let v = vec![0.0f32; shape.iter().product()];
+    advise_huge(&v);
+    ndarray::Array3::from_shape_vec(shape, v).expect("length is the shape's product")
+}
+
+/// Asks for huge pages over the 2 MiB-aligned part of `v` (a hint: errors are ignored).
+fn advise_huge(v: &[f32]) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = (v.as_ptr() as usize).next_multiple_of(HUGE);
+        let end = (v.as_ptr() as usize + std::mem::size_of_val(v)) & !(HUGE - 1);
+        if end > start {
+            // SAFETY: the range lies inside `v`'s allocation; MADV_HUGEPAGE changes neither
+            // its contents nor its mapping, only how later faults are served.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+}

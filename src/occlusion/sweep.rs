@@ -1,17 +1,19 @@
-//! The box kernel as one cache-friendly sweep: running sums along the samples and the
-//! crosslines of each inline plane, then a running sum across planes through a ring of plane
-//! sums — O(1) per voxel whatever the radius, with amplitudes mapped and results divided on
-//! the fly, so that no field of the tile's size is ever written.
+//! The box kernel as one cache-friendly sweep: a running sum across inline planes, then
+//! running sums along the crosslines and the samples of each plane — O(1) per voxel whatever
+//! the radius, with amplitudes mapped and results divided on the fly, so that no field of the
+//! tile's size is ever written.
 //!
-//! Per input plane p: each row is mapped to fixed-point visibility and summed along the
-//! samples (four rows at a time, so the running sums' dependency chains overlap); the rows are
-//! summed along the crosslines into the plane sum B_p, kept in a ring of 2rx + 2 slots; the
-//! running total S = Σ B over the last 2rx + 1 planes gains B_p and loses B_{p−2rx−1}, and
-//! once full it is one output plane. All sums are integers below 2^53, equal to every other
-//! exact kernel's and independent of bricking; with a constant divisor the final step is a
-//! multiplication by its reciprocal (at most an f64 ulp from the others' division, invisible in
-//! the f32 result but at rounding ties). Work splits into crossline strips (each with its own
-//! halo rows) when a tile runs alone.
+//! Per input plane p: the running sum X over the last 2rx + 1 planes of the fixed-point
+//! visibility gains plane p and loses plane p − 2rx − 1, both mapped from their amplitudes as
+//! they are read (mapping a plane twice costs less than keeping 2rx + 2 planes of sums, which
+//! outgrow the caches for wide masks: measured 1.4× faster at r = 32, the same at r = 2). Once X
+//! spans 2rx + 1 planes, its rows are summed along the crosslines (vectorised along the
+//! samples) and then along the samples (four rows at a time, so the running sums' dependency
+//! chains overlap), and divided into one output plane. All sums are integers below 2^53,
+//! equal to every other exact kernel's whatever their order, and independent of bricking; with
+//! a constant divisor the final step is a multiplication by its reciprocal (at most an f64 ulp
+//! from the others' division, invisible in the f32 result but at rounding ties). Work splits
+//! into crossline strips (each with its own halo rows) when a tile runs alone.
 
 use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
@@ -56,7 +58,7 @@ pub fn box_sweep(
 ) -> (Array3<f32>, u64) {
     let r = spec.radii;
     let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
-    let mut out = Array3::zeros(n);
+    let mut out = scratch::output_zeros(n);
     let invalid = box_sweep_into(data, lo, hi, spec, strips, out.view_mut());
     (out, invalid)
 }
@@ -76,11 +78,10 @@ pub fn box_sweep_into(
     if n.contains(&0) {
         return 0;
     }
-    // Strips of about STRIP_ROWS crosslines keep a plane's ring of sums in the core's L2
-    // (measured: 20% faster at 256³ than whole planes), at the cost of their halo rows.
+    // Strips of about STRIP_ROWS crosslines keep a strip's running sums in the core's L2, at
+    // the cost of their halo rows; wide masks get wider strips, as halo rows cost more.
     // A multiple of the strips asked for, so that threads finish together.
-    // Wide masks get wider strips: their ring outgrows L2 anyway, and halo rows cost more.
-    let rows = STRIP_ROWS.max(4 * spec.radii[1]);
+    let rows = STRIP_ROWS.max(8 * spec.radii[1]);
     let per = n[1].div_ceil(rows).div_ceil(strips.max(1));
     let strips = (strips.max(1) * per).clamp(1, n[1]);
     let mut views = Vec::new();
@@ -195,16 +196,16 @@ fn strip_impl(
     let rows_in = ny + 2 * ry;
     let counted = matches!(spec.divisor, Divisor::Counted);
     let lanes = if counted { 2 } else { 1 };
-    let slots = 2 * rx + 2;
-    let plane = ny * nz;
-    // Row sums along the samples, plane sums in a ring, the running total (per lane).
-    // Reused buffers (a fresh ring per tile costs a page fault per 4 KiB): each element of
-    // these three is written before it is read; `mapped` and `valid` keep zeros in the halo.
-    let mut zrows = scratch::take(lanes * rows_in * nz);
-    let mut ring = scratch::take(lanes * slots * plane);
-    let mut total = scratch::take(lanes * plane);
-    let mut mapped = scratch::zeroed(4 * az);
-    let mut valid = scratch::zeroed(4 * az);
+    let lane_len = rows_in * az;
+    // The running sum across planes of the mapped rows (haloed; its halo columns stay zero),
+    // four rows' sums along the crosslines, and then along the samples (per lane). Reused
+    // buffers: `ysums` and `zsums` are written before they are read.
+    let mut across = scratch::zeroed(lanes * lane_len);
+    let mut ysums = scratch::take(lanes * 4 * az);
+    let mut zsums = scratch::take(lanes * 4 * nz);
+    // Invalid centres per output row of the last rx + 1 planes, counted as a plane enters.
+    let centre_slots = rx + 1;
+    let mut centre_bad = vec![0u32; centre_slots * ny];
     let linear = is_linear(spec.mapping);
     // (lo, 1 / (hi − lo)) of a proper range, for the mappings computed inline below.
     let range =
@@ -214,147 +215,236 @@ fn strip_impl(
         Mapping::SeismicRamp { c, s, middle } => Some((*c, *s, middle.unwrap_or(0.5))),
         _ => None,
     };
-    let inv = 1.0 / spec.scale;
+    let scale = spec.scale;
+    let inv = 1.0 / scale;
+    let f = match &spec.divisor {
+        Divisor::Constant(d) => inv * (1.0 / d),
+        _ => 0.0,
+    };
     let mut invalid = 0u64;
     for p in 0..ax {
-        // 1. Map and sum along the samples, four rows at a time.
-        for q0 in (0..rows_in).step_by(4) {
-            let g = (rows_in - q0).min(4);
-            for q in 0..g {
-                let (m, v) = (
-                    &mut mapped[q * az..(q + 1) * az],
-                    &mut valid[q * az..(q + 1) * az],
-                );
-                let Some(row) = data.row(p, y0 + q0 + q) else {
-                    m.fill(0.0);
-                    v.fill(0.0);
-                    continue;
-                };
-                let (m, v) = (&mut m[pz..pz + row.len()], &mut v[pz..pz + row.len()]);
-                let map = |a: f32| -> f64 {
-                    round_fixed(visibility_of(a, spec.norm, spec.mapping, linear) * spec.scale)
-                };
-                if counted {
-                    for ((m, v), &a) in m.iter_mut().zip(v.iter_mut()).zip(row) {
-                        *m = map(a);
-                        *v = is_valid(a) as u8 as f64;
-                    }
-                } else if let Some((lo, k)) = ramp {
-                    // The linear mapping, branch-free so that it vectorises: the operations of
-                    // `visibility_of` in its order (the same bits), invalid amplitudes as 0.
-                    for (m, &a) in m.iter_mut().zip(row) {
-                        let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
-                        let q = round_fixed(s * spec.scale);
-                        *m = if is_valid(a) { q } else { 0.0 };
-                    }
-                } else if let (Some((lo, k)), Some((c, top, mid))) = (range, seismic) {
-                    // The seismic ramp, likewise branch-free.
-                    for (m, &a) in m.iter_mut().zip(row) {
-                        let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
-                        let v = (((s - mid).abs() - c) / (top - c)).clamp(0.0, 1.0);
-                        let q = round_fixed(v * spec.scale);
-                        *m = if is_valid(a) { q } else { 0.0 };
-                    }
-                } else {
-                    for (m, &a) in m.iter_mut().zip(row) {
-                        *m = map(a);
-                    }
-                }
+        // 1. The running sum across planes gains plane p and loses plane p − 2rx − 1, each
+        //    mapped again from its amplitudes (cheaper than keeping 2rx + 1 planes of sums,
+        //    which outgrow the caches).
+        let old = p.checked_sub(2 * rx + 1);
+        let (values, valids) = across.split_at_mut(lane_len);
+        for q in 0..rows_in {
+            let enter = data.row(p, y0 + q);
+            let leave = old.and_then(|o| data.row(o, y0 + q));
+            if enter.is_none() && leave.is_none() {
+                continue;
             }
-            for lane in 0..lanes {
-                let src = if lane == 0 { &mapped } else { &valid };
-                let dst = &mut zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
-                running_rows(src, az, g, rz, &mut dst[q0 * nz..(q0 + g) * nz]);
+            // Rows ahead are fetched: a row is a short run of pages, where the hardware
+            // prefetcher starts again (measured: 5–10% at 512³).
+            prefetch(data.row(p, y0 + q + PREFETCH_ROWS));
+            if let Some(o) = old {
+                prefetch(data.row(o, y0 + q + PREFETCH_ROWS));
+            }
+            let len = data.dims[2];
+            if let (Some(row), true) = (enter, (ry..ry + ny).contains(&q)) {
+                let c = &row[rz - pz..rz - pz + nz];
+                centre_bad[p % centre_slots * ny + q - ry] =
+                    c.iter().filter(|a| !is_valid(**a)).count() as u32;
+            }
+            let x = &mut values[q * az + pz..q * az + pz + len];
+            if let Some((lo, k)) = ramp {
+                // The linear mapping, branch-free so that it vectorises: the operations of
+                // `visibility_of` in its order (the same bits), invalid amplitudes as 0.
+                accumulate(x, enter, leave, |a| {
+                    let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
+                    let q = round_fixed(s * scale);
+                    if is_valid(a) {
+                        q
+                    } else {
+                        0.0
+                    }
+                });
+            } else if let (Some((lo, k)), Some((c, top, mid))) = (range, seismic) {
+                // The seismic ramp, likewise branch-free.
+                accumulate(x, enter, leave, |a| {
+                    let s = ((a as f64 - lo) * k).clamp(0.0, 1.0);
+                    let v = (((s - mid).abs() - c) / (top - c)).clamp(0.0, 1.0);
+                    let q = round_fixed(v * scale);
+                    if is_valid(a) {
+                        q
+                    } else {
+                        0.0
+                    }
+                });
+            } else {
+                accumulate(x, enter, leave, |a| {
+                    round_fixed(visibility_of(a, spec.norm, spec.mapping, linear) * scale)
+                });
+            }
+            if counted {
+                let v = &mut valids[q * az + pz..q * az + pz + len];
+                accumulate(v, enter, leave, |a| is_valid(a) as u8 as f64);
             }
         }
-        // 2–4, row by row while each row is in L1: sum the rows along the crosslines into
-        // this plane's ring slot, update the running total across planes with it, and once the
-        // total spans 2rx + 1 planes, divide it into an output row.
-        let slot = p % slots;
-        let old_slot = (p > 2 * rx).then(|| (p - 2 * rx - 1) % slots);
-        let emit = p >= 2 * rx;
-        let x = p.saturating_sub(2 * rx);
-        let f = match &spec.divisor {
-            Divisor::Constant(d) => inv * (1.0 / d),
-            _ => 0.0,
-        };
-        for j in 0..ny {
+        if p < 2 * rx {
+            continue;
+        }
+        // 2–4, four output rows at a time while they are in L1: sum the running sums along
+        // the crosslines (vectorised along the samples), those along the samples (four
+        // independent running sums), and divide them into output rows.
+        let x = p - 2 * rx;
+        for j0 in (0..ny).step_by(4) {
+            let g = (ny - j0).min(4);
             for lane in 0..lanes {
-                let z = &zrows[lane * rows_in * nz..(lane + 1) * rows_in * nz];
-                let line = |i: usize| &z[i * nz..(i + 1) * nz];
-                let ring_at = |s: usize, j: usize| ((lane * slots + s) * ny + j) * nz;
-                let at = ring_at(slot, j);
-                if j == 0 {
-                    let o = &mut ring[at..at + nz];
-                    o.copy_from_slice(line(0));
-                    for d in 1..=2 * ry {
-                        add(o, line(d));
+                let src = &across[lane * lane_len..(lane + 1) * lane_len];
+                let line = |i: usize| &src[i * az..(i + 1) * az];
+                let ys = &mut ysums[lane * 4 * az..(lane + 1) * 4 * az];
+                for q in 0..g {
+                    let j = j0 + q;
+                    if j == 0 {
+                        let o = &mut ys[..az];
+                        o.copy_from_slice(line(0));
+                        for d in 1..=2 * ry {
+                            add(o, line(d));
+                        }
+                        continue;
                     }
-                } else {
                     // This row from the previous one: + the line entering, − the line leaving.
-                    let (before, after) = ring.split_at_mut(at);
-                    let prev = &before[at - nz..];
-                    for (((o, p), a), b) in after[..nz]
+                    let prev = if q == 0 { 3 } else { q - 1 };
+                    let (o, before) = pair_mut(ys, az, q, prev);
+                    for (((o, b), e), l) in o
                         .iter_mut()
-                        .zip(prev)
+                        .zip(before)
                         .zip(line(j + 2 * ry))
                         .zip(line(j - 1))
                     {
-                        *o = p + (a - b);
+                        *o = b + (e - l);
                     }
                 }
-                let t = &mut total[(lane * ny + j) * nz..(lane * ny + j + 1) * nz];
-                let new = &ring[at..at + nz];
-                match old_slot {
-                    None if p == 0 => t.copy_from_slice(new),
-                    None => add(t, new),
-                    Some(os) => {
-                        let old = &ring[ring_at(os, j)..ring_at(os, j) + nz];
-                        for ((t, a), b) in t.iter_mut().zip(new).zip(old) {
-                            *t += a - b;
-                        }
-                    }
+                let zs = &mut zsums[lane * 4 * nz..(lane + 1) * 4 * nz];
+                running_rows(ys, az, g, rz, &mut zs[..g * nz]);
+            }
+            for q in 0..g {
+                let j = j0 + q;
+                let o = row_mut(&mut out, x, j);
+                let t = &zsums[q * nz..(q + 1) * nz];
+                let n = counted.then(|| &zsums[(4 + q) * nz..(5 + q) * nz]);
+                let bad = centre_bad[(p - rx) % centre_slots * ny + j];
+                if bad == 0 {
+                    // No invalid centre in this row: its amplitudes need not be read again.
+                    emit_row(o, std::iter::repeat(1.0), t, n, spec, f, inv, x, y0 + j);
+                } else {
+                    let c = data
+                        .row(p - rx, y0 + j + ry)
+                        .expect("centres lie in the data");
+                    let c = &c[rz - pz..rz - pz + nz];
+                    emit_row(o, c.iter().copied(), t, n, spec, f, inv, x, y0 + j);
+                    invalid += bad as u64;
                 }
             }
-            if !emit {
-                continue;
-            }
-            let o = row_mut(&mut out, x, j);
-            let c = data
-                .row(p - rx, y0 + j + ry)
-                .expect("centres lie in the data");
-            let c = &c[rz - pz..rz - pz + nz];
-            let t = &total[j * nz..(j + 1) * nz];
-            let put = |sum: f64, a: f32, d: f64| divided(sum, inv, a, d);
-            match &spec.divisor {
-                Divisor::Constant(_) => {
-                    // One multiplication instead of a division: (sum·2^-k)·(1/d) differs from
-                    // (sum·2^-k)/d by at most an f64 ulp, which cannot move an f32 result that
-                    // is representable (a constant region stays exact).
-                    for ((o, &a), &sum) in o.iter_mut().zip(c).zip(t) {
-                        *o = scaled(sum, f, a);
-                    }
-                }
-                Divisor::Separable(cnt) => {
-                    let sep = cnt[0][x] * cnt[1][y0 + j];
-                    for (((o, &a), &sum), &cz) in o.iter_mut().zip(c).zip(t).zip(&cnt[2]) {
-                        *o = put(sum, a, sep * cz);
-                    }
-                }
-                Divisor::Counted => {
-                    let n = &total[(ny + j) * nz..(ny + j + 1) * nz];
-                    for (((o, &a), &sum), &d) in o.iter_mut().zip(c).zip(t).zip(n) {
-                        *o = put(sum, a, d);
-                    }
-                }
-            }
-            invalid += c.iter().filter(|a| !is_valid(**a)).count() as u64;
         }
     }
-    for b in [zrows, ring, total, mapped, valid] {
+    for b in [across, ysums, zsums] {
         scratch::give(b);
     }
     invalid
+}
+
+/// `x` += map(enter) − map(leave), elementwise, for the rows present (of x's length).
+#[inline(always)]
+fn accumulate(
+    x: &mut [f64],
+    enter: Option<&[f32]>,
+    leave: Option<&[f32]>,
+    map: impl Fn(f32) -> f64,
+) {
+    match (enter, leave) {
+        (Some(e), Some(l)) => {
+            for ((x, &e), &l) in x.iter_mut().zip(e).zip(l) {
+                *x += map(e) - map(l);
+            }
+        }
+        (Some(e), None) => {
+            for (x, &e) in x.iter_mut().zip(e) {
+                *x += map(e);
+            }
+        }
+        (None, Some(l)) => {
+            for (x, &l) in x.iter_mut().zip(l) {
+                *x -= map(l);
+            }
+        }
+        (None, None) => {}
+    }
+}
+
+/// One output row from its box sums `t` (fixed point) and the centre amplitudes (`n`: the
+/// valid counts when the sweep counts them), dividing as `spec` says: (x, y) is the row's
+/// inline and crossline, for separable counts.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn emit_row(
+    o: &mut [f32],
+    centres: impl Iterator<Item = f32>,
+    t: &[f64],
+    n: Option<&[f64]>,
+    spec: &SweepSpec,
+    f: f64,
+    inv: f64,
+    x: usize,
+    y: usize,
+) {
+    match (&spec.divisor, n) {
+        (Divisor::Constant(_), _) => {
+            // One multiplication instead of a division: (sum·2^-k)·(1/d) differs from
+            // (sum·2^-k)/d by at most an f64 ulp, which cannot move an f32 result that is
+            // representable (a constant region stays exact).
+            for ((o, a), &sum) in o.iter_mut().zip(centres).zip(t) {
+                *o = scaled(sum, f, a);
+            }
+        }
+        (Divisor::Separable(cnt), _) => {
+            let sep = cnt[0][x] * cnt[1][y];
+            for (((o, a), &sum), &cz) in o.iter_mut().zip(centres).zip(t).zip(&cnt[2]) {
+                *o = divided(sum, inv, a, sep * cz);
+            }
+        }
+        (Divisor::Counted, Some(n)) => {
+            for (((o, a), &sum), &d) in o.iter_mut().zip(centres).zip(t).zip(n) {
+                *o = divided(sum, inv, a, d);
+            }
+        }
+        (Divisor::Counted, None) => unreachable!("a counting sweep passes its counts"),
+    }
+}
+
+/// Rows ahead of the one being read that are fetched into cache.
+const PREFETCH_ROWS: usize = 2;
+
+/// Asks for a row's cache lines (a hint; nothing on other targets).
+#[inline(always)]
+fn prefetch(row: Option<&[f32]>) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(row) = row {
+        for line in row.chunks(16) {
+            // SAFETY: SSE is part of x86-64; a prefetch has no effect on memory.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    line.as_ptr() as *const i8
+                )
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
+}
+
+/// Row `a` of `buf` (rows of `len`) mutably and row `b` (≠ a) shared.
+#[inline(always)]
+fn pair_mut(buf: &mut [f64], len: usize, a: usize, b: usize) -> (&mut [f64], &[f64]) {
+    debug_assert_ne!(a, b);
+    if a < b {
+        let (lo, hi) = buf.split_at_mut(b * len);
+        (&mut lo[a * len..(a + 1) * len], &hi[..len])
+    } else {
+        let (lo, hi) = buf.split_at_mut(a * len);
+        (&mut hi[..len], &lo[b * len..(b + 1) * len])
+    }
 }
 
 /// O of a centre amplitude `a` from its box sum (fixed point) with a constant divisor:
@@ -395,16 +485,30 @@ fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [
 pub(super) fn running_rows(src: &[f64], len: usize, g: usize, r: usize, dst: &mut [f64]) {
     let m = len - 2 * r;
     if g == 4 {
-        let mut s = [0.0f64; 4];
-        for (q, s) in s.iter_mut().enumerate() {
-            *s = src[q * len..q * len + 2 * r + 1].iter().sum();
-            dst[q * m] = *s;
+        // Rows cut to exactly the lengths read, so that the loop has no bounds checks:
+        // entering values (from 2r + 1 on), leaving values, and outputs from the second on.
+        let w = m - 1;
+        let rows: [&[f64]; 4] = std::array::from_fn(|q| &src[q * len..(q + 1) * len]);
+        let enter: [&[f64]; 4] = rows.map(|row| &row[2 * r + 1..][..w]);
+        let leave: [&[f64]; 4] = rows.map(|row| &row[..w]);
+        let mut s: [f64; 4] = rows.map(|row| row[..2 * r + 1].iter().sum());
+        let (d0, rest) = dst.split_at_mut(m);
+        let (d1, rest) = rest.split_at_mut(m);
+        let (d2, d3) = rest.split_at_mut(m);
+        let d = [d0, d1, d2, &mut d3[..m]];
+        for q in 0..4 {
+            d[q][0] = s[q];
         }
-        for k in 1..m {
-            for q in 0..4 {
-                s[q] += src[q * len + k + 2 * r] - src[q * len + k - 1];
-                dst[q * m + k] = s[q];
-            }
+        let [o0, o1, o2, o3] = d.map(|d| &mut d[1..][..w]);
+        for k in 0..w {
+            s[0] += enter[0][k] - leave[0][k];
+            s[1] += enter[1][k] - leave[1][k];
+            s[2] += enter[2][k] - leave[2][k];
+            s[3] += enter[3][k] - leave[3][k];
+            o0[k] = s[0];
+            o1[k] = s[1];
+            o2[k] = s[2];
+            o3[k] = s[3];
         }
     } else {
         for q in 0..g {
