@@ -1,6 +1,6 @@
 // Box occlusion sums on the GPU: one running window sum of width 2r + 1 along one axis of a
-// 3D grid, exact in emulated 64-bit integers (vec2<u32>: low word, high word), so that no
-// SHADER_INT64 is needed. Three dispatches (samples, crosslines, inlines) give the box sums of
+// 3D grid, exact in emulated 64-bit integers (shared/int64.wgsl, prepended by
+// src/occlusion/gpu.rs). Three dispatches (samples, crosslines, inlines) give the box sums of
 // the fixed-point visibility; every partial sum is an integer below 2^53, the same integers as
 // the CPU's box sweep (src/occlusion/sweep.rs, its CPU twin), which the CPU then divides.
 //
@@ -23,17 +23,6 @@ struct Pass {
 @group(0) @binding(0) var<uniform> pass_: Pass;
 @group(0) @binding(1) var<storage, read> src: array<vec2<u32>>;
 @group(0) @binding(2) var<storage, read_write> dst: array<vec2<u32>>;
-
-fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
-    let lo = a.x + b.x;
-    let carry = select(0u, 1u, lo < a.x);
-    return vec2<u32>(lo, a.y + b.y + carry);
-}
-
-fn sub64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
-    let borrow = select(0u, 1u, a.x < b.x);
-    return vec2<u32>(a.x - b.x, a.y - b.y - borrow);
-}
 
 @compute @workgroup_size(64)
 fn running_sum(@builtin(global_invocation_id) id: vec3<u32>) {

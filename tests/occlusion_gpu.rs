@@ -1,5 +1,6 @@
-//! The GPU box occlusion (`shaders/occlusion_box.wgsl`) against its CPU twin, bit for bit, on
-//! the hard cases; on lavapipe where there is no GPU (CI). Every shader validated by naga.
+//! The GPU occlusion kernels (`shaders/occlusion_box.wgsl`, `shaders/occlusion_cached.wgsl`)
+//! against their CPU twins, bit for bit, on the hard cases; on lavapipe where there is no GPU
+//! (CI). Every shader validated by naga, as the device compiles it (shared code prepended).
 
 mod common;
 #[path = "common/occlusion.rs"]
@@ -7,8 +8,8 @@ mod occ;
 
 use ndarray::{s, Array3};
 use occ::*;
-use seisocc::occlusion::gpu::{occlusion_into_gpu, Gpu, GpuError};
-use seisocc::occlusion::{Algorithm, Params, Tile};
+use seisocc::occlusion::gpu::{occlusion_into_gpu, shader_sources, Gpu, GpuError};
+use seisocc::occlusion::{Accumulator, Algorithm, Params, Tile};
 
 /// A GPU, software adapters included; `None` (skipped) without one, a panic under
 /// SEISOCC_REQUIRE_ORACLES (lavapipe, from Debian's mesa-vulkan-drivers, is the oracle in CI).
@@ -44,25 +45,51 @@ fn first_difference(a: &Array3<f32>, b: &Array3<f32>) -> Option<String> {
         .map(|(x, v)| format!("voxel {x:?}: gpu {v:e}, cpu {:e}", b[x]))
 }
 
+fn validate(name: &str, text: &str) {
+    let module = naga::front::wgsl::parse_str(text)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(text)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+}
+
 #[test]
 fn every_shader_validates_with_naga() {
     let dir = common::repo_root().join("shaders");
-    let mut checked = 0;
+    let sources = shader_sources();
+    let mut kernels = 0;
     for path in common::files_below(&dir) {
-        if path.extension().is_some_and(|e| e == "wgsl") {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let module = naga::front::wgsl::parse_str(&text)
-                .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&text)));
-            naga::valid::Validator::new(
-                naga::valid::ValidationFlags::all(),
-                naga::valid::Capabilities::empty(),
-            )
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
-            checked += 1;
+        if path.extension().is_none_or(|e| e != "wgsl") {
+            continue;
         }
+        let text = std::fs::read_to_string(&path).unwrap();
+        if path.parent().is_some_and(|p| p.ends_with("shared")) {
+            // Shared code is functions only: valid on its own.
+            validate(&path.display().to_string(), &text);
+            continue;
+        }
+        // A kernel: as the device compiles it, and nothing in shaders/ left out.
+        let stem = path.file_stem().unwrap().to_str().unwrap();
+        let (_, composed) = sources
+            .iter()
+            .find(|(name, _)| *name == stem)
+            .unwrap_or_else(|| panic!("{} is not among gpu::shader_sources()", path.display()));
+        assert!(
+            composed.ends_with(&text),
+            "{stem}: composed from another file"
+        );
+        validate(stem, composed);
+        kernels += 1;
     }
-    assert!(checked >= 1, "no shaders under {}", dir.display());
+    assert_eq!(
+        kernels,
+        sources.len(),
+        "shader_sources() names a file not in shaders/"
+    );
+    assert!(kernels >= 2, "no kernels under {}", dir.display());
 }
 
 #[test]
@@ -101,6 +128,47 @@ fn gpu_box_occlusion_is_the_cpu_bit_for_bit() {
 }
 
 #[test]
+fn gpu_cached_sweep_is_the_cpu_bit_for_bit() {
+    let test = "gpu_cached_sweep_is_the_cpu_bit_for_bit";
+    let Some(g) = gpu(test, None) else { return };
+    let mut holes = random_volume([26, 21, 30], 67);
+    drop_traces(&mut holes, &[(0, 0), (5, 9), (25, 20)]);
+    holes.slice_mut(s![8..11, 4..7, 10..16]).fill(f32::NAN);
+    holes[[2, 3, 4]] = f32::NEG_INFINITY;
+    let cases: Vec<(&str, Array3<f32>)> = vec![
+        ("random with holes", holes),
+        ("constant", Array3::from_elem([12, 12, 12], -3.7)),
+        ("1x1xN", random_volume([1, 1, 40], 68)),
+        ("Nx1x1", random_volume([30, 1, 1], 69)),
+    ];
+    let cached = Algorithm::Cached(Accumulator::Integer);
+    let mut failures = Vec::new();
+    for (name, v) in &cases {
+        // r = 13 has faces larger than workgroup memory: the kernel reading storage.
+        for r in [[0, 0, 0], [1, 1, 1], [3, 2, 4], [2, 13, 3]] {
+            for b in BOUNDARIES {
+                let gp = with(&params(boxm(r), -4.0, 1.0), b, cached);
+                let on_gpu = gpu_occ(&g, v, &gp);
+                // The CPU twin (the cached sweep) and the CPU fast path: the same bits.
+                for alg in [cached, Algorithm::Auto] {
+                    let cp = with(&params(boxm(r), -4.0, 1.0), b, alg);
+                    if let Some(d) = first_difference(&on_gpu, &occ(v, &cp)) {
+                        failures.push(format!("{name} r={r:?} {b:?} vs CPU {}: {d}", alg.name()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "GPU cached sweep differs from the CPU on {} ({}):\n{}",
+        g.adapter.name,
+        g.adapter.backend,
+        failures.join("\n")
+    );
+}
+
+#[test]
 fn tiles_larger_than_the_vram_budget_give_the_same_bits() {
     let test = "tiles_larger_than_the_vram_budget_give_the_same_bits";
     // 24 KiB of buffers: the 48×20×30 volume is cut into many dispatches.
@@ -108,12 +176,49 @@ fn tiles_larger_than_the_vram_budget_give_the_same_bits() {
         return;
     };
     let v = random_volume([48, 20, 30], 65);
-    for b in BOUNDARIES {
-        let p = with(&params(boxm([2, 3, 1]), -1.0, 1.0), b, Algorithm::Auto);
-        if let Some(d) = first_difference(&gpu_occ(&g, &v, &p), &occ(&v, &p)) {
-            panic!("{b:?}: {d}");
+    for alg in [Algorithm::Auto, Algorithm::Cached(Accumulator::Integer)] {
+        for b in BOUNDARIES {
+            let p = with(&params(boxm([2, 3, 1]), -1.0, 1.0), b, alg);
+            if let Some(d) = first_difference(&gpu_occ(&g, &v, &p), &occ(&v, &p)) {
+                panic!("{} {b:?}: {d}", alg.name());
+            }
         }
     }
+    let t = g.take_timings();
+    assert!(t.dispatches > 8, "expected many dispatches, got {t:?}");
+}
+
+#[test]
+fn tiles_in_flight_from_many_threads_share_the_budget() {
+    let test = "tiles_in_flight_from_many_threads_share_the_budget";
+    // 200 KiB: a few of the eight slabs' dispatches fit at once, the rest wait their turn.
+    let Some(g) = gpu(test, Some(200 << 10)) else {
+        return;
+    };
+    let v = random_volume([64, 24, 40], 70);
+    let n = [64, 24, 40];
+    for alg in [Algorithm::Auto, Algorithm::Cached(Accumulator::Integer)] {
+        let p = with(&params(boxm([3, 2, 2]), -1.0, 1.0), BOUNDARIES[1], alg);
+        let mut out = Array3::from_elem(n, -1.0f32);
+        let tile = Tile {
+            data: v.view(),
+            origin: [0; 3],
+            volume: n,
+        };
+        std::thread::scope(|scope| {
+            for (i, slab) in out.axis_chunks_iter_mut(ndarray::Axis(0), 8).enumerate() {
+                let (g, tile, p) = (&g, &tile, &p);
+                scope.spawn(move || {
+                    occlusion_into_gpu(g, tile, p, [8 * i, 0, 0], slab).unwrap();
+                });
+            }
+        });
+        if let Some(d) = first_difference(&out, &occ(&v, &p)) {
+            panic!("{}: {d}", alg.name());
+        }
+    }
+    let t = g.take_timings();
+    assert!(t.dispatches >= 16, "{t:?}");
 }
 
 #[test]
@@ -130,6 +235,16 @@ fn non_box_masks_are_refused_clearly() {
     };
     match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
         Err(GpuError::Unsupported(why)) => assert!(why.contains("Ellipsoid"), "{why}"),
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    // The cached sweep's inexact accumulators are for the accuracy bench, on the CPU.
+    let p = with(
+        &params(boxm([2, 2, 2]), -1.0, 1.0),
+        BOUNDARIES[0],
+        Algorithm::Cached(Accumulator::F32),
+    );
+    match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("F32"), "{why}"),
         other => panic!("expected a refusal, got {other:?}"),
     }
 }
@@ -153,7 +268,11 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
     assert!(run(&["ingest", &path(&sgy), "-o", &path(&zarr)])
         .status
         .success());
-    for (name, device) in [("on_cpu", "cpu"), ("on_gpu", "gpu")] {
+    for (name, device, algorithm) in [
+        ("on_cpu", "cpu", "auto"),
+        ("on_gpu", "gpu", "auto"),
+        ("cached_on_gpu", "gpu", "cached"),
+    ] {
         // A small --vram: every slab is split into several dispatches.
         let o = run(&[
             "occlusion",
@@ -166,6 +285,8 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
             name,
             "--device",
             device,
+            "--algorithm",
+            algorithm,
             "--vram",
             "2MiB",
             "--json",
@@ -190,13 +311,16 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
             .read_region(0, [0; 3], [70, 50, 90])
             .unwrap()
     };
-    let (c, g) = (read("on_cpu"), read("on_gpu"));
-    assert!(
-        c.iter()
-            .zip(g.iter())
-            .all(|(a, b)| a.to_bits() == b.to_bits()),
-        "the GPU's store differs from the CPU's"
-    );
+    let c = read("on_cpu");
+    for name in ["on_gpu", "cached_on_gpu"] {
+        let g = read(name);
+        assert!(
+            c.iter()
+                .zip(g.iter())
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{name}: the GPU's store differs from the CPU's"
+        );
+    }
     // Masks the GPU does not compute are refused (exit code 2), not silently moved to the CPU.
     let o = run(&[
         "occlusion",

@@ -40,7 +40,8 @@ pub enum AlgorithmArg {
 pub enum DeviceArg {
     /// The CPU, every thread.
     Cpu,
-    /// A GPU (box masks), a software adapter such as lavapipe included.
+    /// A GPU (box masks: --algorithm auto, fast or cached), a software adapter such as
+    /// lavapipe included.
     Gpu,
     /// A hardware GPU for box masks when there is one, else the CPU.
     Auto,
@@ -61,6 +62,8 @@ pub enum BoundaryArg {
   seisocc occlusion survey.zarr --radius 16 --level 2 --name occlusion_preview
   seisocc occlusion survey.zarr --radius 6 --region 1200:1300,2000:2200,800:1600 --json
   seisocc occlusion survey.zarr --mask gauss --sigma 3 --radius 9 --boundary normalized
+  seisocc occlusion survey.zarr --radius 10 --device gpu --vram 512MiB
+  seisocc occlusion survey.zarr --radius 10 --device gpu --algorithm cached   # the thesis's kernel
 
 Mappings: linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M],
 lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles).")]
@@ -88,7 +91,9 @@ pub struct OcclusionArgs {
     /// Where to compute (`seisocc gpu-info` lists the adapters).
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub device: DeviceArg,
-    /// With a GPU: the bytes its buffers may hold at once (tiles are split to fit).
+    /// With a GPU: the bytes its buffers may hold at once, over every tile in flight (tiles
+    /// are split to fit; default 2 GiB, or less where the adapter's storage binding limit is
+    /// small: three bindings, 384 MiB on lavapipe).
     #[arg(long, value_parser = parse_size)]
     pub vram: Option<u64>,
     /// Only the bricks of IL0:IL1,XL0:XL1,T0:T1 (survey units; parts may be empty).

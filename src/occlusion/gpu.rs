@@ -1,14 +1,21 @@
-//! Box occlusion on the GPU through wgpu: the exact integer box sums of `shaders/occlusion_box.wgsl`
-//! (CPU twin: the box sweep of [`super::sweep`]), tiles split to fit the adapter's storage
-//! binding limit and `--vram`, the division done on the CPU.
+//! Occlusion on the GPU through wgpu: the exact integer box sums of `shaders/occlusion_box.wgsl`
+//! (CPU twin: the box sweep of [`super::sweep`]) and the thesis's cached sweep of
+//! `shaders/occlusion_cached.wgsl` (CPU twin: the Integer cached sweep of [`super::cached`]),
+//! tiles split to fit the adapter's limits and `--vram`, the division done on the CPU.
 //!
 //! The visibility is quantised on the CPU exactly as the CPU kernels do (round(M·2^k), an
 //! integer below 2^53: the mapping runs in f64, which GPUs without SHADER_F64 lack), uploaded as
-//! 64-bit integers emulated in pairs of u32 (no SHADER_INT64 needed), summed by three running
-//! sums (samples, crosslines, inlines), and downloaded; the CPU divides with the CPU kernel's
-//! own formulas. The sums are the same integers, so the result is the CPU's bit for bit.
+//! 64-bit integers emulated in pairs of u32 (no SHADER_INT64 needed), summed on the device, and
+//! downloaded; the CPU divides with the CPU kernel's own formulas. The sums are the same
+//! integers, so the result is the CPU's bit for bit.
+//!
+//! Streaming: the store driver computes several tiles side by side, each on its own thread;
+//! each thread quantises its tile, waits for room in the `--vram` budget, uploads, submits and
+//! waits for its own submission only, so one tile's upload, quantisation or division overlaps
+//! another's compute. A tile is many bricks (g×g brick columns × a slab), so small bricks are
+//! batched into one dispatch by construction.
 
-use std::sync::Mutex;
+use std::sync::{Condvar, Mutex};
 
 use ndarray::ArrayViewMut3;
 use rayon::prelude::*;
@@ -17,10 +24,61 @@ use wgpu::util::DeviceExt;
 use super::mapping::Normalisation;
 use super::prepare::{axis_counts, fixed_point_scale, is_linear, is_valid, visibility_of};
 use super::sweep::{divided, round_fixed, scaled};
-use super::{BoundaryMode, Params, Tile, TileReport};
+use super::{Accumulator, Algorithm, BoundaryMode, Params, Tile, TileReport};
 
-const SHADER: &str = include_str!("../../shaders/occlusion_box.wgsl");
+const INT64: &str = include_str!("../../shaders/shared/int64.wgsl");
+const BOX: &str = include_str!("../../shaders/occlusion_box.wgsl");
+const CACHED: &str = include_str!("../../shaders/occlusion_cached.wgsl");
 const WORKGROUP: u32 = 64;
+/// The cached sweep's tile of output columns per workgroup (8×8), and the largest face that
+/// fits its workgroup memory (as in the shader).
+const CACHED_TILE: usize = 8;
+const CACHED_FACE: usize = 1024;
+/// `--vram` when not given: at most this, and at most three storage bindings. wgpu does not
+/// report an adapter's memory; 2 GiB is resident on any GPU this tool targets.
+const DEFAULT_VRAM: u64 = 2 << 30;
+
+/// Every kernel's source as the device compiles it (the shared code prepended): what naga
+/// validates in the tests.
+pub fn shader_sources() -> Vec<(&'static str, String)> {
+    vec![
+        ("occlusion_box", format!("{INT64}\n{BOX}")),
+        ("occlusion_cached", format!("{INT64}\n{CACHED}")),
+    ]
+}
+
+/// Which GPU kernel computes a request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// Running sums along the three axes: O(1) per voxel (the fast path).
+    Box,
+    /// The thesis's cached sweep: O(r²) per voxel (the baseline).
+    Cached,
+}
+
+impl Kernel {
+    /// The kernel for these parameters: box masks by the separable sweep (`auto`,
+    /// `separable`) or the Integer cached sweep (`cached`); anything else is refused.
+    pub fn of(params: &Params) -> Result<Kernel, GpuError> {
+        let algorithm = params
+            .resolved_algorithm()
+            .map_err(|e| GpuError::Unsupported(e.to_string()))?;
+        if params.is_box_sweep(algorithm) {
+            Ok(Kernel::Box)
+        } else if algorithm == Algorithm::Cached(Accumulator::Integer) {
+            Ok(Kernel::Cached)
+        } else {
+            Err(GpuError::Unsupported(format!(
+                "{:?} mask, {} kernel",
+                params.mask.shape,
+                match algorithm {
+                    Algorithm::Cached(a) => format!("cached {a:?} accumulator"),
+                    a => a.name().to_string(),
+                }
+            )))
+        }
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
@@ -28,7 +86,7 @@ pub enum GpuError {
     NoAdapter(String),
     #[error("GPU device: {0}")]
     Device(String),
-    #[error("--device gpu computes box masks only (this is {0}): use --device cpu")]
+    #[error("--device gpu computes box masks only, by the separable or the Integer cached kernel (this is {0}): use --device cpu")]
     Unsupported(String),
 }
 
@@ -86,24 +144,47 @@ pub fn adapters() -> Vec<AdapterReport> {
         .collect()
 }
 
-/// A device with the box-sum pipeline.
+/// A device with the occlusion pipelines.
 pub struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pipeline: wgpu::ComputePipeline,
+    box_sum: wgpu::ComputePipeline,
+    cached: wgpu::ComputePipeline,
+    cached_global: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     pub adapter: AdapterReport,
     /// Bytes one storage buffer may hold.
     binding: u64,
-    /// Bytes the buffers of one dispatch may hold together (`--vram`).
-    vram: u64,
-    /// One tile at a time on the device; the time spent on each stage so far.
-    busy: Mutex<GpuTimings>,
+    /// Workgroups a dispatch may have along one dimension.
+    max_groups: usize,
+    /// Bytes the buffers of every dispatch in flight may hold together (`--vram`).
+    pub vram: u64,
+    /// Bytes now held by dispatches in flight.
+    resident: Mutex<u64>,
+    freed: Condvar,
+    /// The time spent on each stage so far.
+    timings: Mutex<GpuTimings>,
+}
+
+/// Room held in the `--vram` budget while a dispatch is in flight.
+struct Held<'a> {
+    gpu: &'a Gpu,
+    bytes: u64,
+}
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        let mut resident = self.gpu.resident.lock().unwrap_or_else(|e| e.into_inner());
+        *resident -= self.bytes;
+        self.gpu.freed.notify_all();
+    }
 }
 
 /// Seconds spent in the GPU stages (wall clock on the host, summed over dispatches).
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct GpuTimings {
+    /// Waiting for room in the `--vram` budget (other tiles in flight).
+    pub wait: f64,
     /// Creating and filling the input buffer.
     pub upload: f64,
     /// Submitting the three passes and the copy, until the device is done.
@@ -140,10 +221,6 @@ impl Gpu {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("occlusion_box"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-        });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -175,32 +252,46 @@ impl Gpu {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("running_sum"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("running_sum"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = |name: &str, source: &str, entry: &str| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(format!("{INT64}\n{source}").into()),
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let box_sum = pipeline("occlusion_box", BOX, "running_sum");
+        let cached = pipeline("occlusion_cached", CACHED, "cached_sweep");
+        let cached_global = pipeline("occlusion_cached", CACHED, "cached_sweep_global");
         let binding = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
         Ok(Gpu {
             device,
             queue,
-            pipeline,
+            box_sum,
+            cached,
+            cached_global,
             layout,
             adapter: report(&adapter),
             binding,
-            vram: vram.unwrap_or(3 * binding),
-            busy: Mutex::new(GpuTimings::default()),
+            max_groups: limits.max_compute_workgroups_per_dimension as usize,
+            vram: vram.unwrap_or(DEFAULT_VRAM.min(3 * binding)),
+            resident: Mutex::new(0),
+            freed: Condvar::new(),
+            timings: Mutex::new(GpuTimings::default()),
         })
     }
 
     /// The stage times since the last call, reset.
     pub fn take_timings(&self) -> GpuTimings {
-        std::mem::take(&mut *self.busy.lock().unwrap_or_else(|e| e.into_inner()))
+        std::mem::take(&mut *self.timings.lock().unwrap_or_else(|e| e.into_inner()))
     }
 
     /// Voxels of the largest haloed input one dispatch takes (two buffers of 8 bytes per voxel
@@ -209,9 +300,62 @@ impl Gpu {
         ((self.binding / 8).min(self.vram / 24)) as usize
     }
 
-    /// The box sums (radii `r`) of `values` (C order, `dims`): dims − 2r of them, exact.
+    /// Whether one dispatch of `kernel` takes an output of shape `n` (workgroups per dimension).
+    fn dispatchable(&self, kernel: Kernel, n: [usize; 3]) -> bool {
+        match kernel {
+            // Lines run in up to 65535 × 65535 groups of 64: never the limit here.
+            Kernel::Box => true,
+            Kernel::Cached => {
+                n[1].div_ceil(CACHED_TILE) <= self.max_groups
+                    && n[2].div_ceil(CACHED_TILE) <= self.max_groups
+            }
+        }
+    }
+
+    /// Waits until `bytes` more fit the `--vram` budget (at once when nothing is in flight).
+    fn hold(&self, bytes: u64) -> Held<'_> {
+        let mut resident = self.resident.lock().unwrap_or_else(|e| e.into_inner());
+        while *resident > 0 && *resident + bytes > self.vram {
+            resident = self.freed.wait(resident).unwrap_or_else(|e| e.into_inner());
+        }
+        *resident += bytes;
+        Held { gpu: self, bytes }
+    }
+
+    fn uniform(&self, words: &[u32]) -> wgpu::Buffer {
+        self.device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("parameters"),
+                contents: bytemuck::cast_slice(words),
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
+    }
+
+    fn bind(
+        &self,
+        uniform: &wgpu::Buffer,
+        src: &wgpu::Buffer,
+        dst: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
+        fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: buffer.as_entire_binding(),
+            }
+        }
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("occlusion"),
+            layout: &self.layout,
+            entries: &[entry(0, uniform), entry(1, src), entry(2, dst)],
+        })
+    }
+
+    /// The box sums (radii `r`) of `values` (C order, `dims`) by `kernel`: dims − 2r of them,
+    /// exact. Safe to call from several threads: each call waits for its own room in the
+    /// budget and its own submission, so calls overlap.
     pub fn box_sums(
         &self,
+        kernel: Kernel,
         values: &[u64],
         dims: [usize; 3],
         r: [usize; 3],
@@ -221,126 +365,135 @@ impl Gpu {
         if n_out == 0 {
             return Ok(Vec::new());
         }
-        let mut timings = self.busy.lock().unwrap_or_else(|e| e.into_inner());
         let t0 = std::time::Instant::now();
         let bytes = (values.len() * 8) as u64;
+        let out_bytes = (n_out * 8) as u64;
+        let scratch = match kernel {
+            Kernel::Box => bytes,
+            Kernel::Cached => out_bytes,
+        };
+        let _held = self.hold(bytes + scratch + out_bytes);
+        let t1 = std::time::Instant::now();
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
         let a = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("values"),
                 contents: bytemuck::cast_slice(values),
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                usage: storage,
             });
         let b = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sums"),
-            size: bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            size: scratch,
+            usage: storage,
             mapped_at_creation: false,
         });
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
-            size: (n_out * 8) as u64,
+            size: out_bytes,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        // Pass shapes: samples, then crosslines, then inlines; each line along its axis.
-        let z = [dims[0], dims[1], out[2]];
-        let y = [dims[0], out[1], out[2]];
-        let passes = [
-            // (grid in, axis, grid out): strides of C order.
-            (dims, 2usize, z),
-            (z, 1usize, y),
-            (y, 0usize, out),
-        ];
         let mut encoder = self.device.create_command_encoder(&Default::default());
-        let mut bind_groups = Vec::new();
-        for (n, &(gi, axis, go)) in passes.iter().enumerate() {
-            let si = [gi[1] * gi[2], gi[2], 1];
-            let so = [go[1] * go[2], go[2], 1];
-            let others: Vec<usize> = (0..3).filter(|&d| d != axis).collect();
-            let (u, v) = (others[1], others[0]); // u the faster of the two
-            let params: [u32; 10] = [
-                gi[u] as u32,
-                gi[v] as u32,
-                si[u] as u32,
-                si[v] as u32,
-                si[axis] as u32,
-                so[u] as u32,
-                so[v] as u32,
-                so[axis] as u32,
-                go[axis] as u32,
-                r[axis] as u32,
-            ];
-            let uniform = self
-                .device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("pass"),
-                    contents: bytemuck::cast_slice(&params),
-                    usage: wgpu::BufferUsages::UNIFORM,
-                });
-            let (src, dst) = if n % 2 == 0 { (&a, &b) } else { (&b, &a) };
-            let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("pass"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: src.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: dst.as_entire_binding(),
-                    },
-                ],
-            });
-            let lines = (gi[u] * gi[v]) as u32;
-            bind_groups.push((group, lines, uniform));
+        // (pipeline, bind group, workgroups in x and y) of each pass; the result ends in `b`.
+        let mut passes = Vec::new();
+        match kernel {
+            Kernel::Box => {
+                // Samples, then crosslines, then inlines; each line along its axis.
+                let z = [dims[0], dims[1], out[2]];
+                let y = [dims[0], out[1], out[2]];
+                for (n, (gi, axis, go)) in [(dims, 2, z), (z, 1, y), (y, 0, out)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let si = [gi[1] * gi[2], gi[2], 1];
+                    let so = [go[1] * go[2], go[2], 1];
+                    let others: Vec<usize> = (0..3).filter(|&d| d != axis).collect();
+                    let (u, v) = (others[1], others[0]); // u the faster of the two
+                    let words = [
+                        gi[u], gi[v], si[u], si[v], si[axis], so[u], so[v], so[axis], go[axis],
+                        r[axis],
+                    ]
+                    .map(|w| w as u32);
+                    let uniform = self.uniform(&words);
+                    let (src, dst) = if n % 2 == 0 { (&a, &b) } else { (&b, &a) };
+                    let groups = ((gi[u] * gi[v]) as u32).div_ceil(WORKGROUP);
+                    passes.push((
+                        &self.box_sum,
+                        self.bind(&uniform, src, dst),
+                        [groups.min(65535), groups.div_ceil(65535)],
+                    ));
+                }
+            }
+            Kernel::Cached => {
+                let words = [
+                    dims[0], dims[1], dims[2], out[0], out[1], out[2], r[0], r[1], r[2],
+                ]
+                .map(|w| w as u32);
+                let uniform = self.uniform(&[&words[..], &[0; 3]].concat());
+                let face = (CACHED_TILE + 2 * r[1]) * (CACHED_TILE + 2 * r[2]);
+                let pipeline = if face <= CACHED_FACE {
+                    &self.cached
+                } else {
+                    &self.cached_global
+                };
+                let groups = [out[2], out[1]].map(|n| n.div_ceil(CACHED_TILE) as u32);
+                passes.push((pipeline, self.bind(&uniform, &a, &b), groups));
+            }
         }
-        for (group, lines, _) in &bind_groups {
+        for (pipeline, group, [gx, gy]) in &passes {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&self.pipeline);
+            pass.set_pipeline(pipeline);
             pass.set_bind_group(0, group, &[]);
-            let groups = lines.div_ceil(WORKGROUP);
-            pass.dispatch_workgroups(groups.min(65535), groups.div_ceil(65535), 1);
+            pass.dispatch_workgroups(*gx, *gy, 1);
         }
-        // Three passes: the last wrote `b`.
-        encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, (n_out * 8) as u64);
-        let t1 = std::time::Instant::now();
-        self.queue.submit([encoder.finish()]);
+        // The box passes ping-pong a → b → a → b; the cached one writes b.
+        encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, out_bytes);
+        let t2 = std::time::Instant::now();
+        let index = self.queue.submit([encoder.finish()]);
         let slice = readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        let device = |e: &dyn std::fmt::Display| GpuError::Device(e.to_string());
         self.device
             .poll(wgpu::PollType::Wait {
-                submission_index: None,
+                submission_index: Some(index),
                 timeout: None,
             })
-            .map_err(|e| GpuError::Device(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| GpuError::Device(e.to_string()))?
-            .map_err(|e| GpuError::Device(e.to_string()))?;
-        let t2 = std::time::Instant::now();
-        let view = slice
-            .get_mapped_range()
-            .map_err(|e| GpuError::Device(e.to_string()))?;
+            .map_err(|e| device(&e))?;
+        // Our submission is done; its mapping callback may run in another thread's poll.
+        let mapped = loop {
+            match rx.try_recv() {
+                Ok(r) => break r,
+                Err(std::sync::mpsc::TryRecvError::Empty) => {
+                    self.device
+                        .poll(wgpu::PollType::Poll)
+                        .map_err(|e| device(&e))?;
+                    std::thread::yield_now();
+                }
+                Err(e) => return Err(device(&e)),
+            }
+        };
+        mapped.map_err(|e| device(&e))?;
+        let t3 = std::time::Instant::now();
+        let view = slice.get_mapped_range().map_err(|e| device(&e))?;
         let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
         drop(view);
         readback.unmap();
-        timings.upload += (t1 - t0).as_secs_f64();
-        timings.compute += (t2 - t1).as_secs_f64();
-        timings.download += t2.elapsed().as_secs_f64();
+        let mut timings = self.timings.lock().unwrap_or_else(|e| e.into_inner());
+        timings.wait += (t1 - t0).as_secs_f64();
+        timings.upload += (t2 - t1).as_secs_f64();
+        timings.compute += (t3 - t2).as_secs_f64();
+        timings.download += t3.elapsed().as_secs_f64();
         timings.dispatches += 1;
         Ok(sums)
     }
 }
 
-/// [`super::occlusion_into`] for box masks on the GPU: the same contract and the same bits.
+/// [`super::occlusion_into`] for box masks on the GPU (the kernel [`Kernel::of`] picks): the
+/// same contract and the same bits.
 pub fn occlusion_into_gpu(
     gpu: &Gpu,
     tile: &Tile,
@@ -348,23 +501,14 @@ pub fn occlusion_into_gpu(
     out_start: [usize; 3],
     mut out: ArrayViewMut3<f32>,
 ) -> Result<TileReport, GpuError> {
-    let algorithm = params
-        .resolved_algorithm()
-        .map_err(|e| GpuError::Unsupported(e.to_string()))?;
-    if !params.is_box_sweep(algorithm) {
-        return Err(GpuError::Unsupported(format!(
-            "{:?} mask, {} kernel",
-            params.mask.shape,
-            algorithm.name()
-        )));
-    }
+    let kernel = Kernel::of(params)?;
     let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
     let r = params.mask.radii;
     let volume = tile.volume;
     let r_sum = [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1)));
     let dims = [0, 1, 2].map(|a| n[a] + 2 * r_sum[a]);
     // Too large for one dispatch: halves along the longest axis, each with its own halo.
-    if dims.iter().product::<usize>() > gpu.max_voxels() {
+    if dims.iter().product::<usize>() > gpu.max_voxels() || !gpu.dispatchable(kernel, n) {
         let a = (0..3).max_by_key(|&a| n[a]).expect("three axes");
         if n[a] < 2 {
             return Err(GpuError::Device(format!(
@@ -458,10 +602,10 @@ pub fn occlusion_into_gpu(
         })
         .sum();
     let any_invalid = valid_count < in_volume;
-    let sums = gpu.box_sums(&values, dims, r_sum)?;
+    let sums = gpu.box_sums(kernel, &values, dims, r_sum)?;
     let counted = params.boundary == BoundaryMode::Normalized && any_invalid;
     let counts = if counted {
-        Some(gpu.box_sums(&valid, dims, r_sum)?)
+        Some(gpu.box_sums(kernel, &valid, dims, r_sum)?)
     } else {
         None
     };

@@ -26,7 +26,7 @@ use bricks::{
     Encoding, Store, Volume, VolumeSpec,
 };
 
-use super::gpu::{occlusion_into_gpu, Gpu, GpuError};
+use super::gpu::{occlusion_into_gpu, Gpu, GpuError, Kernel};
 use super::{
     occlusion_into, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
     Params, ParamsError, Tile,
@@ -333,16 +333,11 @@ pub fn run(
     };
     let gpu = match job.device {
         Device::Cpu => None,
-        Device::Gpu if !sweep => {
-            return Err(GpuError::Unsupported(format!(
-                "{:?} mask, {} kernel",
-                params.mask.shape,
-                algorithm.name()
-            ))
-            .into())
+        Device::Gpu => {
+            Kernel::of(&params)?;
+            Some(Gpu::new(true, job.vram)?)
         }
-        Device::Gpu => Some(Gpu::new(true, job.vram)?),
-        Device::Auto if sweep => Gpu::new(false, job.vram).ok(),
+        Device::Auto if Kernel::of(&params).is_ok() => Gpu::new(false, job.vram).ok(),
         Device::Auto => None,
     };
     let device = match &gpu {
