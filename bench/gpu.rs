@@ -5,30 +5,36 @@
 //! cargo bench --bench gpu -- --out FILE.json [--reps N]
 //! ```
 //!
-//! Rows: the thesis grid (constant cubes 50³…250³, r = 2…10, box mask, zero boundary) and seeded
-//! random 256³ and 512³ volumes at r = 2, 8, 16, 32. Per row: the CPU fast path on every thread
-//! (`occlusion_of`), the GPU path (`occlusion_into_gpu`: quantise on the CPU, upload, three
-//! dispatches, download, divide on the CPU) with its stage times, and whether the results are
-//! bit-identical. On a software adapter (lavapipe) only the correctness means anything; the
-//! report says so. Nothing here asserts on a time.
+//! Rows: the thesis grid (constant cubes 50³…250³, r = 2…10, box mask, zero boundary), by the
+//! box kernel and by the thesis's cached kernel (on a software adapter only up to 100³: it is
+//! O(r²) per voxel), and seeded random 256³ and 512³ volumes (1024³ on a GPU with the memory)
+//! at r = 2, 8, 16, 32. Per row: the CPU fast path on every thread (`occlusion_of`), the GPU
+//! path (`occlusion_into_gpu`: quantise on the CPU, upload, dispatches, download, divide on the
+//! CPU) with its stage times, and whether the results are bit-identical. On a software adapter
+//! (lavapipe) only the correctness means anything; the report says so. Nothing here asserts on
+//! a time.
 
 use std::time::Instant;
 
 use ndarray::Array3;
 use serde_json::{json, Value};
 
-use seisocc::occlusion::gpu::{occlusion_into_gpu, Gpu};
+use seisocc::occlusion::gpu::{occlusion_into_gpu, Gpu, Kernel};
 use seisocc::occlusion::{
-    occlusion_of, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation, Params, Tile,
+    occlusion_of, Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation,
+    Params, Tile,
 };
 
-fn params(r: usize) -> Params {
+fn params(r: usize, kernel: Kernel) -> Params {
     Params {
         norm: Normalisation { lo: 0.0, hi: 1.0 },
         mapping: Mapping::Linear,
         mask: Mask::new(MaskShape::Box, [r; 3]),
         boundary: BoundaryMode::Zero,
-        algorithm: Algorithm::Auto,
+        algorithm: match kernel {
+            Kernel::Box => Algorithm::Auto,
+            Kernel::Cached => Algorithm::Cached(Accumulator::Integer),
+        },
     }
 }
 
@@ -56,10 +62,12 @@ fn best<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     (best, last.expect("one run"))
 }
 
-fn row(gpu: &Gpu, name: &str, v: &Array3<f32>, r: usize, reps: usize) -> Value {
-    let p = params(r);
+fn row(gpu: &Gpu, name: &str, v: &Array3<f32>, r: usize, kernel: Kernel, reps: usize) -> Value {
+    let p = params(r, kernel);
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
-    let (cpu_s, (cpu, _)) = best(reps, || occlusion_of(v.view(), &p).expect("parameters"));
+    // The CPU side is always the CPU's fast path (the same bits whatever the kernel).
+    let fast = params(r, Kernel::Box);
+    let (cpu_s, (cpu, _)) = best(reps, || occlusion_of(v.view(), &fast).expect("parameters"));
     gpu.take_timings();
     let (gpu_s, out) = best(reps, || {
         let mut out = Array3::<f32>::zeros(n);
@@ -82,12 +90,23 @@ fn row(gpu: &Gpu, name: &str, v: &Array3<f32>, r: usize, reps: usize) -> Value {
         .map(|(a, b)| (a - b).abs() as f64)
         .fold(0.0, f64::max);
     let runs = reps.max(1) as f64;
-    eprintln!("gpu {name} r={r}: cpu {cpu_s:.4} s, gpu {gpu_s:.4} s, identical {identical}");
+    eprintln!(
+        "gpu {name} r={r} {kernel:?}: cpu {cpu_s:.4} s, gpu {gpu_s:.4} s, identical {identical}"
+    );
+    let voxels: usize = n.iter().map(|&d| d + 2 * r).product();
+    // Bytes the device's passes read and write: box, three running sums (8 B in, 8 B out per
+    // voxel); cached, the faces from workgroup memory, so 8 B in and 8 B out once per voxel.
+    let device_bytes = match kernel {
+        Kernel::Box => 3 * 16 * voxels,
+        Kernel::Cached => 16 * voxels,
+    };
     json!({
-        "case": name, "n": n, "r": r, "cpu_s": cpu_s, "gpu_s": gpu_s,
+        "case": name, "kernel": format!("{kernel:?}").to_lowercase(), "n": n, "r": r,
+        "cpu_s": cpu_s, "gpu_s": gpu_s, "wait_s": stages.wait / runs,
+        "device_bytes": device_bytes,
         "upload_s": stages.upload / runs, "compute_s": stages.compute / runs, "download_s": stages.download / runs,
         "dispatches": stages.dispatches as f64 / runs,
-        "bytes_uploaded": (n.iter().map(|&d| d + 2 * r).product::<usize>() * 8),
+        "bytes_uploaded": voxels * 8,
         "identical": identical, "max_abs_diff": max_abs,
     })
 }
@@ -112,21 +131,41 @@ fn main() {
         Err(e) => json!({ "error": e.to_string() }),
         Ok(gpu) => {
             let mut rows = Vec::new();
-            for n in [50, 100, 150, 200, 250] {
-                let v = Array3::from_elem([n, n, n], 0.5f32);
-                for r in [2, 4, 6, 8, 10] {
-                    rows.push(row(&gpu, &format!("constant {n}^3"), &v, r, reps));
+            let software = gpu.adapter.device_type == "Cpu";
+            for kernel in [Kernel::Box, Kernel::Cached] {
+                for n in [50, 100, 150, 200, 250] {
+                    // The cached kernel on a CPU's software Vulkan: minutes per row.
+                    if software && kernel == Kernel::Cached && n > 100 {
+                        continue;
+                    }
+                    let v = Array3::from_elem([n, n, n], 0.5f32);
+                    for r in [2, 4, 6, 8, 10] {
+                        let name = format!("constant {n}^3");
+                        rows.push(row(&gpu, &name, &v, r, kernel, reps));
+                    }
                 }
             }
-            let software = gpu.adapter.device_type == "Cpu";
-            for n in [256, 512] {
+            // 1024³ needs 4 GiB of f32 and 8 GiB of fixed point on the host: a GPU machine's.
+            let host_gib = std::fs::read_to_string("/proc/meminfo")
+                .ok()
+                .and_then(|m| {
+                    let kb = m.lines().find(|l| l.starts_with("MemTotal:"))?;
+                    kb.split_whitespace().nth(1)?.parse::<f64>().ok()
+                })
+                .map_or(0.0, |kb| kb / (1 << 20) as f64);
+            let big = !software && host_gib >= 64.0;
+            for n in [256, 512, 1024] {
+                if n == 1024 && !big {
+                    continue;
+                }
                 let v = random(n, 7 + n as u64);
                 for r in [2, 8, 16, 32] {
                     // On a software adapter the 512³ rows take minutes and say nothing more.
                     if software && n == 512 && r > 2 {
                         continue;
                     }
-                    rows.push(row(&gpu, &format!("random {n}^3"), &v, r, reps.min(2)));
+                    let name = format!("random {n}^3");
+                    rows.push(row(&gpu, &name, &v, r, Kernel::Box, reps.min(2)));
                 }
             }
             json!({ "adapter": gpu.adapter, "threads": rayon::current_num_threads(), "rows": rows })

@@ -127,6 +127,9 @@ pub struct Summary {
     pub seconds: f64,
     /// Where the sums ran: the CPU, or the GPU adapter's name, backend and type.
     pub device: String,
+    /// On a GPU: seconds in each stage, summed over the dispatches (tiles in flight overlap,
+    /// so the sum may exceed the wall time), and the dispatch count.
+    pub gpu_stages: Option<super::gpu::GpuTimings>,
 }
 
 /// The amplitude range (0.1 / 99.9 percentiles) and median recorded at ingest.
@@ -421,6 +424,7 @@ pub fn run(
         read_per_output: read as f64 / voxels.max(1) as f64,
         bricks_decoded: cache.stats().misses,
         device,
+        gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
         seconds: start.elapsed().as_secs_f64(),
     };
     attrs.insert("state".into(), json!("complete"));
