@@ -425,7 +425,7 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
     }
     // Each tile's interior goes into the output as soon as it is done (the copies overlap
     // other tiles' work, as the store driver's writes do).
-    let out = std::sync::Mutex::new(Array3::zeros(n)); // every voxel is written
+    let out = std::sync::Mutex::new(seisocc::occlusion::scratch::output_zeros(n)); // every voxel is written
     let read: u64 = starts
         .par_iter()
         .map(|&lo| {
@@ -464,7 +464,9 @@ fn bricked(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) 
 fn bricked_views(v: &Array3<f32>, p: &Params, tile: [usize; 3]) -> (Array3<f32>, u64) {
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
     let r = p.mask.radii;
-    let mut out = Array3::zeros(n);
+    // Allocated as occlusion_of allocates its output (transparent huge pages), so that the
+    // ratio measures bricking, not page faults.
+    let mut out = seisocc::occlusion::scratch::output_zeros(n);
     let mut parts = Vec::new();
     split_tiles(out.view_mut(), [0; 3], tile, &mut parts);
     let read: u64 = parts

@@ -15,7 +15,8 @@
 //!   the CPU or a GPU);
 //! - [`spectrum`]: the occlusion spectrum, a 2D histogram of (intensity, occlusion);
 //! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools;
-//! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path).
+//! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path);
+//! - [`render`]: slices through a colour map and the CPU raycaster with transfer functions.
 
 pub mod export;
 pub mod import_raw;
@@ -25,6 +26,7 @@ pub mod levels;
 pub mod occlusion;
 pub mod per_thread;
 pub mod region;
+pub mod render;
 pub mod segy;
 pub mod spectrum;
 pub mod stats;

@@ -10,6 +10,7 @@ mod info;
 mod ingest;
 mod occlusion;
 mod progress;
+mod render;
 mod spectrum;
 mod synth;
 
@@ -22,6 +23,7 @@ use seisocc::export::ExportError;
 use seisocc::import_raw::ImportError;
 use seisocc::ingest::IngestError;
 use seisocc::occlusion::volume::OcclusionError;
+use seisocc::render::RenderError;
 use seisocc::segy::SegyError;
 use seisocc::spectrum::SpectrumError;
 
@@ -47,7 +49,9 @@ const EXAMPLES: &str = "Examples:
   seisocc info survey.zarr                       what a store holds
   seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
   seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
-  seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools";
+  seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools
+  seisocc render survey.zarr --tf tf.json -o view.png      a raycast view, classified by the TF
+  seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks";
 
 #[derive(Subcommand)]
 enum Command {
@@ -65,6 +69,10 @@ enum Command {
     Export(export::ExportArgs),
     /// Import a RAW volume (C order, no header) into a store, or a subvolume of it.
     ImportRaw(import_raw::ImportRawArgs),
+    /// Raycast a view of a store with a transfer function (1D, or 2D over occlusion).
+    Render(render::RenderArgs),
+    /// Draw one inline, crossline or time slice of a stored volume.
+    Slice(render::SliceArgs),
     /// List the GPU adapters, their limits and features.
     GpuInfo(gpu_info::GpuInfoArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
@@ -99,6 +107,8 @@ pub fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::GpuInfo(a) => gpu_info::run(a),
         Command::ImportRaw(a) => import_raw::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Slice(a) => render::run_slice(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -117,6 +127,8 @@ pub fn main() -> ExitCode {
                     || c.downcast_ref::<ImportError>()
                         .is_some_and(ImportError::is_bad_input)
                     || c.downcast_ref::<import_raw::BadInput>().is_some()
+                    || c.downcast_ref::<RenderError>()
+                        .is_some_and(RenderError::is_bad_input)
                     || c.downcast_ref::<SpectrumError>()
                         .is_some_and(SpectrumError::is_bad_input)
                     || c.downcast_ref::<BrickError>()

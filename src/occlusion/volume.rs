@@ -486,7 +486,8 @@ fn compute_tile(
     let hi =
         [0, 1].map(|a| ((cols.iter().map(|c| c[a]).max().unwrap_or(0) + 1) * b).min(grid.shape[a]));
     let r = ctx.params.mask.radii;
-    let mut data = Array3::from_elem([hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]], f32::NAN);
+    let mut data =
+        super::scratch::output_filled([hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]], f32::NAN);
     let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
     let slab_bricks = ctx.slab / b;
     let mut kz = ctx.z_bricks.0;

@@ -1,0 +1,237 @@
+//! `seisocc render STORE.zarr -o view.png` and `seisocc slice STORE.zarr --inline N -o slice.png`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
+use seisocc::render::slice::{slice_png, SliceAt};
+use seisocc::render::tf::{Colormap, TransferFunction};
+use seisocc::render::{write_png, RenderError, Scene};
+
+use super::ingest::parse_size;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum RenderDevice {
+    /// The CPU reference renderer (every thread).
+    Cpu,
+    /// A GPU (not yet: the CPU renderer answers with a clear error).
+    Gpu,
+    /// The GPU when there is one, else the CPU (today: the CPU).
+    Auto,
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc render survey.zarr -o view.png
+  seisocc render survey.zarr -o view.png --tf channel.json --camera 40,30,2.0 --size 1280x720
+  seisocc render survey.zarr -o view.png --tf tf.json --stats stats.json --quality 2
+
+The transfer function (--tf, JSON) has a colour map and an opacity curve over normalised
+intensity, and optional selection polygons over (intensity, occlusion); see README.md.
+Without --tf: the seismic colour map, strong amplitudes of either polarity opaque.")]
+pub struct RenderArgs {
+    /// The store (from `seisocc ingest`).
+    pub store: PathBuf,
+    /// The PNG to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Image size WIDTHxHEIGHT.
+    #[arg(long, default_value = "800x600", value_parser = parse_wxh)]
+    pub size: (usize, usize),
+    /// Camera AZIMUTH,ELEVATION,DISTANCE (degrees, degrees, multiples of the survey's radius).
+    #[arg(long, value_parser = parse_camera, allow_hyphen_values = true)]
+    pub camera: Option<(f64, f64, f64)>,
+    /// Vertical field of view, degrees.
+    #[arg(long, default_value_t = 35.0)]
+    pub fov: f64,
+    /// The transfer function (JSON).
+    #[arg(long)]
+    pub tf: Option<PathBuf>,
+    /// The occlusion volume a TF with polygons classifies by.
+    #[arg(long, default_value = "occlusion")]
+    pub occlusion: String,
+    /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way).
+    #[arg(long, default_value_t = 1.0)]
+    pub z_scale: f64,
+    /// Level of detail: voxels up to QUALITY pixels wide (larger: coarser, faster).
+    #[arg(long, default_value_t = 1.0)]
+    pub quality: f64,
+    /// Force a level of detail.
+    #[arg(long)]
+    pub level: Option<usize>,
+    /// Samples per voxel along a ray.
+    #[arg(long, default_value_t = 2.0)]
+    pub samples_per_voxel: f64,
+    /// Bytes of decoded bricks kept (the brick cache).
+    #[arg(long, default_value = "1GiB", value_parser = parse_size)]
+    pub memory: u64,
+    /// GPU brick pool size (for --device gpu).
+    #[arg(long, value_parser = parse_size)]
+    pub vram: Option<u64>,
+    #[arg(long, value_enum, default_value_t = RenderDevice::Auto)]
+    pub device: RenderDevice,
+    /// Sample every brick, even those the TF makes transparent.
+    #[arg(long)]
+    pub no_skip: bool,
+    /// Write the frame's statistics as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats: Option<PathBuf>,
+    /// Print the statistics as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_wxh(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or("expected WIDTHxHEIGHT, e.g. 1280x720")?;
+    let (w, h) = (w.trim().parse::<usize>(), h.trim().parse::<usize>());
+    match (w, h) {
+        (Ok(w), Ok(h)) if (1..=16384).contains(&w) && (1..=16384).contains(&h) => Ok((w, h)),
+        _ => Err(format!("{s}: expected WIDTHxHEIGHT, each 1 to 16384")),
+    }
+}
+
+fn parse_camera(s: &str) -> Result<(f64, f64, f64), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{s}: {e}"))?;
+    match v.as_slice() {
+        [a, e, d] if *d > 0.0 && e.abs() <= 90.0 => Ok((*a, *e, *d)),
+        _ => Err(format!(
+            "{s}: expected AZIMUTH,ELEVATION,DISTANCE (|elevation| ≤ 90, distance > 0)"
+        )),
+    }
+}
+
+pub fn run(args: RenderArgs) -> Result<()> {
+    if matches!(args.device, RenderDevice::Gpu) {
+        return Err(RenderError::Request(
+            "--device gpu: the GPU raycaster is not built yet; use --device cpu (the reference renderer)".into(),
+        )
+        .into());
+    }
+    let tf = match &args.tf {
+        Some(p) => TransferFunction::load(p)?,
+        None => TransferFunction::default(),
+    };
+    let occlusion = tf.uses_occlusion().then_some(args.occlusion.as_str());
+    let scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
+    let mut camera = Camera {
+        fov: args.fov,
+        ..Camera::default()
+    };
+    if let Some((az, el, dist)) = args.camera {
+        (camera.azimuth, camera.elevation, camera.distance) = (az, el, dist);
+    }
+    let opts = RenderOptions {
+        width: args.size.0,
+        height: args.size.1,
+        camera,
+        quality: args.quality,
+        level: args.level,
+        samples_per_voxel: args.samples_per_voxel,
+        skip: !args.no_skip,
+        ..RenderOptions::default()
+    };
+    let (image, stats) = render_cpu(&scene, &tf.bake(), &opts)?;
+    write_png(&args.output, image.width, image.height, &image.rgb)?;
+    let json = serde_json::to_string_pretty(&stats)?;
+    if let Some(path) = &args.stats {
+        std::fs::write(path, &json).map_err(|source| RenderError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        eprintln!(
+            "rendered {}×{} at level {} on {} in {:.2} s: {} of {} bricks visible, {} loaded; {} samples taken, {} skipped",
+            image.width,
+            image.height,
+            stats.level,
+            stats.device,
+            stats.seconds,
+            stats.bricks_visible,
+            stats.bricks_total,
+            stats.bricks_loaded,
+            stats.samples_taken,
+            stats.samples_skipped
+        );
+        eprintln!("wrote {}", args.output.display());
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc slice survey.zarr --inline 1250 -o il1250.png
+  seisocc slice survey.zarr --time 1800 --array occlusion -o t1800_occ.png
+  seisocc slice survey.zarr --crossline 2100 --level 1 --tf tf.json --json -o xl.png
+
+Reads only the bricks the slice crosses. Colours come from the TF's colour map (default
+seismic) over the amplitude's 0.1..99.9 percentile range, or occlusion's 0..1.")]
+pub struct SliceArgs {
+    /// The store.
+    pub store: PathBuf,
+    /// The PNG to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// An inline number.
+    #[arg(long, conflicts_with_all = ["crossline", "time"], required_unless_present_any = ["crossline", "time"])]
+    pub inline: Option<f64>,
+    /// A crossline number.
+    #[arg(long, conflicts_with = "time")]
+    pub crossline: Option<f64>,
+    /// A time (or depth) in ms (m).
+    #[arg(long, allow_hyphen_values = true)]
+    pub time: Option<f64>,
+    /// The volume to show.
+    #[arg(long, default_value = "amplitude")]
+    pub array: String,
+    /// The level of detail.
+    #[arg(long, default_value_t = 0)]
+    pub level: usize,
+    /// A transfer function whose colour map colours the slice.
+    #[arg(long)]
+    pub tf: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run_slice(args: SliceArgs) -> Result<()> {
+    let at = match (args.inline, args.crossline, args.time) {
+        (Some(v), _, _) => SliceAt::Inline(v),
+        (_, Some(v), _) => SliceAt::Crossline(v),
+        (_, _, Some(v)) => SliceAt::Time(v),
+        _ => unreachable!("clap requires one"),
+    };
+    let map = match &args.tf {
+        Some(p) => TransferFunction::load(p)?.colormap,
+        None => Colormap::Seismic,
+    };
+    let summary = slice_png(&args.store, &args.array, at, args.level, map, &args.output)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        eprintln!(
+            "{} {:?} at level {} (index {}): {}×{} pixels, {} bricks read, {} invalid",
+            summary.array,
+            summary.at,
+            summary.level,
+            summary.index,
+            summary.width,
+            summary.height,
+            summary.bricks_read,
+            summary.invalid_pixels
+        );
+        eprintln!("wrote {}", args.output.display());
+    }
+    Ok(())
+}
