@@ -10,8 +10,9 @@
 //! The level of detail is chosen per frame: the coarsest level whose voxels are no larger than
 //! a pixel's footprint at the survey's centre × `quality`.
 
+use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use ndarray::Array3;
@@ -84,7 +85,8 @@ pub struct RenderStats {
     pub bricks_total: u64,
     /// Bricks the TF leaves any opacity in (empty-space skipping keeps the rest out).
     pub bricks_visible: u64,
-    /// Bricks decoded from the store.
+    /// Distinct bricks decoded from the store (visible ones, and the neighbours whose first
+    /// voxels their trilinear samples reach).
     pub bricks_loaded: u64,
     /// Bricks sent to a GPU (none on the CPU).
     pub bricks_uploaded: u64,
@@ -132,12 +134,19 @@ struct Level<'a> {
     grid: BrickGrid,
     level: usize,
     scene: &'a Scene,
+    /// Bricks decoded for this frame (distinct: two threads missing one brick at once both
+    /// decode it, and the cache may evict and reload).
+    loaded: &'a Mutex<HashSet<[usize; 3]>>,
 }
 
 impl Level<'_> {
     fn brick(&self, b: [usize; 3]) -> Result<Option<Arc<Array3<f32>>>, RenderError> {
         let key = (Arc::<str>::from(self.volume.name()), self.level, b);
         Ok(self.scene.cache.get_or_load(key, || {
+            self.loaded
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(b);
             self.volume
                 .read_brick(self.level, b)
                 .map(|o| o.map(Arc::new))
@@ -314,11 +323,13 @@ pub fn render_cpu(
     let corrected = tables.corrected(exponent);
     let (lo, inv) = scene.intensity_map();
 
+    let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
     let amp = Level {
         volume: &scene.amplitude,
         grid,
         level,
         scene,
+        loaded: &amp_loaded,
     };
     let occ = match &scene.occlusion {
         Some(o) if o.levels().len() > level && o.levels()[level].shape == grid.shape => Some(Level {
@@ -326,6 +337,7 @@ pub fn render_cpu(
             grid,
             level,
             scene,
+            loaded: &occ_loaded,
         }),
         Some(_) => {
             return Err(RenderError::Request(format!(
@@ -362,7 +374,6 @@ pub fn render_cpu(
     let b = grid.brick;
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
-    let loaded_before = scene.cache.stats().misses;
 
     let rows: Vec<Result<(Vec<u8>, Vec<f32>), RenderError>> = (0..opts.height)
         .into_par_iter()
@@ -497,7 +508,14 @@ pub fn render_cpu(
         level,
         bricks_total: grid.brick_count() as u64 * volumes,
         bricks_visible: visible.iter().filter(|v| **v).count() as u64 * volumes,
-        bricks_loaded: scene.cache.stats().misses - loaded_before,
+        bricks_loaded: (amp_loaded
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .len()
+            + occ_loaded
+                .into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .len()) as u64,
         bricks_uploaded: 0,
         samples_taken: taken.into_inner(),
         samples_skipped: skipped.into_inner(),

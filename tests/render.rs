@@ -1,0 +1,402 @@
+//! `seisocc render` and `seisocc slice`: skipping changes nothing, a sparse TF loads few
+//! bricks, 2D TFs over occlusion, slices equal the stored values through the colour map pixel
+//! for pixel, and bad input gets clear errors (exit code 2).
+
+mod common;
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+
+use common::{seisocc, seisocc_ok};
+use serde_json::Value;
+
+use bricks::Store;
+use seisocc::render::slice::{slice_colour, slice_range};
+use seisocc::render::tf::Colormap;
+
+fn os(s: &str) -> &OsStr {
+    OsStr::new(s)
+}
+
+/// A 128³ volume of zeros with one bright 32³ blob (value 1) filling 2×2×2 of its 16³ bricks,
+/// as a store: 512 bricks, 8 holding the blob. Visible under the TF below: those 8 and their
+/// lower neighbours, whose trilinear samples reach the blob's first voxels (27); loaded: those
+/// and the upper neighbours their samples reach (64, 12.5%).
+fn blobs(dir: &Path) -> PathBuf {
+    let n = 128usize;
+    let mut v = vec![0f32; n * n * n];
+    for i in 48..80 {
+        for j in 48..80 {
+            for k in 48..80 {
+                v[(i * n + j) * n + k] = 1.0;
+            }
+        }
+    }
+    let raw = dir.join("blobs.f32");
+    std::fs::write(
+        &raw,
+        v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>(),
+    )
+    .unwrap();
+    let zarr = dir.join("blobs.zarr");
+    seisocc_ok(&[
+        os("import-raw"),
+        raw.as_os_str(),
+        os("--dims"),
+        os("128,128,128"),
+        os("--brick"),
+        os("16"),
+        os("-o"),
+        zarr.as_os_str(),
+    ]);
+    zarr
+}
+
+fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
+    let mut args = vec![
+        os("render"),
+        zarr.as_os_str(),
+        os("-o"),
+        out.as_os_str(),
+        os("--size"),
+        os("160x120"),
+        os("--json"),
+    ];
+    args.extend(extra.iter().map(|s| os(s)));
+    let o = seisocc().args(&args).output().unwrap();
+    assert!(
+        o.status.success(),
+        "render {extra:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn png_rgb(path: &Path) -> (usize, usize, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf.truncate(info.buffer_size());
+    (info.width as usize, info.height as usize, buf)
+}
+
+#[test]
+fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = blobs(dir.path());
+    let tf = dir.path().join("bright.json");
+    std::fs::write(
+        &tf,
+        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
+    )
+    .unwrap();
+    let tf = tf.to_str().unwrap();
+    let (a, b) = (dir.path().join("skip.png"), dir.path().join("noskip.png"));
+    let skip = render(&zarr, &a, &["--tf", tf]);
+    let full = render(&zarr, &b, &["--tf", tf, "--no-skip"]);
+    let (ia, ib) = (png_rgb(&a), png_rgb(&b));
+    let worst =
+        ia.2.iter()
+            .zip(&ib.2)
+            .map(|(x, y)| x.abs_diff(*y))
+            .max()
+            .unwrap();
+    // The same samples on the same grid: the same bytes, not merely within 1/255.
+    assert_eq!(worst, 0, "skipping changed a pixel by {worst}/255");
+    // The blobs are drawn: some pixels are bright.
+    assert!(
+        ia.2.iter().filter(|&&c| c > 100).count() > 100,
+        "no blob in the picture"
+    );
+    let n = |v: &Value, k: &str| v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"));
+    assert_eq!(n(&skip, "bricks_total"), 512);
+    // 90% of the survey transparent: at most 20% of the bricks loaded.
+    assert!(n(&skip, "bricks_visible") <= 27, "{skip}");
+    assert!(
+        n(&skip, "bricks_loaded") * 5 <= n(&skip, "bricks_total"),
+        "{skip}"
+    );
+    assert!(n(&skip, "samples_skipped") > 0 && n(&full, "samples_skipped") == 0);
+    assert!(
+        n(&skip, "samples_taken") * 3 < n(&full, "samples_taken"),
+        "{skip} vs {full}"
+    );
+    assert!(n(&full, "bricks_loaded") > n(&skip, "bricks_loaded"));
+    for k in ["bricks_uploaded", "frames", "samples_taken", "level"] {
+        assert!(skip.get(k).is_some(), "{k} missing from {skip}");
+    }
+    assert!(skip["device"].as_str().unwrap().starts_with("CPU"));
+}
+
+#[test]
+fn polygons_classify_by_occlusion_and_skipping_still_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = blobs(dir.path());
+    seisocc_ok(&[os("occlusion"), zarr.as_os_str(), os("--radius"), os("2")]);
+    // High intensity and high occlusion: the blobs' interiors.
+    let tf = dir.path().join("poly.json");
+    std::fs::write(
+        &tf,
+        r#"{"polygons": [{"points": [[0.6, 0.5], [1.0, 0.5], [1.0, 1.0], [0.6, 1.0]],
+                           "color": [1.0, 0.5, 0.0], "opacity": 0.6}]}"#,
+    )
+    .unwrap();
+    let tf = tf.to_str().unwrap();
+    let (a, b) = (dir.path().join("p.png"), dir.path().join("pn.png"));
+    let skip = render(&zarr, &a, &["--tf", tf]);
+    let _ = render(&zarr, &b, &["--tf", tf, "--no-skip"]);
+    let (ia, ib) = (png_rgb(&a), png_rgb(&b));
+    assert!(ia.2 == ib.2, "skipping changed the picture");
+    // Orange pixels where the blobs are; amplitude and occlusion bricks both counted.
+    let orange = ia.2.chunks(3).filter(|p| p[0] > 120 && p[2] < 60).count();
+    assert!(orange > 50, "{orange} orange pixels");
+    assert_eq!(skip["bricks_total"].as_u64(), Some(1024), "{skip}");
+    assert!(
+        skip["bricks_loaded"].as_u64().unwrap() * 5 <= 1024,
+        "{skip}"
+    );
+}
+
+#[test]
+fn slices_are_the_stored_values_through_the_colour_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("c.sgy");
+    let zarr = dir.path().join("c.zarr");
+    seisocc_ok(&[
+        os("synth"),
+        os("channel"),
+        os("--dims"),
+        os("70,50,90"),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    seisocc_ok(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        zarr.as_os_str(),
+        os("--brick"),
+        os("16"),
+    ]);
+    seisocc_ok(&[os("occlusion"), zarr.as_os_str(), os("--radius"), os("2")]);
+    let store = Store::open_any(&zarr).unwrap();
+    let geometry = store.root_attributes().unwrap()["geometry"].clone();
+    let il0 = geometry["inlines"]["first"].as_f64().unwrap();
+    let xl0 = geometry["crosslines"]["first"].as_f64().unwrap();
+    let dt = geometry["samples"]["interval_us"].as_f64().unwrap() / 1000.0;
+    let t0 = geometry["samples"]["start"].as_f64().unwrap();
+    // (flag, value, array, level, the region read, image axes (columns, rows)).
+    let cases: Vec<(
+        &str,
+        f64,
+        &str,
+        usize,
+        [usize; 3],
+        [usize; 3],
+        (usize, usize),
+    )> = vec![
+        (
+            "--inline",
+            il0 + 33.0,
+            "amplitude",
+            0,
+            [33, 0, 0],
+            [1, 50, 90],
+            (1, 2),
+        ),
+        (
+            "--crossline",
+            xl0 + 7.0,
+            "occlusion",
+            0,
+            [0, 7, 0],
+            [70, 1, 90],
+            (0, 2),
+        ),
+        (
+            "--time",
+            t0 + 41.0 * dt,
+            "amplitude",
+            1,
+            [0, 0, 20],
+            [35, 25, 1],
+            (0, 1),
+        ),
+    ];
+    for (flag, value, array, level, start, shape, (cols, rows)) in cases {
+        let out = dir.path().join(format!("{array}{flag}.png"));
+        let o = seisocc()
+            .args([
+                os("slice"),
+                zarr.as_os_str(),
+                os(flag),
+                os(&value.to_string()),
+                os("--array"),
+                os(array),
+                os("--level"),
+                os(&level.to_string()),
+                os("--json"),
+                os("-o"),
+                out.as_os_str(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{flag}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let summary: Value = serde_json::from_slice(&o.stdout).unwrap();
+        let want = store
+            .volume(array)
+            .unwrap()
+            .read_region(level, start, shape)
+            .unwrap();
+        let range = slice_range(&store, array).unwrap();
+        let (w, h, rgb) = png_rgb(&out);
+        assert_eq!((w, h), (shape[cols], shape[rows]), "{flag}");
+        for y in 0..h {
+            for x in 0..w {
+                let mut p = [0; 3];
+                p[cols] = x;
+                p[rows] = y;
+                let c = slice_colour(want[p], range, Colormap::Seismic);
+                assert_eq!(
+                    &rgb[3 * (y * w + x)..3 * (y * w + x) + 3],
+                    &c,
+                    "{flag} pixel ({x}, {y})"
+                );
+            }
+        }
+        // Only the bricks the slice crosses: one layer of them.
+        let b = 16;
+        let crossed: usize = (0..3)
+            .map(|a| {
+                if shape[a] == 1 {
+                    1
+                } else {
+                    shape[a].div_ceil(b)
+                }
+            })
+            .product();
+        assert_eq!(
+            summary["bricks_read"].as_u64(),
+            Some(crossed as u64),
+            "{flag}: {summary}"
+        );
+    }
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = blobs(dir.path());
+    let refused = |args: &[&OsStr], needle: &str| {
+        let o = seisocc().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(needle),
+            "{args:?}: expected '{needle}' in: {err}"
+        );
+        err
+    };
+    let out = dir.path().join("x.png");
+    let syntax = dir.path().join("syntax.json");
+    std::fs::write(&syntax, "{\"opacity\": [[0, 0], [1, 1]\n").unwrap();
+    refused(
+        &[
+            os("render"),
+            zarr.as_os_str(),
+            os("-o"),
+            out.as_os_str(),
+            os("--tf"),
+            syntax.as_os_str(),
+        ],
+        "syntax.json",
+    );
+    let two = dir.path().join("two.json");
+    std::fs::write(
+        &two,
+        r#"{"polygons": [{"points": [[0.1, 0.1], [0.5, 0.5]], "color": [1, 0, 0]}]}"#,
+    )
+    .unwrap();
+    refused(
+        &[
+            os("render"),
+            zarr.as_os_str(),
+            os("-o"),
+            out.as_os_str(),
+            os("--tf"),
+            two.as_os_str(),
+        ],
+        "polygons[0].points",
+    );
+    // Polygons with no occlusion volume in the store: says how to make one.
+    let poly = dir.path().join("poly.json");
+    std::fs::write(
+        &poly,
+        r#"{"polygons": [{"points": [[0, 0], [1, 0], [1, 1]], "color": [1, 0, 0]}]}"#,
+    )
+    .unwrap();
+    refused(
+        &[
+            os("render"),
+            zarr.as_os_str(),
+            os("-o"),
+            out.as_os_str(),
+            os("--tf"),
+            poly.as_os_str(),
+        ],
+        "seisocc occlusion",
+    );
+    refused(
+        &[
+            os("slice"),
+            zarr.as_os_str(),
+            os("--inline"),
+            os("500"),
+            os("-o"),
+            out.as_os_str(),
+        ],
+        "--inline 500",
+    );
+    refused(
+        &[
+            os("slice"),
+            zarr.as_os_str(),
+            os("--time"),
+            os("-5"),
+            os("-o"),
+            out.as_os_str(),
+        ],
+        "--time",
+    );
+    refused(
+        &[
+            os("slice"),
+            zarr.as_os_str(),
+            os("--inline"),
+            os("3"),
+            os("--level"),
+            os("9"),
+            os("-o"),
+            out.as_os_str(),
+        ],
+        "--level 9",
+    );
+    refused(
+        &[
+            os("render"),
+            zarr.as_os_str(),
+            os("-o"),
+            out.as_os_str(),
+            os("--size"),
+            os("0x10"),
+        ],
+        "WIDTHxHEIGHT",
+    );
+    assert!(!out.exists(), "nothing written on bad input");
+}
