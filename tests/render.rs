@@ -188,15 +188,16 @@ fn slices_are_the_stored_values_through_the_colour_map() {
     let dt = geometry["samples"]["interval_us"].as_f64().unwrap() / 1000.0;
     let t0 = geometry["samples"]["start"].as_f64().unwrap();
     // (flag, value, array, level, the region read, image axes (columns, rows)).
-    let cases: Vec<(
-        &str,
+    type Case<'a> = (
+        &'a str,
         f64,
-        &str,
+        &'a str,
         usize,
         [usize; 3],
         [usize; 3],
         (usize, usize),
-    )> = vec![
+    );
+    let cases: Vec<Case> = vec![
         (
             "--inline",
             il0 + 33.0,

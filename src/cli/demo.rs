@@ -1,7 +1,10 @@
 //! `seisocc demo`: the whole pipeline on a built-in synthetic survey: synthesise a `channel`
 //! survey as SEG-Y, report it as `info` does, ingest it into a brick store, compute its
-//! occlusion (a seismic ramp, box mask) brick by brick, draw its occlusion spectrum, and export
-//! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y. Later stages join as they land.
+//! occlusion (a seismic ramp, box mask) brick by brick, draw its occlusion spectrum, export
+//! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y, and render: the channel
+//! isolated by a 2D TF over (intensity, occlusion), the same intensities by a 1D TF (the noise
+//! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel. Later
+//! stages join as they land.
 
 use std::path::PathBuf;
 
@@ -14,6 +17,10 @@ use seisocc::info::{survey_info, InfoOptions};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
+use seisocc::render::slice::{slice_png, SliceAt};
+use seisocc::render::tf::{Colormap, TransferFunction};
+use seisocc::render::{write_png, Scene};
 use seisocc::segy::{Endian, SampleFormat};
 use seisocc::spectrum::{self, SpectrumOptions};
 use seisocc::synth::{write_survey, SynthKind, SynthSpec};
@@ -47,13 +54,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     };
     let [ni, nx, ns] = args.dims;
     eprintln!(
-        "[1/6] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
+        "[1/7] synthesising a {ni} × {nx} × {ns} meandering-channel survey (IBM floats) -> {}",
         survey.display()
     );
     let bar = bytes_bar(ni as u64 * nx as u64 * (240 + 4 * ns as u64), "writing");
     write_survey(&survey, &spec, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    eprintln!("[2/6] reading it back: headers, geometry, statistics");
+    eprintln!("[2/7] reading it back: headers, geometry, statistics");
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "scanning");
     let report = survey_info(&survey, &InfoOptions::default(), &|n| bar.inc(n))?;
     bar.finish_and_clear();
@@ -64,7 +71,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
             .with_context(|| format!("cannot replace {}", store.display()))?;
     }
     eprintln!(
-        "[3/6] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
+        "[3/7] ingesting it into a brick store (64³ zstd bricks, LODs, statistics) -> {}",
         store.display()
     );
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "ingesting");
@@ -82,7 +89,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
 
     let radius = 4;
-    eprintln!("\n[4/6] occlusion: box mask r = {radius}, seismic ramp about the median, brick by brick (on a GPU where there is one)");
+    eprintln!("\n[4/7] occlusion: box mask r = {radius}, seismic ramp about the median, normalized boundary, brick by brick (on a GPU where there is one)");
     let job = Job {
         input: "amplitude".into(),
         name: "occlusion".into(),
@@ -93,7 +100,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
             .parse::<Mapping>()
             .expect("valid mapping"),
         mask: Mask::new(MaskShape::Box, [radius; 3]),
-        boundary: BoundaryMode::Zero,
+        // Normalized: the survey's faces keep their occlusion (with zero, they darken and a
+        // TF that selects the channel also selects the box's edges).
+        boundary: BoundaryMode::Normalized,
         algorithm: Algorithm::Auto,
         device: Device::Auto,
         vram: None,
@@ -113,7 +122,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
     let png = args.dir.join("spectrum.png");
     let csv = args.dir.join("spectrum.csv");
-    eprintln!("[5/6] occlusion spectrum -> {}", png.display());
+    eprintln!("[5/7] occlusion spectrum -> {}", png.display());
     let opened = bricks::Store::open_any(&store)?;
     let spec = spectrum::compute(&opened, &SpectrumOptions::default(), &|_| {})?;
     spectrum::render_png(&spec, &png)?;
@@ -130,7 +139,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let vdb = args.dir.join("channel.vdb");
     let occ_sgy = args.dir.join("occlusion.sgy");
     eprintln!(
-        "[6/6] export for other tools -> {} (OpenVDB: amplitude, occlusion) and {} (SEG-Y)",
+        "[6/7] export for other tools -> {} (OpenVDB: amplitude, occlusion) and {} (SEG-Y)",
         vdb.display(),
         occ_sgy.display()
     );
@@ -157,5 +166,75 @@ pub fn run(args: DemoArgs) -> Result<()> {
         s.segy.as_ref().map_or(0, |r| r.traces),
         s.bytes
     );
+    render_step(&args, &store)
+}
+
+/// The TF that isolates the channel: its intensities near the middle peak, at the low
+/// occlusion its smooth interior has under the seismic ramp (the column under the spectrum's
+/// band). Also shipped as examples/tf/channel.json.
+const CHANNEL_TF: &str = include_str!("../../examples/tf/channel.json");
+/// The same intensities classified by intensity alone.
+const CHANNEL_TF_1D: &str = include_str!("../../examples/tf/channel_1d.json");
+
+fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
+    let views = [
+        ("channel_2d.png", "channel_2d.json", CHANNEL_TF),
+        ("channel_1d.png", "channel_1d.json", CHANNEL_TF_1D),
+    ];
+    eprintln!(
+        "[7/7] render -> {} (2D TF: the channel), {} (1D TF: the same intensities, noise and all), slices",
+        args.dir.join(views[0].0).display(),
+        args.dir.join(views[1].0).display()
+    );
+    for (png, json, text) in views {
+        std::fs::write(args.dir.join(json), text)
+            .with_context(|| format!("cannot write {}", args.dir.join(json).display()))?;
+        let tf = TransferFunction::parse(text, json)?;
+        let occlusion = tf.uses_occlusion().then_some("occlusion");
+        let scene = Scene::open(store, occlusion, 1.0, 1 << 30)?;
+        let opts = RenderOptions {
+            width: 640,
+            height: 480,
+            camera: Camera {
+                azimuth: 35.0,
+                elevation: 35.0,
+                distance: 2.0,
+                ..Camera::default()
+            },
+            samples_per_voxel: 1.0,
+            ..RenderOptions::default()
+        };
+        let (image, stats) = render_cpu(&scene, &tf.bake(), &opts)?;
+        write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
+        println!(
+            "Rendered {png} ({}, TF {json}): {} of {} bricks visible, {} loaded, {:.1} M samples ({:.1} M skipped) in {:.2} s",
+            stats.device,
+            stats.bricks_visible,
+            stats.bricks_total,
+            stats.bricks_loaded,
+            stats.samples_taken as f64 / 1e6,
+            stats.samples_skipped as f64 / 1e6,
+            stats.seconds
+        );
+    }
+    // Amplitude beside occlusion on the inline through the channel's first meander.
+    let inline = 100.0 + (args.dims[0] / 2) as f64;
+    for (array, png) in [
+        ("amplitude", "inline_amplitude.png"),
+        ("occlusion", "inline_occlusion.png"),
+    ] {
+        let s = slice_png(
+            store,
+            array,
+            SliceAt::Inline(inline),
+            0,
+            Colormap::Seismic,
+            &args.dir.join(png),
+        )?;
+        println!(
+            "Slice {png}: inline {inline} of {array}, {}×{} pixels from {} bricks",
+            s.width, s.height, s.bricks_read
+        );
+    }
     Ok(())
 }

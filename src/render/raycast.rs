@@ -140,7 +140,7 @@ struct Level<'a> {
 }
 
 impl Level<'_> {
-    fn brick(&self, b: [usize; 3]) -> Result<Option<Arc<Array3<f32>>>, RenderError> {
+    fn brick(&self, b: [usize; 3]) -> Result<Brick, RenderError> {
         let key = (Arc::<str>::from(self.volume.name()), self.level, b);
         Ok(self.scene.cache.get_or_load(key, || {
             self.loaded
@@ -154,13 +154,16 @@ impl Level<'_> {
     }
 }
 
+/// A decoded brick (None: not stored, every voxel invalid).
+type Brick = Option<Arc<Array3<f32>>>;
+
 /// A row of rays' view of one volume: the brick read last (most samples stay in it) and the
 /// few others the row has crossed, so that the shared cache's lock is rarely taken.
 struct Reader<'a, 'b> {
     level: &'b Level<'a>,
     at: Option<[usize; 3]>,
-    data: Option<Arc<Array3<f32>>>,
-    seen: Vec<([usize; 3], Option<Arc<Array3<f32>>>)>,
+    data: Brick,
+    seen: Vec<([usize; 3], Brick)>,
 }
 
 /// Bricks a row keeps at hand.
@@ -375,7 +378,9 @@ pub fn render_cpu(
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
 
-    let rows: Vec<Result<(Vec<u8>, Vec<f32>), RenderError>> = (0..opts.height)
+    // Each row: its RGB bytes and opacities.
+    type Row = Result<(Vec<u8>, Vec<f32>), RenderError>;
+    let rows: Vec<Row> = (0..opts.height)
         .into_par_iter()
         .map(|py| {
             let mut rgb = vec![0u8; 3 * opts.width];
