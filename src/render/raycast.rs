@@ -108,7 +108,8 @@ pub struct Image {
     pub alpha: Vec<f32>,
 }
 
-type V3 = [f64; 3];
+/// A point or direction in world units.
+pub type V3 = [f64; 3];
 
 fn sub(a: V3, b: V3) -> V3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -273,6 +274,68 @@ impl<'a, 'b> Reader<'a, 'b> {
     }
 }
 
+/// The camera's frame in world units (x inline, y crossline, z the samples, downwards; the
+/// survey spans [0, extent) with voxel centres at (i + ½)·spacing).
+#[derive(Clone, Copy, Debug)]
+pub struct Frame {
+    pub extent: V3,
+    pub radius: f64,
+    pub eye: V3,
+    pub forward: V3,
+    pub right: V3,
+    pub up: V3,
+    /// tan(fov / 2), and width / height.
+    pub tan: f64,
+    pub aspect: f64,
+}
+
+impl Frame {
+    pub fn new(scene: &Scene, opts: &RenderOptions) -> Frame {
+        let n0 = scene.amplitude.levels()[0].shape;
+        let extent = [0, 1, 2].map(|a| n0[a] as f64 * scene.spacing[a]);
+        let centre = extent.map(|e| e / 2.0);
+        let radius = dot(extent, extent).sqrt() / 2.0;
+        let cam = opts.camera;
+        let (az, el) = (cam.azimuth.to_radians(), cam.elevation.to_radians());
+        // The camera's up is −z (the samples point down).
+        let dir_to_eye = [el.cos() * az.cos(), el.cos() * az.sin(), -el.sin()];
+        let eye = [0, 1, 2].map(|a| centre[a] + cam.distance * radius * dir_to_eye[a]);
+        let forward = norm(sub(centre, eye));
+        let mut right = cross(forward, [0.0, 0.0, -1.0]);
+        if dot(right, right) < 1e-12 {
+            // Straight down (or up): crosslines to the right.
+            right = [0.0, 1.0, 0.0];
+        }
+        let right = norm(right);
+        Frame {
+            extent,
+            radius,
+            eye,
+            forward,
+            right,
+            up: cross(right, forward),
+            tan: (cam.fov.to_radians() / 2.0).tan(),
+            aspect: opts.width as f64 / opts.height as f64,
+        }
+    }
+
+    /// The pixel (x, y, from the top left, fractional) a world point projects to, if it is in
+    /// front of the camera.
+    pub fn project(&self, p: V3, width: usize, height: usize) -> Option<(f64, f64)> {
+        let d = sub(p, self.eye);
+        let z = dot(d, self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let sx = dot(d, self.right) / z / (self.tan * self.aspect);
+        let sy = dot(d, self.up) / z / self.tan;
+        Some((
+            (sx + 1.0) / 2.0 * width as f64,
+            (1.0 - sy) / 2.0 * height as f64,
+        ))
+    }
+}
+
 /// Renders one frame on the CPU.
 pub fn render_cpu(
     scene: &Scene,
@@ -283,24 +346,18 @@ pub fn render_cpu(
     let levels = scene.amplitude.levels().to_vec();
     let n0 = levels[0].shape;
     let sp = scene.spacing;
-    let extent = [0, 1, 2].map(|a| n0[a] as f64 * sp[a]);
-    let centre = extent.map(|e| e / 2.0);
-    let radius = dot(extent, extent).sqrt() / 2.0;
+    let frame = Frame::new(scene, opts);
+    let Frame {
+        extent,
+        radius,
+        eye,
+        forward,
+        right,
+        up,
+        tan,
+        aspect,
+    } = frame;
     let cam = opts.camera;
-    let (az, el) = (cam.azimuth.to_radians(), cam.elevation.to_radians());
-    // World: x inline, y crossline, z the samples, downwards; the camera's up is −z.
-    let dir_to_eye = [el.cos() * az.cos(), el.cos() * az.sin(), -el.sin()];
-    let eye = [0, 1, 2].map(|a| centre[a] + cam.distance * radius * dir_to_eye[a]);
-    let forward = norm(sub(centre, eye));
-    let up_hint = [0.0, 0.0, -1.0];
-    let mut right = cross(forward, up_hint);
-    if dot(right, right) < 1e-12 {
-        right = [0.0, 1.0, 0.0];
-    }
-    let right = norm(right);
-    let up = cross(right, forward);
-    let tan = (cam.fov.to_radians() / 2.0).tan();
-    let aspect = opts.width as f64 / opts.height as f64;
     // LOD: a pixel's footprint at the centre's distance.
     let footprint = cam.distance * radius * 2.0 * tan / opts.height as f64;
     let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
