@@ -569,3 +569,93 @@ fn a_2d_tf_draws_the_channel_and_little_else_where_a_1d_tf_draws_noise() {
         "the 1D TF should show noise"
     );
 }
+
+#[test]
+fn mip_skips_what_cannot_raise_a_ray_and_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = blobs(dir.path());
+    let (a, b) = (dir.path().join("mip.png"), dir.path().join("mipn.png"));
+    let skip = render(&zarr, &a, &["--mode", "mip"]);
+    let full = render(&zarr, &b, &["--mode", "mip", "--no-skip"]);
+    assert!(
+        png_rgb(&a).2 == png_rgb(&b).2,
+        "MIP skipping changed the picture"
+    );
+    assert!(skip["samples_skipped"].as_u64().unwrap() > 0, "{skip}");
+    assert!(skip["samples_taken"].as_u64() < full["samples_taken"].as_u64());
+    // The blob is the brightest thing: the top of the seismic colour map (dark red).
+    let (_, _, rgb) = png_rgb(&a);
+    assert!(
+        rgb.chunks(3).any(|p| p[0] > 120 && p[1] < 60),
+        "no bright blob in the MIP"
+    );
+}
+
+#[test]
+fn the_clip_box_and_cutting_planes_draw_what_they_cut() {
+    use seisocc::render::raycast::{render_cpu, Camera, Frame, Plane, RenderOptions};
+    use seisocc::render::tf::TransferFunction;
+    use seisocc::render::Scene;
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = blobs(dir.path());
+    // A clip box away from the blob: nothing drawn, nothing decoded.
+    let tf = dir.path().join("bright.json");
+    std::fs::write(
+        &tf,
+        r#"{"colormap": "greys", "opacity": [[0.5, 0.0], [0.6, 0.5]]}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("clip.png");
+    let s = render(
+        &zarr,
+        &out,
+        &["--tf", tf.to_str().unwrap(), "--clip", "0:25,,"],
+    );
+    assert_eq!(s["bricks_loaded"].as_u64(), Some(0), "{s}");
+    let (_, _, rgb) = png_rgb(&out);
+    assert!(
+        rgb.iter().all(|&c| c < 40),
+        "the clipped view should be background only"
+    );
+    // A transparent volume cut by a time plane through the blob's middle, seen from above: the
+    // plane shows the blob's 32×32 section white on black.
+    let tf =
+        TransferFunction::parse(r#"{"colormap": "greys", "opacity": [[0.0, 0.0]]}"#, "t").unwrap();
+    let scene = Scene::open(&zarr, None, 1.0, 1 << 30).unwrap();
+    let opts = RenderOptions {
+        width: 200,
+        height: 200,
+        camera: Camera {
+            azimuth: 0.0,
+            elevation: 90.0,
+            distance: 20.0,
+            fov: 5.0,
+        },
+        level: Some(0),
+        planes: vec![Plane { axis: 2, at: 64.0 }],
+        ..RenderOptions::default()
+    };
+    let (image, _) = render_cpu(&scene, &tf.bake(), &opts).unwrap();
+    let white = image
+        .rgb
+        .chunks(3)
+        .filter(|p| p.iter().all(|&c| c > 200))
+        .count() as f64;
+    let frame = Frame::new(&scene, &opts);
+    let sp = scene.spacing;
+    let corner = |i: f64, j: f64| {
+        frame
+            .project([i * sp[0], j * sp[1], 64.5 * sp[2]], 200, 200)
+            .unwrap()
+    };
+    let (a, b) = (corner(48.0, 48.0), corner(80.0, 80.0));
+    let area = ((b.0 - a.0) * (b.1 - a.1)).abs();
+    assert!(
+        (white - area).abs() < 0.25 * area,
+        "{white} white pixels, the section projects to {area:.0}"
+    );
+    assert!(
+        image.alpha.iter().all(|&a| a == 1.0 || a == 0.0),
+        "the plane is opaque, the rest empty"
+    );
+}

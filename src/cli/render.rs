@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
-use seisocc::render::slice::{slice_png, SliceAt};
+use seisocc::region::RegionSpec;
+use seisocc::render::raycast::{render_cpu, Camera, Mode, Plane, RenderOptions};
+use seisocc::render::slice::{index_of, slice_png, SliceAt};
 use seisocc::render::tf::{Colormap, TransferFunction};
 use seisocc::render::{write_png, RenderError, Scene};
 
@@ -27,6 +28,8 @@ pub enum RenderDevice {
   seisocc render survey.zarr -o view.png
   seisocc render survey.zarr -o view.png --tf channel.json --camera 40,30,2.0 --size 1280x720
   seisocc render survey.zarr -o view.png --tf tf.json --stats stats.json --quality 2
+  seisocc render survey.zarr -o cut.png --clip 1200:1300,,500:1500 --cut time:1200 --shading
+  seisocc render survey.zarr -o mip.png --mode mip
 
 The transfer function (--tf, JSON) has a colour map and an opacity curve over normalised
 intensity, and optional selection polygons over (intensity, occlusion); see README.md.
@@ -72,6 +75,18 @@ pub struct RenderArgs {
     pub vram: Option<u64>,
     #[arg(long, value_enum, default_value_t = RenderDevice::Auto)]
     pub device: RenderDevice,
+    /// How samples become a pixel.
+    #[arg(long, value_enum, default_value_t = ModeArg::Composite)]
+    pub mode: ModeArg,
+    /// Phong shading from the amplitude's gradient (a headlight).
+    #[arg(long)]
+    pub shading: bool,
+    /// Draw only this box, in survey units (inclusive; parts may be empty).
+    #[arg(long, value_name = "IL0:IL1,XL0:XL1,T0:T1", allow_hyphen_values = true)]
+    pub clip: Option<RegionSpec>,
+    /// An opaque cutting plane: inline:N, crossline:N or time:T (repeatable).
+    #[arg(long, value_name = "AXIS:POSITION", value_parser = parse_cut)]
+    pub cut: Vec<SliceAt>,
     /// Sample every brick, even those the TF makes transparent.
     #[arg(long)]
     pub no_skip: bool,
@@ -81,6 +96,27 @@ pub struct RenderArgs {
     /// Print the statistics as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ModeArg {
+    /// Front-to-back compositing through the TF.
+    Composite,
+    /// Maximum intensity projection through the TF's colour map.
+    Mip,
+}
+
+fn parse_cut(s: &str) -> Result<SliceAt, String> {
+    let (axis, at) = s
+        .split_once(':')
+        .ok_or_else(|| format!("{s}: expected inline:N, crossline:N or time:T"))?;
+    let at: f64 = at.trim().parse().map_err(|e| format!("{s}: {e}"))?;
+    match axis.trim() {
+        "inline" | "il" => Ok(SliceAt::Inline(at)),
+        "crossline" | "xl" => Ok(SliceAt::Crossline(at)),
+        "time" | "t" | "depth" => Ok(SliceAt::Time(at)),
+        other => Err(format!("{other}: expected inline, crossline or time")),
+    }
 }
 
 fn parse_wxh(s: &str) -> Result<(usize, usize), String> {
@@ -121,6 +157,33 @@ pub fn run(args: RenderArgs) -> Result<()> {
     };
     let occlusion = tf.uses_occlusion().then_some(args.occlusion.as_str());
     let scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
+    let shape = scene.amplitude.levels()[0].shape;
+    let geometry = scene
+        .store
+        .root_attributes()?
+        .get("geometry")
+        .cloned()
+        .unwrap_or(serde_json::Value::Null);
+    let clip = match &args.clip {
+        Some(spec) => {
+            let r = spec
+                .resolve(&geometry, shape)
+                .map_err(|e| RenderError::Request(e.to_string().replace("--region", "--clip")))?;
+            Some([0, 1, 2].map(|a| [r.lo[a], r.hi[a] - 1]))
+        }
+        None => None,
+    };
+    let planes = args
+        .cut
+        .iter()
+        .map(|&at| {
+            let (axis, index) = index_of(&geometry, at, shape)?;
+            Ok(Plane {
+                axis,
+                at: index as f64,
+            })
+        })
+        .collect::<Result<Vec<_>, RenderError>>()?;
     let mut camera = Camera {
         fov: args.fov,
         ..Camera::default()
@@ -136,6 +199,13 @@ pub fn run(args: RenderArgs) -> Result<()> {
         level: args.level,
         samples_per_voxel: args.samples_per_voxel,
         skip: !args.no_skip,
+        mode: match args.mode {
+            ModeArg::Composite => Mode::Composite,
+            ModeArg::Mip => Mode::Mip,
+        },
+        shading: args.shading,
+        clip,
+        planes,
         ..RenderOptions::default()
     };
     let (image, stats) = render_cpu(&scene, &tf.bake(), &opts)?;

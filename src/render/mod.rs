@@ -5,6 +5,7 @@
 //! only the bricks its rays reach. This module owns the typed errors, the scene (the volumes,
 //! the intensity range, voxel spacing in world units, per-brick min/max) and PNG output.
 
+mod march;
 pub mod raycast;
 pub mod slice;
 pub mod tf;
@@ -28,7 +29,7 @@ pub enum RenderError {
     },
     #[error("transfer function, field `{field}`: {why}")]
     TransferFunction { field: String, why: String },
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read {
         path: String,
         #[source]
@@ -38,7 +39,7 @@ pub enum RenderError {
     Request(String),
     #[error(transparent)]
     Store(#[from] BrickError),
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {}", path.display())]
     Write {
         path: PathBuf,
         #[source]

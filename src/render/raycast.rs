@@ -12,14 +12,13 @@
 
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 use std::time::Instant;
 
-use ndarray::Array3;
 use rayon::prelude::*;
 
-use bricks::{BrickGrid, Volume};
-
+use super::march::{cross, dot, norm, sub, Level, Reader, Tracer};
+pub use super::march::{Mode, Plane, V3};
 use super::tf::Tables;
 use super::{BrickRanges, RenderError, Scene};
 
@@ -61,6 +60,13 @@ pub struct RenderOptions {
     pub samples_per_voxel: f64,
     pub skip: bool,
     pub background: [f32; 3],
+    pub mode: Mode,
+    /// Phong shading from the amplitude's gradient.
+    pub shading: bool,
+    /// Only this box of level-0 voxels, [first, last] per axis (inclusive).
+    pub clip: Option<[[usize; 2]; 3]>,
+    /// Opaque cutting planes drawn into the scene.
+    pub planes: Vec<Plane>,
 }
 
 impl Default for RenderOptions {
@@ -74,6 +80,10 @@ impl Default for RenderOptions {
             samples_per_voxel: 2.0,
             skip: true,
             background: [0.08, 0.08, 0.1],
+            mode: Mode::Composite,
+            shading: false,
+            clip: None,
+            planes: Vec::new(),
         }
     }
 }
@@ -106,172 +116,6 @@ pub struct Image {
     pub rgb: Vec<u8>,
     /// Accumulated opacity per pixel.
     pub alpha: Vec<f32>,
-}
-
-/// A point or direction in world units.
-pub type V3 = [f64; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn norm(a: V3) -> V3 {
-    let l = dot(a, a).sqrt();
-    [a[0] / l, a[1] / l, a[2] / l]
-}
-
-/// One level's bricks as the rays read them.
-struct Level<'a> {
-    volume: &'a Volume,
-    grid: BrickGrid,
-    level: usize,
-    scene: &'a Scene,
-    /// Bricks decoded for this frame (distinct: two threads missing one brick at once both
-    /// decode it, and the cache may evict and reload).
-    loaded: &'a Mutex<HashSet<[usize; 3]>>,
-}
-
-impl Level<'_> {
-    fn brick(&self, b: [usize; 3]) -> Result<Brick, RenderError> {
-        let key = (Arc::<str>::from(self.volume.name()), self.level, b);
-        Ok(self.scene.cache.get_or_load(key, || {
-            self.loaded
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .insert(b);
-            self.volume
-                .read_brick(self.level, b)
-                .map(|o| o.map(Arc::new))
-        })?)
-    }
-}
-
-/// A decoded brick (None: not stored, every voxel invalid).
-type Brick = Option<Arc<Array3<f32>>>;
-
-/// A row of rays' view of one volume: the brick read last (most samples stay in it) and the
-/// few others the row has crossed, so that the shared cache's lock is rarely taken.
-struct Reader<'a, 'b> {
-    level: &'b Level<'a>,
-    at: Option<[usize; 3]>,
-    data: Brick,
-    seen: Vec<([usize; 3], Brick)>,
-}
-
-/// Bricks a row keeps at hand.
-const SEEN: usize = 32;
-
-impl<'a, 'b> Reader<'a, 'b> {
-    fn new(level: &'b Level<'a>) -> Self {
-        Reader {
-            level,
-            at: None,
-            data: None,
-            seen: Vec::new(),
-        }
-    }
-
-    fn switch(&mut self, idx: [usize; 3]) -> Result<(), RenderError> {
-        let data = match self.seen.iter().find(|(i, _)| *i == idx) {
-            Some((_, d)) => d.clone(),
-            None => {
-                let d = self.level.brick(idx)?;
-                if self.seen.len() == SEEN {
-                    self.seen.remove(0);
-                }
-                self.seen.push((idx, d.clone()));
-                d
-            }
-        };
-        self.data = data;
-        self.at = Some(idx);
-        Ok(())
-    }
-
-    fn voxel(&mut self, p: [usize; 3]) -> Result<f32, RenderError> {
-        let b = self.level.grid.brick;
-        let idx = [p[0] / b, p[1] / b, p[2] / b];
-        if self.at != Some(idx) {
-            self.switch(idx)?;
-        }
-        Ok(match &self.data {
-            Some(d) => d[[p[0] - idx[0] * b, p[1] - idx[1] * b, p[2] - idx[2] * b]],
-            None => f32::NAN,
-        })
-    }
-
-    /// Trilinear sample at continuous voxel coordinates (voxel centres at integers); NaN when
-    /// a corner is invalid.
-    fn sample(&mut self, u: V3) -> Result<f32, RenderError> {
-        let n = self.level.grid.shape;
-        let b = self.level.grid.brick;
-        let mut base = [0usize; 3];
-        let mut f = [0f32; 3];
-        for a in 0..3 {
-            let x = u[a].clamp(0.0, (n[a] - 1) as f64);
-            // x ≥ 0: truncation is the floor (and no libm call).
-            let i = (x as usize).min(n[a].saturating_sub(2));
-            base[a] = i;
-            f[a] = if n[a] > 1 { (x - i as f64) as f32 } else { 0.0 };
-        }
-        // Most samples have all eight corners in one brick: index its voxels directly.
-        let idx = base.map(|i| i / b);
-        let inside = (0..3).all(|a| base[a] + 1 < (idx[a] + 1) * b && base[a] + 1 < n[a]);
-        if inside {
-            if self.at != Some(idx) {
-                self.switch(idx)?;
-            }
-            let Some(d) = &self.data else {
-                return Ok(f32::NAN);
-            };
-            let s = d.as_slice().expect("bricks are in standard layout");
-            let (sy, sx) = (d.shape()[2], d.shape()[1] * d.shape()[2]);
-            let o =
-                (base[0] - idx[0] * b) * sx + (base[1] - idx[1] * b) * sy + base[2] - idx[2] * b;
-            let c = [
-                s[o],
-                s[o + 1],
-                s[o + sy],
-                s[o + sy + 1],
-                s[o + sx],
-                s[o + sx + 1],
-                s[o + sx + sy],
-                s[o + sx + sy + 1],
-            ];
-            if c.iter().any(|v| !v.is_finite()) {
-                return Ok(f32::NAN);
-            }
-            let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
-            let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
-            return Ok(lerp(x0, x1, f[0]));
-        }
-        let mut c = [0f32; 8];
-        for (k, v) in c.iter_mut().enumerate() {
-            let d = [k >> 2, (k >> 1) & 1, k & 1];
-            let p = [0, 1, 2].map(|a| (base[a] + d[a]).min(n[a] - 1));
-            let w = (0..3).all(|a| d[a] == 0 || f[a] > 0.0);
-            // A corner of weight 0 (an axis of one voxel, or a sample on the last voxel) is
-            // not read.
-            *v = if w { self.voxel(p)? } else { 0.0 };
-            if !v.is_finite() {
-                return Ok(f32::NAN);
-            }
-        }
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
-        let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
-        Ok(lerp(x0, x1, f[0]))
-    }
 }
 
 /// The camera's frame in world units (x inline, y crossline, z the samples, downwards; the
@@ -430,8 +274,45 @@ pub fn render_cpu(
             tables.any_opacity(ia, io)
         })
         .collect();
-    let nb = grid.bricks();
-    let b = grid.brick;
+    // MIP: each brick's largest intensity (conservative), to skip what cannot raise a ray's.
+    let brick_max: Vec<f32> = amp_ranges
+        .ranges
+        .iter()
+        .map(|r| {
+            if r[1].is_nan() {
+                f32::NEG_INFINITY
+            } else {
+                scene.intensity(r[1])
+            }
+        })
+        .collect();
+    let n0f = n0.map(|n| n as f64);
+    let clip = match opts.clip {
+        Some(c) => [0, 1, 2].map(|a| {
+            [
+                c[a][0] as f64 * sp[a],
+                ((c[a][1] + 1) as f64).min(n0f[a]) * sp[a],
+            ]
+        }),
+        None => [0, 1, 2].map(|a| [0.0, extent[a]]),
+    };
+    let tracer = Tracer {
+        grid,
+        vs,
+        step,
+        clip,
+        planes: opts.planes.clone(),
+        spacing: sp,
+        tables: &corrected,
+        intensity: (lo, inv),
+        visible,
+        brick_max,
+        mode: opts.mode,
+        shading: opts.shading,
+        skip: opts.skip,
+        colormap: tables.colormap,
+        light: forward.map(|x| -x),
+    };
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
 
@@ -449,104 +330,14 @@ pub fn render_cpu(
                 let sx = (2.0 * (px as f64 + 0.5) / opts.width as f64 - 1.0) * tan * aspect;
                 let sy = (1.0 - 2.0 * (py as f64 + 0.5) / opts.height as f64) * tan;
                 let d = norm([0, 1, 2].map(|a| forward[a] + sx * right[a] + sy * up[a]));
-                let mut colour = [0f32; 3];
-                let mut a_acc = 0f32;
-                // The ray against the survey's box [0, extent).
-                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-                for a in 0..3 {
-                    if d[a].abs() < 1e-12 {
-                        if eye[a] < 0.0 || eye[a] >= extent[a] {
-                            t1 = -1.0;
-                        }
-                        continue;
-                    }
-                    let (ta, tb) = ((0.0 - eye[a]) / d[a], (extent[a] - eye[a]) / d[a]);
-                    t0 = t0.max(ta.min(tb));
-                    t1 = t1.min(ta.max(tb));
-                }
-                if t1 > t0 {
-                    // Samples at t0 + (k + ½)·step.
-                    let count = ((t1 - t0) / step).floor() as u64;
-                    let mut k = 0u64;
-                    while k < count {
-                        let t = t0 + (k as f64 + 0.5) * step;
-                        let w = [0, 1, 2].map(|a| eye[a] + t * d[a]);
-                        // Continuous voxel coordinates of this level (centres at integers).
-                        let u = [0, 1, 2].map(|a| w[a] / vs[a] - 0.5);
-                        let bi = [0, 1, 2].map(|a| {
-                            ((u[a].clamp(0.0, (grid.shape[a] - 1) as f64) as usize) / b)
-                                .min(nb[a] - 1)
-                        });
-                        let flat = (bi[0] * nb[1] + bi[1]) * nb[2] + bi[2];
-                        if opts.skip && !visible[flat] {
-                            // Jump to the first sample past this brick's region of u.
-                            let mut exit = f64::INFINITY;
-                            for a in 0..3 {
-                                if d[a].abs() < 1e-12 {
-                                    continue;
-                                }
-                                let lo = if bi[a] == 0 {
-                                    f64::NEG_INFINITY
-                                } else {
-                                    (bi[a] * b) as f64
-                                };
-                                let hi = if bi[a] + 1 == nb[a] {
-                                    f64::INFINITY
-                                } else {
-                                    ((bi[a] + 1) * b) as f64
-                                };
-                                let edge = if d[a] > 0.0 { hi } else { lo };
-                                if edge.is_finite() {
-                                    exit = exit.min(((edge + 0.5) * vs[a] - eye[a]) / d[a]);
-                                }
-                            }
-                            // The first sample at or past the exit (rounding that leaves it
-                            // inside lands here again and moves on by one).
-                            let next = if exit.is_finite() {
-                                (((exit - t0) / step - 0.5).ceil().max(0.0) as u64).max(k + 1)
-                            } else {
-                                count
-                            };
-                            let next = next.min(count);
-                            t_skipped += next - k;
-                            k = next;
-                            continue;
-                        }
-                        t_taken += 1;
-                        k += 1;
-                        let v = ra.sample(u)?;
-                        if !v.is_finite() {
-                            continue;
-                        }
-                        let o = match &mut ro {
-                            Some(r) => {
-                                let o = r.sample(u)?;
-                                if !o.is_finite() {
-                                    continue;
-                                }
-                                o.clamp(0.0, 1.0)
-                            }
-                            None => 0.0,
-                        };
-                        let c = corrected.lookup(((v - lo) * inv).clamp(0.0, 1.0), o);
-                        if c[3] <= 0.0 {
-                            continue;
-                        }
-                        let weight = (1.0 - a_acc) * c[3];
-                        for ch in 0..3 {
-                            colour[ch] += weight * c[ch];
-                        }
-                        a_acc += weight;
-                        if a_acc > 0.995 {
-                            break;
-                        }
-                    }
-                }
+                let ray = tracer.trace(&mut ra, ro.as_mut(), eye, d)?;
                 for ch in 0..3 {
                     rgb[3 * px + ch] =
-                        super::byte(colour[ch] + (1.0 - a_acc) * opts.background[ch]);
+                        super::byte(ray.colour[ch] + (1.0 - ray.alpha) * opts.background[ch]);
                 }
-                alpha[px] = a_acc;
+                alpha[px] = ray.alpha;
+                t_taken += ray.taken;
+                t_skipped += ray.skipped;
             }
             taken.fetch_add(t_taken, Ordering::Relaxed);
             skipped.fetch_add(t_skipped, Ordering::Relaxed);
@@ -569,7 +360,7 @@ pub fn render_cpu(
     let stats = RenderStats {
         level,
         bricks_total: grid.brick_count() as u64 * volumes,
-        bricks_visible: visible.iter().filter(|v| **v).count() as u64 * volumes,
+        bricks_visible: tracer.visible.iter().filter(|v| **v).count() as u64 * volumes,
         bricks_loaded: (amp_loaded
             .into_inner()
             .unwrap_or_else(|e| e.into_inner())

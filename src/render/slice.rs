@@ -75,8 +75,9 @@ pub fn slice_range(store: &Store, array: &str) -> Result<(f64, f64), RenderError
         })
 }
 
-/// The voxel index of a survey coordinate along `axis` (0 inline, 1 crossline, 2 samples).
-fn index_of(
+/// The level-0 voxel index of a survey coordinate, and its axis (0 inline, 1 crossline, 2
+/// samples); one outside the survey is refused naming its flag.
+pub fn index_of(
     geometry: &Value,
     at: SliceAt,
     shape0: [usize; 3],

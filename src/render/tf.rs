@@ -309,7 +309,12 @@ impl TransferFunction {
                     has + sat[o * w + i + 1] + sat[(o + 1) * w + i] - sat[o * w + i];
             }
         }
-        Tables { rgba, rows, sat }
+        Tables {
+            rgba,
+            rows,
+            sat,
+            colormap: self.colormap,
+        }
     }
 }
 
@@ -320,6 +325,8 @@ pub struct Tables {
     pub rgba: Vec<[f32; 4]>,
     pub rows: usize,
     sat: Vec<u32>,
+    /// The colour map (for MIP and cutting planes).
+    pub colormap: Colormap,
 }
 
 /// The table bin of a value in [0, 1].

@@ -1,0 +1,423 @@
+//! Marching one ray: the bricks a level is read from ([`Level`], decoded on first use through
+//! the scene's cache), a row's readers with trilinear samples ([`Reader`]), and the
+//! [`Tracer`] that walks the samples t0 + (k + ½)·step of a ray through the clip box — jumping
+//! over bricks the TF leaves transparent (or, in MIP, bricks whose maximum cannot raise the
+//! ray's), compositing front to back with optional Phong shading from central differences, and
+//! stopping at the first opaque cutting plane.
+
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+
+use ndarray::Array3;
+
+use bricks::{BrickGrid, Volume};
+
+use super::tf::Tables;
+use super::{RenderError, Scene};
+
+/// A point or direction in world units.
+pub type V3 = [f64; 3];
+
+pub(super) fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+pub(super) fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+pub(super) fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+pub(super) fn norm(a: V3) -> V3 {
+    let l = dot(a, a).sqrt();
+    [a[0] / l, a[1] / l, a[2] / l]
+}
+
+/// One level's bricks as the rays read them.
+pub(super) struct Level<'a> {
+    pub volume: &'a Volume,
+    pub grid: BrickGrid,
+    pub level: usize,
+    pub scene: &'a Scene,
+    /// Bricks decoded for this frame (distinct: two threads missing one brick at once both
+    /// decode it, and the cache may evict and reload).
+    pub loaded: &'a Mutex<HashSet<[usize; 3]>>,
+}
+
+impl Level<'_> {
+    fn brick(&self, b: [usize; 3]) -> Result<Brick, RenderError> {
+        let key = (Arc::<str>::from(self.volume.name()), self.level, b);
+        Ok(self.scene.cache.get_or_load(key, || {
+            self.loaded
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(b);
+            self.volume
+                .read_brick(self.level, b)
+                .map(|o| o.map(Arc::new))
+        })?)
+    }
+}
+
+/// A decoded brick (None: not stored, every voxel invalid).
+type Brick = Option<Arc<Array3<f32>>>;
+
+/// A row of rays' view of one volume: the brick read last (most samples stay in it) and the
+/// few others the row has crossed, so that the shared cache's lock is rarely taken.
+pub(super) struct Reader<'a, 'b> {
+    level: &'b Level<'a>,
+    at: Option<[usize; 3]>,
+    data: Brick,
+    seen: Vec<([usize; 3], Brick)>,
+}
+
+/// Bricks a row keeps at hand.
+const SEEN: usize = 32;
+
+impl<'a, 'b> Reader<'a, 'b> {
+    pub fn new(level: &'b Level<'a>) -> Self {
+        Reader {
+            level,
+            at: None,
+            data: None,
+            seen: Vec::new(),
+        }
+    }
+
+    fn switch(&mut self, idx: [usize; 3]) -> Result<(), RenderError> {
+        let data = match self.seen.iter().find(|(i, _)| *i == idx) {
+            Some((_, d)) => d.clone(),
+            None => {
+                let d = self.level.brick(idx)?;
+                if self.seen.len() == SEEN {
+                    self.seen.remove(0);
+                }
+                self.seen.push((idx, d.clone()));
+                d
+            }
+        };
+        self.data = data;
+        self.at = Some(idx);
+        Ok(())
+    }
+
+    fn voxel(&mut self, p: [usize; 3]) -> Result<f32, RenderError> {
+        let b = self.level.grid.brick;
+        let idx = [p[0] / b, p[1] / b, p[2] / b];
+        if self.at != Some(idx) {
+            self.switch(idx)?;
+        }
+        Ok(match &self.data {
+            Some(d) => d[[p[0] - idx[0] * b, p[1] - idx[1] * b, p[2] - idx[2] * b]],
+            None => f32::NAN,
+        })
+    }
+
+    /// Trilinear sample at continuous voxel coordinates (voxel centres at integers); NaN when
+    /// a corner is invalid.
+    pub fn sample(&mut self, u: V3) -> Result<f32, RenderError> {
+        let n = self.level.grid.shape;
+        let b = self.level.grid.brick;
+        let mut base = [0usize; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let x = u[a].clamp(0.0, (n[a] - 1) as f64);
+            // x ≥ 0: truncation is the floor (and no libm call).
+            let i = (x as usize).min(n[a].saturating_sub(2));
+            base[a] = i;
+            f[a] = if n[a] > 1 { (x - i as f64) as f32 } else { 0.0 };
+        }
+        // Most samples have all eight corners in one brick: index its voxels directly.
+        let idx = base.map(|i| i / b);
+        let inside = (0..3).all(|a| base[a] + 1 < (idx[a] + 1) * b && base[a] + 1 < n[a]);
+        if inside {
+            if self.at != Some(idx) {
+                self.switch(idx)?;
+            }
+            let Some(d) = &self.data else {
+                return Ok(f32::NAN);
+            };
+            let s = d.as_slice().expect("bricks are in standard layout");
+            let (sy, sx) = (d.shape()[2], d.shape()[1] * d.shape()[2]);
+            let o =
+                (base[0] - idx[0] * b) * sx + (base[1] - idx[1] * b) * sy + base[2] - idx[2] * b;
+            let c = [
+                s[o],
+                s[o + 1],
+                s[o + sy],
+                s[o + sy + 1],
+                s[o + sx],
+                s[o + sx + 1],
+                s[o + sx + sy],
+                s[o + sx + sy + 1],
+            ];
+            if c.iter().any(|v| !v.is_finite()) {
+                return Ok(f32::NAN);
+            }
+            let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+            let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
+            let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
+            return Ok(lerp(x0, x1, f[0]));
+        }
+        let mut c = [0f32; 8];
+        for (k, v) in c.iter_mut().enumerate() {
+            let d = [k >> 2, (k >> 1) & 1, k & 1];
+            let p = [0, 1, 2].map(|a| (base[a] + d[a]).min(n[a] - 1));
+            let w = (0..3).all(|a| d[a] == 0 || f[a] > 0.0);
+            // A corner of weight 0 (an axis of one voxel, or a sample on the last voxel) is
+            // not read.
+            *v = if w { self.voxel(p)? } else { 0.0 };
+            if !v.is_finite() {
+                return Ok(f32::NAN);
+            }
+        }
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
+        let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
+        Ok(lerp(x0, x1, f[0]))
+    }
+}
+
+/// How samples become a pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Front-to-back compositing of the TF's colours and opacities.
+    Composite,
+    /// Maximum intensity projection: the largest intensity along the ray, through the colour
+    /// map (samples the TF makes transparent included; invalid ones not).
+    Mip,
+}
+
+/// An opaque cutting plane: `axis` (0 inline, 1 crossline, 2 samples) at a level-0 voxel
+/// coordinate (voxel centres at integers).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Plane {
+    pub axis: usize,
+    pub at: f64,
+}
+
+/// What a ray gives.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Traced {
+    pub colour: [f32; 3],
+    pub alpha: f32,
+    pub taken: u64,
+    pub skipped: u64,
+}
+
+/// Everything a frame's rays share.
+pub(super) struct Tracer<'a> {
+    pub grid: BrickGrid,
+    /// World size of a voxel of this level, per axis.
+    pub vs: V3,
+    pub step: f64,
+    /// The clip box in world units: [lo, hi) per axis.
+    pub clip: [[f64; 2]; 3],
+    pub planes: Vec<Plane>,
+    /// World size of a level-0 voxel, per axis (planes are in level-0 voxels).
+    pub spacing: V3,
+    /// The TF, opacities corrected for the step.
+    pub tables: &'a Tables,
+    pub intensity: (f32, f32),
+    pub visible: Vec<bool>,
+    /// MIP: each brick's largest intensity (conservative, as `visible`).
+    pub brick_max: Vec<f32>,
+    pub mode: Mode,
+    pub shading: bool,
+    pub skip: bool,
+    pub colormap: super::tf::Colormap,
+    /// The light: a headlight, along −(view direction).
+    pub light: V3,
+}
+
+impl Tracer<'_> {
+    fn intensity(&self, v: f32) -> f32 {
+        ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
+    }
+
+    /// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
+    fn brick_of(&self, u: V3) -> ([usize; 3], usize) {
+        let (b, nb) = (self.grid.brick, self.grid.bricks());
+        let bi = [0, 1, 2].map(|a| {
+            ((u[a].clamp(0.0, (self.grid.shape[a] - 1) as f64) as usize) / b).min(nb[a] - 1)
+        });
+        (bi, (bi[0] * nb[1] + bi[1]) * nb[2] + bi[2])
+    }
+
+    /// The ray parameter at which it leaves brick `bi`'s region of samples.
+    fn exit(&self, bi: [usize; 3], eye: V3, d: V3) -> f64 {
+        let (b, nb) = (self.grid.brick, self.grid.bricks());
+        let mut exit = f64::INFINITY;
+        for a in 0..3 {
+            if d[a].abs() < 1e-12 {
+                continue;
+            }
+            let edge = if d[a] > 0.0 {
+                (bi[a] + 1 < nb[a]).then(|| ((bi[a] + 1) * b) as f64)
+            } else {
+                (bi[a] > 0).then(|| (bi[a] * b) as f64)
+            };
+            if let Some(edge) = edge {
+                exit = exit.min(((edge + 0.5) * self.vs[a] - eye[a]) / d[a]);
+            }
+        }
+        exit
+    }
+
+    /// Continuous voxel coordinates (of this level) of a world point.
+    fn voxel_of(&self, w: V3) -> V3 {
+        [0, 1, 2].map(|a| w[a] / self.vs[a] - 0.5)
+    }
+
+    /// The unit gradient of the amplitude at u (central differences), or None where it is
+    /// flat or invalid.
+    fn normal(&self, r: &mut Reader, u: V3) -> Result<Option<V3>, RenderError> {
+        let mut g = [0.0; 3];
+        for a in 0..3 {
+            let (mut lo, mut hi) = (u, u);
+            lo[a] -= 1.0;
+            hi[a] += 1.0;
+            let (l, h) = (r.sample(lo)?, r.sample(hi)?);
+            if !(l.is_finite() && h.is_finite()) {
+                return Ok(None);
+            }
+            g[a] = (h - l) as f64 / (2.0 * self.vs[a]);
+        }
+        let len = dot(g, g).sqrt();
+        Ok((len > 0.0).then(|| g.map(|x| x / len)))
+    }
+
+    /// Traces one ray from `eye` along unit `d`.
+    pub fn trace(
+        &self,
+        ra: &mut Reader,
+        mut ro: Option<&mut Reader>,
+        eye: V3,
+        d: V3,
+    ) -> Result<Traced, RenderError> {
+        let mut out = Traced::default();
+        // The ray against the clip box.
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            let [lo, hi] = self.clip[a];
+            if d[a].abs() < 1e-12 {
+                if eye[a] < lo || eye[a] >= hi {
+                    return Ok(out);
+                }
+                continue;
+            }
+            let (ta, tb) = ((lo - eye[a]) / d[a], (hi - eye[a]) / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        if t1 <= t0 {
+            return Ok(out);
+        }
+        // The first cutting plane the ray meets inside the box ends it.
+        let plane = self
+            .planes
+            .iter()
+            .filter_map(|p| {
+                let w = (p.at + 0.5) * self.spacing[p.axis];
+                let t = (w - eye[p.axis]) / d[p.axis];
+                (d[p.axis].abs() > 1e-12 && t >= t0 && t < t1).then_some(t)
+            })
+            .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.min(t))));
+        let t_end = plane.unwrap_or(t1);
+        let count = ((t_end - t0) / self.step).floor().max(0.0) as u64;
+        let mut best = f32::NEG_INFINITY;
+        let mut k = 0u64;
+        while k < count {
+            let t = t0 + (k as f64 + 0.5) * self.step;
+            let u = self.voxel_of([0, 1, 2].map(|a| eye[a] + t * d[a]));
+            let (bi, flat) = self.brick_of(u);
+            let skippable = match self.mode {
+                Mode::Composite => !self.visible[flat],
+                Mode::Mip => self.brick_max[flat] <= best,
+            };
+            if self.skip && skippable {
+                // The first sample at or past the exit (rounding that leaves it inside lands
+                // here again and moves on by one).
+                let exit = self.exit(bi, eye, d);
+                let next = if exit.is_finite() {
+                    (((exit - t0) / self.step - 0.5).ceil().max(0.0) as u64).max(k + 1)
+                } else {
+                    count
+                }
+                .min(count);
+                out.skipped += next - k;
+                k = next;
+                continue;
+            }
+            out.taken += 1;
+            k += 1;
+            let v = ra.sample(u)?;
+            if !v.is_finite() {
+                continue;
+            }
+            let i = self.intensity(v);
+            if self.mode == Mode::Mip {
+                best = best.max(i);
+                continue;
+            }
+            let o = match ro.as_deref_mut() {
+                Some(r) => {
+                    let o = r.sample(u)?;
+                    if !o.is_finite() {
+                        continue;
+                    }
+                    o.clamp(0.0, 1.0)
+                }
+                None => 0.0,
+            };
+            let mut c = self.tables.lookup(i, o);
+            if c[3] <= 0.0 {
+                continue;
+            }
+            if self.shading {
+                if let Some(n) = self.normal(ra, u)? {
+                    // Two-sided Phong with a headlight: ambient, diffuse, specular.
+                    let nl = dot(n, self.light).abs() as f32;
+                    let f = 0.3 + 0.7 * nl;
+                    let spec = 0.25 * nl.powi(24);
+                    for ch in c.iter_mut().take(3) {
+                        *ch = (*ch * f + spec).min(1.0);
+                    }
+                }
+            }
+            let weight = (1.0 - out.alpha) * c[3];
+            for ch in 0..3 {
+                out.colour[ch] += weight * c[ch];
+            }
+            out.alpha += weight;
+            if out.alpha > 0.995 {
+                return Ok(out);
+            }
+        }
+        if self.mode == Mode::Mip {
+            if best.is_finite() {
+                out.colour = self.colormap.rgb(best as f64).map(|c| c as f32);
+                out.alpha = 1.0;
+            }
+            return Ok(out);
+        }
+        // The cutting plane, opaque, coloured by its amplitude.
+        if let Some(t) = plane {
+            let u = self.voxel_of([0, 1, 2].map(|a| eye[a] + t * d[a]));
+            let v = ra.sample(u)?;
+            if v.is_finite() {
+                let c = self.colormap.rgb(self.intensity(v) as f64);
+                let weight = 1.0 - out.alpha;
+                for ch in 0..3 {
+                    out.colour[ch] += weight * c[ch] as f32;
+                }
+                out.alpha = 1.0;
+            }
+        }
+        Ok(out)
+    }
+}
