@@ -390,8 +390,8 @@ impl Tracer<'_> {
                 }
             }
             let weight = (1.0 - out.alpha) * c[3];
-            for ch in 0..3 {
-                out.colour[ch] += weight * c[ch];
+            for (o, c) in out.colour.iter_mut().zip(c) {
+                *o += weight * c;
             }
             out.alpha += weight;
             if out.alpha > 0.995 {
@@ -412,8 +412,8 @@ impl Tracer<'_> {
             if v.is_finite() {
                 let c = self.colormap.rgb(self.intensity(v) as f64);
                 let weight = 1.0 - out.alpha;
-                for ch in 0..3 {
-                    out.colour[ch] += weight * c[ch] as f32;
+                for (o, c) in out.colour.iter_mut().zip(c) {
+                    *o += weight * c as f32;
                 }
                 out.alpha = 1.0;
             }
