@@ -233,19 +233,17 @@ fn non_box_masks_are_refused_clearly() {
         origin: [0; 3],
         volume: [8, 8, 8],
     };
-    match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
-        Err(GpuError::Unsupported(why)) => assert!(why.contains("Ellipsoid"), "{why}"),
-        other => panic!("expected a refusal, got {other:?}"),
-    }
     // The cached sweep's inexact accumulators are for the accuracy bench, on the CPU.
-    let p = with(
+    let f32_cached = with(
         &params(boxm([2, 2, 2]), -1.0, 1.0),
         BOUNDARIES[0],
         Algorithm::Cached(Accumulator::F32),
     );
-    match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
-        Err(GpuError::Unsupported(why)) => assert!(why.contains("F32"), "{why}"),
-        other => panic!("expected a refusal, got {other:?}"),
+    for (p, named) in [(p, "Ellipsoid"), (f32_cached, "F32")] {
+        match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
+            Err(GpuError::Unsupported(why)) => assert!(why.contains(named), "{why}"),
+            other => panic!("expected a refusal naming {named}, got {other:?}"),
+        }
     }
 }
 

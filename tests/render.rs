@@ -305,52 +305,34 @@ fn bad_input_is_refused_naming_the_field() {
         err
     };
     let out = dir.path().join("x.png");
-    let syntax = dir.path().join("syntax.json");
-    std::fs::write(&syntax, "{\"opacity\": [[0, 0], [1, 1]\n").unwrap();
-    refused(
-        &[
+    // A TF file written, then refused by `render` with `needle` in the message.
+    let bad_tf = |name: &str, text: &str, needle: &str| {
+        let file = dir.path().join(name);
+        std::fs::write(&file, text).unwrap();
+        let args = [
             os("render"),
             zarr.as_os_str(),
             os("-o"),
             out.as_os_str(),
             os("--tf"),
-            syntax.as_os_str(),
-        ],
+            file.as_os_str(),
+        ];
+        refused(&args, needle);
+    };
+    bad_tf(
+        "syntax.json",
+        "{\"opacity\": [[0, 0], [1, 1]\n",
         "syntax.json",
     );
-    let two = dir.path().join("two.json");
-    std::fs::write(
-        &two,
+    bad_tf(
+        "two.json",
         r#"{"polygons": [{"points": [[0.1, 0.1], [0.5, 0.5]], "color": [1, 0, 0]}]}"#,
-    )
-    .unwrap();
-    refused(
-        &[
-            os("render"),
-            zarr.as_os_str(),
-            os("-o"),
-            out.as_os_str(),
-            os("--tf"),
-            two.as_os_str(),
-        ],
         "polygons[0].points",
     );
     // Polygons with no occlusion volume in the store: says how to make one.
-    let poly = dir.path().join("poly.json");
-    std::fs::write(
-        &poly,
+    bad_tf(
+        "poly.json",
         r#"{"polygons": [{"points": [[0, 0], [1, 0], [1, 1]], "color": [1, 0, 0]}]}"#,
-    )
-    .unwrap();
-    refused(
-        &[
-            os("render"),
-            zarr.as_os_str(),
-            os("-o"),
-            out.as_os_str(),
-            os("--tf"),
-            poly.as_os_str(),
-        ],
         "seisocc occlusion",
     );
     refused(
