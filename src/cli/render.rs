@@ -70,9 +70,6 @@ pub struct RenderArgs {
     /// Bytes of decoded bricks kept (the brick cache).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
-    /// GPU brick pool size (for --device gpu).
-    #[arg(long, value_parser = parse_size)]
-    pub vram: Option<u64>,
     #[arg(long, value_enum, default_value_t = RenderDevice::Auto)]
     pub device: RenderDevice,
     /// How samples become a pixel.
