@@ -7,8 +7,8 @@
 //! transparent, so skipping never changes the picture. Bricks are decoded only when a ray
 //! samples them (through the scene's LRU cache), so a sparse TF loads few.
 //!
-//! The level of detail is chosen per frame: the coarsest level whose voxels are no larger than
-//! a pixel's footprint at the survey's centre × `quality`.
+//! The level of detail is chosen per frame: the coarsest level whose voxels, along their
+//! longest side, are no larger than a pixel's footprint at the survey's centre × `quality`.
 
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -205,10 +205,13 @@ pub fn render_cpu(
     // LOD: a pixel's footprint at the centre's distance.
     let footprint = cam.distance * radius * 2.0 * tan / opts.height as f64;
     let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
+    // A voxel is "no larger than the footprint" along its longest side (the samples are often
+    // several times finer than the traces).
+    let vmax = sp.iter().copied().fold(0.0, f64::max);
     let level = opts.level.unwrap_or_else(|| {
         (0..levels.len())
             .rev()
-            .find(|&k| vmin * (1u64 << k) as f64 <= footprint * opts.quality)
+            .find(|&k| vmax * (1u64 << k) as f64 <= footprint * opts.quality)
             .unwrap_or(0)
     });
     if level >= levels.len() {
