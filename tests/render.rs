@@ -641,3 +641,161 @@ fn the_clip_box_and_cutting_planes_draw_what_they_cut() {
         "the plane is opaque, the rest empty"
     );
 }
+
+#[test]
+fn occlusion_on_demand_computes_only_what_rays_reach_and_matches_the_precomputed_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("c.sgy");
+    let zarr = dir.path().join("c.zarr");
+    seisocc_ok(&[
+        os("synth"),
+        os("channel"),
+        os("--dims"),
+        os("96,96,128"),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    seisocc_ok(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        zarr.as_os_str(),
+        os("--brick"),
+        os("16"),
+    ]);
+    let tf = common::repo_root().join("examples/tf/channel.json");
+    let tf = tf.to_str().unwrap();
+    // Part of the survey (inlines 100..119 of 100..195): the rays reach only its bricks.
+    let view = [
+        "--tf",
+        tf,
+        "--level",
+        "0",
+        "--clip",
+        "100:119,,",
+        "--camera",
+        "35,40,1.8",
+    ];
+    let demand = [
+        "--occlusion",
+        "ondemand",
+        "--occlusion-radius",
+        "3",
+        "--occlusion-mapping",
+        "seismic-ramp:0.02,0.3",
+        "--occlusion-normalized",
+    ];
+    let first = render(
+        &zarr,
+        &dir.path().join("a.png"),
+        &[&view[..], &demand[..]].concat(),
+    );
+    let od = &first["occlusion_on_demand"];
+    let n = |v: &Value| v.as_u64().unwrap();
+    let total = 6 * 6 * 8;
+    assert!(
+        n(&od["bricks_reached"]) > 0 && n(&od["bricks_reached"]) < total / 2,
+        "{first}"
+    );
+    assert_eq!(
+        n(&od["bricks_computed"]),
+        n(&od["bricks_reached"]),
+        "{first}"
+    );
+    // The store holds them as a partial volume, which other commands refuse.
+    let store = Store::open_any(&zarr).unwrap();
+    let attrs = store.volume("ondemand").unwrap().attributes().clone();
+    assert_eq!(attrs["state"], "partial");
+    assert_eq!(
+        attrs["on_demand"]["computed"].as_array().unwrap().len() as u64,
+        n(&od["bricks_computed"])
+    );
+    let o = seisocc()
+        .args([
+            os("export"),
+            zarr.as_os_str(),
+            os("--format"),
+            os("raw"),
+            os("--arrays"),
+            os("ondemand"),
+            os("-o"),
+            dir.path().join("x.raw").as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("partial"));
+    // Again: nothing new to compute, the same picture.
+    let again = render(
+        &zarr,
+        &dir.path().join("b.png"),
+        &[&view[..], &demand[..]].concat(),
+    );
+    assert_eq!(
+        n(&again["occlusion_on_demand"]["bricks_computed"]),
+        0,
+        "{again}"
+    );
+    assert!(png_rgb(&dir.path().join("a.png")).2 == png_rgb(&dir.path().join("b.png")).2);
+    // The same picture as from occlusion computed over the whole survey first.
+    seisocc_ok(&[
+        os("occlusion"),
+        zarr.as_os_str(),
+        os("--radius"),
+        os("3"),
+        os("--mapping"),
+        os("seismic-ramp:0.02,0.3"),
+        os("--boundary"),
+        os("normalized"),
+        os("--name"),
+        os("full"),
+    ]);
+    let _ = render(
+        &zarr,
+        &dir.path().join("c.png"),
+        &[&view[..], &["--occlusion", "full"][..]].concat(),
+    );
+    let (a, c) = (
+        png_rgb(&dir.path().join("a.png")),
+        png_rgb(&dir.path().join("c.png")),
+    );
+    assert!(
+        a.2 == c.2,
+        "on demand differs from the precomputed occlusion"
+    );
+    assert!(
+        a.2.chunks(3).filter(|p| p[0] > 150 && p[2] < 80).count() > 50,
+        "the channel is drawn"
+    );
+    // Other parameters under the same name are refused.
+    let o = seisocc()
+        .args(
+            [
+                "render",
+                zarr.to_str().unwrap(),
+                "-o",
+                dir.path().join("d.png").to_str().unwrap(),
+                "--tf",
+                tf,
+                "--occlusion",
+                "ondemand",
+                "--occlusion-radius",
+                "5",
+            ]
+            .map(os),
+        )
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("other parameters"));
+}

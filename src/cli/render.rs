@@ -5,8 +5,13 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use seisocc::occlusion::volume::{Device, Job};
+use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::region::RegionSpec;
-use seisocc::render::raycast::{render_cpu, Camera, Mode, Plane, RenderOptions};
+use seisocc::render::ondemand::OnDemand;
+use seisocc::render::raycast::{
+    bricks_reached, frame_level, render_cpu, Camera, Mode, Plane, RenderOptions,
+};
 use seisocc::render::slice::{index_of, slice_png, SliceAt};
 use seisocc::render::tf::{Colormap, TransferFunction};
 use seisocc::render::{write_png, RenderError, Scene};
@@ -55,6 +60,16 @@ pub struct RenderArgs {
     /// The occlusion volume a TF with polygons classifies by.
     #[arg(long, default_value = "occlusion")]
     pub occlusion: String,
+    /// Occlusion on demand: a box of this radius, computed only for the bricks the rays reach
+    /// (and kept in the store, as a partial volume, for the next picture).
+    #[arg(long, value_name = "R")]
+    pub occlusion_radius: Option<usize>,
+    /// On demand: the visibility mapping (as `seisocc occlusion --mapping`).
+    #[arg(long, default_value = "linear")]
+    pub occlusion_mapping: String,
+    /// On demand: normalize at the survey's faces (as `seisocc occlusion --boundary normalized`).
+    #[arg(long)]
+    pub occlusion_normalized: bool,
     /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way).
     #[arg(long, default_value_t = 1.0)]
     pub z_scale: f64,
@@ -152,8 +167,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
         Some(p) => TransferFunction::load(p)?,
         None => TransferFunction::default(),
     };
-    let occlusion = tf.uses_occlusion().then_some(args.occlusion.as_str());
-    let scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
+    let on_demand = tf.uses_occlusion() && args.occlusion_radius.is_some();
+    let occlusion = (tf.uses_occlusion() && !on_demand).then_some(args.occlusion.as_str());
+    let mut scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
     let shape = scene.amplitude.levels()[0].shape;
     let geometry = scene
         .store
@@ -205,7 +221,60 @@ pub fn run(args: RenderArgs) -> Result<()> {
         planes,
         ..RenderOptions::default()
     };
-    let (image, stats) = render_cpu(&scene, &tf.bake(), &opts)?;
+    let tables = tf.bake();
+    let mut demand = None;
+    if let (true, Some(radius)) = (on_demand, args.occlusion_radius) {
+        let mapping: Mapping = args
+            .occlusion_mapping
+            .parse()
+            .map_err(|e: seisocc::occlusion::MappingError| RenderError::Request(e.to_string()))?;
+        let job = Job {
+            input: "amplitude".into(),
+            name: args.occlusion.clone(),
+            level: frame_level(&scene, &opts),
+            region: None,
+            range: None,
+            mapping,
+            mask: Mask::new(MaskShape::Box, [radius; 3]),
+            boundary: if args.occlusion_normalized {
+                BoundaryMode::Normalized
+            } else {
+                BoundaryMode::Zero
+            },
+            algorithm: Algorithm::Auto,
+            memory: args.memory,
+            zstd_level: 1,
+            overwrite: false,
+            device: Device::Cpu,
+            vram: None,
+        };
+        match OnDemand::open(&args.store, &job)? {
+            // A complete volume with these parameters: render from it.
+            None => {
+                scene = Scene::open(
+                    &args.store,
+                    Some(&args.occlusion),
+                    args.z_scale,
+                    args.memory as usize,
+                )?
+            }
+            Some(mut od) => {
+                let (_, reached) = bricks_reached(&scene, &tables, &opts)?;
+                let computed = od.ensure(&reached)?;
+                scene.occlusion = Some(od.volume()?);
+                scene.occlusion_ranges = Some(od.ranges());
+                demand = Some((reached.len(), computed, od.computed()));
+            }
+        }
+    }
+    let (image, mut stats) = render_cpu(&scene, &tables, &opts)?;
+    if let Some((reached, computed, held)) = demand {
+        stats.occlusion_on_demand = Some(seisocc::render::raycast::OnDemandStats {
+            bricks_reached: reached as u64,
+            bricks_computed: computed,
+            bricks_held: held as u64,
+        });
+    }
     write_png(&args.output, image.width, image.height, &image.rgb)?;
     let json = serde_json::to_string_pretty(&stats)?;
     if let Some(path) = &args.stats {

@@ -126,7 +126,12 @@ impl Layer {
                 return Err(refused(path, format!("--arrays {name}: no occlusion volume '{occlusion}' (run `seisocc occlusion` first)")));
             }
             let occ = store.volume(occlusion)?;
-            if occ.attributes().get("state").and_then(|s| s.as_str()) == Some("computing") {
+            if occ
+                .attributes()
+                .get("state")
+                .and_then(|s| s.as_str())
+                .is_some_and(|s| s != "complete")
+            {
                 return Err(refused(path, format!("'{occlusion}' is not complete: compute it again before exporting its visibility")));
             }
             let record = &occ.attributes()["occlusion"];
@@ -155,8 +160,10 @@ impl Layer {
             let known = volume_names(store);
             return Err(refused(path, format!("--arrays: no array '{name}' in the store (it holds: {}; and visibility, from an occlusion volume)", known.join(", "))));
         };
-        if volume.attributes().get("state").and_then(|s| s.as_str()) == Some("computing") {
-            return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again")));
+        match volume.attributes().get("state").and_then(|s| s.as_str()) {
+            Some("partial") => return Err(refused(path, format!("'{name}' is partial (occlusion computed on demand by `seisocc render` for what a picture needed): compute it whole with `seisocc occlusion --overwrite`"))),
+            Some(s) if s != "complete" => return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again"))),
+            _ => {}
         }
         Ok(Layer {
             name: name.to_string(),

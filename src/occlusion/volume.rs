@@ -164,6 +164,57 @@ fn refused(path: &Path, problem: impl Into<String>) -> OcclusionError {
     }
 }
 
+/// The kernel parameters of `job` at its level: the range (given, or the input's stored
+/// percentiles), the mapping resolved about the median and scaled to the level, the mask at
+/// the level. Also the mask and the range. What `run` computes with, and occlusion on demand.
+pub fn resolve(store: &Store, job: &Job) -> Result<(Params, Mask, (f64, f64)), OcclusionError> {
+    let k = job.level;
+    let (lo, hi, median) = match job.range {
+        Some((lo, hi)) => (lo, hi, None),
+        None => stored_range(store, &job.input).ok_or_else(|| {
+            refused(
+                store.path(),
+                format!(
+                    "'{}' has no histogram to take the range from: give --range LO:HI",
+                    job.input
+                ),
+            )
+        })?,
+    };
+    let norm = Normalisation { lo, hi };
+    let median = median.map(|m| norm.apply(m));
+    let mask = mask_at_level(&job.mask, k);
+    let params = Params {
+        norm,
+        mapping: job.mapping.clone().resolved(median).at_level(k),
+        mask,
+        boundary: job.boundary,
+        algorithm: job.algorithm,
+    };
+    Ok((params, mask, (lo, hi)))
+}
+
+/// What `run` records in the output's `occlusion` attribute (and occlusion on demand too).
+pub fn record(
+    job: &Job,
+    params: &Params,
+    mask: &Mask,
+    range: (f64, f64),
+) -> Result<Value, OcclusionError> {
+    Ok(json!({
+        "input": job.input,
+        "range": [range.0, range.1],
+        "mapping": params.mapping.describe(),
+        "mask": mask,
+        "mask_level0": job.mask,
+        "boundary": job.boundary,
+        "algorithm": params.resolved_algorithm()?.name(),
+        "level": job.level,
+        "region": Value::Null,
+        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact)",
+    }))
+}
+
 /// Computes `job` on the store at `path`. `progress` receives output voxels as they finish.
 pub fn run(
     path: &Path,
@@ -188,28 +239,7 @@ pub fn run(
             ),
         ));
     }
-    let (lo, hi, median) = match job.range {
-        Some((lo, hi)) => (lo, hi, None),
-        None => stored_range(&store, &job.input).ok_or_else(|| {
-            refused(
-                path,
-                format!(
-                    "'{}' has no histogram to take the range from: give --range LO:HI",
-                    job.input
-                ),
-            )
-        })?,
-    };
-    let norm = Normalisation { lo, hi };
-    let median = median.map(|m| norm.apply(m));
-    let mask = mask_at_level(&job.mask, k);
-    let params = Params {
-        norm,
-        mapping: job.mapping.clone().resolved(median).at_level(k),
-        mask,
-        boundary: job.boundary,
-        algorithm: job.algorithm,
-    };
+    let (params, mask, (lo, hi)) = resolve(&store, job)?;
     let algorithm = params.resolved_algorithm()?;
     let grid = levels[k];
     let region = match &job.region {
@@ -244,18 +274,8 @@ pub fn run(
         }
         store.remove_volume(&job.name)?;
     }
-    let record = json!({
-        "input": job.input,
-        "range": [lo, hi],
-        "mapping": params.mapping.describe(),
-        "mask": mask,
-        "mask_level0": job.mask,
-        "boundary": job.boundary,
-        "algorithm": algorithm.name(),
-        "level": k,
-        "region": region,
-        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact)",
-    });
+    let mut record = record(job, &params, &mask, (lo, hi))?;
+    record["region"] = json!(region);
     let mut attrs = Map::new();
     attrs.insert("occlusion".into(), record.clone());
     attrs.insert("base_level".into(), json!(k));

@@ -248,6 +248,21 @@ impl Tracer<'_> {
         (bi, (bi[0] * nb[1] + bi[1]) * nb[2] + bi[2])
     }
 
+    /// Adds the bricks holding the corners a trilinear sample at u reads (as [`Reader::sample`]
+    /// picks them).
+    fn corner_bricks(&self, u: V3, out: &mut HashSet<[usize; 3]>) {
+        let (n, b) = (self.grid.shape, self.grid.brick);
+        let mut axes = [[0usize; 2]; 3];
+        for a in 0..3 {
+            let x = u[a].clamp(0.0, (n[a] - 1) as f64);
+            let i = (x as usize).min(n[a].saturating_sub(2));
+            axes[a] = [i / b, (i + 1).min(n[a] - 1) / b];
+        }
+        for c in 0..8 {
+            out.insert([0, 1, 2].map(|a| axes[a][(c >> (2 - a)) & 1]));
+        }
+    }
+
     /// The ray parameter at which it leaves brick `bi`'s region of samples.
     fn exit(&self, bi: [usize; 3], eye: V3, d: V3) -> f64 {
         let (b, nb) = (self.grid.brick, self.grid.bricks());
@@ -298,6 +313,7 @@ impl Tracer<'_> {
         mut ro: Option<&mut Reader>,
         eye: V3,
         d: V3,
+        mut record: Option<&mut HashSet<[usize; 3]>>,
     ) -> Result<Traced, RenderError> {
         let mut out = Traced::default();
         // The ray against the clip box.
@@ -355,6 +371,11 @@ impl Tracer<'_> {
             }
             out.taken += 1;
             k += 1;
+            if let Some(r) = record.as_deref_mut() {
+                // The bricks of the sample's eight corners; nothing composited.
+                self.corner_bricks(u, r);
+                continue;
+            }
             let v = ra.sample(u)?;
             if !v.is_finite() {
                 continue;

@@ -6,6 +6,7 @@
 //! the intensity range, voxel spacing in world units, per-brick min/max) and PNG output.
 
 mod march;
+pub mod ondemand;
 pub mod raycast;
 pub mod slice;
 pub mod tf;
@@ -94,6 +95,12 @@ impl BrickRanges {
                 }
             })
             .collect();
+        Ok(BrickRanges::from_own(n, &own))
+    }
+
+    /// From each brick's own (min, max) (NaN: nothing valid), joined with its upper neighbours'.
+    pub fn from_own(n: [usize; 3], own: &[[f32; 2]]) -> BrickRanges {
+        let count: usize = n.iter().product();
         let at = |i: usize, j: usize, k: usize| (i * n[1] + j) * n[2] + k;
         let mut ranges = vec![[f32::NAN; 2]; count];
         for i in 0..n[0] {
@@ -115,7 +122,7 @@ impl BrickRanges {
                 }
             }
         }
-        Ok(BrickRanges { bricks: n, ranges })
+        BrickRanges { bricks: n, ranges }
     }
 }
 
@@ -128,6 +135,9 @@ pub struct Scene {
     /// Amplitudes mapped to intensity 0..1: the occlusion's recorded range, else the stored
     /// 0.1 / 99.9 percentiles.
     pub range: (f64, f64),
+    /// The occlusion bricks' own (min, max) at the render level when they are not in the store's
+    /// statistics (occlusion on demand).
+    pub occlusion_ranges: Option<Vec<[f32; 2]>>,
     /// World size (metres; samples: milliseconds × z-scale) of a level-0 voxel per axis.
     pub spacing: [f64; 3],
     pub cache: Arc<BrickCache>,
@@ -144,12 +154,22 @@ impl Scene {
         let store = Store::open_any(path)?;
         let amplitude = store.volume("amplitude")?;
         let occlusion = match occlusion {
-            Some(name) => Some(store.volume(name).map_err(|e| {
-                RenderError::Request(format!(
-                    "the transfer function classifies by occlusion, but {}: {e} (compute it with `seisocc occlusion`)",
-                    path.display()
-                ))
-            })?),
+            Some(name) => {
+                let v = store.volume(name).map_err(|e| {
+                    RenderError::Request(format!(
+                        "the transfer function classifies by occlusion, but {}: {e} (compute it with `seisocc occlusion`, or pass --occlusion-radius to compute what the picture needs)",
+                        path.display()
+                    ))
+                })?;
+                match v.attributes().get("state").and_then(Value::as_str) {
+                    None | Some("complete") => Some(v),
+                    Some(state) => {
+                        return Err(RenderError::Request(format!(
+                            "occlusion volume '{name}' is {state}: pass --occlusion-radius (and its parameters) to compute what the picture needs, or run `seisocc occlusion --overwrite`"
+                        )))
+                    }
+                }
+            }
             None => None,
         };
         let recorded = occlusion.as_ref().and_then(|o| {
@@ -183,6 +203,7 @@ impl Scene {
             amplitude,
             occlusion,
             range,
+            occlusion_ranges: None,
             spacing,
             cache: Arc::new(BrickCache::new(cache_bytes)),
         })

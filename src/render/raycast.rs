@@ -107,6 +107,20 @@ pub struct RenderStats {
     pub frames: u64,
     pub seconds: f64,
     pub device: String,
+    /// Occlusion on demand, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub occlusion_on_demand: Option<OnDemandStats>,
+}
+
+/// What occlusion on demand did for a frame.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct OnDemandStats {
+    /// Occlusion bricks the frame's rays reach (amplitude-visible, any occlusion).
+    pub bricks_reached: u64,
+    /// Of those, computed now (the rest were in the store from earlier pictures).
+    pub bricks_computed: u64,
+    /// Bricks the partial volume now holds.
+    pub bricks_held: u64,
 }
 
 /// An RGB image, rows top to bottom.
@@ -180,12 +194,51 @@ impl Frame {
     }
 }
 
+/// The level a frame is drawn at: `opts.level`, or the coarsest whose voxels (along their
+/// longest side) are no larger than a pixel's footprint at the survey's centre × quality.
+pub fn frame_level(scene: &Scene, opts: &RenderOptions) -> usize {
+    let levels = scene.amplitude.levels();
+    let frame = Frame::new(scene, opts);
+    let footprint = opts.camera.distance * frame.radius * 2.0 * frame.tan / opts.height as f64;
+    // The samples are often several times finer than the traces.
+    let vmax = scene.spacing.iter().copied().fold(0.0, f64::max);
+    opts.level.unwrap_or_else(|| {
+        (0..levels.len())
+            .rev()
+            .find(|&k| vmax * (1u64 << k) as f64 <= footprint * opts.quality)
+            .unwrap_or(0)
+    })
+}
+
 /// Renders one frame on the CPU.
 pub fn render_cpu(
     scene: &Scene,
     tables: &Tables,
     opts: &RenderOptions,
 ) -> Result<(Image, RenderStats), RenderError> {
+    let (image, stats, _) = frame_cpu(scene, tables, opts, false)?;
+    Ok((image, stats))
+}
+
+/// The bricks (at the frame's level) that the frame's rays reach where the amplitude alone
+/// leaves the TF any opacity, whatever the occlusion — every brick a 2D TF's frame can read
+/// (early termination aside): what occlusion on demand computes.
+pub fn bricks_reached(
+    scene: &Scene,
+    tables: &Tables,
+    opts: &RenderOptions,
+) -> Result<(usize, HashSet<[usize; 3]>), RenderError> {
+    let (_, stats, reached) = frame_cpu(scene, tables, opts, true)?;
+    Ok((stats.level, reached))
+}
+
+/// A frame; with `record`, no picture but the bricks every sample's corners lie in.
+fn frame_cpu(
+    scene: &Scene,
+    tables: &Tables,
+    opts: &RenderOptions,
+    record: bool,
+) -> Result<(Image, RenderStats, HashSet<[usize; 3]>), RenderError> {
     let start = Instant::now();
     let levels = scene.amplitude.levels().to_vec();
     let n0 = levels[0].shape;
@@ -201,19 +254,9 @@ pub fn render_cpu(
         tan,
         aspect,
     } = frame;
-    let cam = opts.camera;
-    // LOD: a pixel's footprint at the centre's distance.
-    let footprint = cam.distance * radius * 2.0 * tan / opts.height as f64;
+    let _ = radius;
     let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
-    // A voxel is "no larger than the footprint" along its longest side (the samples are often
-    // several times finer than the traces).
-    let vmax = sp.iter().copied().fold(0.0, f64::max);
-    let level = opts.level.unwrap_or_else(|| {
-        (0..levels.len())
-            .rev()
-            .find(|&k| vmax * (1u64 << k) as f64 <= footprint * opts.quality)
-            .unwrap_or(0)
-    });
+    let level = frame_level(scene, opts);
     if level >= levels.len() {
         return Err(RenderError::Request(format!(
             "--level {level}: the store has levels 0..{}",
@@ -239,6 +282,7 @@ pub fn render_cpu(
         loaded: &amp_loaded,
     };
     let occ = match &scene.occlusion {
+        _ if record => None,
         Some(o) if o.levels().len() > level && o.levels()[level].shape == grid.shape => Some(Level {
             volume: o,
             grid,
@@ -255,10 +299,14 @@ pub fn render_cpu(
     };
     // Visible bricks: any opacity over their conservative rectangle.
     let amp_ranges = BrickRanges::read(&scene.store, scene.amplitude.name(), level, &grid)?;
-    let occ_ranges = match &scene.occlusion {
-        Some(o) => Some(BrickRanges::read(&scene.store, o.name(), level, &grid)?),
-        None => None,
+    let occ_ranges = match (&scene.occlusion, &scene.occlusion_ranges) {
+        _ if record => None,
+        (Some(_), Some(own)) => Some(BrickRanges::from_own(grid.bricks(), own)),
+        (Some(o), None) => Some(BrickRanges::read(&scene.store, o.name(), level, &grid)?),
+        (None, _) => None,
     };
+    // Recording for a 2D TF: any occlusion may lie in a brick.
+    let occ_unknown = record && tables.rows > 1;
     let visible: Vec<bool> = (0..amp_ranges.ranges.len())
         .map(|i| {
             let a = amp_ranges.ranges[i];
@@ -272,6 +320,7 @@ pub fn render_cpu(
                     o.ranges[i][0].clamp(0.0, 1.0),
                     o.ranges[i][1].clamp(0.0, 1.0),
                 ],
+                None if occ_unknown => [0.0, 1.0],
                 None => [0.0, 0.0],
             };
             tables.any_opacity(ia, io)
@@ -319,8 +368,8 @@ pub fn render_cpu(
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
 
-    // Each row: its RGB bytes and opacities.
-    type Row = Result<(Vec<u8>, Vec<f32>), RenderError>;
+    // Each row: its RGB bytes and opacities, and the bricks it reached (recording).
+    type Row = Result<(Vec<u8>, Vec<f32>, HashSet<[usize; 3]>), RenderError>;
     let rows: Vec<Row> = (0..opts.height)
         .into_par_iter()
         .map(|py| {
@@ -329,11 +378,13 @@ pub fn render_cpu(
             let mut ra = Reader::new(&amp);
             let mut ro = occ.as_ref().map(Reader::new);
             let (mut t_taken, mut t_skipped) = (0u64, 0u64);
+            let mut reached = HashSet::new();
             for px in 0..opts.width {
                 let sx = (2.0 * (px as f64 + 0.5) / opts.width as f64 - 1.0) * tan * aspect;
                 let sy = (1.0 - 2.0 * (py as f64 + 0.5) / opts.height as f64) * tan;
                 let d = norm([0, 1, 2].map(|a| forward[a] + sx * right[a] + sy * up[a]));
-                let ray = tracer.trace(&mut ra, ro.as_mut(), eye, d)?;
+                let ray =
+                    tracer.trace(&mut ra, ro.as_mut(), eye, d, record.then_some(&mut reached))?;
                 for ch in 0..3 {
                     rgb[3 * px + ch] =
                         super::byte(ray.colour[ch] + (1.0 - ray.alpha) * opts.background[ch]);
@@ -344,7 +395,7 @@ pub fn render_cpu(
             }
             taken.fetch_add(t_taken, Ordering::Relaxed);
             skipped.fetch_add(t_skipped, Ordering::Relaxed);
-            Ok((rgb, alpha))
+            Ok((rgb, alpha, reached))
         })
         .collect();
     let mut image = Image {
@@ -353,10 +404,12 @@ pub fn render_cpu(
         rgb: Vec::with_capacity(3 * opts.width * opts.height),
         alpha: Vec::with_capacity(opts.width * opts.height),
     };
+    let mut reached = HashSet::new();
     for row in rows {
-        let (rgb, alpha) = row?;
+        let (rgb, alpha, r) = row?;
         image.rgb.extend(rgb);
         image.alpha.extend(alpha);
+        reached.extend(r);
     }
     // Counted per volume read (amplitude, and occlusion when the TF classifies by it).
     let volumes = 1 + occ.is_some() as u64;
@@ -378,6 +431,7 @@ pub fn render_cpu(
         frames: 1,
         seconds: start.elapsed().as_secs_f64(),
         device: format!("CPU ({} threads)", rayon::current_num_threads()),
+        occlusion_on_demand: None,
     };
-    Ok((image, stats))
+    Ok((image, stats, reached))
 }
