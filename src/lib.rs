@@ -3,6 +3,7 @@
 //! The library holds every stage; the `seisocc` binary is a thin command line over it. Stages so
 //! far:
 //! - [`segy`]: SEG-Y reading, geometry and writing;
+//! - [`attributes`]: envelope, instantaneous phase and frequency, sweetness of stored volumes;
 //! - [`stats`]: amplitude statistics over every sample, in one parallel pass;
 //! - [`synth`]: deterministic synthetic surveys written as SEG-Y;
 //! - [`per_thread`]: per-thread accumulators for parallel folds;
@@ -18,6 +19,7 @@
 //! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path);
 //! - [`render`]: slices through a colour map and the CPU raycaster with transfer functions.
 
+pub mod attributes;
 pub mod export;
 pub mod import_raw;
 pub mod info;

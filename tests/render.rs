@@ -52,6 +52,28 @@ fn blobs(dir: &Path) -> PathBuf {
     zarr
 }
 
+/// The synthetic channel survey of `dims` ingested with bricks of `brick`, in `dir`.
+fn channel_store(dir: &Path, dims: &str, brick: &str) -> PathBuf {
+    let (sgy, zarr) = (dir.join("c.sgy"), dir.join("c.zarr"));
+    seisocc_ok(&[
+        os("synth"),
+        os("channel"),
+        os("--dims"),
+        os(dims),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    seisocc_ok(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        zarr.as_os_str(),
+        os("--brick"),
+        os(brick),
+    ]);
+    zarr
+}
+
 fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
     let mut args = vec![
         os("render"),
@@ -162,24 +184,7 @@ fn polygons_classify_by_occlusion_and_skipping_still_changes_nothing() {
 #[test]
 fn slices_are_the_stored_values_through_the_colour_map() {
     let dir = tempfile::tempdir().unwrap();
-    let sgy = dir.path().join("c.sgy");
-    let zarr = dir.path().join("c.zarr");
-    seisocc_ok(&[
-        os("synth"),
-        os("channel"),
-        os("--dims"),
-        os("70,50,90"),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os("16"),
-    ]);
+    let zarr = channel_store(dir.path(), "70,50,90", "16");
     seisocc_ok(&[os("occlusion"), zarr.as_os_str(), os("--radius"), os("2")]);
     let store = Store::open_any(&zarr).unwrap();
     let geometry = store.root_attributes().unwrap()["geometry"].clone();
@@ -416,24 +421,7 @@ fn a_2d_tf_draws_the_channel_and_little_else_where_a_1d_tf_draws_noise() {
     use seisocc::render::Scene;
     let dir = tempfile::tempdir().unwrap();
     let dims = [96, 96, 128];
-    let sgy = dir.path().join("c.sgy");
-    let zarr = dir.path().join("c.zarr");
-    seisocc_ok(&[
-        os("synth"),
-        os("channel"),
-        os("--dims"),
-        os("96,96,128"),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os("32"),
-    ]);
+    let zarr = channel_store(dir.path(), "96,96,128", "32");
     seisocc_ok(&[
         os("occlusion"),
         zarr.as_os_str(),
@@ -645,24 +633,7 @@ fn the_clip_box_and_cutting_planes_draw_what_they_cut() {
 #[test]
 fn occlusion_on_demand_computes_only_what_rays_reach_and_matches_the_precomputed_picture() {
     let dir = tempfile::tempdir().unwrap();
-    let sgy = dir.path().join("c.sgy");
-    let zarr = dir.path().join("c.zarr");
-    seisocc_ok(&[
-        os("synth"),
-        os("channel"),
-        os("--dims"),
-        os("96,96,128"),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os("16"),
-    ]);
+    let zarr = channel_store(dir.path(), "96,96,128", "16");
     let tf = common::repo_root().join("examples/tf/channel.json");
     let tf = tf.to_str().unwrap();
     // Part of the survey (inlines 100..119 of 100..195): the rays reach only its bricks.

@@ -3,8 +3,8 @@
 //! occlusion (a seismic ramp, box mask) brick by brick, draw its occlusion spectrum, export
 //! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y, and render: the channel
 //! isolated by a 2D TF over (intensity, occlusion), the same intensities by a 1D TF (the noise
-//! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel. Later
-//! stages join as they land.
+//! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel, and store
+//! its sweetness attribute. Later stages join as they land.
 
 use std::path::PathBuf;
 
@@ -166,7 +166,20 @@ pub fn run(args: DemoArgs) -> Result<()> {
         s.segy.as_ref().map_or(0, |r| r.traces),
         s.bytes
     );
-    render_step(&args, &store)
+    render_step(&args, &store)?;
+    let sweet = seisocc::attributes::compute(
+        &store,
+        seisocc::attributes::Attribute::Sweetness,
+        "amplitude",
+        "sweetness",
+        true,
+        &|_| {},
+    )?;
+    println!(
+        "Attribute: sweetness (envelope / √instantaneous frequency) of {} traces in {:.2} s, stored as '{}'",
+        sweet.traces, sweet.seconds, sweet.name
+    );
+    Ok(())
 }
 
 /// The TF that isolates the channel: its intensities near the middle peak, at the low

@@ -2,6 +2,7 @@
 //! options into library calls and print what comes back.
 
 mod args;
+mod attribute;
 mod demo;
 mod export;
 mod gpu_info;
@@ -19,6 +20,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use bricks::BrickError;
+use seisocc::attributes::AttributeError;
 use seisocc::export::ExportError;
 use seisocc::import_raw::ImportError;
 use seisocc::ingest::IngestError;
@@ -50,6 +52,7 @@ const EXAMPLES: &str = "Examples:
   seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
   seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
   seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools
+  seisocc attribute survey.zarr sweetness                  envelope / √frequency, stored beside the amplitude
   seisocc render survey.zarr --tf tf.json -o view.png      a raycast view, classified by the TF
   seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks";
 
@@ -69,6 +72,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Import a RAW volume (C order, no header) into a store, or a subvolume of it.
     ImportRaw(import_raw::ImportRawArgs),
+    /// Compute a seismic attribute (envelope, phase, frequency, sweetness) into the store.
+    Attribute(attribute::AttributeArgs),
     /// Raycast a view of a store with a transfer function (1D, or 2D over occlusion).
     Render(render::RenderArgs),
     /// Draw one inline, crossline or time slice of a stored volume.
@@ -108,6 +113,7 @@ pub fn main() -> ExitCode {
         Command::GpuInfo(a) => gpu_info::run(a),
         Command::ImportRaw(a) => import_raw::run(a),
         Command::Render(a) => render::run(a),
+        Command::Attribute(a) => attribute::run(a),
         Command::Slice(a) => render::run_slice(a),
     };
     match result {
@@ -127,6 +133,8 @@ pub fn main() -> ExitCode {
                     || c.downcast_ref::<ImportError>()
                         .is_some_and(ImportError::is_bad_input)
                     || c.downcast_ref::<import_raw::BadInput>().is_some()
+                    || c.downcast_ref::<AttributeError>()
+                        .is_some_and(AttributeError::is_bad_input)
                     || c.downcast_ref::<RenderError>()
                         .is_some_and(RenderError::is_bad_input)
                     || c.downcast_ref::<SpectrumError>()
