@@ -77,23 +77,41 @@ fn attributes_of_f3_equal_scipy_hilbert() {
             .into_raw_vec_and_offset()
             .0
     };
-    let (env_w, freq_w) = (want("envelope"), want("frequency"));
+    let env_w = want("envelope");
     let peak = env_w.iter().cloned().fold(0f32, f32::max);
     let nyquist = 0.5 / dt as f32;
     let mut worst = [0f32; 4];
     let mut compared = [0usize; 4];
+    // A phase step of ±π (a frequency at Nyquist, where +f and −f are one alias) can round to
+    // either sign: there the frequencies differ by a multiple of Nyquist. Such samples are
+    // counted, checked to be whole aliases, and left out of the sweetness comparison.
+    let (fw, fg) = (want("frequency"), got("frequency"));
+    let aliased: Vec<bool> = fw
+        .iter()
+        .zip(&fg)
+        .map(|(w, g)| (g - w).abs() > 1e-3 * nyquist)
+        .collect();
+    for i in (0..fw.len()).filter(|&i| aliased[i] && env_w[i] >= 0.05 * peak) {
+        let turns = (fg[i] - fw[i]) / nyquist;
+        assert!(
+            (turns - turns.round()).abs() < 1e-3,
+            "sample {i}: {} Hz vs scipy's {} Hz",
+            fg[i],
+            fw[i]
+        );
+    }
+    let n_aliased = (0..fw.len())
+        .filter(|&i| aliased[i] && env_w[i] >= 0.05 * peak)
+        .count();
     for (k, name) in ["envelope", "phase", "frequency", "sweetness"]
         .iter()
         .enumerate()
     {
         let (w, g) = (want(name), got(name));
         for i in 0..w.len() {
-            let (ns, t) = (shape[2], i % shape[2]);
-            // Where the phase is defined (the envelope is not tiny), and for frequencies where
-            // the unwrapped central difference cannot alias (|f| < Nyquist / 2).
-            if env_w[i] < 0.05 * peak
-                || (k >= 2 && (t == 0 || t == ns - 1 || freq_w[i].abs() > 0.5 * nyquist))
-            {
+            // Where the phase is defined (the envelope is not tiny): every sample there, the
+            // trace ends and frequencies up to Nyquist included.
+            if env_w[i] < 0.05 * peak || (k >= 2 && aliased[i]) {
                 continue;
             }
             let d = match k {
@@ -113,8 +131,13 @@ fn attributes_of_f3_equal_scipy_hilbert() {
             "{name}: NaN where scipy has NaN"
         );
     }
-    eprintln!("worst: envelope {:.1e} of peak, phase {:.1e} rad, frequency {:.1e} of Nyquist, sweetness {:.1e} relative; compared {compared:?}", worst[0], worst[1], worst[2], worst[3]);
+    eprintln!("worst: envelope {:.1e} of peak, phase {:.1e} rad, frequency {:.1e} of Nyquist, sweetness {:.1e} relative; compared {compared:?}; {n_aliased} at a ±Nyquist alias", worst[0], worst[1], worst[2], worst[3]);
     assert!(compared.iter().all(|&c| c > 1000), "{compared:?}");
+    assert!(
+        n_aliased * 200 < compared[0],
+        "{n_aliased} aliased of {}",
+        compared[0]
+    );
     assert!(
         worst[0] < 1e-5 && worst[1] < 1e-4 && worst[2] < 1e-4 && worst[3] < 1e-4,
         "{worst:?}"

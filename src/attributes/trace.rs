@@ -4,8 +4,10 @@
 //! - envelope a = |z|;
 //! - instantaneous phase φ = arg z, radians in (−π, π];
 //! - instantaneous frequency f = (1/2π) dφ/dt in Hz, from the analytic signal itself:
-//!   arg(z[n+1]·conj z[n−1]) / (2·2π·dt) in the interior (one-sided at the ends), which is the
-//!   central difference of the unwrapped phase with no unwrapping step to go wrong;
+//!   (arg(z[n+1]·conj z[n]) + arg(z[n]·conj z[n−1])) / (2·2π·dt) in the interior (one-sided
+//!   at the ends): the central difference of the unwrapped phase, each step's phase change
+//!   taken in (−π, π] as unwrapping does, without unwrapping the whole trace (numpy's
+//!   `gradient(unwrap(angle(z)))`, up to the Nyquist frequency);
 //! - sweetness s = a / √max(|f|, f_floor), with f_floor = 1% of the Nyquist frequency: the guard
 //!   where f → 0 (a constant or dead trace), so that s stays finite.
 //!
@@ -109,22 +111,19 @@ impl Analytic {
         }
         let n = trace.len();
         let z = self.signal(trace);
+        // The phase change from sample j to j + 1, in (−π, π] (0 where the signal vanishes:
+        // atan2(0, 0)).
+        let step = |j: usize| (z[j + 1] * z[j].conj()).arg();
         let frequency = |i: usize| -> f64 {
             if n < 2 {
                 return 0.0;
             }
-            let (a, b, steps) = match i {
-                0 => (z[1], z[0], 1.0),
-                i if i == n - 1 => (z[n - 1], z[n - 2], 1.0),
-                i => (z[i + 1], z[i - 1], 2.0),
+            let turn = match i {
+                0 => step(0),
+                i if i == n - 1 => step(n - 2),
+                i => (step(i) + step(i - 1)) / 2.0,
             };
-            let turn = a * b.conj();
-            // No phase where the signal vanishes: no frequency either.
-            if turn.norm() == 0.0 {
-                0.0
-            } else {
-                turn.arg() / (steps * std::f64::consts::TAU * dt)
-            }
+            turn / (std::f64::consts::TAU * dt)
         };
         let floor = 0.01 * 0.5 / dt;
         for (i, o) in out.iter_mut().enumerate().take(n) {
