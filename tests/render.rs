@@ -739,6 +739,16 @@ fn occlusion_on_demand_computes_only_what_rays_reach_and_matches_the_precomputed
         a.2 == c.2,
         "on demand differs from the precomputed occlusion"
     );
+    // Asking on demand for parameters a complete volume already has: it is used, nothing computed.
+    let mut reuse = demand.to_vec();
+    reuse[1] = "full";
+    let r = render(
+        &zarr,
+        &dir.path().join("e.png"),
+        &[&view[..], &reuse[..]].concat(),
+    );
+    assert!(r.get("occlusion_on_demand").is_none(), "{r}");
+    assert!(png_rgb(&dir.path().join("e.png")).2 == c.2);
     assert!(
         a.2.chunks(3).filter(|p| p[0] > 150 && p[2] < 80).count() > 50,
         "the channel is drawn"

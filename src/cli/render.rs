@@ -250,14 +250,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
         };
         match OnDemand::open(&args.store, &job)? {
             // A complete volume with these parameters: render from it.
-            None => {
-                scene = Scene::open(
-                    &args.store,
-                    Some(&args.occlusion),
-                    args.z_scale,
-                    args.memory as usize,
-                )?
-            }
+            // (Its range is the stored percentiles the scene already maps with: the parameters
+            // were compared.)
+            None => scene.occlusion = Some(scene.store.volume(&args.occlusion)?),
             Some(mut od) => {
                 let (_, reached) = bricks_reached(&scene, &tables, &opts)?;
                 let computed = od.ensure(&reached)?;

@@ -613,29 +613,36 @@ pub fn occlusion_into_gpu(
     let inv = 1.0 / scale;
     let full = params.mask.full_weight();
     let f = inv * (1.0 / full);
-    let mut invalid = 0u64;
-    for x in 0..n[0] {
-        for y in 0..n[1] {
-            let sep = axis[0][x] * axis[1][y];
-            for z in 0..n[2] {
-                let idx = (x * n[1] + y) * n[2] + z;
-                let a = at([x + r_sum[0], y + r_sum[1], z + r_sum[2]]).unwrap_or(f32::NAN);
-                let sum = sums[idx] as f64;
-                invalid += !is_valid(a) as u64;
-                // The CPU sweep's own formulas, so that the bits agree.
-                out[[x, y, z]] = match params.boundary {
-                    BoundaryMode::Zero => scaled(sum, f, a),
-                    BoundaryMode::Normalized => {
-                        let d = match &counts {
-                            Some(c) => c[idx] as f64,
-                            None => sep * axis[2][z],
-                        };
-                        divided(sum, inv, a, d)
-                    }
-                };
+    // Divided plane by plane in parallel (this CPU side is a GPU tile's longest serial part).
+    let invalid: u64 = out
+        .axis_iter_mut(ndarray::Axis(0))
+        .into_par_iter()
+        .enumerate()
+        .map(|(x, mut plane)| {
+            let mut invalid = 0u64;
+            for y in 0..n[1] {
+                let sep = axis[0][x] * axis[1][y];
+                for z in 0..n[2] {
+                    let idx = (x * n[1] + y) * n[2] + z;
+                    let a = at([x + r_sum[0], y + r_sum[1], z + r_sum[2]]).unwrap_or(f32::NAN);
+                    let sum = sums[idx] as f64;
+                    invalid += !is_valid(a) as u64;
+                    // The CPU sweep's own formulas, so that the bits agree.
+                    plane[[y, z]] = match params.boundary {
+                        BoundaryMode::Zero => scaled(sum, f, a),
+                        BoundaryMode::Normalized => {
+                            let d = match &counts {
+                                Some(c) => c[idx] as f64,
+                                None => sep * axis[2][z],
+                            };
+                            divided(sum, inv, a, d)
+                        }
+                    };
+                }
             }
-        }
-    }
+            invalid
+        })
+        .sum();
     Ok(TileReport {
         voxels: n.iter().product::<usize>() as u64,
         invalid,

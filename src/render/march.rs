@@ -157,10 +157,7 @@ impl<'a, 'b> Reader<'a, 'b> {
             if c.iter().any(|v| !v.is_finite()) {
                 return Ok(f32::NAN);
             }
-            let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
-            let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
-            return Ok(lerp(x0, x1, f[0]));
+            return Ok(trilinear(c, f));
         }
         let mut c = [0f32; 8];
         for (k, v) in c.iter_mut().enumerate() {
@@ -174,11 +171,17 @@ impl<'a, 'b> Reader<'a, 'b> {
                 return Ok(f32::NAN);
             }
         }
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
-        let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
-        Ok(lerp(x0, x1, f[0]))
+        Ok(trilinear(c, f))
     }
+}
+
+/// The trilinear blend of eight corners (index bits: inline, crossline, sample) at fractions f.
+#[inline(always)]
+fn trilinear(c: [f32; 8], f: [f32; 3]) -> f32 {
+    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    let x0 = lerp(lerp(c[0], c[1], f[2]), lerp(c[2], c[3], f[2]), f[1]);
+    let x1 = lerp(lerp(c[4], c[5], f[2]), lerp(c[6], c[7], f[2]), f[1]);
+    lerp(x0, x1, f[0])
 }
 
 /// How samples become a pixel.

@@ -246,15 +246,14 @@ fn frame_cpu(
     let frame = Frame::new(scene, opts);
     let Frame {
         extent,
-        radius,
         eye,
         forward,
         right,
         up,
         tan,
         aspect,
+        ..
     } = frame;
-    let _ = radius;
     let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
     let level = frame_level(scene, opts);
     if level >= levels.len() {

@@ -142,7 +142,17 @@ pub fn slice_png(
     let mut shape = grid.shape;
     start[axis] = index;
     shape[axis] = 1;
-    let values = volume.read_region(level, start, shape)?;
+    // Read through a cache that counts: the bricks decoded are the ones the slice crosses.
+    let cache = bricks::BrickCache::new(usize::MAX);
+    let source = volume.level(level);
+    let counted = bricks::CachedSource {
+        source: &source,
+        cache: &cache,
+        array: volume.name().into(),
+        level,
+    };
+    let origin = start.map(|s| s as isize);
+    let values = bricks::window(&counted, &grid, origin, shape, bricks::Boundary::Invalid)?.data;
     let range = slice_range(&store, array)?;
     // (columns, rows) of the image: the two other axes, samples downwards.
     let (cols, rows) = match axis {
@@ -164,16 +174,7 @@ pub fn slice_png(
         }
     }
     write_png(out, width, height, &rgb)?;
-    let b = grid.brick;
-    let bricks_read = (0..3)
-        .map(|a| {
-            if a == axis {
-                1
-            } else {
-                grid.shape[a].div_ceil(b)
-            }
-        })
-        .product();
+    let bricks_read = cache.stats().misses as usize;
     Ok(SliceSummary {
         array: array.into(),
         level,
