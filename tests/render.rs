@@ -3,106 +3,18 @@
 //! for pixel, and bad input gets clear errors (exit code 2).
 
 mod common;
+#[path = "common/render.rs"]
+mod render_common;
 
 use std::ffi::OsStr;
-use std::path::{Path, PathBuf};
 
 use common::{seisocc, seisocc_ok};
+use render_common::*;
 use serde_json::Value;
 
 use bricks::Store;
 use seisocc::render::slice::{slice_colour, slice_range};
 use seisocc::render::tf::Colormap;
-
-fn os(s: &str) -> &OsStr {
-    OsStr::new(s)
-}
-
-/// A 128³ volume of zeros with one bright 32³ blob (value 1) filling 2×2×2 of its 16³ bricks,
-/// as a store: 512 bricks, 8 holding the blob. Visible under the TF below: those 8 and their
-/// lower neighbours, whose trilinear samples reach the blob's first voxels (27); loaded: those
-/// and the upper neighbours their samples reach (64, 12.5%).
-fn blobs(dir: &Path) -> PathBuf {
-    let n = 128usize;
-    let mut v = vec![0f32; n * n * n];
-    for i in 48..80 {
-        for j in 48..80 {
-            for k in 48..80 {
-                v[(i * n + j) * n + k] = 1.0;
-            }
-        }
-    }
-    let raw = dir.join("blobs.f32");
-    std::fs::write(
-        &raw,
-        v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>(),
-    )
-    .unwrap();
-    let zarr = dir.join("blobs.zarr");
-    seisocc_ok(&[
-        os("import-raw"),
-        raw.as_os_str(),
-        os("--dims"),
-        os("128,128,128"),
-        os("--brick"),
-        os("16"),
-        os("-o"),
-        zarr.as_os_str(),
-    ]);
-    zarr
-}
-
-/// The synthetic channel survey of `dims` ingested with bricks of `brick`, in `dir`.
-fn channel_store(dir: &Path, dims: &str, brick: &str) -> PathBuf {
-    let (sgy, zarr) = (dir.join("c.sgy"), dir.join("c.zarr"));
-    seisocc_ok(&[
-        os("synth"),
-        os("channel"),
-        os("--dims"),
-        os(dims),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os(brick),
-    ]);
-    zarr
-}
-
-fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
-    let mut args = vec![
-        os("render"),
-        zarr.as_os_str(),
-        os("-o"),
-        out.as_os_str(),
-        os("--size"),
-        os("160x120"),
-        os("--json"),
-    ];
-    args.extend(extra.iter().map(|s| os(s)));
-    let o = seisocc().args(&args).output().unwrap();
-    assert!(
-        o.status.success(),
-        "render {extra:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_slice(&o.stdout).unwrap()
-}
-
-fn png_rgb(path: &Path) -> (usize, usize, Vec<u8>) {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgb);
-    buf.truncate(info.buffer_size());
-    (info.width as usize, info.height as usize, buf)
-}
 
 #[test]
 fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {

@@ -8,6 +8,7 @@ use clap::Args;
 use seisocc::occlusion::volume::{Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::region::RegionSpec;
+use seisocc::render::gpu::GpuRenderer;
 use seisocc::render::ondemand::OnDemand;
 use seisocc::render::raycast::{
     bricks_reached, frame_level, render_cpu, Camera, Mode, Plane, RenderOptions,
@@ -22,9 +23,9 @@ use super::ingest::parse_size;
 pub enum RenderDevice {
     /// The CPU reference renderer (every thread).
     Cpu,
-    /// A GPU (not yet: the CPU renderer answers with a clear error).
+    /// A GPU, a software adapter such as lavapipe included (ray-guided brick streaming).
     Gpu,
-    /// The GPU when there is one, else the CPU (today: the CPU).
+    /// A hardware GPU when there is one, else the CPU.
     Auto,
 }
 
@@ -35,10 +36,13 @@ pub enum RenderDevice {
   seisocc render survey.zarr -o view.png --tf tf.json --stats stats.json --quality 2
   seisocc render survey.zarr -o cut.png --clip 1200:1300,,500:1500 --cut time:1200 --shading
   seisocc render survey.zarr -o mip.png --mode mip
+  seisocc render survey.zarr -o view.png --device gpu --vram 512MiB --stats stats.json
 
 The transfer function (--tf, JSON) has a colour map and an opacity curve over normalised
 intensity, and optional selection polygons over (intensity, occlusion); see README.md.
-Without --tf: the seismic colour map, strong amplitudes of either polarity opaque.")]
+Without --tf: the seismic colour map, strong amplitudes of either polarity opaque.
+On a GPU, bricks stream into a pool of --vram bytes as the rays ask for them; the stats'
+`frames` counts the passes until no ray waited for a brick.")]
 pub struct RenderArgs {
     /// The store (from `seisocc ingest`).
     pub store: PathBuf,
@@ -87,6 +91,10 @@ pub struct RenderArgs {
     pub memory: u64,
     #[arg(long, value_enum, default_value_t = RenderDevice::Auto)]
     pub device: RenderDevice,
+    /// GPU memory for the brick pool and the frame's buffers (default 1GiB); a budget smaller
+    /// than the bricks the picture needs takes more passes, not a different picture.
+    #[arg(long, value_parser = parse_size)]
+    pub vram: Option<u64>,
     /// How samples become a pixel.
     #[arg(long, value_enum, default_value_t = ModeArg::Composite)]
     pub mode: ModeArg,
@@ -157,12 +165,6 @@ fn parse_camera(s: &str) -> Result<(f64, f64, f64), String> {
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    if matches!(args.device, RenderDevice::Gpu) {
-        return Err(RenderError::Request(
-            "--device gpu: the GPU raycaster is not built yet; use --device cpu (the reference renderer)".into(),
-        )
-        .into());
-    }
     let tf = match &args.tf {
         Some(p) => TransferFunction::load(p)?,
         None => TransferFunction::default(),
@@ -262,7 +264,15 @@ pub fn run(args: RenderArgs) -> Result<()> {
             }
         }
     }
-    let (image, mut stats) = render_cpu(&scene, &tables, &opts)?;
+    let gpu = match args.device {
+        RenderDevice::Cpu => None,
+        RenderDevice::Gpu => Some(GpuRenderer::new(true)?),
+        RenderDevice::Auto => GpuRenderer::new(false).ok(),
+    };
+    let (image, mut stats) = match &gpu {
+        Some(g) => g.render(&scene, &tables, &opts, args.vram)?,
+        None => render_cpu(&scene, &tables, &opts)?,
+    };
     if let Some((reached, computed, held)) = demand {
         stats.occlusion_on_demand = Some(seisocc::render::raycast::OnDemandStats {
             bricks_reached: reached as u64,

@@ -44,6 +44,7 @@ pub fn shader_sources() -> Vec<(&'static str, String)> {
     vec![
         ("occlusion_box", format!("{INT64}\n{BOX}")),
         ("occlusion_cached", format!("{INT64}\n{CACHED}")),
+        ("raycast", crate::render::gpu::SOURCE.to_string()),
     ]
 }
 
@@ -119,7 +120,7 @@ fn instance() -> wgpu::Instance {
 /// display prints errors).
 const BACKENDS: wgpu::Backends = wgpu::Backends::PRIMARY;
 
-fn report(a: &wgpu::Adapter) -> AdapterReport {
+pub(crate) fn report(a: &wgpu::Adapter) -> AdapterReport {
     let i = a.get_info();
     let l = a.limits();
     let f = a.features();
@@ -142,6 +143,73 @@ pub fn adapters() -> Vec<AdapterReport> {
         .iter()
         .map(report)
         .collect()
+}
+
+/// The first hardware adapter (discrete before integrated), or with `software` also a
+/// software one (lavapipe, llvmpipe, WARP), and a device with its full limits.
+pub(crate) fn open_device(
+    software: bool,
+) -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue), GpuError> {
+    let mut found = pollster::block_on(instance().enumerate_adapters(BACKENDS));
+    let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu | wgpu::DeviceType::Other => 2,
+        wgpu::DeviceType::Cpu => 3,
+    };
+    found.retain(|a| software || rank(a) < 3);
+    found.sort_by_key(|a| (rank(a), a.get_info().backend != wgpu::Backend::Vulkan));
+    let adapter = found.into_iter().next().ok_or_else(|| {
+        GpuError::NoAdapter(if software {
+            String::new()
+        } else {
+            " (hardware; software adapters are used only when asked)".into()
+        })
+    })?;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("seisocc"),
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .map_err(|e| GpuError::Device(e.to_string()))?;
+    Ok((adapter, device, queue))
+}
+
+/// Waits for submission `index`, maps `buffer` (MAP_READ) and returns its bytes. Safe beside
+/// other threads polling the same device: the mapping callback may run in their poll.
+pub(crate) fn read_back(
+    device: &wgpu::Device,
+    buffer: &wgpu::Buffer,
+    index: wgpu::SubmissionIndex,
+) -> Result<Vec<u8>, GpuError> {
+    let slice = buffer.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    let err = |e: &dyn std::fmt::Display| GpuError::Device(e.to_string());
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: Some(index),
+            timeout: None,
+        })
+        .map_err(|e| err(&e))?;
+    let mapped = loop {
+        match rx.try_recv() {
+            Ok(r) => break r,
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                device.poll(wgpu::PollType::Poll).map_err(|e| err(&e))?;
+                std::thread::yield_now();
+            }
+            Err(e) => return Err(err(&e)),
+        }
+    };
+    mapped.map_err(|e| err(&e))?;
+    let view = slice.get_mapped_range().map_err(|e| err(&e))?;
+    let bytes = view.to_vec();
+    drop(view);
+    buffer.unmap();
+    Ok(bytes)
 }
 
 /// A device with the occlusion pipelines.
@@ -198,29 +266,8 @@ impl Gpu {
     /// The first hardware adapter (discrete before integrated), or with `software` also a
     /// software one (lavapipe, llvmpipe, WARP). `vram`: a cap on the bytes resident at once.
     pub fn new(software: bool, vram: Option<u64>) -> Result<Gpu, GpuError> {
-        let mut found = pollster::block_on(instance().enumerate_adapters(BACKENDS));
-        let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
-            wgpu::DeviceType::DiscreteGpu => 0,
-            wgpu::DeviceType::IntegratedGpu => 1,
-            wgpu::DeviceType::VirtualGpu | wgpu::DeviceType::Other => 2,
-            wgpu::DeviceType::Cpu => 3,
-        };
-        found.retain(|a| software || rank(a) < 3);
-        found.sort_by_key(|a| (rank(a), a.get_info().backend != wgpu::Backend::Vulkan));
-        let adapter = found.into_iter().next().ok_or_else(|| {
-            GpuError::NoAdapter(if software {
-                String::new()
-            } else {
-                " (hardware; software adapters are used only when asked)".into()
-            })
-        })?;
+        let (adapter, device, queue) = open_device(software)?;
         let limits = adapter.limits();
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("seisocc"),
-            required_limits: limits.clone(),
-            ..Default::default()
-        }))
-        .map_err(|e| GpuError::Device(e.to_string()))?;
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -451,37 +498,9 @@ impl Gpu {
         encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, out_bytes);
         let t2 = std::time::Instant::now();
         let index = self.queue.submit([encoder.finish()]);
-        let slice = readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        let device = |e: &dyn std::fmt::Display| GpuError::Device(e.to_string());
-        self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(index),
-                timeout: None,
-            })
-            .map_err(|e| device(&e))?;
-        // Our submission is done; its mapping callback may run in another thread's poll.
-        let mapped = loop {
-            match rx.try_recv() {
-                Ok(r) => break r,
-                Err(std::sync::mpsc::TryRecvError::Empty) => {
-                    self.device
-                        .poll(wgpu::PollType::Poll)
-                        .map_err(|e| device(&e))?;
-                    std::thread::yield_now();
-                }
-                Err(e) => return Err(device(&e)),
-            }
-        };
-        mapped.map_err(|e| device(&e))?;
+        let bytes = read_back(&self.device, &readback, index)?;
         let t3 = std::time::Instant::now();
-        let view = slice.get_mapped_range().map_err(|e| device(&e))?;
-        let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&view[..]);
-        drop(view);
-        readback.unmap();
+        let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
         let mut timings = self.timings.lock().unwrap_or_else(|e| e.into_inner());
         timings.wait += (t1 - t0).as_secs_f64();
         timings.upload += (t2 - t1).as_secs_f64();

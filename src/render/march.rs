@@ -213,7 +213,7 @@ pub(super) struct Traced {
 }
 
 /// Everything a frame's rays share.
-pub(super) struct Tracer<'a> {
+pub(super) struct Tracer {
     pub grid: BrickGrid,
     /// World size of a voxel of this level, per axis.
     pub vs: V3,
@@ -224,7 +224,7 @@ pub(super) struct Tracer<'a> {
     /// World size of a level-0 voxel, per axis (planes are in level-0 voxels).
     pub spacing: V3,
     /// The TF, opacities corrected for the step.
-    pub tables: &'a Tables,
+    pub tables: Tables,
     pub intensity: (f32, f32),
     pub visible: Vec<bool>,
     /// MIP: each brick's largest intensity (conservative, as `visible`).
@@ -237,7 +237,7 @@ pub(super) struct Tracer<'a> {
     pub light: V3,
 }
 
-impl Tracer<'_> {
+impl Tracer {
     fn intensity(&self, v: f32) -> f32 {
         ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
     }

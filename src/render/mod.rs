@@ -5,8 +5,10 @@
 //! only the bricks its rays reach. This module owns the typed errors, the scene (the volumes,
 //! the intensity range, voxel spacing in world units, per-brick min/max) and PNG output.
 
+pub mod gpu;
 mod march;
 pub mod ondemand;
+pub mod pool;
 pub mod raycast;
 pub mod slice;
 pub mod tf;
@@ -40,6 +42,8 @@ pub enum RenderError {
     Request(String),
     #[error(transparent)]
     Store(#[from] BrickError),
+    #[error(transparent)]
+    Gpu(#[from] crate::occlusion::gpu::GpuError),
     #[error("cannot write {}", path.display())]
     Write {
         path: PathBuf,
@@ -54,6 +58,7 @@ impl RenderError {
         match self {
             RenderError::Store(e) => !matches!(e, BrickError::Io { .. }),
             RenderError::Write { .. } => false,
+            RenderError::Gpu(e) => e.is_bad_input(),
             _ => true,
         }
     }

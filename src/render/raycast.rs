@@ -98,8 +98,12 @@ pub struct RenderStats {
     /// Distinct bricks decoded from the store (visible ones, and the neighbours whose first
     /// voxels their trilinear samples reach).
     pub bricks_loaded: u64,
-    /// Bricks sent to a GPU (none on the CPU).
+    /// Bricks sent to a GPU (none on the CPU); more than loaded when a small pool evicted
+    /// bricks that rays needed again.
     pub bricks_uploaded: u64,
+    /// Bricks the GPU's pool holds at once (what `--vram` left room for).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pool_slots: Option<u64>,
     pub samples_taken: u64,
     /// Samples on the rays' grid jumped over in transparent bricks.
     pub samples_skipped: u64,
@@ -232,28 +236,29 @@ pub fn bricks_reached(
     Ok((stats.level, reached))
 }
 
-/// A frame; with `record`, no picture but the bricks every sample's corners lie in.
-fn frame_cpu(
-    scene: &Scene,
+/// What every renderer sets up for a frame: its level, camera frame, the volumes it reads,
+/// and the tracer (step, clip box, step-corrected tables, visible bricks).
+pub(super) struct Prepared<'s> {
+    pub level: usize,
+    pub grid: bricks::BrickGrid,
+    pub frame: Frame,
+    /// The occlusion volume the TF classifies by (None: intensity only, or recording).
+    pub occlusion: Option<&'s bricks::Volume>,
+    pub tracer: Tracer,
+}
+
+/// Sets a frame up; with `record`, for a pass that records the bricks a 2D TF's rays reach
+/// whatever the occlusion.
+pub(super) fn prepare<'s>(
+    scene: &'s Scene,
     tables: &Tables,
     opts: &RenderOptions,
     record: bool,
-) -> Result<(Image, RenderStats, HashSet<[usize; 3]>), RenderError> {
-    let start = Instant::now();
-    let levels = scene.amplitude.levels().to_vec();
+) -> Result<Prepared<'s>, RenderError> {
+    let levels = scene.amplitude.levels();
     let n0 = levels[0].shape;
     let sp = scene.spacing;
     let frame = Frame::new(scene, opts);
-    let Frame {
-        extent,
-        eye,
-        forward,
-        right,
-        up,
-        tan,
-        aspect,
-        ..
-    } = frame;
     let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
     let level = frame_level(scene, opts);
     if level >= levels.len() {
@@ -270,25 +275,9 @@ fn frame_cpu(
     // Opacities are per level-0 voxel of travel: corrected for the step once, in the table.
     let exponent = (step / vmin) as f32;
     let corrected = tables.corrected(exponent);
-    let (lo, inv) = scene.intensity_map();
-
-    let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
-    let amp = Level {
-        volume: &scene.amplitude,
-        grid,
-        level,
-        scene,
-        loaded: &amp_loaded,
-    };
-    let occ = match &scene.occlusion {
+    let occlusion = match &scene.occlusion {
         _ if record => None,
-        Some(o) if o.levels().len() > level && o.levels()[level].shape == grid.shape => Some(Level {
-            volume: o,
-            grid,
-            level,
-            scene,
-            loaded: &occ_loaded,
-        }),
+        Some(o) if o.levels().len() > level && o.levels()[level].shape == grid.shape => Some(o),
         Some(_) => {
             return Err(RenderError::Request(format!(
                 "the occlusion volume has no level {level} matching the amplitude's (compute it at a finer level, or pass --level)"
@@ -345,7 +334,7 @@ fn frame_cpu(
                 ((c[a][1] + 1) as f64).min(n0f[a]) * sp[a],
             ]
         }),
-        None => [0, 1, 2].map(|a| [0.0, extent[a]]),
+        None => [0, 1, 2].map(|a| [0.0, frame.extent[a]]),
     };
     let tracer = Tracer {
         grid,
@@ -354,16 +343,64 @@ fn frame_cpu(
         clip,
         planes: opts.planes.clone(),
         spacing: sp,
-        tables: &corrected,
-        intensity: (lo, inv),
+        tables: corrected,
+        intensity: scene.intensity_map(),
         visible,
         brick_max,
         mode: opts.mode,
         shading: opts.shading,
         skip: opts.skip,
         colormap: tables.colormap,
-        light: forward.map(|x| -x),
+        light: frame.forward.map(|x| -x),
     };
+    Ok(Prepared {
+        level,
+        grid,
+        frame,
+        occlusion,
+        tracer,
+    })
+}
+
+/// A frame; with `record`, no picture but the bricks every sample's corners lie in.
+fn frame_cpu(
+    scene: &Scene,
+    tables: &Tables,
+    opts: &RenderOptions,
+    record: bool,
+) -> Result<(Image, RenderStats, HashSet<[usize; 3]>), RenderError> {
+    let start = Instant::now();
+    let Prepared {
+        level,
+        grid,
+        frame,
+        occlusion,
+        tracer,
+    } = prepare(scene, tables, opts, record)?;
+    let Frame {
+        eye,
+        forward,
+        right,
+        up,
+        tan,
+        aspect,
+        ..
+    } = frame;
+    let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
+    let amp = Level {
+        volume: &scene.amplitude,
+        grid,
+        level,
+        scene,
+        loaded: &amp_loaded,
+    };
+    let occ = occlusion.map(|volume| Level {
+        volume,
+        grid,
+        level,
+        scene,
+        loaded: &occ_loaded,
+    });
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
 
@@ -425,6 +462,7 @@ fn frame_cpu(
                 .unwrap_or_else(|e| e.into_inner())
                 .len()) as u64,
         bricks_uploaded: 0,
+        pool_slots: None,
         samples_taken: taken.into_inner(),
         samples_skipped: skipped.into_inner(),
         frames: 1,

@@ -1,0 +1,473 @@
+// The GPU raycaster: one invocation per pixel marches its ray through the brick pool, exactly
+// as the CPU reference does (src/render/march.rs, `Tracer::trace`, its CPU twin): samples
+// t0 + (k + ½)·step through the clip box, bricks the TF leaves transparent jumped over to the
+// ray's exit from them, trilinear samples with the CPU's corner rules, front-to-back
+// compositing with the TF's step-corrected table, optional Phong shading from central
+// differences, maximum intensity projection, and the first opaque cutting plane.
+//
+// Ray-guided streaming: the bricks live in a 3D texture atlas of fixed slots (the pool, sized
+// by --vram), found through a page table per volume of the frame's level. A sample whose corner
+// lies in a brick that is not resident marks that brick in the feedback buffer, and the ray
+// suspends there: its colour, opacity and sample index stay in its state. The host streams the
+// marked bricks in (evicting the least recently used) and dispatches again; rays resume where
+// they stopped until none is suspended. A pass covers one tile of pixels: the host splits the
+// image into smaller tiles when their rays want more bricks than the pool holds. The image is
+// the same whatever the pool's size.
+//
+// Invalid voxels are NaN in the bricks; they are tested by their bits (WGSL may assume floats
+// are finite).
+
+struct Frame {
+    eye: vec4<f32>,       // xyz; w: tan(fov / 2)
+    forward: vec4<f32>,   // xyz; w: width / height
+    right: vec4<f32>,     // xyz; w: the step (world units)
+    up: vec4<f32>,        // xyz; w: intensity offset lo
+    vs: vec4<f32>,        // voxel size of this level per axis; w: intensity scale 1 / (hi − lo)
+    clip_lo: vec4<f32>,   // the clip box in world units
+    clip_hi: vec4<f32>,
+    spacing: vec4<f32>,   // level-0 voxel size (cutting planes are in level-0 voxels)
+    shape: vec4<u32>,     // the level's voxels per axis; w: brick size
+    bricks: vec4<u32>,    // bricks per axis; w: bricks in all
+    image: vec4<u32>,     // width, height, this pass, number of planes
+    flags: vec4<u32>,     // mode (0 composite, 1 MIP), shading, skip, volumes (1 or 2)
+    atlas: vec4<u32>,     // slots per atlas axis (x, y, z); w: TF rows (1 or 256)
+    tile: vec4<u32>,      // the pixels of this pass: [x0, x1) × [y0, y1) as (x0, y0, x1, y1)
+    planes: array<vec4<f32>, 8>, // axis (0, 1, 2), position in level-0 voxels
+}
+
+struct Ray {
+    rgba: vec4<f32>,
+    k: u32,
+    best: f32,
+    done: u32,
+    taken: u32,
+    skipped: u32,
+}
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+// The TF's rows × 256 RGBA (opacity corrected for the step), then 256 colours of the colour map.
+@group(0) @binding(1) var<storage, read> tables: array<vec4<f32>>;
+// Per brick: visible (0/1) and, as bits, its largest intensity (MIP).
+@group(0) @binding(2) var<storage, read> brick_info: array<vec2<u32>>;
+// Per volume and brick: the slot, or MISSING, or EMPTY (not stored: every voxel invalid).
+@group(0) @binding(3) var<storage, read> page: array<u32>;
+@group(0) @binding(4) var<storage, read_write> feedback: array<u32>;
+@group(0) @binding(5) var<storage, read_write> usage: array<u32>;
+@group(0) @binding(6) var<storage, read_write> rays: array<Ray>;
+// rays suspended this pass
+@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>, 2>;
+@group(0) @binding(8) var atlas: texture_3d<f32>;
+
+const MISSING: u32 = 0xffffffffu;
+const EMPTY: u32 = 0xfffffffeu;
+const BINS: u32 = 256u;
+// "No intensity yet" (MIP), below any in [0, 1].
+const LOWEST: f32 = -3.0e38;
+
+const OK: u32 = 0u;
+const INVALID: u32 = 1u;
+const ABSENT: u32 = 2u;
+
+struct Sample {
+    v: f32,
+    status: u32,
+}
+
+fn finite(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn brick_flat(b: vec3<u32>) -> u32 {
+    return (b.x * frame.bricks.y + b.y) * frame.bricks.z + b.z;
+}
+
+// The slot origin of page entry `slot` in the atlas (x: samples, y: crosslines, z: inlines).
+fn slot_origin(slot: u32) -> vec3<u32> {
+    let a = frame.atlas;
+    let b = frame.shape.w;
+    return vec3<u32>(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * b;
+}
+
+// The page entry of brick `b` of volume `vol`, recording its use (or its absence).
+fn lookup(vol: u32, b: vec3<u32>) -> u32 {
+    let entry = vol * frame.bricks.w + brick_flat(b);
+    let p = page[entry];
+    if (p == MISSING) {
+        feedback[entry] = 1u;
+    } else if (p != EMPTY) {
+        usage[entry] = frame.image.z;
+    }
+    return p;
+}
+
+fn texel(p: u32, local: vec3<u32>) -> f32 {
+    let o = slot_origin(p) + vec3<u32>(local.z, local.y, local.x);
+    return textureLoad(atlas, vec3<i32>(o), 0).x;
+}
+
+// One voxel of volume `vol` (level coordinates).
+fn voxel(vol: u32, p: vec3<u32>) -> Sample {
+    let b = frame.shape.w;
+    let idx = p / b;
+    let e = lookup(vol, idx);
+    if (e == MISSING) {
+        return Sample(0.0, ABSENT);
+    }
+    if (e == EMPTY) {
+        return Sample(0.0, INVALID);
+    }
+    let v = texel(e, p - idx * b);
+    if (!finite(v)) {
+        return Sample(0.0, INVALID);
+    }
+    return Sample(v, OK);
+}
+
+fn lerp(a: f32, b: f32, t: f32) -> f32 {
+    return a + (b - a) * t;
+}
+
+// The trilinear blend of eight corners (index bits: inline, crossline, sample), as the CPU's.
+fn trilinear(c: array<f32, 8>, f: vec3<f32>) -> f32 {
+    let x0 = lerp(lerp(c[0], c[1], f.z), lerp(c[2], c[3], f.z), f.y);
+    let x1 = lerp(lerp(c[4], c[5], f.z), lerp(c[6], c[7], f.z), f.y);
+    return lerp(x0, x1, f.x);
+}
+
+// A trilinear sample at continuous voxel coordinates u (voxel centres at integers), with the
+// CPU's rules (`Reader::sample`): corners in one brick are all read; across bricks a corner of
+// weight 0 is not. Every absent brick a corner needs is marked before the sample gives up, so
+// that one pass asks for all of them.
+fn sample(vol: u32, u: vec3<f32>) -> Sample {
+    let n = frame.shape.xyz;
+    let b = frame.shape.w;
+    var base = vec3<u32>(0u);
+    var f = vec3<f32>(0.0);
+    for (var a = 0u; a < 3u; a++) {
+        let x = clamp(u[a], 0.0, f32(n[a] - 1u));
+        let i = min(u32(x), max(n[a], 2u) - 2u);
+        base[a] = i;
+        if (n[a] > 1u) {
+            f[a] = x - f32(i);
+        }
+    }
+    let idx = base / b;
+    let hi = base + vec3<u32>(1u);
+    let inside = all(hi < (idx + vec3<u32>(1u)) * b) && all(hi < n);
+    var c: array<f32, 8>;
+    if (inside) {
+        let e = lookup(vol, idx);
+        if (e == MISSING) {
+            return Sample(0.0, ABSENT);
+        }
+        if (e == EMPTY) {
+            return Sample(0.0, INVALID);
+        }
+        let l = base - idx * b;
+        var bad = false;
+        for (var k = 0u; k < 8u; k++) {
+            let d = vec3<u32>(k >> 2u, (k >> 1u) & 1u, k & 1u);
+            c[k] = texel(e, l + d);
+            bad = bad || !finite(c[k]);
+        }
+        if (bad) {
+            return Sample(0.0, INVALID);
+        }
+        return Sample(trilinear(c, f), OK);
+    }
+    var status = OK;
+    for (var k = 0u; k < 8u; k++) {
+        let d = vec3<u32>(k >> 2u, (k >> 1u) & 1u, k & 1u);
+        let p = min(base + d, n - vec3<u32>(1u));
+        let w = (d.x == 0u || f.x > 0.0) && (d.y == 0u || f.y > 0.0) && (d.z == 0u || f.z > 0.0);
+        c[k] = 0.0;
+        if (w) {
+            let s = voxel(vol, p);
+            // An invalid corner makes the sample invalid, whatever the absent ones hold (the
+            // CPU stops at it too).
+            if (s.status == INVALID) {
+                return Sample(0.0, INVALID);
+            }
+            if (s.status == ABSENT) {
+                status = ABSENT;
+            }
+            c[k] = s.v;
+        }
+    }
+    if (status != OK) {
+        return Sample(0.0, status);
+    }
+    return Sample(trilinear(c, f), OK);
+}
+
+fn intensity(v: f32) -> f32 {
+    return clamp((v - frame.up.w) * frame.vs.w, 0.0, 1.0);
+}
+
+fn bin(x: f32) -> u32 {
+    return u32(clamp(i32(x * f32(BINS)), 0, i32(BINS) - 1));
+}
+
+// The colour map at t in [0, 1], linear between its 256 entries.
+fn colormap(t: f32) -> vec3<f32> {
+    let base = frame.atlas.w * BINS;
+    let x = clamp(t, 0.0, 1.0) * f32(BINS - 1u);
+    let i = min(u32(x), BINS - 2u);
+    return mix(tables[base + i].xyz, tables[base + i + 1u].xyz, x - f32(i));
+}
+
+// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
+fn brick_of(u: vec3<f32>) -> vec3<u32> {
+    let n = frame.shape.xyz;
+    var bi = vec3<u32>(0u);
+    for (var a = 0u; a < 3u; a++) {
+        let x = clamp(u[a], 0.0, f32(n[a] - 1u));
+        bi[a] = min(u32(x) / frame.shape.w, frame.bricks[a] - 1u);
+    }
+    return bi;
+}
+
+// The ray parameter at which it leaves brick bi's region of samples (infinite: never).
+fn exit_of(bi: vec3<u32>, eye: vec3<f32>, d: vec3<f32>) -> f32 {
+    let b = frame.shape.w;
+    var t = 3.0e38;
+    for (var a = 0u; a < 3u; a++) {
+        if (abs(d[a]) < 1e-12) {
+            continue;
+        }
+        var edge = -1.0;
+        if (d[a] > 0.0) {
+            if (bi[a] + 1u < frame.bricks[a]) {
+                edge = f32((bi[a] + 1u) * b);
+            }
+        } else if (bi[a] > 0u) {
+            edge = f32(bi[a] * b);
+        }
+        if (edge >= 0.0) {
+            t = min(t, ((edge + 0.5) * frame.vs[a] - eye[a]) / d[a]);
+        }
+    }
+    return t;
+}
+
+fn voxel_of(w: vec3<f32>) -> vec3<f32> {
+    return w / frame.vs.xyz - vec3<f32>(0.5);
+}
+
+struct Normal {
+    n: vec3<f32>,
+    // OK: n is the unit gradient; INVALID: flat or invalid (unshaded); ABSENT: a brick is missing.
+    status: u32,
+}
+
+// The unit gradient of the amplitude at u (central differences). As on the CPU, an invalid
+// neighbour leaves the sample unshaded; absent bricks are all marked before giving up.
+fn normal(u: vec3<f32>) -> Normal {
+    var g = vec3<f32>(0.0);
+    var absent = false;
+    for (var a = 0u; a < 3u; a++) {
+        var lo = u;
+        var hi = u;
+        lo[a] -= 1.0;
+        hi[a] += 1.0;
+        let l = sample(0u, lo);
+        if (l.status == INVALID) {
+            return Normal(g, INVALID);
+        }
+        let h = sample(0u, hi);
+        if (h.status == INVALID) {
+            return Normal(g, INVALID);
+        }
+        if (l.status == ABSENT || h.status == ABSENT) {
+            absent = true;
+        } else {
+            g[a] = (h.v - l.v) / (2.0 * frame.vs[a]);
+        }
+    }
+    if (absent) {
+        return Normal(g, ABSENT);
+    }
+    let len = length(g);
+    if (len > 0.0) {
+        return Normal(g / len, OK);
+    }
+    return Normal(g, INVALID);
+}
+
+fn suspend(id: u32, ray: Ray) {
+    rays[id] = ray;
+    atomicAdd(&counters[0], 1u);
+}
+
+@compute @workgroup_size(8, 8)
+fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
+    let w = frame.image.x;
+    let h = frame.image.y;
+    let gid = local.xy + frame.tile.xy;
+    if (gid.x >= frame.tile.z || gid.y >= frame.tile.w) {
+        return;
+    }
+    let id = gid.y * w + gid.x;
+    var ray = rays[id];
+    if (ray.done != 0u) {
+        return;
+    }
+    let eye = frame.eye.xyz;
+    let tan_half = frame.eye.w;
+    let aspect = frame.forward.w;
+    let sx = (2.0 * (f32(gid.x) + 0.5) / f32(w) - 1.0) * tan_half * aspect;
+    let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(h)) * tan_half;
+    let d = normalize(frame.forward.xyz + sx * frame.right.xyz + sy * frame.up.xyz);
+    let step = frame.right.w;
+    // The ray against the clip box.
+    var t0 = 0.0;
+    var t1 = 3.0e38;
+    var outside = false;
+    for (var a = 0u; a < 3u; a++) {
+        let lo = frame.clip_lo[a];
+        let hi = frame.clip_hi[a];
+        if (abs(d[a]) < 1e-12) {
+            if (eye[a] < lo || eye[a] >= hi) {
+                outside = true;
+            }
+            continue;
+        }
+        let ta = (lo - eye[a]) / d[a];
+        let tb = (hi - eye[a]) / d[a];
+        t0 = max(t0, min(ta, tb));
+        t1 = min(t1, max(ta, tb));
+    }
+    if (outside || t1 <= t0) {
+        ray.done = 1u;
+        rays[id] = ray;
+        return;
+    }
+    // The first cutting plane the ray meets inside the box ends it.
+    var plane = -1.0;
+    for (var p = 0u; p < frame.image.w; p++) {
+        let axis = u32(frame.planes[p].x);
+        let wp = (frame.planes[p].y + 0.5) * frame.spacing[axis];
+        let t = (wp - eye[axis]) / d[axis];
+        if (abs(d[axis]) > 1e-12 && t >= t0 && t < t1 && (plane < 0.0 || t < plane)) {
+            plane = t;
+        }
+    }
+    var t_end = t1;
+    if (plane >= 0.0) {
+        t_end = plane;
+    }
+    let count = u32(max(floor((t_end - t0) / step), 0.0));
+    let mip = frame.flags.x == 1u;
+    let two = frame.flags.w == 2u;
+    var k = ray.k;
+    loop {
+        if (k >= count) {
+            break;
+        }
+        let t = t0 + (f32(k) + 0.5) * step;
+        let u = voxel_of(eye + t * d);
+        let bi = brick_of(u);
+        let info = brick_info[brick_flat(bi)];
+        var skippable = info.x == 0u;
+        if (mip) {
+            skippable = bitcast<f32>(info.y) <= ray.best;
+        }
+        if (frame.flags.z != 0u && skippable) {
+            // The first sample at or past the exit (rounding that leaves it inside lands here
+            // again and moves on by one).
+            let ex = exit_of(bi, eye, d);
+            var next = count;
+            if (ex < 1.0e38) {
+                next = max(u32(max(ceil((ex - t0) / step - 0.5), 0.0)), k + 1u);
+            }
+            next = min(next, count);
+            ray.skipped += next - k;
+            k = next;
+            continue;
+        }
+        let a = sample(0u, u);
+        if (a.status == ABSENT) {
+            ray.k = k;
+            suspend(id, ray);
+            return;
+        }
+        if (a.status == INVALID) {
+            ray.taken += 1u;
+            k += 1u;
+            continue;
+        }
+        let i = intensity(a.v);
+        if (mip) {
+            ray.best = max(ray.best, i);
+            ray.taken += 1u;
+            k += 1u;
+            continue;
+        }
+        var o = 0.0;
+        if (two) {
+            let s = sample(1u, u);
+            if (s.status == ABSENT) {
+                ray.k = k;
+                suspend(id, ray);
+                return;
+            }
+            if (s.status == INVALID) {
+                ray.taken += 1u;
+                k += 1u;
+                continue;
+            }
+            o = clamp(s.v, 0.0, 1.0);
+        }
+        var row = 0u;
+        if (frame.atlas.w > 1u) {
+            row = bin(o);
+        }
+        var c = tables[row * BINS + bin(i)];
+        if (c.w > 0.0 && frame.flags.y != 0u) {
+            let nr = normal(u);
+            if (nr.status == ABSENT) {
+                ray.k = k;
+                suspend(id, ray);
+                return;
+            }
+            if (nr.status == OK) {
+                // Two-sided Phong with a headlight: ambient, diffuse, specular.
+                let nl = abs(dot(nr.n, -frame.forward.xyz));
+                let f = 0.3 + 0.7 * nl;
+                let spec = 0.25 * pow(nl, 24.0);
+                c = vec4<f32>(min(c.xyz * f + vec3<f32>(spec), vec3<f32>(1.0)), c.w);
+            }
+        }
+        ray.taken += 1u;
+        k += 1u;
+        if (c.w <= 0.0) {
+            continue;
+        }
+        let weight = (1.0 - ray.rgba.w) * c.w;
+        ray.rgba = vec4<f32>(ray.rgba.xyz + weight * c.xyz, ray.rgba.w + weight);
+        if (ray.rgba.w > 0.995) {
+            break;
+        }
+    }
+    ray.k = k;
+    if (mip) {
+        if (ray.best > -1.0e38) {
+            ray.rgba = vec4<f32>(colormap(ray.best), 1.0);
+        }
+    } else if (plane >= 0.0 && ray.rgba.w <= 0.995) {
+        // The cutting plane, opaque, coloured by its amplitude.
+        let u = voxel_of(eye + plane * d);
+        let a = sample(0u, u);
+        if (a.status == ABSENT) {
+            suspend(id, ray);
+            return;
+        }
+        if (a.status == OK) {
+            let cm = colormap(intensity(a.v));
+            let weight = 1.0 - ray.rgba.w;
+            ray.rgba = vec4<f32>(ray.rgba.xyz + weight * cm, 1.0);
+        }
+    }
+    ray.done = 1u;
+    rays[id] = ray;
+}
