@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""bench section `render`: the CPU raycaster on a ≥1 GB synthetic survey.
+"""bench section `render`: the CPU raycaster, and the GPU one with its brick pool, on a ≥1 GB
+synthetic survey.
 
     render_bench.py --seisocc BIN --survey SPHERES.sgy --store STORE.zarr --reps N --out BLOCK.md
 
@@ -12,7 +13,12 @@
 3. speed against error across `--quality` 1, 2, 4, 8 (automatic level of detail) against the
    `--level 0` frame: PSNR of the RGB pixels;
 4. the sparse frame under `--memory` of 1/8 of the survey's f32 bytes: completes, bricks
-   loaded, peak RSS.
+   loaded, peak RSS;
+5. the sparse frame on the GPU (`--device gpu`: here lavapipe, whose times are a software
+   renderer's; a real GPU's come from bench/gpu_device) under `--vram` budgets of 1 GiB, 1/8 of
+   the survey and 1/25 of it (fewer slots than the bricks the picture needs): passes, bricks
+   loaded and uploaded, the pool's slots, the image against the CPU's (mean, max /255) and
+   against the largest budget's (the same bytes expected).
 Every run is a fresh child measured by measure.py.
 """
 import argparse
@@ -112,7 +118,7 @@ def main():
         png = os.path.join(work, f"render_{name}.png")
         stats = os.path.join(work, f"render_{name}.json")
         cmd = [a.seisocc, "render", a.store, "-o", png, "--size", SIZE, "--camera", CAMERA,
-               "--stats", stats] + extra
+               "--stats", stats] + (extra if "--device" in extra else extra + ["--device", "cpu"])
         runs = [run(cmd) for _ in range(max(1, a.reps))]
         best = min(r["wall_s"] for r in runs)
         s = json.load(open(stats))
@@ -153,9 +159,28 @@ def main():
     commands.append(small["cmd"])
     sparse_on, sparse_off, sparse_same = pairs["sparse 2D TF (the high cube)"]
     same_budget = open(small["png"], "rb").read() == open(sparse_on["png"], "rb").read()
+
+    # The GPU brick pool under --vram budgets.
+    cpu_px = png_rgb(sparse_on["png"])
+    grows, gpu = [], []
+    for label, vram in [("1 GiB", 1 << 30), ("1/8 of the survey", voxels * 4 // 8),
+                        ("1/25 of the survey", voxels * 4 // 25)]:
+        r = frame(f"gpu_{len(gpu)}", ["--tf", tf, "--level", "0", "--device", "gpu",
+                                      "--vram", str(vram)])
+        commands.append(r["cmd"])
+        s = r["stats"]
+        d = np.abs(png_rgb(r["png"]) - cpu_px)
+        same = not gpu or open(r["png"], "rb").read() == open(gpu[0]["png"], "rb").read()
+        gpu.append(r)
+        grows.append([f"{label} ({vram >> 20} MiB)", s.get("pool_slots"), r["best_s"], s["frames"],
+                      s["bricks_loaded"], s["bricks_uploaded"], f"{d.mean():.4f}", int(d.max()),
+                      "—" if len(gpu) == 1 else ("yes" if same else "**NO**")])
+    gpu_device = gpu[0]["stats"]["device"]
+    gpu_ok = all(int(g[7]) <= 8 and float(g[6]) <= 1 for g in grows) and all(g[8] != "**NO**" for g in grows)
+    gpu_loaded = gpu[1]["stats"]["bricks_loaded"] <= sparse_on["stats"]["bricks_loaded"] * 1.02
     rm(a.store)
 
-    out = ["## render: the CPU raycaster on a 1 GB survey\n"]
+    out = ["## render: the CPU and GPU raycasters on a 1 GB survey\n"]
     out += machine_lines() + versions(a.seisocc, ["numpy"]) + [load_line(start), ""]
     out.append(f"Survey: `seisocc synth spheres --dims 400,400,1500` (1 GB IEEE; two cubes in noise, "
                f"thesis Fig. 1.2), ingested (64³ bricks), occlusion box r = 4, linear mapping. "
@@ -175,16 +200,26 @@ def main():
     out.append(f"\nMemory budget: the sparse frame with `--memory {budget}` (1/8 of the survey's f32 "
                f"bytes): {small['best_s']:.2f} s, {small['stats']['bricks_loaded']} bricks loaded, peak RSS "
                f"{small['rss_mb']:.0f} MB, image {'the same bytes as without the budget' if same_budget else '**DIFFERENT**'}.\n")
+    out.append(f"GPU brick pool: the sparse frame on `--device gpu` ({gpu_device}), best of {a.reps}. "
+               "Passes: dispatches until no ray waited for a brick. Against the CPU: abs(GPU − CPU) per "
+               "channel in 1/255 (bound: mean ≤ 1, max ≤ 8). Same bytes: against the 1 GiB frame.\n")
+    out.append(md_table(["--vram", "pool slots (64³)", "wall s", "passes", "bricks loaded", "bricks uploaded",
+                         "mean abs(GPU − CPU)", "max abs(GPU − CPU)", "same bytes"], grows))
+    if "llvmpipe" in gpu_device or "lavapipe" in gpu_device:
+        out.append("\nlavapipe is Mesa's software Vulkan on these CPUs: its times are no GPU's. "
+                   "`bench/gpu_device` times the GPU renderer on a real card.\n")
     speedup = sparse_off["stats"]["seconds"] / sparse_on["stats"]["seconds"]
     loaded = sparse_on["stats"]["bricks_loaded"] / sparse_on["stats"]["bricks_total"]
     ok1 = speedup >= 3 and sparse_same
-    ok2 = same_budget and loaded <= 0.2
+    ok2 = same_budget and loaded <= 0.2 and gpu_ok and gpu_loaded
     out.append("Goals:\n")
     out.append(f"- skipping ≥ 3× faster on a sparse TF at identical images: {speedup:.1f}×, "
                f"{'identical' if sparse_same else 'different'} → {'**met**' if ok1 else '**NOT met**'}")
     out.append(f"- with a budget of 1/8 of the survey the picture completes, loading only the bricks it needs "
-               f"({100 * loaded:.0f}% of them): → {'**met**' if ok2 else '**NOT met**'} (the CPU renderer; the "
-               f"GPU brick pool under `--vram` is not built yet)")
+               f"({100 * loaded:.0f}% of them on the CPU under `--memory`; on the GPU under `--vram` "
+               f"{gpu[1]['stats']['bricks_loaded']} bricks loaded, CPU {sparse_on['stats']['bricks_loaded']}; "
+               f"every budget within the CPU bound, the same bytes: {'yes' if gpu_ok else 'no'}) → "
+               f"{'**met**' if ok2 else '**NOT met**'}")
     open(a.out, "w").write("\n".join(out) + "\n")
     return 0 if ok1 and ok2 else 1
 

@@ -19,6 +19,7 @@
 //! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path);
 //! - [`render`]: slices through a colour map and the CPU raycaster with transfer functions.
 
+pub mod adaptive;
 pub mod attributes;
 pub mod export;
 pub mod import_raw;

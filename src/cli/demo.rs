@@ -17,6 +17,7 @@ use seisocc::info::{survey_info, InfoOptions};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::render::gpu::GpuRenderer;
 use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
 use seisocc::render::slice::{slice_png, SliceAt};
 use seisocc::render::tf::{Colormap, TransferFunction};
@@ -189,6 +190,49 @@ const CHANNEL_TF: &str = include_str!("../../examples/tf/channel.json");
 /// The same intensities classified by intensity alone.
 const CHANNEL_TF_1D: &str = include_str!("../../examples/tf/channel_1d.json");
 
+/// The channel again on a GPU, when there is one (lavapipe included), streaming its bricks
+/// through a pool of an eighth of the survey: channel_2d_gpu.png and how far it is from the CPU's.
+fn gpu_view(
+    args: &DemoArgs,
+    scene: &Scene,
+    tables: &seisocc::render::tf::Tables,
+    opts: &RenderOptions,
+    cpu: &seisocc::render::raycast::Image,
+) -> Result<()> {
+    let gpu = match GpuRenderer::new(true) {
+        Ok(g) => g,
+        Err(e) => {
+            println!("No GPU for channel_2d_gpu.png ({e}): the CPU's picture stands");
+            return Ok(());
+        }
+    };
+    let voxels: usize = scene.amplitude.levels()[0].shape.iter().product();
+    // Two volumes (amplitude and occlusion) of f32, an eighth of them, beside the rays' state.
+    let vram = (voxels * 8 / 8 + opts.width * opts.height * 48 + (4 << 20)) as u64;
+    let (image, stats) = gpu.render(scene, tables, opts, Some(vram))?;
+    let png = args.dir.join("channel_2d_gpu.png");
+    write_png(&png, image.width, image.height, &image.rgb)?;
+    let d: Vec<u8> = image
+        .rgb
+        .iter()
+        .zip(&cpu.rgb)
+        .map(|(a, b)| a.abs_diff(*b))
+        .collect();
+    println!(
+        "Rendered channel_2d_gpu.png ({}): {} passes, {} bricks loaded, {} uploaded into {} slots (--vram {} MiB), |GPU − CPU| mean {:.4}/255, max {}/255, in {:.2} s",
+        stats.device,
+        stats.frames,
+        stats.bricks_loaded,
+        stats.bricks_uploaded,
+        stats.pool_slots.unwrap_or(0),
+        vram >> 20,
+        d.iter().map(|&x| x as f64).sum::<f64>() / d.len() as f64,
+        d.iter().max().copied().unwrap_or(0),
+        stats.seconds
+    );
+    Ok(())
+}
+
 fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
     let views = [
         ("channel_2d.png", "channel_2d.json", CHANNEL_TF),
@@ -217,8 +261,12 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
             samples_per_voxel: 1.0,
             ..RenderOptions::default()
         };
-        let (image, stats) = render_cpu(&scene, &tf.bake(), &opts)?;
+        let tables = tf.bake();
+        let (image, stats) = render_cpu(&scene, &tables, &opts)?;
         write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
+        if tf.uses_occlusion() {
+            gpu_view(args, &scene, &tables, &opts, &image)?;
+        }
         println!(
             "Rendered {png} ({}, TF {json}): {} of {} bricks visible, {} loaded, {:.1} M samples ({:.1} M skipped) in {:.2} s",
             stats.device,

@@ -12,6 +12,7 @@ mod ingest;
 mod occlusion;
 mod progress;
 mod render;
+mod select_mapping;
 mod spectrum;
 mod synth;
 
@@ -53,6 +54,7 @@ const EXAMPLES: &str = "Examples:
   seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
   seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools
   seisocc attribute survey.zarr sweetness                  envelope / √frequency, stored beside the amplitude
+  seisocc select-mapping survey.zarr --radius 6 --interval 0.45:0.7    the mapping that separates best
   seisocc render survey.zarr --tf tf.json -o view.png      a raycast view, classified by the TF
   seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks";
 
@@ -74,6 +76,8 @@ enum Command {
     ImportRaw(import_raw::ImportRawArgs),
     /// Compute a seismic attribute (envelope, phase, frequency, sweetness) into the store.
     Attribute(attribute::AttributeArgs),
+    /// Choose the visibility mapping for an intensity interval (local histograms, k-means).
+    SelectMapping(select_mapping::SelectMappingArgs),
     /// Raycast a view of a store with a transfer function (1D, or 2D over occlusion).
     Render(render::RenderArgs),
     /// Draw one inline, crossline or time slice of a stored volume.
@@ -115,6 +119,7 @@ pub fn main() -> ExitCode {
         Command::Render(a) => render::run(a),
         Command::Attribute(a) => attribute::run(a),
         Command::Slice(a) => render::run_slice(a),
+        Command::SelectMapping(a) => select_mapping::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -137,6 +142,8 @@ pub fn main() -> ExitCode {
                         .is_some_and(AttributeError::is_bad_input)
                     || c.downcast_ref::<RenderError>()
                         .is_some_and(RenderError::is_bad_input)
+                    || c.downcast_ref::<seisocc::adaptive::AdaptiveError>()
+                        .is_some_and(|e| e.is_bad_input())
                     || c.downcast_ref::<SpectrumError>()
                         .is_some_and(SpectrumError::is_bad_input)
                     || c.downcast_ref::<BrickError>()

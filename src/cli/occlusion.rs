@@ -66,7 +66,8 @@ pub enum BoundaryArg {
   seisocc occlusion survey.zarr --radius 10 --device gpu --algorithm cached   # the thesis's kernel
 
 Mappings: linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M],
-lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles).")]
+lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles), and
+auto: the winner of `seisocc select-mapping` for --auto-interval (default 0:1) at this radius.")]
 pub struct OcclusionArgs {
     /// The store (from `seisocc ingest`).
     pub store: PathBuf,
@@ -84,6 +85,9 @@ pub struct OcclusionArgs {
     /// The visibility mapping (see below).
     #[arg(long, default_value = "linear")]
     pub mapping: String,
+    /// With --mapping auto: the intensity interval of interest, normalised LO:HI.
+    #[arg(long, value_parser = super::select_mapping::parse_interval, default_value = "0:1")]
+    pub auto_interval: (f64, f64),
     #[arg(long, value_enum, default_value_t = BoundaryArg::Zero)]
     pub boundary: BoundaryArg,
     #[arg(long, value_enum, default_value_t = AlgorithmArg::Auto)]
@@ -185,8 +189,27 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             MaskShape::Gauss { sigma }
         }
     };
-    let mapping: Mapping = args
-        .mapping
+    let spec = if args.mapping == "auto" {
+        if args.range.is_some() {
+            bail!(BadInput(
+                "--mapping auto normalises by the stored percentiles: drop --range".into()
+            ));
+        }
+        // The selection's box at the level, as the occlusion's mask is scaled.
+        let r = radii.iter().copied().max().unwrap_or(0);
+        let r = (r as f64 / (1u64 << args.level) as f64).round() as usize;
+        let opts =
+            super::select_mapping::options(r, args.auto_interval, &args.input, args.level);
+        let sel = seisocc::adaptive::select(&args.store, &opts)?;
+        if !args.json {
+            super::select_mapping::print_ranking(&sel);
+            eprintln!("--mapping auto: {}", sel.winner);
+        }
+        sel.winner
+    } else {
+        args.mapping.clone()
+    };
+    let mapping: Mapping = spec
         .parse()
         .map_err(|e: seisocc::occlusion::MappingError| BadInput(e.to_string()))?;
     // A distance mapping's σ reaches the mask through `Params::effective_mask`.
