@@ -57,11 +57,7 @@ fn select(zarr: &Path, extra: &[&str]) -> Value {
     ];
     args.extend(extra.iter().map(|s| os(s)));
     let o = seisocc().args(&args).output().unwrap();
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
@@ -69,7 +65,11 @@ fn select(zarr: &Path, extra: &[&str]) -> Value {
 fn in_sphere(p: [usize; 3], cx: f64) -> bool {
     let n = N as f64;
     let half = 0.2 * n;
-    let d = [p[0] as f64 - cx, p[1] as f64 - 0.5 * n, p[2] as f64 - 0.5 * n];
+    let d = [
+        p[0] as f64 - cx,
+        p[1] as f64 - 0.5 * n,
+        p[2] as f64 - 0.5 * n,
+    ];
     d.iter().map(|x| x * x).sum::<f64>() <= (0.6 * half).powi(2)
 }
 
@@ -117,7 +117,10 @@ fn separation(zarr: &Path, mapping: &str, name: &str, (lo, hi): (f64, f64)) -> f
     assert!(a.len() > 500 && b.len() > 500, "{} {}", a.len(), b.len());
     let stats = |v: &[f64]| {
         let m = v.iter().sum::<f64>() / v.len() as f64;
-        (m, v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64)
+        (
+            m,
+            v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64,
+        )
     };
     let ((ma, va), (mb, vb)) = (stats(&a), stats(&b));
     (ma - mb).abs() / ((va + vb) / 2.0).sqrt()
@@ -128,7 +131,12 @@ fn ranking(v: &Value) -> Vec<(String, f64)> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| (r["mapping"].as_str().unwrap().to_string(), r["score"].as_f64().unwrap()))
+        .map(|r| {
+            (
+                r["mapping"].as_str().unwrap().to_string(),
+                r["score"].as_f64().unwrap(),
+            )
+        })
         .collect()
 }
 
@@ -170,8 +178,16 @@ fn the_chosen_mapping_separates_the_spheres_and_the_ranking_ignores_brick_size()
     let interval = (0.5, 0.66);
     let best = separation(&z16, &r[0].0, "best", interval);
     let worst = separation(&z16, &r[r.len() - 1].0, "worst", interval);
-    eprintln!("winner {} separation {best:.2}; last {} {worst:.2}", r[0].0, r[r.len() - 1].0);
-    assert!(best > 5.0, "the winner {} separates the spheres by {best:.2} σ", r[0].0);
+    eprintln!(
+        "winner {} separation {best:.2}; last {} {worst:.2}",
+        r[0].0,
+        r[r.len() - 1].0
+    );
+    assert!(
+        best > 5.0,
+        "the winner {} separates the spheres by {best:.2} σ",
+        r[0].0
+    );
     assert!(best > 3.0 * worst, "{best} vs {worst}");
 
     // `seisocc occlusion --mapping auto` computes with the winner.
@@ -201,7 +217,7 @@ fn bad_requests_exit_2_naming_the_option() {
         (vec!["--interval", "0.7:0.2"], "interval"),
         (vec!["--bins", "1"], "--bins"),
         (vec!["--level", "9"], "--level"),
-        (vec!["--intensity-weight", "-1"], "intensity-weight"),
+        (vec!["--intensity-weight=-1"], "intensity-weight"),
     ] {
         let mut all = vec![os("select-mapping"), z.as_os_str()];
         all.extend(args.iter().map(|s| os(s)));

@@ -23,11 +23,7 @@ pub fn bin_of(s: f64, bins: usize) -> u16 {
 }
 
 /// Bin indices of a block of amplitudes, normalised by `norm` (NaN: invalid).
-pub fn bin_indices(
-    data: ArrayView3<f32>,
-    norm: impl Fn(f64) -> f64,
-    bins: usize,
-) -> Array3<u16> {
+pub fn bin_indices(data: ArrayView3<f32>, norm: impl Fn(f64) -> f64, bins: usize) -> Array3<u16> {
     data.mapv(|a| {
         if a.is_finite() {
             bin_of(norm(a as f64), bins)
@@ -59,7 +55,7 @@ pub fn brute(idx: &ArrayView3<u16>, bins: usize, r: usize, at: [usize; 3]) -> Ve
     h
 }
 
-/// Adds (`sign` +1) or removes (−1) the plane k of the box around line (i, j).
+/// Adds (`add`) or removes the plane k of the box around line (i, j).
 fn plane(idx: &ArrayView3<u16>, h: &mut [u32], r: usize, at: [usize; 2], k: usize, add: bool) {
     let n = idx.shape();
     let [(i0, i1), (j0, j1), _] = span([at[0], at[1], 0], r, n);
@@ -112,8 +108,8 @@ pub fn box_indicators(idx: &ArrayView3<u16>, bins: usize, r: usize) -> Vec<Array
     (0..bins)
         .map(|b| {
             let mut v = idx.mapv(|x| (x as usize == b) as u32);
-            for axis in 0..3 {
-                running_box(&mut v, axis, r, n[axis]);
+            for (axis, len) in n.iter().enumerate() {
+                running_box(&mut v, axis, r, *len);
             }
             v
         })

@@ -137,7 +137,10 @@ mod tests {
         let mut pts = Vec::new();
         for (cx, cy) in [(0.2, 0.1), (0.5, 0.5), (0.8, 0.9)] {
             for _ in 0..200 {
-                pts.push([cx + 0.05 * (rng.next_f64() - 0.5), cy + 0.05 * (rng.next_f64() - 0.5)]);
+                pts.push([
+                    cx + 0.05 * (rng.next_f64() - 0.5),
+                    cy + 0.05 * (rng.next_f64() - 0.5),
+                ]);
             }
         }
         pts

@@ -239,7 +239,7 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
     }
     if !(2..=4096).contains(&opts.bins) || opts.k == 0 || opts.sample == 0 {
         return Err(bad(
-            "--bins must be 2..4096, --k and --sample at least 1".into(),
+            "--bins must be 2..4096, --k and --sample at least 1".into()
         ));
     }
     let store = Store::open_any(path)?;
@@ -262,10 +262,8 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
     let norm = Normalisation { lo, hi };
     let median = median.map(|m| norm.apply(m));
     // Bricks whose own min/max meet the interval.
-    let (_, stats, _) = store.read_plain::<f64>(&format!(
-        "/{}/brick_stats/{}",
-        opts.input, opts.level
-    ))?;
+    let (_, stats, _) =
+        store.read_plain::<f64>(&format!("/{}/brick_stats/{}", opts.input, opts.level))?;
     let nb = grid.bricks();
     let mut bricks = Vec::new();
     for i in 0..nb[0] {
@@ -273,7 +271,10 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
             for k in 0..nb[2] {
                 let f = (i * nb[1] + j) * nb[2] + k;
                 let s = stats.get(4 * f..4 * f + 4).ok_or_else(|| {
-                    bad(format!("{}/brick_stats/{} is short", opts.input, opts.level))
+                    bad(format!(
+                        "{}/brick_stats/{} is short",
+                        opts.input, opts.level
+                    ))
                 })?;
                 if s[2] > 0.0 && norm.apply(s[1]) >= lo_i && norm.apply(s[0]) <= hi_i {
                     bricks.push([i, j, k]);
@@ -311,14 +312,30 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
                         if s < lo_i || s > hi_i {
                             continue;
                         }
-                        let g = [b[0] * grid.brick + i, b[1] * grid.brick + j, b[2] * grid.brick + k];
+                        let g = [
+                            b[0] * grid.brick + i,
+                            b[1] * grid.brick + j,
+                            b[2] * grid.brick + k,
+                        ];
                         let flat = ((g[0] * shape[1] + g[1]) * shape[2] + g[2]) as u64;
-                        let key = (SplitMix(opts.seed ^ flat.wrapping_mul(0x2545_f491_4f6c_dd1d)).next_u64(), flat);
+                        let key = (
+                            SplitMix(opts.seed ^ flat.wrapping_mul(0x2545_f491_4f6c_dd1d))
+                                .next_u64(),
+                            flat,
+                        );
                         if heap.len() >= n && heap.peek().is_some_and(|t: &Sampled| key >= t.key) {
                             continue;
                         }
                         let hist = brute(&v, bins, r, at);
-                        heap = keep(heap, Sampled { key, intensity: s, hist }, n);
+                        heap = keep(
+                            heap,
+                            Sampled {
+                                key,
+                                intensity: s,
+                                hist,
+                            },
+                            n,
+                        );
                     }
                 }
             }
@@ -433,7 +450,13 @@ pub fn write_thumbnails(sel: &Selection, dir: &Path) -> Result<Vec<PathBuf>, Ada
         let name: String = r
             .mapping
             .chars()
-            .map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '_' })
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '.' {
+                    c
+                } else {
+                    '_'
+                }
+            })
             .collect();
         let path = dir.join(format!("{:02}_{name}.png", r.rank));
         crate::render::write_png(&path, SIDE, SIDE, &rgb).map_err(|_| AdaptiveError::Write {

@@ -4,7 +4,9 @@
 //! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y, and render: the channel
 //! isolated by a 2D TF over (intensity, occlusion), the same intensities by a 1D TF (the noise
 //! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel, and store
-//! its sweetness attribute. Later stages join as they land.
+//! its sweetness attribute, draw it again on a hardware GPU where there is one through
+//! a brick pool of an eighth of the survey, and rank the candidate visibility mappings for the
+//! channel's intensities. Later stages join as they land.
 
 use std::path::PathBuf;
 
@@ -180,6 +182,30 @@ pub fn run(args: DemoArgs) -> Result<()> {
         "Attribute: sweetness (envelope / √instantaneous frequency) of {} traces in {:.2} s, stored as '{}'",
         sweet.traces, sweet.seconds, sweet.name
     );
+    // Which mapping separates the channel's intensities best (it lies near the middle peak).
+    let opts = seisocc::adaptive::SelectOptions {
+        radius,
+        interval: (0.4, 0.6),
+        sample: 5000,
+        ..Default::default()
+    };
+    let sel = seisocc::adaptive::select(&store, &opts)?;
+    let thumbs = args.dir.join("mappings");
+    seisocc::adaptive::write_thumbnails(&sel, &thumbs)?;
+    let top: Vec<String> = sel
+        .ranking
+        .iter()
+        .take(3)
+        .map(|r| format!("{} ({:.2e})", r.mapping, r.score))
+        .collect();
+    println!(
+        "Mapping selection for intensities 0.4..0.6 (radius {radius}, {} voxels, {} candidates) in {:.2} s: {}; thumbnails in {}",
+        sel.samples,
+        sel.ranking.len(),
+        sel.seconds,
+        top.join(", "),
+        thumbs.display()
+    );
     Ok(())
 }
 
@@ -190,25 +216,35 @@ const CHANNEL_TF: &str = include_str!("../../examples/tf/channel.json");
 /// The same intensities classified by intensity alone.
 const CHANNEL_TF_1D: &str = include_str!("../../examples/tf/channel_1d.json");
 
-/// The channel again on a GPU, when there is one (lavapipe included), streaming its bricks
-/// through a pool of an eighth of the survey: channel_2d_gpu.png and how far it is from the CPU's.
+/// The channel again on a hardware GPU, when there is one, streaming its bricks
+/// through a pool of an eighth of the survey (at least the 16 bricks any picture needs):
+/// channel_2d_gpu.png and how far it is from the CPU's.
 fn gpu_view(
     args: &DemoArgs,
-    scene: &Scene,
+    store: &std::path::Path,
     tables: &seisocc::render::tf::Tables,
     opts: &RenderOptions,
     cpu: &seisocc::render::raycast::Image,
 ) -> Result<()> {
-    let gpu = match GpuRenderer::new(true) {
+    // A hardware GPU only: lavapipe draws this frame several times slower than the CPU.
+    let gpu = match GpuRenderer::new(false) {
         Ok(g) => g,
         Err(e) => {
-            println!("No GPU for channel_2d_gpu.png ({e}): the CPU's picture stands");
+            println!(
+                "No channel_2d_gpu.png: {e} (`seisocc render --device gpu` takes lavapipe too)"
+            );
             return Ok(());
         }
     };
-    let voxels: usize = scene.amplitude.levels()[0].shape.iter().product();
-    // Two volumes (amplitude and occlusion) of f32, an eighth of them, beside the rays' state.
-    let vram = (voxels * 8 / 8 + opts.width * opts.height * 48 + (4 << 20)) as u64;
+    // A scene of its own: the bricks the CPU decoded are not in its cache.
+    let scene = &Scene::open(store, Some("occlusion"), 1.0, 1 << 30)?;
+    // The smallest pool that completes any picture, or an eighth of the survey's two volumes
+    // if that is more.
+    let grid = scene.amplitude.levels()[0];
+    let bricks = grid.brick_count();
+    let slots = (2 * bricks / 8).max(seisocc::render::gpu::MIN_SLOTS);
+    let vram =
+        seisocc::render::gpu::vram_for(slots, grid.brick, opts.width * opts.height, bricks, 2);
     let (image, stats) = gpu.render(scene, tables, opts, Some(vram))?;
     let png = args.dir.join("channel_2d_gpu.png");
     write_png(&png, image.width, image.height, &image.rgb)?;
@@ -219,13 +255,13 @@ fn gpu_view(
         .map(|(a, b)| a.abs_diff(*b))
         .collect();
     println!(
-        "Rendered channel_2d_gpu.png ({}): {} passes, {} bricks loaded, {} uploaded into {} slots (--vram {} MiB), |GPU − CPU| mean {:.4}/255, max {}/255, in {:.2} s",
+        "Rendered channel_2d_gpu.png ({}): {} passes, {} bricks loaded, {} uploaded into {} slots (--vram {} KiB), |GPU − CPU| mean {:.4}/255, max {}/255, in {:.2} s",
         stats.device,
         stats.frames,
         stats.bricks_loaded,
         stats.bricks_uploaded,
         stats.pool_slots.unwrap_or(0),
-        vram >> 20,
+        vram >> 10,
         d.iter().map(|&x| x as f64).sum::<f64>() / d.len() as f64,
         d.iter().max().copied().unwrap_or(0),
         stats.seconds
@@ -265,7 +301,7 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
         let (image, stats) = render_cpu(&scene, &tables, &opts)?;
         write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
         if tf.uses_occlusion() {
-            gpu_view(args, &scene, &tables, &opts, &image)?;
+            gpu_view(args, store, &tables, &opts, &image)?;
         }
         println!(
             "Rendered {png} ({}, TF {json}): {} of {} bricks visible, {} loaded, {:.1} M samples ({:.1} M skipped) in {:.2} s",

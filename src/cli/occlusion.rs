@@ -198,8 +198,7 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
         // The selection's box at the level, as the occlusion's mask is scaled.
         let r = radii.iter().copied().max().unwrap_or(0);
         let r = (r as f64 / (1u64 << args.level) as f64).round() as usize;
-        let opts =
-            super::select_mapping::options(r, args.auto_interval, &args.input, args.level);
+        let opts = super::select_mapping::options(r, args.auto_interval, &args.input, args.level);
         let sel = seisocc::adaptive::select(&args.store, &opts)?;
         if !args.json {
             super::select_mapping::print_ranking(&sel);

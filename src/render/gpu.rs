@@ -183,8 +183,7 @@ impl GpuRenderer {
         // The pool: what the budget leaves beside the frame's buffers, no more than there are
         // bricks, no more than the atlas's largest dimension allows.
         let vram = vram.unwrap_or(DEFAULT_VRAM);
-        let fixed =
-            ray_bytes + (entries * 12 + count * 8 + (tracer.tables.rows + 1) * BINS * 16) as u64;
+        let fixed = frame_bytes(pixels, count, volumes.len(), tracer.tables.rows);
         let slot_bytes = (b * b * b * 4) as u64;
         let per_axis = (self.max_dim_3d as usize / b).max(1);
         let slots = (vram.saturating_sub(fixed) / slot_bytes) as usize;
@@ -441,6 +440,18 @@ fn bind(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
         binding,
         resource: buffer.as_entire_binding(),
     }
+}
+
+/// Bytes of a frame's buffers beside the pool: the rays' state, the page table, feedback and
+/// usage per entry, the bricks' flags, the tables.
+fn frame_bytes(pixels: usize, bricks: usize, volumes: usize, rows: usize) -> u64 {
+    (pixels * RAY_BYTES + bricks * volumes * 12 + bricks * 8 + (rows + 1) * BINS * 16) as u64
+}
+
+/// The `--vram` that holds a pool of `slots` bricks of `brick`³ beside the buffers of a frame
+/// of `pixels` over `bricks` bricks per volume, `volumes` volumes and a 2D TF.
+pub fn vram_for(slots: usize, brick: usize, pixels: usize, bricks: usize, volumes: usize) -> u64 {
+    frame_bytes(pixels, bricks, volumes, BINS) + (slots * brick.pow(3) * 4) as u64
 }
 
 /// A brick's grid index from its C-order number.
