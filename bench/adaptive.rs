@@ -133,7 +133,7 @@ fn main() {
     if let Some(store) = get("--store") {
         md.push(String::new());
         md.push(format!(
-            "Whole selections on `{store}` (every candidate rated; local histograms by brute force at the sampled voxels only):\n"
+            "Whole selections on `{store}` (every candidate rated; keys of every voxel in the interval, then local histograms by brute force at the sampled voxels only):\n"
         ));
         md.push("| radius | interval | bins | k | samples | bricks read | s | winner |".into());
         md.push("|---|---|---|---|---|---|---|---|".into());

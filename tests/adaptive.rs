@@ -1,8 +1,10 @@
 //! Adaptive mapping selection on the spheres survey (thesis Fig. 8.12): two spheres of equal
 //! intensity, one inside a low and one inside a high cube, in noise. For the spheres' interval
-//! the chosen mapping must separate the two spheres' voxels along the occlusion axis (measured
-//! on the occlusion `seisocc occlusion` computes with it, against the last-ranked mapping);
-//! the ranking is the same for two brick sizes; `--mapping auto` takes the winner.
+//! the chosen mapping must separate the two spheres' voxels along the occlusion axis, and for
+//! the high cube's interval the cube's voxels from the noise of the same intensities (measured
+//! on the occlusion `seisocc occlusion` computes with each winner, against the last-ranked
+//! mapping); the two structures choose different mappings; the ranking is the same for two
+//! brick sizes; `--mapping auto` takes the winner.
 
 mod common;
 
@@ -49,12 +51,13 @@ fn select(zarr: &Path, extra: &[&str]) -> Value {
         zarr.as_os_str(),
         os("--radius"),
         os("12"),
-        os("--interval"),
-        os("0.5:0.66"),
         os("--sample"),
         os("4000"),
         os("--json"),
     ];
+    if !extra.contains(&"--interval") {
+        args.extend([os("--interval"), os("0.5:0.66")]);
+    }
     args.extend(extra.iter().map(|s| os(s)));
     let o = seisocc().args(&args).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -73,9 +76,54 @@ fn in_sphere(p: [usize; 3], cx: f64) -> bool {
     d.iter().map(|x| x * x).sum::<f64>() <= (0.6 * half).powi(2)
 }
 
-/// |mean_A − mean_B| / pooled σ of the occlusion of the two spheres' voxels whose normalised
+/// Whether voxel p is in the cube about inline `cx` (as `synth spheres` draws it).
+fn in_cube(p: [usize; 3], cx: f64) -> bool {
+    let n = N as f64;
+    let half = 0.2 * n;
+    let d = [
+        p[0] as f64 - cx,
+        p[1] as f64 - 0.5 * n,
+        p[2] as f64 - 0.5 * n,
+    ];
+    d.iter().all(|x| x.abs() <= half)
+}
+
+/// Which of two sets of voxels a voxel is in (0, 1), if either.
+type Classes = fn([usize; 3]) -> Option<usize>;
+
+/// The two spheres.
+fn spheres_ab(p: [usize; 3]) -> Option<usize> {
+    let n = N as f64;
+    if in_sphere(p, 0.28 * n) {
+        Some(0)
+    } else if in_sphere(p, 0.72 * n) {
+        Some(1)
+    } else {
+        None
+    }
+}
+
+/// The high cube (without its sphere), and the noise outside both cubes.
+fn cube_and_noise(p: [usize; 3]) -> Option<usize> {
+    let n = N as f64;
+    if in_cube(p, 0.72 * n) && !in_sphere(p, 0.72 * n) {
+        Some(0)
+    } else if !in_cube(p, 0.28 * n) && !in_cube(p, 0.72 * n) {
+        Some(1)
+    } else {
+        None
+    }
+}
+
+/// |mean_A − mean_B| / pooled σ of the occlusion of two classes of voxels whose normalised
 /// intensity lies in [lo, hi], for occlusion computed with `mapping`.
-fn separation(zarr: &Path, mapping: &str, name: &str, (lo, hi): (f64, f64)) -> f64 {
+fn separation(
+    zarr: &Path,
+    mapping: &str,
+    name: &str,
+    (lo, hi): (f64, f64),
+    classes: Classes,
+) -> f64 {
     seisocc_ok(&[
         os("occlusion"),
         zarr.as_os_str(),
@@ -108,10 +156,10 @@ fn separation(zarr: &Path, mapping: &str, name: &str, (lo, hi): (f64, f64)) -> f
             continue;
         }
         let o = occ[[i, j, k]] as f64;
-        if in_sphere([i, j, k], 0.28 * N as f64) {
-            a.push(o);
-        } else if in_sphere([i, j, k], 0.72 * N as f64) {
-            b.push(o);
+        match classes([i, j, k]) {
+            Some(0) => a.push(o),
+            Some(_) => b.push(o),
+            None => {}
         }
     }
     assert!(a.len() > 500 && b.len() > 500, "{} {}", a.len(), b.len());

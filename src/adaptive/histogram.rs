@@ -41,13 +41,31 @@ fn span(at: [usize; 3], r: usize, n: &[usize]) -> [(usize, usize); 3] {
 /// The local histogram of voxel `at`, by visiting every neighbour.
 pub fn brute(idx: &ArrayView3<u16>, bins: usize, r: usize, at: [usize; 3]) -> Vec<u32> {
     let mut h = vec![0u32; bins];
-    let [(i0, i1), (j0, j1), (k0, k1)] = span(at, r, idx.shape());
-    for i in i0..i1 {
-        for j in j0..j1 {
-            for k in k0..k1 {
-                let b = idx[[i, j, k]];
-                if b != INVALID {
-                    h[b as usize] += 1;
+    let n = idx.shape();
+    let [(i0, i1), (j0, j1), (k0, k1)] = span(at, r, n);
+    match idx.as_slice() {
+        // Rows of the box as slices (the usual case: a freshly made block).
+        Some(v) => {
+            for i in i0..i1 {
+                for j in j0..j1 {
+                    let row = (i * n[1] + j) * n[2];
+                    for &b in &v[row + k0..row + k1] {
+                        if b != INVALID {
+                            h[b as usize] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        None => {
+            for i in i0..i1 {
+                for j in j0..j1 {
+                    for k in k0..k1 {
+                        let b = idx[[i, j, k]];
+                        if b != INVALID {
+                            h[b as usize] += 1;
+                        }
+                    }
                 }
             }
         }

@@ -3,7 +3,8 @@
 //!
 //! 1. Voxels whose normalised intensity lies in the interval are sampled, the same ones for any
 //!    brick size: the `sample` whose seeded hash of their voxel index is smallest (bricks whose
-//!    min/max miss the interval are not read).
+//!    min/max miss the interval are not read). A first pass over the bricks finds those keys; a
+//!    second reads with a halo only the bricks holding a chosen voxel.
 //! 2. Each sampled voxel's local histogram ([`histogram`]: box of radius r, `bins` bins over the
 //!    normalised intensity [0, 1], valid neighbours only) is taken once.
 //! 3. For every candidate mapping M ([`candidates`]: linear, truncated to the interval, and the
@@ -25,7 +26,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use bricks::{brick_with_halo, Boundary, BrickCache, BrickError, CachedSource, Store};
+use bricks::{brick_with_halo, Boundary, BrickCache, BrickError, BrickSource, CachedSource, Store};
 
 use crate::occlusion::mapping::Normalisation;
 use crate::occlusion::volume::stored_range;
@@ -178,47 +179,11 @@ pub struct Selection {
     pub spectra: Vec<Vec<[f64; 2]>>,
 }
 
-/// A sampled voxel: its hash and index (the order), normalised intensity, local histogram.
+/// A sampled voxel: its key (hash, index), normalised intensity, local histogram.
 struct Sampled {
     key: (u64, u64),
     intensity: f64,
     hist: Vec<u32>,
-}
-
-impl PartialEq for Sampled {
-    fn eq(&self, o: &Self) -> bool {
-        self.key == o.key
-    }
-}
-impl Eq for Sampled {}
-impl PartialOrd for Sampled {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Sampled {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.key.cmp(&o.key)
-    }
-}
-
-/// The `n` smallest keys seen (a max-heap).
-fn keep(mut heap: BinaryHeap<Sampled>, s: Sampled, n: usize) -> BinaryHeap<Sampled> {
-    if heap.len() < n {
-        heap.push(s);
-    } else if heap.peek().is_some_and(|top| s.key < top.key) {
-        heap.pop();
-        heap.push(s);
-    }
-    heap
-}
-
-fn merge(a: BinaryHeap<Sampled>, b: BinaryHeap<Sampled>, n: usize) -> BinaryHeap<Sampled> {
-    let (mut big, small) = if a.len() >= b.len() { (a, b) } else { (b, a) };
-    for s in small {
-        big = keep(big, s, n);
-    }
-    big
 }
 
 /// Runs the selection on the store at `path`.
@@ -292,58 +257,104 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
     };
     let (r, bins, n) = (opts.radius, opts.bins, opts.sample);
     let shape = grid.shape;
-    let heap = bricks
+    // The key of a voxel: its seeded hash, then its index (the sample is the n smallest).
+    let key_of = |b: [usize; 3], l: [usize; 3]| {
+        let g = [0, 1, 2].map(|a| b[a] * grid.brick + l[a]);
+        let flat = ((g[0] * shape[1] + g[1]) * shape[2] + g[2]) as u64;
+        (
+            SplitMix(opts.seed ^ flat.wrapping_mul(0x2545_f491_4f6c_dd1d)).next_u64(),
+            flat,
+        )
+    };
+    let in_interval = |a: f32| {
+        a.is_finite() && {
+            let s = norm.apply(a as f64);
+            (lo_i..=hi_i).contains(&s)
+        }
+    };
+    // Pass 1, keys only: the n smallest over the survey, and each brick's smallest.
+    type Keys = (BinaryHeap<(u64, u64)>, Vec<([usize; 3], (u64, u64))>);
+    let (heap, firsts): Keys = bricks
         .par_iter()
-        .try_fold(BinaryHeap::new, |mut heap, &b| {
+        .try_fold(
+            || (BinaryHeap::new(), Vec::new()),
+            |(mut heap, mut firsts): Keys, &b| {
+                let Some(data) = source.brick(&grid, b)? else {
+                    return Ok((heap, firsts));
+                };
+                let mut first = (u64::MAX, u64::MAX);
+                for ((i, j, k), a) in data.indexed_iter() {
+                    if !in_interval(*a) {
+                        continue;
+                    }
+                    let key = key_of(b, [i, j, k]);
+                    first = first.min(key);
+                    if heap.len() < n {
+                        heap.push(key);
+                    } else if heap.peek().is_some_and(|t| key < *t) {
+                        heap.pop();
+                        heap.push(key);
+                    }
+                }
+                if first != (u64::MAX, u64::MAX) {
+                    firsts.push((b, first));
+                }
+                Ok::<_, BrickError>((heap, firsts))
+            },
+        )
+        .try_reduce(
+            || (BinaryHeap::new(), Vec::new()),
+            |(a, mut fa), (b, fb)| {
+                let (mut big, small) = if a.len() >= b.len() { (a, b) } else { (b, a) };
+                for key in small {
+                    if big.len() < n {
+                        big.push(key);
+                    } else if big.peek().is_some_and(|t| key < *t) {
+                        big.pop();
+                        big.push(key);
+                    }
+                }
+                fa.extend(fb);
+                Ok((big, fa))
+            },
+        )?;
+    let threshold = heap.peek().copied().unwrap_or((0, 0));
+    // Pass 2: the local histograms of exactly those voxels, from each brick with its halo.
+    let mut samples: Vec<Sampled> = firsts
+        .par_iter()
+        .filter(|(_, first)| *first <= threshold)
+        .map(|&(b, _)| {
             let halo = brick_with_halo(&source, &grid, b, r, Boundary::Invalid)?;
             let idx = bin_indices(halo.data.view(), |a| norm.apply(a), bins);
             let v = idx.view();
             let e = grid.extent(b);
-            let ext = [0, 1, 2].map(|a| e[a].1 - e[a].0);
-            for i in 0..ext[0] {
-                for j in 0..ext[1] {
-                    for k in 0..ext[2] {
+            let mut out = Vec::new();
+            for i in 0..e[0].1 - e[0].0 {
+                for j in 0..e[1].1 - e[1].0 {
+                    for k in 0..e[2].1 - e[2].0 {
                         let at = [i + r, j + r, k + r];
                         let a = halo.data[at];
-                        if idx[at] == INVALID {
+                        if idx[at] == INVALID || !in_interval(a) {
                             continue;
                         }
-                        let s = norm.apply(a as f64);
-                        if s < lo_i || s > hi_i {
-                            continue;
-                        }
-                        let g = [
-                            b[0] * grid.brick + i,
-                            b[1] * grid.brick + j,
-                            b[2] * grid.brick + k,
-                        ];
-                        let flat = ((g[0] * shape[1] + g[1]) * shape[2] + g[2]) as u64;
-                        let key = (
-                            SplitMix(opts.seed ^ flat.wrapping_mul(0x2545_f491_4f6c_dd1d))
-                                .next_u64(),
-                            flat,
-                        );
-                        if heap.len() >= n && heap.peek().is_some_and(|t: &Sampled| key >= t.key) {
-                            continue;
-                        }
-                        let hist = brute(&v, bins, r, at);
-                        heap = keep(
-                            heap,
-                            Sampled {
+                        let key = key_of(b, [i, j, k]);
+                        if key <= threshold {
+                            out.push(Sampled {
                                 key,
-                                intensity: s,
-                                hist,
-                            },
-                            n,
-                        );
+                                intensity: norm.apply(a as f64),
+                                hist: brute(&v, bins, r, at),
+                            });
+                        }
                     }
                 }
             }
-            Ok::<_, BrickError>(heap)
+            Ok::<_, BrickError>(out)
         })
-        .try_reduce(BinaryHeap::new, |a, b| Ok(merge(a, b, n)))?;
-    let mut samples = heap.into_sorted_vec();
-    samples.truncate(n);
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .flatten()
+        .collect();
+    samples.sort_by_key(|s| s.key);
     if samples.is_empty() {
         return Err(bad(format!(
             "no valid voxel of '{}' at level {} lies in the interval {lo_i}:{hi_i}",

@@ -270,7 +270,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
         RenderDevice::Auto => GpuRenderer::new(false).ok(),
     };
     let (image, mut stats) = match &gpu {
-        Some(g) => g.render(&scene, &tables, &opts, args.vram)?,
+        Some(g) => match g.render(&scene, &tables, &opts, args.vram) {
+            // `auto`: what this GPU cannot draw (its limits, the budget), the CPU draws.
+            Err(RenderError::Request(why)) if matches!(args.device, RenderDevice::Auto) => {
+                eprintln!("seisocc: the GPU cannot draw this frame ({why}); drawing it on the CPU");
+                render_cpu(&scene, &tables, &opts)?
+            }
+            r => r?,
+        },
         None => render_cpu(&scene, &tables, &opts)?,
     };
     if let Some((reached, computed, held)) = demand {
