@@ -224,8 +224,8 @@ fn the_chosen_mapping_separates_the_spheres_and_the_ranking_ignores_brick_size()
 
     // The winner separates the two spheres along occlusion; the last-ranked mapping does not.
     let interval = (0.5, 0.66);
-    let best = separation(&z16, &r[0].0, "best", interval);
-    let worst = separation(&z16, &r[r.len() - 1].0, "worst", interval);
+    let best = separation(&z16, &r[0].0, "best", interval, spheres_ab);
+    let worst = separation(&z16, &r[r.len() - 1].0, "worst", interval, spheres_ab);
     eprintln!(
         "winner {} separation {best:.2}; last {} {worst:.2}",
         r[0].0,
@@ -237,6 +237,23 @@ fn the_chosen_mapping_separates_the_spheres_and_the_ranking_ignores_brick_size()
         r[0].0
     );
     assert!(best > 3.0 * worst, "{best} vs {worst}");
+
+    // The other structure, the high cube, needs another mapping: for its interval the winner
+    // separates the cube's voxels from the noise of the same intensities better than the last.
+    let cube = (0.75, 0.92);
+    let c = ranking(&select(&z16, &["--interval", "0.75:0.92"]));
+    assert_ne!(
+        c[0].0, r[0].0,
+        "the spheres and the cube chose the same mapping"
+    );
+    let best_c = separation(&z16, &c[0].0, "best_cube", cube, cube_and_noise);
+    let worst_c = separation(&z16, &c[c.len() - 1].0, "worst_cube", cube, cube_and_noise);
+    eprintln!(
+        "cube: winner {} {best_c:.2}; last {} {worst_c:.2}",
+        c[0].0,
+        c[c.len() - 1].0
+    );
+    assert!(best_c > 4.0 && best_c > worst_c, "{best_c} vs {worst_c}");
 
     // `seisocc occlusion --mapping auto` computes with the winner.
     seisocc_ok(&[
