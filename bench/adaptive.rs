@@ -16,16 +16,13 @@ use std::time::Instant;
 use ndarray::Array3;
 
 use seisocc::adaptive::histogram::{box_indicators, brute, incremental_line, INVALID};
+use seisocc::adaptive::kmeans::SplitMix;
 use seisocc::adaptive::{select, SelectOptions};
 
 fn block(n: usize, bins: usize, seed: u64) -> Array3<u16> {
-    let mut s = seed;
+    let mut rng = SplitMix(seed);
     Array3::from_shape_simple_fn([n, n, n], || {
-        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = s;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
+        let z = rng.next_u64();
         if z % 64 == 0 {
             INVALID
         } else {

@@ -54,8 +54,8 @@ struct Ray {
 @group(0) @binding(4) var<storage, read_write> feedback: array<u32>;
 @group(0) @binding(5) var<storage, read_write> usage: array<u32>;
 @group(0) @binding(6) var<storage, read_write> rays: array<Ray>;
-// rays suspended this pass
-@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>, 2>;
+// Rays suspended this pass.
+@group(0) @binding(7) var<storage, read_write> suspended: atomic<u32>;
 @group(0) @binding(8) var atlas: texture_3d<f32>;
 
 const MISSING: u32 = 0xffffffffu;
@@ -296,7 +296,7 @@ fn normal(u: vec3<f32>) -> Normal {
 
 fn suspend(id: u32, ray: Ray) {
     rays[id] = ray;
-    atomicAdd(&counters[0], 1u);
+    atomicAdd(&suspended, 1u);
 }
 
 @compute @workgroup_size(8, 8)

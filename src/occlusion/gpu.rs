@@ -255,9 +255,10 @@ pub struct GpuTimings {
     pub wait: f64,
     /// Creating and filling the input buffer.
     pub upload: f64,
-    /// Submitting the three passes and the copy, until the device is done.
+    /// Submitting the passes and the copy, until the device is done and the readback is
+    /// mapped.
     pub compute: f64,
-    /// Mapping the readback buffer and copying the sums out.
+    /// Copying the sums out of the mapped readback.
     pub download: f64,
     pub dispatches: u64,
 }

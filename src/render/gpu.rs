@@ -240,7 +240,7 @@ impl GpuRenderer {
         ray0[5] = (-3.0e38f32).to_bits();
         let rays: Vec<u32> = (0..pixels).flat_map(|_| ray0).collect();
         let rays_buf = self.storage("rays", bytemuck::cast_slice(&rays), src);
-        let counters_buf = self.storage("counters", &[0u8; 8], src);
+        let suspended_buf = self.storage("suspended", &[0u8; 4], src);
         let mut words = frame_words(scene, &prepared, opts, volumes.len(), [ax, ay, az]);
         let uniform = self
             .device
@@ -260,7 +260,7 @@ impl GpuRenderer {
                 bind(4, &feedback_buf),
                 bind(5, &usage_buf),
                 bind(6, &rays_buf),
-                bind(7, &counters_buf),
+                bind(7, &suspended_buf),
                 wgpu::BindGroupEntry {
                     binding: 8,
                     resource: wgpu::BindingResource::TextureView(&atlas_view),
@@ -268,7 +268,7 @@ impl GpuRenderer {
             ],
         });
         let e4 = (entries * 4) as u64;
-        let feedback_back = self.readback(2 * e4 + 8);
+        let feedback_back = self.readback(2 * e4 + 4);
 
         let loaded = Mutex::new(HashSet::new());
         let (mut uploaded, mut passes) = (0u64, 0u32);
@@ -284,7 +284,7 @@ impl GpuRenderer {
                 .write_buffer(&page_buf, 0, bytemuck::cast_slice(&pool.page));
             let mut encoder = self.device.create_command_encoder(&Default::default());
             encoder.clear_buffer(&feedback_buf, 0, None);
-            encoder.clear_buffer(&counters_buf, 0, None);
+            encoder.clear_buffer(&suspended_buf, 0, None);
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&self.pipeline);
@@ -297,13 +297,13 @@ impl GpuRenderer {
             }
             encoder.copy_buffer_to_buffer(&feedback_buf, 0, &feedback_back, 0, e4);
             encoder.copy_buffer_to_buffer(&usage_buf, 0, &feedback_back, e4, e4);
-            encoder.copy_buffer_to_buffer(&counters_buf, 0, &feedback_back, 2 * e4, 8);
+            encoder.copy_buffer_to_buffer(&suspended_buf, 0, &feedback_back, 2 * e4, 4);
             let index = self.queue.submit([encoder.finish()]);
             let bytes = read_back(&self.device, &feedback_back, index)?;
             let words_back: &[u32] = bytemuck::cast_slice(&bytes);
             let (feedback, rest) = words_back.split_at(entries);
-            let (usage, counters) = rest.split_at(entries);
-            if counters[0] == 0 {
+            let (usage, suspended) = rest.split_at(entries);
+            if suspended[0] == 0 {
                 tiles.pop();
                 continue;
             }
