@@ -1,53 +1,64 @@
 // The GPU raycaster: one invocation per pixel marches its ray through the brick pool, exactly
-// as the CPU reference does (src/render/march.rs, `Tracer::trace`, its CPU twin): samples
-// t0 + (k + ½)·step through the clip box, bricks the TF leaves transparent jumped over to the
+// as the CPU reference does (src/render/march.rs, `Tracer::trace`, its CPU twin): through the
+// clip box cell by cell of the LOD cut (src/render/lod.rs; `cell_at` here), each cell sampled
+// on its level's grid t0 + (k + ½)·step, bricks the TF leaves transparent jumped over to the
 // ray's exit from them, trilinear samples with the CPU's corner rules, front-to-back
-// compositing with the TF's step-corrected table, optional Phong shading from central
+// compositing with the level's step-corrected table, optional Phong shading from central
 // differences, maximum intensity projection, and the first opaque cutting plane.
 //
 // Ray-guided streaming: the bricks live in a 3D texture atlas of fixed slots (the pool, sized
-// by --vram), found through a page table per volume of the frame's level. A sample whose corner
-// lies in a brick that is not resident marks that brick in the feedback buffer, and the ray
-// suspends there: its colour, opacity and sample index stay in its state. The host streams the
-// marked bricks in (evicting the least recently used) and dispatches again; rays resume where
-// they stopped until none is suspended. A pass covers one tile of pixels: the host splits the
-// image into smaller tiles when their rays want more bricks than the pool holds. The image is
-// the same whatever the pool's size.
+// by --vram), found through a page table per volume over the bricks of every level the cut
+// draws. A sample whose corner lies in a brick that is not resident marks that brick in the
+// feedback buffer, and the ray suspends there: its colour, opacity, cell and sample index stay
+// in its state. The host streams the marked bricks in (evicting the least recently used) and
+// dispatches again; rays resume where they stopped until none is suspended. A pass covers one
+// tile of pixels: the host splits the image into smaller tiles when their rays want more
+// bricks than the pool holds. The image is the same whatever the pool's size.
 //
 // Invalid voxels are NaN in the bricks; they are tested by their bits (WGSL may assume floats
 // are finite).
 
+// One level the cut draws.
+struct Level {
+    shape: vec4<u32>,     // voxels per axis; w: bricks in all
+    bricks: vec4<u32>,    // bricks per axis; w: its first page entry (and brick flag)
+    vs: vec4<f32>,        // voxel size per axis (world units); w: the sample step
+}
+
 struct Frame {
     eye: vec4<f32>,       // xyz; w: tan(fov / 2)
     forward: vec4<f32>,   // xyz; w: width / height
-    right: vec4<f32>,     // xyz; w: the step (world units)
+    right: vec4<f32>,     // xyz; w: ε, the nudge that finds the cell a ray enters
     up: vec4<f32>,        // xyz; w: intensity offset lo
-    vs: vec4<f32>,        // voxel size of this level per axis; w: intensity scale 1 / (hi − lo)
-    clip_lo: vec4<f32>,   // the clip box in world units
+    clip_lo: vec4<f32>,   // the clip box in world units; w: intensity scale 1 / (hi − lo)
     clip_hi: vec4<f32>,
     spacing: vec4<f32>,   // level-0 voxel size (cutting planes are in level-0 voxels)
-    shape: vec4<u32>,     // the level's voxels per axis; w: brick size
-    bricks: vec4<u32>,    // bricks per axis; w: bricks in all
+    cell: vec4<f32>,      // world size of a brick of the cut's finest level
+    cut: vec4<u32>,       // bricks of the cut's finest level per axis; w: levels drawn
     image: vec4<u32>,     // width, height, this pass, number of planes
     flags: vec4<u32>,     // mode (0 composite, 1 MIP), shading, skip, volumes (1 or 2)
     atlas: vec4<u32>,     // slots per atlas axis (x, y, z); w: TF rows (1 or 256)
     tile: vec4<u32>,      // the pixels of this pass: [x0, x1) × [y0, y1) as (x0, y0, x1, y1)
+    misc: vec4<u32>,      // x: brick size; y: page entries per volume
     planes: array<vec4<f32>, 8>, // axis (0, 1, 2), position in level-0 voxels
+    levels: array<Level, 16>,    // the cut's levels, finest first
 }
 
 struct Ray {
     rgba: vec4<f32>,
-    k: u32,
+    k: u32,      // the next sample in the current cell (NEW: the cell's first)
     best: f32,
     done: u32,
     taken: u32,
     skipped: u32,
+    ta: f32,     // where the current cell begins (< 0: not started)
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
-// The TF's rows × 256 RGBA (opacity corrected for the step), then 256 colours of the colour map.
+// Per level drawn, the TF's rows × 256 RGBA (opacity corrected for its step); then 256 colours
+// of the colour map.
 @group(0) @binding(1) var<storage, read> tables: array<vec4<f32>>;
-// Per brick: visible (0/1) and, as bits, its largest intensity (MIP).
+// Per brick of every level drawn: visible (0/1) and, as bits, its largest intensity (MIP).
 @group(0) @binding(2) var<storage, read> brick_info: array<vec2<u32>>;
 // Per volume and brick: the slot, or MISSING, or EMPTY (not stored: every voxel invalid).
 @group(0) @binding(3) var<storage, read> page: array<u32>;
@@ -57,12 +68,15 @@ struct Ray {
 // Rays suspended this pass.
 @group(0) @binding(7) var<storage, read_write> suspended: atomic<u32>;
 @group(0) @binding(8) var atlas: texture_3d<f32>;
+// Per brick of the cut's finest level: the level (less the finest) of the cell holding it.
+@group(0) @binding(9) var<storage, read> cut: array<u32>;
 
 const MISSING: u32 = 0xffffffffu;
 const EMPTY: u32 = 0xfffffffeu;
 const BINS: u32 = 256u;
 // "No intensity yet" (MIP), below any in [0, 1].
 const LOWEST: f32 = -3.0e38;
+const NEW: u32 = 0xffffffffu;
 
 const OK: u32 = 0u;
 const INVALID: u32 = 1u;
@@ -77,20 +91,20 @@ fn finite(v: f32) -> bool {
     return (bitcast<u32>(v) & 0x7f800000u) != 0x7f800000u;
 }
 
-fn brick_flat(b: vec3<u32>) -> u32 {
-    return (b.x * frame.bricks.y + b.y) * frame.bricks.z + b.z;
+fn brick_flat(lv: u32, b: vec3<u32>) -> u32 {
+    let n = frame.levels[lv].bricks;
+    return (b.x * n.y + b.y) * n.z + b.z;
 }
 
 // The slot origin of page entry `slot` in the atlas (x: samples, y: crosslines, z: inlines).
 fn slot_origin(slot: u32) -> vec3<u32> {
     let a = frame.atlas;
-    let b = frame.shape.w;
-    return vec3<u32>(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * b;
+    return vec3<u32>(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * frame.misc.x;
 }
 
-// The page entry of brick `b` of volume `vol`, recording its use (or its absence).
-fn lookup(vol: u32, b: vec3<u32>) -> u32 {
-    let entry = vol * frame.bricks.w + brick_flat(b);
+// The page entry of brick `b` of level `lv` of volume `vol`, recording its use (or absence).
+fn lookup(vol: u32, lv: u32, b: vec3<u32>) -> u32 {
+    let entry = vol * frame.misc.y + frame.levels[lv].bricks.w + brick_flat(lv, b);
     let p = page[entry];
     if (p == MISSING) {
         feedback[entry] = 1u;
@@ -106,10 +120,10 @@ fn texel(p: u32, local: vec3<u32>) -> f32 {
 }
 
 // One voxel of volume `vol` (level coordinates).
-fn voxel(vol: u32, p: vec3<u32>) -> Sample {
-    let b = frame.shape.w;
+fn voxel(vol: u32, lv: u32, p: vec3<u32>) -> Sample {
+    let b = frame.misc.x;
     let idx = p / b;
-    let e = lookup(vol, idx);
+    let e = lookup(vol, lv, idx);
     if (e == MISSING) {
         return Sample(0.0, ABSENT);
     }
@@ -134,13 +148,13 @@ fn trilinear(c: array<f32, 8>, f: vec3<f32>) -> f32 {
     return lerp(x0, x1, f.x);
 }
 
-// A trilinear sample at continuous voxel coordinates u (voxel centres at integers), with the
-// CPU's rules (`Reader::sample`): corners in one brick are all read; across bricks a corner of
-// weight 0 is not. Every absent brick a corner needs is marked before the sample gives up, so
-// that one pass asks for all of them.
-fn sample(vol: u32, u: vec3<f32>) -> Sample {
-    let n = frame.shape.xyz;
-    let b = frame.shape.w;
+// A trilinear sample of level `lv` at continuous voxel coordinates u (voxel centres at
+// integers), with the CPU's rules (`Reader::sample`): corners in one brick are all read;
+// across bricks a corner of weight 0 is not. Every absent brick a corner needs is marked before
+// the sample gives up, so that one pass asks for all of them.
+fn sample(vol: u32, lv: u32, u: vec3<f32>) -> Sample {
+    let n = frame.levels[lv].shape.xyz;
+    let b = frame.misc.x;
     var base = vec3<u32>(0u);
     var f = vec3<f32>(0.0);
     for (var a = 0u; a < 3u; a++) {
@@ -156,7 +170,7 @@ fn sample(vol: u32, u: vec3<f32>) -> Sample {
     let inside = all(hi < (idx + vec3<u32>(1u)) * b) && all(hi < n);
     var c: array<f32, 8>;
     if (inside) {
-        let e = lookup(vol, idx);
+        let e = lookup(vol, lv, idx);
         if (e == MISSING) {
             return Sample(0.0, ABSENT);
         }
@@ -182,7 +196,7 @@ fn sample(vol: u32, u: vec3<f32>) -> Sample {
         let w = (d.x == 0u || f.x > 0.0) && (d.y == 0u || f.y > 0.0) && (d.z == 0u || f.z > 0.0);
         c[k] = 0.0;
         if (w) {
-            let s = voxel(vol, p);
+            let s = voxel(vol, lv, p);
             // An invalid corner makes the sample invalid, whatever the absent ones hold (the
             // CPU stops at it too).
             if (s.status == INVALID) {
@@ -201,7 +215,7 @@ fn sample(vol: u32, u: vec3<f32>) -> Sample {
 }
 
 fn intensity(v: f32) -> f32 {
-    return clamp((v - frame.up.w) * frame.vs.w, 0.0, 1.0);
+    return clamp((v - frame.up.w) * frame.clip_lo.w, 0.0, 1.0);
 }
 
 fn bin(x: f32) -> u32 {
@@ -210,26 +224,29 @@ fn bin(x: f32) -> u32 {
 
 // The colour map at t in [0, 1], linear between its 256 entries.
 fn colormap(t: f32) -> vec3<f32> {
-    let base = frame.atlas.w * BINS;
+    let base = frame.cut.w * frame.atlas.w * BINS;
     let x = clamp(t, 0.0, 1.0) * f32(BINS - 1u);
     let i = min(u32(x), BINS - 2u);
     return mix(tables[base + i].xyz, tables[base + i + 1u].xyz, x - f32(i));
 }
 
-// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
-fn brick_of(u: vec3<f32>) -> vec3<u32> {
-    let n = frame.shape.xyz;
+// The brick of level `lv` holding continuous voxel coordinates u (by the floor, as samples
+// read corners).
+fn brick_of(lv: u32, u: vec3<f32>) -> vec3<u32> {
+    let n = frame.levels[lv].shape.xyz;
     var bi = vec3<u32>(0u);
     for (var a = 0u; a < 3u; a++) {
         let x = clamp(u[a], 0.0, f32(n[a] - 1u));
-        bi[a] = min(u32(x) / frame.shape.w, frame.bricks[a] - 1u);
+        bi[a] = min(u32(x) / frame.misc.x, frame.levels[lv].bricks[a] - 1u);
     }
     return bi;
 }
 
 // The ray parameter at which it leaves brick bi's region of samples (infinite: never).
-fn exit_of(bi: vec3<u32>, eye: vec3<f32>, d: vec3<f32>) -> f32 {
-    let b = frame.shape.w;
+fn exit_of(lv: u32, bi: vec3<u32>, eye: vec3<f32>, d: vec3<f32>) -> f32 {
+    let b = frame.misc.x;
+    let nb = frame.levels[lv].bricks;
+    let vs = frame.levels[lv].vs;
     var t = 3.0e38;
     for (var a = 0u; a < 3u; a++) {
         if (abs(d[a]) < 1e-12) {
@@ -237,21 +254,59 @@ fn exit_of(bi: vec3<u32>, eye: vec3<f32>, d: vec3<f32>) -> f32 {
         }
         var edge = -1.0;
         if (d[a] > 0.0) {
-            if (bi[a] + 1u < frame.bricks[a]) {
+            if (bi[a] + 1u < nb[a]) {
                 edge = f32((bi[a] + 1u) * b);
             }
         } else if (bi[a] > 0u) {
             edge = f32(bi[a] * b);
         }
         if (edge >= 0.0) {
-            t = min(t, ((edge + 0.5) * frame.vs[a] - eye[a]) / d[a]);
+            t = min(t, ((edge + 0.5) * vs[a] - eye[a]) / d[a]);
         }
     }
     return t;
 }
 
-fn voxel_of(w: vec3<f32>) -> vec3<f32> {
-    return w / frame.vs.xyz - vec3<f32>(0.5);
+fn voxel_of(lv: u32, w: vec3<f32>) -> vec3<f32> {
+    return w / frame.levels[lv].vs.xyz - vec3<f32>(0.5);
+}
+
+// A cell of the LOD cut: its level (less the finest) and its box in world units.
+struct Cell {
+    lv: u32,
+    lo: vec3<f32>,
+    hi: vec3<f32>,
+}
+
+// The cell holding world point p, nudged by ε along d (so that a ray at a face gets the cell
+// it enters), as the CPU's `Cut::cell_at`.
+fn cell_at(p: vec3<f32>, d: vec3<f32>) -> Cell {
+    let nb = frame.cut.xyz;
+    var i = vec3<u32>(0u);
+    for (var a = 0u; a < 3u; a++) {
+        let q = p[a] + frame.right.w * sign(d[a]);
+        i[a] = min(u32(max(floor(q / frame.cell[a]), 0.0)), nb[a] - 1u);
+    }
+    let lv = cut[(i.x * nb.y + i.y) * nb.z + i.z];
+    let size = frame.cell.xyz * f32(1u << lv);
+    let b = vec3<f32>(i >> vec3<u32>(lv));
+    return Cell(lv, b * size, (b + vec3<f32>(1.0)) * size);
+}
+
+// Where a ray from eye along d leaves cell c.
+fn cell_exit(c: Cell, eye: vec3<f32>, d: vec3<f32>) -> f32 {
+    var t = 3.0e38;
+    for (var a = 0u; a < 3u; a++) {
+        if (abs(d[a]) < 1e-12) {
+            continue;
+        }
+        var face = c.lo[a];
+        if (d[a] > 0.0) {
+            face = c.hi[a];
+        }
+        t = min(t, (face - eye[a]) / d[a]);
+    }
+    return t;
 }
 
 struct Normal {
@@ -260,9 +315,10 @@ struct Normal {
     status: u32,
 }
 
-// The unit gradient of the amplitude at u (central differences). As on the CPU, an invalid
-// neighbour leaves the sample unshaded; absent bricks are all marked before giving up.
-fn normal(u: vec3<f32>) -> Normal {
+// The unit gradient of the amplitude of level `lv` at u (central differences). As on the
+// CPU, an invalid neighbour leaves the sample unshaded; absent bricks are all marked before
+// giving up.
+fn normal(lv: u32, u: vec3<f32>) -> Normal {
     var g = vec3<f32>(0.0);
     var absent = false;
     for (var a = 0u; a < 3u; a++) {
@@ -270,18 +326,18 @@ fn normal(u: vec3<f32>) -> Normal {
         var hi = u;
         lo[a] -= 1.0;
         hi[a] += 1.0;
-        let l = sample(0u, lo);
+        let l = sample(0u, lv, lo);
         if (l.status == INVALID) {
             return Normal(g, INVALID);
         }
-        let h = sample(0u, hi);
+        let h = sample(0u, lv, hi);
         if (h.status == INVALID) {
             return Normal(g, INVALID);
         }
         if (l.status == ABSENT || h.status == ABSENT) {
             absent = true;
         } else {
-            g[a] = (h.v - l.v) / (2.0 * frame.vs[a]);
+            g[a] = (h.v - l.v) / (2.0 * frame.levels[lv].vs[a]);
         }
     }
     if (absent) {
@@ -297,6 +353,11 @@ fn normal(u: vec3<f32>) -> Normal {
 fn suspend(id: u32, ray: Ray) {
     rays[id] = ray;
     atomicAdd(&suspended, 1u);
+}
+
+// The first sample of a grid (origin t0, spacing step) at or past t.
+fn first(t: f32, t0: f32, step: f32) -> u32 {
+    return u32(max(ceil((t - t0) / step - 0.5), 0.0));
 }
 
 @compute @workgroup_size(8, 8)
@@ -318,7 +379,6 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
     let sx = (2.0 * (f32(gid.x) + 0.5) / f32(w) - 1.0) * tan_half * aspect;
     let sy = (1.0 - 2.0 * (f32(gid.y) + 0.5) / f32(h)) * tan_half;
     let d = normalize(frame.forward.xyz + sx * frame.right.xyz + sy * frame.up.xyz);
-    let step = frame.right.w;
     // The ray against the clip box.
     var t0 = 0.0;
     var t1 = 3.0e38;
@@ -356,108 +416,138 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
     if (plane >= 0.0) {
         t_end = plane;
     }
-    let count = u32(max(floor((t_end - t0) / step), 0.0));
     let mip = frame.flags.x == 1u;
     let two = frame.flags.w == 2u;
+    let rows = frame.atlas.w;
+    let eps = frame.right.w;
+    var ta = ray.ta;
+    if (ta < 0.0) {
+        ta = t0;
+    }
     var k = ray.k;
+    var opaque = false;
+    // Cell by cell: [ta, tb) in one cell of the cut, sampled on its level's grid.
     loop {
-        if (k >= count) {
+        if (ta >= t_end || opaque) {
             break;
         }
-        let t = t0 + (f32(k) + 0.5) * step;
-        let u = voxel_of(eye + t * d);
-        let bi = brick_of(u);
-        let info = brick_info[brick_flat(bi)];
-        var skippable = info.x == 0u;
-        if (mip) {
-            skippable = bitcast<f32>(info.y) <= ray.best;
+        let cell = cell_at(eye + ta * d, d);
+        let lv = cell.lv;
+        let step = frame.levels[lv].vs.w;
+        let tb = min(max(cell_exit(cell, eye, d), ta + eps), t_end);
+        if (k == NEW) {
+            k = first(ta, t0, step);
         }
-        if (frame.flags.z != 0u && skippable) {
-            // The first sample at or past the exit (rounding that leaves it inside lands here
-            // again and moves on by one).
-            let ex = exit_of(bi, eye, d);
-            var next = count;
-            if (ex < 1.0e38) {
-                next = max(u32(max(ceil((ex - t0) / step - 0.5), 0.0)), k + 1u);
+        let end = first(tb, t0, step);
+        loop {
+            if (k >= end) {
+                break;
             }
-            next = min(next, count);
-            ray.skipped += next - k;
-            k = next;
-            continue;
-        }
-        let a = sample(0u, u);
-        if (a.status == ABSENT) {
-            ray.k = k;
-            suspend(id, ray);
-            return;
-        }
-        if (a.status == INVALID) {
-            ray.taken += 1u;
-            k += 1u;
-            continue;
-        }
-        let i = intensity(a.v);
-        if (mip) {
-            ray.best = max(ray.best, i);
-            ray.taken += 1u;
-            k += 1u;
-            continue;
-        }
-        var o = 0.0;
-        if (two) {
-            let s = sample(1u, u);
-            if (s.status == ABSENT) {
+            let t = t0 + (f32(k) + 0.5) * step;
+            let u = voxel_of(lv, eye + t * d);
+            let bi = brick_of(lv, u);
+            let info = brick_info[frame.levels[lv].bricks.w + brick_flat(lv, bi)];
+            var skippable = info.x == 0u;
+            if (mip) {
+                skippable = bitcast<f32>(info.y) <= ray.best;
+            }
+            if (frame.flags.z != 0u && skippable) {
+                // The first sample at or past the exit (rounding that leaves it inside lands
+                // here again and moves on by one).
+                let ex = exit_of(lv, bi, eye, d);
+                var next = end;
+                if (ex < 1.0e38) {
+                    next = max(first(ex, t0, step), k + 1u);
+                }
+                next = min(next, end);
+                ray.skipped += next - k;
+                k = next;
+                continue;
+            }
+            let a = sample(0u, lv, u);
+            if (a.status == ABSENT) {
                 ray.k = k;
+                ray.ta = ta;
                 suspend(id, ray);
                 return;
             }
-            if (s.status == INVALID) {
+            if (a.status == INVALID) {
                 ray.taken += 1u;
                 k += 1u;
                 continue;
             }
-            o = clamp(s.v, 0.0, 1.0);
-        }
-        var row = 0u;
-        if (frame.atlas.w > 1u) {
-            row = bin(o);
-        }
-        var c = tables[row * BINS + bin(i)];
-        if (c.w > 0.0 && frame.flags.y != 0u) {
-            let nr = normal(u);
-            if (nr.status == ABSENT) {
-                ray.k = k;
-                suspend(id, ray);
-                return;
+            let i = intensity(a.v);
+            if (mip) {
+                ray.best = max(ray.best, i);
+                ray.taken += 1u;
+                k += 1u;
+                continue;
             }
-            if (nr.status == OK) {
-                // Two-sided Phong with a headlight: ambient, diffuse, specular.
-                let nl = abs(dot(nr.n, -frame.forward.xyz));
-                let f = 0.3 + 0.7 * nl;
-                let spec = 0.25 * pow(nl, 24.0);
-                c = vec4<f32>(min(c.xyz * f + vec3<f32>(spec), vec3<f32>(1.0)), c.w);
+            var o = 0.0;
+            if (two) {
+                let s = sample(1u, lv, u);
+                if (s.status == ABSENT) {
+                    ray.k = k;
+                    ray.ta = ta;
+                    suspend(id, ray);
+                    return;
+                }
+                if (s.status == INVALID) {
+                    ray.taken += 1u;
+                    k += 1u;
+                    continue;
+                }
+                o = clamp(s.v, 0.0, 1.0);
+            }
+            var row = 0u;
+            if (rows > 1u) {
+                row = bin(o);
+            }
+            var c = tables[(lv * rows + row) * BINS + bin(i)];
+            if (c.w > 0.0 && frame.flags.y != 0u) {
+                let nr = normal(lv, u);
+                if (nr.status == ABSENT) {
+                    ray.k = k;
+                    ray.ta = ta;
+                    suspend(id, ray);
+                    return;
+                }
+                if (nr.status == OK) {
+                    // Two-sided Phong with a headlight: ambient, diffuse, specular.
+                    let nl = abs(dot(nr.n, -frame.forward.xyz));
+                    let f = 0.3 + 0.7 * nl;
+                    let spec = 0.25 * pow(nl, 24.0);
+                    c = vec4<f32>(min(c.xyz * f + vec3<f32>(spec), vec3<f32>(1.0)), c.w);
+                }
+            }
+            ray.taken += 1u;
+            k += 1u;
+            if (c.w <= 0.0) {
+                continue;
+            }
+            let weight = (1.0 - ray.rgba.w) * c.w;
+            ray.rgba = vec4<f32>(ray.rgba.xyz + weight * c.xyz, ray.rgba.w + weight);
+            if (ray.rgba.w > 0.995) {
+                opaque = true;
+                break;
             }
         }
-        ray.taken += 1u;
-        k += 1u;
-        if (c.w <= 0.0) {
-            continue;
-        }
-        let weight = (1.0 - ray.rgba.w) * c.w;
-        ray.rgba = vec4<f32>(ray.rgba.xyz + weight * c.xyz, ray.rgba.w + weight);
-        if (ray.rgba.w > 0.995) {
-            break;
+        if (!opaque) {
+            ta = tb;
+            k = NEW;
         }
     }
     ray.k = k;
+    ray.ta = ta;
     if (mip) {
         if (ray.best > -1.0e38) {
             ray.rgba = vec4<f32>(colormap(ray.best), 1.0);
         }
-    } else if (plane >= 0.0 && ray.rgba.w <= 0.995) {
-        // The cutting plane, opaque, coloured by its amplitude.
-        let u = voxel_of(eye + plane * d);
-        let a = sample(0u, u);
+    } else if (plane >= 0.0 && !opaque) {
+        // The cutting plane, opaque, coloured by its amplitude (at the level of its cell).
+        let pp = eye + plane * d;
+        let lv = cell_at(pp, d).lv;
+        let a = sample(0u, lv, voxel_of(lv, pp));
         if (a.status == ABSENT) {
             suspend(id, ray);
             return;

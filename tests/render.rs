@@ -692,3 +692,102 @@ fn occlusion_on_demand_computes_only_what_rays_reach_and_matches_the_precomputed
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("other parameters"));
 }
+
+/// Peak signal-to-noise ratio of b against a (RGB bytes), dB.
+fn psnr(a: &[u8], b: &[u8]) -> f64 {
+    let mse = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
+        .sum::<f64>()
+        / a.len() as f64;
+    10.0 * (255.0f64.powi(2) / mse.max(1e-12)).log10()
+}
+
+#[test]
+fn each_brick_is_drawn_at_the_level_its_footprint_needs() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = channel_store(dir.path(), "96,80,120", "16");
+    let path = |name: &str| dir.path().join(format!("{name}.png"));
+    let size = ["--size", "96x72"];
+    let fine = render(
+        &zarr,
+        &path("fine"),
+        &[&size[..], &["--level", "0"]].concat(),
+    );
+    let lod = render(
+        &zarr,
+        &path("lod"),
+        &[&size[..], &["--quality", "3"]].concat(),
+    );
+    let cells = lod["cells_per_level"].as_object().unwrap();
+    // Near bricks at level 0, far ones at level 1 (each a 2×2×2 of level 0's).
+    assert_eq!(
+        cells.keys().collect::<Vec<_>>(),
+        ["0", "1"],
+        "one level for near and far: {lod}"
+    );
+    let drawn: u64 = cells.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(lod["bricks_total"].as_u64(), Some(drawn));
+    assert_eq!(lod["level"].as_u64(), Some(0));
+    // Fewer bricks and samples than full resolution, and a picture close to it.
+    let n = |v: &Value, k: &str| v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"));
+    assert!(
+        n(&lod, "bricks_loaded") * 2 < n(&fine, "bricks_loaded"),
+        "{lod} vs {fine}"
+    );
+    assert!(n(&lod, "samples_taken") < n(&fine, "samples_taken"));
+    let db = psnr(&png_rgb(&path("fine")).2, &png_rgb(&path("lod")).2);
+    // Closer than drawing every brick at level 1, as a level per frame would.
+    render(
+        &zarr,
+        &path("level1"),
+        &[&size[..], &["--level", "1"]].concat(),
+    );
+    let uniform = psnr(&png_rgb(&path("fine")).2, &png_rgb(&path("level1")).2);
+    eprintln!("against --level 0: --quality 3 {db:.1} dB, --level 1 {uniform:.1} dB; {lod}");
+    assert!(db > 20.0 && db > uniform, "{db} vs {uniform} dB");
+    // Coarser still: fewer bricks again, and a worse picture.
+    let coarse = render(
+        &zarr,
+        &path("coarse"),
+        &[&size[..], &["--quality", "8"]].concat(),
+    );
+    assert!(
+        n(&coarse, "bricks_loaded") < n(&lod, "bricks_loaded"),
+        "{coarse}"
+    );
+    let worse = psnr(&png_rgb(&path("fine")).2, &png_rgb(&path("coarse")).2);
+    assert!(worse < db, "{worse} vs {db} dB");
+
+    // Skipping changes nothing across the cut's levels: the blobs under a sparse TF.
+    let zarr = blobs(dir.path());
+    let tf = dir.path().join("bright.json");
+    std::fs::write(
+        &tf,
+        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
+    )
+    .unwrap();
+    let view = ["--quality", "2", "--tf", tf.to_str().unwrap()];
+    let skip = render(&zarr, &path("skip"), &view);
+    let full = render(
+        &zarr,
+        &path("noskip"),
+        &[&view[..], &["--no-skip"]].concat(),
+    );
+    assert!(n(&skip, "samples_skipped") > 0, "{skip}");
+    assert_eq!(
+        skip["cells_per_level"].as_object().unwrap().len(),
+        2,
+        "{skip}"
+    );
+    assert_eq!(
+        png_rgb(&path("skip")).2,
+        png_rgb(&path("noskip")).2,
+        "skipping changed the picture"
+    );
+    assert_eq!(
+        n(&skip, "samples_taken") + n(&skip, "samples_skipped"),
+        n(&full, "samples_taken")
+    );
+}

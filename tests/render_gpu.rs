@@ -1,6 +1,7 @@
 //! The GPU raycaster (`shaders/raycast.wgsl`) against its CPU twin, the reference renderer:
 //! within a mean of 1/255 and a maximum of 8/255 per channel over every mode (1D and 2D TFs,
-//! shading, MIP, cutting planes and a clip box, a coarser level, occlusion on demand), with
+//! shading, MIP, cutting planes and a clip box, a coarser level, per-brick levels of detail,
+//! occlusion on demand), with
 //! the same samples and the same bricks loaded; a VRAM budget far smaller than the picture's
 //! working set gives the same bytes; a sparse TF loads as few bricks as on the CPU. On
 //! lavapipe where there is no GPU (CI).
@@ -103,7 +104,7 @@ fn the_gpu_draws_what_the_cpu_draws_in_every_mode() {
     .unwrap();
     let select = select.to_str().unwrap();
     let size = ["--size", "96x72"];
-    let views: [(&str, Vec<&str>); 7] = [
+    let views: [(&str, Vec<&str>); 9] = [
         ("default", vec![]),
         ("shading", vec!["--shading"]),
         ("mip", vec!["--mode", "mip"]),
@@ -120,6 +121,10 @@ fn the_gpu_draws_what_the_cpu_draws_in_every_mode() {
             ],
         ),
         ("level1", vec!["--level", "1", "--shading"]),
+        // Per-brick LOD: near bricks at level 0, far ones at level 1.
+        ("lod", vec!["--quality", "3", "--shading"]),
+        // ... classified by the occlusion of each level.
+        ("polygons_lod", vec!["--tf", select, "--quality", "3"]),
         (
             "on_demand",
             vec![
@@ -139,6 +144,12 @@ fn the_gpu_draws_what_the_cpu_draws_in_every_mode() {
         // Something is drawn, and the frame took more than one pass to stream its bricks.
         assert!(n(&cpu, "samples_taken") > 0, "{name}: {cpu}");
         assert!(n(&gpu, "frames") > 1, "{name}: {gpu}");
+        if name.ends_with("lod") {
+            for v in [&cpu, &gpu] {
+                let levels = v["cells_per_level"].as_object().unwrap();
+                assert_eq!(levels.len(), 2, "{name}: {v}");
+            }
+        }
         if *name == "polygons" {
             assert_eq!(n(&cpu, "bricks_total"), 2 * 240);
         }
@@ -182,6 +193,26 @@ fn a_vram_budget_smaller_than_the_working_set_completes_with_the_same_image() {
         "{tight}"
     );
     assert!(n(&tight, "frames") > n(&roomy, "frames"), "{tight}");
+
+    // The same with bricks of two levels sharing the pool (per-brick LOD).
+    let (c, d) = (
+        dir.path().join("lod_roomy.png"),
+        dir.path().join("lod_tight.png"),
+    );
+    let lod = [&view[..], &["--quality", "3"]].concat();
+    let roomy = render(&zarr, &c, &lod);
+    let tight = render(&zarr, &d, &[&lod[..], &["--vram", "700KiB"]].concat());
+    assert_eq!(roomy["cells_per_level"].as_object().unwrap().len(), 2);
+    assert!(
+        n(&tight, "pool_slots") * 4 <= n(&roomy, "bricks_loaded"),
+        "{tight}"
+    );
+    assert_eq!(
+        png_rgb(&c).2,
+        png_rgb(&d).2,
+        "a small pool changed the picture"
+    );
+    assert!(n(&tight, "bricks_uploaded") > n(&roomy, "bricks_uploaded"));
 
     // A budget that cannot hold one ray's bricks is refused, naming --vram (exit code 2).
     let o = common::seisocc()

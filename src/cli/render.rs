@@ -77,10 +77,11 @@ pub struct RenderArgs {
     /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way).
     #[arg(long, default_value_t = 1.0)]
     pub z_scale: f64,
-    /// Level of detail: voxels up to QUALITY pixels wide (larger: coarser, faster).
+    /// Level of detail per brick: each region drawn at the coarsest level whose voxels are at
+    /// most QUALITY pixels wide where it is nearest the camera (larger: coarser, fewer bricks).
     #[arg(long, default_value_t = 1.0)]
     pub quality: f64,
-    /// Force a level of detail.
+    /// Draw this level everywhere (no per-brick level of detail).
     #[arg(long)]
     pub level: Option<usize>,
     /// Samples per voxel along a ray.
@@ -299,10 +300,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
         println!("{json}");
     } else {
         eprintln!(
-            "rendered {}×{} at level {} on {} in {:.2} s: {} of {} bricks visible, {} loaded; {} samples taken, {} skipped",
+            "rendered {}×{} at {} on {} in {:.2} s: {} of {} bricks visible, {} loaded; {} samples taken, {} skipped",
             image.width,
             image.height,
-            stats.level,
+            levels_drawn(&stats.cells_per_level),
             stats.device,
             stats.seconds,
             stats.bricks_visible,
@@ -382,4 +383,22 @@ pub fn run_slice(args: SliceArgs) -> Result<()> {
         eprintln!("wrote {}", args.output.display());
     }
     Ok(())
+}
+
+/// "level 0" or "levels 0 (20 bricks), 1 (32)".
+fn levels_drawn(cells: &std::collections::BTreeMap<usize, u64>) -> String {
+    match cells.len() {
+        1 => format!("level {}", cells.keys().next().copied().unwrap_or(0)),
+        _ => {
+            let parts: Vec<String> = cells
+                .iter()
+                .enumerate()
+                .map(|(i, (k, n))| match i {
+                    0 => format!("{k} ({n} bricks)"),
+                    _ => format!("{k} ({n})"),
+                })
+                .collect();
+            format!("levels {}", parts.join(", "))
+        }
+    }
 }

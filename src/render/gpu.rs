@@ -25,8 +25,9 @@ use std::time::Instant;
 use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
+use super::lod::unflatten;
 use super::pool::{Pool, MISSING};
-use super::raycast::{prepare, Image, Mode, Prepared, RenderOptions, RenderStats};
+use super::raycast::{cut_counts, prepare, Image, Mode, Prepared, RenderOptions, RenderStats};
 use super::tf::{Tables, BINS};
 use super::{RenderError, Scene};
 use crate::occlusion::gpu::{open_device, read_back, AdapterReport};
@@ -35,7 +36,9 @@ use crate::occlusion::gpu::{open_device, read_back, AdapterReport};
 pub const SOURCE: &str = include_str!("../../shaders/raycast.wgsl");
 /// Cutting planes the shader's frame holds.
 pub const MAX_PLANES: usize = 8;
-/// Bytes of one ray's state in the shader (`Ray`: a vec4 and five u32, padded to 16).
+/// Levels one frame's cut may draw (the shader's frame describes each).
+pub const MAX_LEVELS: usize = 16;
+/// Bytes of one ray's state in the shader (`Ray`: a vec4 and six words, padded to 16).
 const RAY_BYTES: usize = 48;
 /// The fewest slots that let any ray take its next sample (8 corners of two volumes).
 pub const MIN_SLOTS: usize = 16;
@@ -90,6 +93,7 @@ impl GpuRenderer {
                         multisampled: false,
                     },
                 ),
+                entry(9, storage(true)),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -158,17 +162,31 @@ impl GpuRenderer {
         }
         let prepared = prepare(scene, tables, opts, false)?;
         let Prepared {
-            level,
-            grid,
             occlusion,
             ref tracer,
             ..
         } = prepared;
+        let views = &tracer.views;
+        if views.len() > MAX_LEVELS {
+            return Err(RenderError::Request(format!(
+                "--device gpu draws at most {MAX_LEVELS} levels in one frame ({} here): use --device cpu",
+                views.len()
+            )));
+        }
         let volumes: Vec<&bricks::Volume> =
             std::iter::once(&scene.amplitude).chain(occlusion).collect();
-        let count = grid.brick_count();
+        // Page entries: the bricks of every level drawn, level after level, per volume.
+        let offsets: Vec<usize> = views
+            .iter()
+            .scan(0, |o, v| {
+                let at = *o;
+                *o += v.grid.brick_count();
+                Some(at)
+            })
+            .collect();
+        let count = entries_per_volume(tracer);
         let entries = count * volumes.len();
-        let b = grid.brick;
+        let b = views[0].grid.brick;
         let pixels = opts.width * opts.height;
         let ray_bytes = (pixels * RAY_BYTES) as u64;
         if ray_bytes > self.max_binding {
@@ -183,7 +201,14 @@ impl GpuRenderer {
         // The pool: what the budget leaves beside the frame's buffers, no more than there are
         // bricks, no more than the atlas's largest dimension allows.
         let vram = vram.unwrap_or(DEFAULT_VRAM);
-        let fixed = frame_bytes(pixels, count, volumes.len(), tracer.tables.rows);
+        let rows = views[0].tables.rows;
+        let fixed = frame_bytes(
+            pixels,
+            count,
+            volumes.len(),
+            rows * views.len(),
+            tracer.cut.leaf.len(),
+        );
         let slot_bytes = (b * b * b * 4) as u64;
         let per_axis = (self.max_dim_3d as usize / b).max(1);
         let slots = (vram.saturating_sub(fixed) / slot_bytes) as usize;
@@ -214,34 +239,50 @@ impl GpuRenderer {
         let atlas_view = atlas.create_view(&Default::default());
 
         // The frame's constant inputs.
-        let mut table: Vec<[f32; 4]> = tracer.tables.rgba.clone();
+        let mut table: Vec<[f32; 4]> = views
+            .iter()
+            .flat_map(|v| v.tables.rgba.iter().copied())
+            .collect();
         table.extend((0..BINS).map(|i| {
             let c = tracer.colormap.rgb(i as f64 / (BINS - 1) as f64);
             [c[0] as f32, c[1] as f32, c[2] as f32, 1.0]
         }));
-        let info: Vec<[u32; 2]> = (0..count)
-            .map(|i| {
-                let m = tracer.brick_max[i];
+        let info: Vec<[u32; 2]> = views
+            .iter()
+            .flat_map(|v| v.visible.iter().zip(&v.brick_max))
+            .map(|(&visible, &m)| {
                 [
-                    tracer.visible[i] as u32,
+                    visible as u32,
                     if m.is_finite() { m } else { f32::MIN }.to_bits(),
                 ]
             })
             .collect();
+        let leaf: Vec<u32> = tracer.cut.leaf.iter().map(|&l| l as u32).collect();
         let none = wgpu::BufferUsages::empty();
         let tables_buf = self.storage("tables", bytemuck::cast_slice(&table), none);
         let info_buf = self.storage("bricks", bytemuck::cast_slice(&info), none);
         let page_buf = self.storage("page", bytemuck::cast_slice(&pool.page), none);
+        let cut_buf = self.storage("cut", bytemuck::cast_slice(&leaf), none);
         let zeros = vec![0u32; entries];
         let src = wgpu::BufferUsages::COPY_SRC;
         let feedback_buf = self.storage("feedback", bytemuck::cast_slice(&zeros), src);
         let usage_buf = self.storage("usage", bytemuck::cast_slice(&zeros), src);
         let mut ray0 = [0u32; RAY_BYTES / 4];
+        // No sample index yet, no intensity yet (MIP), not yet in a cell.
+        ray0[4] = u32::MAX;
         ray0[5] = (-3.0e38f32).to_bits();
+        ray0[9] = (-1.0f32).to_bits();
         let rays: Vec<u32> = (0..pixels).flat_map(|_| ray0).collect();
         let rays_buf = self.storage("rays", bytemuck::cast_slice(&rays), src);
         let suspended_buf = self.storage("suspended", &[0u8; 4], src);
-        let mut words = frame_words(scene, &prepared, opts, volumes.len(), [ax, ay, az]);
+        let mut words = frame_words(
+            scene,
+            &prepared,
+            opts,
+            volumes.len(),
+            [ax, ay, az],
+            &offsets,
+        );
         let uniform = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -265,6 +306,7 @@ impl GpuRenderer {
                     binding: 8,
                     resource: wgpu::BindingResource::TextureView(&atlas_view),
                 },
+                bind(9, &cut_buf),
             ],
         });
         let e4 = (entries * 4) as u64;
@@ -342,15 +384,17 @@ impl GpuRenderer {
             let bricks = placed
                 .par_iter()
                 .map(|&(entry, _)| {
-                    let (vol, flat) = (entry / count, entry % count);
-                    let idx = unflatten(flat, grid.bricks());
+                    let (vol, at) = (entry / count, entry % count);
+                    let view = offsets.partition_point(|&o| o <= at) - 1;
+                    let level = views[view].level;
+                    let idx = unflatten(at - offsets[view], views[view].grid.bricks());
                     let volume = volumes[vol];
                     let key = (Arc::<str>::from(volume.name()), level, idx);
                     scene.cache.get_or_load(key, || {
                         loaded
                             .lock()
                             .unwrap_or_else(|e| e.into_inner())
-                            .insert((vol, idx));
+                            .insert((vol, level, idx));
                         volume.read_brick(level, idx).map(|o| o.map(Arc::new))
                     })
                 })
@@ -416,11 +460,13 @@ impl GpuRenderer {
             taken += ray[7] as u64;
             skipped += ray[8] as u64;
         }
-        let n = volumes.len() as u64;
+        let (bricks_total, bricks_visible, cells_per_level) =
+            cut_counts(tracer, volumes.len() as u64);
         let stats = RenderStats {
-            level,
-            bricks_total: count as u64 * n,
-            bricks_visible: tracer.visible.iter().filter(|v| **v).count() as u64 * n,
+            level: tracer.cut.kmin,
+            cells_per_level,
+            bricks_total,
+            bricks_visible,
             bricks_loaded: loaded.into_inner().unwrap_or_else(|e| e.into_inner()).len() as u64,
             bricks_uploaded: uploaded,
             pool_slots: Some(pool.slots() as u64),
@@ -443,25 +489,21 @@ fn bind(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
 }
 
 /// Bytes of a frame's buffers beside the pool: the rays' state, the page table, feedback and
-/// usage per entry, the bricks' flags, the tables.
-fn frame_bytes(pixels: usize, bricks: usize, volumes: usize, rows: usize) -> u64 {
-    (pixels * RAY_BYTES + bricks * volumes * 12 + bricks * 8 + (rows + 1) * BINS * 16) as u64
+/// usage per entry, the bricks' flags, the cut's map, the tables (`rows` over all levels).
+fn frame_bytes(pixels: usize, bricks: usize, volumes: usize, rows: usize, leaf: usize) -> u64 {
+    (pixels * RAY_BYTES + bricks * volumes * 12 + bricks * 8 + leaf * 4 + (rows + 1) * BINS * 16)
+        as u64
 }
 
 /// The `--vram` that holds a pool of `slots` bricks of `brick`³ beside the buffers of a frame
-/// of `pixels` over `bricks` bricks per volume, `volumes` volumes and a 2D TF.
+/// of `pixels` drawn at one level of `bricks` bricks per volume, `volumes` volumes and a 2D TF.
 pub fn vram_for(slots: usize, brick: usize, pixels: usize, bricks: usize, volumes: usize) -> u64 {
-    frame_bytes(pixels, bricks, volumes, BINS) + (slots * brick.pow(3) * 4) as u64
-}
-
-/// A brick's grid index from its C-order number.
-fn unflatten(flat: usize, n: [usize; 3]) -> [usize; 3] {
-    [flat / (n[1] * n[2]), (flat / n[2]) % n[1], flat % n[2]]
+    frame_bytes(pixels, bricks, volumes, BINS, bricks) + (slots * brick.pow(3) * 4) as u64
 }
 
 /// The words of the frame's uniform that hold the pass number (`image.z`) and the tile.
-const FRAME_PASS: usize = 4 * 10 + 2;
-const FRAME_TILE: usize = 4 * 13;
+const FRAME_PASS: usize = 4 * 9 + 2;
+const FRAME_TILE: usize = 4 * 12;
 
 /// The shader's `Frame` uniform, word by word.
 fn frame_words(
@@ -470,24 +512,25 @@ fn frame_words(
     opts: &RenderOptions,
     volumes: usize,
     atlas: [usize; 3],
+    offsets: &[usize],
 ) -> Vec<u32> {
-    let (f, t, g) = (&prepared.frame, &prepared.tracer, &prepared.grid);
+    let (f, t) = (&prepared.frame, &prepared.tracer);
     let (lo, inv) = scene.intensity_map();
     let v4 = |v: [f64; 3], w: f32| [v[0] as f32, v[1] as f32, v[2] as f32, w].map(f32::to_bits);
     let u4 = |v: [usize; 4]| v.map(|x| x as u32);
-    let mut words = Vec::with_capacity(4 * (14 + MAX_PLANES));
-    let nb = g.bricks();
+    let cut = &t.cut;
+    let brick = t.views[0].grid.brick;
+    let mut words = Vec::with_capacity(4 * (14 + MAX_PLANES + 3 * MAX_LEVELS));
     for w in [
         v4(f.eye, f.tan as f32),
         v4(f.forward, f.aspect as f32),
-        v4(f.right, t.step as f32),
+        v4(f.right, t.eps as f32),
         v4(f.up, lo),
-        v4(t.vs, inv),
-        v4(t.clip.map(|c| c[0]), 0.0),
+        v4(t.clip.map(|c| c[0]), inv),
         v4(t.clip.map(|c| c[1]), 0.0),
         v4(t.spacing, 0.0),
-        u4([g.shape[0], g.shape[1], g.shape[2], g.brick]),
-        u4([nb[0], nb[1], nb[2], g.brick_count()]),
+        v4(cut.cell, 0.0),
+        u4([cut.bricks[0], cut.bricks[1], cut.bricks[2], t.views.len()]),
         u4([opts.width, opts.height, 0, t.planes.len()]),
         u4([
             (t.mode == Mode::Mip) as usize,
@@ -495,8 +538,9 @@ fn frame_words(
             t.skip as usize,
             volumes,
         ]),
-        u4([atlas[0], atlas[1], atlas[2], t.tables.rows]),
+        u4([atlas[0], atlas[1], atlas[2], t.views[0].tables.rows]),
         u4([0, 0, opts.width, opts.height]),
+        u4([brick, entries_per_volume(t), 0, 0]),
     ] {
         words.extend(w);
     }
@@ -506,5 +550,17 @@ fn frame_words(
             None => [0; 4],
         });
     }
+    for (v, &offset) in t.views.iter().zip(offsets) {
+        let (s, nb) = (v.grid.shape, v.grid.bricks());
+        words.extend(u4([s[0], s[1], s[2], v.grid.brick_count()]));
+        words.extend(u4([nb[0], nb[1], nb[2], offset]));
+        words.extend(v4(v.vs, v.step as f32));
+    }
+    words.resize(4 * (14 + MAX_PLANES + 3 * MAX_LEVELS), 0);
     words
+}
+
+/// Page entries per volume: the bricks of every level the cut draws.
+fn entries_per_volume(t: &super::march::Tracer) -> usize {
+    t.views.iter().map(|v| v.grid.brick_count()).sum()
 }

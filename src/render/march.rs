@@ -1,8 +1,9 @@
 //! Marching one ray: the bricks a level is read from ([`Level`], decoded on first use through
 //! the scene's cache), a row's readers with trilinear samples ([`Reader`]), and the
-//! [`Tracer`] that walks the samples t0 + (k + ½)·step of a ray through the clip box — jumping
-//! over bricks the TF leaves transparent (or, in MIP, bricks whose maximum cannot raise the
-//! ray's), compositing front to back with optional Phong shading from central differences, and
+//! [`Tracer`] that walks a ray through the clip box cell by cell of the LOD cut
+//! ([`super::lod`]), each cell on its level's sample grid t0 + (k + ½)·step — jumping over
+//! bricks the TF leaves transparent (or, in MIP, bricks whose maximum cannot raise the ray's),
+//! compositing front to back with optional Phong shading from central differences, and
 //! stopping at the first opaque cutting plane.
 
 use std::collections::HashSet;
@@ -12,6 +13,7 @@ use ndarray::Array3;
 
 use bricks::{BrickGrid, Volume};
 
+use super::lod::Cut;
 use super::tf::Tables;
 use super::{RenderError, Scene};
 
@@ -42,9 +44,9 @@ pub(super) struct Level<'a> {
     pub grid: BrickGrid,
     pub level: usize,
     pub scene: &'a Scene,
-    /// Bricks decoded for this frame (distinct: two threads missing one brick at once both
-    /// decode it, and the cache may evict and reload).
-    pub loaded: &'a Mutex<HashSet<[usize; 3]>>,
+    /// Bricks decoded for this frame, by level (distinct: two threads missing one brick at
+    /// once both decode it, and the cache may evict and reload).
+    pub loaded: &'a Mutex<HashSet<(usize, [usize; 3])>>,
 }
 
 impl Level<'_> {
@@ -54,7 +56,7 @@ impl Level<'_> {
             self.loaded
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
-                .insert(b);
+                .insert((self.level, b));
             self.volume
                 .read_brick(self.level, b)
                 .map(|o| o.map(Arc::new))
@@ -212,36 +214,23 @@ pub(super) struct Traced {
     pub skipped: u64,
 }
 
-/// Everything a frame's rays share.
-pub(super) struct Tracer {
+/// One level of the cut as rays read it.
+pub(super) struct View {
+    pub level: usize,
     pub grid: BrickGrid,
-    /// World size of a voxel of this level, per axis.
+    /// World size of a voxel of this level, per axis (2^level level-0 voxels).
     pub vs: V3,
+    /// The sample spacing along rays in this level's cells.
     pub step: f64,
-    /// The clip box in world units: [lo, hi) per axis.
-    pub clip: [[f64; 2]; 3],
-    pub planes: Vec<Plane>,
-    /// World size of a level-0 voxel, per axis (planes are in level-0 voxels).
-    pub spacing: V3,
-    /// The TF, opacities corrected for the step.
+    /// The TF, opacities corrected for this level's step.
     pub tables: Tables,
-    pub intensity: (f32, f32),
+    /// Bricks the TF leaves any opacity in.
     pub visible: Vec<bool>,
     /// MIP: each brick's largest intensity (conservative, as `visible`).
     pub brick_max: Vec<f32>,
-    pub mode: Mode,
-    pub shading: bool,
-    pub skip: bool,
-    pub colormap: super::tf::Colormap,
-    /// The light: a headlight, along −(view direction).
-    pub light: V3,
 }
 
-impl Tracer {
-    fn intensity(&self, v: f32) -> f32 {
-        ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
-    }
-
+impl View {
     /// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
     fn brick_of(&self, u: V3) -> ([usize; 3], usize) {
         let (b, nb) = (self.grid.brick, self.grid.bricks());
@@ -308,12 +297,44 @@ impl Tracer {
         let len = dot(g, g).sqrt();
         Ok((len > 0.0).then(|| g.map(|x| x / len)))
     }
+}
 
-    /// Traces one ray from `eye` along unit `d`.
+/// Everything a frame's rays share.
+pub(super) struct Tracer {
+    /// The cut's levels, from its finest up.
+    pub views: Vec<View>,
+    pub cut: Cut,
+    /// World distance by which a ray at a cell's face is nudged to find the cell it enters.
+    pub eps: f64,
+    /// The clip box in world units: [lo, hi) per axis.
+    pub clip: [[f64; 2]; 3],
+    pub planes: Vec<Plane>,
+    /// World size of a level-0 voxel, per axis (planes are in level-0 voxels).
+    pub spacing: V3,
+    pub intensity: (f32, f32),
+    pub mode: Mode,
+    pub shading: bool,
+    pub skip: bool,
+    pub colormap: super::tf::Colormap,
+    /// The light: a headlight, along −(view direction).
+    pub light: V3,
+}
+
+fn at(eye: V3, d: V3, t: f64) -> V3 {
+    [0, 1, 2].map(|a| eye[a] + t * d[a])
+}
+
+impl Tracer {
+    fn intensity(&self, v: f32) -> f32 {
+        ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
+    }
+
+    /// Traces one ray from `eye` along unit `d`, reading level `kmin + i` through `ra[i]` (and
+    /// `ro[i]` for the occlusion).
     pub fn trace(
         &self,
-        ra: &mut Reader,
-        mut ro: Option<&mut Reader>,
+        ra: &mut [Reader],
+        mut ro: Option<&mut [Reader]>,
         eye: V3,
         d: V3,
         mut record: Option<&mut HashSet<[usize; 3]>>,
@@ -347,79 +368,89 @@ impl Tracer {
             })
             .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.min(t))));
         let t_end = plane.unwrap_or(t1);
-        let count = ((t_end - t0) / self.step).floor().max(0.0) as u64;
         let mut best = f32::NEG_INFINITY;
-        let mut k = 0u64;
-        while k < count {
-            let t = t0 + (k as f64 + 0.5) * self.step;
-            let u = self.voxel_of([0, 1, 2].map(|a| eye[a] + t * d[a]));
-            let (bi, flat) = self.brick_of(u);
-            let skippable = match self.mode {
-                Mode::Composite => !self.visible[flat],
-                Mode::Mip => self.brick_max[flat] <= best,
-            };
-            if self.skip && skippable {
-                // The first sample at or past the exit (rounding that leaves it inside lands
-                // here again and moves on by one).
-                let exit = self.exit(bi, eye, d);
-                let next = if exit.is_finite() {
-                    (((exit - t0) / self.step - 0.5).ceil().max(0.0) as u64).max(k + 1)
-                } else {
-                    count
-                }
-                .min(count);
-                out.skipped += next - k;
-                k = next;
-                continue;
-            }
-            out.taken += 1;
-            k += 1;
-            if let Some(r) = record.as_deref_mut() {
-                // The bricks of the sample's eight corners; nothing composited.
-                self.corner_bricks(u, r);
-                continue;
-            }
-            let v = ra.sample(u)?;
-            if !v.is_finite() {
-                continue;
-            }
-            let i = self.intensity(v);
-            if self.mode == Mode::Mip {
-                best = best.max(i);
-                continue;
-            }
-            let o = match ro.as_deref_mut() {
-                Some(r) => {
-                    let o = r.sample(u)?;
-                    if !o.is_finite() {
-                        continue;
+        // Cell by cell: [ta, tb) in one cell of the cut, sampled on its level's grid.
+        let mut ta = t0;
+        while ta < t_end {
+            let cell = self.cut.cell_at(at(eye, d, ta), d, self.eps);
+            let vi = cell.view;
+            let view = &self.views[vi];
+            let tb = cell.exit(eye, d).max(ta + self.eps).min(t_end);
+            // The first sample of this level's grid at or past t.
+            let first = |t: f64| ((t - t0) / view.step - 0.5).ceil().max(0.0) as u64;
+            let (mut k, end) = (first(ta), first(tb));
+            ta = tb;
+            while k < end {
+                let t = t0 + (k as f64 + 0.5) * view.step;
+                let u = view.voxel_of(at(eye, d, t));
+                let (bi, flat) = view.brick_of(u);
+                let skippable = match self.mode {
+                    Mode::Composite => !view.visible[flat],
+                    Mode::Mip => view.brick_max[flat] <= best,
+                };
+                if self.skip && skippable {
+                    // The first sample at or past the exit (rounding that leaves it inside
+                    // lands here again and moves on by one).
+                    let exit = view.exit(bi, eye, d);
+                    let next = if exit.is_finite() {
+                        first(exit).max(k + 1)
+                    } else {
+                        end
                     }
-                    o.clamp(0.0, 1.0)
+                    .min(end);
+                    out.skipped += next - k;
+                    k = next;
+                    continue;
                 }
-                None => 0.0,
-            };
-            let mut c = self.tables.lookup(i, o);
-            if c[3] <= 0.0 {
-                continue;
-            }
-            if self.shading {
-                if let Some(n) = self.normal(ra, u)? {
-                    // Two-sided Phong with a headlight: ambient, diffuse, specular.
-                    let nl = dot(n, self.light).abs() as f32;
-                    let f = 0.3 + 0.7 * nl;
-                    let spec = 0.25 * nl.powi(24);
-                    for ch in c.iter_mut().take(3) {
-                        *ch = (*ch * f + spec).min(1.0);
+                out.taken += 1;
+                k += 1;
+                if let Some(r) = record.as_deref_mut() {
+                    // The bricks of the sample's eight corners; nothing composited.
+                    view.corner_bricks(u, r);
+                    continue;
+                }
+                let v = ra[vi].sample(u)?;
+                if !v.is_finite() {
+                    continue;
+                }
+                let i = self.intensity(v);
+                if self.mode == Mode::Mip {
+                    best = best.max(i);
+                    continue;
+                }
+                let o = match ro.as_deref_mut() {
+                    Some(r) => {
+                        let o = r[vi].sample(u)?;
+                        if !o.is_finite() {
+                            continue;
+                        }
+                        o.clamp(0.0, 1.0)
+                    }
+                    None => 0.0,
+                };
+                let mut c = view.tables.lookup(i, o);
+                if c[3] <= 0.0 {
+                    continue;
+                }
+                if self.shading {
+                    if let Some(n) = view.normal(&mut ra[vi], u)? {
+                        // Two-sided Phong with a headlight: ambient, diffuse, specular.
+                        let nl = dot(n, self.light).abs() as f32;
+                        let f = 0.3 + 0.7 * nl;
+                        let spec = 0.25 * nl.powi(24);
+                        for ch in c.iter_mut().take(3) {
+                            *ch = (*ch * f + spec).min(1.0);
+                        }
                     }
                 }
-            }
-            let weight = (1.0 - out.alpha) * c[3];
-            for (o, c) in out.colour.iter_mut().zip(c) {
-                *o += weight * c;
-            }
-            out.alpha += weight;
-            if out.alpha > 0.995 {
-                return Ok(out);
+                let weight = (1.0 - out.alpha) * c[3];
+                for (o, c) in out.colour.iter_mut().zip(c) {
+                    *o += weight * c;
+                }
+                out.alpha += weight;
+                if out.alpha > 0.995 {
+                    return Ok(out);
+                }
             }
         }
         if self.mode == Mode::Mip {
@@ -429,10 +460,11 @@ impl Tracer {
             }
             return Ok(out);
         }
-        // The cutting plane, opaque, coloured by its amplitude.
+        // The cutting plane, opaque, coloured by its amplitude (at the level of its cell).
         if let Some(t) = plane {
-            let u = self.voxel_of([0, 1, 2].map(|a| eye[a] + t * d[a]));
-            let v = ra.sample(u)?;
+            let p = at(eye, d, t);
+            let vi = self.cut.cell_at(p, d, self.eps).view;
+            let v = ra[vi].sample(self.views[vi].voxel_of(p))?;
             if v.is_finite() {
                 let c = self.colormap.rgb(self.intensity(v) as f64);
                 let weight = 1.0 - out.alpha;

@@ -6,6 +6,7 @@
 //! the intensity range, voxel spacing in world units, per-brick min/max) and PNG output.
 
 pub mod gpu;
+mod lod;
 mod march;
 pub mod ondemand;
 pub mod pool;

@@ -7,17 +7,20 @@
 //! transparent, so skipping never changes the picture. Bricks are decoded only when a ray
 //! samples them (through the scene's LRU cache), so a sparse TF loads few.
 //!
-//! The level of detail is chosen per frame: the coarsest level whose voxels, along their
-//! longest side, are no larger than a pixel's footprint at the survey's centre × `quality`.
+//! The level of detail is chosen per brick ([`super::lod`]): each region is drawn at the
+//! coarsest level whose voxels, along their longest side, are no larger than a pixel's
+//! footprint at its nearest point × `quality`, on that level's sample grid. `--level` draws
+//! one level everywhere, and so does occlusion on demand (at [`frame_level`]).
 
-use std::collections::HashSet;
+use std::collections::{BTreeMap, HashSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::march::{cross, dot, norm, sub, Level, Reader, Tracer};
+use super::lod::{Cut, Footprint};
+use super::march::{cross, dot, norm, sub, Level, Reader, Tracer, View};
 pub use super::march::{Mode, Plane, V3};
 use super::tf::Tables;
 use super::{BrickRanges, RenderError, Scene};
@@ -91,12 +94,16 @@ impl Default for RenderOptions {
 /// What a frame cost; the `--stats` JSON.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct RenderStats {
+    /// The finest level drawn.
     pub level: usize,
+    /// Cells of the LOD cut drawn at each level (bricks of that level).
+    pub cells_per_level: BTreeMap<usize, u64>,
+    /// Cells of the cut, per volume read (with one level: that level's bricks).
     pub bricks_total: u64,
-    /// Bricks the TF leaves any opacity in (empty-space skipping keeps the rest out).
+    /// Cells the TF leaves any opacity in (empty-space skipping keeps the rest out).
     pub bricks_visible: u64,
-    /// Distinct bricks decoded from the store (visible ones, and the neighbours whose first
-    /// voxels their trilinear samples reach).
+    /// Distinct bricks decoded from the store, over all levels (visible ones, and the
+    /// neighbours whose first voxels their trilinear samples reach).
     pub bricks_loaded: u64,
     /// Bricks sent to a GPU (none on the CPU); more than loaded when a small pool evicted
     /// bricks that rays needed again.
@@ -198,20 +205,25 @@ impl Frame {
     }
 }
 
-/// The level a frame is drawn at: `opts.level`, or the coarsest whose voxels (along their
-/// longest side) are no larger than a pixel's footprint at the survey's centre × quality.
+/// The one level for a frame drawn at one level (occlusion on demand): `opts.level`, or the
+/// coarsest whose voxels (along their longest side) are no larger than a pixel's footprint at
+/// the survey's centre × quality.
 pub fn frame_level(scene: &Scene, opts: &RenderOptions) -> usize {
-    let levels = scene.amplitude.levels();
+    let top = scene.amplitude.levels().len() - 1;
     let frame = Frame::new(scene, opts);
-    let footprint = opts.camera.distance * frame.radius * 2.0 * frame.tan / opts.height as f64;
-    // The samples are often several times finer than the traces.
-    let vmax = scene.spacing.iter().copied().fold(0.0, f64::max);
     opts.level.unwrap_or_else(|| {
-        (0..levels.len())
-            .rev()
-            .find(|&k| vmax * (1u64 << k) as f64 <= footprint * opts.quality)
-            .unwrap_or(0)
+        footprint(scene, &frame, opts).level(opts.camera.distance * frame.radius, [0, top])
     })
+}
+
+/// How large a pixel is where, for the LOD.
+fn footprint(scene: &Scene, frame: &Frame, opts: &RenderOptions) -> Footprint {
+    Footprint {
+        eye: frame.eye,
+        spacing: scene.spacing,
+        pixel: 2.0 * frame.tan / opts.height as f64,
+        quality: opts.quality,
+    }
 }
 
 /// Renders one frame on the CPU.
@@ -236,11 +248,10 @@ pub fn bricks_reached(
     Ok((stats.level, reached))
 }
 
-/// What every renderer sets up for a frame: its level, camera frame, the volumes it reads,
-/// and the tracer (step, clip box, step-corrected tables, visible bricks).
+/// What every renderer sets up for a frame: its camera frame, the occlusion volume it reads,
+/// and the tracer (the LOD cut and, per level drawn, step, step-corrected tables and visible
+/// bricks; the clip box).
 pub(super) struct Prepared<'s> {
-    pub level: usize,
-    pub grid: bricks::BrickGrid,
     pub frame: Frame,
     /// The occlusion volume the TF classifies by (None: intensity only, or recording).
     pub occlusion: Option<&'s bricks::Volume>,
@@ -248,7 +259,7 @@ pub(super) struct Prepared<'s> {
 }
 
 /// Sets a frame up; with `record`, for a pass that records the bricks a 2D TF's rays reach
-/// whatever the occlusion.
+/// whatever the occlusion (at one level: occlusion on demand computes one).
 pub(super) fn prepare<'s>(
     scene: &'s Scene,
     tables: &Tables,
@@ -256,41 +267,107 @@ pub(super) fn prepare<'s>(
     record: bool,
 ) -> Result<Prepared<'s>, RenderError> {
     let levels = scene.amplitude.levels();
-    let n0 = levels[0].shape;
+    let top = levels.len() - 1;
     let sp = scene.spacing;
     let frame = Frame::new(scene, opts);
-    let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
-    let level = frame_level(scene, opts);
-    if level >= levels.len() {
-        return Err(RenderError::Request(format!(
-            "--level {level}: the store has levels 0..{}",
-            levels.len() - 1
-        )));
-    }
-    let grid = levels[level];
-    let scale = (1u64 << level) as f64;
-    // Voxel size of this level per axis (the level's voxels average 2^k of level 0's).
-    let vs = [0, 1, 2].map(|a| n0[a] as f64 * sp[a] / grid.shape[a] as f64);
-    let step = vmin * scale / opts.samples_per_voxel;
-    // Opacities are per level-0 voxel of travel: corrected for the step once, in the table.
-    let exponent = (step / vmin) as f32;
-    let corrected = tables.corrected(exponent);
-    let occlusion = match &scene.occlusion {
-        _ if record => None,
-        Some(o) if o.levels().len() > level && o.levels()[level].shape == grid.shape => Some(o),
-        Some(_) => {
+    // The levels the cut may use: those the occlusion volume holds too.
+    let (occlusion, allowed) = match &scene.occlusion {
+        Some(o) if !record => {
+            let base = o
+                .attributes()
+                .get("base_level")
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(0) as usize;
+            let ol = o.levels();
+            let hi = (base..ol.len().min(levels.len()))
+                .take_while(|&k| ol[k].shape == levels[k].shape)
+                .last()
+                .ok_or_else(|| {
+                    RenderError::Request(format!(
+                        "the occlusion volume '{}' has no level matching the amplitude's (from its base level {base})",
+                        o.name()
+                    ))
+                })?;
+            (Some(o), [base, hi])
+        }
+        _ => (None, [0, top]),
+    };
+    let cut = match opts.level {
+        Some(k) if k > top => {
             return Err(RenderError::Request(format!(
-                "the occlusion volume has no level {level} matching the amplitude's (compute it at a finer level, or pass --level)"
+                "--level {k}: the store has levels 0..{top}"
             )))
         }
-        None => None,
+        Some(k) if k < allowed[0] || k > allowed[1] => return Err(RenderError::Request(format!(
+            "--level {k}: the occlusion volume holds levels {}..{} (compute it at a finer level)",
+            allowed[0], allowed[1]
+        ))),
+        Some(k) => Cut::uniform(levels, k),
+        // Occlusion on demand computes (and records for) one level.
+        None if record || scene.occlusion_ranges.is_some() => Cut::uniform(
+            levels,
+            frame_level(scene, opts).clamp(allowed[0], allowed[1]),
+        ),
+        None => Cut::by_footprint(levels, &footprint(scene, &frame, opts), allowed),
+    }
+    .with_spacing(levels[0].brick, sp);
+    let views = (cut.kmin..cut.kmin + cut.views())
+        .map(|k| view(scene, tables, opts, occlusion.is_some(), record, k))
+        .collect::<Result<Vec<_>, _>>()?;
+    let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
+    let n0f = levels[0].shape.map(|n| n as f64);
+    let clip = match opts.clip {
+        Some(c) => [0, 1, 2].map(|a| {
+            [
+                c[a][0] as f64 * sp[a],
+                ((c[a][1] + 1) as f64).min(n0f[a]) * sp[a],
+            ]
+        }),
+        None => [0, 1, 2].map(|a| [0.0, frame.extent[a]]),
     };
-    // Visible bricks: any opacity over their conservative rectangle.
-    let amp_ranges = BrickRanges::read(&scene.store, scene.amplitude.name(), level, &grid)?;
+    let tracer = Tracer {
+        views,
+        cut,
+        eps: 1e-3 * vmin,
+        clip,
+        planes: opts.planes.clone(),
+        spacing: sp,
+        intensity: scene.intensity_map(),
+        mode: opts.mode,
+        shading: opts.shading,
+        skip: opts.skip,
+        colormap: tables.colormap,
+        light: frame.forward.map(|x| -x),
+    };
+    Ok(Prepared {
+        frame,
+        occlusion,
+        tracer,
+    })
+}
+
+/// Level `k` as the frame's rays read it: its step, the TF corrected for it, and which bricks
+/// the TF leaves any opacity in (by their conservative rectangles).
+fn view(
+    scene: &Scene,
+    tables: &Tables,
+    opts: &RenderOptions,
+    with_occlusion: bool,
+    record: bool,
+    k: usize,
+) -> Result<View, RenderError> {
+    let grid = scene.amplitude.levels()[k];
+    let sp = scene.spacing;
+    let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
+    let scale = (1u64 << k) as f64;
+    let step = vmin * scale / opts.samples_per_voxel;
+    // Opacities are per level-0 voxel of travel: corrected for the step once, in the table.
+    let corrected = tables.corrected((step / vmin) as f32);
+    let amp_ranges = BrickRanges::read(&scene.store, scene.amplitude.name(), k, &grid)?;
     let occ_ranges = match (&scene.occlusion, &scene.occlusion_ranges) {
-        _ if record => None,
+        _ if !with_occlusion => None,
         (Some(_), Some(own)) => Some(BrickRanges::from_own(grid.bricks(), own)),
-        (Some(o), None) => Some(BrickRanges::read(&scene.store, o.name(), level, &grid)?),
+        (Some(o), None) => Some(BrickRanges::read(&scene.store, o.name(), k, &grid)?),
         (None, _) => None,
     };
     // Recording for a 2D TF: any occlusion may lie in a brick.
@@ -326,40 +403,36 @@ pub(super) fn prepare<'s>(
             }
         })
         .collect();
-    let n0f = n0.map(|n| n as f64);
-    let clip = match opts.clip {
-        Some(c) => [0, 1, 2].map(|a| {
-            [
-                c[a][0] as f64 * sp[a],
-                ((c[a][1] + 1) as f64).min(n0f[a]) * sp[a],
-            ]
-        }),
-        None => [0, 1, 2].map(|a| [0.0, frame.extent[a]]),
-    };
-    let tracer = Tracer {
+    Ok(View {
+        level: k,
         grid,
-        vs,
+        vs: sp.map(|s| s * scale),
         step,
-        clip,
-        planes: opts.planes.clone(),
-        spacing: sp,
         tables: corrected,
-        intensity: scene.intensity_map(),
         visible,
         brick_max,
-        mode: opts.mode,
-        shading: opts.shading,
-        skip: opts.skip,
-        colormap: tables.colormap,
-        light: frame.forward.map(|x| -x),
-    };
-    Ok(Prepared {
-        level,
-        grid,
-        frame,
-        occlusion,
-        tracer,
     })
+}
+
+/// What the cut draws, for the stats: cells per volume read in all, those visible, and cells
+/// per level.
+pub(super) fn cut_counts(tracer: &Tracer, volumes: u64) -> (u64, u64, BTreeMap<usize, u64>) {
+    let (mut total, mut visible) = (0u64, 0u64);
+    for (view, b) in tracer.cut.cells() {
+        let v = &tracer.views[view];
+        let nb = v.grid.bricks();
+        total += 1;
+        visible += v.visible[(b[0] * nb[1] + b[1]) * nb[2] + b[2]] as u64;
+    }
+    let per_level = tracer
+        .cut
+        .cells
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| (tracer.cut.kmin + i, n))
+        .filter(|&(_, n)| n > 0)
+        .collect();
+    (total * volumes, visible * volumes, per_level)
 }
 
 /// A frame; with `record`, no picture but the bricks every sample's corners lie in.
@@ -371,8 +444,6 @@ fn frame_cpu(
 ) -> Result<(Image, RenderStats, HashSet<[usize; 3]>), RenderError> {
     let start = Instant::now();
     let Prepared {
-        level,
-        grid,
         frame,
         occlusion,
         tracer,
@@ -387,20 +458,21 @@ fn frame_cpu(
         ..
     } = frame;
     let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
-    let amp = Level {
-        volume: &scene.amplitude,
-        grid,
-        level,
-        scene,
-        loaded: &amp_loaded,
+    let levels = |volume, loaded| -> Vec<Level> {
+        tracer
+            .views
+            .iter()
+            .map(|v| Level {
+                volume,
+                grid: v.grid,
+                level: v.level,
+                scene,
+                loaded,
+            })
+            .collect()
     };
-    let occ = occlusion.map(|volume| Level {
-        volume,
-        grid,
-        level,
-        scene,
-        loaded: &occ_loaded,
-    });
+    let amp = levels(&scene.amplitude, &amp_loaded);
+    let occ = occlusion.map(|volume| levels(volume, &occ_loaded));
     let taken = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
 
@@ -411,16 +483,22 @@ fn frame_cpu(
         .map(|py| {
             let mut rgb = vec![0u8; 3 * opts.width];
             let mut alpha = vec![0f32; opts.width];
-            let mut ra = Reader::new(&amp);
-            let mut ro = occ.as_ref().map(Reader::new);
+            let mut ra: Vec<Reader> = amp.iter().map(Reader::new).collect();
+            let mut ro: Option<Vec<Reader>> =
+                occ.as_ref().map(|o| o.iter().map(Reader::new).collect());
             let (mut t_taken, mut t_skipped) = (0u64, 0u64);
             let mut reached = HashSet::new();
             for px in 0..opts.width {
                 let sx = (2.0 * (px as f64 + 0.5) / opts.width as f64 - 1.0) * tan * aspect;
                 let sy = (1.0 - 2.0 * (py as f64 + 0.5) / opts.height as f64) * tan;
                 let d = norm([0, 1, 2].map(|a| forward[a] + sx * right[a] + sy * up[a]));
-                let ray =
-                    tracer.trace(&mut ra, ro.as_mut(), eye, d, record.then_some(&mut reached))?;
+                let ray = tracer.trace(
+                    &mut ra,
+                    ro.as_deref_mut(),
+                    eye,
+                    d,
+                    record.then_some(&mut reached),
+                )?;
                 for ch in 0..3 {
                     rgb[3 * px + ch] =
                         super::byte(ray.colour[ch] + (1.0 - ray.alpha) * opts.background[ch]);
@@ -448,19 +526,15 @@ fn frame_cpu(
         reached.extend(r);
     }
     // Counted per volume read (amplitude, and occlusion when the TF classifies by it).
-    let volumes = 1 + occ.is_some() as u64;
+    let (bricks_total, bricks_visible, cells_per_level) =
+        cut_counts(&tracer, 1 + occ.is_some() as u64);
+    let count = |m: Mutex<HashSet<_>>| m.into_inner().unwrap_or_else(|e| e.into_inner()).len();
     let stats = RenderStats {
-        level,
-        bricks_total: grid.brick_count() as u64 * volumes,
-        bricks_visible: tracer.visible.iter().filter(|v| **v).count() as u64 * volumes,
-        bricks_loaded: (amp_loaded
-            .into_inner()
-            .unwrap_or_else(|e| e.into_inner())
-            .len()
-            + occ_loaded
-                .into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .len()) as u64,
+        level: tracer.cut.kmin,
+        cells_per_level,
+        bricks_total,
+        bricks_visible,
+        bricks_loaded: (count(amp_loaded) + count(occ_loaded)) as u64,
         bricks_uploaded: 0,
         pool_slots: None,
         samples_taken: taken.into_inner(),
