@@ -145,11 +145,14 @@ def main():
     # Speed against error across quality levels (automatic LOD), dense TF.
     ref = pairs["dense 1D TF (default)"][0]
     ref_px = png_rgb(ref["png"])
-    qrows = [["level 0 (reference)", ref["stats"]["level"], ref["best_s"], "∞",
+    def cut(stats):
+        return ", ".join(f"{k}: {n}" for k, n in stats["cells_per_level"].items())
+
+    qrows = [["level 0 (reference)", cut(ref["stats"]), ref["best_s"], "∞",
               ref["stats"]["bricks_loaded"]]]
     for q in [1, 2, 4, 8]:
         r = frame(f"q{q}", ["--quality", str(q)])
-        qrows.append([f"--quality {q}", r["stats"]["level"], r["best_s"],
+        qrows.append([f"--quality {q}", cut(r["stats"]), r["best_s"],
                       f"{psnr(png_rgb(r['png']), ref_px):.1f}", r["stats"]["bricks_loaded"]])
         commands.append(r["cmd"])
 
@@ -194,9 +197,9 @@ def main():
     for name, (on, off, same) in pairs.items():
         out.append(f"- {name}: skipping {off['stats']['seconds'] / on['stats']['seconds']:.1f}× faster "
                    f"(frame time), images {'the same bytes' if same else '**DIFFERENT**'}")
-    out.append("\nSpeed against error: automatic level of detail (`--quality Q`: voxels up to Q pixels wide at "
-               "the survey's centre), dense TF, PSNR of the RGB pixels against the `--level 0` frame.\n")
-    out.append(md_table(["frame", "level", "wall s", "PSNR dB", "bricks loaded"], qrows))
+    out.append("\nSpeed against error: automatic level of detail (`--quality Q`: per brick, voxels up to Q pixels "
+               "wide at its nearest point), dense TF, PSNR of the RGB pixels against the `--level 0` frame.\n")
+    out.append(md_table(["frame", "bricks drawn per level", "wall s", "PSNR dB", "bricks loaded"], qrows))
     out.append(f"\nMemory budget: the sparse frame with `--memory {budget}` (1/8 of the survey's f32 "
                f"bytes): {small['best_s']:.2f} s, {small['stats']['bricks_loaded']} bricks loaded, peak RSS "
                f"{small['rss_mb']:.0f} MB, image {'the same bytes as without the budget' if same_budget else '**DIFFERENT**'}.\n")
