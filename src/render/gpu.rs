@@ -2,21 +2,23 @@
 //! of [`super::march`], fed by a brick pool under a `--vram` budget.
 //!
 //! The pool is a 3D texture atlas (r32float, one brick per slot) with a page table per volume
-//! of the frame's level ([`super::pool`]). Rendering is ray-guided: every pass, each
-//! unfinished ray marches on from where it stopped; a sample that needs a brick not resident
-//! marks it in a feedback buffer and suspends the ray, keeping its colour, opacity and sample
-//! index. The host reads the feedback, decodes the marked bricks (through the scene's LRU
-//! cache, in parallel), uploads them into free or least-recently-read slots, and dispatches
-//! again, until no ray is suspended. A pass covers a tile of pixels, at first the whole image;
-//! when its rays want more bricks than the pool can take beside those the pass read, the tile
-//! is halved (down to one ray, whose next sample needs at most [`MIN_SLOTS`] bricks), so any
-//! pool of that many slots completes. Only bricks a ray samples are loaded, and because rays
-//! resume exactly where they stopped, the image is the same for any pool size, one that holds
-//! a small part of the working set included (it takes more passes and uploads).
+//! over the bricks of every level the frame's LOD cut draws ([`super::pool`]); bricks of all
+//! levels share the slots. Rendering is ray-guided: every pass, each unfinished ray marches on
+//! from where it stopped; a sample that needs a brick not resident marks it in a feedback
+//! buffer and suspends the ray, keeping its colour, opacity, cell and sample index. The host
+//! reads the feedback, decodes the marked bricks (through the scene's LRU cache, in parallel),
+//! uploads them into free or least-recently-read slots, and dispatches again, until no ray is
+//! suspended. A pass covers a tile of pixels, at first the whole image; when its rays want more
+//! bricks than the pool can take beside those the pass read, the tile is halved (down to one
+//! ray, whose next sample needs at most [`MIN_SLOTS`] bricks), so any pool of that many slots
+//! completes. Only bricks a ray samples are loaded, and because rays resume exactly where they
+//! stopped, the image is the same for any pool size, one that holds a small part of the working
+//! set included (it takes more passes and uploads).
 //!
-//! The frame's setup (level, tables, visible bricks, clip box) is the CPU renderer's
-//! ([`super::raycast::prepare`]); the shader repeats the CPU's arithmetic in f32 where the CPU
-//! uses f64 for ray positions, so images agree to a few 1/255 at most (the tests bound it).
+//! The frame's setup (LOD cut, per level its tables and visible bricks, clip box) is the CPU
+//! renderer's ([`super::raycast::prepare`]); the shader repeats the CPU's arithmetic in f32
+//! where the CPU uses f64 for ray positions, so images agree to a few 1/255 at most (the tests
+//! bound it).
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
