@@ -84,6 +84,7 @@ impl WritableStorageTraits for UnsyncedFilesystem {
         let temp = PathBuf::from(temp);
         let mut f = std::fs::File::create(&temp)?;
         f.write_all(&value)?;
+        start_writeback(&f);
         drop(f);
         std::fs::rename(&temp, &path)?;
         Ok(())
@@ -108,4 +109,21 @@ impl WritableStorageTraits for UnsyncedFilesystem {
     fn supports_set_partial(&self) -> bool {
         self.inner.supports_set_partial()
     }
+}
+
+/// Asks the kernel to start writing a file's dirty pages to disk now, without waiting, so that
+/// the final sync ([`crate::Store::mark_complete`]) finds most of an ingest already on disk
+/// instead of waiting for all of it at the end.
+fn start_writeback(f: &std::fs::File) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: a valid open descriptor; the call only schedules writeback (errors ignored:
+        // the final fsync reports them).
+        unsafe {
+            libc::sync_file_range(f.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE);
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = f;
 }

@@ -298,10 +298,12 @@ pub(super) fn prepare<'s>(
                 "--level {k}: the store has levels 0..{top}"
             )))
         }
-        Some(k) if k < allowed[0] || k > allowed[1] => return Err(RenderError::Request(format!(
+        Some(k) if k < allowed[0] || k > allowed[1] => {
+            return Err(RenderError::Request(format!(
             "--level {k}: the occlusion volume holds levels {}..{} (compute it at a finer level)",
             allowed[0], allowed[1]
-        ))),
+        )))
+        }
         Some(k) => Cut::uniform(levels, k),
         // Occlusion on demand computes (and records for) one level.
         None if record || scene.occlusion_ranges.is_some() => Cut::uniform(
