@@ -350,8 +350,13 @@ fn normal(lv: u32, u: vec3<f32>) -> Normal {
     return Normal(g, INVALID);
 }
 
-fn suspend(id: u32, ray: Ray) {
-    rays[id] = ray;
+// Stops the ray until the host has streamed in what it marked: it resumes at sample k of the
+// cell that begins at ta.
+fn suspend(id: u32, ray: Ray, k: u32, ta: f32) {
+    var r = ray;
+    r.k = k;
+    r.ta = ta;
+    rays[id] = r;
     atomicAdd(&suspended, 1u);
 }
 
@@ -466,9 +471,7 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
             }
             let a = sample(0u, lv, u);
             if (a.status == ABSENT) {
-                ray.k = k;
-                ray.ta = ta;
-                suspend(id, ray);
+                suspend(id, ray, k, ta);
                 return;
             }
             if (a.status == INVALID) {
@@ -487,9 +490,7 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
             if (two) {
                 let s = sample(1u, lv, u);
                 if (s.status == ABSENT) {
-                    ray.k = k;
-                    ray.ta = ta;
-                    suspend(id, ray);
+                    suspend(id, ray, k, ta);
                     return;
                 }
                 if (s.status == INVALID) {
@@ -507,9 +508,7 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
             if (c.w > 0.0 && frame.flags.y != 0u) {
                 let nr = normal(lv, u);
                 if (nr.status == ABSENT) {
-                    ray.k = k;
-                    ray.ta = ta;
-                    suspend(id, ray);
+                    suspend(id, ray, k, ta);
                     return;
                 }
                 if (nr.status == OK) {
@@ -549,7 +548,7 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
         let lv = cell_at(pp, d).lv;
         let a = sample(0u, lv, voxel_of(lv, pp));
         if (a.status == ABSENT) {
-            suspend(id, ray);
+            suspend(id, ray, k, ta);
             return;
         }
         if (a.status == OK) {

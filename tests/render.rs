@@ -20,12 +20,7 @@ use seisocc::render::tf::Colormap;
 fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {
     let dir = tempfile::tempdir().unwrap();
     let zarr = blobs(dir.path());
-    let tf = dir.path().join("bright.json");
-    std::fs::write(
-        &tf,
-        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
-    )
-    .unwrap();
+    let tf = bright_tf(dir.path());
     let tf = tf.to_str().unwrap();
     let (a, b) = (dir.path().join("skip.png"), dir.path().join("noskip.png"));
     let skip = render(&zarr, &a, &["--tf", tf]);
@@ -762,12 +757,7 @@ fn each_brick_is_drawn_at_the_level_its_footprint_needs() {
 
     // Skipping changes nothing across the cut's levels: the blobs under a sparse TF.
     let zarr = blobs(dir.path());
-    let tf = dir.path().join("bright.json");
-    std::fs::write(
-        &tf,
-        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
-    )
-    .unwrap();
+    let tf = bright_tf(dir.path());
     let view = ["--quality", "2", "--tf", tf.to_str().unwrap()];
     let skip = render(&zarr, &path("skip"), &view);
     let full = render(

@@ -242,12 +242,7 @@ fn a_sparse_tf_loads_only_the_bricks_its_rays_need_on_the_gpu() {
     }
     let dir = tempfile::tempdir().unwrap();
     let zarr = blobs(dir.path());
-    let tf = dir.path().join("bright.json");
-    std::fs::write(
-        &tf,
-        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
-    )
-    .unwrap();
+    let tf = bright_tf(dir.path());
     let tf = tf.to_str().unwrap();
     let (_, gpu) = both(
         &zarr,

@@ -47,6 +47,17 @@ pub fn blobs(dir: &Path) -> PathBuf {
     zarr
 }
 
+/// A TF for the blobs: transparent below intensity 0.5 (the zeros), half opaque grey above.
+pub fn bright_tf(dir: &Path) -> PathBuf {
+    let tf = dir.join("bright.json");
+    std::fs::write(
+        &tf,
+        r#"{"colormap": "greys", "opacity": [[0.0, 0.0], [0.5, 0.0], [0.6, 0.5], [1.0, 0.5]]}"#,
+    )
+    .unwrap();
+    tf
+}
+
 /// The synthetic channel survey of `dims` ingested with bricks of `brick`, in `dir`.
 pub fn channel_store(dir: &Path, dims: &str, brick: &str) -> PathBuf {
     let (sgy, zarr) = (dir.join("c.sgy"), dir.join("c.zarr"));
