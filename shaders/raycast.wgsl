@@ -278,13 +278,19 @@ struct Cell {
     hi: vec3<f32>,
 }
 
-// The cell holding world point p, nudged by ε along d (so that a ray at a face gets the cell
+// How far to nudge coordinate (or ray parameter) x: ε and 2^-20 of its magnitude (eight ulps,
+// so that the nudge moves it however far from the origin it is), as the CPU's `lod::nudge`.
+fn nudge(x: f32) -> f32 {
+    return frame.right.w + abs(x) * (1.0 / 1048576.0);
+}
+
+// The cell holding world point p, nudged along d (so that a ray at a face gets the cell
 // it enters), as the CPU's `Cut::cell_at`.
 fn cell_at(p: vec3<f32>, d: vec3<f32>) -> Cell {
     let nb = frame.cut.xyz;
     var i = vec3<u32>(0u);
     for (var a = 0u; a < 3u; a++) {
-        let q = p[a] + frame.right.w * sign(d[a]);
+        let q = p[a] + nudge(p[a]) * sign(d[a]);
         i[a] = min(u32(max(floor(q / frame.cell[a]), 0.0)), nb[a] - 1u);
     }
     let lv = cut[(i.x * nb.y + i.y) * nb.z + i.z];
@@ -424,7 +430,6 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
     let mip = frame.flags.x == 1u;
     let two = frame.flags.w == 2u;
     let rows = frame.atlas.w;
-    let eps = frame.right.w;
     var ta = ray.ta;
     if (ta < 0.0) {
         ta = t0;
@@ -439,7 +444,8 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
         let cell = cell_at(eye + ta * d, d);
         let lv = cell.lv;
         let step = frame.levels[lv].vs.w;
-        let tb = min(max(cell_exit(cell, eye, d), ta + eps), t_end);
+        // At least a nudge on, so that every cell moves the ray on.
+        let tb = min(max(cell_exit(cell, eye, d), ta + nudge(ta)), t_end);
         if (k == NEW) {
             k = first(ta, t0, step);
         }

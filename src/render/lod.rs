@@ -168,8 +168,8 @@ impl Cut {
         })
     }
 
-    /// The cell holding world point `p`, nudged by `eps` along the ray's direction `d` (so that
-    /// a ray at a cell's face gets the cell it enters).
+    /// The cell holding world point `p`, nudged along the ray's direction `d` by [`nudge`] (so
+    /// that a ray at a cell's face gets the cell it enters).
     pub fn cell_at(&self, p: V3, d: V3, eps: f64) -> Cell {
         let i = [0, 1, 2].map(|a| {
             // WGSL's sign(): 0 for 0.
@@ -180,7 +180,7 @@ impl Cut {
             } else {
                 0.0
             };
-            let q = p[a] + eps * sign;
+            let q = p[a] + nudge(eps, p[a]) * sign;
             ((q / self.cell[a]).floor().max(0.0) as usize).min(self.bricks[a] - 1)
         });
         let view = self.leaf[(i[0] * self.bricks[1] + i[1]) * self.bricks[2] + i[2]] as usize;
@@ -209,6 +209,15 @@ impl Cell {
         }
         t
     }
+}
+
+/// Of a coordinate, the part of its magnitude added to a nudge: 2^-20, eight f32 ulps, so that
+/// the shader's nudges move a point in f32 too, however far from the origin it is.
+const RELATIVE: f64 = 1.0 / (1u64 << 20) as f64;
+
+/// How far to nudge coordinate (or ray parameter) `x`: `eps`, and enough to move it in f32.
+pub(super) fn nudge(eps: f64, x: f64) -> f64 {
+    eps + x.abs() * RELATIVE
 }
 
 /// A brick's grid index from its C-order number.

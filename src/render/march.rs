@@ -13,7 +13,7 @@ use ndarray::Array3;
 
 use bricks::{BrickGrid, Volume};
 
-use super::lod::Cut;
+use super::lod::{nudge, Cut};
 use super::tf::Tables;
 use super::{RenderError, Scene};
 
@@ -375,7 +375,8 @@ impl Tracer {
             let cell = self.cut.cell_at(at(eye, d, ta), d, self.eps);
             let vi = cell.view;
             let view = &self.views[vi];
-            let tb = cell.exit(eye, d).max(ta + self.eps).min(t_end);
+            // At least a nudge on, so that every cell moves the ray on (in the shader's f32 too).
+            let tb = cell.exit(eye, d).max(ta + nudge(self.eps, ta)).min(t_end);
             // The first sample of this level's grid at or past t.
             let first = |t: f64| ((t - t0) / view.step - 0.5).ceil().max(0.0) as u64;
             let (mut k, end) = (first(ta), first(tb));
