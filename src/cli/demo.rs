@@ -5,8 +5,9 @@
 //! isolated by a 2D TF over (intensity, occlusion), the same intensities by a 1D TF (the noise
 //! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel, and store
 //! its sweetness attribute, draw it again on a hardware GPU where there is one through
-//! a brick pool of an eighth of the survey, and rank the candidate visibility mappings for the
-//! channel's intensities. Later stages join as they land.
+//! a brick pool of an eighth of the survey, draw it with per-brick level of detail (near bricks
+//! fine, far ones coarse), and rank the candidate visibility mappings for the channel's
+//! intensities. Later stages join as they land.
 
 use std::path::PathBuf;
 
@@ -269,6 +270,49 @@ fn gpu_view(
     Ok(())
 }
 
+/// The same picture with each brick at the coarsest level whose voxels are at most 16 pixels
+/// wide where it is nearest (the traces are already several pixels wide at level 0): near
+/// bricks at level 0, far ones coarser; fewer bricks, and how far it is from full resolution.
+fn lod_view(
+    args: &DemoArgs,
+    store: &std::path::Path,
+    tables: &seisocc::render::tf::Tables,
+    opts: &RenderOptions,
+    full: &seisocc::render::raycast::Image,
+    full_stats: &seisocc::render::raycast::RenderStats,
+) -> Result<()> {
+    let opts = RenderOptions {
+        quality: 16.0,
+        ..opts.clone()
+    };
+    // A scene of its own: the bricks the full frame decoded are not in its cache.
+    let scene = &Scene::open(store, Some("occlusion"), 1.0, 1 << 30)?;
+    let (image, stats) = render_cpu(scene, tables, &opts)?;
+    let png = args.dir.join("channel_2d_quality16.png");
+    write_png(&png, image.width, image.height, &image.rgb)?;
+    let mse = image
+        .rgb
+        .iter()
+        .zip(&full.rgb)
+        .map(|(a, b)| (*a as f64 - *b as f64).powi(2))
+        .sum::<f64>()
+        / image.rgb.len() as f64;
+    let levels: Vec<String> = stats
+        .cells_per_level
+        .iter()
+        .map(|(k, n)| format!("{n} at level {k}"))
+        .collect();
+    println!(
+        "Rendered channel_2d_quality16.png (--quality 16, per-brick LOD): bricks drawn {}; {} bricks loaded against {} at full resolution, PSNR {:.1} dB against it, in {:.2} s",
+        levels.join(", "),
+        stats.bricks_loaded,
+        full_stats.bricks_loaded,
+        10.0 * (255.0f64.powi(2) / mse.max(1e-12)).log10(),
+        stats.seconds
+    );
+    Ok(())
+}
+
 fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
     let views = [
         ("channel_2d.png", "channel_2d.json", CHANNEL_TF),
@@ -300,9 +344,6 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
         let tables = tf.bake();
         let (image, stats) = render_cpu(&scene, &tables, &opts)?;
         write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
-        if tf.uses_occlusion() {
-            gpu_view(args, store, &tables, &opts, &image)?;
-        }
         println!(
             "Rendered {png} ({}, TF {json}): {} of {} bricks visible, {} loaded, {:.1} M samples ({:.1} M skipped) in {:.2} s",
             stats.device,
@@ -313,6 +354,10 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
             stats.samples_skipped as f64 / 1e6,
             stats.seconds
         );
+        if tf.uses_occlusion() {
+            gpu_view(args, store, &tables, &opts, &image)?;
+            lod_view(args, store, &tables, &opts, &image, &stats)?;
+        }
     }
     // Amplitude beside occlusion on the inline through the channel's first meander.
     let inline = 100.0 + (args.dims[0] / 2) as f64;
