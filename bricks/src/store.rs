@@ -134,7 +134,10 @@ fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
     if v.is_nan() {
         return -(limit as i32) - 1;
     }
-    ((v as f64 - offset) / scale).round().clamp(-limit, limit) as i32
+    let x = ((v as f64 - offset) / scale).clamp(-limit, limit);
+    // Rounding half away from zero, as f64::round, without its libm call (a third of a
+    // quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
+    (x + 0.5f64.copysign(x)) as i32
 }
 
 fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
@@ -966,4 +969,42 @@ fn tree_bytes(path: &Path) -> u64 {
                 .sum()
         })
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantise;
+
+    /// The quantiser as it was written first, with f64::round.
+    fn by_round(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
+        ((v as f64 - offset) / scale).round().clamp(-limit, limit) as i32
+    }
+
+    #[test]
+    fn quantise_rounds_as_f64_round_does() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        for limit in [127.0, 32767.0] {
+            for (scale, offset) in [(0.37, -1.5), (1e-3, 250.0), (3.0e4, 0.0)] {
+                for _ in 0..100_000 {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    // Beyond the range on both sides too.
+                    let u = (x >> 11) as f64 / (1u64 << 53) as f64 * 2.4 - 1.2;
+                    let v = (u * limit * scale + offset) as f32;
+                    assert_eq!(
+                        quantise(v, scale, offset, limit),
+                        by_round(v, scale, offset, limit),
+                        "{v} {scale} {offset}"
+                    );
+                }
+            }
+            // Exact halves round away from zero.
+            for k in -300..300 {
+                let v = k as f32 + 0.5;
+                assert_eq!(quantise(v, 1.0, 0.0, limit), by_round(v, 1.0, 0.0, limit));
+            }
+            assert_eq!(quantise(f32::NAN, 1.0, 0.0, limit), -(limit as i32) - 1);
+        }
+    }
 }
