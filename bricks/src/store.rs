@@ -135,8 +135,8 @@ fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
         return -(limit as i32) - 1;
     }
     let x = ((v as f64 - offset) / scale).clamp(-limit, limit);
-    // Rounding half away from zero, as f64::round, without its libm call (a third of a
-    // quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
+    // Rounding half away from zero, as f64::round, without its libm call (measured: a quarter
+    // of a quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
     (x + 0.5f64.copysign(x)) as i32
 }
 
