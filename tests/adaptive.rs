@@ -23,26 +23,8 @@ fn os(s: &str) -> &OsStr {
 }
 
 fn spheres(dir: &Path, brick: &str) -> PathBuf {
-    let (sgy, zarr) = (dir.join("s.sgy"), dir.join(format!("s{brick}.zarr")));
-    if !sgy.exists() {
-        seisocc_ok(&[
-            os("synth"),
-            os("spheres"),
-            os("--dims"),
-            os("96,96,96"),
-            os("-o"),
-            sgy.as_os_str(),
-        ]);
-    }
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os(brick),
-    ]);
-    zarr
+    let zarr = dir.join(format!("s{brick}.zarr"));
+    common::synth_store("spheres", "96,96,96", &dir.join("s.sgy"), &zarr, brick)
 }
 
 fn select(zarr: &Path, extra: &[&str]) -> Value {
@@ -64,27 +46,27 @@ fn select(zarr: &Path, extra: &[&str]) -> Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-/// Whether voxel (i, j, k) is in the sphere about inline `cx` (as `synth spheres` draws it).
-fn in_sphere(p: [usize; 3], cx: f64) -> bool {
+/// Voxel p relative to the centre of the structures about inline `cx` (as `synth spheres`
+/// draws them), and their half size.
+fn offset(p: [usize; 3], cx: f64) -> ([f64; 3], f64) {
     let n = N as f64;
-    let half = 0.2 * n;
     let d = [
         p[0] as f64 - cx,
         p[1] as f64 - 0.5 * n,
         p[2] as f64 - 0.5 * n,
     ];
+    (d, 0.2 * n)
+}
+
+/// Whether voxel (i, j, k) is in the sphere about inline `cx` (as `synth spheres` draws it).
+fn in_sphere(p: [usize; 3], cx: f64) -> bool {
+    let (d, half) = offset(p, cx);
     d.iter().map(|x| x * x).sum::<f64>() <= (0.6 * half).powi(2)
 }
 
 /// Whether voxel p is in the cube about inline `cx` (as `synth spheres` draws it).
 fn in_cube(p: [usize; 3], cx: f64) -> bool {
-    let n = N as f64;
-    let half = 0.2 * n;
-    let d = [
-        p[0] as f64 - cx,
-        p[1] as f64 - 0.5 * n,
-        p[2] as f64 - 0.5 * n,
-    ];
+    let (d, half) = offset(p, cx);
     d.iter().all(|x| x.abs() <= half)
 }
 

@@ -63,6 +63,23 @@ impl Footprint {
     }
 }
 
+impl Footprint {
+    /// The distance from the eye to a box of level-0 voxels ([lo, hi) per axis; 0 inside).
+    pub fn distance(&self, v: [[usize; 2]; 3]) -> f64 {
+        (0..3)
+            .map(|a| {
+                let (lo, hi) = (v[a][0] as f64, v[a][1] as f64);
+                let s = self.spacing[a];
+                (lo * s - self.eye[a])
+                    .max(self.eye[a] - hi * s)
+                    .max(0.0)
+                    .powi(2)
+            })
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
 /// A brick's level-0 voxel box [lo, hi) per axis.
 fn voxels(grid: &BrickGrid, level: usize, b: [usize; 3], n0: [usize; 3]) -> [[usize; 2]; 3] {
     let s = grid.brick << level;
@@ -87,23 +104,8 @@ impl Cut {
             .map(|i| (allowed[1], unflatten(i, levels[allowed[1]].bricks())))
             .collect();
         while let Some((k, b)) = stack.pop() {
-            let v = voxels(&levels[k], k, b, n0);
-            // The distance from the eye to the brick's box.
-            let d2: f64 = (0..3)
-                .map(|a| {
-                    let (lo, hi) = (v[a][0] as f64 * f.spacing[a], v[a][1] as f64 * f.spacing[a]);
-                    let x = f.eye[a];
-                    let g = if x < lo {
-                        lo - x
-                    } else if x > hi {
-                        x - hi
-                    } else {
-                        0.0
-                    };
-                    g * g
-                })
-                .sum();
-            if k == allowed[0] || f.level(d2.sqrt(), allowed) >= k {
+            let distance = f.distance(voxels(&levels[k], k, b, n0));
+            if k == allowed[0] || f.level(distance, allowed) >= k {
                 leaves.push((k, b));
                 continue;
             }
@@ -257,6 +259,23 @@ mod tests {
         );
         // Every level-0 voxel in exactly one cell: the cells' volumes add up.
         let n0 = levels[0].shape;
+        // The distance from the eye to a box, written apart from `Footprint::distance`.
+        let nearest = |v: [[usize; 2]; 3]| {
+            let mut d2 = 0.0;
+            for a in 0..3 {
+                let (lo, hi) = (v[a][0] as f64 * spacing[a], v[a][1] as f64 * spacing[a]);
+                let x = f.eye[a];
+                let g = if x < lo {
+                    lo - x
+                } else if x > hi {
+                    x - hi
+                } else {
+                    0.0
+                };
+                d2 += g * g;
+            }
+            d2.sqrt()
+        };
         let mut covered = 0usize;
         let mut seen = std::collections::HashSet::new();
         for i in 0..cut.leaf.len() {
@@ -268,26 +287,12 @@ mod tests {
                 let v = voxels(&levels[k], k, parent, n0);
                 covered += (0..3).map(|a| v[a][1] - v[a][0]).product::<usize>();
                 // The rule: the cell's level is admitted at its nearest point, its parent's not.
-                let dist = (0..3)
-                    .map(|a| {
-                        let (lo, hi) = (v[a][0] as f64 * spacing[a], v[a][1] as f64 * spacing[a]);
-                        (lo - f.eye[a]).max(f.eye[a] - hi).max(0.0).powi(2)
-                    })
-                    .sum::<f64>()
-                    .sqrt();
-                let want = f.level(dist, [0, top]);
+                let want = f.level(nearest(v), [0, top]);
                 assert!(want >= k || k == 0, "cell {k} {parent:?} too coarse");
                 if k < top {
                     let up = parent.map(|x| x / 2);
                     let pv = voxels(&levels[k + 1], k + 1, up, n0);
-                    let pd = (0..3)
-                        .map(|a| {
-                            let (lo, hi) =
-                                (pv[a][0] as f64 * spacing[a], pv[a][1] as f64 * spacing[a]);
-                            (lo - f.eye[a]).max(f.eye[a] - hi).max(0.0).powi(2)
-                        })
-                        .sum::<f64>()
-                        .sqrt();
+                    let pd = nearest(pv);
                     assert!(
                         f.level(pd, [0, top]) < k + 1,
                         "cell {k} {parent:?} too fine"

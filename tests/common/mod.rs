@@ -194,3 +194,28 @@ pub fn seisocc_ok(args: &[&std::ffi::OsStr]) -> String {
     );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
+
+/// `seisocc synth KIND --dims DIMS -o SGY` then `seisocc ingest SGY -o ZARR --brick BRICK`
+/// (the SEG-Y is written only when it is not there yet, so several stores can share it).
+pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str) -> PathBuf {
+    use std::ffi::OsStr;
+    if !sgy.exists() {
+        seisocc_ok(&[
+            OsStr::new("synth"),
+            OsStr::new(kind),
+            OsStr::new("--dims"),
+            OsStr::new(dims),
+            OsStr::new("-o"),
+            sgy.as_os_str(),
+        ]);
+    }
+    seisocc_ok(&[
+        OsStr::new("ingest"),
+        sgy.as_os_str(),
+        OsStr::new("-o"),
+        zarr.as_os_str(),
+        OsStr::new("--brick"),
+        OsStr::new(brick),
+    ]);
+    zarr.to_path_buf()
+}

@@ -60,24 +60,13 @@ pub fn bright_tf(dir: &Path) -> PathBuf {
 
 /// The synthetic channel survey of `dims` ingested with bricks of `brick`, in `dir`.
 pub fn channel_store(dir: &Path, dims: &str, brick: &str) -> PathBuf {
-    let (sgy, zarr) = (dir.join("c.sgy"), dir.join("c.zarr"));
-    seisocc_ok(&[
-        os("synth"),
-        os("channel"),
-        os("--dims"),
-        os(dims),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    seisocc_ok(&[
-        os("ingest"),
-        sgy.as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os(brick),
-    ]);
-    zarr
+    crate::common::synth_store(
+        "channel",
+        dims,
+        &dir.join("c.sgy"),
+        &dir.join("c.zarr"),
+        brick,
+    )
 }
 
 pub fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
