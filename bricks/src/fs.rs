@@ -35,6 +35,24 @@ impl UnsyncedFilesystem {
             base: base.to_path_buf(),
         })
     }
+
+    /// Writes `value` whole at `key`: into a temporary file renamed into place, its writeback
+    /// started but not waited for.
+    pub fn write_value(&self, key: &StoreKey, value: &[u8]) -> Result<(), StorageError> {
+        let path = self.base.join(key.as_str());
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)?;
+        }
+        let mut temp = path.clone().into_os_string();
+        temp.push(format!(".{}.partial", std::process::id()));
+        let temp = PathBuf::from(temp);
+        let mut f = std::fs::File::create(&temp)?;
+        f.write_all(value)?;
+        start_writeback(&f);
+        drop(f);
+        std::fs::rename(&temp, &path)?;
+        Ok(())
+    }
 }
 
 impl ReadableStorageTraits for UnsyncedFilesystem {
@@ -75,19 +93,7 @@ impl ListableStorageTraits for UnsyncedFilesystem {
 
 impl WritableStorageTraits for UnsyncedFilesystem {
     fn set(&self, key: &StoreKey, value: Bytes) -> Result<(), StorageError> {
-        let path = self.base.join(key.as_str());
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)?;
-        }
-        let mut temp = path.clone().into_os_string();
-        temp.push(format!(".{}.partial", std::process::id()));
-        let temp = PathBuf::from(temp);
-        let mut f = std::fs::File::create(&temp)?;
-        f.write_all(&value)?;
-        start_writeback(&f);
-        drop(f);
-        std::fs::rename(&temp, &path)?;
-        Ok(())
+        self.write_value(key, &value)
     }
 
     fn set_partial_many(

@@ -6,6 +6,7 @@
 //! - [`lod`]: halving for the LOD pyramid, per-brick statistics;
 //! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
 //! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
+//! - [`shard`]: encoding a column's shard (zstd bricks, crc32c, the shard index) for writing;
 //! - [`error`]: the typed errors.
 
 pub mod cache;
@@ -14,6 +15,7 @@ pub mod fs;
 pub mod grid;
 pub mod halo;
 pub mod lod;
+pub mod shard;
 pub mod store;
 
 pub use cache::{BrickCache, CacheStats, CachedSource};

@@ -15,6 +15,7 @@
 //! bit) and `MIN` in quantised ones, whose values are `q · scale_factor + add_offset` (the CF
 //! attributes, which xarray applies when it opens the array).
 
+use std::cell::Cell;
 use std::num::NonZeroU64;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -33,10 +34,12 @@ use zarrs::array::{
 };
 use zarrs::group::{Group, GroupBuilder};
 use zarrs::storage::byte_range::ByteRange;
+use zarrs::storage::WritableStorageTraits;
 
 use crate::error::{BrickError, Result};
 use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
+use crate::shard::ShardElement;
 
 /// How a volume's voxels are stored.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -502,10 +505,13 @@ impl Store {
                 Arc::new(Crc32cCodec::new()),
             ],
         );
+        let zstd_level = arrays.first().map_or(1, zstd_level_of);
         Ok(Volume {
             path: self.path.clone(),
             name: name.into(),
             levels,
+            storage: self.zarr.clone(),
+            zstd_level,
             arrays,
             caches,
             encoding,
@@ -646,7 +652,25 @@ impl PlainArray {
 }
 
 thread_local! {
-    static SHARD_SCRATCH: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+    // Per-thread shard buffers: shards are tens of MB, and a fresh allocation each time costs
+    // page faults and zeroing.
+    static SCRATCH_F32: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
+    static SCRATCH_I16: Cell<Vec<i16>> = const { Cell::new(Vec::new()) };
+    static SCRATCH_I8: Cell<Vec<i8>> = const { Cell::new(Vec::new()) };
+}
+
+/// Runs `f` on this thread's buffer of `len` fill values.
+fn with_scratch<T: ShardElement, R>(
+    key: &'static std::thread::LocalKey<Cell<Vec<T>>>,
+    len: usize,
+    f: impl FnOnce(&mut [T]) -> R,
+) -> R {
+    let mut buf = key.take();
+    buf.clear();
+    buf.resize(len, T::FILL);
+    let r = f(&mut buf);
+    key.set(buf);
+    r
 }
 
 /// One volume: its levels.
@@ -655,6 +679,10 @@ pub struct Volume {
     name: Arc<str>,
     levels: Vec<BrickGrid>,
     arrays: Vec<Array<FilesystemStore>>,
+    /// Where shards are written (see [`crate::shard`]).
+    storage: Arc<FilesystemStore>,
+    /// The zstd level bricks are written with (from the arrays' metadata).
+    zstd_level: i32,
     caches: Vec<ArrayShardedReadableExtCache>,
     encoding: Encoding,
     attributes: Map<String, Value>,
@@ -726,45 +754,62 @@ impl Volume {
         }
         let b = grid.brick;
         let depth = grid.shape[2].div_ceil(b) * b;
-        let index = [column[0] as u64, column[1] as u64, 0];
-        let array = &self.arrays[level];
-        let result = match self.encoding {
-            Encoding::F32 => SHARD_SCRATCH.with(|scratch| {
-                // A per-thread buffer: shards are tens of MB, and a fresh allocation each time
-                // costs page faults and zeroing.
-                let mut buf = scratch.take();
-                buf.clear();
-                buf.resize(b * b * depth, f32::NAN);
+        match self.encoding {
+            Encoding::F32 => with_scratch(&SCRATCH_F32, b * b * depth, |buf| {
                 let mut shard =
-                    ndarray::ArrayViewMut3::from_shape([b, b, depth], &mut buf[..]).expect("sized");
+                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
                 shard
                     .slice_mut(s![..want[0], ..want[1], ..want[2]])
                     .zip_mut_with(&data, |d, &v| *d = if v.is_nan() { f32::NAN } else { v });
-                let r = array.store_chunk(&index, &buf[..]);
-                scratch.set(buf);
-                r
+                self.store_shard(level, column, buf, b, depth)
             }),
-            Encoding::I16 { scale, offset } => {
-                let mut shard = Array3::from_elem([b, b, depth], i16::MIN);
+            Encoding::I16 { scale, offset } => with_scratch(&SCRATCH_I16, b * b * depth, |buf| {
+                let mut shard =
+                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
                 shard
                     .slice_mut(s![..want[0], ..want[1], ..want[2]])
                     .zip_mut_with(&data, |d, &v| {
                         *d = quantise(v, scale, offset, 32767.0) as i16
                     });
-                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
-            }
-            Encoding::I8 { scale, offset } => {
-                let mut shard = Array3::from_elem([b, b, depth], i8::MIN);
+                self.store_shard(level, column, buf, b, depth)
+            }),
+            Encoding::I8 { scale, offset } => with_scratch(&SCRATCH_I8, b * b * depth, |buf| {
+                let mut shard =
+                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
                 shard
                     .slice_mut(s![..want[0], ..want[1], ..want[2]])
                     .zip_mut_with(&data, |d, &v| *d = quantise(v, scale, offset, 127.0) as i8);
-                array.store_chunk(&index, shard.as_slice().expect("standard layout"))
-            }
-        };
-        result.map_err(|e| BrickError::Format {
+                self.store_shard(level, column, buf, b, depth)
+            }),
+        }
+    }
+
+    /// Encodes and writes one column's shard (see [`crate::shard`]); a shard with no stored
+    /// brick is removed rather than written.
+    fn store_shard<T: ShardElement>(
+        &self,
+        level: usize,
+        column: [usize; 2],
+        values: &[T],
+        b: usize,
+        depth: usize,
+    ) -> Result<()> {
+        let index = [column[0] as u64, column[1] as u64, 0];
+        let key = self.arrays[level].chunk_key(&index);
+        let failed = |e: String| BrickError::Format {
             path: self.path.clone(),
             problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
+        };
+        let written = crate::shard::encode_shard(values, b, depth, self.zstd_level, |bytes| {
+            self.storage
+                .write_value(&key, bytes)
+                .map_err(|e| e.to_string())
         })
+        .map_err(failed)?;
+        if !written {
+            self.storage.erase(&key).map_err(|e| failed(e.to_string()))?;
+        }
+        Ok(())
     }
 
     /// Writes column (ci, cj) of an f32 volume from a buffer already in shard shape
@@ -781,12 +826,7 @@ impl Volume {
                 shard.len()
             )));
         }
-        self.arrays[level]
-            .store_chunk(&[column[0] as u64, column[1] as u64, 0], shard)
-            .map_err(|e| BrickError::Format {
-                path: self.path.clone(),
-                problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
-            })
+        self.store_shard(level, column, shard, b, depth)
     }
 
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
@@ -925,6 +965,20 @@ impl BrickSource for LevelSource<'_> {
         debug_assert_eq!(*grid, self.volume.levels[self.level]);
         Ok(self.volume.read_brick(self.level, b)?.map(Arc::new))
     }
+}
+
+/// The zstd level of a level array's bricks, from its metadata (`sharding_indexed`'s inner
+/// `zstd`); 1 if absent.
+fn zstd_level_of(array: &Array<FilesystemStore>) -> i32 {
+    let meta = serde_json::to_value(array.metadata()).unwrap_or_default();
+    meta["codecs"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .flat_map(|c| c["configuration"]["codecs"].as_array().into_iter().flatten())
+        .find(|c| c["name"] == "zstd")
+        .and_then(|c| c["configuration"]["level"].as_i64())
+        .map_or(1, |l| l as i32)
 }
 
 fn sync_file(path: &Path) -> Result<()> {

@@ -85,6 +85,40 @@ fn columns_read_back_as_bricks_and_regions() {
 }
 
 #[test]
+fn a_column_rewritten_empty_leaves_no_shard_and_levels_survive_reopening() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.zarr");
+    let store = Store::create(&path, Map::new()).unwrap();
+    let v = volume([37, 29, 41]);
+    let spec = VolumeSpec {
+        name: "a".into(),
+        grid: BrickGrid::new([37, 29, 41], 16),
+        encoding: Encoding::F32,
+        zstd_level: 19,
+        attributes: Map::new(),
+    };
+    let vol = store.create_volume(&spec).unwrap();
+    let col = v.slice(s![..16, ..16, ..]);
+    vol.write_column(0, [0, 0], col).unwrap();
+    let shard = path.join("a/0/c/0/0/0");
+    let level19 = std::fs::metadata(&shard).unwrap().len();
+    // Reopened, the volume writes with the level its metadata names (19 compresses smaller than
+    // 1 would), and a column rewritten without a valid voxel removes its shard.
+    let again = store.volume("a").unwrap();
+    again.write_column(0, [0, 0], col).unwrap();
+    assert_eq!(std::fs::metadata(&shard).unwrap().len(), level19);
+    let one = write(&store, "b", &v, Encoding::F32);
+    let level1 = std::fs::metadata(path.join("b/0/c/0/0/0")).unwrap().len();
+    assert!(level19 < level1, "{level19} vs {level1}");
+    again
+        .write_column(0, [0, 0], Array3::from_elem([16, 16, 41], f32::NAN).view())
+        .unwrap();
+    assert!(!shard.exists());
+    assert!(!again.is_stored(0, [0, 0, 0]).unwrap());
+    assert!(one.is_stored(0, [0, 0, 0]).unwrap());
+}
+
+#[test]
 fn unfinished_stores_are_refused_with_the_hint() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.zarr");

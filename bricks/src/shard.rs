@@ -1,0 +1,173 @@
+//! Encoding a column's shard here rather than through zarrs' sharding codec, into the same bytes
+//! layout the array's metadata declares (Zarr v3 `sharding_indexed`: inner chunks of brick³ with
+//! `bytes` (little endian) → `zstd` → `crc32c`, then an index of (offset, nbytes) u64 pairs in C
+//! order with its own `crc32c`, at the end; an inner chunk wholly the fill value is not stored and
+//! has the entry (u64::MAX, u64::MAX); a shard with no stored chunk is not written).
+//!
+//! Why: ingest writes every byte of a survey once, and zarrs' encoder made three copies of each
+//! brick on the way (the subset it extracts, the bytes it encodes, the shard it assembles), built a
+//! zstd context per brick, and allocated each shard afresh. Here each thread keeps one zstd context
+//! and its buffers, a brick is gathered once from the column, compressed straight into the shard,
+//! and the shard is written from the thread's buffer. Readers still decode through zarrs, and
+//! zarr-python reads the result (the store's oracle test), which is what keeps this honest.
+
+use std::cell::RefCell;
+
+/// An element type stored in a shard: its fill value and its little-endian bytes.
+pub trait ShardElement: Copy + 'static {
+    /// The array's fill value (what an empty voxel holds).
+    const FILL: Self;
+    /// Whether every value is bitwise the fill value (so the brick is not stored).
+    fn all_fill(values: &[Self]) -> bool;
+    /// The values' bytes, little endian.
+    fn bytes(values: &[Self]) -> &[u8];
+}
+
+macro_rules! shard_element {
+    ($t:ty, $fill:expr) => {
+        impl ShardElement for $t {
+            const FILL: $t = $fill;
+            fn all_fill(values: &[$t]) -> bool {
+                let f = <$t>::to_bits_le(Self::FILL);
+                values.iter().fold(true, |acc, v| acc & (v.to_bits_le() == f))
+            }
+            fn bytes(values: &[$t]) -> &[u8] {
+                // SAFETY: plain numbers without padding, so any byte view of them is valid; on a
+                // little-endian target their memory is their little-endian bytes.
+                unsafe {
+                    std::slice::from_raw_parts(values.as_ptr().cast(), std::mem::size_of_val(values))
+                }
+            }
+        }
+    };
+}
+
+#[cfg(not(target_endian = "little"))]
+compile_error!("bricks writes shards from memory as little-endian bytes");
+
+trait BitsLe {
+    type Bits: PartialEq;
+    fn to_bits_le(self) -> Self::Bits;
+}
+impl BitsLe for f32 {
+    type Bits = u32;
+    fn to_bits_le(self) -> u32 {
+        self.to_bits()
+    }
+}
+impl BitsLe for i16 {
+    type Bits = i16;
+    fn to_bits_le(self) -> i16 {
+        self
+    }
+}
+impl BitsLe for i8 {
+    type Bits = i8;
+    fn to_bits_le(self) -> i8 {
+        self
+    }
+}
+
+shard_element!(f32, f32::NAN);
+shard_element!(i16, i16::MIN);
+shard_element!(i8, i8::MIN);
+
+/// A thread's encoder: its zstd context (for one level at a time), the brick being gathered and
+/// the shard's bytes (grown, never shrunk).
+struct Encoder {
+    level: i32,
+    context: zstd::zstd_safe::CCtx<'static>,
+    brick: Vec<u8>,
+    out: Vec<u8>,
+}
+
+thread_local! {
+    static ENCODER: RefCell<Option<Encoder>> = const { RefCell::new(None) };
+}
+
+/// Encodes the shard `values` (brick × brick × depth, C order, depth a multiple of brick) and
+/// hands its bytes to `write`, or returns `Ok(false)` without calling it when no brick holds a
+/// value other than the fill value.
+pub fn encode_shard<T: ShardElement, E>(
+    values: &[T],
+    brick: usize,
+    depth: usize,
+    zstd_level: i32,
+    write: impl FnOnce(&[u8]) -> Result<(), E>,
+) -> Result<bool, E>
+where
+    E: From<String>,
+{
+    assert!(depth % brick == 0 && values.len() == brick * brick * depth);
+    ENCODER.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        if slot.as_ref().is_none_or(|e| e.level != zstd_level) {
+            let mut context = zstd::zstd_safe::CCtx::create();
+            context
+                .set_parameter(zstd::zstd_safe::CParameter::CompressionLevel(zstd_level))
+                .map_err(|c| E::from(zstd_error("set the zstd level", c)))?;
+            *slot = Some(Encoder {
+                level: zstd_level,
+                context,
+                brick: Vec::new(),
+                out: Vec::new(),
+            });
+        }
+        let enc = slot.as_mut().expect("just set");
+        let chunks = depth / brick;
+        let brick_values = brick * brick * brick;
+        let brick_bytes = brick_values * std::mem::size_of::<T>();
+        let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
+        let need = chunks * bound + chunks * 16 + 4;
+        if enc.out.len() < need {
+            enc.out.resize(need, 0);
+        }
+        enc.brick.resize(brick_bytes, 0);
+        let mut index = Vec::with_capacity(chunks * 16 + 4);
+        let mut pos = 0usize;
+        let mut stored = 0usize;
+        let elem = std::mem::size_of::<T>();
+        for z in 0..chunks {
+            // Gather brick z: row (i, j) is `brick` values from (i·brick + j)·depth + z·brick.
+            for row in 0..brick * brick {
+                let src = &values[row * depth + z * brick..][..brick];
+                enc.brick[row * brick * elem..][..brick * elem].copy_from_slice(T::bytes(src));
+            }
+            // SAFETY: `brick` holds brick_values values of T, written just above from T values.
+            let as_t: &[T] =
+                unsafe { std::slice::from_raw_parts(enc.brick.as_ptr().cast(), brick_values) };
+            if T::all_fill(as_t) {
+                index.extend_from_slice(&u64::MAX.to_le_bytes());
+                index.extend_from_slice(&u64::MAX.to_le_bytes());
+                continue;
+            }
+            let dst = &mut enc.out[pos..pos + bound - 4];
+            let n = enc
+                .context
+                .compress2(dst, &enc.brick)
+                .map_err(|c| E::from(zstd_error("compress a brick", c)))?;
+            let crc = crc32c::crc32c(&enc.out[pos..pos + n]);
+            enc.out[pos + n..pos + n + 4].copy_from_slice(&crc.to_le_bytes());
+            index.extend_from_slice(&(pos as u64).to_le_bytes());
+            index.extend_from_slice(&((n + 4) as u64).to_le_bytes());
+            pos += n + 4;
+            stored += 1;
+        }
+        if stored == 0 {
+            return Ok(false);
+        }
+        let crc = crc32c::crc32c(&index);
+        index.extend_from_slice(&crc.to_le_bytes());
+        enc.out[pos..pos + index.len()].copy_from_slice(&index);
+        pos += index.len();
+        write(&enc.out[..pos])?;
+        Ok(true)
+    })
+}
+
+fn zstd_error(what: &str, code: usize) -> String {
+    format!(
+        "cannot {what}: zstd error {}",
+        zstd::zstd_safe::get_error_name(code)
+    )
+}
