@@ -161,6 +161,44 @@ pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<B
     stats
 }
 
+/// Statistics of brick z of a column whose extent is `extent` (inlines, crosslines, samples),
+/// from the brick's values (brick³, C order), added to `acc` (valid voxels only) as well: the
+/// per-segment arithmetic of [`column_stats`], taking each segment's moments once for both.
+pub fn brick_stats_into(
+    brick: &[f32],
+    n: usize,
+    z: usize,
+    extent: [usize; 3],
+    acc: &mut StatsAccumulator,
+) -> BrickStats {
+    let len = extent[2].saturating_sub(z * n).min(n);
+    let mut stats = BrickStats::EMPTY;
+    let mut valid = Vec::new();
+    for i in 0..extent[0] {
+        for j in 0..extent[1] {
+            let segment = &brick[(i * n + j) * n..][..len];
+            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
+            stats = stats.merge(if has_nan {
+                valid.clear();
+                valid.extend(segment.iter().copied().filter(|v| !v.is_nan()));
+                acc.add(&valid);
+                BrickStats::of(segment.iter().copied())
+            } else {
+                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+                let (sum, sum_sq) = crate::stats::moments(segment, &mut min, &mut max);
+                acc.add_finite(segment, sum, sum_sq, min, max);
+                BrickStats {
+                    min,
+                    max,
+                    valid: segment.len() as u64,
+                    sum,
+                }
+            });
+        }
+    }
+    stats
+}
+
 /// Feeds halved children into level `k` and writes every parent they complete (in parallel),
 /// then carries those parents' halves up.
 pub fn cascade(
@@ -217,6 +255,11 @@ impl Histograms {
                 }
             }
         })
+    }
+
+    /// Runs `f` on this thread's accumulator.
+    pub fn with<R>(&self, f: impl FnOnce(&mut StatsAccumulator) -> R) -> R {
+        self.0.with(StatsAccumulator::new, f)
     }
 
     pub fn total(self) -> StatsAccumulator {

@@ -90,6 +90,20 @@ impl StatsAccumulator {
         self.finite += samples.len() as u64;
     }
 
+    /// Adds finite `samples` whose moments the caller has already taken with [`moments`]
+    /// (`sum`, `sum_sq`, and their `min` and `max`): only the histogram is counted here.
+    pub fn add_finite(&mut self, samples: &[f32], sum: f64, sum_sq: f64, min: f32, max: f32) {
+        debug_assert!(samples.iter().all(|v| v.is_finite()));
+        for &v in samples {
+            self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
+        }
+        self.min = self.min.min(min);
+        self.max = self.max.max(max);
+        self.sum += sum;
+        self.sum_sq += sum_sq;
+        self.finite += samples.len() as u64;
+    }
+
     fn add_with_invalid(&mut self, samples: &[f32]) {
         for &v in samples {
             if v.is_finite() {

@@ -22,5 +22,5 @@ pub use cache::{BrickCache, CacheStats, CachedSource};
 pub use error::{BrickError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
-pub use lod::{halve, BrickStats};
+pub use lod::{halve, halve_brick, BrickStats};
 pub use store::{Encoding, LevelSource, PlainArray, PlainSpec, Store, Volume, VolumeSpec};

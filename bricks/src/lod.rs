@@ -54,6 +54,61 @@ pub fn halve(src: ArrayView3<f32>) -> Array3<f32> {
     out
 }
 
+/// Halves one brick (brick³ values, C order, NaN = invalid or outside the volume) into `out`
+/// (brick/2 on every axis): the same values [`halve`] gives for the brick's part of a region,
+/// summed in the same order, so that a column halved brick by brick equals the column halved
+/// whole.
+pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>) {
+    let h = n / 2;
+    assert!(brick.len() == n * n * n && out.shape() == [h, h, h]);
+    let mut sum = vec![0f64; h];
+    let mut count = vec![0u32; h];
+    for i in 0..h {
+        for j in 0..h {
+            let trace = |x: usize, y: usize| &brick[(x * n + y) * n..][..n];
+            let t = [
+                trace(2 * i, 2 * j),
+                trace(2 * i, 2 * j + 1),
+                trace(2 * i + 1, 2 * j),
+                trace(2 * i + 1, 2 * j + 1),
+            ];
+            let mut o = out.slice_mut(s![i, j, ..]);
+            let o = o.as_slice_mut().expect("a contiguous trace");
+            if !t.iter().any(|t| t.iter().any(|v| v.is_nan())) {
+                // No invalid voxel: every block has its 8, summed in the order below.
+                for (k, o) in o.iter_mut().enumerate() {
+                    let mut s = 0f64;
+                    for t in &t {
+                        s += t[2 * k] as f64;
+                        s += t[2 * k + 1] as f64;
+                    }
+                    *o = (s / 8.0) as f32;
+                }
+                continue;
+            }
+            sum.iter_mut().for_each(|s| *s = 0.0);
+            count.iter_mut().for_each(|c| *c = 0);
+            for t in &t {
+                for (k, p) in t.chunks_exact(2).enumerate() {
+                    for &v in p {
+                        if !v.is_nan() {
+                            sum[k] += v as f64;
+                            count[k] += 1;
+                        }
+                    }
+                }
+            }
+            for ((o, s), c) in o.iter_mut().zip(&sum).zip(&count) {
+                *o = if *c > 0 {
+                    (s / *c as f64) as f32
+                } else {
+                    f32::NAN
+                };
+            }
+        }
+    }
+}
+
 /// Statistics of one brick's valid voxels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BrickStats {
@@ -99,6 +154,44 @@ impl BrickStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_column_halved_brick_by_brick_equals_it_halved_whole() {
+        // A partial column (13 × 16 × 37 of 16 × 16 × 48), some invalid voxels and a 2 × 2
+        // block of invalid traces, values of mixed magnitude so that summation order would show.
+        let n = 16;
+        let extent = [13, 16, 37];
+        let mut column = Array3::from_elem([n, n, 48], f32::NAN);
+        for ((x, y, z), v) in column.indexed_iter_mut() {
+            if x < extent[0]
+                && y < extent[1]
+                && z < extent[2]
+                && !((4..6).contains(&x) && (4..6).contains(&y))
+                && (x + y + z) % 11 != 0
+            {
+                *v = ((x * 31 + y * 17 + z * 7) as f32).sin() * 10f32.powi((z % 9) as i32 - 4);
+            }
+        }
+        let whole = halve(column.slice(s![..extent[0], ..extent[1], ..extent[2]]));
+        let mut halves = Array3::from_elem([n / 2, n / 2, 24], f32::NAN);
+        let flat = column.as_slice().unwrap();
+        let mut brick = vec![0f32; n * n * n];
+        for z in 0..3 {
+            for (row, out) in brick.chunks_exact_mut(n).enumerate() {
+                out.copy_from_slice(&flat[row * 48 + z * n..][..n]);
+            }
+            halve_brick(&brick, n, halves.slice_mut(s![.., .., z * 8..(z + 1) * 8]));
+        }
+        let part = halves.slice(s![..7, ..8, ..19]);
+        assert_eq!(whole.shape(), part.shape());
+        for (a, b) in whole.iter().zip(part.iter()) {
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "{a} vs {b}"
+            );
+        }
+        assert!(whole.iter().any(|v| v.is_nan()) && whole.iter().any(|v| !v.is_nan()));
+    }
 
     #[test]
     fn halving_averages_existing_valid_voxels() {

@@ -29,13 +29,18 @@ macro_rules! shard_element {
             const FILL: $t = $fill;
             fn all_fill(values: &[$t]) -> bool {
                 let f = <$t>::to_bits_le(Self::FILL);
-                values.iter().fold(true, |acc, v| acc & (v.to_bits_le() == f))
+                values
+                    .iter()
+                    .fold(true, |acc, v| acc & (v.to_bits_le() == f))
             }
             fn bytes(values: &[$t]) -> &[u8] {
                 // SAFETY: plain numbers without padding, so any byte view of them is valid; on a
                 // little-endian target their memory is their little-endian bytes.
                 unsafe {
-                    std::slice::from_raw_parts(values.as_ptr().cast(), std::mem::size_of_val(values))
+                    std::slice::from_raw_parts(
+                        values.as_ptr().cast(),
+                        std::mem::size_of_val(values),
+                    )
                 }
             }
         }
@@ -72,12 +77,13 @@ shard_element!(f32, f32::NAN);
 shard_element!(i16, i16::MIN);
 shard_element!(i8, i8::MIN);
 
-/// A thread's encoder: its zstd context (for one level at a time), the brick being gathered and
-/// the shard's bytes (grown, never shrunk).
+/// A thread's encoder: its zstd context (for one level at a time), the brick being encoded
+/// (8-byte aligned, so that it can hold any element type) and the shard's bytes (grown, never
+/// shrunk).
 struct Encoder {
     level: i32,
     context: zstd::zstd_safe::CCtx<'static>,
-    brick: Vec<u8>,
+    brick: Vec<u64>,
     out: Vec<u8>,
 }
 
@@ -85,20 +91,20 @@ thread_local! {
     static ENCODER: RefCell<Option<Encoder>> = const { RefCell::new(None) };
 }
 
-/// Encodes the shard `values` (brick × brick × depth, C order, depth a multiple of brick) and
-/// hands its bytes to `write`, or returns `Ok(false)` without calling it when no brick holds a
-/// value other than the fill value.
+/// Encodes a shard of `chunks` inner chunks of `brick_values` values each, in C order of the
+/// inner chunk grid, and hands its bytes to `write`; or returns `Ok(false)` without calling it
+/// when every chunk is wholly the fill value. `gather(z, values)` fills chunk z's values (C
+/// order within the chunk) before it is encoded.
 pub fn encode_shard<T: ShardElement, E>(
-    values: &[T],
-    brick: usize,
-    depth: usize,
+    chunks: usize,
+    brick_values: usize,
     zstd_level: i32,
+    mut gather: impl FnMut(usize, &mut [T]) -> Result<(), E>,
     write: impl FnOnce(&[u8]) -> Result<(), E>,
 ) -> Result<bool, E>
 where
     E: From<String>,
 {
-    assert!(depth % brick == 0 && values.len() == brick * brick * depth);
     ENCODER.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.as_ref().is_none_or(|e| e.level != zstd_level) {
@@ -114,29 +120,24 @@ where
             });
         }
         let enc = slot.as_mut().expect("just set");
-        let chunks = depth / brick;
-        let brick_values = brick * brick * brick;
         let brick_bytes = brick_values * std::mem::size_of::<T>();
         let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
         let need = chunks * bound + chunks * 16 + 4;
         if enc.out.len() < need {
             enc.out.resize(need, 0);
         }
-        enc.brick.resize(brick_bytes, 0);
+        enc.brick.resize(brick_bytes.div_ceil(8), 0);
         let mut index = Vec::with_capacity(chunks * 16 + 4);
         let mut pos = 0usize;
         let mut stored = 0usize;
-        let elem = std::mem::size_of::<T>();
         for z in 0..chunks {
-            // Gather brick z: row (i, j) is `brick` values from (i·brick + j)·depth + z·brick.
-            for row in 0..brick * brick {
-                let src = &values[row * depth + z * brick..][..brick];
-                enc.brick[row * brick * elem..][..brick * elem].copy_from_slice(T::bytes(src));
-            }
-            // SAFETY: `brick` holds brick_values values of T, written just above from T values.
-            let as_t: &[T] =
-                unsafe { std::slice::from_raw_parts(enc.brick.as_ptr().cast(), brick_values) };
-            if T::all_fill(as_t) {
+            // SAFETY: the buffer holds at least brick_values values of T (align ≤ 8, any bits
+            // valid), and nothing else borrows it.
+            let values: &mut [T] = unsafe {
+                std::slice::from_raw_parts_mut(enc.brick.as_mut_ptr().cast(), brick_values)
+            };
+            gather(z, values)?;
+            if T::all_fill(values) {
                 index.extend_from_slice(&u64::MAX.to_le_bytes());
                 index.extend_from_slice(&u64::MAX.to_le_bytes());
                 continue;
@@ -144,7 +145,7 @@ where
             let dst = &mut enc.out[pos..pos + bound - 4];
             let n = enc
                 .context
-                .compress2(dst, &enc.brick)
+                .compress2(dst, T::bytes(values))
                 .map_err(|c| E::from(zstd_error("compress a brick", c)))?;
             let crc = crc32c::crc32c(&enc.out[pos..pos + n]);
             enc.out[pos + n..pos + n + 4].copy_from_slice(&crc.to_le_bytes());
@@ -163,6 +164,14 @@ where
         write(&enc.out[..pos])?;
         Ok(true)
     })
+}
+
+/// Copies brick z of a column in shard shape (brick × brick × depth, C order) into `dst`
+/// (brick³, C order): row (i, j) is `brick` values from (i·brick + j)·depth + z·brick.
+pub fn gather_brick<T: Copy>(column: &[T], brick: usize, depth: usize, z: usize, dst: &mut [T]) {
+    for (row, out) in dst.chunks_exact_mut(brick).enumerate() {
+        out.copy_from_slice(&column[row * depth + z * brick..][..brick]);
+    }
 }
 
 fn zstd_error(what: &str, code: usize) -> String {

@@ -784,8 +784,8 @@ impl Volume {
         }
     }
 
-    /// Encodes and writes one column's shard (see [`crate::shard`]); a shard with no stored
-    /// brick is removed rather than written.
+    /// Encodes and writes one column's shard of T values (brick × brick × depth, C order);
+    /// see [`Volume::store_bricks`].
     fn store_shard<T: ShardElement>(
         &self,
         level: usize,
@@ -794,39 +794,94 @@ impl Volume {
         b: usize,
         depth: usize,
     ) -> Result<()> {
+        self.store_bricks::<T>(level, column, depth / b, b, |z, dst| {
+            crate::shard::gather_brick(values, b, depth, z, dst);
+            Ok(())
+        })
+    }
+
+    /// Encodes and writes one column's shard, brick z's values made by `gather(z, values)`; a
+    /// shard with no stored brick is removed rather than written.
+    fn store_bricks<T: ShardElement>(
+        &self,
+        level: usize,
+        column: [usize; 2],
+        chunks: usize,
+        b: usize,
+        gather: impl FnMut(usize, &mut [T]) -> std::result::Result<(), String>,
+    ) -> Result<()> {
         let index = [column[0] as u64, column[1] as u64, 0];
         let key = self.arrays[level].chunk_key(&index);
         let failed = |e: String| BrickError::Format {
             path: self.path.clone(),
             problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
         };
-        let written = crate::shard::encode_shard(values, b, depth, self.zstd_level, |bytes| {
-            self.storage
-                .write_value(&key, bytes)
-                .map_err(|e| e.to_string())
-        })
-        .map_err(failed)?;
+        let written =
+            crate::shard::encode_shard(chunks, b * b * b, self.zstd_level, gather, |bytes| {
+                self.storage
+                    .write_value(&key, bytes)
+                    .map_err(|e| e.to_string())
+            })
+            .map_err(failed)?;
         if !written {
-            self.storage.erase(&key).map_err(|e| failed(e.to_string()))?;
+            self.storage
+                .erase(&key)
+                .map_err(|e| failed(e.to_string()))?;
         }
         Ok(())
     }
 
-    /// Writes column (ci, cj) of an f32 volume from a buffer already in shard shape
-    /// (brick × brick × samples rounded up to bricks, C order, the canonical NaN outside the
-    /// volume and where invalid): no copy is made. Other encodings use [`Volume::write_column`].
-    pub fn write_shard(&self, level: usize, column: [usize; 2], shard: &[f32]) -> Result<()> {
+    /// Writes column (ci, cj) from f32 values already in shard shape (brick × brick × samples
+    /// rounded up to bricks, C order, the canonical NaN outside the volume and where invalid),
+    /// in any encoding (quantised values are stored as [`Encoding::round_trip`] would give them
+    /// back). Each brick is gathered once: `visit(z, brick)` sees brick z's f32 values (brick³,
+    /// C order, padded with NaN) while they are in cache, before they are encoded, so that a
+    /// caller can take statistics or halve them without another pass over the column.
+    pub fn write_shard(
+        &self,
+        level: usize,
+        column: [usize; 2],
+        shard: &[f32],
+        mut visit: impl FnMut(usize, &[f32]),
+    ) -> Result<()> {
         let grid = *self.check_level(level)?;
         let b = grid.brick;
         let depth = grid.shape[2].div_ceil(b) * b;
-        if self.encoding != Encoding::F32 || shard.len() != b * b * depth {
+        if shard.len() != b * b * depth {
             return Err(BrickError::Request(format!(
-                "write_shard needs an f32 volume and {} values, got {}",
+                "write_shard needs {} values, got {}",
                 b * b * depth,
                 shard.len()
             )));
         }
-        self.store_shard(level, column, shard, b, depth)
+        let chunks = depth / b;
+        match self.encoding {
+            Encoding::F32 => self.store_bricks::<f32>(level, column, chunks, b, |z, dst| {
+                crate::shard::gather_brick(shard, b, depth, z, dst);
+                visit(z, dst);
+                Ok(())
+            }),
+            Encoding::I16 { scale, offset } => with_scratch(&SCRATCH_F32, b * b * b, |f| {
+                self.store_bricks::<i16>(level, column, chunks, b, |z, dst| {
+                    crate::shard::gather_brick(shard, b, depth, z, f);
+                    visit(z, f);
+                    for (d, &v) in dst.iter_mut().zip(f.iter()) {
+                        *d = quantise(v, scale, offset, 32767.0) as i16;
+                    }
+                    Ok(())
+                })
+            }),
+            Encoding::I8 { scale, offset } => with_scratch(&SCRATCH_F32, b * b * b, |f| {
+                self.store_bricks::<i8>(level, column, chunks, b, |z, dst| {
+                    crate::shard::gather_brick(shard, b, depth, z, f);
+                    visit(z, f);
+                    for (d, &v) in dst.iter_mut().zip(f.iter()) {
+                        *d = quantise(v, scale, offset, 127.0) as i8;
+                    }
+                    Ok(())
+                })
+            }),
+        }
     }
 
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
@@ -975,7 +1030,12 @@ fn zstd_level_of(array: &Array<FilesystemStore>) -> i32 {
         .as_array()
         .into_iter()
         .flatten()
-        .flat_map(|c| c["configuration"]["codecs"].as_array().into_iter().flatten())
+        .flat_map(|c| {
+            c["configuration"]["codecs"]
+                .as_array()
+                .into_iter()
+                .flatten()
+        })
         .find(|c| c["name"] == "zstd")
         .and_then(|c| c["configuration"]["level"].as_i64())
         .map_or(1, |l| l as i32)

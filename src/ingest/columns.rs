@@ -26,18 +26,27 @@ pub struct ColumnData {
 }
 
 /// Reads column `column` of `grid` (level 0) from `file`, then hands the traces' mapped pages
-/// back.
+/// back. `reuse` is an earlier column's voxels, whose buffer is refilled when its shape fits
+/// (a fresh column-sized allocation costs page faults and zeroing every time).
 pub fn read_column(
     file: &SegyFile,
     geometry: &Geometry,
     grid: &BrickGrid,
     column: [usize; 2],
+    reuse: Option<Array3<f32>>,
 ) -> Result<ColumnData, SegyError> {
     let e = grid.extent([column[0], column[1], 0]);
     let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
     let hb = file.layout.header_bytes;
     let b = grid.brick;
-    let mut voxels = Array3::from_elem([b, b, ns.div_ceil(b) * b], f32::NAN);
+    let shape = [b, b, ns.div_ceil(b) * b];
+    let mut voxels = match reuse {
+        Some(mut v) if v.shape() == shape => {
+            v.fill(f32::NAN);
+            v
+        }
+        _ => Array3::from_elem(shape, f32::NAN),
+    };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;
     let mut runs: Vec<std::ops::Range<u64>> = Vec::new();

@@ -17,19 +17,22 @@ pub mod journal;
 pub mod pyramid;
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
-use ndarray::Array3;
+use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
+    halve, halve_brick, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume,
+    VolumeSpec,
 };
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 
 use crate::levels::{
-    cascade, column_stats, stats_grid, write_statistics, write_trace_mask, Histograms, Pyramid,
+    brick_stats_into, column_stats, stats_grid, write_statistics, write_trace_mask, Histograms,
+    Pyramid,
 };
 use columns::{columns_in_order, read_column};
 use journal::{Journal, QuantisationError};
@@ -171,7 +174,7 @@ pub fn ingest(
         rebuild(&volume, &order[..done], &mut brick_stats, &accumulators)?;
         rebuild_pyramid(&volume, &order, done, &mut pyramid)?;
     }
-    let mut quant_error = journal.quantisation.unwrap_or_default();
+    let quant_error = journal.quantisation.unwrap_or_default();
 
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
@@ -181,55 +184,59 @@ pub fn ingest(
     // allows, at most one per thread. zarrs still encodes a column's bricks in parallel.
     let batch = ((options.memory / (6 * column_bytes).max(1)) as usize)
         .clamp(1, rayon::current_num_threads());
-    let index = order
-        .iter()
-        .enumerate()
-        .map(|(n, c)| (*c, n))
-        .collect::<std::collections::HashMap<_, _>>();
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok());
 
-    let mut next = done;
-    while next < order.len() {
-        let end = (next + batch).min(order.len());
-        let results: Vec<ColumnResult> = order[next..end]
-            .par_iter()
-            .map(|&c| {
-                process_column(
-                    &file,
-                    &geometry,
-                    &grid,
-                    &volume,
-                    &headers,
-                    encoding,
-                    c,
-                    &accumulators,
-                )
-            })
-            .collect::<Result<_, IngestError>>()?;
-        let mut children = Vec::new();
-        for r in results {
-            quant_error.merge(&r.quant_error);
-            progress(r.traces * file.layout.trace_bytes as u64);
-            brick_stats[index[&r.column]] = Some(r.stats);
-            children.push((r.column, r.halved));
+    // Workers take columns in order and carry each one's halves up the pyramid themselves, so no
+    // worker waits for another between columns. A column counts as done (and the journal moves
+    // past it) only once every column before it is done: the journal's count stays a prefix whose
+    // coarse columns are all written, which is what resume relies on.
+    let limit = match pause_after {
+        Some(n) if n < order.len() => n.max(done),
+        _ => order.len(),
+    };
+    let shared = Shared {
+        file: &file,
+        geometry: &geometry,
+        grid: &grid,
+        volume: &volume,
+        headers: &headers,
+        encoding,
+        accumulators: &accumulators,
+        pyramid: Mutex::new(pyramid),
+        failure: Mutex::new(None),
+        finished: Mutex::new(Finished {
+            next: done,
+            done,
+            quant: vec![None; order.len()],
+            stats: brick_stats,
+            quant_error,
+        }),
+    };
+    let workers = batch.min(limit.saturating_sub(done)).max(1);
+    rayon::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|_| shared.work(&order, limit, out, &journal, progress));
         }
-        cascade(&volume, &mut pyramid, children, 1)?;
-        next = end;
-        Journal {
-            columns_done: next,
-            quantisation: (encoding != Encoding::F32).then_some(quant_error),
-            ..journal.clone()
-        }
-        .save(out)?;
-        if pause_after.is_some_and(|n| next >= n && next < order.len()) {
-            // A test hook: stop here so that a test can kill the process part-way.
-            loop {
-                std::thread::sleep(std::time::Duration::from_secs(60));
-            }
+    });
+    if let Some(e) = lock(&shared.failure).take() {
+        return Err(e);
+    }
+    if limit < order.len() {
+        // A test hook: stop here so that a test can kill the process part-way.
+        loop {
+            std::thread::sleep(std::time::Duration::from_secs(60));
         }
     }
+    let Finished {
+        stats: brick_stats,
+        quant_error,
+        ..
+    } = shared
+        .finished
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner());
 
     let grid0 = stats_grid(
         &grid,
@@ -263,54 +270,186 @@ pub fn ingest(
 }
 
 struct ColumnResult {
-    column: [usize; 2],
     stats: Vec<BrickStats>,
     halved: Array3<f32>,
     traces: u64,
     quant_error: QuantisationError,
 }
 
-#[allow(clippy::too_many_arguments)]
-fn process_column(
-    file: &SegyFile,
-    geometry: &Geometry,
-    grid: &BrickGrid,
-    volume: &Volume,
-    headers: &bricks::PlainArray,
+/// What the workers share.
+struct Shared<'a> {
+    file: &'a SegyFile,
+    geometry: &'a Geometry,
+    grid: &'a BrickGrid,
+    volume: &'a Volume,
+    headers: &'a bricks::PlainArray,
     encoding: Encoding,
-    column: [usize; 2],
-    accumulators: &Histograms,
-) -> Result<ColumnResult, IngestError> {
-    let mut data = read_column(file, geometry, grid, column)?;
-    let mut quant_error = QuantisationError::default();
-    if encoding != Encoding::F32 {
-        data.voxels.mapv_inplace(|v| {
-            let r = encoding.round_trip(v);
-            quant_error.add(v, r);
-            r
-        });
+    accumulators: &'a Histograms,
+    pyramid: Mutex<Pyramid>,
+    /// The first error; workers stop taking columns once it is set.
+    failure: Mutex<Option<IngestError>>,
+    finished: Mutex<Finished>,
+}
+
+/// Which columns are taken and done.
+struct Finished {
+    /// The next column to take.
+    next: usize,
+    /// Columns done without a gap from the first.
+    done: usize,
+    /// Each finished column's quantisation error (None: not finished).
+    quant: Vec<Option<QuantisationError>>,
+    stats: Vec<Option<Vec<BrickStats>>>,
+    /// Merged over the first `done` columns, in order (so a resumed ingest reports what an
+    /// uninterrupted one does).
+    quant_error: QuantisationError,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Shared<'_> {
+    /// A worker: takes columns in order until `limit`, each written with the coarse columns it
+    /// completes, and moves the journal on.
+    fn work(
+        &self,
+        order: &[[usize; 2]],
+        limit: usize,
+        out: &Path,
+        journal: &Journal,
+        progress: &(dyn Fn(u64) + Sync),
+    ) {
+        let mut buffer = None;
+        loop {
+            let n = {
+                let mut f = lock(&self.finished);
+                if f.next >= limit || lock(&self.failure).is_some() {
+                    return;
+                }
+                f.next += 1;
+                f.next - 1
+            };
+            let result = self.column(order[n], buffer.take()).and_then(|(r, reuse)| {
+                buffer = Some(reuse);
+                self.climb(order[n], r.halved)?;
+                progress(r.traces * self.file.layout.trace_bytes as u64);
+                self.finish(n, r.stats, r.quant_error, out, journal)
+            });
+            if let Err(e) = result {
+                lock(&self.failure).get_or_insert(e);
+                return;
+            }
+        }
     }
-    if encoding == Encoding::F32 {
-        volume.write_shard(0, column, data.voxels.as_slice().expect("standard layout"))?;
-    } else {
-        volume.write_column(0, column, data.view())?;
+
+    /// Reads, writes and summarises one level-0 column; returns its voxel buffer for reuse.
+    fn column(
+        &self,
+        column: [usize; 2],
+        reuse: Option<Array3<f32>>,
+    ) -> Result<(ColumnResult, Array3<f32>), IngestError> {
+        let mut data = read_column(self.file, self.geometry, self.grid, column, reuse)?;
+        let encoding = self.encoding;
+        let mut quant_error = QuantisationError::default();
+        if encoding != Encoding::F32 {
+            data.voxels.mapv_inplace(|v| {
+                let r = encoding.round_trip(v);
+                quant_error.add(v, r);
+                r
+            });
+        }
+        // Each brick's statistics, histogram counts and half are taken while the store has it
+        // in cache for encoding: one pass over the column instead of four.
+        let b = self.grid.brick;
+        let depth = data.voxels.shape()[2];
+        let mut stats = vec![BrickStats::EMPTY; self.grid.bricks()[2]];
+        let mut halved = Array3::from_elem([b / 2, b / 2, depth / 2], f32::NAN);
+        let extent = data.extent;
+        self.accumulators.with(|acc| {
+            let shard = data.voxels.as_slice().expect("standard layout");
+            self.volume.write_shard(0, column, shard, |z, brick| {
+                if z < stats.len() {
+                    stats[z] = brick_stats_into(brick, b, z, extent, acc);
+                }
+                let h = b / 2;
+                halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
+            })
+        })?;
+        if data.traces > 0 {
+            self.headers.store_chunk(
+                &[column[0] as u64, column[1] as u64, 0],
+                std::mem::take(&mut data.headers),
+            )?;
+        }
+        let [a, c, d] = extent;
+        let halved = halved
+            .slice(s![..a.div_ceil(2), ..c.div_ceil(2), ..d.div_ceil(2)])
+            .to_owned();
+        let result = ColumnResult {
+            stats,
+            halved,
+            traces: data.traces,
+            quant_error,
+        };
+        Ok((result, data.voxels))
     }
-    if data.traces > 0 {
-        headers.store_chunk(
-            &[column[0] as u64, column[1] as u64, 0],
-            std::mem::take(&mut data.headers),
-        )?;
+
+    /// Feeds a level-0 column's halves up the pyramid, writing each coarse column it completes.
+    fn climb(&self, column: [usize; 2], halved: Array3<f32>) -> Result<(), IngestError> {
+        let mut children = vec![(column, halved)];
+        for k in 1..self.volume.levels().len() {
+            let completed: Vec<([usize; 2], Array3<f32>)> = {
+                let mut pyramid = lock(&self.pyramid);
+                children
+                    .into_iter()
+                    .filter_map(|(c, h)| pyramid.feed(k, c, h))
+                    .collect()
+            };
+            children = completed
+                .into_iter()
+                .map(|(p, mut data)| {
+                    if self.encoding != Encoding::F32 {
+                        data.mapv_inplace(|v| self.encoding.round_trip(v));
+                    }
+                    self.volume.write_column(k, p, data.view())?;
+                    Ok((p, halve(data.view())))
+                })
+                .collect::<Result<_, IngestError>>()?;
+            if children.is_empty() {
+                break;
+            }
+        }
+        Ok(())
     }
-    let stats = column_stats(grid, data.view());
-    accumulators.add(data.view());
-    let halved = halve(data.view());
-    Ok(ColumnResult {
-        column,
-        stats,
-        halved,
-        traces: data.traces,
-        quant_error,
-    })
+
+    /// Records column `n` as finished, and saves the journal when the done prefix grows.
+    fn finish(
+        &self,
+        n: usize,
+        stats: Vec<BrickStats>,
+        quant_error: QuantisationError,
+        out: &Path,
+        journal: &Journal,
+    ) -> Result<(), IngestError> {
+        let mut f = lock(&self.finished);
+        f.stats[n] = Some(stats);
+        f.quant[n] = Some(quant_error);
+        let before = f.done;
+        while let Some(Some(e)) = f.quant.get(f.done).copied() {
+            f.quant_error.merge(&e);
+            f.done += 1;
+        }
+        if f.done > before {
+            Journal {
+                columns_done: f.done,
+                quantisation: (self.encoding != Encoding::F32).then_some(f.quant_error),
+                ..journal.clone()
+            }
+            .save(out)?;
+        }
+        Ok(())
+    }
 }
 
 /// Finite min and max of every sample (the quantisation range).
