@@ -143,27 +143,15 @@ pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<B
     for trace in voxels.rows() {
         let t = trace.to_slice().expect("standard layout");
         for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
-            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
-            *s = s.merge(if has_nan {
-                BrickStats::of(segment.iter().copied())
-            } else {
-                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-                let (sum, _) = crate::stats::moments(segment, &mut min, &mut max);
-                BrickStats {
-                    min,
-                    max,
-                    valid: segment.len() as u64,
-                    sum,
-                }
-            });
+            *s = s.merge(segment_stats(segment, None));
         }
     }
     stats
 }
 
 /// Statistics of brick z of a column whose extent is `extent` (inlines, crosslines, samples),
-/// from the brick's values (brick³, C order), added to `acc` (valid voxels only) as well: the
-/// per-segment arithmetic of [`column_stats`], taking each segment's moments once for both.
+/// from the brick's values (brick³, C order), its valid voxels added to `acc` as well: the
+/// segments and arithmetic of [`column_stats`], each segment's moments taken once for both.
 pub fn brick_stats_into(
     brick: &[f32],
     n: usize,
@@ -173,30 +161,36 @@ pub fn brick_stats_into(
 ) -> BrickStats {
     let len = extent[2].saturating_sub(z * n).min(n);
     let mut stats = BrickStats::EMPTY;
-    let mut valid = Vec::new();
     for i in 0..extent[0] {
         for j in 0..extent[1] {
             let segment = &brick[(i * n + j) * n..][..len];
-            let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
-            stats = stats.merge(if has_nan {
-                valid.clear();
-                valid.extend(segment.iter().copied().filter(|v| !v.is_nan()));
-                acc.add(&valid);
-                BrickStats::of(segment.iter().copied())
-            } else {
-                let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-                let (sum, sum_sq) = crate::stats::moments(segment, &mut min, &mut max);
-                acc.add_finite(segment, sum, sum_sq, min, max);
-                BrickStats {
-                    min,
-                    max,
-                    valid: segment.len() as u64,
-                    sum,
-                }
-            });
+            stats = stats.merge(segment_stats(segment, Some(&mut *acc)));
         }
     }
     stats
+}
+
+/// One trace segment's statistics (valid voxels only), also added to `acc` if given.
+fn segment_stats(segment: &[f32], acc: Option<&mut StatsAccumulator>) -> BrickStats {
+    let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
+    if has_nan {
+        if let Some(acc) = acc {
+            let valid: Vec<f32> = segment.iter().copied().filter(|v| !v.is_nan()).collect();
+            acc.add(&valid);
+        }
+        return BrickStats::of(segment.iter().copied());
+    }
+    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (sum, sum_sq) = crate::stats::moments(segment, &mut min, &mut max);
+    if let Some(acc) = acc {
+        acc.add_finite(segment, sum, sum_sq, min, max);
+    }
+    BrickStats {
+        min,
+        max,
+        valid: segment.len() as u64,
+        sum,
+    }
 }
 
 /// Feeds halved children into level `k` and writes every parent they complete (in parallel),

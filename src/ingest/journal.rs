@@ -1,8 +1,8 @@
-//! The ingest journal: how far an unfinished ingest got, written atomically after every batch
-//! (temporary file, rename), and removed when the store is complete.
+//! The ingest journal: how far an unfinished ingest got, written atomically whenever the done prefix
+//! grows (temporary file, rename), and removed when the store is complete.
 //!
 //! It is not fsynced: a rename is atomic for a killed process, which is the failure resume is
-//! for, and an fsync per batch would flush every dirty shard with it (ext4's ordered mode). After
+//! for, and an fsync per save would flush every dirty shard with it (ext4's ordered mode). After
 //! a power loss the journal may count columns whose shards did not reach the disk; resume reads
 //! every counted column back (checksums verified) to rebuild statistics, so such a column is an
 //! error naming its brick, not a silent hole.

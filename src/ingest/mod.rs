@@ -1,11 +1,11 @@
 //! `seisocc ingest`: a SEG-Y survey into a brick store, in one pass and bounded memory.
 //!
 //! Columns of bricks (brick × brick traces, all samples) are read from the memory-mapped file in
-//! Morton order, a batch in parallel; each is written to `amplitude/0` (its mapped pages handed
-//! back), its brick statistics and the global histogram updated, and its half fed to the LOD
-//! pyramid, whose completed coarse columns are written in turn. After each batch a journal
-//! records how many columns are done; the completion marker is written last, after every file
-//! is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
+//! Morton order by workers that never wait for one another; each column is written to
+//! `amplitude/0` (its mapped pages handed back), its brick statistics, histogram counts and half
+//! taken brick by brick as it is encoded, and its half fed to the LOD pyramid, whose coarse
+//! columns are written by the worker that completes them. A journal records how many columns
+//! are done without a gap; the completion marker is written last, after every file is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
 //! coarse columns from what is stored, and continues, giving the values of an uninterrupted run.
 //!
 //! Quantised stores (i16, i8) span the survey's range, found by a first pass over the samples;
@@ -178,11 +178,11 @@ pub fn ingest(
 
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
-    // A column in flight holds about six column-sized buffers at its peak (its voxels, the shard
-    // being built, zarrs' encoded bricks and output, its mapped trace pages, and the pages the
-    // kernel maps around them): the batch, which bounds how many run at once, is what the budget
-    // allows, at most one per thread. zarrs still encodes a column's bricks in parallel.
-    let batch = ((options.memory / (6 * column_bytes).max(1)) as usize)
+    // A column in flight holds about six column-sized buffers at its peak (its voxels, the encoded
+    // shard, its mapped trace pages and the pages the kernel maps around them, its half and its
+    // share of the coarse columns waiting in the pyramid): the number of workers, each holding
+    // one column at a time, is what the budget allows, at most one per thread.
+    let budget_workers = ((options.memory / (6 * column_bytes).max(1)) as usize)
         .clamp(1, rayon::current_num_threads());
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
         .ok()
@@ -213,8 +213,9 @@ pub fn ingest(
             stats: brick_stats,
             quant_error,
         }),
+        saved: Mutex::new(done),
     };
-    let workers = batch.min(limit.saturating_sub(done)).max(1);
+    let workers = budget_workers.min(limit.saturating_sub(done)).max(1);
     rayon::scope(|s| {
         for _ in 0..workers {
             s.spawn(|_| shared.work(&order, limit, out, &journal, progress));
@@ -289,6 +290,8 @@ struct Shared<'a> {
     /// The first error; workers stop taking columns once it is set.
     failure: Mutex<Option<IngestError>>,
     finished: Mutex<Finished>,
+    /// The count the journal on disk holds.
+    saved: Mutex<usize>,
 }
 
 /// Which columns are taken and done.
@@ -432,21 +435,29 @@ impl Shared<'_> {
         out: &Path,
         journal: &Journal,
     ) -> Result<(), IngestError> {
-        let mut f = lock(&self.finished);
-        f.stats[n] = Some(stats);
-        f.quant[n] = Some(quant_error);
-        let before = f.done;
-        while let Some(Some(e)) = f.quant.get(f.done).copied() {
-            f.quant_error.merge(&e);
-            f.done += 1;
-        }
-        if f.done > before {
-            Journal {
+        let moved = {
+            let mut f = lock(&self.finished);
+            f.stats[n] = Some(stats);
+            f.quant[n] = Some(quant_error);
+            let before = f.done;
+            while let Some(Some(e)) = f.quant.get(f.done).copied() {
+                f.quant_error.merge(&e);
+                f.done += 1;
+            }
+            (f.done > before).then(|| Journal {
                 columns_done: f.done,
                 quantisation: (self.encoding != Encoding::F32).then_some(f.quant_error),
                 ..journal.clone()
+            })
+        };
+        // Saved outside the lock that hands out columns (a rename can wait on the file system
+        // for a while: measured once at 0.5 s), newest count only.
+        if let Some(moved) = moved {
+            let mut saved = lock(&self.saved);
+            if moved.columns_done > *saved {
+                moved.save(out)?;
+                *saved = moved.columns_done;
             }
-            .save(out)?;
         }
         Ok(())
     }
