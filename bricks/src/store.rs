@@ -143,6 +143,26 @@ fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
     (x + 0.5f64.copysign(x)) as i32
 }
 
+/// A quantised element type: its largest code (the smallest, −LIMIT − 1, marks invalid).
+trait Quantised: ShardElement {
+    const LIMIT: f64;
+    fn from_code(q: i32) -> Self;
+}
+
+impl Quantised for i16 {
+    const LIMIT: f64 = 32767.0;
+    fn from_code(q: i32) -> i16 {
+        q as i16
+    }
+}
+
+impl Quantised for i8 {
+    const LIMIT: f64 = 127.0;
+    fn from_code(q: i32) -> i8 {
+        q as i8
+    }
+}
+
 fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
     if q == invalid {
         f32::NAN
@@ -752,36 +772,48 @@ impl Volume {
                 data.shape()
             )));
         }
-        let b = grid.brick;
-        let depth = grid.shape[2].div_ceil(b) * b;
         match self.encoding {
-            Encoding::F32 => with_scratch(&SCRATCH_F32, b * b * depth, |buf| {
-                let mut shard =
-                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
-                shard
-                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
-                    .zip_mut_with(&data, |d, &v| *d = if v.is_nan() { f32::NAN } else { v });
-                self.store_shard(level, column, buf, b, depth)
+            Encoding::F32 => self.write_converted(&SCRATCH_F32, level, column, data, |v| {
+                if v.is_nan() {
+                    f32::NAN
+                } else {
+                    v
+                }
             }),
-            Encoding::I16 { scale, offset } => with_scratch(&SCRATCH_I16, b * b * depth, |buf| {
-                let mut shard =
-                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
-                shard
-                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
-                    .zip_mut_with(&data, |d, &v| {
-                        *d = quantise(v, scale, offset, 32767.0) as i16
-                    });
-                self.store_shard(level, column, buf, b, depth)
-            }),
-            Encoding::I8 { scale, offset } => with_scratch(&SCRATCH_I8, b * b * depth, |buf| {
-                let mut shard =
-                    ndarray::ArrayViewMut3::from_shape([b, b, depth], buf).expect("sized");
-                shard
-                    .slice_mut(s![..want[0], ..want[1], ..want[2]])
-                    .zip_mut_with(&data, |d, &v| *d = quantise(v, scale, offset, 127.0) as i8);
-                self.store_shard(level, column, buf, b, depth)
-            }),
+            Encoding::I16 { scale, offset } => {
+                self.write_converted(&SCRATCH_I16, level, column, data, |v| {
+                    i16::from_code(quantise(v, scale, offset, i16::LIMIT))
+                })
+            }
+            Encoding::I8 { scale, offset } => {
+                self.write_converted(&SCRATCH_I8, level, column, data, |v| {
+                    i8::from_code(quantise(v, scale, offset, i8::LIMIT))
+                })
+            }
         }
+    }
+
+    /// [`Volume::write_column`]'s shard: `data` converted into this thread's buffer `scratch`
+    /// in shard shape (fill value around it), then encoded and written.
+    fn write_converted<T: ShardElement>(
+        &self,
+        scratch: &'static std::thread::LocalKey<Cell<Vec<T>>>,
+        level: usize,
+        column: [usize; 2],
+        data: ArrayView3<f32>,
+        convert: impl Fn(f32) -> T,
+    ) -> Result<()> {
+        let b = self.levels[level].brick;
+        let depth = self.levels[level].shape[2].div_ceil(b) * b;
+        let [x, y, z] = [data.shape()[0], data.shape()[1], data.shape()[2]];
+        with_scratch(scratch, b * b * depth, |buf| {
+            let mut shard =
+                ndarray::ArrayViewMut3::from_shape([b, b, depth], &mut buf[..]).expect("sized");
+            shard
+                .slice_mut(s![..x, ..y, ..z])
+                .zip_mut_with(&data, |d, &v| *d = convert(v));
+            self.store_shard(level, column, buf, b, depth)
+        })
     }
 
     /// Encodes and writes one column's shard of T values (brick × brick × depth, C order);
@@ -861,27 +893,37 @@ impl Volume {
                 visit(z, dst);
                 Ok(())
             }),
-            Encoding::I16 { scale, offset } => with_scratch(&SCRATCH_F32, b * b * b, |f| {
-                self.store_bricks::<i16>(level, column, chunks, b, |z, dst| {
-                    crate::shard::gather_brick(shard, b, depth, z, f);
-                    visit(z, f);
-                    for (d, &v) in dst.iter_mut().zip(f.iter()) {
-                        *d = quantise(v, scale, offset, 32767.0) as i16;
-                    }
-                    Ok(())
-                })
-            }),
-            Encoding::I8 { scale, offset } => with_scratch(&SCRATCH_F32, b * b * b, |f| {
-                self.store_bricks::<i8>(level, column, chunks, b, |z, dst| {
-                    crate::shard::gather_brick(shard, b, depth, z, f);
-                    visit(z, f);
-                    for (d, &v) in dst.iter_mut().zip(f.iter()) {
-                        *d = quantise(v, scale, offset, 127.0) as i8;
-                    }
-                    Ok(())
-                })
-            }),
+            Encoding::I16 { scale, offset } => {
+                self.store_quantised::<i16>(level, column, shard, depth, (scale, offset), visit)
+            }
+            Encoding::I8 { scale, offset } => {
+                self.store_quantised::<i8>(level, column, shard, depth, (scale, offset), visit)
+            }
         }
+    }
+
+    /// [`Volume::write_shard`] for a quantised volume: each gathered f32 brick is visited, then
+    /// quantised into the stored type.
+    fn store_quantised<T: Quantised>(
+        &self,
+        level: usize,
+        column: [usize; 2],
+        shard: &[f32],
+        depth: usize,
+        (scale, offset): (f64, f64),
+        mut visit: impl FnMut(usize, &[f32]),
+    ) -> Result<()> {
+        let b = self.levels[level].brick;
+        with_scratch(&SCRATCH_F32, b * b * b, |f| {
+            self.store_bricks::<T>(level, column, depth / b, b, |z, dst| {
+                crate::shard::gather_brick(shard, b, depth, z, f);
+                visit(z, f);
+                for (d, &v) in dst.iter_mut().zip(f.iter()) {
+                    *d = T::from_code(quantise(v, scale, offset, T::LIMIT));
+                }
+                Ok(())
+            })
+        })
     }
 
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
