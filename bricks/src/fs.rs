@@ -4,8 +4,9 @@
 //! zarrs' store calls `sync_all` after every write, which makes each shard wait for the disk: an
 //! ingest writing thousands of shards becomes bound by sync latency. Here a value is written to a
 //! temporary file and renamed into place (so a crashed writer leaves either the old value or the
-//! new one, never a torn one), unsynced; [`crate::Store::mark_complete`] syncs the whole tree once
-//! before it writes the completion marker, which is when durability is promised.
+//! new one, never a torn one), without the writer waiting for the disk: its writeback is started,
+//! and a background thread syncs it later. [`crate::Store::mark_complete`] syncs the whole tree
+//! once before it writes the completion marker, which is when durability is promised.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -49,8 +50,8 @@ impl UnsyncedFilesystem {
         let mut f = std::fs::File::create(&temp)?;
         f.write_all(value)?;
         start_writeback(&f);
-        drop(f);
         std::fs::rename(&temp, &path)?;
+        sync_later(f);
         Ok(())
     }
 }
@@ -114,6 +115,34 @@ impl WritableStorageTraits for UnsyncedFilesystem {
 
     fn supports_set_partial(&self) -> bool {
         self.inner.supports_set_partial()
+    }
+}
+
+/// Hands a written file to a background thread that syncs its data, so that by the time the
+/// store's final sync runs ([`crate::Store::mark_complete`], which still syncs every file and is
+/// what durability rests on) most files are already on disk and it does not wait for them. The
+/// queue is bounded: on a disk slower than the writers, writers wait for it rather than holding
+/// ever more open files.
+fn sync_later(f: std::fs::File) {
+    use std::sync::mpsc::{sync_channel, SyncSender};
+    use std::sync::OnceLock;
+    static SYNCER: OnceLock<Option<SyncSender<std::fs::File>>> = OnceLock::new();
+    let syncer = SYNCER.get_or_init(|| {
+        let (tx, rx) = sync_channel::<std::fs::File>(64);
+        std::thread::Builder::new()
+            .name("bricks-sync".into())
+            .spawn(move || {
+                for f in rx {
+                    // Errors are left to the final sync, which reports them.
+                    let _ = f.sync_data();
+                }
+            })
+            .ok()
+            .map(|_| tx)
+    });
+    if let Some(tx) = syncer {
+        // A failed send (the thread is gone) drops the file: the final sync still covers it.
+        let _ = tx.send(f);
     }
 }
 
