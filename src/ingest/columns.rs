@@ -49,7 +49,7 @@ pub fn read_column(
     };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;
-    let mut runs: Vec<std::ops::Range<u64>> = Vec::new();
+    let mut run: Option<std::ops::Range<u64>> = None;
     for i in 0..ni {
         for j in 0..nj {
             let Some(t) = geometry.trace_at(e[0].0 + i, e[1].0 + j) else {
@@ -70,13 +70,21 @@ pub fn read_column(
                 }
             }
             traces += 1;
-            match runs.last_mut() {
+            // A run of consecutive traces is handed back as soon as the next trace is elsewhere:
+            // the kernel may map a whole large page-cache folio (2 MiB) per fault, so holding a
+            // column's 64-odd runs until its end kept up to 4 columns' worth of file pages
+            // mapped (measured: 109 MB of a 256 MiB budget, with one column in flight).
+            match &mut run {
                 Some(r) if r.end == t => r.end = t + 1,
-                _ => runs.push(t..t + 1),
+                _ => {
+                    if let Some(r) = run.replace(t..t + 1) {
+                        file.release_traces(r);
+                    }
+                }
             }
         }
     }
-    for r in runs {
+    if let Some(r) = run {
         file.release_traces(r);
     }
     Ok(ColumnData {
