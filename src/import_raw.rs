@@ -255,7 +255,7 @@ pub fn import_raw(
 
     let order = columns_in_order(&grid);
     let levels = volume.levels().to_vec();
-    let mut pyramid = Pyramid::new(levels.clone());
+    let pyramid = std::sync::Mutex::new(Pyramid::new(levels.clone()));
     let histograms = Histograms::new();
     let mut stats: Vec<(usize, Vec<BrickStats>)> = Vec::new();
     let mut live = vec![0u8; shape[0] * shape[1]];
@@ -303,7 +303,7 @@ pub fn import_raw(
                 live[t] = l as u8;
             }
         }
-        cascade(&volume, &mut pyramid, children, 1)?;
+        cascade(&volume, &pyramid, children, 1)?;
     }
     let grid0 = stats_grid(&grid, stats.into_iter().map(|(n, s)| (order[n], s)));
     let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &histograms.total())?;

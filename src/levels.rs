@@ -8,6 +8,7 @@
 //! keep only a few parents per level pending.
 
 use std::collections::{HashMap, HashSet};
+use std::sync::Mutex;
 
 use ndarray::{s, Array3};
 use rayon::prelude::*;
@@ -194,20 +195,24 @@ fn segment_stats(segment: &[f32], acc: Option<&mut StatsAccumulator>) -> BrickSt
 }
 
 /// Feeds halved children into level `k` and writes every parent they complete (in parallel),
-/// then carries those parents' halves up.
+/// then carries those parents' halves up. The pyramid is locked only while fed, so that
+/// several writers (ingest's workers) can climb it at once.
 pub fn cascade(
     volume: &Volume,
-    pyramid: &mut Pyramid,
+    pyramid: &Mutex<Pyramid>,
     mut children: Vec<([usize; 2], Array3<f32>)>,
     first_level: usize,
 ) -> Result<(), BrickError> {
     let levels = volume.levels().len();
     let encoding = volume.encoding();
     for k in first_level..levels {
-        let completed: Vec<([usize; 2], Array3<f32>)> = children
-            .into_iter()
-            .filter_map(|(c, h)| pyramid.feed(k, c, h))
-            .collect();
+        let completed: Vec<([usize; 2], Array3<f32>)> = {
+            let mut pyramid = pyramid.lock().unwrap_or_else(|p| p.into_inner());
+            children
+                .into_iter()
+                .filter_map(|(c, h)| pyramid.feed(k, c, h))
+                .collect()
+        };
         children = completed
             .into_par_iter()
             .map(|(p, mut data)| {

@@ -81,13 +81,9 @@ impl StatsAccumulator {
         if !all_finite {
             return self.add_with_invalid(samples);
         }
-        let (sum, sum_sq) = moments(samples, &mut self.min, &mut self.max);
-        for &v in samples {
-            self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
-        }
-        self.sum += sum;
-        self.sum_sq += sum_sq;
-        self.finite += samples.len() as u64;
+        let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+        let (sum, sum_sq) = moments(samples, &mut min, &mut max);
+        self.add_finite(samples, sum, sum_sq, min, max);
     }
 
     /// Adds finite `samples` whose moments the caller has already taken with [`moments`]

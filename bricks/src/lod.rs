@@ -177,9 +177,7 @@ mod tests {
         let flat = column.as_slice().unwrap();
         let mut brick = vec![0f32; n * n * n];
         for z in 0..3 {
-            for (row, out) in brick.chunks_exact_mut(n).enumerate() {
-                out.copy_from_slice(&flat[row * 48 + z * n..][..n]);
-            }
+            crate::shard::gather_brick(flat, n, 48, z, &mut brick);
             halve_brick(&brick, n, halves.slice_mut(s![.., .., z * 8..(z + 1) * 8]));
         }
         let part = halves.slice(s![..7, ..8, ..19]);

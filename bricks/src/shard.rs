@@ -24,14 +24,12 @@ pub trait ShardElement: Copy + 'static {
 }
 
 macro_rules! shard_element {
-    ($t:ty, $fill:expr) => {
+    ($t:ty, $fill:expr, $bits:expr) => {
         impl ShardElement for $t {
             const FILL: $t = $fill;
             fn all_fill(values: &[$t]) -> bool {
-                let f = <$t>::to_bits_le(Self::FILL);
-                values
-                    .iter()
-                    .fold(true, |acc, v| acc & (v.to_bits_le() == f))
+                let (bits, fill) = ($bits, $bits(Self::FILL));
+                values.iter().fold(true, |acc, &v| acc & (bits(v) == fill))
             }
             fn bytes(values: &[$t]) -> &[u8] {
                 // SAFETY: plain numbers without padding, so any byte view of them is valid; on a
@@ -50,32 +48,10 @@ macro_rules! shard_element {
 #[cfg(not(target_endian = "little"))]
 compile_error!("bricks writes shards from memory as little-endian bytes");
 
-trait BitsLe {
-    type Bits: PartialEq;
-    fn to_bits_le(self) -> Self::Bits;
-}
-impl BitsLe for f32 {
-    type Bits = u32;
-    fn to_bits_le(self) -> u32 {
-        self.to_bits()
-    }
-}
-impl BitsLe for i16 {
-    type Bits = i16;
-    fn to_bits_le(self) -> i16 {
-        self
-    }
-}
-impl BitsLe for i8 {
-    type Bits = i8;
-    fn to_bits_le(self) -> i8 {
-        self
-    }
-}
-
-shard_element!(f32, f32::NAN);
-shard_element!(i16, i16::MIN);
-shard_element!(i8, i8::MIN);
+// Compared bitwise: the f32 fill is a NaN, which no float comparison equals.
+shard_element!(f32, f32::NAN, |v: f32| v.to_bits());
+shard_element!(i16, i16::MIN, |v: i16| v);
+shard_element!(i8, i8::MIN, |v: i8| v);
 
 /// A thread's encoder: its zstd context (for one level at a time), the brick being encoded
 /// (8-byte aligned, so that it can hold any element type) and the shard's bytes (grown, never

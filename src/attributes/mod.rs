@@ -110,7 +110,7 @@ pub fn compute(
     })?;
     let columns = columns_in_order(&grid);
     let histograms = Histograms::new();
-    let mut pyramid = Pyramid::for_columns(levels.clone(), 0, &columns);
+    let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), 0, &columns));
     let mut base = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
     let ns = grid.shape[2];
     // Batches of columns in parallel, each column's traces one after the other.
@@ -153,7 +153,7 @@ pub fn compute(
             }
             children.push((c, halved));
         }
-        cascade(&out, &mut pyramid, children, 1)?;
+        cascade(&out, &pyramid, children, 1)?;
     }
     write_statistics(&store, &out, 0, base, &histograms.total())?;
     store.sync_volume(name)?;

@@ -31,8 +31,8 @@ use bricks::{
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 
 use crate::levels::{
-    brick_stats_into, column_stats, stats_grid, write_statistics, write_trace_mask, Histograms,
-    Pyramid,
+    brick_stats_into, cascade, column_stats, stats_grid, write_statistics, write_trace_mask,
+    Histograms, Pyramid,
 };
 use columns::{columns_in_order, read_column};
 use journal::{Journal, QuantisationError};
@@ -335,7 +335,7 @@ impl Shared<'_> {
             };
             let result = self.column(order[n], buffer.take()).and_then(|(r, reuse)| {
                 buffer = Some(reuse);
-                self.climb(order[n], r.halved)?;
+                cascade(self.volume, &self.pyramid, vec![(order[n], r.halved)], 1)?;
                 progress(r.traces * self.file.layout.trace_bytes as u64);
                 self.finish(n, r.stats, r.quant_error, out, journal)
             });
@@ -396,34 +396,6 @@ impl Shared<'_> {
             quant_error,
         };
         Ok((result, data.voxels))
-    }
-
-    /// Feeds a level-0 column's halves up the pyramid, writing each coarse column it completes.
-    fn climb(&self, column: [usize; 2], halved: Array3<f32>) -> Result<(), IngestError> {
-        let mut children = vec![(column, halved)];
-        for k in 1..self.volume.levels().len() {
-            let completed: Vec<([usize; 2], Array3<f32>)> = {
-                let mut pyramid = lock(&self.pyramid);
-                children
-                    .into_iter()
-                    .filter_map(|(c, h)| pyramid.feed(k, c, h))
-                    .collect()
-            };
-            children = completed
-                .into_iter()
-                .map(|(p, mut data)| {
-                    if self.encoding != Encoding::F32 {
-                        data.mapv_inplace(|v| self.encoding.round_trip(v));
-                    }
-                    self.volume.write_column(k, p, data.view())?;
-                    Ok((p, halve(data.view())))
-                })
-                .collect::<Result<_, IngestError>>()?;
-            if children.is_empty() {
-                break;
-            }
-        }
-        Ok(())
     }
 
     /// Records column `n` as finished, and saves the journal when the done prefix grows.

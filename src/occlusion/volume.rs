@@ -382,7 +382,7 @@ pub fn run(
         in_flight: batch_size,
     };
     let histograms = Histograms::new();
-    let mut pyramid = Pyramid::for_columns(levels.clone(), k, &needed);
+    let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), k, &needed));
     let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
     let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
     for batch in tiles.chunks(batch_size) {
@@ -420,7 +420,7 @@ pub fn run(
                 children.push((c, d.halved));
             }
         }
-        cascade(&out, &mut pyramid, children, k + 1)?;
+        cascade(&out, &pyramid, children, k + 1)?;
     }
     write_statistics(&store, &out, k, base_stats, &histograms.total())?;
     let summary = Summary {
