@@ -74,16 +74,11 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
             ];
             let mut o = out.slice_mut(s![i, j, ..]);
             let o = o.as_slice_mut().expect("a contiguous trace");
-            if !t.iter().any(|t| t.iter().any(|v| v.is_nan())) {
-                // No invalid voxel: every block has its 8, summed in the order below.
-                for (k, o) in o.iter_mut().enumerate() {
-                    let mut s = 0f64;
-                    for t in &t {
-                        s += t[2 * k] as f64;
-                        s += t[2 * k + 1] as f64;
-                    }
-                    *o = (s / 8.0) as f32;
-                }
+            let invalid = t.iter().fold(false, |a, t| {
+                a | t.iter().fold(false, |a, v| a | v.is_nan())
+            });
+            if !invalid {
+                halve_full(&t, o);
                 continue;
             }
             sum.iter_mut().for_each(|s| *s = 0.0);
@@ -106,6 +101,54 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
                 };
             }
         }
+    }
+}
+
+/// One output trace of [`halve_brick`] where its four input traces hold no invalid voxel: every
+/// block has its 8, summed in the order of the general case (trace after trace, the pair in
+/// order), four outputs at a time so that the sums vectorise.
+fn halve_full(t: &[&[f32]; 4], o: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { halve_full_avx2(t, o) };
+        return;
+    }
+    halve_full_portable(t, o)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn halve_full_avx2(t: &[&[f32]; 4], o: &mut [f32]) {
+    halve_full_portable(t, o)
+}
+
+#[inline(always)]
+fn halve_full_portable(t: &[&[f32]; 4], o: &mut [f32]) {
+    const L: usize = 4;
+    let whole = o.len() - o.len() % L;
+    for (q, o) in o[..whole].chunks_exact_mut(L).enumerate() {
+        let mut s = [0f64; L];
+        for t in t {
+            let pairs = &t[2 * L * q..][..2 * L];
+            for l in 0..L {
+                s[l] += pairs[2 * l] as f64;
+            }
+            for l in 0..L {
+                s[l] += pairs[2 * l + 1] as f64;
+            }
+        }
+        for l in 0..L {
+            o[l] = (s[l] / 8.0) as f32;
+        }
+    }
+    for k in whole..o.len() {
+        let mut s = 0f64;
+        for t in t {
+            s += t[2 * k] as f64;
+            s += t[2 * k + 1] as f64;
+        }
+        o[k] = (s / 8.0) as f32;
     }
 }
 
@@ -157,8 +200,9 @@ mod tests {
 
     #[test]
     fn a_column_halved_brick_by_brick_equals_it_halved_whole() {
-        // A partial column (13 × 16 × 37 of 16 × 16 × 48), some invalid voxels and a 2 × 2
-        // block of invalid traces, values of mixed magnitude so that summation order would show.
+        // A partial column (13 × 16 × 37 of 16 × 16 × 48), some invalid voxels (in the first 8
+        // inlines only a 2 × 2 block of invalid traces, so that both of halve_brick's paths run),
+        // values of mixed magnitude so that summation order would show.
         let n = 16;
         let extent = [13, 16, 37];
         let mut column = Array3::from_elem([n, n, 48], f32::NAN);
@@ -167,18 +211,17 @@ mod tests {
                 && y < extent[1]
                 && z < extent[2]
                 && !((4..6).contains(&x) && (4..6).contains(&y))
-                && (x + y + z) % 11 != 0
+                && (x < 8 || (x + y + z) % 11 != 0)
             {
                 *v = ((x * 31 + y * 17 + z * 7) as f32).sin() * 10f32.powi((z % 9) as i32 - 4);
             }
         }
         let whole = halve(column.slice(s![..extent[0], ..extent[1], ..extent[2]]));
         let mut halves = Array3::from_elem([n / 2, n / 2, 24], f32::NAN);
-        let flat = column.as_slice().unwrap();
-        let mut brick = vec![0f32; n * n * n];
         for z in 0..3 {
-            crate::shard::gather_brick(flat, n, 48, z, &mut brick);
-            halve_brick(&brick, n, halves.slice_mut(s![.., .., z * 8..(z + 1) * 8]));
+            let brick = column.slice(s![.., .., z * n..(z + 1) * n]).to_owned();
+            let brick = brick.as_slice().unwrap();
+            halve_brick(brick, n, halves.slice_mut(s![.., .., z * 8..(z + 1) * 8]));
         }
         let part = halves.slice(s![..7, ..8, ..19]);
         assert_eq!(whole.shape(), part.shape());

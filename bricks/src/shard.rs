@@ -7,11 +7,14 @@
 //! Why: ingest writes every byte of a survey once, and zarrs' encoder made three copies of each
 //! brick on the way (the subset it extracts, the bytes it encodes, the shard it assembles), built a
 //! zstd context per brick, and allocated each shard afresh. Here each thread keeps one zstd context
-//! and its buffers, a brick is gathered once from the column, compressed straight into the shard,
-//! and the shard is written from the thread's buffer. Readers still decode through zarrs, and
-//! zarr-python reads the result (the store's oracle test), which is what keeps this honest.
+//! and its buffers, a brick is compressed straight from the caller's memory into the shard
+//! (callers hold their columns brick after brick, so no brick is gathered), and the shard is
+//! written from the thread's buffer. Readers still decode through zarrs, and zarr-python reads
+//! the result (the store's oracle test), which is what keeps this honest.
 
 use std::cell::RefCell;
+
+use crate::fs::AlignedBuffer;
 
 /// An element type stored in a shard: its fill value and its little-endian bytes.
 pub trait ShardElement: Copy + 'static {
@@ -53,34 +56,40 @@ shard_element!(f32, f32::NAN, |v: f32| v.to_bits());
 shard_element!(i16, i16::MIN, |v: i16| v);
 shard_element!(i8, i8::MIN, |v: i8| v);
 
-/// A thread's encoder: its zstd context (for one level at a time), the brick being encoded
-/// (8-byte aligned, so that it can hold any element type) and the shard's bytes (grown, never
-/// shrunk).
+/// A thread's encoder state: its zstd context (for one level at a time), a brick buffer (8-byte
+/// aligned, so that it can hold any element type) and the shard's bytes (grown, never shrunk).
 struct Encoder {
     level: i32,
     context: zstd::zstd_safe::CCtx<'static>,
     brick: Vec<u64>,
-    out: Vec<u8>,
+    out: AlignedBuffer,
 }
 
 thread_local! {
     static ENCODER: RefCell<Option<Encoder>> = const { RefCell::new(None) };
 }
 
-/// Encodes a shard of `chunks` inner chunks of `brick_values` values each, in C order of the
-/// inner chunk grid, and hands its bytes to `write`; or returns `Ok(false)` without calling it
-/// when every chunk is wholly the fill value. `gather(z, values)` fills chunk z's values (C
-/// order within the chunk) before it is encoded.
-pub fn encode_shard<T: ShardElement, E>(
+/// One shard being encoded: bricks are pushed in C order of the inner chunk grid, each
+/// compressed into the shard's bytes as it comes.
+pub struct ShardEncoder<'e, T> {
+    enc: &'e mut Encoder,
+    brick_values: usize,
+    /// Each brick's compressed size bound (with its checksum).
+    bound: usize,
+    index: Vec<u8>,
+    pos: usize,
+    stored: usize,
+    _element: std::marker::PhantomData<T>,
+}
+
+/// Runs `f` with this thread's encoder set up for a shard of `chunks` bricks of `brick_values`
+/// values each, compressed at `zstd_level`.
+pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
     chunks: usize,
     brick_values: usize,
     zstd_level: i32,
-    mut gather: impl FnMut(usize, &mut [T]) -> Result<(), E>,
-    write: impl FnOnce(&[u8]) -> Result<(), E>,
-) -> Result<bool, E>
-where
-    E: From<String>,
-{
+    f: impl FnOnce(&mut ShardEncoder<'_, T>) -> Result<R, E>,
+) -> Result<R, E> {
     ENCODER.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.as_ref().is_none_or(|e| e.level != zstd_level) {
@@ -92,62 +101,110 @@ where
                 level: zstd_level,
                 context,
                 brick: Vec::new(),
-                out: Vec::new(),
+                out: AlignedBuffer::default(),
             });
         }
         let enc = slot.as_mut().expect("just set");
         let brick_bytes = brick_values * std::mem::size_of::<T>();
         let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
         let need = chunks * bound + chunks * 16 + 4;
-        if enc.out.len() < need {
-            enc.out.resize(need, 0);
-        }
+        enc.out.reserve(need);
         enc.brick.resize(brick_bytes.div_ceil(8), 0);
-        let mut index = Vec::with_capacity(chunks * 16 + 4);
-        let mut pos = 0usize;
-        let mut stored = 0usize;
-        for z in 0..chunks {
-            // SAFETY: the buffer holds at least brick_values values of T (align ≤ 8, any bits
-            // valid), and nothing else borrows it.
-            let values: &mut [T] = unsafe {
-                std::slice::from_raw_parts_mut(enc.brick.as_mut_ptr().cast(), brick_values)
-            };
-            gather(z, values)?;
-            if T::all_fill(values) {
-                index.extend_from_slice(&u64::MAX.to_le_bytes());
-                index.extend_from_slice(&u64::MAX.to_le_bytes());
-                continue;
-            }
-            let dst = &mut enc.out[pos..pos + bound - 4];
-            let n = enc
-                .context
-                .compress2(dst, T::bytes(values))
-                .map_err(|c| E::from(zstd_error("compress a brick", c)))?;
-            let crc = crc32c::crc32c(&enc.out[pos..pos + n]);
-            enc.out[pos + n..pos + n + 4].copy_from_slice(&crc.to_le_bytes());
-            index.extend_from_slice(&(pos as u64).to_le_bytes());
-            index.extend_from_slice(&((n + 4) as u64).to_le_bytes());
-            pos += n + 4;
-            stored += 1;
-        }
-        if stored == 0 {
-            return Ok(false);
-        }
-        let crc = crc32c::crc32c(&index);
-        index.extend_from_slice(&crc.to_le_bytes());
-        enc.out[pos..pos + index.len()].copy_from_slice(&index);
-        pos += index.len();
-        write(&enc.out[..pos])?;
-        Ok(true)
+        f(&mut ShardEncoder {
+            enc,
+            brick_values,
+            bound,
+            index: Vec::with_capacity(chunks * 16 + 4),
+            pos: 0,
+            stored: 0,
+            _element: std::marker::PhantomData,
+        })
     })
 }
 
-/// Copies brick z of a column in shard shape (brick × brick × depth, C order) into `dst`
-/// (brick³, C order): row (i, j) is `brick` values from (i·brick + j)·depth + z·brick.
-pub fn gather_brick<T: Copy>(column: &[T], brick: usize, depth: usize, z: usize, dst: &mut [T]) {
-    for (row, out) in dst.chunks_exact_mut(brick).enumerate() {
-        out.copy_from_slice(&column[row * depth + z * brick..][..brick]);
+impl<T: ShardElement> ShardEncoder<'_, T> {
+    /// Adds the next brick, `values` (brick³, C order): not stored when wholly the fill value.
+    pub fn push(&mut self, values: &[T]) -> Result<(), String> {
+        debug_assert_eq!(values.len(), self.brick_values);
+        compress_into(
+            &mut self.enc.context,
+            self.enc.out.bytes_mut(),
+            self.bound,
+            values,
+            &mut self.index,
+            &mut self.pos,
+            &mut self.stored,
+        )
     }
+
+    /// Adds the next brick, made by `fill` in the encoder's own buffer.
+    pub fn push_with<E: From<String>>(
+        &mut self,
+        fill: impl FnOnce(&mut [T]) -> Result<(), E>,
+    ) -> Result<(), E> {
+        // SAFETY: the buffer holds at least brick_values values of T (align ≤ 8, any bits
+        // valid), and nothing else borrows it.
+        let values: &mut [T] = unsafe {
+            std::slice::from_raw_parts_mut(self.enc.brick.as_mut_ptr().cast(), self.brick_values)
+        };
+        fill(values)?;
+        compress_into(
+            &mut self.enc.context,
+            self.enc.out.bytes_mut(),
+            self.bound,
+            values,
+            &mut self.index,
+            &mut self.pos,
+            &mut self.stored,
+        )
+        .map_err(E::from)
+    }
+
+    /// Ends the shard: hands the buffer holding it and its length to `write` (which may take
+    /// the buffer, leaving another in its place), or returns `Ok(false)` without calling it
+    /// when every brick was wholly the fill value.
+    pub fn finish<E: From<String>>(
+        &mut self,
+        write: impl FnOnce(&mut AlignedBuffer, usize) -> Result<(), E>,
+    ) -> Result<bool, E> {
+        if self.stored == 0 {
+            return Ok(false);
+        }
+        let crc = crc32c::crc32c(&self.index);
+        self.index.extend_from_slice(&crc.to_le_bytes());
+        let len = self.pos + self.index.len();
+        self.enc.out.bytes_mut()[self.pos..len].copy_from_slice(&self.index);
+        write(&mut self.enc.out, len)?;
+        Ok(true)
+    }
+}
+
+/// Compresses one brick into `out` at `pos` with its checksum, and records it in `index`.
+fn compress_into<T: ShardElement>(
+    context: &mut zstd::zstd_safe::CCtx<'static>,
+    out: &mut [u8],
+    bound: usize,
+    values: &[T],
+    index: &mut Vec<u8>,
+    pos: &mut usize,
+    stored: &mut usize,
+) -> Result<(), String> {
+    if T::all_fill(values) {
+        index.extend_from_slice(&u64::MAX.to_le_bytes());
+        index.extend_from_slice(&u64::MAX.to_le_bytes());
+        return Ok(());
+    }
+    let at = *pos;
+    let n = context
+        .compress2(&mut out[at..at + bound - 4], T::bytes(values))
+        .map_err(|c| zstd_error("compress a brick", c))?;
+    let crc = crc32c::crc32c(&out[at..at + n]);
+    out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());
+    index.extend_from_slice(&(at as u64).to_le_bytes());
+    index.extend_from_slice(&((n + 4) as u64).to_le_bytes());
+    *pos = at + n + 4;
+    *stored += 1;
+    Ok(())
 }
 
 fn zstd_error(what: &str, code: usize) -> String {

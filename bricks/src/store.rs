@@ -39,7 +39,7 @@ use zarrs::storage::WritableStorageTraits;
 use crate::error::{BrickError, Result};
 use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
-use crate::shard::ShardElement;
+use crate::shard::{with_shard_encoder, ShardElement, ShardEncoder};
 
 /// How a volume's voxels are stored.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -328,6 +328,7 @@ impl Store {
 
     /// Syncs every file of the store to disk, then records the state `complete` (synced too).
     pub fn mark_complete(&self) -> Result<()> {
+        self.flush()?;
         sync_tree(&self.path)?;
         let mut attrs = self.root_attributes()?;
         attrs.insert(
@@ -342,6 +343,7 @@ impl Store {
     /// Syncs volume `name`'s files to disk (and its folder): what a stage does before it
     /// records the volume complete, without re-syncing the rest of the store.
     pub fn sync_volume(&self, name: &str) -> Result<()> {
+        self.flush()?;
         let dir = self.path.join(name);
         sync_tree(&dir)?;
         sync_file(&dir)
@@ -649,7 +651,24 @@ impl Store {
 
     /// Bytes of every file under the store.
     pub fn bytes_on_disk(&self) -> u64 {
+        let _ = self.flush();
         tree_bytes(&self.path)
+    }
+
+    /// Waits until every write queued on this store is done (see [`Volume::write_shard`]);
+    /// returns the first error among them.
+    pub fn flush(&self) -> Result<()> {
+        self.zarr
+            .wait()
+            .map_err(|e| queued_write_failed(&self.path, e))
+    }
+}
+
+fn queued_write_failed(path: &Path, e: zarrs::storage::StorageError) -> BrickError {
+    BrickError::Io {
+        path: path.to_path_buf(),
+        action: "write the store",
+        source: std::io::Error::other(e.to_string()),
     }
 }
 
@@ -793,8 +812,9 @@ impl Volume {
         }
     }
 
-    /// [`Volume::write_column`]'s shard: `data` converted into this thread's buffer `scratch`
-    /// in shard shape (fill value around it), then encoded and written.
+    /// [`Volume::write_column`]'s shard: `data` converted into this thread's buffer `scratch`,
+    /// brick after brick (each brick³ in C order, the fill value around the data), then encoded
+    /// and written.
     fn write_converted<T: ShardElement>(
         &self,
         scratch: &'static std::thread::LocalKey<Cell<Vec<T>>>,
@@ -804,43 +824,36 @@ impl Volume {
         convert: impl Fn(f32) -> T,
     ) -> Result<()> {
         let b = self.levels[level].brick;
-        let depth = self.levels[level].shape[2].div_ceil(b) * b;
-        let [x, y, z] = [data.shape()[0], data.shape()[1], data.shape()[2]];
-        with_scratch(scratch, b * b * depth, |buf| {
-            let mut shard =
-                ndarray::ArrayViewMut3::from_shape([b, b, depth], &mut buf[..]).expect("sized");
-            shard
-                .slice_mut(s![..x, ..y, ..z])
-                .zip_mut_with(&data, |d, &v| *d = convert(v));
-            self.store_shard(level, column, buf, b, depth)
+        let chunks = self.levels[level].shape[2].div_ceil(b);
+        let n3 = b * b * b;
+        with_scratch(scratch, n3 * chunks, |buf| {
+            for x in 0..data.shape()[0] {
+                for y in 0..data.shape()[1] {
+                    let trace = data.slice(s![x, y, ..]);
+                    for (z, segment) in trace.axis_chunks_iter(ndarray::Axis(0), b).enumerate() {
+                        let dst = &mut buf[z * n3 + (x * b + y) * b..][..segment.len()];
+                        for (d, &v) in dst.iter_mut().zip(segment.iter()) {
+                            *d = convert(v);
+                        }
+                    }
+                }
+            }
+            self.store_bricks::<T>(level, column, (chunks, b), false, |w| {
+                buf.chunks_exact(n3).try_for_each(|brick| w.push(brick))
+            })
         })
     }
 
-    /// Encodes and writes one column's shard of T values (brick × brick × depth, C order);
-    /// see [`Volume::store_bricks`].
-    fn store_shard<T: ShardElement>(
-        &self,
-        level: usize,
-        column: [usize; 2],
-        values: &[T],
-        b: usize,
-        depth: usize,
-    ) -> Result<()> {
-        self.store_bricks::<T>(level, column, depth / b, b, |z, dst| {
-            crate::shard::gather_brick(values, b, depth, z, dst);
-            Ok(())
-        })
-    }
-
-    /// Encodes and writes one column's shard, brick z's values made by `gather(z, values)`; a
-    /// shard with no stored brick is removed rather than written.
+    /// Encodes and writes one column's shard, its bricks pushed by `push`; a shard with no
+    /// stored brick is removed rather than written. `later`: handed to the store's writer
+    /// thread (see [`crate::fs`]) instead of written before this returns.
     fn store_bricks<T: ShardElement>(
         &self,
         level: usize,
         column: [usize; 2],
-        chunks: usize,
-        b: usize,
-        gather: impl FnMut(usize, &mut [T]) -> std::result::Result<(), String>,
+        (chunks, b): (usize, usize),
+        later: bool,
+        push: impl FnOnce(&mut ShardEncoder<'_, T>) -> std::result::Result<(), String>,
     ) -> Result<()> {
         let index = [column[0] as u64, column[1] as u64, 0];
         let key = self.arrays[level].chunk_key(&index);
@@ -848,13 +861,19 @@ impl Volume {
             path: self.path.clone(),
             problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
         };
-        let written =
-            crate::shard::encode_shard(chunks, b * b * b, self.zstd_level, gather, |bytes| {
-                self.storage
-                    .write_value(&key, bytes)
-                    .map_err(|e| e.to_string())
+        let written = with_shard_encoder(chunks, b * b * b, self.zstd_level, |w| {
+            push(w)?;
+            w.finish(|buffer, len| {
+                let done = if later {
+                    let full = std::mem::replace(buffer, crate::fs::spare_buffer());
+                    self.storage.write_later(&key, full, len)
+                } else {
+                    self.storage.write_value(&key, &buffer.bytes()[..len])
+                };
+                done.map_err(|e| e.to_string())
             })
-            .map_err(failed)?;
+        })
+        .map_err(failed)?;
         if !written {
             self.storage
                 .erase(&key)
@@ -863,67 +882,93 @@ impl Volume {
         Ok(())
     }
 
-    /// Writes column (ci, cj) from f32 values already in shard shape (brick × brick × samples
-    /// rounded up to bricks, C order, the canonical NaN outside the volume and where invalid),
-    /// in any encoding (quantised values are stored as [`Encoding::round_trip`] would give them
-    /// back). Each brick is gathered once: `visit(z, brick)` sees brick z's f32 values (brick³,
-    /// C order, padded with NaN) while they are in cache, before they are encoded, so that a
-    /// caller can take statistics or halve them without another pass over the column.
+    /// Writes column (ci, cj) from f32 values already brick after brick (`bricks`: the
+    /// column's bricks down the samples, each brick³ in C order, the canonical NaN outside the
+    /// volume and where invalid), in any encoding (quantised values are stored as
+    /// [`Encoding::round_trip`] would give them back). `visit(z, brick)` sees brick z's f32
+    /// values before they are encoded, while they are in cache, so that a caller can take
+    /// statistics or halve them without another pass over the column.
+    ///
+    /// The shard is handed to the store's writer thread rather than written before this
+    /// returns: reads of the store wait for it, [`Volume::flush`] waits for it and reports its
+    /// error, and so do [`Store::mark_complete`] and [`Store::sync_volume`].
     pub fn write_shard(
         &self,
         level: usize,
         column: [usize; 2],
-        shard: &[f32],
+        bricks: &[f32],
         mut visit: impl FnMut(usize, &[f32]),
     ) -> Result<()> {
         let grid = *self.check_level(level)?;
         let b = grid.brick;
-        let depth = grid.shape[2].div_ceil(b) * b;
-        if shard.len() != b * b * depth {
+        let n3 = b * b * b;
+        let chunks = grid.shape[2].div_ceil(b);
+        if bricks.len() != n3 * chunks {
             return Err(BrickError::Request(format!(
                 "write_shard needs {} values, got {}",
-                b * b * depth,
-                shard.len()
+                n3 * chunks,
+                bricks.len()
             )));
         }
-        let chunks = depth / b;
+        let each = bricks.chunks_exact(n3).enumerate();
         match self.encoding {
-            Encoding::F32 => self.store_bricks::<f32>(level, column, chunks, b, |z, dst| {
-                crate::shard::gather_brick(shard, b, depth, z, dst);
-                visit(z, dst);
-                Ok(())
+            Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), true, |w| {
+                each.into_iter().try_for_each(|(z, brick)| {
+                    visit(z, brick);
+                    w.push(brick)
+                })
             }),
             Encoding::I16 { scale, offset } => {
-                self.store_quantised::<i16>(level, column, shard, depth, (scale, offset), visit)
+                self.store_quantised::<i16>(level, column, chunks, each, (scale, offset), visit)
             }
             Encoding::I8 { scale, offset } => {
-                self.store_quantised::<i8>(level, column, shard, depth, (scale, offset), visit)
+                self.store_quantised::<i8>(level, column, chunks, each, (scale, offset), visit)
             }
         }
     }
 
-    /// [`Volume::write_shard`] for a quantised volume: each gathered f32 brick is visited, then
+    /// [`Volume::write_shard`] for a quantised volume: each f32 brick is visited, then
     /// quantised into the stored type.
-    fn store_quantised<T: Quantised>(
+    fn store_quantised<'a, T: Quantised>(
         &self,
         level: usize,
         column: [usize; 2],
-        shard: &[f32],
-        depth: usize,
+        chunks: usize,
+        bricks: impl Iterator<Item = (usize, &'a [f32])>,
         (scale, offset): (f64, f64),
         mut visit: impl FnMut(usize, &[f32]),
     ) -> Result<()> {
         let b = self.levels[level].brick;
-        with_scratch(&SCRATCH_F32, b * b * b, |f| {
-            self.store_bricks::<T>(level, column, depth / b, b, |z, dst| {
-                crate::shard::gather_brick(shard, b, depth, z, f);
+        self.store_bricks::<T>(level, column, (chunks, b), true, |w| {
+            for (z, f) in bricks {
                 visit(z, f);
-                for (d, &v) in dst.iter_mut().zip(f.iter()) {
-                    *d = T::from_code(quantise(v, scale, offset, T::LIMIT));
-                }
-                Ok(())
-            })
+                w.push_with(|dst: &mut [T]| {
+                    for (d, &v) in dst.iter_mut().zip(f) {
+                        *d = T::from_code(quantise(v, scale, offset, T::LIMIT));
+                    }
+                    Ok::<(), String>(())
+                })?;
+            }
+            Ok(())
         })
+    }
+
+    /// Runs `job` on the store's writer thread once every shard queued before it is written
+    /// (so that a record of progress never runs ahead of the data); its error is reported by
+    /// [`Volume::flush`] like a write's.
+    pub fn after_writes(
+        &self,
+        job: impl FnOnce() -> std::result::Result<(), String> + Send + 'static,
+    ) {
+        self.storage.after_writes(job)
+    }
+
+    /// Waits until every write this volume's store has queued is done; returns the first
+    /// error among them.
+    pub fn flush(&self) -> Result<()> {
+        self.storage
+            .wait()
+            .map_err(|e| queued_write_failed(&self.path, e))
     }
 
     /// Whether brick `b` of `level` is stored (holds any valid voxel).

@@ -1,8 +1,6 @@
 //! Gathering one column of bricks' traces from the SEG-Y file (the column order, Morton, is
 //! [`crate::levels::columns_in_order`]).
 
-use ndarray::Array3;
-
 use bricks::BrickGrid;
 
 use crate::segy::{Geometry, SegyError, SegyFile};
@@ -12,10 +10,10 @@ pub use crate::levels::{columns_in_order, morton};
 /// One column's voxels and trace headers, read from the file.
 pub struct ColumnData {
     pub column: [usize; 2],
-    /// In shard shape (brick × brick × samples rounded up to bricks), so that it is written as
-    /// it is; the canonical NaN outside the column's extent, where a trace is missing, and for
-    /// NaN or infinite samples (invalid).
-    pub voxels: Array3<f32>,
+    /// Brick after brick down the samples (each brick³ in C order), so that every brick is
+    /// written, summarised and halved from where it lies; the canonical NaN outside the column's
+    /// extent, where a trace is missing, and for NaN or infinite samples (invalid).
+    pub voxels: Vec<f32>,
     /// (inlines, crosslines, samples) of the column inside the volume.
     pub extent: [usize; 3],
     /// The raw headers (all of each trace's header bytes), zeros where a trace is missing,
@@ -26,48 +24,62 @@ pub struct ColumnData {
 }
 
 /// Reads column `column` of `grid` (level 0) from `file`, then hands the traces' mapped pages
-/// back. `reuse` is an earlier column's voxels, whose buffer is refilled when its shape fits
+/// back. `reuse` is an earlier column's voxels, whose buffer is refilled when its length fits
 /// (a fresh column-sized allocation costs page faults and zeroing every time).
+///
+/// Each trace is decoded straight into its rows of the column's bricks: the column is then
+/// written brick by brick without gathering its bricks (measured: the gather was 8% of an
+/// ingest's time, a strided read of a column far larger than the cache).
 pub fn read_column(
     file: &SegyFile,
     geometry: &Geometry,
     grid: &BrickGrid,
     column: [usize; 2],
-    reuse: Option<Array3<f32>>,
+    reuse: Option<Vec<f32>>,
 ) -> Result<ColumnData, SegyError> {
     let e = grid.extent([column[0], column[1], 0]);
     let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
     let hb = file.layout.header_bytes;
+    let size = file.layout.format.size();
     let b = grid.brick;
-    let shape = [b, b, ns.div_ceil(b) * b];
+    let (chunks, n3) = (ns.div_ceil(b), b * b * b);
+    // Every value is written below (a trace's samples, NaN after them and for absent traces),
+    // so a reused buffer needs no clearing.
     let mut voxels = match reuse {
-        Some(mut v) if v.shape() == shape => {
-            v.fill(f32::NAN);
-            v
-        }
-        _ => Array3::from_elem(shape, f32::NAN),
+        Some(v) if v.len() == n3 * chunks => v,
+        _ => vec![f32::NAN; n3 * chunks],
     };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;
     let mut run: Option<std::ops::Range<u64>> = None;
-    for i in 0..ni {
-        for j in 0..nj {
-            let Some(t) = geometry.trace_at(e[0].0 + i, e[1].0 + j) else {
+    for i in 0..b {
+        for j in 0..b {
+            let row = (i * b + j) * b;
+            let present = (i < ni && j < nj)
+                .then(|| geometry.trace_at(e[0].0 + i, e[1].0 + j))
+                .flatten();
+            let Some(t) = present else {
+                for z in 0..chunks {
+                    voxels[z * n3 + row..][..b].fill(f32::NAN);
+                }
                 continue;
             };
             let raw = file.trace_bytes(t)?;
             headers[(i * b + j) * hb..][..hb].copy_from_slice(&raw[..hb]);
-            let out = voxels
-                .slice_mut(ndarray::s![i, j, ..ns])
-                .into_slice()
-                .expect("contiguous trace");
-            file.layout
-                .format
-                .decode(file.layout.endian, &raw[hb..], out);
-            for v in out.iter_mut() {
-                if !v.is_finite() {
-                    *v = f32::NAN;
+            let samples = &raw[hb..];
+            for z in 0..chunks {
+                let out = &mut voxels[z * n3 + row..][..b];
+                let len = (ns - z * b).min(b);
+                let (out, after) = out.split_at_mut(len);
+                file.layout
+                    .format
+                    .decode(file.layout.endian, &samples[z * b * size..], out);
+                for v in out.iter_mut() {
+                    // Branch-free, so that it vectorises: NaN and infinities become the NaN.
+                    let invalid = v.to_bits() & 0x7f80_0000 == 0x7f80_0000;
+                    *v = if invalid { f32::NAN } else { *v };
                 }
+                after.fill(f32::NAN);
             }
             traces += 1;
             // A run of consecutive traces is handed back as soon as the next trace is elsewhere:
@@ -94,14 +106,6 @@ pub fn read_column(
         headers,
         traces,
     })
-}
-
-impl ColumnData {
-    /// The column's voxels inside the volume.
-    pub fn view(&self) -> ndarray::ArrayView3<'_, f32> {
-        let [a, b, c] = self.extent;
-        self.voxels.slice(ndarray::s![..a, ..b, ..c])
-    }
 }
 
 #[cfg(test)]

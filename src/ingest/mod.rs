@@ -17,7 +17,8 @@ pub mod journal;
 pub mod pyramid;
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
 use ndarray::{s, Array3};
 use rayon::prelude::*;
@@ -213,7 +214,7 @@ pub fn ingest(
             stats: brick_stats,
             quant_error,
         }),
-        saved: Mutex::new(done),
+        saved: Arc::new(AtomicUsize::new(done)),
     };
     let workers = budget_workers.min(limit.saturating_sub(done)).max(1);
     rayon::scope(|s| {
@@ -291,7 +292,7 @@ struct Shared<'a> {
     failure: Mutex<Option<IngestError>>,
     finished: Mutex<Finished>,
     /// The count the journal on disk holds.
-    saved: Mutex<usize>,
+    saved: Arc<AtomicUsize>,
 }
 
 /// Which columns are taken and done.
@@ -350,34 +351,34 @@ impl Shared<'_> {
     fn column(
         &self,
         column: [usize; 2],
-        reuse: Option<Array3<f32>>,
-    ) -> Result<(ColumnResult, Array3<f32>), IngestError> {
+        reuse: Option<Vec<f32>>,
+    ) -> Result<(ColumnResult, Vec<f32>), IngestError> {
         let mut data = read_column(self.file, self.geometry, self.grid, column, reuse)?;
         let encoding = self.encoding;
         let mut quant_error = QuantisationError::default();
         if encoding != Encoding::F32 {
-            data.voxels.mapv_inplace(|v| {
-                let r = encoding.round_trip(v);
-                quant_error.add(v, r);
-                r
-            });
+            for v in data.voxels.iter_mut() {
+                let r = encoding.round_trip(*v);
+                quant_error.add(*v, r);
+                *v = r;
+            }
         }
         // Each brick's statistics, histogram counts and half are taken while the store has it
         // in cache for encoding: one pass over the column instead of four.
         let b = self.grid.brick;
-        let depth = data.voxels.shape()[2];
+        let depth = self.grid.bricks()[2] * b;
         let mut stats = vec![BrickStats::EMPTY; self.grid.bricks()[2]];
         let mut halved = Array3::from_elem([b / 2, b / 2, depth / 2], f32::NAN);
         let extent = data.extent;
         self.accumulators.with(|acc| {
-            let shard = data.voxels.as_slice().expect("standard layout");
-            self.volume.write_shard(0, column, shard, |z, brick| {
-                if z < stats.len() {
-                    stats[z] = brick_stats_into(brick, b, z, extent, acc);
-                }
-                let h = b / 2;
-                halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
-            })
+            self.volume
+                .write_shard(0, column, &data.voxels, |z, brick| {
+                    if z < stats.len() {
+                        stats[z] = brick_stats_into(brick, b, z, extent, acc);
+                    }
+                    let h = b / 2;
+                    halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
+                })
         })?;
         if data.traces > 0 {
             self.headers.store_chunk(
@@ -422,14 +423,18 @@ impl Shared<'_> {
                 ..journal.clone()
             })
         };
-        // Saved outside the lock that hands out columns (a rename can wait on the file system
-        // for a while: measured once at 0.5 s), newest count only.
+        // Saved by the store's writer thread once the shards queued before it are written (so
+        // that the journal never counts a column whose data is not in the files yet), outside
+        // the lock that hands out columns, newest count only (jobs run one at a time, in order).
         if let Some(moved) = moved {
-            let mut saved = lock(&self.saved);
-            if moved.columns_done > *saved {
-                moved.save(out)?;
-                *saved = moved.columns_done;
-            }
+            let (out, saved) = (out.to_path_buf(), self.saved.clone());
+            self.volume.after_writes(move || {
+                if moved.columns_done > saved.load(Ordering::Relaxed) {
+                    moved.save(&out).map_err(|e| e.to_string())?;
+                    saved.store(moved.columns_done, Ordering::Relaxed);
+                }
+                Ok(())
+            });
         }
         Ok(())
     }
