@@ -180,9 +180,10 @@ pub fn ingest(
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
     // A column in flight holds about six column-sized buffers at its peak (its voxels, the encoded
-    // shard, its mapped trace pages and the pages the kernel maps around them, its half and its
-    // share of the coarse columns waiting in the pyramid): the number of workers, each holding
-    // one column at a time, is what the budget allows, at most one per thread.
+    // shard and the one before it, queued for the store's writer thread, its mapped trace pages
+    // and the pages the kernel maps around them, its half and its share of the coarse columns
+    // waiting in the pyramid): the number of workers, each holding one column at a time, is what
+    // the budget allows, at most one per thread.
     let budget_workers = ((options.memory / (6 * column_bytes).max(1)) as usize)
         .clamp(1, rayon::current_num_threads());
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
