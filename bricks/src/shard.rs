@@ -72,14 +72,22 @@ thread_local! {
 /// One shard being encoded: bricks are pushed in C order of the inner chunk grid, each
 /// compressed into the shard's bytes as it comes.
 pub struct ShardEncoder<'e, T> {
-    enc: &'e mut Encoder,
+    /// A buffer for a brick made in place ([`ShardEncoder::push_with`]).
+    brick: &'e mut Vec<u64>,
     brick_values: usize,
+    sink: Sink<'e>,
+    _element: std::marker::PhantomData<T>,
+}
+
+/// Where pushed bricks go: the zstd context and the shard's bytes so far, with its index.
+struct Sink<'e> {
+    context: &'e mut zstd::zstd_safe::CCtx<'static>,
+    out: &'e mut AlignedBuffer,
     /// Each brick's compressed size bound (with its checksum).
     bound: usize,
     index: Vec<u8>,
     pos: usize,
     stored: usize,
-    _element: std::marker::PhantomData<T>,
 }
 
 /// Runs `f` with this thread's encoder set up for a shard of `chunks` bricks of `brick_values`
@@ -104,19 +112,27 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
                 out: AlignedBuffer::default(),
             });
         }
-        let enc = slot.as_mut().expect("just set");
+        let Encoder {
+            context,
+            brick,
+            out,
+            ..
+        } = slot.as_mut().expect("just set");
         let brick_bytes = brick_values * std::mem::size_of::<T>();
         let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
-        let need = chunks * bound + chunks * 16 + 4;
-        enc.out.reserve(need);
-        enc.brick.resize(brick_bytes.div_ceil(8), 0);
+        out.reserve(chunks * bound + chunks * 16 + 4);
+        brick.resize(brick_bytes.div_ceil(8), 0);
         f(&mut ShardEncoder {
-            enc,
+            brick,
             brick_values,
-            bound,
-            index: Vec::with_capacity(chunks * 16 + 4),
-            pos: 0,
-            stored: 0,
+            sink: Sink {
+                context,
+                out,
+                bound,
+                index: Vec::with_capacity(chunks * 16 + 4),
+                pos: 0,
+                stored: 0,
+            },
             _element: std::marker::PhantomData,
         })
     })
@@ -126,15 +142,7 @@ impl<T: ShardElement> ShardEncoder<'_, T> {
     /// Adds the next brick, `values` (brick³, C order): not stored when wholly the fill value.
     pub fn push(&mut self, values: &[T]) -> Result<(), String> {
         debug_assert_eq!(values.len(), self.brick_values);
-        compress_into(
-            &mut self.enc.context,
-            self.enc.out.bytes_mut(),
-            self.bound,
-            values,
-            &mut self.index,
-            &mut self.pos,
-            &mut self.stored,
-        )
+        self.sink.add(values)
     }
 
     /// Adds the next brick, made by `fill` in the encoder's own buffer.
@@ -145,19 +153,10 @@ impl<T: ShardElement> ShardEncoder<'_, T> {
         // SAFETY: the buffer holds at least brick_values values of T (align ≤ 8, any bits
         // valid), and nothing else borrows it.
         let values: &mut [T] = unsafe {
-            std::slice::from_raw_parts_mut(self.enc.brick.as_mut_ptr().cast(), self.brick_values)
+            std::slice::from_raw_parts_mut(self.brick.as_mut_ptr().cast(), self.brick_values)
         };
         fill(values)?;
-        compress_into(
-            &mut self.enc.context,
-            self.enc.out.bytes_mut(),
-            self.bound,
-            values,
-            &mut self.index,
-            &mut self.pos,
-            &mut self.stored,
-        )
-        .map_err(E::from)
+        self.sink.add(values).map_err(E::from)
     }
 
     /// Ends the shard: hands the buffer holding it and its length to `write` (which may take
@@ -167,44 +166,41 @@ impl<T: ShardElement> ShardEncoder<'_, T> {
         &mut self,
         write: impl FnOnce(&mut AlignedBuffer, usize) -> Result<(), E>,
     ) -> Result<bool, E> {
-        if self.stored == 0 {
+        let sink = &mut self.sink;
+        if sink.stored == 0 {
             return Ok(false);
         }
-        let crc = crc32c::crc32c(&self.index);
-        self.index.extend_from_slice(&crc.to_le_bytes());
-        let len = self.pos + self.index.len();
-        self.enc.out.bytes_mut()[self.pos..len].copy_from_slice(&self.index);
-        write(&mut self.enc.out, len)?;
+        let crc = crc32c::crc32c(&sink.index);
+        sink.index.extend_from_slice(&crc.to_le_bytes());
+        let len = sink.pos + sink.index.len();
+        sink.out.bytes_mut()[sink.pos..len].copy_from_slice(&sink.index);
+        write(sink.out, len)?;
         Ok(true)
     }
 }
 
-/// Compresses one brick into `out` at `pos` with its checksum, and records it in `index`.
-fn compress_into<T: ShardElement>(
-    context: &mut zstd::zstd_safe::CCtx<'static>,
-    out: &mut [u8],
-    bound: usize,
-    values: &[T],
-    index: &mut Vec<u8>,
-    pos: &mut usize,
-    stored: &mut usize,
-) -> Result<(), String> {
-    if T::all_fill(values) {
-        index.extend_from_slice(&u64::MAX.to_le_bytes());
-        index.extend_from_slice(&u64::MAX.to_le_bytes());
-        return Ok(());
+impl Sink<'_> {
+    /// Compresses one brick after the last with its checksum, and records it in the index.
+    fn add<T: ShardElement>(&mut self, values: &[T]) -> Result<(), String> {
+        if T::all_fill(values) {
+            self.index.extend_from_slice(&u64::MAX.to_le_bytes());
+            self.index.extend_from_slice(&u64::MAX.to_le_bytes());
+            return Ok(());
+        }
+        let (at, out) = (self.pos, self.out.bytes_mut());
+        let n = self
+            .context
+            .compress2(&mut out[at..at + self.bound - 4], T::bytes(values))
+            .map_err(|c| zstd_error("compress a brick", c))?;
+        let crc = crc32c::crc32c(&out[at..at + n]);
+        out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());
+        self.index.extend_from_slice(&(at as u64).to_le_bytes());
+        self.index
+            .extend_from_slice(&((n + 4) as u64).to_le_bytes());
+        self.pos = at + n + 4;
+        self.stored += 1;
+        Ok(())
     }
-    let at = *pos;
-    let n = context
-        .compress2(&mut out[at..at + bound - 4], T::bytes(values))
-        .map_err(|c| zstd_error("compress a brick", c))?;
-    let crc = crc32c::crc32c(&out[at..at + n]);
-    out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());
-    index.extend_from_slice(&(at as u64).to_le_bytes());
-    index.extend_from_slice(&((n + 4) as u64).to_le_bytes());
-    *pos = at + n + 4;
-    *stored += 1;
-    Ok(())
 }
 
 fn zstd_error(what: &str, code: usize) -> String {
