@@ -63,6 +63,9 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
     assert!(brick.len() == n * n * n && out.shape() == [h, h, h]);
     let mut sum = vec![0f64; h];
     let mut count = vec![0u32; h];
+    // Output traces in (i, j) order, taken row by row rather than sliced one by one (slicing
+    // was 2% of an ingest).
+    let mut rows = out.rows_mut().into_iter();
     for i in 0..h {
         for j in 0..h {
             let trace = |x: usize, y: usize| &brick[(x * n + y) * n..][..n];
@@ -72,7 +75,7 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
                 trace(2 * i + 1, 2 * j),
                 trace(2 * i + 1, 2 * j + 1),
             ];
-            let mut o = out.slice_mut(s![i, j, ..]);
+            let mut o = rows.next().expect("h × h output traces");
             let o = o.as_slice_mut().expect("a contiguous trace");
             let invalid = t.iter().fold(false, |a, t| {
                 a | t.iter().fold(false, |a, v| a | v.is_nan())
