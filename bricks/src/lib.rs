@@ -7,6 +7,8 @@
 //! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
 //! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
 //! - [`shard`]: encoding a column's shard (zstd bricks, crc32c, the shard index) for writing;
+//! - [`writer`]: the writer thread that writes shards with `O_DIRECT`, and the queue each store
+//!   waits on;
 //! - [`error`]: the typed errors.
 
 pub mod cache;
@@ -17,6 +19,7 @@ pub mod halo;
 pub mod lod;
 pub mod shard;
 pub mod store;
+pub mod writer;
 
 pub use cache::{BrickCache, CacheStats, CachedSource};
 pub use error::{BrickError, Result};

@@ -14,7 +14,7 @@
 
 use std::cell::RefCell;
 
-use crate::fs::AlignedBuffer;
+use crate::writer::AlignedBuffer;
 
 /// An element type stored in a shard: its fill value and its little-endian bytes.
 pub trait ShardElement: Copy + 'static {

@@ -865,7 +865,7 @@ impl Volume {
             push(w)?;
             w.finish(|buffer, len| {
                 let done = if later {
-                    let full = std::mem::replace(buffer, crate::fs::spare_buffer());
+                    let full = std::mem::replace(buffer, crate::writer::spare_buffer());
                     self.storage.write_later(&key, full, len)
                 } else {
                     self.storage.write_value(&key, &buffer.bytes()[..len])
