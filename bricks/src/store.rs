@@ -846,7 +846,7 @@ impl Volume {
 
     /// Encodes and writes one column's shard, its bricks pushed by `push`; a shard with no
     /// stored brick is removed rather than written. `later`: handed to the store's writer
-    /// thread (see [`crate::fs`]) instead of written before this returns.
+    /// thread (see [`crate::writer`]) instead of written before this returns.
     fn store_bricks<T: ShardElement>(
         &self,
         level: usize,
@@ -910,10 +910,10 @@ impl Volume {
                 bricks.len()
             )));
         }
-        let each = bricks.chunks_exact(n3).enumerate();
+        let mut each = bricks.chunks_exact(n3).enumerate();
         match self.encoding {
             Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), true, |w| {
-                each.into_iter().try_for_each(|(z, brick)| {
+                each.try_for_each(|(z, brick)| {
                     visit(z, brick);
                     w.push(brick)
                 })
