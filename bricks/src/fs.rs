@@ -18,10 +18,10 @@
 //! queued before it is done.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::writer::{recycle, write_direct, writer, AlignedBuffer, Queue};
+use crate::writer::{recycle, writer, AlignedBuffer, Queue, PAGE};
 
 use zarrs::filesystem::{FilesystemStore, FilesystemStoreOptions};
 use zarrs::storage::byte_range::ByteRangeIterator;
@@ -69,7 +69,7 @@ impl UnsyncedFilesystem {
         }
         let target = path.clone();
         self.queue_job(Some(path), move || {
-            let done = write_direct(&target, &buffer, len);
+            let done = write_whole(&target, Source::Aligned(&buffer, len));
             recycle(buffer);
             done.map_err(|e| format!("{}: {e}", target.display()))
         });
@@ -119,14 +119,7 @@ impl UnsyncedFilesystem {
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)?;
         }
-        let mut temp = path.clone().into_os_string();
-        temp.push(format!(".{}.partial", std::process::id()));
-        let temp = PathBuf::from(temp);
-        let mut f = std::fs::File::create(&temp)?;
-        f.write_all(value)?;
-        start_writeback(&f);
-        std::fs::rename(&temp, &path)?;
-        sync_later(f);
+        write_whole(&path, Source::Bytes(value))?;
         Ok(())
     }
 }
@@ -207,7 +200,7 @@ impl WritableStorageTraits for UnsyncedFilesystem {
 /// what durability rests on) most files are already on disk and it does not wait for them. The
 /// queue is bounded: on a disk slower than the writers, writers wait for it rather than holding
 /// ever more open files.
-pub(crate) fn sync_later(f: std::fs::File) {
+fn sync_later(f: std::fs::File) {
     use std::sync::mpsc::{sync_channel, SyncSender};
     use std::sync::OnceLock;
     static SYNCER: OnceLock<Option<SyncSender<std::fs::File>>> = OnceLock::new();
@@ -233,7 +226,7 @@ pub(crate) fn sync_later(f: std::fs::File) {
 /// Asks the kernel to start writing a file's dirty pages to disk now, without waiting, so that
 /// the final sync ([`crate::Store::mark_complete`]) finds most of an ingest already on disk
 /// instead of waiting for all of it at the end.
-pub(crate) fn start_writeback(f: &std::fs::File) {
+fn start_writeback(f: &std::fs::File) {
     #[cfg(target_os = "linux")]
     {
         use std::os::fd::AsRawFd;
@@ -245,4 +238,71 @@ pub(crate) fn start_writeback(f: &std::fs::File) {
     }
     #[cfg(not(target_os = "linux"))]
     let _ = f;
+}
+
+/// What [`write_whole`] writes: plain bytes, or the first `len` bytes of a page-aligned buffer
+/// (which may go with `O_DIRECT`, in whole pages).
+enum Source<'a> {
+    Bytes(&'a [u8]),
+    Aligned(&'a AlignedBuffer, usize),
+}
+
+/// Writes a value as the whole of `path`: into a temporary file renamed into place (removed if
+/// the rename fails), synced later by the background thread. An aligned source is written with
+/// `O_DIRECT` (whole pages, then truncated) where the file system takes it; anything else, or an
+/// aligned write the file system refuses, goes through the page cache with its writeback started.
+fn write_whole(path: &Path, source: Source<'_>) -> std::io::Result<()> {
+    let mut temp = path.to_path_buf().into_os_string();
+    temp.push(format!(".{}.partial", std::process::id()));
+    let temp = PathBuf::from(temp);
+    let bytes = match source {
+        Source::Bytes(b) => b,
+        Source::Aligned(buffer, len) => &buffer.bytes()[..len],
+    };
+    let direct = match source {
+        Source::Aligned(buffer, len) => open_direct(&temp).and_then(|mut f| {
+            match f.write_all(&buffer.bytes()[..len.div_ceil(PAGE) * PAGE]) {
+                Ok(()) => Some(f.set_len(len as u64).map(|()| f)),
+                // The file system took the flag but not this write (its alignment, say).
+                Err(e) if e.raw_os_error() == Some(libc::EINVAL) => None,
+                Err(e) => Some(Err(e)),
+            }
+        }),
+        Source::Bytes(_) => None,
+    };
+    let f = match direct {
+        Some(f) => f?,
+        None => {
+            let mut f = std::fs::File::create(&temp)?;
+            f.write_all(bytes)?;
+            start_writeback(&f);
+            f
+        }
+    };
+    if let Err(e) = std::fs::rename(&temp, path) {
+        let _ = std::fs::remove_file(&temp);
+        return Err(e);
+    }
+    sync_later(f);
+    Ok(())
+}
+
+/// The file created for writing with `O_DIRECT`, or None where that cannot be had.
+fn open_direct(path: &Path) -> Option<std::fs::File> {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .custom_flags(libc::O_DIRECT)
+            .open(path)
+            .ok()
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = path;
+        None
+    }
 }

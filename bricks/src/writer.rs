@@ -6,13 +6,10 @@
 //! its errors.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Condvar, Mutex};
 
 use zarrs::storage::StorageError;
-
-use crate::fs::{start_writeback, sync_later};
 
 /// One store's queued writes and jobs: how many are pending, which files, the first error.
 #[derive(Debug, Default)]
@@ -129,7 +126,7 @@ pub struct AlignedBuffer {
 #[repr(C, align(4096))]
 struct Page([u8; PAGE]);
 
-const PAGE: usize = 4096;
+pub(crate) const PAGE: usize = 4096;
 
 impl AlignedBuffer {
     /// Makes room for at least `len` bytes (new bytes are zero).
@@ -172,63 +169,6 @@ pub(crate) fn recycle(buffer: AlignedBuffer) {
     // Bounded by the shards ever in flight at once; more would only hold memory.
     if spare.len() < 8 {
         spare.push(buffer);
-    }
-}
-
-/// Writes `buffer[..len]` as the whole of `path` (a temporary file renamed into place): with
-/// `O_DIRECT` (whole pages, then truncated to `len`) where the file system takes it, else
-/// through the page cache.
-pub(crate) fn write_direct(path: &Path, buffer: &AlignedBuffer, len: usize) -> std::io::Result<()> {
-    let mut temp = path.to_path_buf().into_os_string();
-    temp.push(format!(".{}.partial", std::process::id()));
-    let temp = PathBuf::from(temp);
-    let padded = len.div_ceil(PAGE) * PAGE;
-    let f = match open_direct(&temp) {
-        Some(mut f) => match f.write_all(&buffer.bytes()[..padded]) {
-            Ok(()) => {
-                f.set_len(len as u64)?;
-                f
-            }
-            // The file system took the flag but not this write (its alignment, say).
-            Err(e) if e.raw_os_error() == Some(libc::EINVAL) => {
-                buffered(&temp, &buffer.bytes()[..len])?
-            }
-            Err(e) => return Err(e),
-        },
-        None => buffered(&temp, &buffer.bytes()[..len])?,
-    };
-    if let Err(e) = std::fs::rename(&temp, path) {
-        let _ = std::fs::remove_file(&temp);
-        return Err(e);
-    }
-    sync_later(f);
-    Ok(())
-}
-
-fn buffered(temp: &Path, bytes: &[u8]) -> std::io::Result<std::fs::File> {
-    let mut f = std::fs::File::create(temp)?;
-    f.write_all(bytes)?;
-    start_writeback(&f);
-    Ok(f)
-}
-
-/// The file created for writing with `O_DIRECT`, or None where that cannot be had.
-fn open_direct(path: &Path) -> Option<std::fs::File> {
-    #[cfg(target_os = "linux")]
-    {
-        use std::os::unix::fs::OpenOptionsExt;
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .custom_flags(libc::O_DIRECT)
-            .open(path)
-            .ok()
-    }
-    #[cfg(not(target_os = "linux"))]
-    {
-        let _ = path;
-        None
     }
 }
 

@@ -374,9 +374,7 @@ impl Shared<'_> {
         self.accumulators.with(|acc| {
             self.volume
                 .write_shard(0, column, &data.voxels, |z, brick| {
-                    if z < stats.len() {
-                        stats[z] = brick_stats_into(brick, b, z, extent, acc);
-                    }
+                    stats[z] = brick_stats_into(brick, b, z, extent, acc);
                     let h = b / 2;
                     halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
                 })
