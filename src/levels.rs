@@ -14,7 +14,7 @@ use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::json;
 
-use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume};
+use bricks::{halve, BrickError, BrickGrid, BrickStats, PlainSpec, Store, Volume};
 
 use crate::per_thread::PerThread;
 use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
@@ -204,7 +204,6 @@ pub fn cascade(
     first_level: usize,
 ) -> Result<(), BrickError> {
     let levels = volume.levels().len();
-    let encoding = volume.encoding();
     for k in first_level..levels {
         let completed: Vec<([usize; 2], Array3<f32>)> = {
             let mut pyramid = pyramid.lock().unwrap_or_else(|p| p.into_inner());
@@ -216,10 +215,8 @@ pub fn cascade(
         children = completed
             .into_par_iter()
             .map(|(p, mut data)| {
-                if encoding != Encoding::F32 {
-                    data.mapv_inplace(|v| encoding.round_trip(v));
-                }
-                volume.write_column(k, p, data.view())?;
+                // Halved as stored, so that the next level is built from what reads back.
+                volume.write_column_stored(k, p, &mut data)?;
                 Ok((p, halve(data.view())))
             })
             .collect::<Result<_, BrickError>>()?;

@@ -39,137 +39,9 @@ use zarrs::storage::WritableStorageTraits;
 use crate::error::{BrickError, Result};
 use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
+use crate::quantise::{dequantise, quantise_brick, Quantised, QuantisationError};
+pub use crate::quantise::Encoding;
 use crate::shard::{with_shard_encoder, ShardElement, ShardEncoder};
-
-/// How a volume's voxels are stored.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Encoding {
-    F32,
-    /// value = q · scale + offset, q in -32767..=32767; -32768 is invalid.
-    I16 {
-        scale: f64,
-        offset: f64,
-    },
-    /// value = q · scale + offset, q in -127..=127; -128 is invalid.
-    I8 {
-        scale: f64,
-        offset: f64,
-    },
-}
-
-impl Encoding {
-    /// The quantisation that spans [min, max] with the given integer range.
-    pub fn quantised(bits: u32, min: f64, max: f64) -> Encoding {
-        let levels = if bits == 16 { 32767.0 } else { 127.0 };
-        let offset = (min + max) / 2.0;
-        let scale = ((max - min) / 2.0 / levels).max(f64::MIN_POSITIVE);
-        if bits == 16 {
-            Encoding::I16 { scale, offset }
-        } else {
-            Encoding::I8 { scale, offset }
-        }
-    }
-
-    /// Largest error quantisation can introduce on a value in range: half a step, plus half an
-    /// f32 ulp of the largest magnitude for rounding the decoded value to f32.
-    pub fn max_error(&self) -> f64 {
-        match *self {
-            Encoding::F32 => 0.0,
-            Encoding::I16 { scale, offset } => {
-                scale / 2.0 + (offset.abs() + 32767.0 * scale) * f64::powi(2.0, -24)
-            }
-            Encoding::I8 { scale, offset } => {
-                scale / 2.0 + (offset.abs() + 127.0 * scale) * f64::powi(2.0, -24)
-            }
-        }
-    }
-
-    /// The value a voxel reads back as after being stored.
-    pub fn round_trip(&self, v: f32) -> f32 {
-        match *self {
-            Encoding::F32 => v,
-            Encoding::I16 { scale, offset } => dequantise(
-                quantise(v, scale, offset, 32767.0) as i64,
-                i16::MIN as i64,
-                scale,
-                offset,
-            ),
-            Encoding::I8 { scale, offset } => dequantise(
-                quantise(v, scale, offset, 127.0) as i64,
-                i8::MIN as i64,
-                scale,
-                offset,
-            ),
-        }
-    }
-
-    fn describe(&self) -> Value {
-        match *self {
-            Encoding::F32 => json!({"type": "float32"}),
-            Encoding::I16 { scale, offset } => {
-                json!({"type": "int16", "scale_factor": scale, "add_offset": offset, "invalid": i16::MIN})
-            }
-            Encoding::I8 { scale, offset } => {
-                json!({"type": "int8", "scale_factor": scale, "add_offset": offset, "invalid": i8::MIN})
-            }
-        }
-    }
-
-    fn parse(v: &Value) -> Option<Encoding> {
-        let f = |k: &str| v.get(k).and_then(Value::as_f64);
-        match v.get("type")?.as_str()? {
-            "float32" => Some(Encoding::F32),
-            "int16" => Some(Encoding::I16 {
-                scale: f("scale_factor")?,
-                offset: f("add_offset")?,
-            }),
-            "int8" => Some(Encoding::I8 {
-                scale: f("scale_factor")?,
-                offset: f("add_offset")?,
-            }),
-            _ => None,
-        }
-    }
-}
-
-/// NaN → the invalid code; values clamp to the range.
-fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
-    if v.is_nan() {
-        return -(limit as i32) - 1;
-    }
-    let x = ((v as f64 - offset) / scale).clamp(-limit, limit);
-    // Rounding half away from zero, as f64::round, without its libm call (measured: a quarter
-    // of a quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
-    (x + 0.5f64.copysign(x)) as i32
-}
-
-/// A quantised element type: its largest code (the smallest, −LIMIT − 1, marks invalid).
-trait Quantised: ShardElement {
-    const LIMIT: f64;
-    fn from_code(q: i32) -> Self;
-}
-
-impl Quantised for i16 {
-    const LIMIT: f64 = 32767.0;
-    fn from_code(q: i32) -> i16 {
-        q as i16
-    }
-}
-
-impl Quantised for i8 {
-    const LIMIT: f64 = 127.0;
-    fn from_code(q: i32) -> i8 {
-        q as i8
-    }
-}
-
-fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
-    if q == invalid {
-        f32::NAN
-    } else {
-        (q as f64 * scale + offset) as f32
-    }
-}
 
 /// A plain array to create: its node path, shape, chunk shape, dimension names, attributes.
 pub struct PlainSpec<'a> {
@@ -698,9 +570,11 @@ thread_local! {
     static SCRATCH_I8: Cell<Vec<i8>> = const { Cell::new(Vec::new()) };
 }
 
+type Scratch<T> = std::thread::LocalKey<Cell<Vec<T>>>;
+
 /// Runs `f` on this thread's buffer of `len` fill values.
 fn with_scratch<T: ShardElement, R>(
-    key: &'static std::thread::LocalKey<Cell<Vec<T>>>,
+    key: &'static Scratch<T>,
     len: usize,
     f: impl FnOnce(&mut [T]) -> R,
 ) -> R {
@@ -782,59 +656,116 @@ impl Volume {
         column: [usize; 2],
         data: ArrayView3<f32>,
     ) -> Result<()> {
-        let grid = *self.check_level(level)?;
-        let e = grid.extent([column[0], column[1], 0]);
-        let want = [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]];
-        if data.shape() != want {
-            return Err(BrickError::Request(format!(
-                "column {column:?} of level {level} is {want:?}, got {:?}",
-                data.shape()
-            )));
-        }
+        let b = self.check_column(level, column, data.shape())?;
         match self.encoding {
-            Encoding::F32 => self.write_converted(&SCRATCH_F32, level, column, data, |v| {
-                if v.is_nan() {
-                    f32::NAN
-                } else {
-                    v
-                }
-            }),
-            Encoding::I16 { scale, offset } => {
-                self.write_converted(&SCRATCH_I16, level, column, data, |v| {
-                    i16::from_code(quantise(v, scale, offset, i16::LIMIT))
-                })
-            }
-            Encoding::I8 { scale, offset } => {
-                self.write_converted(&SCRATCH_I8, level, column, data, |v| {
-                    i8::from_code(quantise(v, scale, offset, i8::LIMIT))
-                })
+            // The canonical NaN for every invalid voxel: the fill value is compared bit for bit.
+            Encoding::F32 => self.write_converted(
+                &SCRATCH_F32,
+                (level, column),
+                data.shape(),
+                |[x, y]: [usize; 2], z: usize, dst: &mut [f32]| {
+                    let segment = data.slice(s![x, y, z * b..]);
+                    for (d, &v) in dst.iter_mut().zip(segment.iter()) {
+                        *d = if v.is_nan() { f32::NAN } else { v };
+                    }
+                },
+            ),
+            Encoding::I16 { .. } | Encoding::I8 { .. } => {
+                let mut stored = data.to_owned();
+                self.write_column_stored(level, column, &mut stored).map(|_| ())
             }
         }
     }
 
-    /// [`Volume::write_column`]'s shard: `data` converted into this thread's buffer `scratch`,
-    /// brick after brick (each brick³ in C order, the fill value around the data), then encoded
-    /// and written.
-    fn write_converted<T: ShardElement>(
+    /// Checks that a column of `level` at `column` has `shape` (partial at the volume's
+    /// edges); returns the level's brick size.
+    fn check_column(&self, level: usize, column: [usize; 2], shape: &[usize]) -> Result<usize> {
+        let grid = *self.check_level(level)?;
+        let e = grid.extent([column[0], column[1], 0]);
+        let want = [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]];
+        if shape != want {
+            return Err(BrickError::Request(format!(
+                "column {column:?} of level {level} is {want:?}, got {shape:?}"
+            )));
+        }
+        Ok(grid.brick)
+    }
+
+    /// [`Volume::write_column`] from an owned column, each of whose values is replaced by the
+    /// value it is stored as ([`Encoding::round_trip`]'s) in the same pass, so that a caller can
+    /// go on (halve it, take statistics) with what reads back. Returns the quantisation error
+    /// (nothing for f32).
+    pub fn write_column_stored(
         &self,
-        scratch: &'static std::thread::LocalKey<Cell<Vec<T>>>,
         level: usize,
         column: [usize; 2],
-        data: ArrayView3<f32>,
-        convert: impl Fn(f32) -> T,
+        data: &mut Array3<f32>,
+    ) -> Result<QuantisationError> {
+        let mut error = QuantisationError::default();
+        match self.encoding {
+            Encoding::F32 => self.write_column(level, column, data.view())?,
+            Encoding::I16 { scale, offset } => self.write_quantised(
+                (&SCRATCH_I16, level, column),
+                data,
+                (scale, offset),
+                &mut error,
+            )?,
+            Encoding::I8 { scale, offset } => self.write_quantised(
+                (&SCRATCH_I8, level, column),
+                data,
+                (scale, offset),
+                &mut error,
+            )?,
+        }
+        Ok(error)
+    }
+
+    fn write_quantised<T: Quantised>(
+        &self,
+        (scratch, level, column): (&'static Scratch<T>, usize, [usize; 2]),
+        data: &mut Array3<f32>,
+        scale_offset: (f64, f64),
+        error: &mut QuantisationError,
+    ) -> Result<()> {
+        let b = self.check_column(level, column, data.shape())?;
+        if !data.is_standard_layout() {
+            *data = data.as_standard_layout().to_owned();
+        }
+        let shape = [data.shape()[0], data.shape()[1], data.shape()[2]];
+        let Some(values) = data.as_slice_mut() else {
+            unreachable!("a column in standard layout is one slice")
+        };
+        self.write_converted(
+            scratch,
+            (level, column),
+            &shape,
+            |[x, y]: [usize; 2], z: usize, codes: &mut [T]| {
+                let start = (x * shape[1] + y) * shape[2] + z * b;
+                quantise_brick(&mut values[start..][..codes.len()], codes, scale_offset, error);
+            },
+        )
+    }
+
+    /// [`Volume::write_column`]'s shard, of a column of `shape`, converted into this thread's
+    /// buffer `scratch` brick after brick (each brick³ in C order, the fill value around the
+    /// data) by `convert([x, y], z, dst)`, which fills trace (x, y)'s part of brick z (`dst`:
+    /// brick values from its first sample), then encoded and written.
+    fn write_converted<T: ShardElement>(
+        &self,
+        scratch: &'static Scratch<T>,
+        (level, column): (usize, [usize; 2]),
+        shape: &[usize],
+        mut convert: impl FnMut([usize; 2], usize, &mut [T]),
     ) -> Result<()> {
         let b = self.levels[level].brick;
         let chunks = self.levels[level].shape[2].div_ceil(b);
         let n3 = b * b * b;
         with_scratch(scratch, n3 * chunks, |buf| {
-            for x in 0..data.shape()[0] {
-                for y in 0..data.shape()[1] {
-                    let trace = data.slice(s![x, y, ..]);
-                    for (z, segment) in trace.axis_chunks_iter(ndarray::Axis(0), b).enumerate() {
-                        let dst = &mut buf[z * n3 + (x * b + y) * b..][..segment.len()];
-                        for (d, &v) in dst.iter_mut().zip(segment.iter()) {
-                            *d = convert(v);
-                        }
+            for x in 0..shape[0] {
+                for y in 0..shape[1] {
+                    for z in 0..shape[2].div_ceil(b) {
+                        let len = b.min(shape[2] - z * b);
+                        convert([x, y], z, &mut buf[z * n3 + (x * b + y) * b..][..len]);
                     }
                 }
             }
@@ -884,10 +815,11 @@ impl Volume {
 
     /// Writes column (ci, cj) from f32 values already brick after brick (`bricks`: the
     /// column's bricks down the samples, each brick³ in C order, the canonical NaN outside the
-    /// volume and where invalid), in any encoding (quantised values are stored as
-    /// [`Encoding::round_trip`] would give them back). `visit(z, brick)` sees brick z's f32
-    /// values before they are encoded, while they are in cache, so that a caller can take
-    /// statistics or halve them without another pass over the column.
+    /// volume and where invalid), in any encoding. In a quantised volume each value is replaced
+    /// by the value it is stored as ([`Encoding::round_trip`]'s), and the quantisation error is
+    /// returned (nothing for f32). `visit(z, brick)` then sees brick z's values as stored while
+    /// they are in cache, so that a caller can take statistics or halve them without another
+    /// pass over the column.
     ///
     /// The shard is handed to the store's writer thread rather than written before this
     /// returns: reads of the store wait for it, [`Volume::flush`] waits for it and reports its
@@ -896,9 +828,9 @@ impl Volume {
         &self,
         level: usize,
         column: [usize; 2],
-        bricks: &[f32],
+        bricks: &mut [f32],
         mut visit: impl FnMut(usize, &[f32]),
-    ) -> Result<()> {
+    ) -> Result<QuantisationError> {
         let grid = *self.check_level(level)?;
         let b = grid.brick;
         let n3 = b * b * b;
@@ -910,44 +842,47 @@ impl Volume {
                 bricks.len()
             )));
         }
-        let mut each = bricks.chunks_exact(n3).enumerate();
+        let mut error = QuantisationError::default();
         match self.encoding {
             Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), true, |w| {
-                each.try_for_each(|(z, brick)| {
+                bricks.chunks_exact(n3).enumerate().try_for_each(|(z, brick)| {
                     visit(z, brick);
                     w.push(brick)
                 })
-            }),
-            Encoding::I16 { scale, offset } => {
-                self.store_quantised::<i16>(level, column, chunks, each, (scale, offset), visit)
-            }
-            Encoding::I8 { scale, offset } => {
-                self.store_quantised::<i8>(level, column, chunks, each, (scale, offset), visit)
-            }
+            })?,
+            Encoding::I16 { scale, offset } => self.store_quantised::<i16>(
+                (level, column, chunks),
+                bricks.chunks_exact_mut(n3).enumerate(),
+                (scale, offset),
+                (visit, &mut error),
+            )?,
+            Encoding::I8 { scale, offset } => self.store_quantised::<i8>(
+                (level, column, chunks),
+                bricks.chunks_exact_mut(n3).enumerate(),
+                (scale, offset),
+                (visit, &mut error),
+            )?,
         }
+        Ok(error)
     }
 
-    /// [`Volume::write_shard`] for a quantised volume: each f32 brick is visited, then
-    /// quantised into the stored type.
+    /// [`Volume::write_shard`] for a quantised volume: each f32 brick is quantised into the
+    /// stored type, replaced by the values it reads back as, and visited.
     fn store_quantised<'a, T: Quantised>(
         &self,
-        level: usize,
-        column: [usize; 2],
-        chunks: usize,
-        bricks: impl Iterator<Item = (usize, &'a [f32])>,
-        (scale, offset): (f64, f64),
-        mut visit: impl FnMut(usize, &[f32]),
+        (level, column, chunks): (usize, [usize; 2], usize),
+        bricks: impl Iterator<Item = (usize, &'a mut [f32])>,
+        scale_offset: (f64, f64),
+        (mut visit, error): (impl FnMut(usize, &[f32]), &mut QuantisationError),
     ) -> Result<()> {
         let b = self.levels[level].brick;
         self.store_bricks::<T>(level, column, (chunks, b), true, |w| {
-            for (z, f) in bricks {
-                visit(z, f);
-                w.push_with(|dst: &mut [T]| {
-                    for (d, &v) in dst.iter_mut().zip(f) {
-                        *d = T::from_code(quantise(v, scale, offset, T::LIMIT));
-                    }
+            for (z, brick) in bricks {
+                w.push_with(|codes: &mut [T]| {
+                    quantise_brick(brick, codes, scale_offset, error);
                     Ok::<(), String>(())
                 })?;
+                visit(z, brick);
             }
             Ok(())
         })
@@ -1170,42 +1105,4 @@ fn tree_bytes(path: &Path) -> u64 {
                 .sum()
         })
         .unwrap_or(0)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::quantise;
-
-    /// The quantiser as it was written first, with f64::round.
-    fn by_round(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
-        ((v as f64 - offset) / scale).round().clamp(-limit, limit) as i32
-    }
-
-    #[test]
-    fn quantise_rounds_as_f64_round_does() {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        for limit in [127.0, 32767.0] {
-            for (scale, offset) in [(0.37, -1.5), (1e-3, 250.0), (3.0e4, 0.0)] {
-                for _ in 0..100_000 {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    // Beyond the range on both sides too.
-                    let u = (x >> 11) as f64 / (1u64 << 53) as f64 * 2.4 - 1.2;
-                    let v = (u * limit * scale + offset) as f32;
-                    assert_eq!(
-                        quantise(v, scale, offset, limit),
-                        by_round(v, scale, offset, limit),
-                        "{v} {scale} {offset}"
-                    );
-                }
-            }
-            // Exact halves round away from zero.
-            for k in -300..300 {
-                let v = k as f32 + 0.5;
-                assert_eq!(quantise(v, 1.0, 0.0, limit), by_round(v, 1.0, 0.0, limit));
-            }
-            assert_eq!(quantise(f32::NAN, 1.0, 0.0, limit), -(limit as i32) - 1);
-        }
-    }
 }

@@ -12,40 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use bricks::BrickError;
-
-/// Quantisation error against the f32 samples: max |error| and the sums for the RMS.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct QuantisationError {
-    pub max_abs: f64,
-    pub sum_sq: f64,
-    pub count: u64,
-}
-
-impl QuantisationError {
-    pub fn add(&mut self, original: f32, stored: f32) {
-        if !original.is_nan() {
-            let e = (original as f64 - stored as f64).abs();
-            self.max_abs = self.max_abs.max(e);
-            self.sum_sq += e * e;
-            self.count += 1;
-        }
-    }
-
-    pub fn merge(&mut self, o: &QuantisationError) {
-        self.max_abs = self.max_abs.max(o.max_abs);
-        self.sum_sq += o.sum_sq;
-        self.count += o.count;
-    }
-
-    pub fn rms(&self) -> f64 {
-        if self.count == 0 {
-            0.0
-        } else {
-            (self.sum_sq / self.count as f64).sqrt()
-        }
-    }
-}
+use bricks::{BrickError, QuantisationError};
 
 /// How far an ingest got.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]

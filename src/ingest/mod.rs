@@ -36,7 +36,8 @@ use crate::levels::{
     Histograms, Pyramid,
 };
 use columns::{columns_in_order, read_column};
-use journal::{Journal, QuantisationError};
+use bricks::QuantisationError;
+use journal::Journal;
 use pyramid::Progress;
 
 /// The name of the amplitude volume in the store.
@@ -355,15 +356,6 @@ impl Shared<'_> {
         reuse: Option<Vec<f32>>,
     ) -> Result<(ColumnResult, Vec<f32>), IngestError> {
         let mut data = read_column(self.file, self.geometry, self.grid, column, reuse)?;
-        let encoding = self.encoding;
-        let mut quant_error = QuantisationError::default();
-        if encoding != Encoding::F32 {
-            for v in data.voxels.iter_mut() {
-                let r = encoding.round_trip(*v);
-                quant_error.add(*v, r);
-                *v = r;
-            }
-        }
         // Each brick's statistics, histogram counts and half are taken while the store has it
         // in cache for encoding: one pass over the column instead of four.
         let b = self.grid.brick;
@@ -371,9 +363,10 @@ impl Shared<'_> {
         let mut stats = vec![BrickStats::EMPTY; self.grid.bricks()[2]];
         let mut halved = Array3::from_elem([b / 2, b / 2, depth / 2], f32::NAN);
         let extent = data.extent;
-        self.accumulators.with(|acc| {
+        // For a quantised volume they are taken over the values as stored.
+        let quant_error = self.accumulators.with(|acc| {
             self.volume
-                .write_shard(0, column, &data.voxels, |z, brick| {
+                .write_shard(0, column, &mut data.voxels, |z, brick| {
                     stats[z] = brick_stats_into(brick, b, z, extent, acc);
                     let h = b / 2;
                     halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
