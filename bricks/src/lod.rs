@@ -24,14 +24,7 @@ pub fn halve(src: ArrayView3<f32>) -> Array3<f32> {
                     let t = src.slice(s![x, y, ..]);
                     let t = t.as_slice().expect("standard layout");
                     let (pairs, odd) = t.split_at(c - c % 2);
-                    for (k, p) in pairs.chunks_exact(2).enumerate() {
-                        for &v in p {
-                            if !v.is_nan() {
-                                sum[k] += v as f64;
-                                count[k] += 1;
-                            }
-                        }
-                    }
+                    add_valid_pairs(pairs, &mut sum, &mut count);
                     if let Some(&v) = odd.first() {
                         if !v.is_nan() {
                             sum[oc - 1] += v as f64;
@@ -87,14 +80,7 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
             sum.iter_mut().for_each(|s| *s = 0.0);
             count.iter_mut().for_each(|c| *c = 0);
             for t in &t {
-                for (k, p) in t.chunks_exact(2).enumerate() {
-                    for &v in p {
-                        if !v.is_nan() {
-                            sum[k] += v as f64;
-                            count[k] += 1;
-                        }
-                    }
-                }
+                add_valid_pairs(t, &mut sum, &mut count);
             }
             for ((o, s), c) in o.iter_mut().zip(&sum).zip(&count) {
                 *o = if *c > 0 {
@@ -103,6 +89,20 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
                     f32::NAN
                 };
             }
+        }
+    }
+}
+
+/// Adds the valid values of each pair of `t` (t[2k], then t[2k + 1]) to `sum[k]` and counts
+/// them in `count[k]`. Branch-free, so that it vectorises: an invalid voxel adds +0.0, which
+/// leaves the sum's bits as skipping it would (a sum that starts at +0.0 is never −0.0).
+#[inline(always)]
+fn add_valid_pairs(t: &[f32], sum: &mut [f64], count: &mut [u32]) {
+    for ((p, s), c) in t.chunks_exact(2).zip(sum.iter_mut()).zip(count.iter_mut()) {
+        for &v in p {
+            let valid = !v.is_nan();
+            *s += if valid { v as f64 } else { 0.0 };
+            *c += u32::from(valid);
         }
     }
 }
