@@ -499,6 +499,34 @@ fn a_killed_ingest_is_refused_then_resumes_to_the_same_store() {
     );
 }
 
+/// A budget that fits two workers only if each writes its own shards (no queue for the writer
+/// thread) gets them, and the store holds the same values.
+#[test]
+fn a_tight_budget_writes_its_own_shards_and_stores_the_same_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let segy = synth(dir.path(), "t.sgy", "channel", "70,60,40", "ieee");
+    let queued = dir.path().join("queued.zarr");
+    let summary = ingest(&segy, &queued, &["--brick", "16", "--threads", "2"]);
+    assert_eq!(summary["write_behind"], true, "{summary}");
+    // Columns of 16 × 16 × 40 f32 (40 KiB): ten of them fit two workers at four columns each,
+    // and one at six.
+    let direct = dir.path().join("direct.zarr");
+    let summary = ingest(
+        &segy,
+        &direct,
+        &["--brick", "16", "--threads", "2", "--memory", "400KiB"],
+    );
+    assert_eq!(summary["write_behind"], false, "{summary}");
+    assert_eq!(summary["workers"], 2, "{summary}");
+    for k in 0..levels(&queued) {
+        same_bits(
+            level(&direct, k).as_slice().unwrap(),
+            level(&queued, k).as_slice().unwrap(),
+        )
+        .unwrap_or_else(|e| panic!("level {k}: {e}"));
+    }
+}
+
 #[test]
 fn a_corrupt_brick_in_an_ingested_store_is_named() {
     let dir = tempfile::tempdir().unwrap();

@@ -114,12 +114,28 @@ impl UnsyncedFilesystem {
     /// Writes `value` whole at `key`: into a temporary file renamed into place, its writeback
     /// started but not waited for.
     pub fn write_value(&self, key: &StoreKey, value: &[u8]) -> Result<(), StorageError> {
+        self.write_now(key, Source::Bytes(value))
+    }
+
+    /// [`Self::write_value`] from an aligned buffer's first `len` bytes, written with
+    /// `O_DIRECT` where the file system takes it (as [`Self::write_later`] does, but before this
+    /// returns, on the calling thread).
+    pub fn write_aligned(
+        &self,
+        key: &StoreKey,
+        buffer: &AlignedBuffer,
+        len: usize,
+    ) -> Result<(), StorageError> {
+        self.write_now(key, Source::Aligned(buffer, len))
+    }
+
+    fn write_now(&self, key: &StoreKey, source: Source<'_>) -> Result<(), StorageError> {
         self.wait_for(key)?;
         let path = self.base.join(key.as_str());
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)?;
         }
-        write_whole(&path, Source::Bytes(value))?;
+        write_whole(&path, source)?;
         Ok(())
     }
 }

@@ -140,7 +140,6 @@ pub(crate) fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
     }
 }
 
-
 /// Quantisation error against the f32 values: max |error| and the sums for the RMS, over the
 /// valid (non-NaN) values.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -252,7 +251,11 @@ fn lanes<T: Quantised>(
         // SAFETY: |x| ≤ LIMIT + 0.5 < 2^31, and x is not NaN.
         let q = unsafe { x.to_int_unchecked::<i32>() };
         let r = (q as f64 * scale + offset) as f32;
-        let e = if nan { 0.0 } else { (v[l] as f64 - r as f64).abs() };
+        let e = if nan {
+            0.0
+        } else {
+            (v[l] as f64 - r as f64).abs()
+        };
         c[l] = T::from_code(if nan { -(T::LIMIT as i32) - 1 } else { q });
         v[l] = if nan { f32::NAN } else { r };
         max[l] = if e > max[l] { e } else { max[l] };

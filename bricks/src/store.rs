@@ -18,6 +18,7 @@
 use std::cell::Cell;
 use std::num::NonZeroU64;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::fs::UnsyncedFilesystem as FilesystemStore;
@@ -39,8 +40,8 @@ use zarrs::storage::WritableStorageTraits;
 use crate::error::{BrickError, Result};
 use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
-use crate::quantise::{dequantise, quantise_brick, Quantised, QuantisationError};
 pub use crate::quantise::Encoding;
+use crate::quantise::{dequantise, quantise_brick, QuantisationError, Quantised};
 use crate::shard::{with_shard_encoder, ShardElement, ShardEncoder};
 
 /// A plain array to create: its node path, shape, chunk shape, dimension names, attributes.
@@ -411,6 +412,7 @@ impl Store {
             encoding,
             attributes: a.clone(),
             brick_codecs,
+            write_behind: AtomicBool::new(true),
         })
     }
 
@@ -602,6 +604,20 @@ pub struct Volume {
     /// The bricks' codecs (bytes → zstd → crc32c), to decode a brick's encoded bytes ourselves:
     /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
     brick_codecs: CodecChain,
+    /// Whether [`Volume::write_shard`] hands its shards to the writer thread (the default) or
+    /// writes them itself (see [`Volume::set_write_behind`]).
+    write_behind: AtomicBool,
+}
+
+/// How [`Volume::store_bricks`] writes a shard.
+#[derive(Clone, Copy)]
+enum ShardWrite {
+    /// Through the page cache, before returning.
+    Buffered,
+    /// With `O_DIRECT` where the file system takes it, before returning.
+    Direct,
+    /// Handed to the store's writer thread (see [`crate::writer`]).
+    Behind,
 }
 
 impl Volume {
@@ -672,7 +688,8 @@ impl Volume {
             ),
             Encoding::I16 { .. } | Encoding::I8 { .. } => {
                 let mut stored = data.to_owned();
-                self.write_column_stored(level, column, &mut stored).map(|_| ())
+                self.write_column_stored(level, column, &mut stored)
+                    .map(|_| ())
             }
         }
     }
@@ -741,7 +758,12 @@ impl Volume {
             &shape,
             |[x, y]: [usize; 2], z: usize, codes: &mut [T]| {
                 let start = (x * shape[1] + y) * shape[2] + z * b;
-                quantise_brick(&mut values[start..][..codes.len()], codes, scale_offset, error);
+                quantise_brick(
+                    &mut values[start..][..codes.len()],
+                    codes,
+                    scale_offset,
+                    error,
+                );
             },
         )
     }
@@ -769,21 +791,20 @@ impl Volume {
                     }
                 }
             }
-            self.store_bricks::<T>(level, column, (chunks, b), false, |w| {
+            self.store_bricks::<T>(level, column, (chunks, b), ShardWrite::Buffered, |w| {
                 buf.chunks_exact(n3).try_for_each(|brick| w.push(brick))
             })
         })
     }
 
-    /// Encodes and writes one column's shard, its bricks pushed by `push`; a shard with no
-    /// stored brick is removed rather than written. `later`: handed to the store's writer
-    /// thread (see [`crate::writer`]) instead of written before this returns.
+    /// Encodes and writes one column's shard, its bricks pushed by `push`, as `how` says; a
+    /// shard with no stored brick is removed rather than written.
     fn store_bricks<T: ShardElement>(
         &self,
         level: usize,
         column: [usize; 2],
         (chunks, b): (usize, usize),
-        later: bool,
+        how: ShardWrite,
         push: impl FnOnce(&mut ShardEncoder<'_, T>) -> std::result::Result<(), String>,
     ) -> Result<()> {
         let index = [column[0] as u64, column[1] as u64, 0];
@@ -795,11 +816,13 @@ impl Volume {
         let written = with_shard_encoder(chunks, b * b * b, self.zstd_level, |w| {
             push(w)?;
             w.finish(|buffer, len| {
-                let done = if later {
-                    let full = std::mem::replace(buffer, crate::writer::spare_buffer());
-                    self.storage.write_later(&key, full, len)
-                } else {
-                    self.storage.write_value(&key, &buffer.bytes()[..len])
+                let done = match how {
+                    ShardWrite::Buffered => self.storage.write_value(&key, &buffer.bytes()[..len]),
+                    ShardWrite::Direct => self.storage.write_aligned(&key, buffer, len),
+                    ShardWrite::Behind => {
+                        let full = std::mem::replace(buffer, crate::writer::spare_buffer());
+                        self.storage.write_later(&key, full, len)
+                    }
                 };
                 done.map_err(|e| e.to_string())
             })
@@ -813,6 +836,22 @@ impl Volume {
         Ok(())
     }
 
+    /// Whether [`Volume::write_shard`] hands its shards to the store's writer thread (`true`,
+    /// the default: the caller goes on while the disk writes, and up to three shards wait in
+    /// memory) or writes each itself with `O_DIRECT` before returning (`false`: no shard waits,
+    /// for callers whose memory budget is tight).
+    pub fn set_write_behind(&self, on: bool) {
+        self.write_behind.store(on, Ordering::Relaxed);
+    }
+
+    fn shard_write(&self) -> ShardWrite {
+        if self.write_behind.load(Ordering::Relaxed) {
+            ShardWrite::Behind
+        } else {
+            ShardWrite::Direct
+        }
+    }
+
     /// Writes column (ci, cj) from f32 values already brick after brick (`bricks`: the
     /// column's bricks down the samples, each brick³ in C order, the canonical NaN outside the
     /// volume and where invalid), in any encoding. In a quantised volume each value is replaced
@@ -822,8 +861,9 @@ impl Volume {
     /// pass over the column.
     ///
     /// The shard is handed to the store's writer thread rather than written before this
-    /// returns: reads of the store wait for it, [`Volume::flush`] waits for it and reports its
-    /// error, and so do [`Store::mark_complete`] and [`Store::sync_volume`].
+    /// returns (unless [`Volume::set_write_behind`] says otherwise): reads of the store wait
+    /// for it, [`Volume::flush`] waits for it and reports its error, and so do
+    /// [`Store::mark_complete`] and [`Store::sync_volume`].
     pub fn write_shard(
         &self,
         level: usize,
@@ -844,12 +884,17 @@ impl Volume {
         }
         let mut error = QuantisationError::default();
         match self.encoding {
-            Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), true, |w| {
-                bricks.chunks_exact(n3).enumerate().try_for_each(|(z, brick)| {
-                    visit(z, brick);
-                    w.push(brick)
-                })
-            })?,
+            Encoding::F32 => {
+                self.store_bricks::<f32>(level, column, (chunks, b), self.shard_write(), |w| {
+                    bricks
+                        .chunks_exact(n3)
+                        .enumerate()
+                        .try_for_each(|(z, brick)| {
+                            visit(z, brick);
+                            w.push(brick)
+                        })
+                })?
+            }
             Encoding::I16 { scale, offset } => self.store_quantised::<i16>(
                 (level, column, chunks),
                 bricks.chunks_exact_mut(n3).enumerate(),
@@ -876,7 +921,7 @@ impl Volume {
         (mut visit, error): (impl FnMut(usize, &[f32]), &mut QuantisationError),
     ) -> Result<()> {
         let b = self.levels[level].brick;
-        self.store_bricks::<T>(level, column, (chunks, b), true, |w| {
+        self.store_bricks::<T>(level, column, (chunks, b), self.shard_write(), |w| {
             for (z, brick) in bricks {
                 w.push_with(|codes: &mut [T]| {
                     quantise_brick(brick, codes, scale_offset, error);

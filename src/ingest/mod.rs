@@ -35,8 +35,8 @@ use crate::levels::{
     brick_stats_into, cascade, column_stats, stats_grid, write_statistics, write_trace_mask,
     Histograms, Pyramid,
 };
-use columns::{columns_in_order, read_column};
 use bricks::QuantisationError;
+use columns::{columns_in_order, read_column};
 use journal::Journal;
 use pyramid::Progress;
 
@@ -117,6 +117,11 @@ pub struct IngestSummary {
     pub quantisation: Option<QuantisationError>,
     pub resumed_at_column: Option<usize>,
     pub columns: usize,
+    /// Columns in flight at once (what `--memory` and the threads allow).
+    pub workers: usize,
+    /// Whether level-0 shards went to the store's writer thread (`false`: each worker wrote
+    /// its own, so that more workers fit the budget).
+    pub write_behind: bool,
 }
 
 /// Ingests `segy` into a new store at `out` (or resumes it). `progress` receives bytes of SEG-Y
@@ -185,8 +190,19 @@ pub fn ingest(
     // and the pages the kernel maps around them, its half and its share of the coarse columns
     // waiting in the pyramid): the number of workers, each holding one column at a time, is what
     // the budget allows, at most one per thread.
-    let budget_workers = ((options.memory / (6 * column_bytes).max(1)) as usize)
-        .clamp(1, rayon::current_num_threads());
+    //
+    // Shards a worker writes itself, with no queue behind it, leave about four per column
+    // (measured on 1 GB at --memory 256MiB: peak RSS 112 MB with one such worker, 192 MB with
+    // two, against 137 and 248 MB with the queue). When the budget allows more workers that
+    // way than with the queue, they write their own shards: a tight budget buys a second core's
+    // work with the disk's time on the worker's.
+    let threads = rayon::current_num_threads();
+    let workers_for = |per_column: u64| {
+        ((options.memory / (per_column * column_bytes).max(1)) as usize).clamp(1, threads)
+    };
+    let (behind, direct) = (workers_for(6), workers_for(4));
+    let budget_workers = behind.max(direct);
+    volume.set_write_behind(behind >= direct);
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok());
@@ -270,6 +286,8 @@ pub fn ingest(
         quantisation: (encoding != Encoding::F32).then_some(quant_error),
         resumed_at_column: options.resume.then_some(done),
         columns: order.len(),
+        workers,
+        write_behind: behind >= direct,
     })
 }
 
