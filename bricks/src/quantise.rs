@@ -101,15 +101,22 @@ impl Encoding {
     }
 }
 
-/// NaN → the invalid code; values clamp to the range.
+/// NaN → the invalid code; values clamp to the range. Branch-free, so that
+/// [`quantise_brick`]'s loop over it vectorises: a NaN is rounded as 0, then given the code.
+#[inline(always)]
 fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
-    if v.is_nan() {
-        return -(limit as i32) - 1;
-    }
+    let nan = v.is_nan();
     let x = ((v as f64 - offset) / scale).clamp(-limit, limit);
     // Rounding half away from zero, as f64::round, without its libm call (measured: a quarter
     // of a quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
-    (x + 0.5f64.copysign(x)) as i32
+    let x = if nan { 0.0 } else { x + 0.5f64.copysign(x) };
+    // SAFETY: |x| ≤ limit + 0.5 < 2^31, and x is not NaN.
+    let q = unsafe { x.to_int_unchecked::<i32>() };
+    if nan {
+        -(limit as i32) - 1
+    } else {
+        q
+    }
 }
 
 /// A quantised element type: its largest code (the smallest, −LIMIT − 1, marks invalid).
@@ -132,6 +139,7 @@ impl Quantised for i8 {
     }
 }
 
+#[inline(always)]
 pub(crate) fn dequantise(q: i64, invalid: i64, scale: f64, offset: f64) -> f32 {
     if q == invalid {
         f32::NAN
@@ -235,8 +243,7 @@ fn quantise_brick_portable<T: Quantised>(
     }
 }
 
-/// [`quantise_brick`] on up to four values, lane `l` into the sums' lane `l`. Branch-free, so
-/// that it vectorises: a NaN is quantised as 0, then given the invalid code.
+/// [`quantise_brick`] on up to four values, lane `l` into the sums' lane `l`.
 #[inline(always)]
 fn lanes<T: Quantised>(
     v: &mut [f32],
@@ -244,23 +251,21 @@ fn lanes<T: Quantised>(
     (scale, offset): (f64, f64),
     (max, sum_sq, count): (&mut [f64; 4], &mut [f64; 4], &mut [u64; 4]),
 ) {
+    let invalid = -(T::LIMIT as i64) - 1;
     for l in 0..v.len().min(4) {
-        let nan = v[l].is_nan();
-        let x = ((v[l] as f64 - offset) / scale).clamp(-T::LIMIT, T::LIMIT);
-        let x = if nan { 0.0 } else { x + 0.5f64.copysign(x) };
-        // SAFETY: |x| ≤ LIMIT + 0.5 < 2^31, and x is not NaN.
-        let q = unsafe { x.to_int_unchecked::<i32>() };
-        let r = (q as f64 * scale + offset) as f32;
-        let e = if nan {
-            0.0
-        } else {
+        let q = quantise(v[l], scale, offset, T::LIMIT);
+        let r = dequantise(q as i64, invalid, scale, offset);
+        let valid = !v[l].is_nan();
+        let e = if valid {
             (v[l] as f64 - r as f64).abs()
+        } else {
+            0.0
         };
-        c[l] = T::from_code(if nan { -(T::LIMIT as i32) - 1 } else { q });
-        v[l] = if nan { f32::NAN } else { r };
+        c[l] = T::from_code(q);
+        v[l] = r;
         max[l] = if e > max[l] { e } else { max[l] };
         sum_sq[l] += e * e;
-        count[l] += u64::from(!nan);
+        count[l] += u64::from(valid);
     }
 }
 

@@ -18,7 +18,6 @@
 use std::cell::Cell;
 use std::num::NonZeroU64;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::fs::UnsyncedFilesystem as FilesystemStore;
@@ -412,7 +411,6 @@ impl Store {
             encoding,
             attributes: a.clone(),
             brick_codecs,
-            write_behind: AtomicBool::new(true),
         })
     }
 
@@ -604,9 +602,6 @@ pub struct Volume {
     /// The bricks' codecs (bytes → zstd → crc32c), to decode a brick's encoded bytes ourselves:
     /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
     brick_codecs: CodecChain,
-    /// Whether [`Volume::write_shard`] hands its shards to the writer thread (the default) or
-    /// writes them itself (see [`Volume::set_write_behind`]).
-    write_behind: AtomicBool,
 }
 
 /// How [`Volume::store_bricks`] writes a shard.
@@ -836,22 +831,6 @@ impl Volume {
         Ok(())
     }
 
-    /// Whether [`Volume::write_shard`] hands its shards to the store's writer thread (`true`,
-    /// the default: the caller goes on while the disk writes, and up to three shards wait in
-    /// memory) or writes each itself with `O_DIRECT` before returning (`false`: no shard waits,
-    /// for callers whose memory budget is tight).
-    pub fn set_write_behind(&self, on: bool) {
-        self.write_behind.store(on, Ordering::Relaxed);
-    }
-
-    fn shard_write(&self) -> ShardWrite {
-        if self.write_behind.load(Ordering::Relaxed) {
-            ShardWrite::Behind
-        } else {
-            ShardWrite::Direct
-        }
-    }
-
     /// Writes column (ci, cj) from f32 values already brick after brick (`bricks`: the
     /// column's bricks down the samples, each brick³ in C order, the canonical NaN outside the
     /// volume and where invalid), in any encoding. In a quantised volume each value is replaced
@@ -860,15 +839,17 @@ impl Volume {
     /// they are in cache, so that a caller can take statistics or halve them without another
     /// pass over the column.
     ///
-    /// The shard is handed to the store's writer thread rather than written before this
-    /// returns (unless [`Volume::set_write_behind`] says otherwise): reads of the store wait
-    /// for it, [`Volume::flush`] waits for it and reports its error, and so do
-    /// [`Store::mark_complete`] and [`Store::sync_volume`].
+    /// `write_behind`: the shard is handed to the store's writer thread rather than written
+    /// before this returns, so that the caller goes on while the disk writes (up to three
+    /// shards wait in memory): reads of the store wait for it, [`Volume::flush`] waits for it
+    /// and reports its error, and so do [`Store::mark_complete`] and [`Store::sync_volume`].
+    /// Otherwise the caller writes it (`O_DIRECT` where the file system takes it) and nothing
+    /// waits, for callers whose memory budget is tight.
     pub fn write_shard(
         &self,
-        level: usize,
-        column: [usize; 2],
+        (level, column): (usize, [usize; 2]),
         bricks: &mut [f32],
+        write_behind: bool,
         mut visit: impl FnMut(usize, &[f32]),
     ) -> Result<QuantisationError> {
         let grid = *self.check_level(level)?;
@@ -882,27 +863,30 @@ impl Volume {
                 bricks.len()
             )));
         }
+        let how = if write_behind {
+            ShardWrite::Behind
+        } else {
+            ShardWrite::Direct
+        };
         let mut error = QuantisationError::default();
         match self.encoding {
-            Encoding::F32 => {
-                self.store_bricks::<f32>(level, column, (chunks, b), self.shard_write(), |w| {
-                    bricks
-                        .chunks_exact(n3)
-                        .enumerate()
-                        .try_for_each(|(z, brick)| {
-                            visit(z, brick);
-                            w.push(brick)
-                        })
-                })?
-            }
+            Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), how, |w| {
+                bricks
+                    .chunks_exact(n3)
+                    .enumerate()
+                    .try_for_each(|(z, brick)| {
+                        visit(z, brick);
+                        w.push(brick)
+                    })
+            })?,
             Encoding::I16 { scale, offset } => self.store_quantised::<i16>(
-                (level, column, chunks),
+                (level, column, chunks, how),
                 bricks.chunks_exact_mut(n3).enumerate(),
                 (scale, offset),
                 (visit, &mut error),
             )?,
             Encoding::I8 { scale, offset } => self.store_quantised::<i8>(
-                (level, column, chunks),
+                (level, column, chunks, how),
                 bricks.chunks_exact_mut(n3).enumerate(),
                 (scale, offset),
                 (visit, &mut error),
@@ -915,13 +899,13 @@ impl Volume {
     /// stored type, replaced by the values it reads back as, and visited.
     fn store_quantised<'a, T: Quantised>(
         &self,
-        (level, column, chunks): (usize, [usize; 2], usize),
+        (level, column, chunks, how): (usize, [usize; 2], usize, ShardWrite),
         bricks: impl Iterator<Item = (usize, &'a mut [f32])>,
         scale_offset: (f64, f64),
         (mut visit, error): (impl FnMut(usize, &[f32]), &mut QuantisationError),
     ) -> Result<()> {
         let b = self.levels[level].brick;
-        self.store_bricks::<T>(level, column, (chunks, b), self.shard_write(), |w| {
+        self.store_bricks::<T>(level, column, (chunks, b), how, |w| {
             for (z, brick) in bricks {
                 w.push_with(|codes: &mut [T]| {
                     quantise_brick(brick, codes, scale_offset, error);

@@ -192,17 +192,17 @@ pub fn ingest(
     // the budget allows, at most one per thread.
     //
     // Shards a worker writes itself, with no queue behind it, leave about four per column
-    // (measured on 1 GB at --memory 256MiB: peak RSS 112 MB with one such worker, 192 MB with
-    // two, against 137 and 248 MB with the queue). When the budget allows more workers that
-    // way than with the queue, they write their own shards: a tight budget buys a second core's
-    // work with the disk's time on the worker's.
+    // (measured on 1 GB at --memory 256MiB: peak RSS 193 MB with two such workers, against
+    // 248 MB for two and 137 MB for one with the queue). When the budget allows more workers
+    // that way than with the queue, they write their own shards: a tight budget buys a second
+    // core's work with the disk's time on the worker's.
     let threads = rayon::current_num_threads();
     let workers_for = |per_column: u64| {
         ((options.memory / (per_column * column_bytes).max(1)) as usize).clamp(1, threads)
     };
     let (behind, direct) = (workers_for(6), workers_for(4));
     let budget_workers = behind.max(direct);
-    volume.set_write_behind(behind >= direct);
+    let write_behind = behind >= direct;
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok());
@@ -222,6 +222,7 @@ pub fn ingest(
         volume: &volume,
         headers: &headers,
         encoding,
+        write_behind,
         accumulators: &accumulators,
         pyramid: Mutex::new(pyramid),
         failure: Mutex::new(None),
@@ -287,7 +288,7 @@ pub fn ingest(
         resumed_at_column: options.resume.then_some(done),
         columns: order.len(),
         workers,
-        write_behind: behind >= direct,
+        write_behind,
     })
 }
 
@@ -306,6 +307,8 @@ struct Shared<'a> {
     volume: &'a Volume,
     headers: &'a bricks::PlainArray,
     encoding: Encoding,
+    /// Whether level-0 shards go to the store's writer thread ([`Volume::write_shard`]).
+    write_behind: bool,
     accumulators: &'a Histograms,
     pyramid: Mutex<Pyramid>,
     /// The first error; workers stop taking columns once it is set.
@@ -383,12 +386,16 @@ impl Shared<'_> {
         let extent = data.extent;
         // For a quantised volume they are taken over the values as stored.
         let quant_error = self.accumulators.with(|acc| {
-            self.volume
-                .write_shard(0, column, &mut data.voxels, |z, brick| {
+            self.volume.write_shard(
+                (0, column),
+                &mut data.voxels,
+                self.write_behind,
+                |z, brick| {
                     stats[z] = brick_stats_into(brick, b, z, extent, acc);
                     let h = b / 2;
                     halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
-                })
+                },
+            )
         })?;
         if data.traces > 0 {
             self.headers.store_chunk(
