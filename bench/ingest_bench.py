@@ -40,15 +40,16 @@ VENV_BIN = os.path.dirname(PY)
 # taken for an option. OPTIONAL variants may be rejected by the CLI; their row
 # then says so and the section does not count it as a failure.
 VARIANTS = [
-    ("z1", "none, zstd 1", ["--quantize", "none", "--zstd-level=1"]),
-    ("z3", "none, zstd 3", ["--quantize", "none", "--zstd-level=3"]),
-    ("zm3", "none, zstd -3", ["--quantize", "none", "--zstd-level=-3"]),
-    ("i16", "i16, zstd 1", ["--quantize", "i16", "--zstd-level=1"]),
-    ("i8", "i8, zstd 1", ["--quantize", "i8", "--zstd-level=1"]),
-    ("m256", "none, zstd 1, --memory 256MiB",
-     ["--quantize", "none", "--zstd-level=1", "--memory", "256MiB"]),
+    ("dflt", "defaults: none, shuffle, zstd -200", ["--quantize", "none"]),
+    ("z1", "none, shuffle, zstd 1", ["--quantize", "none", "--zstd-level=1"]),
+    ("z3", "none, shuffle, zstd 3", ["--quantize", "none", "--zstd-level=3"]),
+    ("z1n", "none, no shuffle, zstd 1 (the earlier default)",
+     ["--quantize", "none", "--no-shuffle", "--zstd-level=1"]),
+    ("i16", "i16, shuffle, zstd -200", ["--quantize", "i16"]),
+    ("i8", "i8, zstd -200", ["--quantize", "i8"]),
+    ("m256", "defaults, --memory 256MiB", ["--quantize", "none", "--memory", "256MiB"]),
 ]
-OPTIONAL = {"zm3"}
+OPTIONAL = set()
 BRICK = "64"  # brick edge for seisocc and OpenVDS alike
 UNITS = {"B": 1, "KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40,
          "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12}
@@ -233,20 +234,20 @@ def goals(results, budget_text, budget):
 
     for r in results:
         f, rows = r["label"], r["rows"]
-        vds, z1, m256 = rows["vds"], rows["z1"], rows["m256"]
+        vds, z1, m256 = rows["vds"], rows["dflt"], rows["m256"]
         if "error" in vds or "error" in z1 or not (vds["bytes"] and z1["bytes"]):
-            add(None, f"{f}: seisocc (none, level 1) ≥ 2× OpenVDS SEGYImport throughput "
+            add(None, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput "
                       "and output smaller: a tool failed")
         else:
             ratio = vds["median"] / z1["median"]
-            add(ratio >= 2, f"{f}: seisocc (none, level 1) ≥ 2× OpenVDS SEGYImport throughput: "
+            add(ratio >= 2, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput: "
                             f"{mbps(r['size'], z1):.0f} vs {mbps(r['size'], vds):.0f} MB/s, "
                             f"{ratio:.2f}×")
             lossless = [(rows[k]["bytes"], lab) for k, lab, ex in VARIANTS
                         if "none" in ex and "error" not in rows[k] and rows[k]["bytes"]]
             best = min(lossless) if lossless else None
             add(z1["bytes"] < vds["bytes"],
-                f"{f}: seisocc output smaller than OpenVDS's: {z1['bytes'] / 1e6:.1f} vs "
+                f"{f}: seisocc (defaults) output smaller than OpenVDS's: {z1['bytes'] / 1e6:.1f} vs "
                 f"{vds['bytes'] / 1e6:.1f} MB ({z1['bytes'] / vds['bytes']:.3f}×; smallest "
                 f"lossless seisocc: {best[1]}, {best[0] / 1e6:.1f} MB)")
         for t, text, limit in ((m256, "--memory 256MiB", parse_size("256MiB")),

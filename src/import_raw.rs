@@ -13,7 +13,7 @@ use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{halve, BrickError, BrickGrid, BrickStats, Encoding, Store, VolumeSpec};
+use bricks::{halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, Store, VolumeSpec};
 
 use crate::levels::{
     cascade, column_stats, columns_in_order, stats_grid, write_statistics, write_trace_mask,
@@ -84,7 +84,8 @@ pub struct RawImport {
     /// Voxel spacing (inline, crossline, sample) where there is no sidecar geometry.
     pub spacing: [f64; 3],
     pub brick: usize,
-    pub zstd_level: i32,
+    /// The bricks' byte shuffle and zstd level.
+    pub codec: BrickCodec,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -249,7 +250,7 @@ pub fn import_raw(
         name: crate::ingest::AMPLITUDE.into(),
         grid,
         encoding: Encoding::F32,
-        zstd_level: job.zstd_level,
+        codec: job.codec,
         attributes: Map::new(),
     })?;
 

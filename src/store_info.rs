@@ -29,6 +29,8 @@ pub struct VolumeReport {
     pub name: String,
     pub brick: usize,
     pub encoding: Value,
+    /// The bricks' byte shuffle and zstd level.
+    pub codec: bricks::BrickCodec,
     pub levels: Vec<LevelReport>,
     pub statistics: Value,
 }
@@ -98,6 +100,7 @@ pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
                 .get("encoding")
                 .cloned()
                 .unwrap_or(Value::Null),
+            codec: volume.codec(),
             levels,
             statistics: histogram_attrs
                 .get("statistics")
@@ -156,10 +159,12 @@ impl StoreReport {
         for a in &self.arrays {
             let _ = writeln!(
                 s,
-                "\nArray {} ({}, bricks of {}³)",
+                "\nArray {} ({}, bricks of {}³, {}zstd level {})",
                 a.name,
                 a.encoding["type"].as_str().unwrap_or("?"),
-                a.brick
+                a.brick,
+                if a.codec.shuffle { "byte shuffle, " } else { "" },
+                a.codec.zstd_level
             );
             for l in &a.levels {
                 let _ = writeln!(

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use ndarray::{s, Array3};
 use serde_json::Value;
 
-use bricks::Store;
+use bricks::{BrickCodec, Store};
 use seisocc::occlusion::volume::{mask_at_level, run, stored_range, Job};
 use seisocc::occlusion::{
     occlusion_of, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation, Params,
@@ -87,7 +87,7 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
         memory,
         device: seisocc::occlusion::volume::Device::Cpu,
         vram: None,
-        zstd_level: 1,
+        codec: BrickCodec::default(),
         overwrite: true,
     }
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use ndarray::{s, Array3};
 use serde_json::{json, Map, Value};
 
-use bricks::{BrickGrid, Encoding, Store, VolumeSpec};
+use bricks::{BrickCodec, BrickGrid, Encoding, Store, VolumeSpec};
 use seisocc::region::VoxelRegion;
 use seisocc::spectrum::{self, render, Spectrum, SpectrumError, SpectrumOptions};
 
@@ -124,7 +124,7 @@ fn build_with(
             name: "amplitude".into(),
             grid,
             encoding: Encoding::F32,
-            zstd_level: 1,
+            codec: BrickCodec::default(),
             attributes: Map::new(),
         })
         .unwrap();
@@ -157,7 +157,7 @@ fn build_with(
                 name: "occlusion".into(),
                 grid,
                 encoding: Encoding::F32,
-                zstd_level: 1,
+                codec: BrickCodec::default(),
                 attributes: attrs,
             })
             .unwrap();

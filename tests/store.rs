@@ -1,6 +1,7 @@
 //! SEG-Y → brick store: values against segyio's cubes, read back by zarr-python and xarray, LODs
 //! against an f64 numpy reference, halos against numpy.pad, brick-size independence, missing
-//! traces, quantisation bounds, a killed and resumed ingest, and a corrupt brick.
+//! traces, quantisation bounds, a killed and resumed ingest, a corrupt brick, and the bricks'
+//! codecs (the byte shuffle and zstd level, read back by zarr-python).
 
 mod common;
 
@@ -550,4 +551,82 @@ fn a_corrupt_brick_in_an_ingested_store_is_named() {
         "{}",
         errors[0]
     );
+}
+
+/// The inner (brick) codecs of `store`'s amplitude level 0, from its metadata.
+fn brick_codecs(store: &Path) -> Vec<Value> {
+    let meta: Value = serde_json::from_slice(
+        &std::fs::read(store.join("amplitude/0/zarr.json")).unwrap(),
+    )
+    .unwrap();
+    meta["codecs"][0]["configuration"]["codecs"]
+        .as_array()
+        .unwrap()
+        .clone()
+}
+
+#[test]
+fn bricks_are_shuffled_by_default_and_every_codec_stores_the_same_values() {
+    let test = "bricks_are_shuffled_by_default_and_every_codec_stores_the_same_values";
+    let dir = tempfile::tempdir().unwrap();
+    let segy = synth(dir.path(), "s.sgy", "layers", "40,30,70", "ieee");
+    // (name, options, the shuffle's element size if any, zstd level).
+    let cases: [(&str, &[&str], Option<u64>, i64); 5] = [
+        ("default", &[], Some(4), -200),
+        ("plain", &["--no-shuffle", "--zstd-level", "1"], None, 1),
+        ("z3", &["--zstd-level", "3"], Some(4), 3),
+        ("i16", &["--quantize", "i16"], Some(2), -200),
+        ("i8", &["--quantize", "i8"], None, -200),
+    ];
+    let python = common::oracle_python(test, "zarr, xarray");
+    for (name, extra, element_size, zstd_level) in cases {
+        let store = dir.path().join(format!("{name}.zarr"));
+        let mut args = vec!["--brick", "16"];
+        args.extend_from_slice(extra);
+        ingest(&segy, &store, &args);
+        let codecs = brick_codecs(&store);
+        let names: Vec<&str> = codecs.iter().map(|c| c["name"].as_str().unwrap()).collect();
+        let mut want = vec!["bytes", "zstd", "crc32c"];
+        if element_size.is_some() {
+            want.insert(1, "numcodecs.shuffle");
+        }
+        assert_eq!(names, want, "{name}");
+        if let Some(size) = element_size {
+            assert_eq!(codecs[1]["configuration"]["elementsize"], size, "{name}");
+        }
+        let zstd = codecs.iter().find(|c| c["name"] == "zstd").unwrap();
+        assert_eq!(zstd["configuration"]["level"], zstd_level, "{name}");
+        let info = seisocc(&["info".as_ref(), store.as_os_str(), "--json".as_ref()]);
+        let info: Value = serde_json::from_slice(&info.stdout).unwrap();
+        let codec = &info["arrays"][0]["codec"];
+        assert_eq!(codec["shuffle"], element_size.is_some(), "{name}: {codec}");
+        assert_eq!(codec["zstd_level"], zstd_level, "{name}: {codec}");
+        // Lossless codecs store the default's values at every level.
+        if !name.starts_with('i') && name != "default" {
+            let default = dir.path().join("default.zarr");
+            for k in 0..levels(&default) {
+                same_bits(
+                    level(&store, k).as_slice().unwrap(),
+                    level(&default, k).as_slice().unwrap(),
+                )
+                .unwrap_or_else(|e| panic!("{name} level {k}: {e}"));
+            }
+        }
+        // zarr-python decodes the shuffled i16 bricks (and the others) to what seisocc reads.
+        if let Some(python) = &python {
+            let out = dir.path().join(format!("z-{name}"));
+            common::run_oracle(
+                python,
+                "store_check.py",
+                &["zarr".as_ref(), store.as_os_str(), out.as_os_str()],
+            );
+            for k in 0..levels(&store) {
+                same_bits(
+                    &common::read_f32(&out.join(format!("level{k}.f32"))),
+                    level(&store, k).as_slice().unwrap(),
+                )
+                .unwrap_or_else(|e| panic!("{name} level {k}: zarr-python vs seisocc: {e}"));
+            }
+        }
+    }
 }

@@ -8,6 +8,7 @@
 //! - [`cache`]: a thread-safe LRU brick cache with a byte budget and I/O counters;
 //! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
 //! - [`shard`]: encoding a column's shard (zstd bricks, crc32c, the shard index) for writing;
+//! - [`shuffle`]: the byte shuffle before zstd (`numcodecs.shuffle`);
 //! - [`writer`]: the writer thread that writes shards with `O_DIRECT`, and the queue each store
 //!   waits on;
 //! - [`error`]: the typed errors.
@@ -20,6 +21,7 @@ pub mod halo;
 pub mod lod;
 pub mod quantise;
 pub mod shard;
+pub mod shuffle;
 pub mod store;
 pub mod writer;
 
@@ -29,4 +31,5 @@ pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
 pub use lod::{halve, halve_brick, BrickStats};
 pub use quantise::QuantisationError;
+pub use shard::{BrickCodec, DEFAULT_ZSTD_LEVEL, ZSTD_LEVELS};
 pub use store::{Encoding, LevelSource, PlainArray, PlainSpec, Store, Volume, VolumeSpec};

@@ -72,6 +72,15 @@ impl Encoding {
         }
     }
 
+    /// The bytes of one stored value.
+    pub fn element_size(&self) -> usize {
+        match self {
+            Encoding::F32 => 4,
+            Encoding::I16 { .. } => 2,
+            Encoding::I8 { .. } => 1,
+        }
+    }
+
     pub(crate) fn describe(&self) -> Value {
         match *self {
             Encoding::F32 => json!({"type": "float32"}),

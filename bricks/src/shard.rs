@@ -1,6 +1,7 @@
 //! Encoding a column's shard here rather than through zarrs' sharding codec, into the same bytes
 //! layout the array's metadata declares (Zarr v3 `sharding_indexed`: inner chunks of brick³ with
-//! `bytes` (little endian) → `zstd` → `crc32c`, then an index of (offset, nbytes) u64 pairs in C
+//! `bytes` (little endian) → `numcodecs.shuffle` (where the volume has it, see [`crate::shuffle`])
+//! → `zstd` → `crc32c`, then an index of (offset, nbytes) u64 pairs in C
 //! order with its own `crc32c`, at the end; an inner chunk wholly the fill value is not stored and
 //! has the entry (u64::MAX, u64::MAX); a shard with no stored chunk is not written).
 //!
@@ -9,7 +10,13 @@
 //! zstd context per brick, and allocated each shard afresh. Here each thread keeps one zstd context
 //! and its buffers, a brick is compressed straight from the caller's memory into the shard
 //! (callers hold their columns brick after brick, so no brick is gathered), and the shard is
-//! written from the thread's buffer. Readers still decode through zarrs, and zarr-python reads
+//! written from the thread's buffer.
+//!
+//! zstd always Huffman-codes literals here, at its negative ("fast") levels too, where it would
+//! otherwise store them raw: on shuffled floats the sign-and-exponent plane is where a brick
+//! compresses, by its bytes' entropy rather than by matches, so a fast level with Huffman-coded
+//! literals keeps nearly all of level 1's compression at two to three times its speed (see
+//! [`crate::shuffle`] for the figures). Readers still decode through zarrs, and zarr-python reads
 //! the result (the store's oracle test), which is what keeps this honest.
 
 use std::cell::RefCell;
@@ -56,12 +63,39 @@ shard_element!(f32, f32::NAN, |v: f32| v.to_bits());
 shard_element!(i16, i16::MIN, |v: i16| v);
 shard_element!(i8, i8::MIN, |v: i8| v);
 
+/// The zstd level bricks are written at unless asked otherwise: a fast level, with literals
+/// Huffman-coded (see the module's docs), on shuffled bytes.
+pub const DEFAULT_ZSTD_LEVEL: i32 = -200;
+
+/// The range of zstd levels (zstd's own: `ZSTD_minCLevel()` to `ZSTD_maxCLevel()`).
+pub const ZSTD_LEVELS: std::ops::RangeInclusive<i32> = -(1 << 17)..=22;
+
+/// How a volume's bricks are encoded after their little-endian bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct BrickCodec {
+    /// Whether the bytes are shuffled by element (`numcodecs.shuffle`) before zstd; an element
+    /// of one byte is never shuffled.
+    pub shuffle: bool,
+    pub zstd_level: i32,
+}
+
+impl Default for BrickCodec {
+    fn default() -> Self {
+        BrickCodec {
+            shuffle: true,
+            zstd_level: DEFAULT_ZSTD_LEVEL,
+        }
+    }
+}
+
 /// A thread's encoder state: its zstd context (for one level at a time), a brick buffer (8-byte
-/// aligned, so that it can hold any element type) and the shard's bytes (grown, never shrunk).
+/// aligned, so that it can hold any element type), a brick's shuffled bytes and the shard's
+/// bytes (all grown, never shrunk).
 struct Encoder {
     level: i32,
     context: zstd::zstd_safe::CCtx<'static>,
     brick: Vec<u64>,
+    shuffled: Vec<u8>,
     out: AlignedBuffer,
 }
 
@@ -82,6 +116,8 @@ pub struct ShardEncoder<'e, T> {
 /// Where pushed bricks go: the zstd context and the shard's bytes so far, with its index.
 struct Sink<'e> {
     context: &'e mut zstd::zstd_safe::CCtx<'static>,
+    /// Where a brick's bytes are shuffled, when they are.
+    shuffled: Option<&'e mut Vec<u8>>,
     out: &'e mut AlignedBuffer,
     /// Each brick's compressed size bound (with its checksum).
     bound: usize,
@@ -91,30 +127,36 @@ struct Sink<'e> {
 }
 
 /// Runs `f` with this thread's encoder set up for a shard of `chunks` bricks of `brick_values`
-/// values each, compressed at `zstd_level`.
+/// values each, encoded by `codec`.
 pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
     chunks: usize,
     brick_values: usize,
-    zstd_level: i32,
+    codec: BrickCodec,
     f: impl FnOnce(&mut ShardEncoder<'_, T>) -> Result<R, E>,
 ) -> Result<R, E> {
+    use zstd::zstd_safe::{CParameter, ParamSwitch};
     ENCODER.with(|cell| {
         let mut slot = cell.borrow_mut();
-        if slot.as_ref().is_none_or(|e| e.level != zstd_level) {
+        if slot.as_ref().is_none_or(|e| e.level != codec.zstd_level) {
             let mut context = zstd::zstd_safe::CCtx::create();
             context
-                .set_parameter(zstd::zstd_safe::CParameter::CompressionLevel(zstd_level))
+                .set_parameter(CParameter::CompressionLevel(codec.zstd_level))
                 .map_err(|c| E::from(zstd_error("set the zstd level", c)))?;
+            context
+                .set_parameter(CParameter::LiteralCompressionMode(ParamSwitch::Enable))
+                .map_err(|c| E::from(zstd_error("enable literal compression", c)))?;
             *slot = Some(Encoder {
-                level: zstd_level,
+                level: codec.zstd_level,
                 context,
                 brick: Vec::new(),
+                shuffled: Vec::new(),
                 out: AlignedBuffer::default(),
             });
         }
         let Encoder {
             context,
             brick,
+            shuffled,
             out,
             ..
         } = slot.as_mut().expect("just set");
@@ -122,11 +164,16 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
         let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
         out.reserve(chunks * bound + chunks * 16 + 4);
         brick.resize(brick_bytes.div_ceil(8), 0);
+        let shuffle = codec.shuffle && std::mem::size_of::<T>() > 1;
+        if shuffle {
+            shuffled.resize(brick_bytes, 0);
+        }
         f(&mut ShardEncoder {
             brick,
             brick_values,
             sink: Sink {
                 context,
+                shuffled: shuffle.then_some(shuffled),
                 out,
                 bound,
                 index: Vec::with_capacity(chunks * 16 + 4),
@@ -187,10 +234,18 @@ impl Sink<'_> {
             self.index.extend_from_slice(&u64::MAX.to_le_bytes());
             return Ok(());
         }
+        let bytes = match &mut self.shuffled {
+            Some(shuffled) => {
+                let shuffled = &mut shuffled[..std::mem::size_of_val(values)];
+                crate::shuffle::shuffle(T::bytes(values), shuffled, std::mem::size_of::<T>());
+                &shuffled[..]
+            }
+            None => T::bytes(values),
+        };
         let (at, out) = (self.pos, self.out.bytes_mut());
         let n = self
             .context
-            .compress2(&mut out[at..at + self.bound - 4], T::bytes(values))
+            .compress2(&mut out[at..at + self.bound - 4], bytes)
             .map_err(|c| zstd_error("compress a brick", c))?;
         let crc = crc32c::crc32c(&out[at..at + n]);
         out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());

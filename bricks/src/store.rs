@@ -25,11 +25,11 @@ use ndarray::{s, Array3, ArrayView3};
 use serde_json::{json, Map, Value};
 use zarrs::array::builder::ArrayBuilderFillValue;
 use zarrs::array::codec::{
-    BytesCodec, Crc32cCodec, ShardingCodecBuilder, ShardingIndexLocation, ZstdCodec,
+    BytesCodec, Crc32cCodec, ShardingCodecBuilder, ShardingIndexLocation, ShuffleCodec, ZstdCodec,
 };
 use zarrs::array::{
     data_type, Array, ArrayBuilder, ArrayShardedReadableExt, ArrayShardedReadableExtCache,
-    ArrayToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element, ElementOwned,
+    ArrayToBytesCodecTraits, BytesToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element, ElementOwned,
     FromArrayBytes,
 };
 use zarrs::group::{Group, GroupBuilder};
@@ -41,7 +41,7 @@ use crate::grid::{valid_brick_size, BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
 pub use crate::quantise::Encoding;
 use crate::quantise::{dequantise, quantise_brick, QuantisationError, Quantised};
-use crate::shard::{with_shard_encoder, ShardElement, ShardEncoder};
+use crate::shard::{with_shard_encoder, BrickCodec, ShardElement, ShardEncoder};
 
 /// A plain array to create: its node path, shape, chunk shape, dimension names, attributes.
 pub struct PlainSpec<'a> {
@@ -75,7 +75,8 @@ pub struct VolumeSpec {
     /// Level 0's grid.
     pub grid: BrickGrid,
     pub encoding: Encoding,
-    pub zstd_level: i32,
+    /// The byte shuffle and zstd level of the bricks.
+    pub codec: BrickCodec,
     /// Extra group attributes (what produced the volume, with which parameters).
     pub attributes: Map<String, Value>,
 }
@@ -280,10 +281,7 @@ impl Store {
         builder_attrs.insert("brick".into(), json!(b));
         let sharding = ShardingCodecBuilder::new(nz([b, b, b]), &dtype)
             .array_to_bytes_codec(Arc::new(BytesCodec::little()))
-            .bytes_to_bytes_codecs(vec![
-                Arc::new(ZstdCodec::new(spec.zstd_level, false)),
-                Arc::new(Crc32cCodec::new()),
-            ])
+            .bytes_to_bytes_codecs(brick_bytes_codecs(spec.codec, spec.encoding.element_size()))
             .index_array_to_bytes_codec(Arc::new(BytesCodec::little()))
             .index_bytes_to_bytes_codecs(vec![Arc::new(Crc32cCodec::new())])
             .index_location(ShardingIndexLocation::End)
@@ -390,22 +388,24 @@ impl Store {
             .iter()
             .map(ArrayShardedReadableExtCache::new)
             .collect();
-        // The zstd level only matters for encoding; decoding reads any level.
+        let codec = arrays.first().map_or(
+            BrickCodec {
+                shuffle: false,
+                zstd_level: 1,
+            },
+            brick_codec_of,
+        );
         let brick_codecs = CodecChain::new(
             vec![],
             Arc::new(BytesCodec::little()),
-            vec![
-                Arc::new(ZstdCodec::new(1, false)),
-                Arc::new(Crc32cCodec::new()),
-            ],
+            brick_bytes_codecs(codec, encoding.element_size()),
         );
-        let zstd_level = arrays.first().map_or(1, zstd_level_of);
         Ok(Volume {
             path: self.path.clone(),
             name: name.into(),
             levels,
             storage: self.zarr.clone(),
-            zstd_level,
+            codec,
             arrays,
             caches,
             encoding,
@@ -594,12 +594,12 @@ pub struct Volume {
     arrays: Vec<Array<FilesystemStore>>,
     /// Where shards are written (see [`crate::shard`]).
     storage: Arc<FilesystemStore>,
-    /// The zstd level bricks are written with (from the arrays' metadata).
-    zstd_level: i32,
+    /// How bricks are encoded (from the arrays' metadata).
+    codec: BrickCodec,
     caches: Vec<ArrayShardedReadableExtCache>,
     encoding: Encoding,
     attributes: Map<String, Value>,
-    /// The bricks' codecs (bytes → zstd → crc32c), to decode a brick's encoded bytes ourselves:
+    /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes ourselves:
     /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
     brick_codecs: CodecChain,
 }
@@ -622,6 +622,11 @@ impl Volume {
 
     pub fn levels(&self) -> &[BrickGrid] {
         &self.levels
+    }
+
+    /// How the bricks are encoded: the byte shuffle and zstd level (from the metadata).
+    pub fn codec(&self) -> BrickCodec {
+        self.codec
     }
 
     pub fn encoding(&self) -> Encoding {
@@ -808,7 +813,7 @@ impl Volume {
             path: self.path.clone(),
             problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
         };
-        let written = with_shard_encoder(chunks, b * b * b, self.zstd_level, |w| {
+        let written = with_shard_encoder(chunks, b * b * b, self.codec, |w| {
             push(w)?;
             w.finish(|buffer, len| {
                 let done = match how {
@@ -1073,11 +1078,27 @@ impl BrickSource for LevelSource<'_> {
     }
 }
 
-/// The zstd level of a level array's bricks, from its metadata (`sharding_indexed`'s inner
-/// `zstd`); 1 if absent.
-fn zstd_level_of(array: &Array<FilesystemStore>) -> i32 {
+/// A brick's bytes-to-bytes codecs: the shuffle (where `codec` has it and elements are wider
+/// than a byte), zstd, crc32c.
+fn brick_bytes_codecs(
+    codec: BrickCodec,
+    element_size: usize,
+) -> Vec<Arc<dyn BytesToBytesCodecTraits>> {
+    let mut codecs: Vec<Arc<dyn BytesToBytesCodecTraits>> = Vec::new();
+    if codec.shuffle && element_size > 1 {
+        codecs.push(Arc::new(ShuffleCodec::new(element_size)));
+    }
+    codecs.push(Arc::new(ZstdCodec::new(codec.zstd_level, false)));
+    codecs.push(Arc::new(Crc32cCodec::new()));
+    codecs
+}
+
+/// How a level array's bricks are encoded, from its metadata (`sharding_indexed`'s inner
+/// codecs): shuffled where they name `numcodecs.shuffle`, at the inner `zstd`'s level (1 if
+/// absent).
+fn brick_codec_of(array: &Array<FilesystemStore>) -> BrickCodec {
     let meta = serde_json::to_value(array.metadata()).unwrap_or_default();
-    meta["codecs"]
+    let inner: Vec<&Value> = meta["codecs"]
         .as_array()
         .into_iter()
         .flatten()
@@ -1087,9 +1108,15 @@ fn zstd_level_of(array: &Array<FilesystemStore>) -> i32 {
                 .into_iter()
                 .flatten()
         })
-        .find(|c| c["name"] == "zstd")
-        .and_then(|c| c["configuration"]["level"].as_i64())
-        .map_or(1, |l| l as i32)
+        .collect();
+    BrickCodec {
+        shuffle: inner.iter().any(|c| c["name"] == "numcodecs.shuffle"),
+        zstd_level: inner
+            .iter()
+            .find(|c| c["name"] == "zstd")
+            .and_then(|c| c["configuration"]["level"].as_i64())
+            .map_or(1, |l| l as i32),
+    }
 }
 
 fn sync_file(path: &Path) -> Result<()> {

@@ -7,6 +7,7 @@ use serde_json::Map;
 
 use bricks::halo::InMemoryVolume;
 use bricks::{
+    BrickCodec,
     brick_with_halo, Boundary, BrickCache, BrickError, BrickGrid, CachedSource, Encoding, Store,
     VolumeSpec,
 };
@@ -27,7 +28,10 @@ fn write(store: &Store, name: &str, v: &Array3<f32>, encoding: Encoding) -> bric
         name: name.into(),
         grid: BrickGrid::new(shape, 16),
         encoding,
-        zstd_level: 1,
+        codec: BrickCodec {
+            shuffle: true,
+            zstd_level: 1,
+        },
         attributes: Map::new(),
     };
     let vol = store.create_volume(&spec).unwrap();
@@ -94,7 +98,11 @@ fn a_column_rewritten_empty_leaves_no_shard_and_levels_survive_reopening() {
         name: "a".into(),
         grid: BrickGrid::new([37, 29, 41], 16),
         encoding: Encoding::F32,
-        zstd_level: 19,
+        // Unshuffled, as stores written before the shuffle are.
+        codec: BrickCodec {
+            shuffle: false,
+            zstd_level: 19,
+        },
         attributes: Map::new(),
     };
     let vol = store.create_volume(&spec).unwrap();
@@ -105,9 +113,20 @@ fn a_column_rewritten_empty_leaves_no_shard_and_levels_survive_reopening() {
     // Reopened, the volume writes with the level its metadata names (19 compresses smaller than
     // 1 would), and a column rewritten without a valid voxel removes its shard.
     let again = store.volume("a").unwrap();
+    assert_eq!(again.codec(), spec.codec);
     again.write_column(0, [0, 0], col).unwrap();
     assert_eq!(std::fs::metadata(&shard).unwrap().len(), level19);
-    let one = write(&store, "b", &v, Encoding::F32);
+    let one = store
+        .create_volume(&VolumeSpec {
+            name: "b".into(),
+            codec: BrickCodec {
+                shuffle: false,
+                zstd_level: 1,
+            },
+            ..spec.clone()
+        })
+        .unwrap();
+    one.write_column(0, [0, 0], col).unwrap();
     let level1 = std::fs::metadata(path.join("b/0/c/0/0/0")).unwrap().len();
     assert!(level19 < level1, "{level19} vs {level1}");
     again

@@ -13,7 +13,7 @@ use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{BrickError, BrickStats, Encoding, Store, VolumeSpec};
+use bricks::{BrickCodec, BrickError, BrickStats, Encoding, Store, VolumeSpec};
 
 use crate::levels::{
     cascade, column_stats, columns_in_order, write_statistics, Histograms, Pyramid,
@@ -105,7 +105,7 @@ pub fn compute(
         name: name.into(),
         grid,
         encoding: Encoding::F32,
-        zstd_level: 1,
+        codec: BrickCodec::default(),
         attributes: attrs.clone(),
     })?;
     let columns = columns_in_order(&grid);

@@ -88,3 +88,27 @@ impl SegyReadArgs {
         }
     }
 }
+
+/// How bricks are compressed (every command that writes a volume).
+#[derive(Args, Clone)]
+pub struct CodecArgs {
+    /// zstd level of the bricks: negative levels are zstd's fast ones (literals stay
+    /// Huffman-coded); 1 to 22 search harder for repeats, which shuffled seismic floats have few
+    /// of: level 1 compresses at about half the default's speed for 0-3% smaller bricks.
+    #[arg(long, default_value_t = bricks::DEFAULT_ZSTD_LEVEL, allow_negative_numbers = true,
+          value_parser = clap::value_parser!(i32).range(*bricks::ZSTD_LEVELS.start() as i64..=*bricks::ZSTD_LEVELS.end() as i64))]
+    pub zstd_level: i32,
+    /// Do not byte-shuffle bricks before zstd (the `numcodecs.shuffle` codec): for readers
+    /// without it, at the cost of larger and slower-to-write float bricks.
+    #[arg(long)]
+    pub no_shuffle: bool,
+}
+
+impl CodecArgs {
+    pub fn codec(&self) -> bricks::BrickCodec {
+        bricks::BrickCodec {
+            shuffle: !self.no_shuffle,
+            zstd_level: self.zstd_level,
+        }
+    }
+}

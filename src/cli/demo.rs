@@ -111,7 +111,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         device: Device::Auto,
         vram: None,
         memory: 1 << 30,
-        zstd_level: 1,
+        codec: bricks::BrickCodec::default(),
         overwrite: true,
     };
     let occ = occlusion(&store, &job, &|_| {})?;

@@ -7,6 +7,7 @@ use clap::{Args, ValueEnum};
 
 use seisocc::import_raw::{import_raw, RawImport, RawType};
 
+use super::args::CodecArgs;
 use super::progress::count_bar;
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -48,9 +49,8 @@ pub struct ImportRawArgs {
     /// Brick size (a power of two, 16 to 256).
     #[arg(long, default_value_t = 64)]
     pub brick: usize,
-    /// zstd level.
-    #[arg(long, default_value_t = 1)]
-    pub zstd_level: i32,
+    #[command(flatten)]
+    pub codec: CodecArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -116,7 +116,7 @@ pub fn run(args: ImportRawArgs) -> Result<()> {
         },
         spacing: [args.spacing[0], args.spacing[1], args.spacing[2]],
         brick: args.brick,
-        zstd_level: args.zstd_level,
+        codec: args.codec.codec(),
     };
     let total = std::fs::metadata(&args.raw)
         .map(|m| m.len() / 4)

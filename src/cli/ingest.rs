@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 
 use seisocc::ingest::{ingest, IngestOptions, Quantize};
 
-use super::args::SegyReadArgs;
+use super::args::{CodecArgs, SegyReadArgs};
 use super::progress::bytes_bar;
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -34,9 +34,8 @@ pub struct IngestArgs {
     /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
     #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
     pub quantize: QuantizeArg,
-    /// zstd level of the bricks (1 is fast; up to 22).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(-7..=22))]
-    pub zstd_level: i32,
+    #[command(flatten)]
+    pub codec: CodecArgs,
     /// Memory budget for columns in flight (e.g. 512MiB, 4GiB).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
@@ -90,7 +89,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
             QuantizeArg::I16 => Quantize::I16,
             QuantizeArg::I8 => Quantize::I8,
         },
-        zstd_level: args.zstd_level,
+        codec: args.codec.codec(),
         memory: args.memory,
         resume: args.resume,
     };

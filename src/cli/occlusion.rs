@@ -9,6 +9,7 @@ use seisocc::occlusion::volume::{run as compute, Device, Job};
 use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::region::RegionSpec;
 
+use super::args::CodecArgs;
 use super::ingest::parse_size;
 use super::progress::count_bar;
 
@@ -121,9 +122,8 @@ pub struct OcclusionArgs {
     /// Memory budget (tiles in flight and the brick cache).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
-    /// zstd level of the output bricks.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i32).range(-7..=22))]
-    pub zstd_level: i32,
+    #[command(flatten)]
+    pub codec: CodecArgs,
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -237,7 +237,7 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             DeviceArg::Auto => Device::Auto,
         },
         vram: args.vram,
-        zstd_level: args.zstd_level,
+        codec: args.codec.codec(),
         overwrite: args.overwrite,
     })
 }

@@ -246,7 +246,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             },
             algorithm: Algorithm::Auto,
             memory: args.memory,
-            zstd_level: 1,
+            codec: bricks::BrickCodec::default(),
             overwrite: false,
             device: Device::Cpu,
             vram: None,

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, halve_brick, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume,
+    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume,
     VolumeSpec,
 };
 
@@ -59,7 +59,8 @@ pub struct IngestOptions {
     pub geometry: GeometryOptions,
     pub brick: usize,
     pub quantize: Quantize,
-    pub zstd_level: i32,
+    /// The bricks' byte shuffle and zstd level.
+    pub codec: BrickCodec,
     /// Memory budget in bytes for columns in flight.
     pub memory: u64,
     pub resume: bool,
@@ -72,7 +73,7 @@ impl Default for IngestOptions {
             geometry: GeometryOptions::default(),
             brick: 64,
             quantize: Quantize::None,
-            zstd_level: 1,
+            codec: BrickCodec::default(),
             memory: 1 << 30,
             resume: false,
         }
@@ -494,7 +495,8 @@ fn source_record(segy: &Path, file: &SegyFile, options: &IngestOptions) -> Value
         "byte_order": file.layout.endian.name(),
         "brick": options.brick,
         "quantize": options.quantize,
-        "zstd_level": options.zstd_level,
+        "zstd_level": options.codec.zstd_level,
+        "shuffle": options.codec.shuffle,
         "iline_byte": options.geometry.iline_byte,
         "xline_byte": options.geometry.xline_byte,
     })
@@ -540,7 +542,7 @@ fn create_store(
         name: AMPLITUDE.into(),
         grid,
         encoding,
-        zstd_level: options.zstd_level,
+        codec: options.codec,
         attributes: produced,
     })?;
     write_trace_mask(&store, &grid, geometry.trace_mask().map(u8::from).collect())?;

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    window, Boundary, BrickCache, BrickError, BrickGrid, BrickSource, BrickStats, CachedSource,
+    window, Boundary, BrickCache, BrickCodec, BrickError, BrickGrid, BrickSource, BrickStats, CachedSource,
     Encoding, Store, Volume, VolumeSpec,
 };
 
@@ -53,7 +53,8 @@ pub struct Job {
     pub boundary: BoundaryMode,
     pub algorithm: Algorithm,
     pub memory: u64,
-    pub zstd_level: i32,
+    /// The output bricks' byte shuffle and zstd level.
+    pub codec: BrickCodec,
     /// Replace an existing output volume.
     pub overwrite: bool,
     /// Where the box sums run.
@@ -284,7 +285,7 @@ pub fn run(
         name: job.name.clone(),
         grid: levels[0],
         encoding: Encoding::F32,
-        zstd_level: job.zstd_level,
+        codec: job.codec,
         attributes: attrs.clone(),
     })?;
 

@@ -101,7 +101,7 @@ impl OnDemand {
                 name: job.name.clone(),
                 grid: amplitude.levels()[0],
                 encoding: Encoding::F32,
-                zstd_level: job.zstd_level,
+                codec: job.codec,
                 attributes: a.clone(),
             })?;
             a
