@@ -71,14 +71,10 @@ pub fn read_column(
                 let out = &mut voxels[z * n3 + row..][..b];
                 let len = (ns - z * b).min(b);
                 let (out, after) = out.split_at_mut(len);
+                // NaN and infinities become the NaN.
                 file.layout
                     .format
-                    .decode(file.layout.endian, &samples[z * b * size..], out);
-                for v in out.iter_mut() {
-                    // Branch-free, so that it vectorises: NaN and infinities become the NaN.
-                    let invalid = v.to_bits() & 0x7f80_0000 == 0x7f80_0000;
-                    *v = if invalid { f32::NAN } else { *v };
-                }
+                    .decode_valid(file.layout.endian, &samples[z * b * size..], out);
                 after.fill(f32::NAN);
             }
             traces += 1;

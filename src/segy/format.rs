@@ -204,36 +204,48 @@ impl SampleFormat {
     /// byte swaps and the IBM conversion's per-lane shifts vectorise there and not in baseline
     /// SSE2.
     pub fn decode(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        self.decode_as::<false>(endian, src, dst)
+    }
+
+    /// Decodes as [`SampleFormat::decode`] does and, in the same pass, makes NaN and infinite
+    /// samples the canonical NaN (what a brick store holds for an invalid voxel). One pass
+    /// rather than a second over what was just written: measured, that second pass's loads
+    /// stalled on the column buffer's lines still being fetched for the first one's stores.
+    pub fn decode_valid(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        self.decode_as::<true>(endian, src, dst)
+    }
+
+    fn decode_as<const VALID: bool>(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { self.decode_avx2(endian, src, dst) };
+            unsafe { self.decode_avx2::<VALID>(endian, src, dst) };
             return;
         }
-        self.decode_portable(endian, src, dst)
+        self.decode_portable::<VALID>(endian, src, dst)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn decode_avx2(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
-        self.decode_portable(endian, src, dst)
+    unsafe fn decode_avx2<const VALID: bool>(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+        self.decode_portable::<VALID>(endian, src, dst)
     }
 
     #[inline(always)]
-    fn decode_portable(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
+    fn decode_portable<const VALID: bool>(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
         let n = dst.len();
         let src = &src[..n * self.size()];
         macro_rules! each {
             ($w:literal, |$b:ident| $e:expr) => {
                 for (d, $b) in dst.iter_mut().zip(src.chunks_exact($w)) {
-                    *d = $e;
+                    *d = valid::<VALID>($e);
                 }
             };
         }
         use Endian::{Big, Little};
         match (self, endian) {
-            (SampleFormat::Ibm32, Big) => decode_ibm::<true>(src, dst),
-            (SampleFormat::Ibm32, Little) => decode_ibm::<false>(src, dst),
+            (SampleFormat::Ibm32, Big) => decode_ibm::<true, VALID>(src, dst),
+            (SampleFormat::Ibm32, Little) => decode_ibm::<false, VALID>(src, dst),
             (SampleFormat::Ieee32, Big) => {
                 each!(4, |b| f32::from_bits(u32::from_be_bytes([
                     b[0], b[1], b[2], b[3]
@@ -346,10 +358,22 @@ fn normalised_ibm_to_f32(u: u32) -> f32 {
     f32::from_bits(bits)
 }
 
+/// `v`, or the canonical NaN for NaN and infinities where `VALID` asks for it; branch-free, so
+/// that the loops around it vectorise.
+#[inline(always)]
+fn valid<const VALID: bool>(v: f32) -> f32 {
+    let invalid = v.to_bits() & 0x7f80_0000 == 0x7f80_0000;
+    if VALID && invalid {
+        f32::NAN
+    } else {
+        v
+    }
+}
+
 /// Decodes IBM samples: the vectorised formula over a block, then a scalar fix-up of the rare
 /// unnormalised words the block holds.
 #[inline(always)]
-fn decode_ibm<const BIG: bool>(src: &[u8], dst: &mut [f32]) {
+fn decode_ibm<const BIG: bool, const VALID: bool>(src: &[u8], dst: &mut [f32]) {
     const BLOCK: usize = 256;
     let word = |b: [u8; 4]| {
         if BIG {
@@ -363,13 +387,13 @@ fn decode_ibm<const BIG: bool>(src: &[u8], dst: &mut [f32]) {
         for (v, b) in d.iter_mut().zip(s.chunks_exact(4)) {
             let u = word([b[0], b[1], b[2], b[3]]);
             any_unnormalised |= (u & 0x00F0_0000 == 0) & (u & 0x7FFF_FFFF >= IBM_MIN_MAGNITUDE);
-            *v = normalised_ibm_to_f32(u);
+            *v = valid::<VALID>(normalised_ibm_to_f32(u));
         }
         if any_unnormalised {
             for (v, b) in d.iter_mut().zip(s.chunks_exact(4)) {
                 let u = word([b[0], b[1], b[2], b[3]]);
                 if is_unnormalised(u) {
-                    *v = unnormalised_ibm_to_f32(u);
+                    *v = valid::<VALID>(unnormalised_ibm_to_f32(u));
                 }
             }
         }
@@ -587,6 +611,38 @@ mod tests {
             SampleFormat::Ieee32.decode(e, &bytes, &mut back);
             for (a, b) in src.iter().zip(back) {
                 assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn decode_valid_is_decode_with_nan_and_infinities_made_the_nan() {
+        // IEEE: a NaN with a payload, both infinities, finite values; IBM: values past f32's
+        // range (the overflow pattern) and unnormalised ones; 300 samples, past one IBM block.
+        let ieee = [1.5f32, f32::from_bits(0x7fa0_0001), f32::INFINITY, -0.0, f32::NEG_INFINITY];
+        let ibm = [0x4110_0000u32, 0x7fff_ffff, 0xffff_ffff, 0x4101_0000, 0x0000_0000];
+        for (format, words) in [
+            (SampleFormat::Ieee32, ieee.map(f32::to_bits)),
+            (SampleFormat::Ibm32, ibm),
+        ] {
+            for e in [Endian::Big, Endian::Little] {
+                let mut bytes = vec![0u8; 300 * 4];
+                for (i, b) in bytes.chunks_exact_mut(4).enumerate() {
+                    e.put_u32(b, words[i % words.len()]);
+                }
+                let (mut plain, mut valid) = (vec![0f32; 300], vec![0f32; 300]);
+                format.decode(e, &bytes, &mut plain);
+                format.decode_valid(e, &bytes, &mut valid);
+                let mut invalid = 0;
+                for (p, v) in plain.iter().zip(&valid) {
+                    if p.is_finite() {
+                        assert_eq!(p.to_bits(), v.to_bits(), "{format:?}");
+                    } else {
+                        invalid += 1;
+                        assert_eq!(v.to_bits(), f32::NAN.to_bits(), "{format:?}: {p}");
+                    }
+                }
+                assert!(invalid >= 120, "{format:?}: {invalid} invalid samples");
             }
         }
     }
