@@ -163,7 +163,11 @@ impl StoreReport {
                 a.name,
                 a.encoding["type"].as_str().unwrap_or("?"),
                 a.brick,
-                if a.codec.shuffle { "byte shuffle, " } else { "" },
+                if a.codec.shuffle {
+                    "byte shuffle, "
+                } else {
+                    ""
+                },
                 a.codec.zstd_level
             );
             for l in &a.levels {

@@ -555,10 +555,9 @@ fn a_corrupt_brick_in_an_ingested_store_is_named() {
 
 /// The inner (brick) codecs of `store`'s amplitude level 0, from its metadata.
 fn brick_codecs(store: &Path) -> Vec<Value> {
-    let meta: Value = serde_json::from_slice(
-        &std::fs::read(store.join("amplitude/0/zarr.json")).unwrap(),
-    )
-    .unwrap();
+    let meta: Value =
+        serde_json::from_slice(&std::fs::read(store.join("amplitude/0/zarr.json")).unwrap())
+            .unwrap();
     meta["codecs"][0]["configuration"]["codecs"]
         .as_array()
         .unwrap()

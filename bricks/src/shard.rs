@@ -15,8 +15,8 @@
 //! zstd always Huffman-codes literals here, at its negative ("fast") levels too, where it would
 //! otherwise store them raw: on shuffled floats the sign-and-exponent plane is where a brick
 //! compresses, by its bytes' entropy rather than by matches, so a fast level with Huffman-coded
-//! literals keeps nearly all of level 1's compression at two to three times its speed (see
-//! [`crate::shuffle`] for the figures). Readers still decode through zarrs, and zarr-python reads
+//! literals keeps level 1's compression, or all but 2-3% of it, at 2.5 to 3.5 times its speed
+//! (see [`crate::shuffle`] for the figures). Readers still decode through zarrs, and zarr-python reads
 //! the result (the store's oracle test), which is what keeps this honest.
 
 use std::cell::RefCell;

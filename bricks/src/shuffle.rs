@@ -18,7 +18,10 @@
 /// An element size of 1 copies.
 pub fn shuffle(src: &[u8], dst: &mut [u8], element_size: usize) {
     assert_eq!(src.len(), dst.len(), "shuffle: output length");
-    assert!(element_size > 0 && src.len() % element_size == 0, "shuffle: element size");
+    assert!(
+        element_size > 0 && src.len() % element_size == 0,
+        "shuffle: element size"
+    );
     #[cfg(target_arch = "x86_64")]
     if matches!(element_size, 2 | 4) && std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
@@ -127,7 +130,9 @@ mod tests {
         let mut x = 0x2545_f491_4f6c_dd1du64;
         (0..len)
             .map(|_| {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (x >> 56) as u8
             })
             .collect()

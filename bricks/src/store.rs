@@ -29,8 +29,8 @@ use zarrs::array::codec::{
 };
 use zarrs::array::{
     data_type, Array, ArrayBuilder, ArrayShardedReadableExt, ArrayShardedReadableExtCache,
-    ArrayToBytesCodecTraits, BytesToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element, ElementOwned,
-    FromArrayBytes,
+    ArrayToBytesCodecTraits, BytesToBytesCodecTraits, CodecChain, CodecOptions, DataType, Element,
+    ElementOwned, FromArrayBytes,
 };
 use zarrs::group::{Group, GroupBuilder};
 use zarrs::storage::byte_range::ByteRange;

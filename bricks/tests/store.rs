@@ -7,9 +7,8 @@ use serde_json::Map;
 
 use bricks::halo::InMemoryVolume;
 use bricks::{
-    BrickCodec,
-    brick_with_halo, Boundary, BrickCache, BrickError, BrickGrid, CachedSource, Encoding, Store,
-    VolumeSpec,
+    brick_with_halo, Boundary, BrickCache, BrickCodec, BrickError, BrickGrid, CachedSource,
+    Encoding, Store, VolumeSpec,
 };
 
 fn volume(shape: [usize; 3]) -> Array3<f32> {

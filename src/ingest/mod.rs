@@ -25,8 +25,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume,
-    VolumeSpec,
+    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store,
+    Volume, VolumeSpec,
 };
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};

@@ -22,8 +22,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    window, Boundary, BrickCache, BrickCodec, BrickError, BrickGrid, BrickSource, BrickStats, CachedSource,
-    Encoding, Store, Volume, VolumeSpec,
+    window, Boundary, BrickCache, BrickCodec, BrickError, BrickGrid, BrickSource, BrickStats,
+    CachedSource, Encoding, Store, Volume, VolumeSpec,
 };
 
 use super::gpu::{occlusion_into_gpu, Gpu, GpuError, Kernel};

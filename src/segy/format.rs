@@ -619,8 +619,20 @@ mod tests {
     fn decode_valid_is_decode_with_nan_and_infinities_made_the_nan() {
         // IEEE: a NaN with a payload, both infinities, finite values; IBM: values past f32's
         // range (the overflow pattern) and unnormalised ones; 300 samples, past one IBM block.
-        let ieee = [1.5f32, f32::from_bits(0x7fa0_0001), f32::INFINITY, -0.0, f32::NEG_INFINITY];
-        let ibm = [0x4110_0000u32, 0x7fff_ffff, 0xffff_ffff, 0x4101_0000, 0x0000_0000];
+        let ieee = [
+            1.5f32,
+            f32::from_bits(0x7fa0_0001),
+            f32::INFINITY,
+            -0.0,
+            f32::NEG_INFINITY,
+        ];
+        let ibm = [
+            0x4110_0000u32,
+            0x7fff_ffff,
+            0xffff_ffff,
+            0x4101_0000,
+            0x0000_0000,
+        ];
         for (format, words) in [
             (SampleFormat::Ieee32, ieee.map(f32::to_bits)),
             (SampleFormat::Ibm32, ibm),
