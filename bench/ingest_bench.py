@@ -9,11 +9,11 @@ For each survey (IBM float, IEEE float):
   1. warm-up: read the whole file once into the page cache, then one untimed
      `seisocc info --json` for the data's RMS amplitude (quantisation errors
      are also given relative to it);
-  2. the peers, M runs each: OpenVDS SEGYImport -> .vds (64^3 bricks, its
-     default LODs and compression, read back with VDSInfo) and MDIO
-     segy_to_mdio -> .mdio (mdio_ingest.py);
-  3. the seisocc ingest variants (VARIANTS below), N rounds, each round running
-     every variant once so drift hits them alike.
+  2. MDIO segy_to_mdio -> .mdio (mdio_ingest.py), M runs;
+  3. rounds, each running OpenVDS SEGYImport -> .vds (64^3 bricks, its default
+     LODs and compression, read back with VDSInfo; in the first M rounds) and
+     then every seisocc ingest variant (VARIANTS below; in the first N rounds)
+     once, so that drift hits the peer and the variants alike.
 Every run is a fresh child measured by measure.py (wall, ru_maxrss, sampled
 anon/file RSS); its output is sized with `du -sb` and deleted right after, so
 at most one output (about 1 GB) exists at a time. Writes the Markdown block
@@ -135,31 +135,37 @@ def bench_one(path, a, cmds):
 
     stem = os.path.splitext(path)[0]
     vds, mdio = stem + ".vds", stem + ".mdio"
-    peers = [("vds", [os.path.join(VENV_BIN, "SEGYImport"), "--vdsfile", vds, "--brick-size",
-                      BRICK, "-q", "--disable-print-text-header", path], vds, vds_layout),
-             ("mdio", [PY, os.path.join(HERE, "mdio_ingest.py"), path, mdio], mdio, None)]
-    for key, cmd, out, inspect in peers:
-        cmds.append(shell_line(cmd))
-        print(f"ingest:   {key} x{a.peer_reps}", file=sys.stderr, flush=True)
-        runs = []
-        for _ in range(a.peer_reps):
-            runs.append(run_once(cmd, out, inspect))
-            if runs[-1]["rc"] != 0:
-                break
-        res["rows"][key] = collect(runs)
+    vds_cmd = [os.path.join(VENV_BIN, "SEGYImport"), "--vdsfile", vds, "--brick-size", BRICK,
+               "-q", "--disable-print-text-header", path]
+    mdio_cmd = [PY, os.path.join(HERE, "mdio_ingest.py"), path, mdio]
+    cmds += [shell_line(vds_cmd), shell_line(mdio_cmd)]
+    # MDIO (20-40 s a run) first; OpenVDS runs in the rounds below, next to the seisocc
+    # variants, so that the machine's drift (a shared 2-vCPU VM) hits both alike.
+    print(f"ingest:   mdio x{a.peer_reps}", file=sys.stderr, flush=True)
+    runs = []
+    for _ in range(a.peer_reps):
+        runs.append(run_once(mdio_cmd, mdio))
+        if runs[-1]["rc"] != 0:
+            break
+    res["rows"]["mdio"] = collect(runs)
 
-    # seisocc variants, round-robin: every round runs each variant once.
-    variants = {}
+    # Rounds: each runs OpenVDS (in its first --peer-reps rounds) and then every seisocc
+    # variant (in its first --reps rounds) once.
+    variants = {"vds": (vds_cmd, vds, [])}
     for key, _, extra in VARIANTS:
         out = f"{stem}.{key}.zarr"
         variants[key] = ([a.seisocc, "ingest", path, "-o", out, "--brick", BRICK]
                          + extra + ["--json"], out, [])
         cmds.append(shell_line(variants[key][0]))
-    for i in range(a.reps):
-        print(f"ingest:   seisocc round {i + 1}/{a.reps}", file=sys.stderr, flush=True)
+    for i in range(max(a.reps, a.peer_reps)):
+        print(f"ingest:   round {i + 1}/{max(a.reps, a.peer_reps)} (OpenVDS and seisocc)",
+              file=sys.stderr, flush=True)
         for key, (cmd, out, runs) in variants.items():
-            if not runs or runs[-1]["rc"] == 0:  # stop a variant at its first failure
-                runs.append(run_once(cmd, out))
+            if i >= (a.peer_reps if key == "vds" else a.reps):
+                continue
+            if not runs or runs[-1]["rc"] == 0:  # stop a tool at its first failure
+                runs.append(run_once(cmd, out, vds_layout if key == "vds" else None))
+    res["rows"]["vds"] = collect(variants.pop("vds")[2])
     for key, (_, _, runs) in variants.items():
         res["rows"][key] = collect(runs)
         if "error" not in res["rows"][key]:
@@ -201,7 +207,7 @@ def table_rows(res):
         t = res["rows"][key]
         if "error" in t:
             why = ("(optional variant) " if key in OPTIONAL else "") + t["error"]
-            rows.append([res["label"], label, why] + [""] * 9)
+            rows.append([res["label"], label, why] + [""] * 10)
             continue
         if key == "vds":
             note = t["last"].get("note", "")
@@ -215,7 +221,7 @@ def table_rows(res):
         size = (t["bytes"] / 1e6, f"{t['bytes'] / res['size']:.3f}") if t["bytes"] else ("?", "?")
         err = quant_errors(t.get("summary", {}), res["data_rms"])
         rows.append([res["label"], label, t["median"], ", ".join(f"{w:.2f}" for w in t["walls"]),
-                     mbps(res["size"], t), t["rss"], rss_split(t), *size, *err, note])
+                     mbps(res["size"], t), t["cpu"], t["rss"], rss_split(t), *size, *err, note])
     return rows
 
 
@@ -242,7 +248,8 @@ def goals(results, budget_text, budget):
             ratio = vds["median"] / z1["median"]
             add(ratio >= 2, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput: "
                             f"{mbps(r['size'], z1):.0f} vs {mbps(r['size'], vds):.0f} MB/s, "
-                            f"{ratio:.2f}×")
+                            f"{ratio:.2f}× (CPU time, user + sys: {z1['cpu']:.2f} vs "
+                            f"{vds['cpu']:.2f} s)")
             lossless = [(rows[k]["bytes"], lab) for k, lab, ex in VARIANTS
                         if "none" in ex and "error" not in rows[k] and rows[k]["bytes"]]
             best = min(lossless) if lossless else None
@@ -281,7 +288,7 @@ def main():
 
     sizes = ", ".join(f"{r['label']} {rel(r['path'])} {r['size'] / 1e6:.1f} MB "
                       f"(data rms {r['data_rms'] or float('nan'):.4g})" for r in results)
-    hdr = ["format", "tool", "median wall s", "runs (s)", "MB/s", "peak RSS MB",
+    hdr = ["format", "tool", "median wall s", "runs (s)", "MB/s", "median CPU s", "peak RSS MB",
            "anon / file MB", "output MB", "output / SEG-Y", "max abs err (÷ data rms)",
            "rms err (÷ data rms)", "notes"]
     out = ["## ingest: SEG-Y → brick store, seisocc vs OpenVDS and MDIO", ""]
@@ -290,12 +297,14 @@ def main():
     out += [f"Surveys (the `segy` section's): {sizes}.",
             "The machine is shared with other work (builds, tests), so timings are noisy: "
             "compare rows of one block, and see the load average above.",
-            f"seisocc variants: {a.reps} rounds, each running every variant once (median "
-            f"shown); OpenVDS and MDIO: {a.peer_reps} run(s) each. Every run is a fresh child "
+            f"seisocc variants: {a.reps} rounds, each running OpenVDS (in the first "
+            f"{a.peer_reps}) and then every variant once (median shown); MDIO: {a.peer_reps} "
+            f"run(s) before the rounds. Every run is a fresh child "
             "process, reading the SEG-Y from the page cache (resident after warm-up: "
             + ", ".join(f"{r['label']} {r['resident']}" for r in results) + "); its output "
             "goes next to the survey, does not exist beforehand, and is deleted after sizing. "
-            "MB = 10^6 bytes; MB/s = SEG-Y file bytes / median wall; peak RSS = ru_maxrss "
+            "MB = 10^6 bytes; MB/s = SEG-Y file bytes / median wall; CPU s = the child's user + "
+            "system time (wait4's rusage), median over the runs; peak RSS = ru_maxrss "
             "(also counts resident pages of a memory-mapped input); anon / file = sampled "
             "peaks of RssAnon / RssFile; output = `du -sb`. Errors of quantised stores come "
             "from seisocc's --json summary (rms = sqrt(sum_sq / count)), in parentheses "

@@ -56,7 +56,7 @@ def measure(cmd, cwd=None, env=None):
         try:
             proc = subprocess.Popen(cmd, stdout=out, stderr=err, cwd=cwd, env=env)
         except OSError as e:  # e.g. a peer tool that is not installed
-            return {"wall_s": 0.0, "max_rss_mb": 0.0, "anon_mb": 0.0, "file_mb": 0.0,
+            return {"wall_s": 0.0, "cpu_s": 0.0, "max_rss_mb": 0.0, "anon_mb": 0.0, "file_mb": 0.0,
                     "rc": 127, "stdout": "", "stderr": f"cannot run {cmd[0]}: {e.strerror or e}"}
         peak, done = {"RssAnon": 0, "RssFile": 0}, threading.Event()
         sampler = threading.Thread(target=_sample_rss, args=(proc.pid, peak, done), daemon=True)
@@ -70,6 +70,7 @@ def measure(cmd, cwd=None, env=None):
         err.seek(0)
         return {
             "wall_s": wall,
+            "cpu_s": ru.ru_utime + ru.ru_stime,
             "max_rss_mb": ru.ru_maxrss * 1024 / 1e6,
             "anon_mb": peak["RssAnon"] * 1024 / 1e6,
             "file_mb": peak["RssFile"] * 1024 / 1e6,
@@ -88,6 +89,7 @@ def summarize(runs):
                              f"{report.error_summary(r['stderr'] + chr(10) + r['stdout'])}"}
     walls = [r["wall_s"] for r in runs]
     return {"walls": walls, "median": statistics.median(walls),
+            "cpu": statistics.median(r["cpu_s"] for r in runs),
             "rss": max(r["max_rss_mb"] for r in runs),
             "anon": max(r["anon_mb"] for r in runs),
             "file": max(r["file_mb"] for r in runs), "last": runs[-1]}
