@@ -37,19 +37,18 @@ VENV_BIN = os.path.dirname(PY)
 
 # seisocc ingest variants: key (also the output's suffix), label, extra arguments.
 # The zstd level is passed as --zstd-level=L so that a negative level is not
-# taken for an option. OPTIONAL variants may be rejected by the CLI; their row
-# then says so and the section does not count it as a failure.
+# taken for an option. "default level" is the one `seisocc ingest --help` names
+# (the block's header says which).
 VARIANTS = [
-    ("dflt", "defaults: none, shuffle, zstd -200", ["--quantize", "none"]),
+    ("dflt", "defaults: none, shuffle, default level", ["--quantize", "none"]),
     ("z1", "none, shuffle, zstd 1", ["--quantize", "none", "--zstd-level=1"]),
     ("z3", "none, shuffle, zstd 3", ["--quantize", "none", "--zstd-level=3"]),
     ("z1n", "none, no shuffle, zstd 1 (the earlier default)",
      ["--quantize", "none", "--no-shuffle", "--zstd-level=1"]),
-    ("i16", "i16, shuffle, zstd -200", ["--quantize", "i16"]),
-    ("i8", "i8, zstd -200", ["--quantize", "i8"]),
+    ("i16", "i16, shuffle, default level", ["--quantize", "i16"]),
+    ("i8", "i8, default level", ["--quantize", "i8"]),
     ("m256", "defaults, --memory 256MiB", ["--quantize", "none", "--memory", "256MiB"]),
 ]
-OPTIONAL = set()
 BRICK = "64"  # brick edge for seisocc and OpenVDS alike
 UNITS = {"B": 1, "KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40,
          "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12}
@@ -61,11 +60,17 @@ def parse_size(text):
     return int(float(m.group(1)) * UNITS[m.group(2)]) if m else None
 
 
+def help_default(seisocc, option):
+    """The default of `--option` as `seisocc ingest --help` states it, or None."""
+    helptext = report.sh(f"'{seisocc}' ingest --help")
+    m = re.search(rf"--{option}\b.*?\[default:\s*([^\]]+?)\s*\]", helptext, re.S)
+    return m.group(1) if m else None
+
+
 def default_budget(seisocc):
     """The --memory default as `seisocc ingest --help` states it: (text, bytes)."""
-    helptext = report.sh(f"'{seisocc}' ingest --help")
-    m = re.search(r"--memory\b.*?\[default:\s*([^\]]+?)\s*\]", helptext, re.S)
-    return (m.group(1), parse_size(m.group(1))) if m else (None, None)
+    text = help_default(seisocc, "memory")
+    return (text, parse_size(text)) if text else (None, None)
 
 
 def du(path):
@@ -206,8 +211,7 @@ def table_rows(res):
     for key, label in labels:
         t = res["rows"][key]
         if "error" in t:
-            why = ("(optional variant) " if key in OPTIONAL else "") + t["error"]
-            rows.append([res["label"], label, why] + [""] * 10)
+            rows.append([res["label"], label, t["error"]] + [""] * 10)
             continue
         if key == "vds":
             note = t["last"].get("note", "")
@@ -283,6 +287,7 @@ def main():
     a.seisocc = os.path.abspath(a.seisocc)
     load_start = os.getloadavg()
     budget_text, budget = default_budget(a.seisocc)
+    default_level = help_default(a.seisocc, "zstd-level") or "?"
 
     cmds, results = report.run_surveys("ingest", a, bench_one)
 
@@ -309,6 +314,8 @@ def main():
             "peaks of RssAnon / RssFile; output = `du -sb`. Errors of quantised stores come "
             "from seisocc's --json summary (rms = sqrt(sum_sq / count)), in parentheses "
             "relative to the data's RMS amplitude (`seisocc info --json` stats.rms). "
+            f"\"default level\" is seisocc's default zstd level, {default_level} (from "
+            "`seisocc ingest --help`). "
             f"Bricks are {BRICK}³ for both seisocc and OpenVDS; OpenVDS keeps its default "
             "LOD levels and compression (shown in notes, read back with VDSInfo).", ""]
     out += ["Commands (each output is `rm -rf`'d before and after every run):", "", "```"]
@@ -317,8 +324,7 @@ def main():
     out += goals(results, budget_text or "?", budget)
     with open(a.out, "w") as f:
         f.write("\n".join(out))
-    failed = any("error" in t for r in results for k, t in r["rows"].items()
-                 if k not in OPTIONAL)
+    failed = any("error" in t for r in results for t in r["rows"].values())
     sys.exit(1 if failed else 0)
 
 
