@@ -13,7 +13,9 @@ use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, Store, VolumeSpec};
+use bricks::{
+    halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, ShardWrite, Store, VolumeSpec,
+};
 
 use crate::levels::{
     cascade, column_stats, columns_in_order, stats_grid, write_statistics, write_trace_mask,
@@ -304,7 +306,7 @@ pub fn import_raw(
                 live[t] = l as u8;
             }
         }
-        cascade(&volume, &pyramid, children, 1)?;
+        cascade(&volume, &pyramid, children, (1, ShardWrite::Buffered))?;
     }
     let grid0 = stats_grid(&grid, stats.into_iter().map(|(n, s)| (order[n], s)));
     let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &histograms.total())?;

@@ -14,7 +14,7 @@ use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::json;
 
-use bricks::{halve, BrickError, BrickGrid, BrickStats, PlainSpec, Store, Volume};
+use bricks::{halve, BrickError, BrickGrid, BrickStats, PlainSpec, ShardWrite, Store, Volume};
 
 use crate::per_thread::PerThread;
 use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
@@ -196,12 +196,13 @@ fn segment_stats(segment: &[f32], acc: Option<&mut StatsAccumulator>) -> BrickSt
 
 /// Feeds halved children into level `k` and writes every parent they complete (in parallel),
 /// then carries those parents' halves up. The pyramid is locked only while fed, so that
-/// several writers (ingest's workers) can climb it at once.
+/// several writers (ingest's workers) can climb it at once. `how`: how each parent's shard is
+/// written.
 pub fn cascade(
     volume: &Volume,
     pyramid: &Mutex<Pyramid>,
     mut children: Vec<([usize; 2], Array3<f32>)>,
-    first_level: usize,
+    (first_level, how): (usize, ShardWrite),
 ) -> Result<(), BrickError> {
     let levels = volume.levels().len();
     for k in first_level..levels {
@@ -216,7 +217,7 @@ pub fn cascade(
             .into_par_iter()
             .map(|(p, mut data)| {
                 // Halved as stored, so that the next level is built from what reads back.
-                volume.write_column_stored(k, p, &mut data)?;
+                volume.write_column_stored(k, p, &mut data, how)?;
                 Ok((p, halve(data.view())))
             })
             .collect::<Result<_, BrickError>>()?;

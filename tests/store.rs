@@ -534,7 +534,7 @@ fn a_corrupt_brick_in_an_ingested_store_is_named() {
     let segy = synth(dir.path(), "c.sgy", "layers", "20,20,40", "ieee");
     let store = dir.path().join("c.zarr");
     ingest(&segy, &store, &["--brick", "16"]);
-    let shard = store.join("amplitude/0/c/1/0/0");
+    let shard = store.join("amplitude/0/c.1.0.0");
     let mut bytes = std::fs::read(&shard).unwrap();
     let n = bytes.len();
     bytes[n / 4] ^= 0x5A;

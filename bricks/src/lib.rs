@@ -32,4 +32,6 @@ pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
 pub use lod::{halve, halve_brick, BrickStats};
 pub use quantise::QuantisationError;
 pub use shard::{BrickCodec, DEFAULT_ZSTD_LEVEL, ZSTD_LEVELS};
-pub use store::{Encoding, LevelSource, PlainArray, PlainSpec, Store, Volume, VolumeSpec};
+pub use store::{
+    Encoding, LevelSource, PlainArray, PlainSpec, ShardWrite, Store, Volume, VolumeSpec,
+};

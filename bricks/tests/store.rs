@@ -107,7 +107,7 @@ fn a_column_rewritten_empty_leaves_no_shard_and_levels_survive_reopening() {
     let vol = store.create_volume(&spec).unwrap();
     let col = v.slice(s![..16, ..16, ..]);
     vol.write_column(0, [0, 0], col).unwrap();
-    let shard = path.join("a/0/c/0/0/0");
+    let shard = path.join("a/0/c.0.0.0");
     let level19 = std::fs::metadata(&shard).unwrap().len();
     // Reopened, the volume writes with the level its metadata names (19 compresses smaller than
     // 1 would), and a column rewritten without a valid voxel removes its shard.
@@ -126,7 +126,7 @@ fn a_column_rewritten_empty_leaves_no_shard_and_levels_survive_reopening() {
         })
         .unwrap();
     one.write_column(0, [0, 0], col).unwrap();
-    let level1 = std::fs::metadata(path.join("b/0/c/0/0/0")).unwrap().len();
+    let level1 = std::fs::metadata(path.join("b/0/c.0.0.0")).unwrap().len();
     assert!(level19 < level1, "{level19} vs {level1}");
     again
         .write_column(0, [0, 0], Array3::from_elem([16, 16, 41], f32::NAN).view())
@@ -181,7 +181,7 @@ fn a_corrupt_brick_is_named() {
     let store = Store::create(&path, Map::new()).unwrap();
     let vol = write(&store, "amplitude", &volume([20, 20, 40]), Encoding::F32);
     // Flip a byte in the middle of column (0, 0)'s shard file: one of its bricks fails its crc32c.
-    let shard = path.join("amplitude/0/c/0/0/0");
+    let shard = path.join("amplitude/0/c.0.0.0");
     let mut bytes = std::fs::read(&shard).unwrap();
     let mid = bytes.len() / 3;
     bytes[mid] ^= 0xFF;

@@ -13,7 +13,7 @@ use ndarray::Array3;
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{BrickCodec, BrickError, BrickStats, Encoding, Store, VolumeSpec};
+use bricks::{BrickCodec, BrickError, BrickStats, Encoding, ShardWrite, Store, VolumeSpec};
 
 use crate::levels::{
     cascade, column_stats, columns_in_order, write_statistics, Histograms, Pyramid,
@@ -153,7 +153,7 @@ pub fn compute(
             }
             children.push((c, halved));
         }
-        cascade(&out, &pyramid, children, 1)?;
+        cascade(&out, &pyramid, children, (1, ShardWrite::Buffered))?;
     }
     write_statistics(&store, &out, 0, base, &histograms.total())?;
     store.sync_volume(name)?;

@@ -25,8 +25,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store,
-    Volume, VolumeSpec,
+    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec,
+    ShardWrite, Store, Volume, VolumeSpec,
 };
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
@@ -360,7 +360,17 @@ impl Shared<'_> {
             };
             let result = self.column(order[n], buffer.take()).and_then(|(r, reuse)| {
                 buffer = Some(reuse);
-                cascade(self.volume, &self.pyramid, vec![(order[n], r.halved)], 1)?;
+                let how = if self.write_behind {
+                    ShardWrite::Behind
+                } else {
+                    ShardWrite::Direct
+                };
+                cascade(
+                    self.volume,
+                    &self.pyramid,
+                    vec![(order[n], r.halved)],
+                    (1, how),
+                )?;
                 progress(r.traces * self.file.layout.trace_bytes as u64);
                 self.finish(n, r.stats, r.quant_error, out, journal)
             });

@@ -23,7 +23,7 @@ use serde_json::{json, Map, Value};
 
 use bricks::{
     window, Boundary, BrickCache, BrickCodec, BrickError, BrickGrid, BrickSource, BrickStats,
-    CachedSource, Encoding, Store, Volume, VolumeSpec,
+    CachedSource, Encoding, ShardWrite, Store, Volume, VolumeSpec,
 };
 
 use super::gpu::{occlusion_into_gpu, Gpu, GpuError, Kernel};
@@ -421,7 +421,7 @@ pub fn run(
                 children.push((c, d.halved));
             }
         }
-        cascade(&out, &pyramid, children, k + 1)?;
+        cascade(&out, &pyramid, children, (k + 1, ShardWrite::Buffered))?;
     }
     write_statistics(&store, &out, k, base_stats, &histograms.total())?;
     let summary = Summary {
