@@ -23,13 +23,20 @@ pub struct ColumnData {
     pub traces: u64,
 }
 
-/// Reads column `column` of `grid` (level 0) from `file`, then hands the traces' mapped pages
-/// back. `reuse` is an earlier column's voxels, whose buffer is refilled when its length fits
-/// (a fresh column-sized allocation costs page faults and zeroing every time).
+thread_local! {
+    /// A worker's buffer for a run of traces' bytes (reused: a fresh one costs page faults).
+    static RUN: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Reads column `column` of `grid` (level 0) from `file`. `reuse` is an earlier column's voxels,
+/// whose buffer is refilled when its length fits (a fresh column-sized allocation costs page
+/// faults and zeroing every time).
 ///
-/// Each trace is decoded straight into its rows of the column's bricks: the column is then
-/// written brick by brick without gathering its bricks (measured: the gather was 8% of an
-/// ingest's time, a strided read of a column far larger than the cache).
+/// Each inline's traces are read a run of consecutive traces at a time
+/// ([`SegyFile::read_traces`]: one positioned read into a buffer that stays in cache, nothing
+/// mapped), and each trace is decoded straight into its rows of the column's bricks: the column
+/// is then written brick by brick without gathering its bricks (measured: the gather was 8% of
+/// an ingest's time, a strided read of a column far larger than the cache).
 pub fn read_column(
     file: &SegyFile,
     geometry: &Geometry,
@@ -40,6 +47,7 @@ pub fn read_column(
     let e = grid.extent([column[0], column[1], 0]);
     let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
     let hb = file.layout.header_bytes;
+    let tb = file.layout.trace_bytes;
     let size = file.layout.format.size();
     let b = grid.brick;
     let (chunks, n3) = (ns.div_ceil(b), b * b * b);
@@ -51,50 +59,47 @@ pub fn read_column(
     };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;
-    let mut run: Option<std::ops::Range<u64>> = None;
-    for i in 0..b {
-        for j in 0..b {
-            let row = (i * b + j) * b;
-            let present = (i < ni && j < nj)
-                .then(|| geometry.trace_at(e[0].0 + i, e[1].0 + j))
-                .flatten();
-            let Some(t) = present else {
-                for z in 0..chunks {
-                    voxels[z * n3 + row..][..b].fill(f32::NAN);
-                }
-                continue;
+    RUN.with_borrow_mut(|buf| {
+        for i in 0..b {
+            let at = |j: usize| {
+                (i < ni && j < nj)
+                    .then(|| geometry.trace_at(e[0].0 + i, e[1].0 + j))
+                    .flatten()
             };
-            let raw = file.trace_bytes(t)?;
-            headers[(i * b + j) * hb..][..hb].copy_from_slice(&raw[..hb]);
-            let samples = &raw[hb..];
-            for z in 0..chunks {
-                let out = &mut voxels[z * n3 + row..][..b];
-                let len = (ns - z * b).min(b);
-                let (out, after) = out.split_at_mut(len);
-                // NaN and infinities become the NaN.
-                file.layout
-                    .format
-                    .decode_valid(file.layout.endian, &samples[z * b * size..], out);
-                after.fill(f32::NAN);
-            }
-            traces += 1;
-            // A run of consecutive traces is handed back as soon as the next trace is elsewhere:
-            // the kernel may map a whole large page-cache folio (2 MiB) per fault, so holding a
-            // column's 64-odd runs until its end kept up to 4 columns' worth of file pages
-            // mapped (measured: 109 MB of a 256 MiB budget, with one column in flight).
-            match &mut run {
-                Some(r) if r.end == t => r.end = t + 1,
-                _ => {
-                    if let Some(r) = run.replace(t..t + 1) {
-                        file.release_traces(r);
+            let mut j = 0;
+            while j < b {
+                let Some(t) = at(j) else {
+                    for z in 0..chunks {
+                        voxels[z * n3 + (i * b + j) * b..][..b].fill(f32::NAN);
+                    }
+                    j += 1;
+                    continue;
+                };
+                let mut run = 1;
+                while j + run < b && at(j + run) == Some(t + run as u64) {
+                    run += 1;
+                }
+                let raw = file.read_traces(t..t + run as u64, buf)?;
+                for (k, raw) in raw.chunks_exact(tb).enumerate() {
+                    let row = i * b + j + k;
+                    headers[row * hb..][..hb].copy_from_slice(&raw[..hb]);
+                    let samples = &raw[hb..];
+                    for z in 0..chunks {
+                        let out = &mut voxels[z * n3 + row * b..][..b];
+                        let len = (ns - z * b).min(b);
+                        let (out, after) = out.split_at_mut(len);
+                        // NaN and infinities become the NaN.
+                        let at = &samples[z * b * size..];
+                        file.layout.format.decode_valid(file.layout.endian, at, out);
+                        after.fill(f32::NAN);
                     }
                 }
+                traces += run as u64;
+                j += run;
             }
         }
-    }
-    if let Some(r) = run {
-        file.release_traces(r);
-    }
+        Ok::<(), SegyError>(())
+    })?;
     Ok(ColumnData {
         column,
         voxels,

@@ -1,11 +1,12 @@
 //! `seisocc ingest`: a SEG-Y survey into a brick store, in one pass and bounded memory.
 //!
-//! Columns of bricks (brick × brick traces, all samples) are read from the memory-mapped file in
-//! Morton order by workers that never wait for one another; each column is written to
-//! `amplitude/0` (its mapped pages handed back), its brick statistics, histogram counts and half
-//! taken brick by brick as it is encoded, and its half fed to the LOD pyramid, whose coarse
-//! columns are written by the worker that completes them. A journal records how many columns
-//! are done without a gap; the completion marker is written last, after every file is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
+//! Columns of bricks (brick × brick traces, all samples) are read from the file (a run of
+//! consecutive traces at a time, by positioned reads) in Morton order by workers that never wait
+//! for one another; each column is written to `amplitude/0`, its brick statistics, histogram
+//! counts and half taken brick by brick as it is encoded, and its half fed to the LOD pyramid,
+//! whose coarse columns are encoded by the worker that completes them; the store's writer thread
+//! writes both. A journal records how many columns are done without a gap; the completion
+//! marker is written last, after every file is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
 //! coarse columns from what is stored, and continues, giving the values of an uninterrupted run.
 //!
 //! Quantised stores (i16, i8) span the survey's range, found by a first pass over the samples;
@@ -187,10 +188,11 @@ pub fn ingest(
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
     // A column in flight holds about six column-sized buffers at its peak (its voxels, the encoded
-    // shard and the one before it, queued for the store's writer thread, its mapped trace pages
-    // and the pages the kernel maps around them, its half and its share of the coarse columns
-    // waiting in the pyramid): the number of workers, each holding one column at a time, is what
-    // the budget allows, at most one per thread.
+    // shard and the one before it, queued for the store's writer thread with the coarse shards
+    // it completes, its half and its share of the coarse columns waiting in the pyramid; its
+    // traces are read into a small buffer, nothing of the file stays mapped): the number of
+    // workers, each holding one column at a time, is what the budget allows, at most one per
+    // thread.
     //
     // Shards a worker writes itself, with no queue behind it, leave about four per column
     // (measured on 1 GB at --memory 256MiB: peak RSS 193 MB with two such workers, against

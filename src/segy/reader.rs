@@ -442,6 +442,31 @@ impl SegyFile {
         })
     }
 
+    /// The raw bytes of the consecutive traces `traces` (headers and samples, whole), copied into
+    /// `buf` by a positioned read where the file is on disk (nothing is mapped, so nothing stays
+    /// resident or needs handing back), borrowed where it is in memory.
+    ///
+    /// Ingest reads a column's traces this way, a run of consecutive traces at a time (measured
+    /// on 1 GB: faulting the mapped pages in and handing them back cost 8% of its time; the
+    /// copy costs less, into a buffer that stays in cache for the decode).
+    pub fn read_traces<'a>(&'a self, traces: Range<u64>, buf: &'a mut Vec<u8>) -> Result<&'a [u8]> {
+        if traces.end > self.layout.traces {
+            self.check_trace(traces.end - 1)?;
+        }
+        let offset = self.layout.trace_offset(traces.start);
+        let len = traces.end.saturating_sub(traces.start) as usize * self.layout.trace_bytes;
+        match &self.source {
+            Source::Map(_, file) | Source::Read(file) => {
+                use std::os::unix::fs::FileExt;
+                buf.resize(len, 0);
+                file.read_exact_at(buf, offset)
+                    .map_err(|e| self.io_error(e))?;
+                Ok(buf)
+            }
+            Source::Bytes(bytes) => Ok(&bytes[offset as usize..offset as usize + len]),
+        }
+    }
+
     fn check_trace(&self, trace: u64) -> Result<()> {
         if trace >= self.layout.traces {
             return Err(SegyError::Option {
@@ -472,27 +497,6 @@ impl SegyFile {
             }
         }
         Ok(out)
-    }
-
-    /// Hands the mapped pages of `traces` back to the kernel (a no-op when not mapped). Call it
-    /// only when no slice into those traces is alive; a later read maps them again.
-    ///
-    /// The range is widened to 2 MiB boundaries: a fault maps the cached pages around it too (the
-    /// kernel's fault-around, and whole large folios of a file that was just written), and those
-    /// would otherwise stay mapped. Releasing pages another thread still reads is harmless: they
-    /// fault back in.
-    pub fn release_traces(&self, traces: Range<u64>) {
-        const ALIGN: u64 = 2 << 20;
-        if traces.start < traces.end && traces.end <= self.layout.traces {
-            let start = self.layout.trace_offset(traces.start) / ALIGN * ALIGN;
-            let end = self
-                .layout
-                .trace_offset(traces.end)
-                .div_ceil(ALIGN)
-                .saturating_mul(ALIGN)
-                .min(self.len);
-            self.source.release(start, (end - start) as usize);
-        }
     }
 
     /// Decodes one trace's samples into `out` (`samples()` long).
