@@ -340,14 +340,15 @@ pub fn write_statistics(
         "statistics": summary,
     });
     let path = format!("/{name}/histogram");
+    let histogram = total.histogram();
     let spec = PlainSpec {
         path: &path,
-        shape: &[total.histogram().len()],
+        shape: &[histogram.len()],
         chunks: &[65536],
         dims: &["histogram_bin"],
         attrs: attrs.as_object().cloned().unwrap_or_default(),
     };
-    store.write_plain(&spec, total.histogram().to_vec(), 0u64)?;
+    store.write_plain(&spec, histogram, 0u64)?;
     Ok((stored, empty))
 }
 

@@ -46,7 +46,14 @@ pub struct StatsAccumulator {
     max: f32,
     sum: f64,
     sum_sq: f64,
-    histogram: Vec<u64>,
+    /// Counts since the last [`StatsAccumulator::settle`]: u32, so that the table the hot loop
+    /// scatters into takes half the cache a u64 one would (2 MiB, of which real data touch tens
+    /// of thousands of bins).
+    recent: Vec<u32>,
+    /// Samples counted in `recent` (kept below 2^32, so that no bin overflows).
+    recent_samples: u64,
+    /// Counts settled out of `recent` (empty until the first settle).
+    settled: Vec<u64>,
 }
 
 impl Default for StatsAccumulator {
@@ -65,7 +72,9 @@ impl StatsAccumulator {
             max: f32::NEG_INFINITY,
             sum: 0.0,
             sum_sq: 0.0,
-            histogram: vec![0; BINS],
+            recent: vec![0; BINS],
+            recent_samples: 0,
+            settled: Vec::new(),
         }
     }
 
@@ -90,8 +99,14 @@ impl StatsAccumulator {
     /// (`sum`, `sum_sq`, and their `min` and `max`): only the histogram is counted here.
     pub fn add_finite(&mut self, samples: &[f32], sum: f64, sum_sq: f64, min: f32, max: f32) {
         debug_assert!(samples.iter().all(|v| v.is_finite()));
+        if self.recent_samples + samples.len() as u64 > u32::MAX as u64 {
+            self.settle();
+        }
+        self.recent_samples += samples.len() as u64;
+        let recent = &mut self.recent[..BINS];
         for &v in samples {
-            self.histogram[(order_key(v) >> KEY_SHIFT) as usize] += 1;
+            // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
+            recent[(order_key(v) >> KEY_SHIFT) as usize & (BINS - 1)] += 1;
         }
         self.min = self.min.min(min);
         self.max = self.max.max(max);
@@ -112,9 +127,26 @@ impl StatsAccumulator {
         }
     }
 
+    /// Moves the recent counts into the settled ones.
+    fn settle(&mut self) {
+        if self.settled.is_empty() {
+            self.settled = vec![0; BINS];
+        }
+        for (a, b) in self.settled.iter_mut().zip(&mut self.recent) {
+            *a += std::mem::take(b) as u64;
+        }
+        self.recent_samples = 0;
+    }
+
+    /// Each bin's count.
+    fn counts(&self) -> impl Iterator<Item = u64> + '_ {
+        let settled = self.settled.iter().copied().chain(std::iter::repeat(0));
+        self.recent.iter().zip(settled).map(|(&r, s)| r as u64 + s)
+    }
+
     /// The histogram: counts of finite samples by their order-preserving bits >> 13.
-    pub fn histogram(&self) -> &[u64] {
-        &self.histogram
+    pub fn histogram(&self) -> Vec<u64> {
+        self.counts().collect()
     }
 
     pub fn merge(&mut self, other: &StatsAccumulator) {
@@ -125,7 +157,8 @@ impl StatsAccumulator {
         self.max = self.max.max(other.max);
         self.sum += other.sum;
         self.sum_sq += other.sum_sq;
-        for (a, b) in self.histogram.iter_mut().zip(&other.histogram) {
+        self.settle();
+        for (a, b) in self.settled.iter_mut().zip(other.counts()) {
             *a += b;
         }
     }
@@ -158,7 +191,7 @@ impl StatsAccumulator {
             return self.max as f64;
         }
         let mut below = 0u64;
-        for (bin, &count) in self.histogram.iter().enumerate() {
+        for (bin, count) in self.counts().enumerate() {
             if below + count > rank {
                 let lo = key_value((bin as u32) << KEY_SHIFT) as f64;
                 let hi = key_value(((bin as u32) << KEY_SHIFT) | ((1 << KEY_SHIFT) - 1)) as f64;
@@ -335,6 +368,31 @@ mod tests {
                 (got - exact).abs() <= exact.abs() * 2.0 * PERCENTILE_RELATIVE_ERROR + 1e-3,
                 "p{p}: {got} vs {exact}"
             );
+        }
+    }
+
+    #[test]
+    fn settled_and_recent_counts_add_up_to_one_count() {
+        // The u32 table is settled into the u64 one before it could overflow (after 2^32
+        // samples, too many for a test): settling part-way, and merging accumulators some of
+        // whose counts are settled, must give the counts of one uninterrupted accumulator.
+        let values: Vec<f32> = (0..50_000)
+            .map(|i| ((i * 7919) % 4001) as f32 - 2000.5)
+            .collect();
+        let mut whole = StatsAccumulator::new();
+        whole.add(&values);
+        let mut split = StatsAccumulator::new();
+        split.add(&values[..20_000]);
+        split.settle();
+        split.add(&values[20_000..30_000]);
+        let mut other = StatsAccumulator::new();
+        other.add(&values[30_000..]);
+        assert!(other.settled.is_empty(), "nothing settled yet");
+        split.merge(&other);
+        assert_eq!(split.histogram(), whole.histogram());
+        assert_eq!(split.histogram().iter().sum::<u64>(), 50_000);
+        for p in DEFAULT_PERCENTILES {
+            assert_eq!(split.percentile(p), whole.percentile(p));
         }
     }
 
