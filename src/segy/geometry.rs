@@ -422,9 +422,15 @@ pub fn geometry_from_keys(
     Ok(geometry)
 }
 
+/// The distinct values in order of first appearance. A value equal to the one before it is seen
+/// already, which spares the hash set most lookups (keys come in runs: an inline's traces, one
+/// offset per file).
 fn distinct_in_order(values: impl Iterator<Item = i32>) -> Vec<i32> {
     let mut seen = std::collections::HashSet::new();
-    values.filter(|v| seen.insert(*v)).collect()
+    let mut last = None;
+    values
+        .filter(|&v| last.replace(v) != Some(v) && seen.insert(v))
+        .collect()
 }
 
 fn list(values: &[i32]) -> String {

@@ -588,34 +588,23 @@ impl SegyFile {
 
     /// Reads `f(trace, header)` for every trace header in `traces`, in parallel and in order,
     /// without decoding samples.
+    ///
+    /// Each header is a positioned read of its 240 bytes ([`SegyFile::header_copy`]), also where
+    /// the file is mapped: through
+    /// the map, every header's fault mapped the 16 pages around it (the kernel's fault-around)
+    /// for one page's worth of bytes, and handing each window's pages back stalled the workers
+    /// (measured on a 1 GB survey: the scan took the first ~0.2 s of an ingest at one core's
+    /// worth of work on two).
     pub fn map_headers<T, F>(&self, traces: Range<u64>, f: F) -> Result<Vec<T>>
     where
         T: Send,
         F: Fn(u64, TraceHeader<'_>) -> T + Sync,
     {
-        let layout = &self.layout;
-        let per_window = (WINDOW_BYTES / layout.trace_bytes as u64).max(1);
-        let mut out = Vec::with_capacity((traces.end - traces.start) as usize);
-        let mut start = traces.start;
-        while start < traces.end {
-            let end = (start + per_window).min(traces.end);
-            let part: std::io::Result<Vec<T>> = (start..end)
-                .into_par_iter()
-                .map_init(Vec::new, |buf, t| {
-                    let raw =
-                        self.source
-                            .read_at(layout.trace_offset(t), TRACE_HEADER_SIZE, buf)?;
-                    Ok(f(t, TraceHeader::new(raw, layout.endian)))
-                })
-                .collect();
-            out.extend(part.map_err(|e| self.io_error(e))?);
-            self.source.release(
-                layout.trace_offset(start),
-                ((end - start) * layout.trace_bytes as u64) as usize,
-            );
-            start = end;
-        }
-        Ok(out)
+        let endian = self.layout.endian;
+        traces
+            .into_par_iter()
+            .map(|t| Ok(f(t, TraceHeader::new(&self.header_copy(t)?, endian))))
+            .collect()
     }
 }
 
