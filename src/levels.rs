@@ -153,19 +153,24 @@ pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<B
 /// Statistics of brick z of a column whose extent is `extent` (inlines, crosslines, samples),
 /// from the brick's values (brick³, C order), its valid voxels added to `acc` as well: the
 /// segments and arithmetic of [`column_stats`], each segment's moments taken once for both.
+/// `valid[x·n + y]` is set to whether trace (x, y) of the brick is wholly valid (for
+/// [`bricks::halve_brick_known`]).
 pub fn brick_stats_into(
-    brick: &[f32],
-    n: usize,
-    z: usize,
+    (brick, n, z): (&[f32], usize, usize),
     extent: [usize; 3],
     acc: &mut StatsAccumulator,
+    valid: &mut Vec<bool>,
 ) -> BrickStats {
     let len = extent[2].saturating_sub(z * n).min(n);
+    valid.clear();
+    valid.resize(n * n, false);
     let mut stats = BrickStats::EMPTY;
     for i in 0..extent[0] {
         for j in 0..extent[1] {
             let segment = &brick[(i * n + j) * n..][..len];
-            stats = stats.merge(segment_stats(segment, Some(&mut *acc)));
+            let s = segment_stats(segment, Some(&mut *acc));
+            valid[i * n + j] = len == n && s.valid == n as u64;
+            stats = stats.merge(s);
         }
     }
     stats

@@ -29,7 +29,7 @@ pub use cache::{BrickCache, CacheStats, CachedSource};
 pub use error::{BrickError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
-pub use lod::{halve, halve_brick, BrickStats};
+pub use lod::{halve, halve_brick, halve_brick_known, BrickStats};
 pub use quantise::QuantisationError;
 pub use shard::{BrickCodec, DEFAULT_ZSTD_LEVEL, ZSTD_LEVELS};
 pub use store::{

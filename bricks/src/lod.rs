@@ -51,9 +51,25 @@ pub fn halve(src: ArrayView3<f32>) -> Array3<f32> {
 /// (brick/2 on every axis): the same values [`halve`] gives for the brick's part of a region,
 /// summed in the same order, so that a column halved brick by brick equals the column halved
 /// whole.
-pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>) {
+pub fn halve_brick(brick: &[f32], n: usize, out: ndarray::ArrayViewMut3<f32>) {
+    let valid: Vec<bool> = brick
+        .chunks_exact(n)
+        .map(|t| !t.iter().fold(false, |a, v| a | v.is_nan()))
+        .collect();
+    halve_brick_known(brick, n, out, &valid);
+}
+
+/// [`halve_brick`] where the caller knows which of the brick's traces are wholly valid
+/// (`valid[x·n + y]`: trace (x, y) holds no NaN), as ingest does from the traces' statistics
+/// taken just before: the brick is then not scanned for NaN again.
+pub fn halve_brick_known(
+    brick: &[f32],
+    n: usize,
+    mut out: ndarray::ArrayViewMut3<f32>,
+    valid: &[bool],
+) {
     let h = n / 2;
-    assert!(brick.len() == n * n * n && out.shape() == [h, h, h]);
+    assert!(brick.len() == n * n * n && out.shape() == [h, h, h] && valid.len() == n * n);
     let mut sum = vec![0f64; h];
     let mut count = vec![0u32; h];
     // Output traces in (i, j) order, taken row by row rather than sliced one by one (slicing
@@ -70,10 +86,12 @@ pub fn halve_brick(brick: &[f32], n: usize, mut out: ndarray::ArrayViewMut3<f32>
             ];
             let mut o = rows.next().expect("h × h output traces");
             let o = o.as_slice_mut().expect("a contiguous trace");
-            let invalid = t.iter().fold(false, |a, t| {
-                a | t.iter().fold(false, |a, v| a | v.is_nan())
-            });
-            if !invalid {
+            let row = |x: usize, y: usize| valid[x * n + y];
+            if row(2 * i, 2 * j)
+                && row(2 * i, 2 * j + 1)
+                && row(2 * i + 1, 2 * j)
+                && row(2 * i + 1, 2 * j + 1)
+            {
                 halve_full(&t, o);
                 continue;
             }

@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, halve_brick, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec,
+    halve, halve_brick_known, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec,
     ShardWrite, Store, Volume, VolumeSpec,
 };
 
@@ -395,6 +395,7 @@ impl Shared<'_> {
         let b = self.grid.brick;
         let depth = self.grid.bricks()[2] * b;
         let mut stats = vec![BrickStats::EMPTY; self.grid.bricks()[2]];
+        let mut valid = Vec::new();
         let mut halved = Array3::from_elem([b / 2, b / 2, depth / 2], f32::NAN);
         let extent = data.extent;
         // For a quantised volume they are taken over the values as stored.
@@ -404,9 +405,9 @@ impl Shared<'_> {
                 &mut data.voxels,
                 self.write_behind,
                 |z, brick| {
-                    stats[z] = brick_stats_into(brick, b, z, extent, acc);
-                    let h = b / 2;
-                    halve_brick(brick, b, halved.slice_mut(s![.., .., z * h..(z + 1) * h]));
+                    stats[z] = brick_stats_into((brick, b, z), extent, acc, &mut valid);
+                    let half = halved.slice_mut(s![.., .., z * b / 2..(z + 1) * b / 2]);
+                    halve_brick_known(brick, b, half, &valid);
                 },
             )
         })?;
