@@ -434,7 +434,7 @@ impl Store {
         );
         builder
             .bytes_to_bytes_codecs(vec![
-                Arc::new(ZstdCodec::new(3, false)),
+                Arc::new(ZstdCodec::new(PLAIN_ZSTD_LEVEL, false)),
                 Arc::new(Crc32cCodec::new()),
             ])
             .chunk_key_encoding_default_separator(CHUNK_KEY_SEPARATOR)
@@ -569,6 +569,12 @@ impl PlainArray {
 /// (`/`, the default). Measured on a 1 GB ingest: creating those directories was about 3.5% of
 /// its time (ext4 scans for a free inode, slowly where a store was just deleted).
 const CHUNK_KEY_SEPARATOR: ChunkKeySeparator = ChunkKeySeparator::Dot;
+
+/// The zstd level of plain arrays (trace headers, masks, statistics). The trace headers are most
+/// of their bytes (240 a trace, mostly zeros and slowly changing fields): level 1 stored the
+/// 1 GB bench survey's 38 MB of them in 2.44 MB where level 3 took 2.53 MB, without level 3's
+/// double-fast match search (1% of the ingest's CPU time).
+const PLAIN_ZSTD_LEVEL: i32 = 1;
 
 thread_local! {
     // Per-thread shard buffers: shards are tens of MB, and a fresh allocation each time costs
