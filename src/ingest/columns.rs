@@ -89,8 +89,8 @@ pub fn read_column(
                         let len = (ns - z * b).min(b);
                         let (out, after) = out.split_at_mut(len);
                         // NaN and infinities become the NaN.
-                        let at = &samples[z * b * size..];
-                        file.layout.format.decode_valid(file.layout.endian, at, out);
+                        let from = &samples[z * b * size..];
+                        file.layout.format.decode_valid(file.layout.endian, from, out);
                         after.fill(f32::NAN);
                     }
                 }
