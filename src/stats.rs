@@ -104,9 +104,17 @@ impl StatsAccumulator {
         }
         self.recent_samples += samples.len() as u64;
         let recent = &mut self.recent[..BINS];
-        for &v in samples {
-            // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
-            recent[(order_key(v) >> KEY_SHIFT) as usize & (BINS - 1)] += 1;
+        // The bins of a block of samples are computed first (a loop that vectorises), then
+        // counted (a scatter, which does not).
+        let mut bins = [0u32; 64];
+        for block in samples.chunks(bins.len()) {
+            for (b, &v) in bins.iter_mut().zip(block) {
+                *b = order_key(v) >> KEY_SHIFT;
+            }
+            for &b in &bins[..block.len()] {
+                // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
+                recent[b as usize & (BINS - 1)] += 1;
+            }
         }
         self.min = self.min.min(min);
         self.max = self.max.max(max);
