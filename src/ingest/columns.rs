@@ -90,7 +90,9 @@ pub fn read_column(
                         let (out, after) = out.split_at_mut(len);
                         // NaN and infinities become the NaN.
                         let from = &samples[z * b * size..];
-                        file.layout.format.decode_valid(file.layout.endian, from, out);
+                        file.layout
+                            .format
+                            .decode_valid(file.layout.endian, from, out);
                         after.fill(f32::NAN);
                     }
                 }
