@@ -7,6 +7,7 @@
 //! - [`stats`]: amplitude statistics over every sample, in one parallel pass;
 //! - [`synth`]: deterministic synthetic surveys written as SEG-Y;
 //! - [`per_thread`]: per-thread accumulators for parallel folds;
+//! - [`huge_pages`]: large buffers on transparent huge pages;
 //! - [`info`]: the survey report behind `seisocc info`;
 //! - [`store_info`]: the report behind `seisocc info STORE.zarr`;
 //! - [`levels`]: a stored volume's LOD pyramid, brick statistics and histogram;
@@ -22,6 +23,7 @@
 pub mod adaptive;
 pub mod attributes;
 pub mod export;
+pub mod huge_pages;
 pub mod import_raw;
 pub mod info;
 pub mod ingest;

@@ -30,7 +30,9 @@ thread_local! {
 
 /// Reads column `column` of `grid` (level 0) from `file`. `reuse` is an earlier column's voxels,
 /// whose buffer is refilled when its length fits (a fresh column-sized allocation costs page
-/// faults and zeroing every time).
+/// faults and zeroing every time); a fresh one is on huge pages ([`crate::huge_pages`]: each
+/// trace is written into every brick of the column, a megabyte apart, so with 4 KiB pages
+/// nearly every segment missed the TLB).
 ///
 /// Each inline's traces are read a run of consecutive traces at a time
 /// ([`SegyFile::read_traces`]: one positioned read into a buffer that stays in cache, nothing
@@ -55,7 +57,7 @@ pub fn read_column(
     // so a reused buffer needs no clearing.
     let mut voxels = match reuse {
         Some(v) if v.len() == n3 * chunks => v,
-        _ => vec![f32::NAN; n3 * chunks],
+        _ => crate::huge_pages::filled(n3 * chunks, f32::NAN),
     };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;

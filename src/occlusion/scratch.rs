@@ -63,35 +63,12 @@ pub fn give(v: Vec<f64>) {
 /// about a fifth of a box run (measured at 512³); numpy asks for the same on its arrays.
 pub fn output_zeros(shape: [usize; 3]) -> ndarray::Array3<f32> {
     let v = vec![0.0f32; shape.iter().product()];
-    advise_huge(v.as_ptr(), v.len());
+    crate::huge_pages::advise(v.as_ptr(), v.len());
     ndarray::Array3::from_shape_vec(shape, v).expect("length is the shape's product")
 }
 
 /// [`output_zeros`] filled with `value` (the pages advised before they are first touched).
 pub fn output_filled(shape: [usize; 3], value: f32) -> ndarray::Array3<f32> {
-    let n = shape.iter().product();
-    let mut v = Vec::with_capacity(n);
-    advise_huge(v.as_ptr(), n);
-    v.resize(n, value);
+    let v = crate::huge_pages::filled(shape.iter().product(), value);
     ndarray::Array3::from_shape_vec(shape, v).expect("length is the shape's product")
-}
-
-/// Asks for huge pages over the 2 MiB-aligned part of `len` f32 at `ptr`, memory this
-/// process allocated (a hint: errors are ignored).
-fn advise_huge(ptr: *const f32, len: usize) {
-    #[cfg(not(target_os = "linux"))]
-    let _ = (ptr, len);
-    #[cfg(target_os = "linux")]
-    {
-        const HUGE: usize = 2 << 20;
-        let start = (ptr as usize).next_multiple_of(HUGE);
-        let end = (ptr as usize + len * std::mem::size_of::<f32>()) & !(HUGE - 1);
-        if end > start {
-            // SAFETY: the range lies inside the allocation; MADV_HUGEPAGE changes neither
-            // its contents nor its mapping, only how later faults are served.
-            unsafe {
-                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
-            }
-        }
-    }
 }
