@@ -99,21 +99,25 @@ impl StatsAccumulator {
     /// (`sum`, `sum_sq`, and their `min` and `max`): only the histogram is counted here.
     pub fn add_finite(&mut self, samples: &[f32], sum: f64, sum_sq: f64, min: f32, max: f32) {
         debug_assert!(samples.iter().all(|v| v.is_finite()));
-        if self.recent_samples + samples.len() as u64 > u32::MAX as u64 {
-            self.settle();
-        }
-        self.recent_samples += samples.len() as u64;
-        let recent = &mut self.recent[..BINS];
-        // The bins of a block of samples are computed first (a loop that vectorises), then
-        // counted (a scatter, which does not).
-        let mut bins = [0u32; 64];
-        for block in samples.chunks(bins.len()) {
-            for (b, &v) in bins.iter_mut().zip(block) {
-                *b = order_key(v) >> KEY_SHIFT;
+        // In parts of at most 2^30 samples, so that a settle before each keeps every u32 count
+        // below 2^32 however long the slice.
+        for part in samples.chunks(1 << 30) {
+            if self.recent_samples + part.len() as u64 > u32::MAX as u64 {
+                self.settle();
             }
-            for &b in &bins[..block.len()] {
-                // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
-                recent[b as usize & (BINS - 1)] += 1;
+            self.recent_samples += part.len() as u64;
+            let recent = &mut self.recent[..BINS];
+            // The bins of a block of samples are computed first (a loop that vectorises), then
+            // counted (a scatter, which does not).
+            let mut bins = [0u32; 64];
+            for block in part.chunks(bins.len()) {
+                for (b, &v) in bins.iter_mut().zip(block) {
+                    *b = order_key(v) >> KEY_SHIFT;
+                }
+                for &b in &bins[..block.len()] {
+                    // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
+                    recent[b as usize & (BINS - 1)] += 1;
+                }
             }
         }
         self.min = self.min.min(min);
