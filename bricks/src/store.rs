@@ -871,17 +871,18 @@ impl Volume {
     /// they are in cache, so that a caller can take statistics or halve them without another
     /// pass over the column.
     ///
-    /// `write_behind`: the shard is handed to the store's writer thread rather than written
-    /// before this returns, so that the caller goes on while the disk writes (up to three
-    /// shards wait in memory): reads of the store wait for it, [`Volume::flush`] waits for it
-    /// and reports its error, and so do [`Store::mark_complete`] and [`Store::sync_volume`].
-    /// Otherwise the caller writes it (`O_DIRECT` where the file system takes it) and nothing
-    /// waits, for callers whose memory budget is tight.
+    /// `how`: with [`ShardWrite::Behind`] the shard is handed to the store's writer thread
+    /// rather than written before this returns, so that the caller goes on while the disk
+    /// writes (up to three shards wait in memory): reads of the store wait for it,
+    /// [`Volume::flush`] waits for it and reports its error, and so do [`Store::mark_complete`]
+    /// and [`Store::sync_volume`]. With [`ShardWrite::Direct`] the caller writes it (`O_DIRECT`
+    /// where the file system takes it) and nothing waits, for callers whose memory budget is
+    /// tight.
     pub fn write_shard(
         &self,
         (level, column): (usize, [usize; 2]),
         bricks: &mut [f32],
-        write_behind: bool,
+        how: ShardWrite,
         mut visit: impl FnMut(usize, &[f32]),
     ) -> Result<QuantisationError> {
         let grid = *self.check_level(level)?;
@@ -895,11 +896,6 @@ impl Volume {
                 bricks.len()
             )));
         }
-        let how = if write_behind {
-            ShardWrite::Behind
-        } else {
-            ShardWrite::Direct
-        };
         let mut error = QuantisationError::default();
         match self.encoding {
             Encoding::F32 => self.store_bricks::<f32>(level, column, (chunks, b), how, |w| {

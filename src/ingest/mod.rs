@@ -225,7 +225,11 @@ pub fn ingest(
         volume: &volume,
         headers: &headers,
         encoding,
-        write_behind,
+        write: if write_behind {
+            ShardWrite::Behind
+        } else {
+            ShardWrite::Direct
+        },
         accumulators: &accumulators,
         pyramid: Mutex::new(pyramid),
         failure: Mutex::new(None),
@@ -310,8 +314,9 @@ struct Shared<'a> {
     volume: &'a Volume,
     headers: &'a bricks::PlainArray,
     encoding: Encoding,
-    /// Whether level-0 shards go to the store's writer thread ([`Volume::write_shard`]).
-    write_behind: bool,
+    /// How every level's shards are written: by the store's writer thread, or by the worker
+    /// itself under a tight budget ([`Volume::write_shard`]).
+    write: ShardWrite,
     accumulators: &'a Histograms,
     pyramid: Mutex<Pyramid>,
     /// The first error; workers stop taking columns once it is set.
@@ -362,17 +367,8 @@ impl Shared<'_> {
             };
             let result = self.column(order[n], buffer.take()).and_then(|(r, reuse)| {
                 buffer = Some(reuse);
-                let how = if self.write_behind {
-                    ShardWrite::Behind
-                } else {
-                    ShardWrite::Direct
-                };
-                cascade(
-                    self.volume,
-                    &self.pyramid,
-                    vec![(order[n], r.halved)],
-                    (1, how),
-                )?;
+                let children = vec![(order[n], r.halved)];
+                cascade(self.volume, &self.pyramid, children, (1, self.write))?;
                 progress(r.traces * self.file.layout.trace_bytes as u64);
                 self.finish(n, r.stats, r.quant_error, out, journal)
             });
@@ -400,16 +396,12 @@ impl Shared<'_> {
         let extent = data.extent;
         // For a quantised volume they are taken over the values as stored.
         let quant_error = self.accumulators.with(|acc| {
-            self.volume.write_shard(
-                (0, column),
-                &mut data.voxels,
-                self.write_behind,
-                |z, brick| {
+            self.volume
+                .write_shard((0, column), &mut data.voxels, self.write, |z, brick| {
                     stats[z] = brick_stats_into((brick, b, z), extent, acc, &mut valid);
                     let half = halved.slice_mut(s![.., .., z * b / 2..(z + 1) * b / 2]);
                     halve_brick_known(brick, b, half, &valid);
-                },
-            )
+                })
         })?;
         if data.traces > 0 {
             self.headers.store_chunk(

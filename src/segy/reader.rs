@@ -71,12 +71,37 @@ impl Source {
     ) -> std::io::Result<&'a [u8]> {
         match self {
             Source::Map(map, _) => Ok(&map[offset as usize..offset as usize + len]),
-            Source::Bytes(bytes) => Ok(&bytes[offset as usize..offset as usize + len]),
-            Source::Read(file) => {
+            _ => self.read_unmapped(offset, len, buf),
+        }
+    }
+
+    /// `len` bytes at `offset` without touching the map: borrowed where the file is in memory,
+    /// else read into `buf` ([`Source::copy_unmapped`]).
+    fn read_unmapped<'a>(
+        &'a self,
+        offset: u64,
+        len: usize,
+        buf: &'a mut Vec<u8>,
+    ) -> std::io::Result<&'a [u8]> {
+        if let Source::Bytes(bytes) = self {
+            return Ok(&bytes[offset as usize..offset as usize + len]);
+        }
+        buf.resize(len, 0);
+        self.copy_unmapped(offset, buf)?;
+        Ok(buf)
+    }
+
+    /// Fills `out` with the bytes at `offset` by a positioned read, also where the file is
+    /// mapped (so no page of it is faulted in or left resident).
+    fn copy_unmapped(&self, offset: u64, out: &mut [u8]) -> std::io::Result<()> {
+        match self {
+            Source::Map(_, file) | Source::Read(file) => {
                 use std::os::unix::fs::FileExt;
-                buf.resize(len, 0);
-                file.read_exact_at(buf, offset)?;
-                Ok(buf)
+                file.read_exact_at(out, offset)
+            }
+            Source::Bytes(bytes) => {
+                out.copy_from_slice(&bytes[offset as usize..offset as usize + out.len()]);
+                Ok(())
             }
         }
     }
@@ -455,16 +480,9 @@ impl SegyFile {
         }
         let offset = self.layout.trace_offset(traces.start);
         let len = traces.end.saturating_sub(traces.start) as usize * self.layout.trace_bytes;
-        match &self.source {
-            Source::Map(_, file) | Source::Read(file) => {
-                use std::os::unix::fs::FileExt;
-                buf.resize(len, 0);
-                file.read_exact_at(buf, offset)
-                    .map_err(|e| self.io_error(e))?;
-                Ok(buf)
-            }
-            Source::Bytes(bytes) => Ok(&bytes[offset as usize..offset as usize + len]),
-        }
+        self.source
+            .read_unmapped(offset, len, buf)
+            .map_err(|e| self.io_error(e))
     }
 
     fn check_trace(&self, trace: u64) -> Result<()> {
@@ -486,16 +504,9 @@ impl SegyFile {
         self.check_trace(trace)?;
         let offset = self.layout.trace_offset(trace);
         let mut out = [0u8; TRACE_HEADER_SIZE];
-        match &self.source {
-            Source::Map(_, file) | Source::Read(file) => {
-                use std::os::unix::fs::FileExt;
-                file.read_exact_at(&mut out, offset)
-                    .map_err(|e| self.io_error(e))?;
-            }
-            Source::Bytes(bytes) => {
-                out.copy_from_slice(&bytes[offset as usize..offset as usize + TRACE_HEADER_SIZE])
-            }
-        }
+        self.source
+            .copy_unmapped(offset, &mut out)
+            .map_err(|e| self.io_error(e))?;
         Ok(out)
     }
 
@@ -590,11 +601,10 @@ impl SegyFile {
     /// without decoding samples.
     ///
     /// Each header is a positioned read of its 240 bytes ([`SegyFile::header_copy`]), also where
-    /// the file is mapped: through
-    /// the map, every header's fault mapped the 16 pages around it (the kernel's fault-around)
-    /// for one page's worth of bytes, and handing each window's pages back stalled the workers
-    /// (measured on a 1 GB survey: the scan took the first ~0.2 s of an ingest at one core's
-    /// worth of work on two).
+    /// the file is mapped: through the map, every header's fault mapped the 16 pages around it
+    /// (the kernel's fault-around) for one page's worth of bytes, and handing each window's
+    /// pages back stalled the workers (measured on a 1 GB survey: the scan took the first
+    /// ~150 ms of an ingest at about one core's work on two; now ~50 ms on two).
     pub fn map_headers<T, F>(&self, traces: Range<u64>, f: F) -> Result<Vec<T>>
     where
         T: Send,
