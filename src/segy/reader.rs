@@ -600,21 +600,74 @@ impl SegyFile {
     /// Reads `f(trace, header)` for every trace header in `traces`, in parallel and in order,
     /// without decoding samples.
     ///
-    /// Each header is a positioned read of its 240 bytes ([`SegyFile::header_copy`]), also where
-    /// the file is mapped: through the map, every header's fault mapped the 16 pages around it
-    /// (the kernel's fault-around) for one page's worth of bytes, and handing each window's
-    /// pages back stalled the workers (measured on a 1 GB survey: the scan took the first
-    /// ~150 ms of an ingest at about one core's work on two; now ~50 ms on two).
+    /// Where the file is mapped, each task maps a window of its own of about
+    /// `HEADER_WINDOW_BYTES`, reads its headers from there and unmaps it: the pages it faulted
+    /// in go with it, so what stays resident is a window per thread. Otherwise (or where a
+    /// window cannot be mapped) each header is a positioned read of its 240 bytes
+    /// ([`SegyFile::header_copy`]). Measured on the bench's 1 GB survey (160,000 headers): one
+    /// thread took 40 ms through 32 MiB windows against 120-140 ms by positioned reads, a
+    /// system call each; in an ingest, on two threads, 31-45 ms with 16 MiB windows (4 MiB:
+    /// 44-63, the mapping calls contend) against 90-130 ms. (Through the file's one long-lived
+    /// map, every header's pages had to be handed back with `MADV_DONTNEED` on the map all
+    /// workers share, which stalled them.)
     pub fn map_headers<T, F>(&self, traces: Range<u64>, f: F) -> Result<Vec<T>>
     where
         T: Send,
         F: Fn(u64, TraceHeader<'_>) -> T + Sync,
     {
-        let endian = self.layout.endian;
-        traces
+        if traces.is_empty() {
+            return Ok(Vec::new());
+        }
+        self.check_trace(traces.end - 1)?;
+        let per = (HEADER_WINDOW_BYTES / self.layout.trace_bytes as u64).max(1);
+        let tasks: Vec<Range<u64>> = traces
+            .clone()
+            .step_by(per as usize)
+            .map(|t| t..(t + per).min(traces.end))
+            .collect();
+        let parts = tasks
             .into_par_iter()
-            .map(|t| Ok(f(t, TraceHeader::new(&self.header_copy(t)?, endian))))
-            .collect()
+            .map(|task| self.window_headers(task, &f))
+            .collect::<Result<Vec<Vec<T>>>>()?;
+        Ok(parts.into_iter().flatten().collect())
+    }
+
+    /// `f` over the headers of `traces` (all in the file), read through a window mapped for
+    /// them alone where the file is mapped, else by positioned reads.
+    fn window_headers<T, F>(&self, traces: Range<u64>, f: &F) -> Result<Vec<T>>
+    where
+        F: Fn(u64, TraceHeader<'_>) -> T,
+    {
+        let endian = self.layout.endian;
+        let first = self.layout.trace_offset(traces.start);
+        let end = self.layout.trace_offset(traces.end - 1) + TRACE_HEADER_SIZE as u64;
+        let window = match &self.source {
+            // SAFETY: as for the file's own map (module documentation): read-only, and the
+            // file is not expected to change while it is read. The window is dropped (unmapped)
+            // before this returns.
+            Source::Map(_, file) => unsafe {
+                memmap2::MmapOptions::new()
+                    .offset(first)
+                    .len((end - first) as usize)
+                    .map(file)
+            }
+            .ok(),
+            _ => None,
+        };
+        let Some(window) = window else {
+            return traces
+                .map(|t| Ok(f(t, TraceHeader::new(&self.header_copy(t)?, endian))))
+                .collect();
+        };
+        Ok(traces
+            .map(|t| {
+                let at = (self.layout.trace_offset(t) - first) as usize;
+                f(
+                    t,
+                    TraceHeader::new(&window[at..at + TRACE_HEADER_SIZE], endian),
+                )
+            })
+            .collect())
     }
 }
 
@@ -640,5 +693,7 @@ fn with_seismic_unix_hint(head: &[u8], len: u64, problem: String) -> String {
 
 /// Bytes of traces visited per window (then released).
 const WINDOW_BYTES: u64 = 32 << 20;
+/// Bytes of the file a header scan maps at a time, per task.
+const HEADER_WINDOW_BYTES: u64 = 16 << 20;
 /// Bytes of traces per parallel task.
 const TASK_BYTES: u64 = 1 << 20;
