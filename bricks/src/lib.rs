@@ -19,6 +19,7 @@ pub mod fs;
 pub mod grid;
 pub mod halo;
 pub mod lod;
+pub mod planes;
 pub mod quantise;
 pub mod shard;
 pub mod shuffle;

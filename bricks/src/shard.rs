@@ -118,6 +118,8 @@ struct Sink<'e> {
     context: &'e mut zstd::zstd_safe::CCtx<'static>,
     /// Where a brick's bytes are shuffled, when they are.
     shuffled: Option<&'e mut Vec<u8>>,
+    /// Whether the noise planes of shuffled bytes are stored raw ([`crate::planes`]).
+    split: bool,
     out: &'e mut AlignedBuffer,
     /// Each brick's compressed size bound (with its checksum).
     bound: usize,
@@ -145,6 +147,11 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
             context
                 .set_parameter(CParameter::LiteralCompressionMode(ParamSwitch::Enable))
                 .map_err(|c| E::from(zstd_error("enable literal compression", c)))?;
+            // No content checksum: each brick has its crc32c (and `crate::planes` writes frames
+            // without one).
+            context
+                .set_parameter(CParameter::ChecksumFlag(false))
+                .map_err(|c| E::from(zstd_error("turn off the zstd checksum", c)))?;
             *slot = Some(Encoder {
                 level: codec.zstd_level,
                 context,
@@ -161,7 +168,8 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
             ..
         } = slot.as_mut().expect("just set");
         let brick_bytes = brick_values * std::mem::size_of::<T>();
-        let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4;
+        // With its checksum, and room for raw blocks' headers ([`crate::planes`]).
+        let bound = zstd::zstd_safe::compress_bound(brick_bytes) + 4 + 64;
         out.reserve(chunks * bound + chunks * 16 + 4);
         brick.resize(brick_bytes.div_ceil(8), 0);
         let shuffle = codec.shuffle && std::mem::size_of::<T>() > 1;
@@ -174,6 +182,7 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
             sink: Sink {
                 context,
                 shuffled: shuffle.then_some(shuffled),
+                split: crate::planes::splits_planes(codec.zstd_level),
                 out,
                 bound,
                 index: Vec::with_capacity(chunks * 16 + 4),
@@ -234,19 +243,26 @@ impl Sink<'_> {
             self.index.extend_from_slice(&u64::MAX.to_le_bytes());
             return Ok(());
         }
-        let bytes = match &mut self.shuffled {
+        let (at, out) = (self.pos, self.out.bytes_mut());
+        let dst = &mut out[at..at + self.bound - 4];
+        let n = match &mut self.shuffled {
             Some(shuffled) => {
                 let shuffled = &mut shuffled[..std::mem::size_of_val(values)];
-                crate::shuffle::shuffle(T::bytes(values), shuffled, std::mem::size_of::<T>());
-                &shuffled[..]
+                let size = std::mem::size_of::<T>();
+                crate::shuffle::shuffle(T::bytes(values), shuffled, size);
+                if self.split {
+                    crate::planes::compress_planes(self.context, dst, shuffled, size)?
+                } else {
+                    self.context
+                        .compress2(dst, shuffled)
+                        .map_err(|c| zstd_error("compress a brick", c))?
+                }
             }
-            None => T::bytes(values),
+            None => self
+                .context
+                .compress2(dst, T::bytes(values))
+                .map_err(|c| zstd_error("compress a brick", c))?,
         };
-        let (at, out) = (self.pos, self.out.bytes_mut());
-        let n = self
-            .context
-            .compress2(&mut out[at..at + self.bound - 4], bytes)
-            .map_err(|c| zstd_error("compress a brick", c))?;
         let crc = crc32c::crc32c(&out[at..at + n]);
         out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());
         self.index.extend_from_slice(&(at as u64).to_le_bytes());
