@@ -23,8 +23,9 @@
 const MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
 /// The largest block a frame may hold (RFC 8878 §3.1.1.2.4: `min(Window_Size, 128 KiB)`).
 const BLOCK_MAX: usize = 128 << 10;
-/// Bytes of each plane sampled to judge it.
+/// Bytes of each plane sampled to judge it, in runs of `RUN`.
 const SAMPLE: usize = 4096;
+const RUN: usize = 64;
 /// A plane whose sampled bytes' entropy estimate is above this many bits per byte is noise:
 /// Huffman coding could save under 1.3% of it, less than zstd's own minimum gain for coding
 /// literals (1/64 of them), so zstd would have stored it as it is too.
@@ -98,9 +99,10 @@ pub fn compress_planes(
 
 /// Whether a plane's bytes look like noise, from a sample of them: the plug-in entropy
 /// estimate with the Miller–Madow correction for its bias (a sample of 4096 uniform bytes reads
-/// 8.00 ± 0.01 bits). The sample is a Weyl sequence over the plane (steps of the golden ratio
-/// times its length, odd), which visits every depth of every trace of a brick alike: an even
-/// stride of 64 would see one depth slice only, noise in a brick whose traces end in fill.
+/// 8.00 ± 0.01 bits). The sample is 64 runs of 64 bytes (a cache line each, so that sampling
+/// costs a few microseconds), starting at the points of a Weyl sequence over the plane (steps
+/// of the golden ratio times its length): runs at even strides would all start at one depth of
+/// a brick's traces, and miss, say, traces that end in fill.
 fn is_noise(plane: &[u8]) -> bool {
     let len = plane.len();
     let mut counts = [0u32; 256];
@@ -110,13 +112,16 @@ fn is_noise(plane: &[u8]) -> bool {
             counts[b as usize] += 1;
         }
     } else {
-        let step = ((len as f64 * 0.618_033_988_75) as usize | 1) % len;
+        let span = len - RUN + 1;
+        let step = (span as f64 * 0.618_033_988_75) as usize % span;
         let mut at = 0;
-        for _ in 0..total {
-            counts[plane[at] as usize] += 1;
+        for _ in 0..SAMPLE / RUN {
+            for &b in &plane[at..at + RUN] {
+                counts[b as usize] += 1;
+            }
             at += step;
-            if at >= len {
-                at -= len;
+            if at >= span {
+                at -= span;
             }
         }
     }
