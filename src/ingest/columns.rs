@@ -50,7 +50,6 @@ pub fn read_column(
     let (ni, nj, ns) = (e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]);
     let hb = file.layout.header_bytes;
     let tb = file.layout.trace_bytes;
-    let size = file.layout.format.size();
     let b = grid.brick;
     let (chunks, n3) = (ns.div_ceil(b), b * b * b);
     // Every value is written below (a trace's samples, NaN after them and for absent traces),
@@ -85,18 +84,14 @@ pub fn read_column(
                 for (k, raw) in raw.chunks_exact(tb).enumerate() {
                     let row = i * b + j + k;
                     headers[row * hb..][..hb].copy_from_slice(&raw[..hb]);
-                    let samples = &raw[hb..];
-                    for z in 0..chunks {
-                        let out = &mut voxels[z * n3 + row * b..][..b];
-                        let len = (ns - z * b).min(b);
-                        let (out, after) = out.split_at_mut(len);
-                        // NaN and infinities become the NaN.
-                        let from = &samples[z * b * size..];
-                        file.layout
-                            .format
-                            .decode_valid(file.layout.endian, from, out);
-                        after.fill(f32::NAN);
-                    }
+                    // Segment z of the trace into its row of brick z; NaN and infinities
+                    // become the NaN.
+                    file.layout.format.decode_valid_segments(
+                        file.layout.endian,
+                        &raw[hb..],
+                        ns,
+                        (&mut voxels[row * b..], b, n3),
+                    );
                 }
                 traces += run as u64;
                 j += run;

@@ -215,6 +215,56 @@ impl SampleFormat {
         self.decode_as::<true>(endian, src, dst)
     }
 
+    /// Decodes `samples` samples from `src` as [`SampleFormat::decode_valid`] does, in segments
+    /// of `segment` samples: segment k goes to `dst[k * stride..][..segment]`, the canonical NaN
+    /// after the last sample in the last one (a trace into the rows of a column's bricks, one
+    /// call for the trace rather than one per brick: measured on 1 GB, the calls and their
+    /// dispatch cost more than a tenth of the decode).
+    pub fn decode_valid_segments(
+        self,
+        endian: Endian,
+        src: &[u8],
+        samples: usize,
+        (dst, segment, stride): (&mut [f32], usize, usize),
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.segments_avx2(endian, src, samples, (dst, segment, stride)) };
+            return;
+        }
+        self.segments_portable(endian, src, samples, (dst, segment, stride))
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn segments_avx2(
+        self,
+        endian: Endian,
+        src: &[u8],
+        samples: usize,
+        out: (&mut [f32], usize, usize),
+    ) {
+        self.segments_portable(endian, src, samples, out)
+    }
+
+    #[inline(always)]
+    fn segments_portable(
+        self,
+        endian: Endian,
+        src: &[u8],
+        samples: usize,
+        (dst, segment, stride): (&mut [f32], usize, usize),
+    ) {
+        let size = self.size();
+        for k in 0..samples.div_ceil(segment) {
+            let len = (samples - k * segment).min(segment);
+            let (out, after) = dst[k * stride..][..segment].split_at_mut(len);
+            self.decode_portable::<true>(endian, &src[k * segment * size..], out);
+            after.fill(f32::NAN);
+        }
+    }
+
     fn decode_as<const VALID: bool>(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
@@ -655,6 +705,19 @@ mod tests {
                     }
                 }
                 assert!(invalid >= 120, "{format:?}: {invalid} invalid samples");
+                // In segments of 64 (the last one partial, NaN after it), 100 values apart.
+                let mut segments = vec![0f32; 5 * 100];
+                format.decode_valid_segments(e, &bytes, 300, (&mut segments, 64, 100));
+                for (k, out) in segments.chunks(100).enumerate() {
+                    for (s, v) in out.iter().enumerate() {
+                        let want = match k * 64 + s {
+                            _ if s >= 64 => 0.0,
+                            i if i < 300 => valid[i],
+                            _ => f32::NAN,
+                        };
+                        assert_eq!(v.to_bits(), want.to_bits(), "{format:?} {e:?} {k} {s}");
+                    }
+                }
             }
         }
     }
