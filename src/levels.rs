@@ -141,10 +141,11 @@ impl Pyramid {
 pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<BrickStats> {
     let b = grid.brick;
     let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
+    let mut bins = Vec::with_capacity(b);
     for trace in voxels.rows() {
         let t = trace.to_slice().expect("standard layout");
         for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
-            *s = s.merge(segment_stats(segment, None));
+            *s = s.merge(segment_stats(segment, &mut bins, None));
         }
     }
     stats
@@ -165,10 +166,11 @@ pub fn brick_stats_into(
     valid.clear();
     valid.resize(n * n, false);
     let mut stats = BrickStats::EMPTY;
+    let mut bins = Vec::with_capacity(len);
     for i in 0..extent[0] {
         for j in 0..extent[1] {
             let segment = &brick[(i * n + j) * n..][..len];
-            let s = segment_stats(segment, Some(&mut *acc));
+            let s = segment_stats(segment, &mut bins, Some(&mut *acc));
             valid[i * n + j] = len == n && s.valid == n as u64;
             stats = stats.merge(s);
         }
@@ -176,20 +178,24 @@ pub fn brick_stats_into(
     stats
 }
 
-/// One trace segment's statistics (valid voxels only), also added to `acc` if given.
-fn segment_stats(segment: &[f32], acc: Option<&mut StatsAccumulator>) -> BrickStats {
-    let has_nan = segment.iter().fold(false, |acc, v| acc | v.is_nan());
-    if has_nan {
+/// One trace segment's statistics (valid voxels only), also added to `acc` if given; `bins`
+/// is a buffer for the segment's histogram bins. Resume rebuilds statistics with this too, so
+/// that they equal those taken while ingesting.
+fn segment_stats(
+    segment: &[f32],
+    bins: &mut Vec<u32>,
+    acc: Option<&mut StatsAccumulator>,
+) -> BrickStats {
+    bins.resize(segment.len(), 0);
+    let Some((sum, sum_sq, min, max)) = crate::stats::moments_and_bins(segment, bins) else {
         if let Some(acc) = acc {
             let valid: Vec<f32> = segment.iter().copied().filter(|v| !v.is_nan()).collect();
             acc.add(&valid);
         }
         return BrickStats::of(segment.iter().copied());
-    }
-    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
-    let (sum, sum_sq) = crate::stats::moments(segment, &mut min, &mut max);
+    };
     if let Some(acc) = acc {
-        acc.add_finite(segment, sum, sum_sq, min, max);
+        acc.add_binned(bins, sum, sum_sq, min, max);
     }
     BrickStats {
         min,

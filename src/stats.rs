@@ -99,32 +99,48 @@ impl StatsAccumulator {
     /// (`sum`, `sum_sq`, and their `min` and `max`): only the histogram is counted here.
     pub fn add_finite(&mut self, samples: &[f32], sum: f64, sum_sq: f64, min: f32, max: f32) {
         debug_assert!(samples.iter().all(|v| v.is_finite()));
+        // The bins of a block of samples are computed first (a loop that vectorises), then
+        // counted (a scatter, which does not).
+        let mut bins = [0u32; 64];
+        for block in samples.chunks(bins.len()) {
+            for (b, &v) in bins.iter_mut().zip(block) {
+                *b = order_key(v) >> KEY_SHIFT;
+            }
+            self.count(&bins[..block.len()]);
+        }
+        self.add_moments(samples.len(), sum, sum_sq, min, max);
+    }
+
+    /// Adds finite samples given by their histogram bins and moments, both from
+    /// [`moments_and_bins`].
+    pub fn add_binned(&mut self, bins: &[u32], sum: f64, sum_sq: f64, min: f32, max: f32) {
+        self.count(bins);
+        self.add_moments(bins.len(), sum, sum_sq, min, max);
+    }
+
+    /// Counts samples by their bins (each below `BINS`).
+    fn count(&mut self, bins: &[u32]) {
         // In parts of at most 2^30 samples, so that a settle before each keeps every u32 count
-        // below 2^32 however long the slice.
-        for part in samples.chunks(1 << 30) {
+        // below 2^32 however many there are.
+        for part in bins.chunks(1 << 30) {
             if self.recent_samples + part.len() as u64 > u32::MAX as u64 {
                 self.settle();
             }
             self.recent_samples += part.len() as u64;
             let recent = &mut self.recent[..BINS];
-            // The bins of a block of samples are computed first (a loop that vectorises), then
-            // counted (a scatter, which does not).
-            let mut bins = [0u32; 64];
-            for block in part.chunks(bins.len()) {
-                for (b, &v) in bins.iter_mut().zip(block) {
-                    *b = order_key(v) >> KEY_SHIFT;
-                }
-                for &b in &bins[..block.len()] {
-                    // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
-                    recent[b as usize & (BINS - 1)] += 1;
-                }
+            for &b in part {
+                // A key >> 13 is below 2^19 = BINS: the index needs no bounds check.
+                recent[b as usize & (BINS - 1)] += 1;
             }
         }
+    }
+
+    fn add_moments(&mut self, n: usize, sum: f64, sum_sq: f64, min: f32, max: f32) {
         self.min = self.min.min(min);
         self.max = self.max.max(max);
         self.sum += sum;
         self.sum_sq += sum_sq;
-        self.finite += samples.len() as u64;
+        self.finite += n as u64;
     }
 
     fn add_with_invalid(&mut self, samples: &[f32]) {
@@ -269,9 +285,63 @@ fn moments_scalar(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn moments_avx2(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f64) {
+    let moments = unsafe { moments_avx2_with::<false>(samples, min, max, &mut []) };
+    moments.expect("NaN is only looked for with the bins")
+}
+
+/// [`moments`] of `samples` from min +∞ and max −∞ (sum, sum of squares, min, max: the same
+/// arithmetic, bit for bit) and each sample's histogram bin into `bins` (as long), in one pass;
+/// `None` when a sample is NaN (`bins` then holds nothing useful). For the brick statistics,
+/// which take both over every 64-sample segment of a column: one pass and one call instead of
+/// three of each.
+pub fn moments_and_bins(samples: &[f32], bins: &mut [u32]) -> Option<(f64, f64, f32, f32)> {
+    assert_eq!(
+        samples.len(),
+        bins.len(),
+        "moments_and_bins: one bin a sample"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { moments_and_bins_avx2(samples, bins) };
+    }
+    moments_and_bins_scalar(samples, bins)
+}
+
+fn moments_and_bins_scalar(samples: &[f32], bins: &mut [u32]) -> Option<(f64, f64, f32, f32)> {
+    if samples.iter().any(|v| v.is_nan()) {
+        return None;
+    }
+    for (b, &v) in bins.iter_mut().zip(samples) {
+        *b = order_key(v) >> KEY_SHIFT;
+    }
+    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (sum, sum_sq) = moments_scalar(samples, &mut min, &mut max);
+    Some((sum, sum_sq, min, max))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn moments_and_bins_avx2(samples: &[f32], bins: &mut [u32]) -> Option<(f64, f64, f32, f32)> {
+    let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+    let (sum, sum_sq) = unsafe { moments_avx2_with::<true>(samples, &mut min, &mut max, bins) }?;
+    Some((sum, sum_sq, min, max))
+}
+
+/// Min, max, sum and sum of squares in AVX2 lanes; with `BINS`, also each sample's bin into
+/// `bins` and `None` when a sample is NaN.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn moments_avx2_with<const BINS: bool>(
+    samples: &[f32],
+    min: &mut f32,
+    max: &mut f32,
+    bins: &mut [u32],
+) -> Option<(f64, f64)> {
     use std::arch::x86_64::*;
     let chunks = samples.chunks_exact(8);
     let rest = chunks.remainder();
+    let whole = samples.len() - rest.len();
     let (mut vmin, mut vmax) = (_mm256_set1_ps(*min), _mm256_set1_ps(*max));
     let (mut s0, mut s1, mut q0, mut q1) = (
         _mm256_setzero_pd(),
@@ -279,7 +349,9 @@ unsafe fn moments_avx2(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f
         _mm256_setzero_pd(),
         _mm256_setzero_pd(),
     );
-    for c in chunks {
+    let mut nan = _mm256_setzero_ps();
+    let sign = _mm256_set1_epi32(i32::MIN);
+    for (n, c) in chunks.enumerate() {
         // SAFETY: `c` holds 8 f32; unaligned load.
         let v = unsafe { _mm256_loadu_ps(c.as_ptr()) };
         vmin = _mm256_min_ps(vmin, v);
@@ -290,6 +362,24 @@ unsafe fn moments_avx2(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f
         s1 = _mm256_add_pd(s1, hi);
         q0 = _mm256_add_pd(q0, _mm256_mul_pd(lo, lo));
         q1 = _mm256_add_pd(q1, _mm256_mul_pd(hi, hi));
+        if BINS {
+            nan = _mm256_or_ps(nan, _mm256_cmp_ps::<_CMP_UNORD_Q>(v, v));
+            // order_key: negative values all bits flipped, positive ones the sign bit set.
+            let b = _mm256_castps_si256(v);
+            let key = _mm256_xor_si256(b, _mm256_or_si256(_mm256_srai_epi32::<31>(b), sign));
+            let bin = _mm256_srli_epi32::<{ KEY_SHIFT as i32 }>(key);
+            let out = &mut bins[n * 8..n * 8 + 8];
+            // SAFETY: `out` holds 8 u32; unaligned store.
+            unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), bin) };
+        }
+    }
+    if BINS {
+        if _mm256_movemask_ps(nan) != 0 || rest.iter().any(|v| v.is_nan()) {
+            return None;
+        }
+        for (b, &v) in bins[whole..].iter_mut().zip(rest) {
+            *b = order_key(v) >> KEY_SHIFT;
+        }
     }
     let (mut lanes_min, mut lanes_max) = ([0f32; 8], [0f32; 8]);
     let (mut sums, mut squares) = ([0f64; 4], [0f64; 4]);
@@ -303,10 +393,10 @@ unsafe fn moments_avx2(samples: &[f32], min: &mut f32, max: &mut f32) -> (f64, f
     *min = lanes_min.iter().copied().fold(*min, f32::min);
     *max = lanes_max.iter().copied().fold(*max, f32::max);
     let (rest_sum, rest_sq) = moments_scalar(rest, min, max);
-    (
+    Some((
         sums.iter().sum::<f64>() + rest_sum,
         squares.iter().sum::<f64>() + rest_sq,
-    )
+    ))
 }
 
 /// One percentile of the finite samples.
@@ -423,6 +513,40 @@ mod tests {
         let b = moments_scalar(&values, &mut b_min, &mut b_max);
         assert_eq!((a_min, a_max), (b_min, b_max));
         assert!((a.0 - b.0).abs() <= 1e-9 * b.0.abs() && (a.1 - b.1).abs() <= 1e-12 * b.1);
+    }
+
+    #[test]
+    fn moments_and_bins_are_moments_and_each_samples_bin() {
+        let values: Vec<f32> = (0..256)
+            .map(|i| ((i * 7919) % 1000) as f32 * 0.37 - 150.0)
+            .collect();
+        for len in [1, 7, 8, 28, 64, 256] {
+            let v = &values[..len];
+            let mut bins = vec![0; len];
+            let (sum, sum_sq, min, max) = moments_and_bins(v, &mut bins).unwrap();
+            let (mut m_min, mut m_max) = (f32::INFINITY, f32::NEG_INFINITY);
+            let m = moments(v, &mut m_min, &mut m_max);
+            assert_eq!(
+                (sum.to_bits(), sum_sq.to_bits(), min, max),
+                (m.0.to_bits(), m.1.to_bits(), m_min, m_max),
+                "{len}"
+            );
+            let want: Vec<u32> = v.iter().map(|&x| order_key(x) >> KEY_SHIFT).collect();
+            assert_eq!(bins, want, "{len}");
+            assert_eq!(
+                moments_and_bins_scalar(v, &mut bins).map(|m| m.2),
+                Some(min)
+            );
+            // A NaN in the vector part or in the rest.
+            for at in [0, len - 1] {
+                let mut with_nan = v.to_vec();
+                with_nan[at] = f32::NAN;
+                assert!(
+                    moments_and_bins(&with_nan, &mut bins).is_none(),
+                    "{len} {at}"
+                );
+            }
+        }
     }
 
     #[test]
