@@ -705,15 +705,28 @@ impl Volume {
         how: ShardWrite,
     ) -> Result<()> {
         let b = self.check_column(level, column, data.shape())?;
+        let (ny, nz) = (data.shape()[1], data.shape()[2]);
         // The canonical NaN for every invalid voxel: the fill value is compared bit for bit.
+        let canonical = |v: f32| if v.is_nan() { f32::NAN } else { v };
+        // A column in standard layout (the pyramid's) is read as a slice: an ndarray view and
+        // its iterator for each segment cost more than the copy (measured: this gather was
+        // 2.6% of a 1 GB ingest's time).
+        let all = data.as_slice();
         self.write_converted(
             &SCRATCH_F32,
             (level, column, how),
             data.shape(),
-            |[x, y]: [usize; 2], z: usize, dst: &mut [f32]| {
-                let segment = data.slice(s![x, y, z * b..]);
-                for (d, &v) in dst.iter_mut().zip(segment.iter()) {
-                    *d = if v.is_nan() { f32::NAN } else { v };
+            |[x, y]: [usize; 2], z: usize, dst: &mut [f32]| match all {
+                Some(all) => {
+                    let row = &all[(x * ny + y) * nz + z * b..][..dst.len()];
+                    for (d, &v) in dst.iter_mut().zip(row) {
+                        *d = canonical(v);
+                    }
+                }
+                None => {
+                    for (d, &v) in dst.iter_mut().zip(data.slice(s![x, y, z * b..])) {
+                        *d = canonical(v);
+                    }
                 }
             },
         )
