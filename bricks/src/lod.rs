@@ -61,7 +61,9 @@ pub fn halve_brick(brick: &[f32], n: usize, out: ndarray::ArrayViewMut3<f32>) {
 
 /// [`halve_brick`] where the caller knows which of the brick's traces are wholly valid
 /// (`valid[x·n + y]`: trace (x, y) holds no NaN), as ingest does from the traces' statistics
-/// taken just before: the brick is then not scanned for NaN again.
+/// taken just before: the brick is then not scanned for NaN again. `out` may hold fewer
+/// than brick/2 × brick/2 traces, the first ones (a brick at the volume's edge, whose other
+/// halves are outside it): only those are computed.
 pub fn halve_brick_known(
     brick: &[f32],
     n: usize,
@@ -69,14 +71,19 @@ pub fn halve_brick_known(
     valid: &[bool],
 ) {
     let h = n / 2;
-    assert!(brick.len() == n * n * n && out.shape() == [h, h, h] && valid.len() == n * n);
+    let (hx, hy) = (out.shape()[0], out.shape()[1]);
+    assert!(brick.len() == n * n * n && valid.len() == n * n);
+    assert!(
+        hx <= h && hy <= h && out.shape()[2] == h,
+        "halve_brick_known: output shape"
+    );
     let mut sum = vec![0f64; h];
     let mut count = vec![0u32; h];
     // Output traces in (i, j) order, taken row by row rather than sliced one by one (slicing
     // was 2% of an ingest).
     let mut rows = out.rows_mut().into_iter();
-    for i in 0..h {
-        for j in 0..h {
+    for i in 0..hx {
+        for j in 0..hy {
             let trace = |x: usize, y: usize| &brick[(x * n + y) * n..][..n];
             let t = [
                 trace(2 * i, 2 * j),
@@ -84,7 +91,7 @@ pub fn halve_brick_known(
                 trace(2 * i + 1, 2 * j),
                 trace(2 * i + 1, 2 * j + 1),
             ];
-            let mut o = rows.next().expect("h × h output traces");
+            let mut o = rows.next().expect("hx × hy output traces");
             let o = o.as_slice_mut().expect("a contiguous trace");
             let row = |x: usize, y: usize| valid[x * n + y];
             if row(2 * i, 2 * j)
@@ -253,6 +260,21 @@ mod tests {
             );
         }
         assert!(whole.iter().any(|v| v.is_nan()) && whole.iter().any(|v| !v.is_nan()));
+        // Into only the halves inside the volume (7 × 8 of 8 × 8 traces): the same values.
+        let mut inside = Array3::from_elem([7, 8, 24], f32::NAN);
+        for z in 0..3 {
+            let brick = column.slice(s![.., .., z * n..(z + 1) * n]).to_owned();
+            let brick = brick.as_slice().unwrap();
+            let valid: Vec<bool> = brick
+                .chunks_exact(n)
+                .map(|t| t.iter().all(|v| !v.is_nan()))
+                .collect();
+            let out = inside.slice_mut(s![.., .., z * 8..(z + 1) * 8]);
+            halve_brick_known(brick, n, out, &valid);
+        }
+        for (a, b) in inside.iter().zip(halves.slice(s![..7, .., ..]).iter()) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
     }
 
     #[test]

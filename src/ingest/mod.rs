@@ -392,8 +392,10 @@ impl Shared<'_> {
         let depth = self.grid.bricks()[2] * b;
         let mut stats = vec![BrickStats::EMPTY; self.grid.bricks()[2]];
         let mut valid = Vec::new();
-        let mut halved = Array3::from_elem([b / 2, b / 2, depth / 2], f32::NAN);
         let extent = data.extent;
+        // Only the halves inside the volume (an edge column's others are outside it).
+        let (hx, hy) = (extent[0].div_ceil(2), extent[1].div_ceil(2));
+        let mut halved = Array3::from_elem([hx, hy, depth / 2], f32::NAN);
         // For a quantised volume they are taken over the values as stored.
         let quant_error = self.accumulators.with(|acc| {
             self.volume
@@ -409,10 +411,7 @@ impl Shared<'_> {
                 std::mem::take(&mut data.headers),
             )?;
         }
-        let [a, c, d] = extent;
-        let halved = halved
-            .slice(s![..a.div_ceil(2), ..c.div_ceil(2), ..d.div_ceil(2)])
-            .to_owned();
+        let halved = halved.slice(s![.., .., ..extent[2].div_ceil(2)]).to_owned();
         let result = ColumnResult {
             stats,
             halved,
