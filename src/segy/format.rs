@@ -217,9 +217,9 @@ impl SampleFormat {
 
     /// Decodes `samples` samples from `src` as [`SampleFormat::decode_valid`] does, in segments
     /// of `segment` samples: segment k goes to `dst[k * stride..][..segment]`, the canonical NaN
-    /// after the last sample in the last one (a trace into the rows of a column's bricks, one
-    /// call for the trace rather than one per brick: measured on 1 GB, the calls and their
-    /// dispatch cost more than a tenth of the decode).
+    /// after the last sample in the last one (a trace into the rows of a column's bricks: one
+    /// call for the trace rather than one per brick; measured on the bench's 1 GB ingest, the
+    /// decode's share 8.8% → 8.5%).
     pub fn decode_valid_segments(
         self,
         endian: Endian,

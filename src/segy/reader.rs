@@ -607,7 +607,10 @@ impl SegyFile {
     /// ([`SegyFile::header_copy`]). Measured on the bench's 1 GB survey (160,000 headers): one
     /// thread took 40 ms through 32 MiB windows against 120-140 ms by positioned reads, a
     /// system call each; in an ingest, on two threads, 31-45 ms with 16 MiB windows (4 MiB:
-    /// 44-63, the mapping calls contend) against 90-130 ms. (Through the file's one long-lived
+    /// 44-63, the mapping calls contend) against 90-130 ms; an hour later, on a busier machine
+    /// whose faults cost more, 80-115 ms against 100-125 (CPU time 0.15-0.20 s against
+    /// 0.19-0.23). Mapping the windows whole up front (`MAP_POPULATE`) was slower: it maps
+    /// every page, not just the headers'. (Through the file's one long-lived
     /// map, every header's pages had to be handed back with `MADV_DONTNEED` on the map all
     /// workers share, which stalled them.)
     pub fn map_headers<T, F>(&self, traces: Range<u64>, f: F) -> Result<Vec<T>>
