@@ -39,7 +39,12 @@ macro_rules! shard_element {
             const FILL: $t = $fill;
             fn all_fill(values: &[$t]) -> bool {
                 let (bits, fill) = ($bits, $bits(Self::FILL));
-                values.iter().fold(true, |acc, &v| acc & (bits(v) == fill))
+                // Branch-free within a block of 64 (so that it vectorises), stopping at the first
+                // block that is not all fill: a brick with data usually stops at its first block
+                // (a whole pass over every brick was 0.8% of an ingest).
+                values
+                    .chunks(64)
+                    .all(|block| block.iter().fold(true, |acc, &v| acc & (bits(v) == fill)))
             }
             fn bytes(values: &[$t]) -> &[u8] {
                 // SAFETY: plain numbers without padding, so any byte view of them is valid; on a
@@ -279,4 +284,26 @@ fn zstd_error(what: &str, code: usize) -> String {
         "cannot {what}: zstd error {}",
         zstd::zstd_safe::get_error_name(code)
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn all_fill_looks_at_every_value() {
+        let mut v = vec![f32::NAN; 1000];
+        assert!(f32::all_fill(&v));
+        // Another NaN is not the fill value (compared bit for bit), nor is a number, wherever.
+        for (at, x) in [(999, 1.0), (0, -0.0), (500, f32::from_bits(0x7fc0_0001))] {
+            v[at] = x;
+            assert!(!f32::all_fill(&v), "{at}");
+            v[at] = f32::NAN;
+        }
+        let mut c = vec![i16::MIN; 130];
+        assert!(i16::all_fill(&c));
+        c[129] = 0;
+        assert!(!i16::all_fill(&c));
+        assert!(f32::all_fill(&[]));
+    }
 }
