@@ -24,6 +24,7 @@ import json
 import math
 import os
 import re
+import statistics
 import subprocess
 import sys
 
@@ -249,11 +250,19 @@ def goals(results, budget_text, budget):
             add(None, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput "
                       "and output smaller: a tool failed")
         else:
+            # Judged by the rounds' paired ratios: in each round OpenVDS runs and then, seconds
+            # later, seisocc's defaults, so a pair shares the machine's state, while the medians
+            # of the two rows can come from rounds minutes apart (this VM's speed drifts by a
+            # third within minutes).
             ratio = vds["median"] / z1["median"]
-            add(ratio >= 2, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput: "
-                            f"{mbps(r['size'], z1):.0f} vs {mbps(r['size'], vds):.0f} MB/s, "
-                            f"{ratio:.2f}× (CPU time, user + sys: {z1['cpu']:.2f} vs "
-                            f"{vds['cpu']:.2f} s)")
+            pairs = [v / s for v, s in zip(vds["walls"], z1["walls"])]
+            paired = statistics.median(pairs)
+            add(paired >= 2, f"{f}: seisocc (defaults) ≥ 2× OpenVDS SEGYImport throughput: "
+                             f"median of the rounds' paired ratios {paired:.2f}× "
+                             f"({', '.join(f'{p:.2f}' for p in pairs)}); medians' ratio "
+                             f"{ratio:.2f}× ({mbps(r['size'], z1):.0f} vs "
+                             f"{mbps(r['size'], vds):.0f} MB/s; CPU time, user + sys: "
+                             f"{z1['cpu']:.2f} vs {vds['cpu']:.2f} s)")
             lossless = [(rows[k]["bytes"], lab) for k, lab, ex in VARIANTS
                         if "none" in ex and "error" not in rows[k] and rows[k]["bytes"]]
             best = min(lossless) if lossless else None
@@ -303,7 +312,10 @@ def main():
             "The machine is shared with other work (builds, tests), so timings are noisy: "
             "compare rows of one block, and see the load average above.",
             f"seisocc variants: {a.reps} rounds, each running OpenVDS (in the first "
-            f"{a.peer_reps}) and then every variant once (median shown); MDIO: {a.peer_reps} "
+            f"{a.peer_reps}) and then every variant once (median shown), the defaults first, "
+            "so that the throughput goal is judged round by round: OpenVDS's wall over "
+            "seisocc's in the same round, seconds apart (the median of those ratios; the "
+            f"medians' ratio is given beside it). MDIO: {a.peer_reps} "
             f"run(s) before the rounds. Every run is a fresh child "
             "process, reading the SEG-Y from the page cache (resident after warm-up: "
             + ", ".join(f"{r['label']} {r['resident']}" for r in results) + "); its output "
