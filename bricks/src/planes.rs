@@ -39,16 +39,14 @@ pub fn splits_planes(level: i32) -> bool {
 
 /// Compresses `bytes`, `planes` planes of equal length (a shuffled brick), into `dst` as one
 /// zstd frame; returns its length. `context` is set up for the level wanted, with no content
-/// checksum. Where no plane is noise this is exactly `context.compress2`.
+/// checksum. Where no plane is noise (or there is one plane) this is exactly `context.compress2`.
 pub fn compress_planes(
     context: &mut zstd::zstd_safe::CCtx<'static>,
     dst: &mut [u8],
     bytes: &[u8],
     planes: usize,
 ) -> Result<usize, String> {
-    let compress = |context: &mut zstd::zstd_safe::CCtx<'static>, dst: &mut [u8], src: &[u8]| {
-        context.compress2(dst, src).map_err(zstd_error)
-    };
+    use crate::shard::compress;
     if planes < 2 || bytes.len() % planes != 0 || bytes.is_empty() {
         return compress(context, dst, bytes);
     }
@@ -232,13 +230,6 @@ fn clear_last_block(blocks: &mut [u8]) -> Result<(), String> {
 
 fn too_small() -> String {
     "the output buffer is too small for a brick's zstd frame".to_string()
-}
-
-fn zstd_error(code: usize) -> String {
-    format!(
-        "cannot compress a brick: zstd error {}",
-        zstd::zstd_safe::get_error_name(code)
-    )
 }
 
 #[cfg(test)]

@@ -123,7 +123,8 @@ struct Sink<'e> {
     context: &'e mut zstd::zstd_safe::CCtx<'static>,
     /// Where a brick's bytes are shuffled, when they are.
     shuffled: Option<&'e mut Vec<u8>>,
-    /// Whether the noise planes of shuffled bytes are stored raw ([`crate::planes`]).
+    /// Whether the noise planes of shuffled bytes are stored raw ([`crate::planes`]; bytes
+    /// that are not shuffled are one plane, compressed whole).
     split: bool,
     out: &'e mut AlignedBuffer,
     /// Each brick's compressed size bound (with its checksum).
@@ -250,23 +251,19 @@ impl Sink<'_> {
         }
         let (at, out) = (self.pos, self.out.bytes_mut());
         let dst = &mut out[at..at + self.bound - 4];
-        let n = match &mut self.shuffled {
+        let (bytes, planes) = match &mut self.shuffled {
             Some(shuffled) => {
                 let shuffled = &mut shuffled[..std::mem::size_of_val(values)];
                 let size = std::mem::size_of::<T>();
                 crate::shuffle::shuffle(T::bytes(values), shuffled, size);
-                if self.split {
-                    crate::planes::compress_planes(self.context, dst, shuffled, size)?
-                } else {
-                    self.context
-                        .compress2(dst, shuffled)
-                        .map_err(|c| zstd_error("compress a brick", c))?
-                }
+                (&shuffled[..], size)
             }
-            None => self
-                .context
-                .compress2(dst, T::bytes(values))
-                .map_err(|c| zstd_error("compress a brick", c))?,
+            None => (T::bytes(values), 1),
+        };
+        let n = if self.split {
+            crate::planes::compress_planes(self.context, dst, bytes, planes)?
+        } else {
+            compress(self.context, dst, bytes)?
         };
         let crc = crc32c::crc32c(&out[at..at + n]);
         out[at + n..at + n + 4].copy_from_slice(&crc.to_le_bytes());
@@ -277,6 +274,17 @@ impl Sink<'_> {
         self.stored += 1;
         Ok(())
     }
+}
+
+/// One zstd frame of `src` into `dst`; its length.
+pub(crate) fn compress(
+    context: &mut zstd::zstd_safe::CCtx<'static>,
+    dst: &mut [u8],
+    src: &[u8],
+) -> Result<usize, String> {
+    context
+        .compress2(dst, src)
+        .map_err(|c| zstd_error("compress a brick", c))
 }
 
 fn zstd_error(what: &str, code: usize) -> String {
