@@ -5,7 +5,7 @@
 //! ingest writing thousands of shards becomes bound by sync latency. Here a value is written to a
 //! temporary file and renamed into place (so a crashed writer leaves either the old value or the
 //! new one, never a torn one), without the writer waiting for the disk: its writeback is started,
-//! and a background thread syncs it later. [`crate::Store::mark_complete`] syncs the whole tree
+//! and a background thread syncs it later. `Store::mark_complete` syncs the whole tree
 //! once before it writes the completion marker, which is when durability is promised.
 //!
 //! Shards can also be written later, by a writer thread, from a page-aligned buffer handed over
@@ -21,7 +21,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::writer::{recycle, writer, AlignedBuffer, Queue, PAGE};
+use crate::aligned::{recycle, AlignedBuffer, PAGE};
+use crate::writer::{writer, Queue};
 
 use zarrs::filesystem::{FilesystemStore, FilesystemStoreOptions};
 use zarrs::storage::byte_range::ByteRangeIterator;
@@ -212,7 +213,7 @@ impl WritableStorageTraits for UnsyncedFilesystem {
 }
 
 /// Hands a written file to a background thread that syncs its data, so that by the time the
-/// store's final sync runs ([`crate::Store::mark_complete`], which still syncs every file and is
+/// store's final sync runs (`Store::mark_complete`, which still syncs every file and is
 /// what durability rests on) most files are already on disk and it does not wait for them. The
 /// queue is bounded: on a disk slower than the writers, writers wait for it rather than holding
 /// ever more open files.
@@ -240,7 +241,7 @@ fn sync_later(f: std::fs::File) {
 }
 
 /// Asks the kernel to start writing a file's dirty pages to disk now, without waiting, so that
-/// the final sync ([`crate::Store::mark_complete`]) finds most of an ingest already on disk
+/// the final sync (`Store::mark_complete`) finds most of an ingest already on disk
 /// instead of waiting for all of it at the end.
 fn start_writeback(f: &std::fs::File) {
     #[cfg(target_os = "linux")]
@@ -268,9 +269,7 @@ enum Source<'a> {
 /// `O_DIRECT` (whole pages, then truncated) where the file system takes it; anything else, or an
 /// aligned write the file system refuses, goes through the page cache with its writeback started.
 fn write_whole(path: &Path, source: Source<'_>) -> std::io::Result<()> {
-    let mut temp = path.to_path_buf().into_os_string();
-    temp.push(format!(".{}.partial", std::process::id()));
-    let temp = PathBuf::from(temp);
+    let temp = crate::durable::temp_path(path);
     let bytes = match source {
         Source::Bytes(b) => b,
         Source::Aligned(buffer, len) => &buffer.bytes()[..len],
@@ -322,3 +321,78 @@ fn open_direct(path: &Path) -> Option<std::fs::File> {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aligned::spare_buffer;
+    use std::sync::Mutex;
+
+    fn filled(len: usize, seed: u8) -> AlignedBuffer {
+        let mut b = spare_buffer();
+        b.reserve(len);
+        for (i, v) in b.bytes_mut()[..len].iter_mut().enumerate() {
+            *v = (i as u8).wrapping_mul(31).wrapping_add(seed);
+        }
+        b
+    }
+
+    #[test]
+    fn queued_writes_land_whole_in_order_before_reads_and_jobs() {
+        let dir = tempfile::tempdir().unwrap();
+        let fs = UnsyncedFilesystem::new(dir.path()).unwrap();
+        let key = StoreKey::new("a/c/0/0/0").unwrap();
+        // Lengths off the page size (truncated after a whole-page O_DIRECT write), then the same
+        // key rewritten shorter: the last write wins and nothing of the first is left.
+        let (first, second) = (3 * PAGE + 123, PAGE - 5);
+        fs.write_later(&key, filled(first, 1), first).unwrap();
+        fs.write_later(&key, filled(second, 2), second).unwrap();
+        let seen = Arc::new(Mutex::new(None));
+        let (path, s) = (dir.path().join("a/c/0/0/0"), seen.clone());
+        fs.after_writes(move || {
+            *s.lock().unwrap() = Some(std::fs::read(&path).map_err(|e| e.to_string())?);
+            Ok(())
+        });
+        // A read waits for the queue.
+        let size = fs.size_key(&key).unwrap();
+        assert_eq!(size, Some(second as u64));
+        fs.wait().unwrap();
+        let want = filled(second, 2).bytes()[..second].to_vec();
+        assert_eq!(seen.lock().unwrap().as_deref(), Some(&want[..]));
+        assert_eq!(std::fs::read(dir.path().join("a/c/0/0/0")).unwrap(), want);
+        // An erase after a queued write erases it.
+        fs.write_later(&key, filled(100, 3), 100).unwrap();
+        fs.erase(&key).unwrap();
+        fs.wait().unwrap();
+        assert!(!dir.path().join("a/c/0/0/0").exists());
+    }
+
+    #[test]
+    fn a_failed_queued_write_is_reported() {
+        let dir = tempfile::tempdir().unwrap();
+        // A file where the shard's folder would go: the write cannot happen.
+        std::fs::write(dir.path().join("x"), b"in the way").unwrap();
+        let fs = UnsyncedFilesystem::new(dir.path()).unwrap();
+        let key = StoreKey::new("x/c/0").unwrap();
+        let err = match fs.write_later(&key, filled(10, 0), 10) {
+            Err(e) => e.to_string(),
+            Ok(()) => fs.wait().unwrap_err().to_string(),
+        };
+        assert!(err.contains('x'), "{err}");
+        // A folder (not empty) where the shard would go: the queued write fails on the writer
+        // thread, and the store reports it, naming the shard, at the next write and at wait.
+        std::fs::create_dir_all(dir.path().join("d/c/0/inside")).unwrap();
+        let fs = UnsyncedFilesystem::new(dir.path()).unwrap();
+        let key = StoreKey::new("d/c/0").unwrap();
+        fs.write_later(&key, filled(10, 0), 10).unwrap();
+        let err = fs.wait().unwrap_err().to_string();
+        assert!(err.contains("d/c/0"), "{err}");
+        assert!(fs.write_later(&key, filled(10, 0), 10).is_err());
+        // A job that fails is reported by wait, naming what it said.
+        let fs = UnsyncedFilesystem::new(dir.path()).unwrap();
+        fs.after_writes(|| Err("the journal could not be saved".into()));
+        let err = fs.wait().unwrap_err().to_string();
+        assert!(err.contains("journal could not be saved"), "{err}");
+    }
+}
+

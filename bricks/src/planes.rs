@@ -46,7 +46,7 @@ pub fn compress_planes(
     bytes: &[u8],
     planes: usize,
 ) -> Result<usize, String> {
-    use crate::shard::compress;
+    use crate::codec::compress;
     if planes < 2 || bytes.len() % planes != 0 || bytes.is_empty() {
         return compress(context, dst, bytes);
     }

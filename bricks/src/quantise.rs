@@ -8,7 +8,7 @@
 
 use serde_json::{json, Value};
 
-use crate::shard::ShardElement;
+use crate::codec::ShardElement;
 
 /// How a volume's voxels are stored.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -21,77 +21,8 @@
 
 use std::cell::RefCell;
 
-use crate::writer::AlignedBuffer;
-
-/// An element type stored in a shard: its fill value and its little-endian bytes.
-pub trait ShardElement: Copy + 'static {
-    /// The array's fill value (what an empty voxel holds).
-    const FILL: Self;
-    /// Whether every value is bitwise the fill value (so the brick is not stored).
-    fn all_fill(values: &[Self]) -> bool;
-    /// The values' bytes, little endian.
-    fn bytes(values: &[Self]) -> &[u8];
-}
-
-macro_rules! shard_element {
-    ($t:ty, $fill:expr, $bits:expr) => {
-        impl ShardElement for $t {
-            const FILL: $t = $fill;
-            fn all_fill(values: &[$t]) -> bool {
-                let (bits, fill) = ($bits, $bits(Self::FILL));
-                // Branch-free within a block of 64 (so that it vectorises), stopping at the first
-                // block that is not all fill: a brick with data usually stops at its first block
-                // (a whole pass over every brick was 0.8% of an ingest).
-                values
-                    .chunks(64)
-                    .all(|block| block.iter().fold(true, |acc, &v| acc & (bits(v) == fill)))
-            }
-            fn bytes(values: &[$t]) -> &[u8] {
-                // SAFETY: plain numbers without padding, so any byte view of them is valid; on a
-                // little-endian target their memory is their little-endian bytes.
-                unsafe {
-                    std::slice::from_raw_parts(
-                        values.as_ptr().cast(),
-                        std::mem::size_of_val(values),
-                    )
-                }
-            }
-        }
-    };
-}
-
-#[cfg(not(target_endian = "little"))]
-compile_error!("bricks writes shards from memory as little-endian bytes");
-
-// Compared bitwise: the f32 fill is a NaN, which no float comparison equals.
-shard_element!(f32, f32::NAN, |v: f32| v.to_bits());
-shard_element!(i16, i16::MIN, |v: i16| v);
-shard_element!(i8, i8::MIN, |v: i8| v);
-
-/// The zstd level bricks are written at unless asked otherwise: a fast level, with literals
-/// Huffman-coded (see the module's docs), on shuffled bytes.
-pub const DEFAULT_ZSTD_LEVEL: i32 = -200;
-
-/// The range of zstd levels (zstd's own: `ZSTD_minCLevel()` to `ZSTD_maxCLevel()`).
-pub const ZSTD_LEVELS: std::ops::RangeInclusive<i32> = -(1 << 17)..=22;
-
-/// How a volume's bricks are encoded after their little-endian bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-pub struct BrickCodec {
-    /// Whether the bytes are shuffled by element (`numcodecs.shuffle`) before zstd; an element
-    /// of one byte is never shuffled.
-    pub shuffle: bool,
-    pub zstd_level: i32,
-}
-
-impl Default for BrickCodec {
-    fn default() -> Self {
-        BrickCodec {
-            shuffle: true,
-            zstd_level: DEFAULT_ZSTD_LEVEL,
-        }
-    }
-}
+use crate::aligned::AlignedBuffer;
+use crate::codec::{compress, zstd_error, BrickCodec, ShardElement};
 
 /// A thread's encoder state: its zstd context (for one level at a time), a brick buffer (8-byte
 /// aligned, so that it can hold any element type), a brick's shuffled bytes and the shard's
@@ -273,45 +204,5 @@ impl Sink<'_> {
         self.pos = at + n + 4;
         self.stored += 1;
         Ok(())
-    }
-}
-
-/// One zstd frame of `src` into `dst`; its length.
-pub(crate) fn compress(
-    context: &mut zstd::zstd_safe::CCtx<'static>,
-    dst: &mut [u8],
-    src: &[u8],
-) -> Result<usize, String> {
-    context
-        .compress2(dst, src)
-        .map_err(|c| zstd_error("compress a brick", c))
-}
-
-fn zstd_error(what: &str, code: usize) -> String {
-    format!(
-        "cannot {what}: zstd error {}",
-        zstd::zstd_safe::get_error_name(code)
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn all_fill_looks_at_every_value() {
-        let mut v = vec![f32::NAN; 1000];
-        assert!(f32::all_fill(&v));
-        // Another NaN is not the fill value (compared bit for bit), nor is a number, wherever.
-        for (at, x) in [(999, 1.0), (0, -0.0), (500, f32::from_bits(0x7fc0_0001))] {
-            v[at] = x;
-            assert!(!f32::all_fill(&v), "{at}");
-            v[at] = f32::NAN;
-        }
-        let mut c = vec![i16::MIN; 130];
-        assert!(i16::all_fill(&c));
-        c[129] = 0;
-        assert!(!i16::all_fill(&c));
-        assert!(f32::all_fill(&[]));
     }
 }

@@ -7,7 +7,7 @@
 //! nothing; shuffled, the exponent plane compresses to about a third and the noise planes are
 //! stored as they are at almost no cost. Measured on the bench survey's 64³ bricks (f32):
 //! zstd 1 gives 0.927 of the bytes at about 600 MB/s, shuffled zstd −200 (literals Huffman-coded,
-//! see [`crate::shard`]) 0.837 at about 1.4 GB/s; on the real shot gathers of segyio's
+//! as the shard encoder sets zstd) 0.837 at about 1.4 GB/s; on the real shot gathers of segyio's
 //! `viking_small.segy` 0.875 at 310 MB/s against 0.731 at about 1 GB/s.
 //!
 //! Only encoding is here: reading goes through zarrs' own `numcodecs.shuffle` decoder, which is

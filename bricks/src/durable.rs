@@ -1,0 +1,236 @@
+//! Durability on the file system: syncing a file or a tree (and its size), and files written
+//! whole or not at all ([`StagedFile`]: a temporary name, then a rename), which every writer of
+//! the project's output files goes through.
+
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use crate::error::{BrickError, Result};
+
+pub fn sync_file(path: &Path) -> Result<()> {
+    std::fs::File::open(path)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| BrickError::Io {
+            path: path.to_path_buf(),
+            action: "cannot sync",
+            source: e,
+        })
+}
+
+pub fn sync_tree(path: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(path)
+        .map_err(|e| BrickError::Io {
+            path: path.to_path_buf(),
+            action: "cannot list",
+            source: e,
+        })?
+        .flatten()
+    {
+        let p = entry.path();
+        if p.is_dir() {
+            sync_tree(&p)?;
+        }
+        sync_file(&p)?;
+    }
+    Ok(())
+}
+
+pub fn tree_bytes(path: &Path) -> u64 {
+    std::fs::read_dir(path)
+        .map(|d| {
+            d.flatten()
+                .map(|e| {
+                    if e.path().is_dir() {
+                        tree_bytes(&e.path())
+                    } else {
+                        e.metadata().map_or(0, |m| m.len())
+                    }
+                })
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+/// The temporary name a file is written under before it is renamed to `path`:
+/// `PATH.partial-PID`, beside it (so that the rename stays on one file system), the process id
+/// keeping two writers of one path apart.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let mut temp = path.as_os_str().to_os_string();
+    temp.push(format!(".partial-{}", std::process::id()));
+    PathBuf::from(temp)
+}
+
+/// A failure of a staged write: the file, what was being done, why.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {action}: {source}", path.display())]
+pub struct StagedError {
+    pub path: PathBuf,
+    pub action: &'static str,
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl From<StagedError> for BrickError {
+    fn from(e: StagedError) -> BrickError {
+        BrickError::Io {
+            path: e.path,
+            action: e.action,
+            source: e.source,
+        }
+    }
+}
+
+/// Whether a committed file is synced to disk before its rename.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Durability {
+    /// Synced, then renamed: after a power loss the path holds the old file or the whole new one.
+    Synced,
+    /// Renamed without a sync: atomic for a killed process, not for a power loss.
+    Unsynced,
+}
+
+/// A file written whole or not at all: under [`temp_path`] beside `path`, renamed into place by
+/// [`StagedFile::commit`]. An error or a panic on the way (the value dropped uncommitted) removes
+/// the temporary file and leaves an existing `path` as it was.
+pub struct StagedFile {
+    out: BufWriter<File>,
+    temp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl StagedFile {
+    /// Creates the temporary file for `path`, buffered by `capacity` bytes.
+    pub fn create(path: &Path, capacity: usize) -> Result<StagedFile, StagedError> {
+        let temp = temp_path(path);
+        let file = File::create(&temp).map_err(staged(&temp, "cannot create"))?;
+        Ok(StagedFile {
+            out: BufWriter::with_capacity(capacity, file),
+            temp,
+            path: path.to_path_buf(),
+            committed: false,
+        })
+    }
+
+    /// Where the file goes when committed.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The buffered writer of the temporary file (for encoders that take a `Write`).
+    pub fn writer(&mut self) -> &mut BufWriter<File> {
+        &mut self.out
+    }
+
+    pub fn write(&mut self, bytes: &[u8]) -> Result<(), StagedError> {
+        self.out
+            .write_all(bytes)
+            .map_err(staged(&self.temp, "cannot write"))
+    }
+
+    /// The position the next byte goes to.
+    pub fn position(&mut self) -> Result<u64, StagedError> {
+        self.out
+            .stream_position()
+            .map_err(staged(&self.temp, "cannot seek"))
+    }
+
+    /// Overwrites bytes at `at` (before the current position), then returns to the end.
+    pub fn patch(&mut self, at: u64, bytes: &[u8]) -> Result<(), StagedError> {
+        let end = self.position()?;
+        self.seek(at)?;
+        self.write(bytes)?;
+        self.seek(end)
+    }
+
+    fn seek(&mut self, to: u64) -> Result<(), StagedError> {
+        self.out
+            .seek(SeekFrom::Start(to))
+            .map(|_| ())
+            .map_err(staged(&self.temp, "cannot seek"))
+    }
+
+    /// Writes `bytes` at `at` (anywhere), without moving the sequential position.
+    pub fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), StagedError> {
+        use std::os::unix::fs::FileExt;
+        self.out
+            .flush()
+            .map_err(staged(&self.temp, "cannot write"))?;
+        self.out
+            .get_ref()
+            .write_all_at(bytes, at)
+            .map_err(staged(&self.temp, "cannot write"))
+    }
+
+    /// Flushes, syncs (as `durability` says) and renames into place; returns the file's size.
+    pub fn commit(mut self, durability: Durability) -> Result<u64, StagedError> {
+        self.out
+            .flush()
+            .map_err(staged(&self.temp, "cannot write"))?;
+        let file = self.out.get_ref();
+        if durability == Durability::Synced {
+            file.sync_all().map_err(staged(&self.temp, "cannot sync"))?;
+        }
+        let size = file.metadata().map(|m| m.len()).unwrap_or(0);
+        std::fs::rename(&self.temp, &self.path)
+            .map_err(staged(&self.path, "cannot rename into place"))?;
+        self.committed = true;
+        Ok(size)
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
+/// Writes `path` whole through a [`StagedFile`]: `body` writes its bytes; returns the size.
+pub fn write_whole(
+    path: &Path,
+    durability: Durability,
+    body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<u64, StagedError> {
+    let mut file = StagedFile::create(path, 1 << 16)?;
+    let temp = file.temp.clone();
+    body(file.writer()).map_err(staged(&temp, "cannot write"))?;
+    file.commit(durability)
+}
+
+fn staged(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> StagedError {
+    let path = path.to_path_buf();
+    move |source| StagedError {
+        path,
+        action,
+        source,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_staged_file_replaces_the_old_one_only_when_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.bin");
+        std::fs::write(&path, b"old").unwrap();
+        let mut f = StagedFile::create(&path, 4).unwrap();
+        f.write(b"new bytes").unwrap();
+        f.patch(0, b"N").unwrap();
+        f.write_at(20, b"!").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        drop(f);
+        assert_eq!(std::fs::read(&path).unwrap(), b"old", "dropped: the old file stays");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+        let size = write_whole(&path, Durability::Synced, |w| w.write_all(b"whole")).unwrap();
+        assert_eq!((size, std::fs::read(&path).unwrap()), (5, b"whole".to_vec()));
+        let failed = write_whole(&path, Durability::Unsynced, |_| Err(std::io::Error::other("x")));
+        assert_eq!(failed.unwrap_err().action, "cannot write");
+        assert_eq!(std::fs::read(&path).unwrap(), b"whole");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}

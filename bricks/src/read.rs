@@ -1,0 +1,155 @@
+//! A volume's verified reads: a brick's encoded bytes found through its shard's index, checked
+//! (crc32c) and decoded by the volume's codec chain, dequantised to f32; regions assembled from
+//! bricks; a level as a [`BrickSource`] for halo reads.
+
+use std::sync::Arc;
+
+use ndarray::{s, Array3};
+use zarrs::array::{ArrayShardedReadableExt, ArrayToBytesCodecTraits, CodecOptions, FromArrayBytes};
+use zarrs::storage::byte_range::ByteRange;
+
+use crate::codec::nz;
+use crate::error::{BrickError, Result};
+use crate::grid::{BrickGrid, BrickIndex};
+use crate::halo::BrickSource;
+use crate::quantise::{dequantise, Encoding};
+use crate::volume::Volume;
+
+impl Volume {
+    /// Whether brick `b` of `level` is stored (holds any valid voxel).
+    pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
+        self.check_level(level)?;
+        let idx = b.map(|i| i as u64);
+        let range = self.arrays[level]
+            .subchunk_byte_range(&self.caches[level], &idx)
+            .map_err(|e| self.corrupt(level, b, e))?;
+        // An empty brick inside a stored shard has the index entry (u64::MAX, u64::MAX).
+        Ok(!matches!(
+            range,
+            None | Some(ByteRange::FromStart(u64::MAX, _))
+        ))
+    }
+
+    /// Brick `b` of `level` (its extent's shape, values decoded), or `None` where not stored.
+    /// A brick whose checksum fails is an error naming it.
+    pub fn read_brick(&self, level: usize, b: BrickIndex) -> Result<Option<Array3<f32>>> {
+        let grid = *self.check_level(level)?;
+        if !self.is_stored(level, b)? {
+            return Ok(None);
+        }
+        let n = grid.brick;
+        let idx = b.map(|i| i as u64);
+        let array = &self.arrays[level];
+        let encoded = array
+            .retrieve_encoded_subchunk(&self.caches[level], &idx)
+            .map_err(|e| self.corrupt(level, b, e))?;
+        let Some(encoded) = encoded else {
+            return Ok(None);
+        };
+        let shape = nz([n, n, n]);
+        let decoded = self
+            .brick_codecs
+            .decode(
+                encoded.into(),
+                &shape,
+                array.data_type(),
+                array.fill_value(),
+                &CodecOptions::default(),
+            )
+            .map_err(|e| self.corrupt(level, b, e))?
+            .into_owned();
+        let dims = [n as u64, n as u64, n as u64];
+        let full: Vec<f32> = match self.encoding {
+            Encoding::F32 => Vec::<f32>::from_array_bytes(decoded, &dims, array.data_type())
+                .map_err(|e| self.corrupt(level, b, e))?,
+            Encoding::I16 { scale, offset } => {
+                Vec::<i16>::from_array_bytes(decoded, &dims, array.data_type())
+                    .map_err(|e| self.corrupt(level, b, e))?
+                    .into_iter()
+                    .map(|q| dequantise(q as i64, i16::MIN as i64, scale, offset))
+                    .collect()
+            }
+            Encoding::I8 { scale, offset } => {
+                Vec::<i8>::from_array_bytes(decoded, &dims, array.data_type())
+                    .map_err(|e| self.corrupt(level, b, e))?
+                    .into_iter()
+                    .map(|q| dequantise(q as i64, i8::MIN as i64, scale, offset))
+                    .collect()
+            }
+        };
+        let full =
+            Array3::from_shape_vec([n, n, n], full).map_err(|e| self.corrupt(level, b, e))?;
+        let e = grid.extent(b);
+        Ok(Some(
+            full.slice(s![..e[0].1 - e[0].0, ..e[1].1 - e[1].0, ..e[2].1 - e[2].0])
+                .to_owned(),
+        ))
+    }
+
+    /// The voxels of `level` in `start .. start + shape` (which must lie in the level).
+    pub fn read_region(
+        &self,
+        level: usize,
+        start: [usize; 3],
+        shape: [usize; 3],
+    ) -> Result<Array3<f32>> {
+        let grid = *self.check_level(level)?;
+        if (0..3).any(|a| start[a] + shape[a] > grid.shape[a]) {
+            return Err(BrickError::Request(format!(
+                "region {start:?} + {shape:?} is outside level {level} of shape {:?}",
+                grid.shape
+            )));
+        }
+        let mut out = Array3::from_elem(shape, f32::NAN);
+        let b = grid.brick;
+        let first = start.map(|s| s / b);
+        let last = [0, 1, 2].map(|a| (start[a] + shape[a]).saturating_sub(1) / b);
+        for bi in first[0]..=last[0] {
+            for bj in first[1]..=last[1] {
+                for bk in first[2]..=last[2] {
+                    if shape.contains(&0) {
+                        continue;
+                    }
+                    let Some(brick) = self.read_brick(level, [bi, bj, bk])? else {
+                        continue;
+                    };
+                    let o = [bi * b, bj * b, bk * b];
+                    let lo = [0, 1, 2].map(|a| start[a].max(o[a]));
+                    let hi = [0, 1, 2].map(|a| (start[a] + shape[a]).min(o[a] + brick.shape()[a]));
+                    out.slice_mut(s![
+                        lo[0] - start[0]..hi[0] - start[0],
+                        lo[1] - start[1]..hi[1] - start[1],
+                        lo[2] - start[2]..hi[2] - start[2]
+                    ])
+                    .assign(&brick.slice(s![
+                        lo[0] - o[0]..hi[0] - o[0],
+                        lo[1] - o[1]..hi[1] - o[1],
+                        lo[2] - o[2]..hi[2] - o[2]
+                    ]));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Level `level` as a brick source.
+    pub fn level(&self, level: usize) -> LevelSource<'_> {
+        LevelSource {
+            volume: self,
+            level,
+        }
+    }
+}
+
+/// One level of a volume, as a [`BrickSource`].
+pub struct LevelSource<'a> {
+    volume: &'a Volume,
+    level: usize,
+}
+
+impl BrickSource for LevelSource<'_> {
+    fn brick(&self, grid: &BrickGrid, b: BrickIndex) -> Result<Option<Arc<Array3<f32>>>> {
+        debug_assert_eq!(*grid, self.volume.levels[self.level]);
+        Ok(self.volume.read_brick(self.level, b)?.map(Arc::new))
+    }
+}

@@ -1,0 +1,89 @@
+//! One volume of a store: its levels' grids and arrays, encoding, codec and attributes. What a
+//! volume does is in `write.rs` (its write path) and `read.rs` (its verified reads).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde_json::{Map, Value};
+use zarrs::array::{Array, ArrayShardedReadableExtCache, CodecChain};
+
+use crate::codec::BrickCodec;
+use crate::error::{BrickError, Result};
+use crate::fs::UnsyncedFilesystem;
+use crate::grid::{BrickGrid, BrickIndex};
+use crate::quantise::Encoding;
+
+/// One volume: its levels.
+pub struct Volume {
+    pub(crate) path: PathBuf,
+    pub(crate) name: Arc<str>,
+    pub(crate) levels: Vec<BrickGrid>,
+    pub(crate) arrays: Vec<Array<UnsyncedFilesystem>>,
+    /// Where shards are written.
+    pub(crate) storage: Arc<UnsyncedFilesystem>,
+    /// How bricks are encoded (from the arrays' metadata).
+    pub(crate) codec: BrickCodec,
+    pub(crate) caches: Vec<ArrayShardedReadableExtCache>,
+    pub(crate) encoding: Encoding,
+    pub(crate) attributes: Map<String, Value>,
+    /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes ourselves:
+    /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
+    pub(crate) brick_codecs: CodecChain,
+}
+
+impl Volume {
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn levels(&self) -> &[BrickGrid] {
+        &self.levels
+    }
+
+    /// How the bricks are encoded: the byte shuffle and zstd level (from the metadata).
+    pub fn codec(&self) -> BrickCodec {
+        self.codec
+    }
+
+    pub fn encoding(&self) -> Encoding {
+        self.encoding
+    }
+
+    pub fn attributes(&self) -> &Map<String, Value> {
+        &self.attributes
+    }
+
+    pub(crate) fn corrupt(
+        &self,
+        level: usize,
+        brick: BrickIndex,
+        problem: impl std::fmt::Display,
+    ) -> BrickError {
+        BrickError::Corrupt {
+            path: self.path.clone(),
+            array: self.name.to_string(),
+            level,
+            brick,
+            problem: problem.to_string(),
+        }
+    }
+
+    pub(crate) fn check_level(&self, level: usize) -> Result<&BrickGrid> {
+        self.levels.get(level).ok_or_else(|| {
+            BrickError::Request(format!(
+                "volume '{}' has {} levels, not {}",
+                self.name,
+                self.levels.len(),
+                level + 1
+            ))
+        })
+    }
+}
+
+pub(crate) fn queued_write_failed(path: &Path, e: zarrs::storage::StorageError) -> BrickError {
+    BrickError::Io {
+        path: path.to_path_buf(),
+        action: "write the store",
+        source: std::io::Error::other(e.to_string()),
+    }
+}
