@@ -1,39 +1,34 @@
 //! seisocc: out-of-core inspection and occlusion-spectrum classification of 3D seismic surveys.
 //!
-//! The library holds every stage; the `seisocc` binary is a thin command line over it. Stages so
-//! far:
-//! - [`segy`]: SEG-Y reading, geometry and writing;
-//! - [`attributes`]: envelope, instantaneous phase and frequency, sweetness of stored volumes;
-//! - [`stats`]: amplitude statistics over every sample, in one parallel pass;
-//! - [`synth`]: deterministic synthetic surveys written as SEG-Y;
-//! - [`per_thread`]: per-thread accumulators for parallel folds;
-//! - [`huge_pages`]: large buffers on transparent huge pages;
-//! - [`info`]: the survey report behind `seisocc info`;
-//! - [`store_info`]: the report behind `seisocc info STORE.zarr`;
-//! - [`levels`]: a stored volume's LOD pyramid, brick statistics and histogram;
-//! - [`ingest`]: SEG-Y into a brick store (the `bricks` crate), with LODs and statistics;
-//! - [`region`]: subvolumes in survey units, resolved to voxel ranges;
-//! - [`occlusion`]: the occlusion attribute (mappings, masks, algorithms, brick by brick, on
-//!   the CPU or a GPU);
+//! The library holds every stage; the `seisocc` binary (`src/cli/`) is a thin command line over
+//! it. The stages, in the order data flows through them, each reading and writing the brick
+//! store (the `bricks` crate) and meeting the others only through their roots:
+//! - [`synth`]: seeded synthetic surveys, written as SEG-Y (the demo's and the tests' input);
+//! - [`segy`]: SEG-Y reading, geometry, the survey report (`seisocc info`), writing;
+//! - [`ingest`]: SEG-Y (or RAW) into a brick store with levels and statistics;
+//! - [`store`]: what seisocc keeps in a store beside the bricks: array names, levels and
+//!   statistics, regions in survey units, the store report;
+//! - [`occlusion`]: the occlusion attribute, brick by brick, on the CPU or a GPU;
+//! - [`attributes`]: envelope, instantaneous phase and frequency, sweetness;
+//! - [`adaptive`]: the adaptive choice of the visibility mapping (local histograms, k-means);
 //! - [`spectrum`]: the occlusion spectrum, a 2D histogram of (intensity, occlusion);
-//! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools;
-//! - [`import_raw`]: a RAW volume into a store (the thesis's RAW path);
-//! - [`render`]: slices through a colour map and the CPU raycaster with transfer functions.
+//! - [`render`]: slices and the raycaster (CPU and GPU) with 2D transfer functions;
+//! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools.
+//!
+//! Shared by the stages:
+//! - [`gpu`]: the one GPU context (adapter, limits, `--vram` budget, shaders, readback);
+//! - [`util`]: statistics accumulators, per-thread folds, huge pages, colour maps, PNG files.
 
 pub mod adaptive;
 pub mod attributes;
 pub mod export;
-pub mod huge_pages;
-pub mod import_raw;
-pub mod info;
 pub mod ingest;
-pub mod levels;
 pub mod occlusion;
-pub mod per_thread;
-pub mod region;
 pub mod render;
 pub mod segy;
 pub mod spectrum;
-pub mod stats;
-pub mod store_info;
+pub mod store;
 pub mod synth;
+
+// pub mod gpu;
+pub mod util;

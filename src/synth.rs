@@ -16,7 +16,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::segy::text::TextEncoding;
+use crate::segy::TextEncoding;
 use crate::segy::{Endian, SampleFormat, SegyError, SegyWriter, TraceHeaderBuilder, WriterSpec};
 
 /// Which scene.

@@ -166,9 +166,9 @@ fn info_single_pass_geometry_equals_the_header_pass() {
             },
         ] {
             let direct = infer_geometry(&file, &options);
-            let info = seisocc::info::survey_info(
+            let info = seisocc::segy::report::survey_info(
                 &path,
-                &seisocc::info::InfoOptions {
+                &seisocc::segy::report::InfoOptions {
                     read: ReadOptions::default(),
                     geometry: options,
                 },

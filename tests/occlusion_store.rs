@@ -11,10 +11,11 @@ use ndarray::{s, Array3};
 use serde_json::Value;
 
 use bricks::{BrickCodec, Store};
-use seisocc::occlusion::volume::{mask_at_level, run, stored_range, Job};
+use seisocc::occlusion::volume::{mask_at_level, run, Job};
 use seisocc::occlusion::{
     occlusion_of, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation, Params,
 };
+use seisocc::store::ranges::stored_range;
 
 fn seisocc(args: &[&str]) -> std::process::Output {
     common::seisocc().args(args).output().unwrap()

@@ -14,7 +14,7 @@ use serde_json::Value;
 
 use bricks::Store;
 use seisocc::render::slice::{slice_colour, slice_range};
-use seisocc::render::tf::Colormap;
+use seisocc::util::colormap::Colormap;
 
 #[test]
 fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {

@@ -11,8 +11,8 @@ use seisocc::segy::{
     infer_geometry, Endian, GeometryOptions, ReadOptions, SampleFormat, SegyFile, Sorting,
     SurveyKind,
 };
-use seisocc::stats::PERCENTILE_RELATIVE_ERROR;
 use seisocc::synth::{write_survey, SynthKind, SynthSpec, FIRST_CROSSLINE, FIRST_INLINE};
+use seisocc::util::stats::PERCENTILE_RELATIVE_ERROR;
 
 fn read_all(path: &Path, options: &ReadOptions) -> Vec<f32> {
     let file = SegyFile::open(path, options).unwrap();

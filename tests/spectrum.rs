@@ -11,8 +11,8 @@ use ndarray::{s, Array3};
 use serde_json::{json, Map, Value};
 
 use bricks::{BrickCodec, BrickGrid, Encoding, Store, VolumeSpec};
-use seisocc::region::VoxelRegion;
 use seisocc::spectrum::{self, render, Spectrum, SpectrumError, SpectrumOptions};
+use seisocc::store::region::VoxelRegion;
 
 const SHAPE: [usize; 3] = [37, 21, 50];
 const BRICK: usize = 16;
@@ -534,7 +534,12 @@ fn the_command_writes_a_png_and_a_csv() {
             1.0 / 64.0
         ]
     );
-    assert!(!dir.path().join("spectrum.png.partial").exists());
+    let partial: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".partial"))
+        .collect();
+    assert!(partial.is_empty(), "no partial file is left: {partial:?}");
     // Without --json: a short summary, files written.
     let o = common::seisocc()
         .arg("spectrum")

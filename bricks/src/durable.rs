@@ -224,11 +224,24 @@ mod tests {
         f.write_at(20, b"!").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"old");
         drop(f);
-        assert_eq!(std::fs::read(&path).unwrap(), b"old", "dropped: the old file stays");
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            b"old",
+            "dropped: the old file stays"
+        );
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary file left"
+        );
         let size = write_whole(&path, Durability::Synced, |w| w.write_all(b"whole")).unwrap();
-        assert_eq!((size, std::fs::read(&path).unwrap()), (5, b"whole".to_vec()));
-        let failed = write_whole(&path, Durability::Unsynced, |_| Err(std::io::Error::other("x")));
+        assert_eq!(
+            (size, std::fs::read(&path).unwrap()),
+            (5, b"whole".to_vec())
+        );
+        let failed = write_whole(&path, Durability::Unsynced, |_| {
+            Err(std::io::Error::other("x"))
+        });
         assert_eq!(failed.unwrap_err().action, "cannot write");
         assert_eq!(std::fs::read(&path).unwrap(), b"whole");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);

@@ -395,4 +395,3 @@ mod tests {
         assert!(err.contains("journal could not be saved"), "{err}");
     }
 }
-

@@ -145,7 +145,6 @@ impl Store {
             .retrieve_array_subset(&subset)
             .map_err(|e| self.err(format!("{path}: {e}")))
     }
-
 }
 
 /// A plain array written chunk by chunk.

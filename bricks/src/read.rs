@@ -5,7 +5,9 @@
 use std::sync::Arc;
 
 use ndarray::{s, Array3};
-use zarrs::array::{ArrayShardedReadableExt, ArrayToBytesCodecTraits, CodecOptions, FromArrayBytes};
+use zarrs::array::{
+    ArrayShardedReadableExt, ArrayToBytesCodecTraits, CodecOptions, FromArrayBytes,
+};
 use zarrs::storage::byte_range::ByteRange;
 
 use crate::codec::nz;

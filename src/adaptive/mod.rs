@@ -28,9 +28,10 @@ use rayon::prelude::*;
 
 use bricks::{brick_with_halo, Boundary, BrickCache, BrickError, BrickSource, CachedSource, Store};
 
-use crate::occlusion::mapping::Normalisation;
-use crate::occlusion::volume::stored_range;
 use crate::occlusion::Mapping;
+use crate::occlusion::Normalisation;
+use crate::store::names;
+use crate::store::ranges::stored_range;
 use histogram::{bin_indices, brute, INVALID};
 use kmeans::{kmeans, Clusters, SplitMix};
 
@@ -92,7 +93,7 @@ pub struct SelectOptions {
 impl Default for SelectOptions {
     fn default() -> Self {
         SelectOptions {
-            input: "amplitude".into(),
+            input: names::AMPLITUDE.into(),
             level: 0,
             radius: 4,
             interval: (0.0, 1.0),
@@ -227,8 +228,7 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
     let norm = Normalisation { lo, hi };
     let median = median.map(|m| norm.apply(m));
     // Bricks whose own min/max meet the interval.
-    let (_, stats, _) =
-        store.read_plain::<f64>(&format!("/{}/brick_stats/{}", opts.input, opts.level))?;
+    let (_, stats, _) = store.read_plain::<f64>(&names::brick_stats(&opts.input, opts.level))?;
     let nb = grid.bricks();
     let mut bricks = Vec::new();
     for i in 0..nb[0] {
@@ -454,7 +454,7 @@ pub fn write_thumbnails(sel: &Selection, dir: &Path) -> Result<Vec<PathBuf>, Ada
                 if c == 0 {
                     [0, 0, 0]
                 } else {
-                    crate::spectrum::render::viridis((1.0 + c as f64).ln() / (1.0 + top).ln())
+                    crate::util::colormap::viridis((1.0 + c as f64).ln() / (1.0 + top).ln())
                 }
             })
             .collect();
@@ -470,9 +470,9 @@ pub fn write_thumbnails(sel: &Selection, dir: &Path) -> Result<Vec<PathBuf>, Ada
             })
             .collect();
         let path = dir.join(format!("{:02}_{name}.png", r.rank));
-        crate::render::write_png(&path, SIDE, SIDE, &rgb).map_err(|_| AdaptiveError::Write {
+        crate::util::png::write_rgb(&path, SIDE, SIDE, &rgb).map_err(|e| AdaptiveError::Write {
             path: path.clone(),
-            source: std::io::Error::other("PNG"),
+            source: e.source,
         })?;
         files.push(path);
     }

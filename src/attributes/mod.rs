@@ -15,9 +15,10 @@ use serde_json::{json, Map, Value};
 
 use bricks::{BrickCodec, BrickError, BrickStats, Encoding, ShardWrite, Store, VolumeSpec};
 
-use crate::levels::{
+use crate::store::levels::{
     cascade, column_stats, columns_in_order, write_statistics, Histograms, Pyramid,
 };
+use crate::store::names;
 pub use trace::{Analytic, Attribute};
 
 #[derive(Debug, thiserror::Error)]
@@ -86,7 +87,7 @@ pub fn compute(
     }
     let geometry = store
         .root_attributes()?
-        .get("geometry")
+        .get(names::GEOMETRY)
         .cloned()
         .unwrap_or(Value::Null);
     let dt_ms = geometry["samples"]["interval_us"]
@@ -100,7 +101,7 @@ pub fn compute(
         json!({"kind": attribute, "input": input, "unit": attribute.unit(), "sample_interval_ms": dt_ms,
                "method": "analytic signal by an N-point FFT per trace (scipy.signal.hilbert's weights); frequency from arg(z[n+1]·conj z[n−1]); sweetness a/√max(|f|, 1% of Nyquist)"}),
     );
-    attrs.insert("state".into(), json!("computing"));
+    attrs.insert(names::STATE.into(), json!(names::COMPUTING));
     let out = store.create_volume(&VolumeSpec {
         name: name.into(),
         grid,
@@ -157,7 +158,7 @@ pub fn compute(
     }
     write_statistics(&store, &out, 0, base, &histograms.total())?;
     store.sync_volume(name)?;
-    attrs.insert("state".into(), json!("complete"));
+    attrs.insert(names::STATE.into(), json!(names::COMPLETE));
     store.set_volume_attributes(name, attrs)?;
     Ok(AttributeSummary {
         store: path.display().to_string(),

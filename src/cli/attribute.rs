@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum};
 use seisocc::attributes::{compute, Attribute};
 
 use super::progress::bytes_bar;
+use seisocc::store::names;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum AttributeArg {
@@ -39,7 +40,7 @@ pub struct AttributeArgs {
     #[arg(long)]
     pub name: Option<String>,
     /// The input volume.
-    #[arg(long, default_value = "amplitude")]
+    #[arg(long, default_value = names::AMPLITUDE)]
     pub input: String,
     /// Replace an existing output volume.
     #[arg(long)]

@@ -16,21 +16,23 @@ use clap::Args;
 
 use seisocc::export::vdb::Compression;
 use seisocc::export::{ExportJob, Format, Prepared};
-use seisocc::info::{survey_info, InfoOptions};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::render::gpu::GpuRenderer;
 use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
 use seisocc::render::slice::{slice_png, SliceAt};
-use seisocc::render::tf::{Colormap, TransferFunction};
+use seisocc::render::tf::TransferFunction;
 use seisocc::render::{write_png, Scene};
+use seisocc::segy::report::{survey_info, InfoOptions};
 use seisocc::segy::{Endian, SampleFormat};
 use seisocc::spectrum::{self, SpectrumOptions};
 use seisocc::synth::{write_survey, SynthKind, SynthSpec};
+use seisocc::util::colormap::Colormap;
 
 use super::progress::bytes_bar;
 use super::synth::parse_dims;
+use seisocc::store::names;
 
 #[derive(Args)]
 #[command(after_help = "Examples:
@@ -95,8 +97,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let radius = 4;
     eprintln!("\n[4/7] occlusion: box mask r = {radius}, seismic ramp about the median, normalized boundary, brick by brick (on a GPU where there is one)");
     let job = Job {
-        input: "amplitude".into(),
-        name: "occlusion".into(),
+        input: names::AMPLITUDE.into(),
+        name: names::OCCLUSION.into(),
         level: 0,
         region: None,
         range: None,
@@ -160,8 +162,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
         overwrite: true,
     };
     let v = Prepared::new(job(Format::Vdb, &vdb, None))?.run(&|_| {})?;
-    let s =
-        Prepared::new(job(Format::Segy, &occ_sgy, Some(vec!["occlusion".into()])))?.run(&|_| {})?;
+    let s = Prepared::new(job(
+        Format::Segy,
+        &occ_sgy,
+        Some(vec![names::OCCLUSION.into()]),
+    ))?
+    .run(&|_| {})?;
     println!(
         "Exported {} ({} bytes, {:.0} MB/s) and the occlusion as SEG-Y with the survey's headers ({} traces, {} bytes)",
         vdb.display(),
@@ -174,8 +180,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let sweet = seisocc::attributes::compute(
         &store,
         seisocc::attributes::Attribute::Sweetness,
-        "amplitude",
-        "sweetness",
+        names::AMPLITUDE,
+        seisocc::attributes::Attribute::Sweetness.name(),
         true,
         &|_| {},
     )?;
@@ -238,7 +244,7 @@ fn gpu_view(
         }
     };
     // A scene of its own: the bricks the CPU decoded are not in its cache.
-    let scene = &Scene::open(store, Some("occlusion"), 1.0, 1 << 30)?;
+    let scene = &Scene::open(store, Some(names::OCCLUSION), 1.0, 1 << 30)?;
     // The smallest pool that completes any picture, or an eighth of the survey's two volumes
     // if that is more.
     let grid = scene.amplitude.levels()[0];
@@ -286,7 +292,7 @@ fn lod_view(
         ..opts.clone()
     };
     // A scene of its own: the bricks the full frame decoded are not in its cache.
-    let scene = &Scene::open(store, Some("occlusion"), 1.0, 1 << 30)?;
+    let scene = &Scene::open(store, Some(names::OCCLUSION), 1.0, 1 << 30)?;
     let (image, stats) = render_cpu(scene, tables, &opts)?;
     let png = args.dir.join("channel_2d_quality16.png");
     write_png(&png, image.width, image.height, &image.rgb)?;
@@ -327,7 +333,7 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
         std::fs::write(args.dir.join(json), text)
             .with_context(|| format!("cannot write {}", args.dir.join(json).display()))?;
         let tf = TransferFunction::parse(text, json)?;
-        let occlusion = tf.uses_occlusion().then_some("occlusion");
+        let occlusion = tf.uses_occlusion().then_some(names::OCCLUSION);
         let scene = Scene::open(store, occlusion, 1.0, 1 << 30)?;
         let opts = RenderOptions {
             width: 640,
@@ -362,8 +368,8 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
     // Amplitude beside occlusion on the inline through the channel's first meander.
     let inline = 100.0 + (args.dims[0] / 2) as f64;
     for (array, png) in [
-        ("amplitude", "inline_amplitude.png"),
-        ("occlusion", "inline_occlusion.png"),
+        (names::AMPLITUDE, "inline_amplitude.png"),
+        (names::OCCLUSION, "inline_occlusion.png"),
     ] {
         let s = slice_png(
             store,

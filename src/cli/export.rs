@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 
 use seisocc::export::vdb::Compression;
 use seisocc::export::{ExportJob, ExportSummary, Format, Prepared};
-use seisocc::region::RegionSpec;
+use seisocc::store::region::RegionSpec;
 
 use super::progress::count_bar;
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
-use seisocc::import_raw::{import_raw, RawImport, RawType};
+use seisocc::ingest::raw::{import_raw, RawImport, RawType};
 
 use super::args::CodecArgs;
 use super::progress::count_bar;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use seisocc::info::{survey_info, InfoOptions};
+use seisocc::segy::report::{survey_info, InfoOptions};
 
 use super::args::SegyReadArgs;
 use super::progress::bytes_bar;
@@ -27,8 +27,8 @@ pub struct InfoArgs {
 }
 
 pub fn run(args: InfoArgs) -> Result<()> {
-    if seisocc::store_info::is_store(&args.file) {
-        let report = seisocc::store_info::store_report(&args.file)?;
+    if seisocc::store::report::is_store(&args.file) {
+        let report = seisocc::store::report::store_report(&args.file)?;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&report)?);
         } else {

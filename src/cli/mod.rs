@@ -23,7 +23,7 @@ use clap::{Parser, Subcommand};
 use bricks::BrickError;
 use seisocc::attributes::AttributeError;
 use seisocc::export::ExportError;
-use seisocc::import_raw::ImportError;
+use seisocc::ingest::raw::ImportError;
 use seisocc::ingest::IngestError;
 use seisocc::occlusion::volume::OcclusionError;
 use seisocc::render::RenderError;

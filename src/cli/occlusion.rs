@@ -7,11 +7,12 @@ use clap::{Args, ValueEnum};
 
 use seisocc::occlusion::volume::{run as compute, Device, Job};
 use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
-use seisocc::region::RegionSpec;
+use seisocc::store::region::RegionSpec;
 
 use super::args::CodecArgs;
 use super::ingest::parse_size;
 use super::progress::count_bar;
+use seisocc::store::names;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum MaskArg {
@@ -111,10 +112,10 @@ pub struct OcclusionArgs {
     #[arg(long, default_value_t = 0)]
     pub level: usize,
     /// The input volume.
-    #[arg(long, default_value = "amplitude")]
+    #[arg(long, default_value = names::AMPLITUDE)]
     pub input: String,
     /// The output volume.
-    #[arg(long, default_value = "occlusion")]
+    #[arg(long, default_value = names::OCCLUSION)]
     pub name: String,
     /// Replace an existing output volume of that name.
     #[arg(long)]

@@ -7,17 +7,19 @@ use clap::Args;
 
 use seisocc::occlusion::volume::{Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
-use seisocc::region::RegionSpec;
 use seisocc::render::gpu::GpuRenderer;
 use seisocc::render::ondemand::OnDemand;
 use seisocc::render::raycast::{
     bricks_reached, frame_level, render_cpu, Camera, Mode, Plane, RenderOptions,
 };
 use seisocc::render::slice::{index_of, slice_png, SliceAt};
-use seisocc::render::tf::{Colormap, TransferFunction};
+use seisocc::render::tf::TransferFunction;
 use seisocc::render::{write_png, RenderError, Scene};
+use seisocc::store::region::RegionSpec;
+use seisocc::util::colormap::Colormap;
 
 use super::ingest::parse_size;
+use seisocc::store::names;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum RenderDevice {
@@ -62,7 +64,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub tf: Option<PathBuf>,
     /// The occlusion volume a TF with polygons classifies by.
-    #[arg(long, default_value = "occlusion")]
+    #[arg(long, default_value = names::OCCLUSION)]
     pub occlusion: String,
     /// Occlusion on demand: a box of this radius, computed only for the bricks the rays reach
     /// (and kept in the store, as a partial volume, for the next picture).
@@ -177,7 +179,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let geometry = scene
         .store
         .root_attributes()?
-        .get("geometry")
+        .get(names::GEOMETRY)
         .cloned()
         .unwrap_or(serde_json::Value::Null);
     let clip = match &args.clip {
@@ -232,7 +234,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .parse()
             .map_err(|e: seisocc::occlusion::MappingError| RenderError::Request(e.to_string()))?;
         let job = Job {
-            input: "amplitude".into(),
+            input: names::AMPLITUDE.into(),
             name: args.occlusion.clone(),
             level: frame_level(&scene, &opts),
             region: None,
@@ -341,7 +343,7 @@ pub struct SliceArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub time: Option<f64>,
     /// The volume to show.
-    #[arg(long, default_value = "amplitude")]
+    #[arg(long, default_value = names::AMPLITUDE)]
     pub array: String,
     /// The level of detail.
     #[arg(long, default_value_t = 0)]

@@ -7,6 +7,7 @@ use anyhow::Result;
 use clap::Args;
 
 use seisocc::adaptive::{select, write_thumbnails, SelectOptions, Selection};
+use seisocc::store::names;
 
 #[derive(Args)]
 #[command(after_help = "Examples:
@@ -47,7 +48,7 @@ pub struct SelectMappingArgs {
     #[arg(long, value_enum, default_value_t = super::occlusion::BoundaryArg::Normalized)]
     pub boundary: super::occlusion::BoundaryArg,
     /// The input volume.
-    #[arg(long, default_value = "amplitude")]
+    #[arg(long, default_value = names::AMPLITUDE)]
     pub input: String,
     /// The level of detail to select on.
     #[arg(long, default_value_t = 0)]

@@ -7,10 +7,11 @@ use clap::Args;
 use serde::Serialize;
 
 use bricks::Store;
-use seisocc::region::RegionSpec;
 use seisocc::spectrum::{self, Plan, Spectrum, SpectrumOptions};
+use seisocc::store::region::RegionSpec;
 
 use super::progress::bytes_bar;
+use seisocc::store::names;
 
 #[derive(Args)]
 #[command(after_help = "Examples:
@@ -35,7 +36,7 @@ pub struct SpectrumArgs {
     #[arg(long, value_name = "IL0:IL1,XL0:XL1,T0:T1", allow_hyphen_values = true)]
     pub region: Option<RegionSpec>,
     /// The occlusion volume to read.
-    #[arg(long, default_value = "occlusion")]
+    #[arg(long, default_value = names::OCCLUSION)]
     pub name: String,
     /// The level to read (default: the level the occlusion was computed at).
     #[arg(long)]

@@ -4,13 +4,15 @@ use std::path::PathBuf;
 
 use serde_json::Value;
 
+use bricks::durable::Durability;
 use bricks::Store;
 
 use super::{
-    geometry, level_region, open_layers, raw, refused, segy, vdb, ExportError, Format, Layer,
-    Placement, Staged,
+    geometry, level_region, open_layers, raw, refused, segy, staged, vdb, ExportError, Format,
+    Layer, Placement,
 };
-use crate::region::{RegionSpec, VoxelRegion};
+use crate::store::names;
+use crate::store::region::{RegionSpec, VoxelRegion};
 
 /// What to export and how.
 #[derive(Clone, Debug)]
@@ -65,10 +67,10 @@ impl Prepared {
         let store = Store::open_any(&job.store)?;
         let arrays = match &job.arrays {
             Some(a) => a.clone(),
-            None if job.format == Format::Vdb && store.exists("occlusion") => {
-                vec!["amplitude".into(), "occlusion".into()]
+            None if job.format == Format::Vdb && store.exists(names::OCCLUSION) => {
+                vec![names::AMPLITUDE.into(), names::OCCLUSION.into()]
             }
-            None => vec!["amplitude".into()],
+            None => vec![names::AMPLITUDE.into()],
         };
         if job.format != Format::Vdb && arrays.len() != 1 {
             return Err(refused(
@@ -147,7 +149,7 @@ impl Prepared {
         };
         match job.format {
             Format::Vdb => {
-                let mut out = Staged::create(&job.output, job.overwrite)?;
+                let mut out = staged::create(&job.output, job.overwrite)?;
                 let codec = vdb::values::Codec {
                     compression: job.compression,
                     half: job.half,
@@ -161,14 +163,14 @@ impl Prepared {
                     codec,
                 };
                 summary.grids = Some(vdb::write(&grids, &mut out, progress)?);
-                summary.bytes = out.commit()?;
+                summary.bytes = out.commit(Durability::Synced)?;
             }
             Format::Raw => {
                 let mut sidecar_path = job.output.as_os_str().to_os_string();
                 sidecar_path.push(".json");
                 let sidecar_path = PathBuf::from(sidecar_path);
-                let mut out = Staged::create(&job.output, job.overwrite)?;
-                let mut side = Staged::create(&sidecar_path, job.overwrite)?;
+                let mut out = staged::create(&job.output, job.overwrite)?;
+                let mut side = staged::create(&sidecar_path, job.overwrite)?;
                 let report = raw::write(
                     &self.layers[0],
                     job.level,
@@ -183,8 +185,8 @@ impl Prepared {
                         .expect("json")
                         .as_bytes(),
                 )?;
-                summary.bytes = out.commit()?;
-                side.commit()?;
+                summary.bytes = out.commit(Durability::Synced)?;
+                side.commit(Durability::Synced)?;
                 summary.sidecar = Some(sidecar_path.display().to_string());
                 summary.raw = Some(report);
             }

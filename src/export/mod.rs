@@ -26,7 +26,8 @@ use serde_json::Value;
 use bricks::{BrickError, Store, Volume};
 
 use crate::occlusion::{Mapping, Normalisation};
-use crate::region::{RegionError, RegionSpec, VoxelRegion};
+use crate::store::names;
+use crate::store::region::{RegionError, RegionSpec, VoxelRegion};
 
 /// The export formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -114,7 +115,7 @@ impl Layer {
         if let Some(rest) = name.strip_prefix("visibility") {
             let occlusion = match rest.strip_prefix(':') {
                 Some(o) if !o.is_empty() => o,
-                None if rest.is_empty() => "occlusion",
+                None if rest.is_empty() => names::OCCLUSION,
                 _ => {
                     return Err(refused(
                         path,
@@ -128,14 +129,17 @@ impl Layer {
             let occ = store.volume(occlusion)?;
             if occ
                 .attributes()
-                .get("state")
+                .get(names::STATE)
                 .and_then(|s| s.as_str())
-                .is_some_and(|s| s != "complete")
+                .is_some_and(|s| s != names::COMPLETE)
             {
                 return Err(refused(path, format!("'{occlusion}' is not complete: compute it again before exporting its visibility")));
             }
-            let record = &occ.attributes()["occlusion"];
-            let input = record["input"].as_str().unwrap_or("amplitude").to_string();
+            let record = &occ.attributes()[names::OCCLUSION];
+            let input = record["input"]
+                .as_str()
+                .unwrap_or(names::AMPLITUDE)
+                .to_string();
             let range = record["range"]
                 .as_array()
                 .and_then(|r| Some((r.first()?.as_f64()?, r.get(1)?.as_f64()?)));
@@ -160,9 +164,9 @@ impl Layer {
             let known = volume_names(store);
             return Err(refused(path, format!("--arrays: no array '{name}' in the store (it holds: {}; and visibility, from an occlusion volume)", known.join(", "))));
         };
-        match volume.attributes().get("state").and_then(|s| s.as_str()) {
-            Some("partial") => return Err(refused(path, format!("'{name}' is partial (occlusion computed on demand by `seisocc render` for what a picture needed): compute it whole with `seisocc occlusion --overwrite`"))),
-            Some(s) if s != "complete" => return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again"))),
+        match volume.attributes().get(names::STATE).and_then(|s| s.as_str()) {
+            Some(names::PARTIAL) => return Err(refused(path, format!("'{name}' is partial (occlusion computed on demand by `seisocc render` for what a picture needed): compute it whole with `seisocc occlusion --overwrite`"))),
+            Some(s) if s != names::COMPLETE => return Err(refused(path, format!("'{name}' is not complete (its computation was interrupted or is still running): compute it again"))),
             _ => {}
         }
         Ok(Layer {
@@ -278,20 +282,11 @@ pub fn level_region(
     })
 }
 
-/// A JSON number: an integer where `v` is one (line numbers), else a float.
-pub fn number(v: f64) -> Value {
-    if v.fract() == 0.0 && v.abs() < 9.0e15 {
-        Value::from(v as i64)
-    } else {
-        Value::from(v)
-    }
-}
-
 /// The store's root `geometry` attribute.
 pub fn geometry(store: &Store) -> Result<Value, ExportError> {
     Ok(store
         .root_attributes()?
-        .get("geometry")
+        .get(names::GEOMETRY)
         .cloned()
         .unwrap_or(Value::Null))
 }

@@ -10,7 +10,8 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use super::{ExportError, Layer, Placement, Staged};
-use crate::region::VoxelRegion;
+use crate::store::region::VoxelRegion;
+use crate::util::json::number;
 
 /// What a RAW export wrote.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -30,7 +31,7 @@ pub fn grid_geometry(geometry: &Value, level: usize, region: VoxelRegion) -> Val
         let first = geometry[name]["first"].as_f64().unwrap_or(0.0);
         let step = geometry[name]["step"].as_f64().unwrap_or(1.0);
         let first = first + (region.lo[a] as f64 * f + c) * step;
-        json!({"first": super::number(first), "step": super::number(step * f), "count": dims[a], "last": super::number(first + (dims[a] as f64 - 1.0) * step * f)})
+        json!({"first": number(first), "step": number(step * f), "count": dims[a], "last": number(first + (dims[a] as f64 - 1.0) * step * f)})
     };
     let s = &geometry["samples"];
     let dt = s["interval_us"].as_f64().unwrap_or(1000.0);

@@ -19,11 +19,12 @@ use serde_json::Value;
 use bricks::Store;
 
 use super::{refused, ExportError, Layer, Placement};
-use crate::region::VoxelRegion;
-use crate::segy::header::{byte, TRACE_HEADER_SIZE};
+use crate::segy::{trace_header_byte as byte, TRACE_HEADER_SIZE};
 use crate::segy::{
     unhex, Endian, SampleFormat, SegyWriter, TextEncoding, TraceHeaderBuilder, WriterSpec,
 };
+use crate::store::names;
+use crate::store::region::VoxelRegion;
 
 const SLAB_BYTES: usize = 256 << 20;
 
@@ -49,7 +50,10 @@ struct Headers {
 }
 
 fn source_headers(store: &Store, attrs: &serde_json::Map<String, Value>, level: usize) -> Headers {
-    let sh = &attrs.get("segy_headers").cloned().unwrap_or(Value::Null);
+    let sh = &attrs
+        .get(names::SEGY_HEADERS)
+        .cloned()
+        .unwrap_or(Value::Null);
     let endian = match sh["byte_order"].as_str() {
         Some("little") => Endian::Little,
         _ => Endian::Big,
@@ -67,7 +71,7 @@ fn source_headers(store: &Store, attrs: &serde_json::Map<String, Value>, level: 
         .and_then(|t| serde_json::from_value(t.clone()).ok())
         .unwrap_or_default();
     let header_bytes = attrs
-        .get("geometry")
+        .get(names::GEOMETRY)
         .and_then(|g| g["header_bytes"].as_u64())
         .unwrap_or(240) as usize;
     Headers {
@@ -75,7 +79,7 @@ fn source_headers(store: &Store, attrs: &serde_json::Map<String, Value>, level: 
         text,
         encoding,
         binary,
-        traces: level == 0 && store.exists("/trace_headers"),
+        traces: level == 0 && store.exists(names::TRACE_HEADERS),
         header_bytes,
     }
 }
@@ -170,16 +174,16 @@ pub fn write(
         let samples = data.as_slice().expect("standard layout");
         let stored = if h.traces {
             Some(store.read_plain_region::<u8>(
-                "/trace_headers",
+                names::TRACE_HEADERS,
                 &[lo[0], lo[1], 0],
                 &[shape[0], shape[1], h.header_bytes],
             )?)
         } else {
             None
         };
-        let mask = if level == 0 && store.exists("/trace_mask") {
+        let mask = if level == 0 && store.exists(names::TRACE_MASK) {
             Some(store.read_plain_region::<u8>(
-                "/trace_mask",
+                names::TRACE_MASK,
                 &[lo[0], lo[1]],
                 &[shape[0], shape[1]],
             )?)

@@ -1,11 +1,11 @@
 //! Gathering one column of bricks' traces from the SEG-Y file (the column order, Morton, is
-//! [`crate::levels::columns_in_order`]).
+//! [`crate::store::levels::columns_in_order`]).
 
 use bricks::BrickGrid;
 
 use crate::segy::{Geometry, SegyError, SegyFile};
 
-pub use crate::levels::{columns_in_order, morton};
+pub use crate::store::levels::{columns_in_order, morton};
 
 /// One column's voxels and trace headers, read from the file.
 pub struct ColumnData {
@@ -30,7 +30,7 @@ thread_local! {
 
 /// Reads column `column` of `grid` (level 0) from `file`. `reuse` is an earlier column's voxels,
 /// whose buffer is refilled when its length fits (a fresh column-sized allocation costs page
-/// faults and zeroing every time); a fresh one is on huge pages ([`crate::huge_pages`]: each
+/// faults and zeroing every time); a fresh one is on huge pages ([`crate::util::huge_pages`]: each
 /// trace is written into every brick of the column, a megabyte apart, so with 4 KiB pages
 /// nearly every segment missed the TLB).
 ///
@@ -56,7 +56,7 @@ pub fn read_column(
     // so a reused buffer needs no clearing.
     let mut voxels = match reuse {
         Some(v) if v.len() == n3 * chunks => v,
-        _ => crate::huge_pages::filled(n3 * chunks, f32::NAN),
+        _ => crate::util::huge_pages::filled(n3 * chunks, f32::NAN),
     };
     let mut headers = vec![0u8; b * b * hb];
     let mut traces = 0;

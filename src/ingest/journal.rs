@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
+use bricks::durable::{write_whole, Durability};
 use bricks::{BrickError, QuantisationError};
 
 /// How far an ingest got.
@@ -38,16 +39,11 @@ impl Journal {
     }
 
     pub fn save(&self, store: &Path) -> Result<(), BrickError> {
-        let path = Journal::path(store);
-        let temp = path.with_extension("json.partial");
-        let mut f = std::fs::File::create(&temp).map_err(io(&temp, "cannot create"))?;
-        f.write_all(
-            serde_json::to_string_pretty(self)
-                .expect("serialisable")
-                .as_bytes(),
-        )
-        .map_err(io(&temp, "cannot write"))?;
-        std::fs::rename(&temp, &path).map_err(io(&path, "cannot rename into place"))
+        let text = serde_json::to_string_pretty(self).expect("serialisable");
+        write_whole(&Journal::path(store), Durability::Unsynced, |f| {
+            f.write_all(text.as_bytes())
+        })?;
+        Ok(())
     }
 
     pub fn load(store: &Path) -> Result<Journal, BrickError> {

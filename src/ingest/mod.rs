@@ -16,6 +16,7 @@
 pub mod columns;
 pub mod journal;
 pub mod pyramid;
+pub mod raw;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -32,17 +33,15 @@ use bricks::{
 
 use crate::segy::{infer_geometry, Geometry, GeometryOptions, ReadOptions, SegyError, SegyFile};
 
-use crate::levels::{
+use crate::store::levels::{
     brick_stats_into, cascade, column_stats, stats_grid, write_statistics, write_trace_mask,
     Histograms, Pyramid,
 };
+use crate::store::names;
 use bricks::QuantisationError;
 use columns::{columns_in_order, read_column};
 use journal::Journal;
 use pyramid::Progress;
-
-/// The name of the amplitude volume in the store.
-pub const AMPLITUDE: &str = "amplitude";
 
 /// Sample storage.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -520,7 +519,7 @@ fn create_store(
         "seisocc".into(),
         json!({"version": env!("CARGO_PKG_VERSION"), "source": source}),
     );
-    attrs.insert("geometry".into(), geometry_json(geometry, file));
+    attrs.insert(names::GEOMETRY.into(), geometry_json(geometry, file));
     attrs.insert("textual_header".into(), json!(file.text[0].lines()));
     // The source's own headers, for `seisocc export --format segy`.
     let text_encoding = match file.text[0].encoding {
@@ -528,7 +527,7 @@ fn create_store(
         crate::segy::TextEncoding::Ascii => "ascii",
     };
     attrs.insert(
-        "segy_headers".into(),
+        names::SEGY_HEADERS.into(),
         json!({
             "text_encoding": text_encoding,
             "binary_hex": crate::segy::hex(file.binary.raw()),
@@ -543,7 +542,7 @@ fn create_store(
         json!({"command": "ingest", "source": source}),
     );
     let volume = store.create_volume(&VolumeSpec {
-        name: AMPLITUDE.into(),
+        name: names::AMPLITUDE.into(),
         grid,
         encoding,
         codec: options.codec,
@@ -577,7 +576,7 @@ fn resume_store(out: &Path, source: &Value) -> Result<(Store, Volume, Journal), 
             ),
         });
     }
-    let volume = store.volume(AMPLITUDE)?;
+    let volume = store.volume(names::AMPLITUDE)?;
     Ok((store, volume, journal))
 }
 
@@ -591,7 +590,7 @@ fn create_headers(
     let hb = file.layout.header_bytes;
     let attrs = json!({"note": "raw trace header bytes (standard and additional), zeros where a trace is missing", "byte_order": file.layout.endian.name()});
     let spec = PlainSpec {
-        path: "/trace_headers",
+        path: names::TRACE_HEADERS,
         shape: &[grid.shape[0], grid.shape[1], hb],
         chunks: &[grid.brick, grid.brick, hb],
         dims: &["inline", "crossline", "header_byte"],

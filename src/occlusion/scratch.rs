@@ -63,12 +63,12 @@ pub fn give(v: Vec<f64>) {
 /// about a fifth of a box run (measured at 512³); numpy asks for the same on its arrays.
 pub fn output_zeros(shape: [usize; 3]) -> ndarray::Array3<f32> {
     let v = vec![0.0f32; shape.iter().product()];
-    crate::huge_pages::advise(v.as_ptr(), v.len());
+    crate::util::huge_pages::advise(v.as_ptr(), v.len());
     ndarray::Array3::from_shape_vec(shape, v).expect("length is the shape's product")
 }
 
 /// [`output_zeros`] filled with `value` (the pages advised before they are first touched).
 pub fn output_filled(shape: [usize; 3], value: f32) -> ndarray::Array3<f32> {
-    let v = crate::huge_pages::filled(shape.iter().product(), value);
+    let v = crate::util::huge_pages::filled(shape.iter().product(), value);
     ndarray::Array3::from_shape_vec(shape, v).expect("length is the shape's product")
 }

@@ -7,7 +7,7 @@
 //! invalid halo, never stored), computed by [`super::occlusion_into`] straight into the tile's
 //! output columns; finished columns are
 //! written to `NAME/K` with their brick statistics, fed to the histogram, and halved into the
-//! coarser levels (`crate::levels`). Tiles run in parallel, a batch at a time, in Morton order.
+//! coarser levels (`crate::store::levels`). Tiles run in parallel, a batch at a time, in Morton order.
 //!
 //! The exact kernels make the result independent of the tile and slab sizes (tests check it),
 //! so the bricking is only a matter of memory and speed. A `--region` computes only the
@@ -31,10 +31,12 @@ use super::{
     occlusion_into, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
     Params, ParamsError, Tile,
 };
-use crate::levels::{
+use crate::store::levels::{
     cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
 };
-use crate::region::{RegionError, RegionSpec, VoxelRegion};
+use crate::store::names;
+use crate::store::ranges::stored_range;
+use crate::store::region::{RegionError, RegionSpec, VoxelRegion};
 
 /// What to compute.
 #[derive(Clone, Debug)]
@@ -131,19 +133,6 @@ pub struct Summary {
     /// On a GPU: seconds in each stage, summed over the dispatches (tiles in flight overlap,
     /// so the sum may exceed the wall time), and the dispatch count.
     pub gpu_stages: Option<super::gpu::GpuTimings>,
-}
-
-/// The amplitude range (0.1 / 99.9 percentiles) and median recorded at ingest.
-pub fn stored_range(store: &Store, input: &str) -> Option<(f64, f64, Option<f64>)> {
-    let path = store.path().join(input).join("histogram").join("zarr.json");
-    let meta: Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
-    let pct = meta["attributes"]["statistics"]["percentiles"].as_array()?;
-    let at = |p: f64| {
-        pct.iter()
-            .find(|e| e["percent"].as_f64() == Some(p))
-            .and_then(|e| e["value"].as_f64())
-    };
-    Some((at(0.1)?, at(99.9)?, at(50.0)))
 }
 
 /// The mask at LOD level k: radii and a Gaussian's σ scaled by 2^-k (a distance weight's σ
@@ -248,7 +237,7 @@ pub fn run(
             spec.resolve(
                 &store
                     .root_attributes()?
-                    .get("geometry")
+                    .get(names::GEOMETRY)
                     .cloned()
                     .unwrap_or(Value::Null),
                 levels[0].shape,
@@ -278,9 +267,9 @@ pub fn run(
     let mut record = record(job, &params, &mask, (lo, hi))?;
     record["region"] = json!(region);
     let mut attrs = Map::new();
-    attrs.insert("occlusion".into(), record.clone());
-    attrs.insert("base_level".into(), json!(k));
-    attrs.insert("state".into(), json!("computing"));
+    attrs.insert(names::OCCLUSION.into(), record.clone());
+    attrs.insert(names::BASE_LEVEL.into(), json!(k));
+    attrs.insert(names::STATE.into(), json!(names::COMPUTING));
     let out = store.create_volume(&VolumeSpec {
         name: job.name.clone(),
         grid: levels[0],
@@ -448,7 +437,7 @@ pub fn run(
         gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
         seconds: start.elapsed().as_secs_f64(),
     };
-    attrs.insert("state".into(), json!("complete"));
+    attrs.insert(names::STATE.into(), json!(names::COMPLETE));
     attrs.insert(
         "summary".into(),
         serde_json::to_value(&summary).unwrap_or(Value::Null),

@@ -315,7 +315,7 @@ pub(super) struct Tracer {
     pub mode: Mode,
     pub shading: bool,
     pub skip: bool,
-    pub colormap: super::tf::Colormap,
+    pub colormap: crate::util::colormap::Colormap,
     /// The light: a headlight, along −(view direction).
     pub light: V3,
 }

@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
+use crate::store::names;
 use bricks::{BrickCache, BrickError, BrickGrid, Store, Volume};
 
 /// Why a render or slice failed.
@@ -81,7 +82,7 @@ impl BrickRanges {
         level: usize,
         grid: &BrickGrid,
     ) -> Result<BrickRanges, RenderError> {
-        let (_, stats, _) = store.read_plain::<f64>(&format!("/{name}/brick_stats/{level}"))?;
+        let (_, stats, _) = store.read_plain::<f64>(&names::brick_stats(name, level))?;
         let n = grid.bricks();
         let count: usize = n.iter().product();
         if stats.len() != 4 * count {
@@ -158,7 +159,7 @@ impl Scene {
         cache_bytes: usize,
     ) -> Result<Scene, RenderError> {
         let store = Store::open_any(path)?;
-        let amplitude = store.volume("amplitude")?;
+        let amplitude = store.volume(names::AMPLITUDE)?;
         let occlusion = match occlusion {
             Some(name) => {
                 let v = store.volume(name).map_err(|e| {
@@ -167,8 +168,8 @@ impl Scene {
                         path.display()
                     ))
                 })?;
-                match v.attributes().get("state").and_then(Value::as_str) {
-                    None | Some("complete") => Some(v),
+                match v.attributes().get(names::STATE).and_then(Value::as_str) {
+                    None | Some(names::COMPLETE) => Some(v),
                     Some(state) => {
                         return Err(RenderError::Request(format!(
                             "occlusion volume '{name}' is {state}: pass --occlusion-radius (and its parameters) to compute what the picture needs, or run `seisocc occlusion --overwrite`"
@@ -181,14 +182,14 @@ impl Scene {
         let recorded = occlusion.as_ref().and_then(|o| {
             let r = o
                 .attributes()
-                .get("occlusion")?
+                .get(names::OCCLUSION)?
                 .get("range")?
                 .as_array()?
                 .clone();
             Some((r.first()?.as_f64()?, r.get(1)?.as_f64()?))
         });
         let range = match recorded.or_else(|| {
-            crate::occlusion::volume::stored_range(&store, "amplitude").map(|(lo, hi, _)| (lo, hi))
+            crate::store::ranges::stored_range(&store, names::AMPLITUDE).map(|(lo, hi, _)| (lo, hi))
         }) {
             Some(r) => r,
             None => {
@@ -200,7 +201,7 @@ impl Scene {
         };
         let geometry = store
             .root_attributes()?
-            .get("geometry")
+            .get(names::GEOMETRY)
             .cloned()
             .unwrap_or(Value::Null);
         let spacing = spacing_of(&geometry, z_scale);
@@ -256,17 +257,7 @@ pub fn spacing_of(geometry: &Value, z_scale: f64) -> [f64; 3] {
 
 /// Writes an RGB image as PNG, atomically (a partial file is removed on error).
 pub fn write_png(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<(), RenderError> {
-    crate::spectrum::write_atomic(path, |w| {
-        let mut enc = png::Encoder::new(w, width as u32, height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(rgb)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
-    .map_err(|e| RenderError::Write {
+    crate::util::png::write_rgb(path, width, height, rgb).map_err(|e| RenderError::Write {
         path: path.to_path_buf(),
         source: std::io::Error::other(e.to_string()),
     })

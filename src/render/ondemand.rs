@@ -23,6 +23,7 @@ use bricks::{window, Boundary, BrickGrid, Encoding, Store, Volume, VolumeSpec};
 use super::RenderError;
 use crate::occlusion::volume::{record, resolve, Job};
 use crate::occlusion::{occlusion_into, Params, Tile};
+use crate::store::names;
 
 /// A partial occlusion volume being filled in.
 pub struct OnDemand {
@@ -67,16 +68,16 @@ impl OnDemand {
         let attrs = if store.exists(&job.name) {
             let v = store.volume(&job.name)?;
             let a = v.attributes().clone();
-            let theirs = a.get("occlusion").cloned().unwrap_or(Value::Null);
+            let theirs = a.get(names::OCCLUSION).cloned().unwrap_or(Value::Null);
             if SAME.iter().any(|k| theirs.get(*k) != rec.get(*k)) {
                 return Err(request(format!(
                     "the store has an occlusion volume '{}' with other parameters ({}): choose another --occlusion NAME",
                     job.name, theirs
                 )));
             }
-            match a.get("state").and_then(Value::as_str) {
-                Some("partial") => {}
-                Some("computing") => {
+            match a.get(names::STATE).and_then(Value::as_str) {
+                Some(names::PARTIAL) => {}
+                Some(names::COMPUTING) => {
                     return Err(request(format!("'{}' is being computed, or its computation was interrupted: run `seisocc occlusion --overwrite`", job.name)))
                 }
                 _ => return Ok(None),
@@ -94,9 +95,9 @@ impl OnDemand {
             a
         } else {
             let mut a = Map::new();
-            a.insert("occlusion".into(), rec);
-            a.insert("base_level".into(), json!(job.level));
-            a.insert("state".into(), json!("partial"));
+            a.insert(names::OCCLUSION.into(), rec);
+            a.insert(names::BASE_LEVEL.into(), json!(job.level));
+            a.insert(names::STATE.into(), json!(names::PARTIAL));
             store.create_volume(&VolumeSpec {
                 name: job.name.clone(),
                 grid: amplitude.levels()[0],
@@ -156,9 +157,9 @@ impl OnDemand {
     }
 
     fn params_input(&self) -> &str {
-        self.attrs["occlusion"]["input"]
+        self.attrs[names::OCCLUSION]["input"]
             .as_str()
-            .unwrap_or("amplitude")
+            .unwrap_or(names::AMPLITUDE)
     }
 
     /// One column: the runs of consecutive bricks `zs` computed over windows of the column

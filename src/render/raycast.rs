@@ -24,6 +24,7 @@ use super::march::{cross, dot, norm, sub, Level, Reader, Tracer, View};
 pub use super::march::{Mode, Plane, V3};
 use super::tf::Tables;
 use super::{BrickRanges, RenderError, Scene};
+use crate::store::names;
 
 /// Where the camera is.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -275,7 +276,7 @@ pub(super) fn prepare<'s>(
         Some(o) if !record => {
             let base = o
                 .attributes()
-                .get("base_level")
+                .get(names::BASE_LEVEL)
                 .and_then(serde_json::Value::as_u64)
                 .unwrap_or(0) as usize;
             let ol = o.levels();

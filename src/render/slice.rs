@@ -13,8 +13,9 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use super::tf::Colormap;
 use super::{byte, write_png, RenderError};
+use crate::store::names;
+use crate::util::colormap::Colormap;
 use bricks::Store;
 
 /// Which slice.
@@ -63,10 +64,10 @@ pub fn slice_colour(v: f32, range: (f64, f64), map: Colormap) -> [u8; 3] {
 /// The value range mapped to 0..1 for `array`.
 pub fn slice_range(store: &Store, array: &str) -> Result<(f64, f64), RenderError> {
     let volume = store.volume(array)?;
-    if volume.attributes().get("occlusion").is_some() {
+    if volume.attributes().get(names::OCCLUSION).is_some() {
         return Ok((0.0, 1.0));
     }
-    crate::occlusion::volume::stored_range(store, array)
+    crate::store::ranges::stored_range(store, array)
         .map(|(lo, hi, _)| (lo, hi))
         .ok_or_else(|| {
             RenderError::Request(format!(
@@ -132,7 +133,7 @@ pub fn slice_png(
     }
     let geometry = store
         .root_attributes()?
-        .get("geometry")
+        .get(names::GEOMETRY)
         .cloned()
         .unwrap_or(Value::Null);
     let (axis, index0) = index_of(&geometry, at, levels[0].shape)?;

@@ -24,39 +24,10 @@
 use serde_json::Value;
 
 use super::RenderError;
+use crate::util::colormap::Colormap;
 
 /// Entries per table axis.
 pub const BINS: usize = 256;
-
-/// A colour map over [0, 1].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Colormap {
-    Seismic,
-    Greys,
-    Viridis,
-}
-
-impl Colormap {
-    /// RGB in [0, 1] of `t` in [0, 1].
-    pub fn rgb(self, t: f64) -> [f64; 3] {
-        let t = t.clamp(0.0, 1.0);
-        match self {
-            // Blue (low) through white (0.5) to red (high), as seismic displays colour polarity.
-            Colormap::Seismic => {
-                if t < 0.5 {
-                    let u = t / 0.5;
-                    [u, u, 0.55 + 0.45 * u]
-                } else {
-                    let u = (t - 0.5) / 0.5;
-                    [1.0 - 0.45 * u, 1.0 - u, 1.0 - u]
-                }
-            }
-            Colormap::Greys => [t, t, t],
-            Colormap::Viridis => crate::spectrum::render::viridis(t).map(|c| c as f64 / 255.0),
-        }
-    }
-}
 
 /// A selection polygon in (intensity, occlusion).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]

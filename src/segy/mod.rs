@@ -18,6 +18,7 @@ pub mod format;
 pub mod geometry;
 pub mod header;
 pub mod reader;
+pub mod report;
 pub mod text;
 pub mod writer;
 
@@ -26,6 +27,7 @@ pub use format::{Endian, SampleFormat};
 pub use geometry::{
     infer_geometry, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting, SurveyKind,
 };
+pub use header::{byte as trace_header_byte, TRACE_HEADER_SIZE};
 pub use reader::{ReadOptions, SegyFile, TraceLayout};
 pub use text::TextEncoding;
 pub use writer::{SegyWriter, TraceHeaderBuilder, WriterSpec};

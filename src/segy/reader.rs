@@ -539,7 +539,7 @@ impl SegyFile {
         let tb = layout.trace_bytes as u64;
         let per_window = (WINDOW_BYTES / tb).max(1);
         let per_task = (TASK_BYTES / tb).max(1);
-        let accumulators = crate::per_thread::PerThread::new();
+        let accumulators = crate::util::per_thread::PerThread::new();
         let failure: Mutex<Option<std::io::Error>> = Mutex::new(None);
         let mut start = traces.start;
         while start < traces.end {

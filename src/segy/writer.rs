@@ -9,9 +9,9 @@
 //! The file is written under a temporary name beside the target and renamed into place by
 //! [`SegyWriter::finish`], so an existing file is never left half-overwritten.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+
+use bricks::durable::{Durability, StagedError, StagedFile};
 
 use super::binary::{byte, BINARY_HEADER_SIZE};
 use super::error::{Result, SegyError};
@@ -97,8 +97,7 @@ impl TraceHeaderBuilder {
 
 /// Writes a SEG-Y file trace by trace.
 pub struct SegyWriter {
-    out: BufWriter<File>,
-    temp: PathBuf,
+    out: StagedFile,
     path: PathBuf,
     spec: WriterSpec,
     encoded: Vec<u8>,
@@ -135,13 +134,9 @@ impl SegyWriter {
                 problem: format!("{} samples per trace cannot be written", spec.samples),
             });
         }
-        let mut temp = path.clone().into_os_string();
-        temp.push(".partial");
-        let temp = PathBuf::from(temp);
-        let file = File::create(&temp).map_err(|e| SegyError::io(&temp, "cannot create", e))?;
+        let out = StagedFile::create(&path, 4 << 20)?;
         let mut writer = SegyWriter {
-            out: BufWriter::with_capacity(4 << 20, file),
-            temp,
+            out,
             path,
             encoded: vec![0; spec.samples * 4],
             spec,
@@ -158,9 +153,7 @@ impl SegyWriter {
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<()> {
-        self.out
-            .write_all(bytes)
-            .map_err(|e| SegyError::io(&self.temp, "cannot write", e))
+        Ok(self.out.write(bytes)?)
     }
 
     /// Appends one trace: its 240-byte header and `samples` (exactly `spec.samples` of them).
@@ -179,9 +172,7 @@ impl SegyWriter {
         self.spec
             .format
             .encode(self.spec.endian, samples, &mut self.encoded);
-        self.out
-            .write_all(header)
-            .map_err(|e| SegyError::io(&self.temp, "cannot write", e))?;
+        self.write(header)?;
         let encoded = std::mem::take(&mut self.encoded);
         let result = self.write(&encoded);
         self.encoded = encoded;
@@ -189,27 +180,17 @@ impl SegyWriter {
         result
     }
 
-    /// Flushes, syncs and renames the file into place; returns the number of traces.
-    pub fn finish(mut self) -> Result<u64> {
-        self.out
-            .flush()
-            .map_err(|e| SegyError::io(&self.temp, "cannot write", e))?;
-        self.out
-            .get_ref()
-            .sync_all()
-            .map_err(|e| SegyError::io(&self.temp, "cannot sync", e))?;
-        std::fs::rename(&self.temp, &self.path)
-            .map_err(|e| SegyError::io(&self.path, "cannot rename into place", e))?;
+    /// Flushes, syncs and renames the file into place; returns the number of traces. A writer
+    /// dropped unfinished (an error or a panic on the way) leaves no partial file behind.
+    pub fn finish(self) -> Result<u64> {
+        self.out.commit(Durability::Synced)?;
         Ok(self.traces)
     }
 }
 
-impl Drop for SegyWriter {
-    fn drop(&mut self) {
-        // Unfinished (an error or a panic on the way): leave no partial file behind.
-        if self.temp.exists() {
-            let _ = std::fs::remove_file(&self.temp);
-        }
+impl From<StagedError> for SegyError {
+    fn from(e: StagedError) -> SegyError {
+        SegyError::io(e.path, e.action, e.source)
     }
 }
 

@@ -31,9 +31,9 @@ use serde_json::Value;
 
 use bricks::{BrickError, Store, Volume};
 
-use crate::region::{RegionError, RegionSpec, VoxelRegion};
+use crate::store::names;
+use crate::store::region::{RegionError, RegionSpec, VoxelRegion};
 
-pub(crate) use output::write_atomic;
 pub use output::write_csv;
 pub use plan::Plan;
 pub use render::render_png;
@@ -62,7 +62,7 @@ impl Default for SpectrumOptions {
         SpectrumOptions {
             bins: 256,
             region: None,
-            name: "occlusion".into(),
+            name: names::OCCLUSION.into(),
             level: None,
         }
     }
@@ -158,6 +158,16 @@ pub enum SpectrumError {
     Store(#[from] BrickError),
 }
 
+impl From<bricks::durable::StagedError> for SpectrumError {
+    fn from(e: bricks::durable::StagedError) -> SpectrumError {
+        SpectrumError::Write {
+            path: e.path,
+            action: e.action,
+            source: e.source,
+        }
+    }
+}
+
 impl SpectrumError {
     /// Whether the input (store, options) is at fault, rather than the system.
     pub fn is_bad_input(&self) -> bool {
@@ -198,7 +208,7 @@ pub fn resolve_region(
     let volume = open_volume(store, name)?;
     let geometry = store
         .root_attributes()?
-        .get("geometry")
+        .get(names::GEOMETRY)
         .cloned()
         .unwrap_or(Value::Null);
     spec.resolve(&geometry, volume.levels()[0].shape)

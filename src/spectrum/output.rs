@@ -1,16 +1,17 @@
-//! The spectrum's files: the CSV table, and the atomic write (`PATH.partial`, then a rename)
-//! that it and the PNG go through.
+//! The spectrum's CSV table.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use bricks::durable::{write_whole, Durability};
 
 use super::{Spectrum, SpectrumError};
 
 /// Writes the counts as CSV, one row per bin (zeros included), occlusion bins outer: the
-/// amplitude, intensity and occlusion intervals of the bin, then its count. Atomic (written to
-/// `PATH.partial`, then renamed).
+/// amplitude, intensity and occlusion intervals of the bin, then its count. Written whole or not
+/// at all.
 pub fn write_csv(spectrum: &Spectrum, path: &Path) -> Result<(), SpectrumError> {
-    write_atomic(path, |w| {
+    write_whole(path, Durability::Synced, |w| {
         let n = spectrum.bins;
         let (lo, hi) = spectrum.range;
         let edge = |i: usize| i as f64 / n as f64;
@@ -34,37 +35,6 @@ pub fn write_csv(spectrum: &Spectrum, path: &Path) -> Result<(), SpectrumError> 
         }
         Ok(())
     })
-}
-
-/// Writes a file through `PATH.partial` and a rename, so that `path` is either the old file or
-/// the whole new one.
-pub(crate) fn write_atomic(
-    path: &Path,
-    body: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> Result<(), SpectrumError> {
-    let mut partial = path.as_os_str().to_owned();
-    partial.push(".partial");
-    let partial = PathBuf::from(partial);
-    let fail = |action: &'static str| {
-        let path = path.to_path_buf();
-        move |source| SpectrumError::Write {
-            path,
-            action,
-            source,
-        }
-    };
-    let file = std::fs::File::create(&partial).map_err(fail("cannot create"))?;
-    let mut w = std::io::BufWriter::new(file);
-    let written = body(&mut w)
-        .and_then(|_| w.flush())
-        .and_then(|_| w.get_ref().sync_all());
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&partial);
-        return Err(fail("cannot write")(e));
-    }
-    drop(w);
-    std::fs::rename(&partial, path).map_err(|e| {
-        let _ = std::fs::remove_file(&partial);
-        fail("cannot rename into place")(e)
-    })
+    .map(|_| ())
+    .map_err(SpectrumError::from)
 }

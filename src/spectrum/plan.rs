@@ -15,8 +15,9 @@ use super::{
     bin_of, intensity, open_volume, Spectrum, SpectrumError, SpectrumOptions, HISTOGRAM_BUDGET,
     MAX_BINS,
 };
-use crate::per_thread::PerThread;
-use crate::region::VoxelRegion;
+use crate::store::names;
+use crate::store::region::VoxelRegion;
+use crate::util::per_thread::PerThread;
 
 /// A checked request: the volumes opened, the level and bricks chosen. [`Plan::run`] counts.
 pub struct Plan {
@@ -51,16 +52,16 @@ impl Plan {
         let occlusion = open_volume(store, &name)?;
         let parameters = occlusion
             .attributes()
-            .get("occlusion")
+            .get(names::OCCLUSION)
             .filter(|v| v.is_object())
             .cloned()
             .ok_or_else(|| {
                 attributes("no 'occlusion' attributes: not an occlusion volume".into())
             })?;
         // A volume whose writer records its state is read only once complete.
-        match occlusion.attributes().get("state") {
+        match occlusion.attributes().get(names::STATE) {
             None => {}
-            Some(v) if v == "complete" => {}
+            Some(v) if v == names::COMPLETE => {}
             Some(v) => {
                 return Err(SpectrumError::Unfinished {
                     store: path,
@@ -70,7 +71,7 @@ impl Plan {
             }
         }
         let input = match parameters.get("input") {
-            None => "amplitude".to_string(),
+            None => names::AMPLITUDE.to_string(),
             Some(v) => v
                 .as_str()
                 .ok_or_else(|| attributes(format!("occlusion.input is {v}, not a volume name")))?

@@ -12,7 +12,10 @@ use serde_json::Value;
 
 use super::font;
 use super::ticks::{format_count, format_g, format_tick, nice_ticks, with_separators};
-use super::{write_atomic, Spectrum, SpectrumError};
+use super::{Spectrum, SpectrumError};
+use crate::store::names;
+use crate::util::colormap::viridis;
+use crate::util::png::write_rgb;
 
 pub const WIDTH: u32 = 860;
 pub const HEIGHT: u32 = 760;
@@ -30,30 +33,6 @@ const PAPER: [u8; 3] = [255, 255, 255];
 const INK: [u8; 3] = [30, 30, 30];
 const FRAME: [u8; 3] = [110, 110, 110];
 const EMPTY: [u8; 3] = [16, 16, 22];
-
-/// Viridis at eleven evenly spaced points (matplotlib's colour map), interpolated linearly.
-const VIRIDIS: [[u8; 3]; 11] = [
-    [68, 1, 84],
-    [72, 36, 117],
-    [65, 68, 135],
-    [53, 95, 141],
-    [42, 120, 142],
-    [33, 145, 140],
-    [34, 168, 132],
-    [68, 191, 112],
-    [122, 209, 81],
-    [189, 223, 38],
-    [253, 231, 37],
-];
-
-/// The colour of `t` in [0, 1].
-pub fn viridis(t: f64) -> [u8; 3] {
-    let x = t.clamp(0.0, 1.0) * (VIRIDIS.len() - 1) as f64;
-    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
-    let f = x - i as f64;
-    let (a, b) = (VIRIDIS[i], VIRIDIS[i + 1]);
-    [0, 1, 2].map(|c| (a[c] as f64 + (b[c] as f64 - a[c] as f64) * f).round() as u8)
-}
 
 struct Canvas {
     w: usize,
@@ -196,7 +175,7 @@ fn headings(sp: &Spectrum, chars: usize) -> Vec<String> {
     };
     let title = format!("{store}{rest}");
     let mut items = vec![format!("bins {0}x{0}", sp.bins)];
-    if sp.name != "occlusion" {
+    if sp.name != names::OCCLUSION {
         items.push(format!("volume={}", sp.name));
     }
     for key in ["mapping", "mask", "radius", "boundary", "algorithm"] {
@@ -215,20 +194,10 @@ fn headings(sp: &Spectrum, chars: usize) -> Vec<String> {
     out
 }
 
-/// Draws `spectrum` and writes it to `path` as an RGB PNG (atomically: `PATH.partial`, then a
-/// rename).
+/// Draws `spectrum` and writes it to `path` as an RGB PNG (whole or not at all).
 pub fn render_png(spectrum: &Spectrum, path: &Path) -> Result<(), SpectrumError> {
     let canvas = draw(spectrum);
-    write_atomic(path, |w| {
-        let mut enc = png::Encoder::new(&mut *w, canvas.w as u32, canvas.h as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(&canvas.px)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
+    Ok(write_rgb(path, canvas.w, canvas.h, &canvas.px)?)
 }
 
 /// The largest count of the bins under each plot pixel, rows from the top (occlusion 1) down.
@@ -406,14 +375,6 @@ mod tests {
         for c in printed.chars() {
             assert!(font::glyph(c).is_some(), "no glyph for {c:?}");
         }
-    }
-
-    #[test]
-    fn viridis_ends_and_middle() {
-        assert_eq!(viridis(0.0), [68, 1, 84]);
-        assert_eq!(viridis(1.0), [253, 231, 37]);
-        assert_eq!(viridis(0.5), [33, 145, 140]);
-        assert_eq!(viridis(-1.0), viridis(0.0));
     }
 
     #[test]

@@ -18,7 +18,8 @@ use rayon::prelude::*;
 use serde_json::Value;
 
 use super::{refused, ExportError, Layer, Placement, Staged};
-use crate::region::VoxelRegion;
+use crate::store::names;
+use crate::store::region::VoxelRegion;
 use tree::{leaf_origin, plan_block, Block, Census, Lower, Plan, N4};
 pub use values::Compression;
 use values::{put, put_meta, put_string, through_half, Codec, Meta};
@@ -297,7 +298,7 @@ fn grid_metadata(grids: &Grids<'_>, layer: &Layer, census: &Census) -> Vec<(Stri
         ..
     } = *grids;
     // Occlusion and visibility lie in [0, 1] over a background of 0: fog volumes.
-    let fog = !layer.is_stored() || layer.name.starts_with("occlusion");
+    let fog = !layer.is_stored() || layer.name.starts_with(names::OCCLUSION);
     let class = if fog { "fog volume" } else { "unknown" };
     let mut m: Vec<(String, Meta)> = vec![
         ("class".into(), Meta::String(class.into())),

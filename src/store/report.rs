@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use bricks::{BrickError, Store};
 
-use crate::ingest::AMPLITUDE;
+use super::names::{self, AMPLITUDE};
 
 /// One level of a volume.
 #[derive(Clone, Debug, Serialize)]
@@ -68,12 +68,12 @@ pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
         ),
     )?;
     let attrs = store.root_attributes()?;
-    let geometry = attrs.get("geometry").cloned().unwrap_or(Value::Null);
+    let geometry = attrs.get(names::GEOMETRY).cloned().unwrap_or(Value::Null);
     let volume = store.volume(AMPLITUDE)?;
     let mut levels = Vec::new();
     let mut raw = 0u64;
     for (k, grid) in volume.levels().iter().enumerate() {
-        let (_, stats, _) = store.read_plain::<f64>(&format!("/{AMPLITUDE}/brick_stats/{k}"))?;
+        let (_, stats, _) = store.read_plain::<f64>(&names::brick_stats(AMPLITUDE, k))?;
         let stored = stats.chunks(4).filter(|s| s[2] > 0.0).count();
         raw += grid.shape.iter().product::<usize>() as u64 * 4;
         levels.push(LevelReport {
@@ -84,7 +84,7 @@ pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
             bricks_empty: grid.brick_count() - stored,
         });
     }
-    let (_, _, histogram_attrs) = store.read_plain::<u64>(&format!("/{AMPLITUDE}/histogram"))?;
+    let (_, _, histogram_attrs) = store.read_plain::<u64>(&names::histogram(AMPLITUDE))?;
     let bytes = store.bytes_on_disk();
     let g = |k: &str| geometry.get(k).cloned().unwrap_or(Value::Null);
     Ok(StoreReport {

@@ -16,8 +16,9 @@ use serde_json::json;
 
 use bricks::{halve, BrickError, BrickGrid, BrickStats, PlainSpec, ShardWrite, Store, Volume};
 
-use crate::per_thread::PerThread;
-use crate::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
+use super::names;
+use crate::util::per_thread::PerThread;
+use crate::util::stats::{StatsAccumulator, DEFAULT_PERCENTILES};
 
 /// Interleaves the bits of (i, j): the Morton code. A level-k parent's code is a level-0 code
 /// shifted right by 2k, so visiting level-0 columns by code completes parents in code order.
@@ -187,7 +188,7 @@ fn segment_stats(
     acc: Option<&mut StatsAccumulator>,
 ) -> BrickStats {
     bins.resize(segment.len(), 0);
-    let Some((sum, sum_sq, min, max)) = crate::stats::moments_and_bins(segment, bins) else {
+    let Some((sum, sum_sq, min, max)) = crate::util::stats::moments_and_bins(segment, bins) else {
         if let Some(acc) = acc {
             let valid: Vec<f32> = segment.iter().copied().filter(|v| !v.is_nan()).collect();
             acc.add(&valid);
@@ -327,7 +328,7 @@ pub fn write_statistics(
         }
         let shape = st.shape();
         let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": format!("coarse bricks: statistics of the level-{base} voxels below them")});
-        let path = format!("/{name}/brick_stats/{k}");
+        let path = names::brick_stats(name, k);
         let dims = [
             format!("brick_inline_{k}"),
             format!("brick_crossline_{k}"),
@@ -350,7 +351,7 @@ pub fn write_statistics(
         "encoding": "order-preserving f32 bits >> 13 (sign, exponent, 10 mantissa bits), 2^19 bins",
         "statistics": summary,
     });
-    let path = format!("/{name}/histogram");
+    let path = names::histogram(name);
     let histogram = total.histogram();
     let spec = PlainSpec {
         path: &path,

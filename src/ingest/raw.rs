@@ -5,7 +5,7 @@
 //! JSON sidecar `FILE.json` as `seisocc export --format raw` writes (which also gives its
 //! geometry). `--subvolume` imports only part of it (the thesis's subvolume extraction). The
 //! file is memory-mapped and read column of bricks by column, in parallel, into `amplitude` with
-//! its LODs, brick statistics and histogram ([`crate::levels`]), like an ingest.
+//! its LODs, brick statistics and histogram ([`crate::store::levels`]), like an ingest.
 
 use std::path::{Path, PathBuf};
 
@@ -17,10 +17,12 @@ use bricks::{
     halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, ShardWrite, Store, VolumeSpec,
 };
 
-use crate::levels::{
+use crate::store::levels::{
     cascade, column_stats, columns_in_order, stats_grid, write_statistics, write_trace_mask,
     Histograms, Pyramid,
 };
+use crate::store::names;
+use crate::util::json::number;
 
 /// Sample types of a RAW file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -246,10 +248,10 @@ pub fn import_raw(
     let geometry = geometry(side.as_ref(), sub, shape, job.spacing);
     let mut attrs = Map::new();
     attrs.insert("seisocc".into(), json!({"version": env!("CARGO_PKG_VERSION"), "source": {"raw": path.display().to_string(), "dims": dims, "dtype": dtype, "endian": if little {"little"} else {"big"}, "subvolume": sub, "brick": job.brick}}));
-    attrs.insert("geometry".into(), geometry);
+    attrs.insert(names::GEOMETRY.into(), geometry);
     let store = Store::create(&job.out, attrs)?;
     let volume = store.create_volume(&VolumeSpec {
-        name: crate::ingest::AMPLITUDE.into(),
+        name: names::AMPLITUDE.into(),
         grid,
         encoding: Encoding::F32,
         codec: job.codec,
@@ -329,7 +331,7 @@ fn geometry(
     shape: [usize; 3],
     spacing: [f64; 3],
 ) -> Value {
-    let g = side.map(|s| &s["geometry"]).filter(|g| g.is_object());
+    let g = side.map(|s| &s[names::GEOMETRY]).filter(|g| g.is_object());
     let axis = |name: &str, a: usize| {
         let (first, step) = match g {
             Some(g) => (
@@ -339,7 +341,7 @@ fn geometry(
             None => (0.0, 1.0),
         };
         let first = first + sub[a][0] as f64 * step;
-        json!({"first": crate::export::number(first), "last": crate::export::number(first + (shape[a] as f64 - 1.0) * step), "step": crate::export::number(step), "count": shape[a]})
+        json!({"first": number(first), "last": number(first + (shape[a] as f64 - 1.0) * step), "step": number(step), "count": shape[a]})
     };
     let (start, dt_us) = match g {
         Some(g) => (

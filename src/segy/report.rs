@@ -14,7 +14,7 @@ use crate::segy::{
     infer_geometry, GeometryOptions, LineAxis, ReadOptions, SegyError, SegyFile, Sorting,
     SurveyKind,
 };
-use crate::stats::{AmplitudeStats, StatsAccumulator, DEFAULT_PERCENTILES};
+use crate::util::stats::{AmplitudeStats, StatsAccumulator, DEFAULT_PERCENTILES};
 
 /// What `info` reads.
 #[derive(Clone, Debug, Default)]
