@@ -19,7 +19,8 @@ use std::time::Instant;
 use ndarray::Array3;
 use serde_json::{json, Value};
 
-use seisocc::occlusion::gpu::{occlusion_into_gpu, Gpu, Kernel};
+use seisocc::gpu::{AdapterChoice, GpuContext};
+use seisocc::occlusion::gpu::{occlusion_into_gpu, GpuOcclusion, Kernel};
 use seisocc::occlusion::{
     occlusion_of, Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation,
     Params, Tile,
@@ -62,7 +63,14 @@ fn best<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
     (best, last.expect("one run"))
 }
 
-fn row(gpu: &Gpu, name: &str, v: &Array3<f32>, r: usize, kernel: Kernel, reps: usize) -> Value {
+fn row(
+    gpu: &GpuOcclusion,
+    name: &str,
+    v: &Array3<f32>,
+    r: usize,
+    kernel: Kernel,
+    reps: usize,
+) -> Value {
     let p = params(r, kernel);
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
     // The CPU side is always the CPU's fast path (the same bits whatever the kernel).
@@ -127,7 +135,9 @@ fn main() {
         // `cargo test --benches` runs the target as a smoke test: nothing to measure.
         return;
     };
-    let result = match Gpu::new(true, None) {
+    let gpu =
+        GpuContext::open(AdapterChoice::AnyIncludingSoftware).map(|c| GpuOcclusion::new(c, None));
+    let result = match gpu {
         Err(e) => json!({ "error": e.to_string() }),
         Ok(gpu) => {
             let mut rows = Vec::new();

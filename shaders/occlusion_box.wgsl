@@ -1,11 +1,13 @@
 // Box occlusion sums on the GPU: one running window sum of width 2r + 1 along one axis of a
-// 3D grid, exact in emulated 64-bit integers (shared/int64.wgsl, prepended by
-// src/occlusion/gpu.rs). Three dispatches (samples, crosslines, inlines) give the box sums of
-// the fixed-point visibility; every partial sum is an integer below 2^53, the same integers as
-// the CPU's box sweep (src/occlusion/sweep.rs, its CPU twin), which the CPU then divides.
+// 3D grid, exact in emulated 64-bit integers (shared/int64.wgsl). Three dispatches (samples,
+// crosslines, inlines) give the box sums of the fixed-point visibility; every partial sum is an
+// integer below 2^53, the same integers as every exact CPU kernel, which the CPU then divides.
+// CPU twin: src/occlusion/occlusion_box.rs (the same passes, built there for both).
 //
 // Invocation i handles line (u, v) = (i % lines_u, i / lines_u); the line's first input voxel
 // is u·in_u + v·in_v, its k-th is that + k·in_axis; outputs likewise with out_*.
+
+// #include shared/int64.wgsl
 
 struct Pass {
     lines_u: u32,

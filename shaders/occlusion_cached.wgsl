@@ -4,12 +4,14 @@
 // sub-slices, with their halo, into workgroup memory (the visibility already mapped and
 // quantised once, on the CPU, in f64), and every invocation carries its cached sum between
 // slices: s += Σ entering face − Σ leaving face, each face (2ry + 1)·(2rz + 1) samples, O(r²)
-// per voxel. Sums are emulated 64-bit integers (shared/int64.wgsl, prepended by
-// src/occlusion/gpu.rs), the same integers as the CPU twin, the Integer cached sweep of
-// src/occlusion/cached.rs, so the CPU divides them into the same bits.
+// per voxel. Sums are emulated 64-bit integers (shared/int64.wgsl), the same integers as the
+// CPU twin, the Integer cached sweep of src/occlusion/occlusion_cached.rs, so the CPU divides
+// them into the same bits.
 //
 // Input: the haloed grid (ax, ay, az) in C order; output: (nx, ny, nz) = haloed − 2r. Faces
 // larger than workgroup memory (r > 12) are summed from storage by `cached_sweep_global`.
+
+// #include shared/int64.wgsl
 
 struct Sweep {
     ax: u32,

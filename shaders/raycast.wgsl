@@ -1,5 +1,5 @@
 // The GPU raycaster: one invocation per pixel marches its ray through the brick pool, exactly
-// as the CPU reference does (src/render/march.rs, `Tracer::trace`, its CPU twin): through the
+// as the CPU reference does (src/render/raycast.rs, `Tracer::trace`, its CPU twin): through the
 // clip box cell by cell of the LOD cut (src/render/lod.rs; `cell_at` here), each cell sampled
 // on its level's grid t0 + (k + ½)·step, bricks the TF leaves transparent jumped over to the
 // ray's exit from them, trilinear samples with the CPU's corner rules, front-to-back

@@ -30,5 +30,5 @@ pub mod spectrum;
 pub mod store;
 pub mod synth;
 
-// pub mod gpu;
+pub mod gpu;
 pub mod util;

@@ -8,14 +8,16 @@ mod occ;
 
 use ndarray::{s, Array3};
 use occ::*;
-use seisocc::occlusion::gpu::{occlusion_into_gpu, shader_sources, Gpu, GpuError};
+use seisocc::gpu::shaders::{validate_wgsl, KERNELS};
+use seisocc::gpu::{AdapterChoice, GpuContext, GpuError, VramBudget};
+use seisocc::occlusion::gpu::{occlusion_into_gpu, GpuOcclusion};
 use seisocc::occlusion::{Accumulator, Algorithm, Params, Tile};
 
 /// A GPU, software adapters included; `None` (skipped) without one, a panic under
 /// SEISOCC_REQUIRE_ORACLES (lavapipe, from Debian's mesa-vulkan-drivers, is the oracle in CI).
-fn gpu(test: &str, vram: Option<u64>) -> Option<Gpu> {
-    match Gpu::new(true, vram) {
-        Ok(g) => Some(g),
+fn gpu(test: &str, vram: Option<u64>) -> Option<GpuOcclusion> {
+    match GpuContext::open(AdapterChoice::AnyIncludingSoftware) {
+        Ok(ctx) => Some(GpuOcclusion::new(ctx, vram.map(VramBudget))),
         Err(e) => {
             if std::env::var("SEISOCC_REQUIRE_ORACLES").is_ok_and(|v| v == "1") {
                 panic!("{test}: {e} (install mesa-vulkan-drivers for lavapipe; scripts/test does)");
@@ -27,7 +29,7 @@ fn gpu(test: &str, vram: Option<u64>) -> Option<Gpu> {
 }
 
 /// O of the whole volume on the GPU.
-fn gpu_occ(g: &Gpu, v: &Array3<f32>, p: &Params) -> Array3<f32> {
+fn gpu_occ(g: &GpuOcclusion, v: &Array3<f32>, p: &Params) -> Array3<f32> {
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
     let mut out = Array3::from_elem(n, -1.0f32);
     let tile = Tile {
@@ -45,21 +47,9 @@ fn first_difference(a: &Array3<f32>, b: &Array3<f32>) -> Option<String> {
         .map(|(x, v)| format!("voxel {x:?}: gpu {v:e}, cpu {:e}", b[x]))
 }
 
-fn validate(name: &str, text: &str) {
-    let module = naga::front::wgsl::parse_str(text)
-        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(text)));
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::empty(),
-    )
-    .validate(&module)
-    .unwrap_or_else(|e| panic!("{name}: {e:?}"));
-}
-
 #[test]
 fn every_shader_validates_with_naga() {
     let dir = common::repo_root().join("shaders");
-    let sources = shader_sources();
     let mut kernels = 0;
     for path in common::files_below(&dir) {
         if path.extension().is_none_or(|e| e != "wgsl") {
@@ -68,26 +58,23 @@ fn every_shader_validates_with_naga() {
         let text = std::fs::read_to_string(&path).unwrap();
         if path.parent().is_some_and(|p| p.ends_with("shared")) {
             // Shared code is functions only: valid on its own.
-            validate(&path.display().to_string(), &text);
+            validate_wgsl(&path.display().to_string(), &text).unwrap_or_else(|e| panic!("{e}"));
             continue;
         }
         // A kernel: as the device compiles it, and nothing in shaders/ left out.
         let stem = path.file_stem().unwrap().to_str().unwrap();
-        let (_, composed) = sources
+        let shader = KERNELS
             .iter()
-            .find(|(name, _)| *name == stem)
-            .unwrap_or_else(|| panic!("{} is not among gpu::shader_sources()", path.display()));
-        assert!(
-            composed.ends_with(&text),
-            "{stem}: composed from another file"
-        );
-        validate(stem, composed);
+            .find(|s| s.name == stem)
+            .unwrap_or_else(|| panic!("{} is not among gpu::shaders::KERNELS", path.display()));
+        assert_eq!(shader.text, text, "{stem}: registered from another file");
+        shader.validate().unwrap_or_else(|e| panic!("{e}"));
         kernels += 1;
     }
     assert_eq!(
         kernels,
-        sources.len(),
-        "shader_sources() names a file not in shaders/"
+        KERNELS.len(),
+        "gpu::shaders::KERNELS names a file not in shaders/"
     );
     assert!(kernels >= 2, "no kernels under {}", dir.display());
 }
@@ -339,4 +326,30 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("box masks only"));
+}
+
+#[test]
+fn gpu_box_sums_are_their_cpu_twins() {
+    use seisocc::occlusion::gpu::Kernel;
+    use seisocc::occlusion::occlusion_box;
+    let test = "gpu_box_sums_are_their_cpu_twins";
+    let Some(g) = gpu(test, None) else { return };
+    for (dims, r) in [
+        ([9, 7, 11], [1, 2, 3]),
+        ([1, 1, 40], [0, 0, 5]),
+        ([20, 3, 2], [4, 1, 0]),
+        ([16, 30, 30], [2, 13, 13]),
+    ] {
+        let values: Vec<u64> = (0..dims.iter().product::<usize>())
+            .map(|i| (i as u64).wrapping_mul(2_654_435_761) % (1 << 40))
+            .collect();
+        let twin = occlusion_box::box_sums(&values, dims, r);
+        for kernel in [Kernel::Box, Kernel::Cached] {
+            let sums = g.box_sums(kernel, &values, dims, r).unwrap();
+            assert!(
+                sums == twin,
+                "{kernel:?} {dims:?} r {r:?}: the GPU's sums differ from the twin's"
+            );
+        }
+    }
 }

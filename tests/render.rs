@@ -323,9 +323,8 @@ fn channel_voxels(dims: [usize; 3], scale: f64) -> Vec<[usize; 3]> {
 
 #[test]
 fn a_2d_tf_draws_the_channel_and_little_else_where_a_1d_tf_draws_noise() {
-    use seisocc::render::raycast::{render_cpu, Camera, Frame, RenderOptions};
-    use seisocc::render::tf::TransferFunction;
     use seisocc::render::Scene;
+    use seisocc::render::{render_cpu, Camera, Frame, RenderOptions, TransferFunction};
     let dir = tempfile::tempdir().unwrap();
     let dims = [96, 96, 128];
     let zarr = channel_store(dir.path(), "96,96,128", "32");
@@ -470,9 +469,8 @@ fn mip_skips_what_cannot_raise_a_ray_and_changes_nothing() {
 
 #[test]
 fn the_clip_box_and_cutting_planes_draw_what_they_cut() {
-    use seisocc::render::raycast::{render_cpu, Camera, Frame, Plane, RenderOptions};
-    use seisocc::render::tf::TransferFunction;
     use seisocc::render::Scene;
+    use seisocc::render::{render_cpu, Camera, Frame, Plane, RenderOptions, TransferFunction};
     let dir = tempfile::tempdir().unwrap();
     let zarr = blobs(dir.path());
     // A clip box away from the blob: nothing drawn, nothing decoded.

@@ -19,8 +19,11 @@ use serde_json::Value;
 /// Whether a GPU adapter (lavapipe included) is there; a panic under SEISOCC_REQUIRE_ORACLES
 /// when not, else the test is skipped.
 fn have_gpu(test: &str) -> bool {
-    match seisocc::render::gpu::GpuRenderer::new(true) {
-        Ok(_) => true,
+    match seisocc::gpu::GpuContext::open(seisocc::gpu::AdapterChoice::AnyIncludingSoftware) {
+        Ok(ctx) => {
+            seisocc::render::GpuRenderer::new(ctx);
+            true
+        }
         Err(e) => {
             if std::env::var("SEISOCC_REQUIRE_ORACLES").is_ok_and(|v| v == "1") {
                 panic!("{test}: {e} (install mesa-vulkan-drivers for lavapipe; scripts/test does)");

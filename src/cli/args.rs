@@ -1,4 +1,5 @@
-//! Options shared by every command that reads SEG-Y.
+//! Options shared by several commands: reading SEG-Y, the bricks' codec, occlusion's boundary,
+//! an intensity interval.
 
 use clap::{Args, ValueEnum};
 
@@ -112,4 +113,36 @@ impl CodecArgs {
             zstd_level: self.zstd_level,
         }
     }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum BoundaryArg {
+    /// Outside counts as 0; divide by the full mask weight (the thesis, OpenVDB).
+    Zero,
+    /// Divide by the weight of the valid voxels.
+    Normalized,
+}
+
+impl From<BoundaryArg> for seisocc::occlusion::BoundaryMode {
+    fn from(b: BoundaryArg) -> Self {
+        match b {
+            BoundaryArg::Zero => seisocc::occlusion::BoundaryMode::Zero,
+            BoundaryArg::Normalized => seisocc::occlusion::BoundaryMode::Normalized,
+        }
+    }
+}
+
+/// `LO:HI`, an interval of normalised intensity with 0 <= LO < HI <= 1.
+pub fn parse_interval(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("{s}: expected LO:HI"))?;
+    let (a, b) = (
+        a.trim().parse::<f64>().map_err(|e| format!("{s}: {e}"))?,
+        b.trim().parse::<f64>().map_err(|e| format!("{s}: {e}"))?,
+    );
+    if !(0.0..=1.0).contains(&a) || !(0.0..=1.0).contains(&b) || a >= b {
+        return Err(format!("{s}: needs 0 <= LO < HI <= 1"));
+    }
+    Ok((a, b))
 }

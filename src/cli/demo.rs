@@ -15,15 +15,16 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use seisocc::export::vdb::Compression;
-use seisocc::export::{ExportJob, Format, Prepared};
+use seisocc::export::{ExportJob, ExportPlan, Format};
+use seisocc::gpu::{AdapterChoice, GpuContext};
 use seisocc::ingest::{ingest, IngestOptions};
 use seisocc::occlusion::volume::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
-use seisocc::render::gpu::GpuRenderer;
-use seisocc::render::raycast::{render_cpu, Camera, RenderOptions};
 use seisocc::render::slice::{slice_png, SliceAt};
-use seisocc::render::tf::TransferFunction;
-use seisocc::render::{write_png, Scene};
+use seisocc::render::{
+    render_cpu, write_png, Camera, GpuRenderer, Image, RenderOptions, RenderStats, Scene, Tables,
+    TransferFunction,
+};
 use seisocc::segy::report::{survey_info, InfoOptions};
 use seisocc::segy::{Endian, SampleFormat};
 use seisocc::spectrum::{self, SpectrumOptions};
@@ -82,7 +83,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     );
     let bar = bytes_bar(std::fs::metadata(&survey)?.len(), "ingesting");
     let summary = ingest(&survey, &store, &IngestOptions::default(), &|n| bar.inc(n))
-        .map_err(super::IngestFailure)?;
+        .map_err(super::run::IngestFailure)?;
     bar.finish_and_clear();
     println!(
         "\nStore {}: {} levels, {} bricks stored, {} empty, {} bytes ({:.2}× smaller than f32)",
@@ -161,8 +162,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
         ibm: false,
         overwrite: true,
     };
-    let v = Prepared::new(job(Format::Vdb, &vdb, None))?.run(&|_| {})?;
-    let s = Prepared::new(job(
+    let v = ExportPlan::new(job(Format::Vdb, &vdb, None))?.run(&|_| {})?;
+    let s = ExportPlan::new(job(
         Format::Segy,
         &occ_sgy,
         Some(vec![names::OCCLUSION.into()]),
@@ -229,13 +230,13 @@ const CHANNEL_TF_1D: &str = include_str!("../../examples/tf/channel_1d.json");
 fn gpu_view(
     args: &DemoArgs,
     store: &std::path::Path,
-    tables: &seisocc::render::tf::Tables,
+    tables: &Tables,
     opts: &RenderOptions,
-    cpu: &seisocc::render::raycast::Image,
+    cpu: &Image,
 ) -> Result<()> {
     // A hardware GPU only: lavapipe draws this frame several times slower than the CPU.
-    let gpu = match GpuRenderer::new(false) {
-        Ok(g) => g,
+    let gpu = match GpuContext::open(AdapterChoice::Hardware) {
+        Ok(ctx) => GpuRenderer::new(ctx),
         Err(e) => {
             println!(
                 "No channel_2d_gpu.png: {e} (`seisocc render --device gpu` takes lavapipe too)"
@@ -268,7 +269,7 @@ fn gpu_view(
         stats.bricks_loaded,
         stats.bricks_uploaded,
         stats.pool_slots.unwrap_or(0),
-        vram >> 10,
+        vram.bytes() >> 10,
         d.iter().map(|&x| x as f64).sum::<f64>() / d.len() as f64,
         d.iter().max().copied().unwrap_or(0),
         stats.seconds
@@ -284,8 +285,8 @@ fn lod_view(
     store: &std::path::Path,
     tables: &seisocc::render::tf::Tables,
     opts: &RenderOptions,
-    full: &seisocc::render::raycast::Image,
-    full_stats: &seisocc::render::raycast::RenderStats,
+    full: &Image,
+    full_stats: &RenderStats,
 ) -> Result<()> {
     let opts = RenderOptions {
         quality: 16.0,

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use seisocc::export::vdb::Compression;
-use seisocc::export::{ExportJob, ExportSummary, Format, Prepared};
+use seisocc::export::{ExportJob, ExportPlan, ExportSummary, Format};
 use seisocc::store::region::RegionSpec;
 
 use super::progress::count_bar;
@@ -102,8 +102,8 @@ pub fn run(args: ExportArgs) -> Result<()> {
         ibm: args.ibm,
         overwrite: args.overwrite,
     };
-    let summary = super::with_threads(args.threads, || -> Result<ExportSummary> {
-        let prepared = Prepared::new(job)?;
+    let summary = super::run::with_threads(args.threads, || -> Result<ExportSummary> {
+        let prepared = ExportPlan::new(job)?;
         let bar = count_bar(prepared.work(), "exporting");
         let summary = prepared.run(&|n| bar.inc(n))?;
         bar.finish_and_clear();

@@ -3,7 +3,7 @@
 use anyhow::Result;
 use clap::Args;
 
-use seisocc::occlusion::gpu::adapters;
+use seisocc::gpu::adapters;
 
 #[derive(Args)]
 #[command(after_help = "Examples:

@@ -9,6 +9,7 @@ use seisocc::ingest::raw::{import_raw, RawImport, RawType};
 
 use super::args::CodecArgs;
 use super::progress::count_bar;
+use super::run::BadInput;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum TypeArg {
@@ -55,11 +56,6 @@ pub struct ImportRawArgs {
     #[arg(long)]
     pub json: bool,
 }
-
-/// Errors of the command line itself (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
 
 fn subvolume(text: &str) -> Result<[Option<(usize, usize)>; 3], BadInput> {
     let parts: Vec<&str> = text.split(',').collect();

@@ -99,7 +99,8 @@ pub fn run(args: IngestArgs) -> Result<()> {
     let bar = bytes_bar(size, "ingesting");
     let start = std::time::Instant::now();
     let work = || ingest(&args.survey, &args.output, &options, &|n| bar.inc(n));
-    let summary = super::with_threads(args.threads, work)?.map_err(super::IngestFailure)?;
+    let summary =
+        super::run::with_threads(args.threads, work)?.map_err(super::run::IngestFailure)?;
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

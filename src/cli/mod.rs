@@ -12,6 +12,7 @@ mod ingest;
 mod occlusion;
 mod progress;
 mod render;
+mod run;
 mod select_mapping;
 mod spectrum;
 mod synth;
@@ -19,21 +20,6 @@ mod synth;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-
-use bricks::BrickError;
-use seisocc::attributes::AttributeError;
-use seisocc::export::ExportError;
-use seisocc::ingest::raw::ImportError;
-use seisocc::ingest::IngestError;
-use seisocc::occlusion::volume::OcclusionError;
-use seisocc::render::RenderError;
-use seisocc::segy::SegyError;
-use seisocc::spectrum::SpectrumError;
-
-/// An ingest error, kept whole so that its exit code can be chosen.
-#[derive(Debug, thiserror::Error)]
-#[error(transparent)]
-pub struct IngestFailure(pub IngestError);
 
 /// Inspect and classify large 3D seismic surveys on ordinary machines.
 #[derive(Parser)]
@@ -88,22 +74,6 @@ enum Command {
     Demo(demo::DemoArgs),
 }
 
-/// Runs `work` on `threads` worker threads (default: rayon's pool, one per core).
-pub fn with_threads<T>(threads: Option<usize>, work: impl FnOnce() -> T + Send) -> anyhow::Result<T>
-where
-    T: Send,
-{
-    use anyhow::Context;
-    Ok(match threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
-            .build()
-            .context("cannot start worker threads")?
-            .install(work),
-        None => work(),
-    })
-}
-
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -125,31 +95,7 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("seisocc: error: {e:#}");
-            let bad_input = e.chain().any(|c| {
-                c.downcast_ref::<SegyError>()
-                    .is_some_and(SegyError::is_bad_input)
-                    || c.downcast_ref::<IngestFailure>()
-                        .is_some_and(|f| f.0.is_bad_input())
-                    || c.downcast_ref::<OcclusionError>()
-                        .is_some_and(OcclusionError::is_bad_input)
-                    || c.downcast_ref::<occlusion::BadInput>().is_some()
-                    || c.downcast_ref::<ExportError>()
-                        .is_some_and(ExportError::is_bad_input)
-                    || c.downcast_ref::<ImportError>()
-                        .is_some_and(ImportError::is_bad_input)
-                    || c.downcast_ref::<import_raw::BadInput>().is_some()
-                    || c.downcast_ref::<AttributeError>()
-                        .is_some_and(AttributeError::is_bad_input)
-                    || c.downcast_ref::<RenderError>()
-                        .is_some_and(RenderError::is_bad_input)
-                    || c.downcast_ref::<seisocc::adaptive::AdaptiveError>()
-                        .is_some_and(|e| e.is_bad_input())
-                    || c.downcast_ref::<SpectrumError>()
-                        .is_some_and(SpectrumError::is_bad_input)
-                    || c.downcast_ref::<BrickError>()
-                        .is_some_and(|b| !matches!(b, BrickError::Io { .. }))
-            });
-            ExitCode::from(if bad_input { 2 } else { 1 })
+            run::exit_code(&e)
         }
     }
 }

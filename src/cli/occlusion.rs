@@ -9,9 +9,10 @@ use seisocc::occlusion::volume::{run as compute, Device, Job};
 use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::store::region::RegionSpec;
 
-use super::args::CodecArgs;
+use super::args::{parse_interval, BoundaryArg, CodecArgs};
 use super::ingest::parse_size;
 use super::progress::count_bar;
+use super::run::BadInput;
 use seisocc::store::names;
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -49,14 +50,6 @@ pub enum DeviceArg {
     Auto,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-pub enum BoundaryArg {
-    /// Outside counts as 0; divide by the full mask weight (the thesis, OpenVDB).
-    Zero,
-    /// Divide by the weight of the valid voxels.
-    Normalized,
-}
-
 #[derive(Args)]
 #[command(after_help = "Examples:
   seisocc occlusion survey.zarr --radius 8
@@ -88,7 +81,7 @@ pub struct OcclusionArgs {
     #[arg(long, default_value = "linear")]
     pub mapping: String,
     /// With --mapping auto: the intensity interval of interest, normalised LO:HI.
-    #[arg(long, value_parser = super::select_mapping::parse_interval, default_value = "0:1")]
+    #[arg(long, value_parser = parse_interval, default_value = "0:1")]
     pub auto_interval: (f64, f64),
     #[arg(long, value_enum, default_value_t = BoundaryArg::Zero)]
     pub boundary: BoundaryArg,
@@ -237,16 +230,11 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             DeviceArg::Gpu => Device::Gpu,
             DeviceArg::Auto => Device::Auto,
         },
-        vram: args.vram,
+        vram: args.vram.map(seisocc::gpu::VramBudget),
         codec: args.codec.codec(),
         overwrite: args.overwrite,
     })
 }
-
-/// A usage mistake the clap layer cannot see (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
 
 pub fn run(args: OcclusionArgs) -> Result<()> {
     let job = job(&args)?;
@@ -261,7 +249,7 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
         .unwrap_or(0);
     let bar = count_bar(total, "occlusion");
     let work = || compute(&args.store, &job, &|n| bar.inc(n));
-    let summary = super::with_threads(args.threads, work)??;
+    let summary = super::run::with_threads(args.threads, work)??;
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

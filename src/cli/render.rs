@@ -5,16 +5,15 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use seisocc::gpu::{AdapterChoice, GpuContext, VramBudget};
 use seisocc::occlusion::volume::{Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
-use seisocc::render::gpu::GpuRenderer;
 use seisocc::render::ondemand::OnDemand;
-use seisocc::render::raycast::{
-    bricks_reached, frame_level, render_cpu, Camera, Mode, Plane, RenderOptions,
-};
 use seisocc::render::slice::{index_of, slice_png, SliceAt};
-use seisocc::render::tf::TransferFunction;
-use seisocc::render::{write_png, RenderError, Scene};
+use seisocc::render::{
+    bricks_reached, frame_level, render_cpu, write_png, Camera, GpuRenderer, Mode, OnDemandStats,
+    Plane, RenderError, RenderOptions, Scene, TransferFunction,
+};
 use seisocc::store::region::RegionSpec;
 use seisocc::util::colormap::Colormap;
 
@@ -269,11 +268,15 @@ pub fn run(args: RenderArgs) -> Result<()> {
     }
     let gpu = match args.device {
         RenderDevice::Cpu => None,
-        RenderDevice::Gpu => Some(GpuRenderer::new(true)?),
-        RenderDevice::Auto => GpuRenderer::new(false).ok(),
+        RenderDevice::Gpu => Some(GpuRenderer::new(GpuContext::open(
+            AdapterChoice::AnyIncludingSoftware,
+        )?)),
+        RenderDevice::Auto => GpuContext::open(AdapterChoice::Hardware)
+            .ok()
+            .map(GpuRenderer::new),
     };
     let (image, mut stats) = match &gpu {
-        Some(g) => match g.render(&scene, &tables, &opts, args.vram) {
+        Some(g) => match g.render(&scene, &tables, &opts, args.vram.map(VramBudget)) {
             // `auto`: what this GPU cannot draw (its limits, the budget), the CPU draws.
             Err(RenderError::Request(why)) if matches!(args.device, RenderDevice::Auto) => {
                 eprintln!("seisocc: the GPU cannot draw this frame ({why}); drawing it on the CPU");
@@ -284,7 +287,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         None => render_cpu(&scene, &tables, &opts)?,
     };
     if let Some((reached, computed, held)) = demand {
-        stats.occlusion_on_demand = Some(seisocc::render::raycast::OnDemandStats {
+        stats.occlusion_on_demand = Some(OnDemandStats {
             bricks_reached: reached as u64,
             bricks_computed: computed,
             bricks_held: held as u64,

@@ -9,6 +9,8 @@ use clap::Args;
 use seisocc::adaptive::{select, write_thumbnails, SelectOptions, Selection};
 use seisocc::store::names;
 
+use super::args::{parse_interval, BoundaryArg};
+
 #[derive(Args)]
 #[command(after_help = "Examples:
   seisocc select-mapping survey.zarr --radius 6
@@ -45,8 +47,8 @@ pub struct SelectMappingArgs {
     pub intensity_weight: f64,
     /// Average over the valid neighbours (normalized, the default) or over the full box with
     /// zeros outside (zero: the survey's faces then darken).
-    #[arg(long, value_enum, default_value_t = super::occlusion::BoundaryArg::Normalized)]
-    pub boundary: super::occlusion::BoundaryArg,
+    #[arg(long, value_enum, default_value_t = BoundaryArg::Normalized)]
+    pub boundary: BoundaryArg,
     /// The input volume.
     #[arg(long, default_value = names::AMPLITUDE)]
     pub input: String,
@@ -59,20 +61,6 @@ pub struct SelectMappingArgs {
     /// Print the ranking as JSON (`ranking`, best first, and `winner`).
     #[arg(long)]
     pub json: bool,
-}
-
-pub fn parse_interval(s: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once(':')
-        .ok_or_else(|| format!("{s}: expected LO:HI"))?;
-    let (a, b) = (
-        a.trim().parse::<f64>().map_err(|e| format!("{s}: {e}"))?,
-        b.trim().parse::<f64>().map_err(|e| format!("{s}: {e}"))?,
-    );
-    if !(0.0..=1.0).contains(&a) || !(0.0..=1.0).contains(&b) || a >= b {
-        return Err(format!("{s}: needs 0 <= LO < HI <= 1"));
-    }
-    Ok((a, b))
 }
 
 /// The selection's options from the common arguments.
@@ -136,12 +124,7 @@ pub fn run(args: SelectMappingArgs) -> Result<()> {
         sample: args.sample,
         seed: args.seed,
         intensity_weight: args.intensity_weight,
-        boundary: match args.boundary {
-            super::occlusion::BoundaryArg::Zero => seisocc::occlusion::BoundaryMode::Zero,
-            super::occlusion::BoundaryArg::Normalized => {
-                seisocc::occlusion::BoundaryMode::Normalized
-            }
-        },
+        boundary: args.boundary.into(),
         ..options(args.radius, args.interval, &args.input, args.level)
     };
     let sel = select(&args.store, &opts)?;

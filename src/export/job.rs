@@ -1,4 +1,4 @@
-//! An export job: checking the request ([`Prepared::new`]) and running it in its format.
+//! An export job: checking the request ([`ExportPlan::new`]) and running it in its format.
 
 use std::path::PathBuf;
 
@@ -7,12 +7,21 @@ use serde_json::Value;
 use bricks::durable::Durability;
 use bricks::Store;
 
-use super::{
-    geometry, level_region, open_layers, raw, refused, segy, staged, vdb, ExportError, Format,
-    Layer, Placement,
-};
+use super::error::{refused, ExportError};
+use super::layer::{geometry, level_region, open_layers, Layer};
+use super::placement::Placement;
+use super::{raw, segy, staged, vdb};
 use crate::store::names;
 use crate::store::region::{RegionSpec, VoxelRegion};
+
+/// The export formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Vdb,
+    Segy,
+    Raw,
+}
 
 /// What to export and how.
 #[derive(Clone, Debug)]
@@ -53,7 +62,7 @@ pub struct ExportSummary {
 }
 
 /// An export, checked and ready to run.
-pub struct Prepared {
+pub struct ExportPlan {
     job: ExportJob,
     store: Store,
     layers: Vec<Layer>,
@@ -61,9 +70,9 @@ pub struct Prepared {
     geometry: Value,
 }
 
-impl Prepared {
+impl ExportPlan {
     /// Checks the job: the arrays, level, region and output.
-    pub fn new(job: ExportJob) -> Result<Prepared, ExportError> {
+    pub fn new(job: ExportJob) -> Result<ExportPlan, ExportError> {
         let store = Store::open_any(&job.store)?;
         let arrays = match &job.arrays {
             Some(a) => a.clone(),
@@ -113,7 +122,7 @@ impl Prepared {
                 ));
             }
         }
-        Ok(Prepared {
+        Ok(ExportPlan {
             job,
             store,
             layers,

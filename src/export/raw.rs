@@ -9,7 +9,10 @@
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
-use super::{ExportError, Layer, Placement, Staged};
+use super::error::ExportError;
+use super::layer::Layer;
+use super::placement::Placement;
+use super::staged::Staged;
 use crate::store::region::VoxelRegion;
 use crate::util::json::number;
 

@@ -18,7 +18,9 @@ use serde_json::Value;
 
 use bricks::Store;
 
-use super::{refused, ExportError, Layer, Placement};
+use super::error::{refused, ExportError};
+use super::layer::Layer;
+use super::placement::Placement;
 use crate::segy::{trace_header_byte as byte, TRACE_HEADER_SIZE};
 use crate::segy::{
     unhex, Endian, SampleFormat, SegyWriter, TextEncoding, TraceHeaderBuilder, WriterSpec,

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use bricks::durable::{StagedError, StagedFile};
+use bricks::durable::StagedFile;
 
-use super::{refused, ExportError};
+use super::error::{refused, ExportError};
 
 /// The output being written; [`StagedFile::commit`] puts it in place.
 pub type Staged = StagedFile;
@@ -22,10 +22,4 @@ pub fn create(path: &Path, overwrite: bool) -> Result<Staged, ExportError> {
         return Err(refused(path, "is a directory"));
     }
     Ok(StagedFile::create(path, 8 << 20)?)
-}
-
-impl From<StagedError> for ExportError {
-    fn from(e: StagedError) -> ExportError {
-        ExportError::io(&e.path, e.action, e.source)
-    }
 }

@@ -5,13 +5,7 @@
 use rayon::prelude::*;
 
 use super::mask::Mask;
-
-/// Output window: voxel (0,0,0) of the output is voxel `offset` of the field; `shape` voxels.
-#[derive(Clone, Copy, Debug)]
-pub struct Window {
-    pub offset: [usize; 3],
-    pub shape: [usize; 3],
-}
+use super::prepare::Window;
 
 /// One row of the mask along the samples: (dx, dy), its first dz, and the weights from there.
 struct Row {

@@ -1,5 +1,5 @@
-//! From amplitudes to what the kernels sum: visibility M(S(a)) per voxel (0 where invalid), a
-//! validity field, and the final division.
+//! From amplitudes to what the kernels sum: the tile and the output window, visibility M(S(a))
+//! per voxel (0 where invalid) in fixed point, and a validity field.
 //!
 //! Exact kernels sum *fixed-point* visibility: round(M·2^k) held in f64 (or u64), with k chosen
 //! from the mask's size so that every partial sum stays below 2^53. Integer sums do not depend
@@ -14,7 +14,6 @@ use rayon::prelude::*;
 
 use super::mapping::{Mapping, Normalisation};
 use super::scratch;
-use super::sweep::round_fixed;
 
 /// A tile of amplitudes: `data` (NaN or ±Inf = invalid, and NaN outside the volume) whose voxel
 /// (0,0,0) sits at `origin` in a volume of shape `volume`.
@@ -25,8 +24,15 @@ pub struct Tile<'a> {
     pub volume: [usize; 3],
 }
 
+/// Output window: voxel (0,0,0) of the output is voxel `offset` of the field; `shape` voxels.
+#[derive(Clone, Copy, Debug)]
+pub struct Window {
+    pub offset: [usize; 3],
+    pub shape: [usize; 3],
+}
+
 /// What the kernels read: flat C-order fields of the tile's shape.
-pub struct Prepared {
+pub struct Fields {
     pub shape: [usize; 3],
     /// Visibility (times `scale`, rounded, for the exact kernels); 0 where invalid.
     pub v: Vec<f64>,
@@ -46,6 +52,13 @@ pub struct Prepared {
 pub fn fixed_point_scale(voxels: u64) -> f64 {
     let bits = 64 - (voxels.max(1) - 1).leading_zeros() as i32; // ⌈log2⌉
     2f64.powi(52 - bits)
+}
+
+/// Nearest integer of a value in [0, 2^52) (ties to even), without a libm call.
+#[inline]
+pub fn round_fixed(x: f64) -> f64 {
+    const BIG: f64 = 4503599627370496.0; // 2^52
+    (x + BIG) - BIG
 }
 
 /// Whether a raw amplitude is a valid sample.
@@ -74,12 +87,7 @@ pub fn is_linear(mapping: &Mapping) -> bool {
 
 /// Maps the tile's amplitudes to visibility. `scale`: Some(2^k) for fixed point. The validity
 /// field is left empty ([`validity`] builds it where a divisor needs it).
-pub fn prepare(
-    tile: &Tile,
-    norm: Normalisation,
-    mapping: &Mapping,
-    scale: Option<f64>,
-) -> Prepared {
+pub fn prepare(tile: &Tile, norm: Normalisation, mapping: &Mapping, scale: Option<f64>) -> Fields {
     let d = tile.data;
     let shape = [d.shape()[0], d.shape()[1], d.shape()[2]];
     let plane = shape[1] * shape[2];
@@ -101,7 +109,7 @@ pub fn prepare(
         });
     }
     let (invalid_inside, outside) = count_invalid(tile);
-    Prepared {
+    Fields {
         shape,
         v,
         valid: Vec::new(),
@@ -184,44 +192,6 @@ pub fn axis_counts(start: isize, len: usize, r: usize, n: usize) -> Vec<f64> {
             (hi - lo + 1).max(0) as f64
         })
         .collect()
-}
-
-/// O = (num / scale) / den where the centre voxel is valid, NaN where it is not (or where no
-/// weight is left to divide by). `centre` is the tile's data over the output window.
-pub fn finish(
-    num: &[f64],
-    den: Denominator<'_>,
-    scale: f64,
-    centre: ArrayView3<f32>,
-    out: &mut [f32],
-) {
-    let inv = 1.0 / scale; // a power of two: exact
-    let nz = centre.shape()[2].max(1);
-    let rows: Vec<_> = centre.rows().into_iter().collect();
-    out.par_chunks_mut(nz)
-        .zip(rows.into_par_iter())
-        .enumerate()
-        .for_each(|(r, (o, c))| {
-            let base = r * nz;
-            for (z, (o, &a)) in o.iter_mut().zip(c.iter()).enumerate() {
-                let i = base + z;
-                let d = match &den {
-                    Denominator::Constant(c) => *c,
-                    Denominator::Field(f) => f[i],
-                };
-                *o = if is_valid(a) && d > 0.0 {
-                    ((num[i] * inv) / d) as f32
-                } else {
-                    f32::NAN
-                };
-            }
-        });
-}
-
-/// The divisor: the full mask weight (`zero` boundary) or a per-voxel weight of valid voxels.
-pub enum Denominator<'a> {
-    Constant(f64),
-    Field(&'a [f64]),
 }
 
 #[cfg(test)]

@@ -12,8 +12,8 @@
 
 use rayon::prelude::*;
 
+use super::box_sweep::running_rows;
 use super::scratch;
-use super::sweep::running_rows;
 
 /// One 1D operation along an axis.
 #[derive(Clone, Copy)]

@@ -4,7 +4,7 @@
 //! memory budget allows, since a larger tile reads relatively less halo), cut along the samples
 //! into slabs of whole bricks. Each slab is read with a halo of the mask's radii through the
 //! brick cache (`bricks::window`), clipped to the volume (outside it the kernel sees a virtual
-//! invalid halo, never stored), computed by [`super::occlusion_into`] straight into the tile's
+//! invalid halo, never stored), computed by the pipeline's `occlusion_into` straight into the tile's
 //! output columns; finished columns are
 //! written to `NAME/K` with their brick statistics, fed to the histogram, and halved into the
 //! coarser levels (`crate::store::levels`). Tiles run in parallel, a batch at a time, in Morton order.
@@ -26,11 +26,14 @@ use bricks::{
     CachedSource, Encoding, ShardWrite, Store, Volume, VolumeSpec,
 };
 
-use super::gpu::{occlusion_into_gpu, Gpu, GpuError, Kernel};
-use super::{
-    occlusion_into, Algorithm, BoundaryMode, Mapping, MappingError, Mask, MaskShape, Normalisation,
-    Params, ParamsError, Tile,
-};
+use super::gpu::{occlusion_into_gpu, GpuOcclusion, GpuTimings, Kernel};
+use super::mapping::{Mapping, MappingError, Normalisation};
+use super::mask::{Mask, MaskShape};
+use super::params::{Algorithm, BoundaryMode, Params, ParamsError};
+use super::pipeline::occlusion_into;
+use super::prepare::Tile;
+use super::scratch;
+use crate::gpu::{AdapterChoice, GpuContext, GpuError, VramBudget};
 use crate::store::levels::{
     cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
 };
@@ -61,8 +64,9 @@ pub struct Job {
     pub overwrite: bool,
     /// Where the box sums run.
     pub device: Device,
-    /// Bytes the GPU may hold at once (default: three storage bindings' worth).
-    pub vram: Option<u64>,
+    /// Bytes the GPU may hold at once (default: [`VramBudget::DEFAULT`], at most three
+    /// storage bindings' worth).
+    pub vram: Option<VramBudget>,
 }
 
 /// Where to compute.
@@ -132,7 +136,7 @@ pub struct Summary {
     pub device: String,
     /// On a GPU: seconds in each stage, summed over the dispatches (tiles in flight overlap,
     /// so the sum may exceed the wall time), and the dispatch count.
-    pub gpu_stages: Option<super::gpu::GpuTimings>,
+    pub gpu_stages: Option<GpuTimings>,
 }
 
 /// The mask at LOD level k: radii and a Gaussian's σ scaled by 2^-k (a distance weight's σ
@@ -344,13 +348,14 @@ pub fn run(
         array: job.input.as_str().into(),
         level: k,
     };
+    let open = |choice| GpuContext::open(choice).map(|ctx| GpuOcclusion::new(ctx, job.vram));
     let gpu = match job.device {
         Device::Cpu => None,
         Device::Gpu => {
             Kernel::of(&params)?;
-            Some(Gpu::new(true, job.vram)?)
+            Some(open(AdapterChoice::AnyIncludingSoftware)?)
         }
-        Device::Auto if Kernel::of(&params).is_ok() => Gpu::new(false, job.vram).ok(),
+        Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
         Device::Auto => None,
     };
     let device = match &gpu {
@@ -452,7 +457,7 @@ pub fn run(
 
 struct TileContext<'a> {
     /// The GPU the box sums run on, if any.
-    gpu: Option<&'a Gpu>,
+    gpu: Option<&'a GpuOcclusion>,
     grid: BrickGrid,
     params: &'a Params,
     input: &'a Volume,
@@ -496,8 +501,7 @@ fn compute_tile(
     let hi =
         [0, 1].map(|a| ((cols.iter().map(|c| c[a]).max().unwrap_or(0) + 1) * b).min(grid.shape[a]));
     let r = ctx.params.mask.radii;
-    let mut data =
-        super::scratch::output_filled([hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]], f32::NAN);
+    let mut data = scratch::output_filled([hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]], f32::NAN);
     let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
     let slab_bricks = ctx.slab / b;
     let mut kz = ctx.z_bricks.0;

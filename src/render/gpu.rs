@@ -1,5 +1,5 @@
-//! The GPU raycaster (wgpu): `shaders/raycast.wgsl`, whose CPU twin is the reference tracer
-//! of [`super::march`], fed by a brick pool under a `--vram` budget.
+//! The GPU raycaster over the shared [`crate::gpu`] context: `shaders/raycast.wgsl`, whose CPU
+//! twin is the march of [`super::raycast`], fed by a brick pool under a `--vram` budget.
 //!
 //! The pool is a 3D texture atlas (r32float, one brick per slot) with a page table per volume
 //! over the bricks of every level the frame's LOD cut draws ([`super::pool`]); bricks of all
@@ -11,31 +11,32 @@
 //! suspended. A pass covers a tile of pixels, at first the whole image; when its rays want more
 //! bricks than the pool can take beside those the pass read, the tile is halved (down to one
 //! ray, whose next sample needs at most [`MIN_SLOTS`] bricks), so any pool of that many slots
-//! completes. Only bricks a ray samples are loaded, and because rays resume exactly where they
-//! stopped, the image is the same for any pool size, one that holds a small part of the working
-//! set included (it takes more passes and uploads).
+//! completes. Because rays resume exactly where they stopped, the image is the same for any
+//! pool size.
 //!
-//! The frame's setup (LOD cut, per level its tables and visible bricks, clip box) is the CPU
-//! renderer's ([`super::raycast::prepare`]); the shader repeats the CPU's arithmetic in f32
-//! where the CPU uses f64 for ray positions, so images agree to a few 1/255 at most (the tests
-//! bound it).
+//! The frame's setup is the CPU renderer's ([`super::setup`]); the shader repeats the CPU's
+//! arithmetic in f32 where the CPU uses f64 for ray positions, so images agree to a few 1/255
+//! at most (the tests bound it).
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use rayon::prelude::*;
-use wgpu::util::DeviceExt;
 
+use super::error::RenderError;
 use super::lod::unflatten;
+use super::options::{Image, RenderOptions, RenderStats};
 use super::pool::{Pool, MISSING};
-use super::raycast::{cut_counts, prepare, Image, Mode, Prepared, RenderOptions, RenderStats};
+use super::raycast::{Mode, Tracer};
+use super::scene::{byte, Scene};
+use super::setup::{cut_counts, setup_frame, FrameSetup};
 use super::tf::{Tables, BINS};
-use super::{RenderError, Scene};
-use crate::occlusion::gpu::{open_device, read_back, AdapterReport};
+use crate::gpu::bind::{self, Binding};
+use crate::gpu::readback::read_back;
+use crate::gpu::shaders::RAYCAST;
+use crate::gpu::{AdapterReport, GpuContext, VramBudget};
 
-/// The shader as the device compiles it.
-pub const SOURCE: &str = include_str!("../../shaders/raycast.wgsl");
 /// Cutting planes the shader's frame holds.
 pub const MAX_PLANES: usize = 8;
 /// Levels one frame's cut may draw (the shader's frame describes each).
@@ -44,106 +45,75 @@ pub const MAX_LEVELS: usize = 16;
 const RAY_BYTES: usize = 48;
 /// The fewest slots that let any ray take its next sample (8 corners of two volumes).
 pub const MIN_SLOTS: usize = 16;
-/// `--vram` when not given (wgpu does not report an adapter's memory).
-pub const DEFAULT_VRAM: u64 = 1 << 30;
 const WORKGROUP: u32 = 8;
 
-/// A device with the raycasting pipeline.
+/// The raycasting pipeline on a device.
 pub struct GpuRenderer {
-    device: wgpu::Device,
-    queue: wgpu::Queue,
+    ctx: Arc<GpuContext>,
     pipeline: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     pub adapter: AdapterReport,
-    max_dim_3d: u32,
-    max_binding: u64,
+}
+
+/// A frame's buffers on the device, in the shader's binding order, and the pool's atlas.
+struct FrameBuffers {
+    uniform: wgpu::Buffer,
+    page: wgpu::Buffer,
+    feedback: wgpu::Buffer,
+    usage: wgpu::Buffer,
+    rays: wgpu::Buffer,
+    suspended: wgpu::Buffer,
+    atlas: wgpu::Texture,
+    group: wgpu::BindGroup,
+    /// Where feedback, usage and the suspended count are copied to be read.
+    feedback_back: wgpu::Buffer,
+}
+
+/// The pool's layout: slots per atlas axis, and the bookkeeping.
+struct PoolShape {
+    atlas: [usize; 3],
+    pool: Pool,
+}
+
+/// What the passes did.
+struct Streamed {
+    passes: u32,
+    uploaded: u64,
+    loaded: usize,
 }
 
 impl GpuRenderer {
-    /// The first hardware adapter, or with `software` also lavapipe and its kind.
-    pub fn new(software: bool) -> Result<GpuRenderer, RenderError> {
-        let (adapter, device, queue) = open_device(software)?;
-        let limits = adapter.limits();
-        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty,
-            count: None,
-        };
-        let buffer = |ty| wgpu::BindingType::Buffer {
-            ty,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        };
-        let storage = |read_only| buffer(wgpu::BufferBindingType::Storage { read_only });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("raycast"),
-            entries: &[
-                entry(0, buffer(wgpu::BufferBindingType::Uniform)),
-                entry(1, storage(true)),
-                entry(2, storage(true)),
-                entry(3, storage(true)),
-                entry(4, storage(false)),
-                entry(5, storage(false)),
-                entry(6, storage(false)),
-                entry(7, storage(false)),
-                entry(
-                    8,
-                    wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D3,
-                        multisampled: false,
-                    },
-                ),
-                entry(9, storage(true)),
+    /// The pipeline on `ctx`'s device.
+    pub fn new(ctx: Arc<GpuContext>) -> GpuRenderer {
+        let storage = |read_only| Binding::Storage { read_only };
+        let layout = bind::layout(
+            &ctx.device,
+            "raycast",
+            &[
+                Binding::Uniform,
+                storage(true),
+                storage(true),
+                storage(true),
+                storage(false),
+                storage(false),
+                storage(false),
+                storage(false),
+                Binding::Texture3d,
+                storage(true),
             ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("raycast"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("raycast"),
-            source: wgpu::ShaderSource::Wgsl(SOURCE.into()),
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("trace"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("trace"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        Ok(GpuRenderer {
-            device,
-            queue,
-            pipeline,
+        );
+        GpuRenderer {
+            pipeline: ctx.compute_pipeline(&RAYCAST, "trace", &layout),
             layout,
-            adapter: crate::occlusion::gpu::report(&adapter),
-            max_dim_3d: limits.max_texture_dimension_3d,
-            max_binding: limits
-                .max_storage_buffer_binding_size
-                .min(limits.max_buffer_size),
-        })
+            adapter: ctx.adapter.clone(),
+            ctx,
+        }
     }
 
+    /// A storage buffer holding `bytes` that the host writes and may copy out.
     fn storage(&self, label: &str, bytes: &[u8], extra: wgpu::BufferUsages) -> wgpu::Buffer {
-        self.device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents: bytes,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | extra,
-            })
-    }
-
-    fn readback(&self, bytes: u64) -> wgpu::Buffer {
-        self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | extra;
+        self.ctx.buffer_with(label, bytes, usage)
     }
 
     /// Renders one frame, streaming bricks into a pool of at most `vram` bytes (with the
@@ -153,7 +123,7 @@ impl GpuRenderer {
         scene: &Scene,
         tables: &Tables,
         opts: &RenderOptions,
-        vram: Option<u64>,
+        vram: Option<VramBudget>,
     ) -> Result<(Image, RenderStats), RenderError> {
         let start = Instant::now();
         if opts.planes.len() > MAX_PLANES {
@@ -162,23 +132,20 @@ impl GpuRenderer {
                 opts.planes.len()
             )));
         }
-        let prepared = prepare(scene, tables, opts, false)?;
-        let Prepared {
-            occlusion,
-            ref tracer,
-            ..
-        } = prepared;
-        let views = &tracer.views;
-        if views.len() > MAX_LEVELS {
+        let setup = setup_frame(scene, tables, opts, false)?;
+        let tracer = &setup.tracer;
+        if tracer.views.len() > MAX_LEVELS {
             return Err(RenderError::Request(format!(
                 "--device gpu draws at most {MAX_LEVELS} levels in one frame ({} here): use --device cpu",
-                views.len()
+                tracer.views.len()
             )));
         }
-        let volumes: Vec<&bricks::Volume> =
-            std::iter::once(&scene.amplitude).chain(occlusion).collect();
+        let volumes: Vec<&bricks::Volume> = std::iter::once(&scene.amplitude)
+            .chain(setup.occlusion)
+            .collect();
         // Page entries: the bricks of every level drawn, level after level, per volume.
-        let offsets: Vec<usize> = views
+        let offsets: Vec<usize> = tracer
+            .views
             .iter()
             .scan(0, |o, v| {
                 let at = *o;
@@ -186,33 +153,68 @@ impl GpuRenderer {
                 Some(at)
             })
             .collect();
-        let count = entries_per_volume(tracer);
-        let entries = count * volumes.len();
-        let b = views[0].grid.brick;
         let pixels = opts.width * opts.height;
         let ray_bytes = (pixels * RAY_BYTES) as u64;
-        if ray_bytes > self.max_binding {
+        let max_binding = self.ctx.max_binding();
+        if ray_bytes > max_binding {
             return Err(RenderError::Request(format!(
                 "--size {}x{}: the rays' state ({} MiB) exceeds this GPU's largest storage buffer ({} MiB): render smaller or with --device cpu",
                 opts.width,
                 opts.height,
                 ray_bytes >> 20,
-                self.max_binding >> 20
+                max_binding >> 20
             )));
         }
-        // The pool: what the budget leaves beside the frame's buffers, no more than there are
-        // bricks, no more than the atlas's largest dimension allows.
-        let vram = vram.unwrap_or(DEFAULT_VRAM);
+        let mut shape = self.pool_shape(tracer, volumes.len(), pixels, vram.unwrap_or_default())?;
+        let mut words = frame_words(scene, &setup, opts, volumes.len(), shape.atlas, &offsets);
+        let buffers = self.frame_buffers(tracer, &shape, &words, pixels);
+        let frame = (scene, tracer, &volumes[..], &offsets[..]);
+        let streamed = self.stream(frame, opts, &mut shape, &buffers, &mut words)?;
+        let (image, taken, skipped) = self.image(&buffers, opts)?;
+        let (bricks_total, bricks_visible, cells_per_level) =
+            cut_counts(tracer, volumes.len() as u64);
+        let stats = RenderStats {
+            level: tracer.cut.kmin,
+            cells_per_level,
+            bricks_total,
+            bricks_visible,
+            bricks_loaded: streamed.loaded as u64,
+            bricks_uploaded: streamed.uploaded,
+            pool_slots: Some(shape.pool.slots() as u64),
+            samples_taken: taken,
+            samples_skipped: skipped,
+            frames: streamed.passes as u64,
+            seconds: start.elapsed().as_secs_f64(),
+            device: self.ctx.describe(),
+            occlusion_on_demand: None,
+        };
+        Ok((image, stats))
+    }
+
+    /// The pool: what the budget leaves beside the frame's buffers, no more than there are
+    /// bricks, no more than the atlas's largest dimension allows.
+    fn pool_shape(
+        &self,
+        tracer: &Tracer,
+        volumes: usize,
+        pixels: usize,
+        vram: VramBudget,
+    ) -> Result<PoolShape, RenderError> {
+        let views = &tracer.views;
+        let count = entries_per_volume(tracer);
+        let entries = count * volumes;
+        let b = views[0].grid.brick;
         let rows = views[0].tables.rows;
+        let vram = vram.bytes();
         let fixed = frame_bytes(
             pixels,
             count,
-            volumes.len(),
+            volumes,
             rows * views.len(),
             tracer.cut.leaf.len(),
         );
         let slot_bytes = (b * b * b * 4) as u64;
-        let per_axis = (self.max_dim_3d as usize / b).max(1);
+        let per_axis = (self.ctx.limits.max_texture_dimension_3d as usize / b).max(1);
         let slots = (vram.saturating_sub(fixed) / slot_bytes) as usize;
         if slots < MIN_SLOTS.min(entries) {
             return Err(RenderError::Request(format!(
@@ -223,8 +225,25 @@ impl GpuRenderer {
         let ax = slots.min(per_axis);
         let ay = (slots / ax).min(per_axis);
         let az = (slots / (ax * ay)).min(per_axis);
-        let mut pool = Pool::new(ax * ay * az, entries);
-        let atlas = self.device.create_texture(&wgpu::TextureDescriptor {
+        Ok(PoolShape {
+            atlas: [ax, ay, az],
+            pool: Pool::new(ax * ay * az, entries),
+        })
+    }
+
+    /// The frame's constant inputs, its state and the atlas, bound in the shader's order.
+    fn frame_buffers(
+        &self,
+        tracer: &Tracer,
+        shape: &PoolShape,
+        words: &[u32],
+        pixels: usize,
+    ) -> FrameBuffers {
+        let views = &tracer.views;
+        let b = views[0].grid.brick;
+        let entries = shape.pool.page.len();
+        let [ax, ay, az] = shape.atlas;
+        let atlas = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("brick pool"),
             size: wgpu::Extent3d {
                 width: (ax * b) as u32,
@@ -239,8 +258,7 @@ impl GpuRenderer {
             view_formats: &[],
         });
         let atlas_view = atlas.create_view(&Default::default());
-
-        // The frame's constant inputs.
+        // Per level drawn, its rows × 256 RGBA; then 256 colours of the colour map.
         let mut table: Vec<[f32; 4]> = views
             .iter()
             .flat_map(|v| v.tables.rgba.iter().copied())
@@ -261,59 +279,75 @@ impl GpuRenderer {
             .collect();
         let leaf: Vec<u32> = tracer.cut.leaf.iter().map(|&l| l as u32).collect();
         let none = wgpu::BufferUsages::empty();
-        let tables_buf = self.storage("tables", bytemuck::cast_slice(&table), none);
-        let info_buf = self.storage("bricks", bytemuck::cast_slice(&info), none);
-        let page_buf = self.storage("page", bytemuck::cast_slice(&pool.page), none);
-        let cut_buf = self.storage("cut", bytemuck::cast_slice(&leaf), none);
-        let zeros = vec![0u32; entries];
         let src = wgpu::BufferUsages::COPY_SRC;
-        let feedback_buf = self.storage("feedback", bytemuck::cast_slice(&zeros), src);
-        let usage_buf = self.storage("usage", bytemuck::cast_slice(&zeros), src);
+        let tables = self.storage("tables", bytemuck::cast_slice(&table), none);
+        let bricks = self.storage("bricks", bytemuck::cast_slice(&info), none);
+        let page = self.storage("page", bytemuck::cast_slice(&shape.pool.page), none);
+        let cut = self.storage("cut", bytemuck::cast_slice(&leaf), none);
+        let zeros = vec![0u32; entries];
+        let feedback = self.storage("feedback", bytemuck::cast_slice(&zeros), src);
+        let usage = self.storage("usage", bytemuck::cast_slice(&zeros), src);
         let mut ray0 = [0u32; RAY_BYTES / 4];
         // No sample index yet, no intensity yet (MIP), not yet in a cell.
         ray0[4] = u32::MAX;
         ray0[5] = (-3.0e38f32).to_bits();
         ray0[9] = (-1.0f32).to_bits();
-        let rays: Vec<u32> = (0..pixels).flat_map(|_| ray0).collect();
-        let rays_buf = self.storage("rays", bytemuck::cast_slice(&rays), src);
-        let suspended_buf = self.storage("suspended", &[0u8; 4], src);
-        let mut words = frame_words(
-            scene,
-            &prepared,
-            opts,
-            volumes.len(),
-            [ax, ay, az],
-            &offsets,
+        let rays_init: Vec<u32> = (0..pixels).flat_map(|_| ray0).collect();
+        let rays = self.storage("rays", bytemuck::cast_slice(&rays_init), src);
+        let suspended = self.storage("suspended", &[0u8; 4], src);
+        let uniform = self.ctx.buffer_with(
+            "frame",
+            bytemuck::cast_slice(words),
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         );
-        let uniform = self
-            .device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("frame"),
-                contents: bytemuck::cast_slice(&words),
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            });
-        let group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("raycast"),
-            layout: &self.layout,
-            entries: &[
-                bind(0, &uniform),
-                bind(1, &tables_buf),
-                bind(2, &info_buf),
-                bind(3, &page_buf),
-                bind(4, &feedback_buf),
-                bind(5, &usage_buf),
-                bind(6, &rays_buf),
-                bind(7, &suspended_buf),
-                wgpu::BindGroupEntry {
-                    binding: 8,
-                    resource: wgpu::BindingResource::TextureView(&atlas_view),
-                },
-                bind(9, &cut_buf),
+        let group = bind::group(
+            &self.ctx.device,
+            "raycast",
+            &self.layout,
+            &[
+                uniform.as_entire_binding(),
+                tables.as_entire_binding(),
+                bricks.as_entire_binding(),
+                page.as_entire_binding(),
+                feedback.as_entire_binding(),
+                usage.as_entire_binding(),
+                rays.as_entire_binding(),
+                suspended.as_entire_binding(),
+                wgpu::BindingResource::TextureView(&atlas_view),
+                cut.as_entire_binding(),
             ],
-        });
+        );
         let e4 = (entries * 4) as u64;
-        let feedback_back = self.readback(2 * e4 + 4);
+        FrameBuffers {
+            uniform,
+            page,
+            feedback,
+            usage,
+            rays,
+            suspended,
+            atlas,
+            group,
+            feedback_back: self.ctx.readback_buffer(2 * e4 + 4),
+        }
+    }
 
+    /// The passes: each dispatches a tile of rays, reads back which bricks they wait for, and
+    /// uploads those (or halves the tile when they are more than the pool can take), until
+    /// every tile's rays are done.
+    fn stream(
+        &self,
+        (scene, tracer, volumes, offsets): (&Scene, &Tracer, &[&bricks::Volume], &[usize]),
+        opts: &RenderOptions,
+        shape: &mut PoolShape,
+        buffers: &FrameBuffers,
+        words: &mut [u32],
+    ) -> Result<Streamed, RenderError> {
+        let views = &tracer.views;
+        let b = views[0].grid.brick;
+        let count = entries_per_volume(tracer);
+        let entries = count * volumes.len();
+        let e4 = (entries * 4) as u64;
+        let pool = &mut shape.pool;
         let loaded = Mutex::new(HashSet::new());
         let (mut uploaded, mut passes) = (0u64, 0u32);
         // Tiles of pixels still to finish, the current one last: [x0, y0, x1, y1).
@@ -322,28 +356,28 @@ impl GpuRenderer {
             passes += 1;
             words[FRAME_PASS] = passes;
             words[FRAME_TILE..FRAME_TILE + 4].copy_from_slice(&tile.map(|x| x as u32));
-            self.queue
-                .write_buffer(&uniform, 0, bytemuck::cast_slice(&words));
-            self.queue
-                .write_buffer(&page_buf, 0, bytemuck::cast_slice(&pool.page));
-            let mut encoder = self.device.create_command_encoder(&Default::default());
-            encoder.clear_buffer(&feedback_buf, 0, None);
-            encoder.clear_buffer(&suspended_buf, 0, None);
+            let queue = &self.ctx.queue;
+            queue.write_buffer(&buffers.uniform, 0, bytemuck::cast_slice(words));
+            queue.write_buffer(&buffers.page, 0, bytemuck::cast_slice(&pool.page));
+            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+            encoder.clear_buffer(&buffers.feedback, 0, None);
+            encoder.clear_buffer(&buffers.suspended, 0, None);
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &group, &[]);
+                pass.set_bind_group(0, &buffers.group, &[]);
                 pass.dispatch_workgroups(
                     ((tile[2] - tile[0]) as u32).div_ceil(WORKGROUP),
                     ((tile[3] - tile[1]) as u32).div_ceil(WORKGROUP),
                     1,
                 );
             }
-            encoder.copy_buffer_to_buffer(&feedback_buf, 0, &feedback_back, 0, e4);
-            encoder.copy_buffer_to_buffer(&usage_buf, 0, &feedback_back, e4, e4);
-            encoder.copy_buffer_to_buffer(&suspended_buf, 0, &feedback_back, 2 * e4, 4);
-            let index = self.queue.submit([encoder.finish()]);
-            let bytes = read_back(&self.device, &feedback_back, index)?;
+            let back = &buffers.feedback_back;
+            encoder.copy_buffer_to_buffer(&buffers.feedback, 0, back, 0, e4);
+            encoder.copy_buffer_to_buffer(&buffers.usage, 0, back, e4, e4);
+            encoder.copy_buffer_to_buffer(&buffers.suspended, 0, back, 2 * e4, 4);
+            let index = queue.submit([encoder.finish()]);
+            let bytes = read_back(&self.ctx.device, back, index)?;
             let words_back: &[u32] = bytemuck::cast_slice(&bytes);
             let (feedback, rest) = words_back.split_at(entries);
             let (usage, suspended) = rest.split_at(entries);
@@ -359,20 +393,7 @@ impl GpuRenderer {
             if wanted.len() > pool.room(passes) && tw * th > 1 {
                 // More than the pool holds beside what this pass read: fewer rays at a time.
                 tiles.pop();
-                let halves = if tw >= th {
-                    let x = tile[0] + tw / 2;
-                    [
-                        [x, tile[1], tile[2], tile[3]],
-                        [tile[0], tile[1], x, tile[3]],
-                    ]
-                } else {
-                    let y = tile[1] + th / 2;
-                    [
-                        [tile[0], y, tile[2], tile[3]],
-                        [tile[0], tile[1], tile[2], y],
-                    ]
-                };
-                tiles.extend(halves);
+                tiles.extend(halves(tile));
                 continue;
             }
             let placed = pool.place(&wanted, passes);
@@ -402,46 +423,73 @@ impl GpuRenderer {
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             for ((entry, slot), brick) in placed.into_iter().zip(bricks) {
-                let Some(data) = brick else {
-                    pool.set_empty(entry, slot);
-                    continue;
-                };
-                let shape = data.shape();
-                let origin =
-                    [slot % ax, (slot / ax) % ay, slot / (ax * ay)].map(|s| (s * b) as u32);
-                let values = data.as_slice().expect("bricks are in standard layout");
-                self.queue.write_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &atlas,
-                        mip_level: 0,
-                        origin: wgpu::Origin3d {
-                            x: origin[0],
-                            y: origin[1],
-                            z: origin[2],
-                        },
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    bytemuck::cast_slice(values),
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(shape[2] as u32 * 4),
-                        rows_per_image: Some(shape[1] as u32),
-                    },
-                    wgpu::Extent3d {
-                        width: shape[2] as u32,
-                        height: shape[1] as u32,
-                        depth_or_array_layers: shape[0] as u32,
-                    },
-                );
-                uploaded += 1;
+                match brick {
+                    None => pool.set_empty(entry, slot),
+                    Some(data) => {
+                        self.upload(&buffers.atlas, shape.atlas, b, slot, &data);
+                        uploaded += 1;
+                    }
+                }
             }
         }
-        // The rays' colours, over the background as the CPU composes them.
-        let rays_back = self.readback(ray_bytes);
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(&rays_buf, 0, &rays_back, 0, ray_bytes);
-        let index = self.queue.submit([encoder.finish()]);
-        let bytes = read_back(&self.device, &rays_back, index)?;
+        Ok(Streamed {
+            passes,
+            uploaded,
+            loaded: loaded.into_inner().unwrap_or_else(|e| e.into_inner()).len(),
+        })
+    }
+
+    /// Writes a brick's values into its slot of the atlas.
+    fn upload(
+        &self,
+        atlas: &wgpu::Texture,
+        [ax, ay, _]: [usize; 3],
+        b: usize,
+        slot: usize,
+        data: &ndarray::Array3<f32>,
+    ) {
+        let shape = data.shape();
+        let origin = [slot % ax, (slot / ax) % ay, slot / (ax * ay)].map(|s| (s * b) as u32);
+        let values = data.as_slice().expect("bricks are in standard layout");
+        self.ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: atlas,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: origin[0],
+                    y: origin[1],
+                    z: origin[2],
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            bytemuck::cast_slice(values),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(shape[2] as u32 * 4),
+                rows_per_image: Some(shape[1] as u32),
+            },
+            wgpu::Extent3d {
+                width: shape[2] as u32,
+                height: shape[1] as u32,
+                depth_or_array_layers: shape[0] as u32,
+            },
+        );
+    }
+
+    /// The rays' colours over the background as the CPU composes them, and the samples they
+    /// took and skipped.
+    fn image(
+        &self,
+        buffers: &FrameBuffers,
+        opts: &RenderOptions,
+    ) -> Result<(Image, u64, u64), RenderError> {
+        let pixels = opts.width * opts.height;
+        let ray_bytes = (pixels * RAY_BYTES) as u64;
+        let rays_back = self.ctx.readback_buffer(ray_bytes);
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&buffers.rays, 0, &rays_back, 0, ray_bytes);
+        let index = self.ctx.queue.submit([encoder.finish()]);
+        let bytes = read_back(&self.ctx.device, &rays_back, index)?;
         let state: &[u32] = bytemuck::cast_slice(&bytes);
         let mut image = Image {
             width: opts.width,
@@ -456,37 +504,32 @@ impl GpuRenderer {
             for ch in 0..3 {
                 image
                     .rgb
-                    .push(super::byte(f(ch) + (1.0 - alpha) * opts.background[ch]));
+                    .push(byte(f(ch) + (1.0 - alpha) * opts.background[ch]));
             }
             image.alpha.push(alpha);
             taken += ray[7] as u64;
             skipped += ray[8] as u64;
         }
-        let (bricks_total, bricks_visible, cells_per_level) =
-            cut_counts(tracer, volumes.len() as u64);
-        let stats = RenderStats {
-            level: tracer.cut.kmin,
-            cells_per_level,
-            bricks_total,
-            bricks_visible,
-            bricks_loaded: loaded.into_inner().unwrap_or_else(|e| e.into_inner()).len() as u64,
-            bricks_uploaded: uploaded,
-            pool_slots: Some(pool.slots() as u64),
-            samples_taken: taken,
-            samples_skipped: skipped,
-            frames: passes as u64,
-            seconds: start.elapsed().as_secs_f64(),
-            device: format!("GPU: {} ({})", self.adapter.name, self.adapter.backend),
-            occlusion_on_demand: None,
-        };
-        Ok((image, stats))
+        Ok((image, taken, skipped))
     }
 }
 
-fn bind(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
+/// A tile of pixels [x0, y0, x1, y1) cut in two along its longer side, the second half first
+/// (the last one is drawn next).
+fn halves(tile: [usize; 4]) -> [[usize; 4]; 2] {
+    let (tw, th) = (tile[2] - tile[0], tile[3] - tile[1]);
+    if tw >= th {
+        let x = tile[0] + tw / 2;
+        [
+            [x, tile[1], tile[2], tile[3]],
+            [tile[0], tile[1], x, tile[3]],
+        ]
+    } else {
+        let y = tile[1] + th / 2;
+        [
+            [tile[0], y, tile[2], tile[3]],
+            [tile[0], tile[1], tile[2], y],
+        ]
     }
 }
 
@@ -499,8 +542,16 @@ fn frame_bytes(pixels: usize, bricks: usize, volumes: usize, rows: usize, leaf: 
 
 /// The `--vram` that holds a pool of `slots` bricks of `brick`³ beside the buffers of a frame
 /// of `pixels` drawn at one level of `bricks` bricks per volume, `volumes` volumes and a 2D TF.
-pub fn vram_for(slots: usize, brick: usize, pixels: usize, bricks: usize, volumes: usize) -> u64 {
-    frame_bytes(pixels, bricks, volumes, BINS, bricks) + (slots * brick.pow(3) * 4) as u64
+pub fn vram_for(
+    slots: usize,
+    brick: usize,
+    pixels: usize,
+    bricks: usize,
+    volumes: usize,
+) -> VramBudget {
+    VramBudget(
+        frame_bytes(pixels, bricks, volumes, BINS, bricks) + (slots * brick.pow(3) * 4) as u64,
+    )
 }
 
 /// The words of the frame's uniform that hold the pass number (`image.z`) and the tile.
@@ -510,13 +561,13 @@ const FRAME_TILE: usize = 4 * 12;
 /// The shader's `Frame` uniform, word by word.
 fn frame_words(
     scene: &Scene,
-    prepared: &Prepared,
+    setup: &FrameSetup,
     opts: &RenderOptions,
     volumes: usize,
     atlas: [usize; 3],
     offsets: &[usize],
 ) -> Vec<u32> {
-    let (f, t) = (&prepared.frame, &prepared.tracer);
+    let (f, t) = (&setup.frame, &setup.tracer);
     let (lo, inv) = scene.intensity_map();
     let v4 = |v: [f64; 3], w: f32| [v[0] as f32, v[1] as f32, v[2] as f32, w].map(f32::to_bits);
     let u4 = |v: [usize; 4]| v.map(|x| x as u32);
@@ -563,6 +614,6 @@ fn frame_words(
 }
 
 /// Page entries per volume: the bricks of every level the cut draws.
-fn entries_per_volume(t: &super::march::Tracer) -> usize {
+fn entries_per_volume(t: &Tracer) -> usize {
     t.views.iter().map(|v| v.grid.brick_count()).sum()
 }

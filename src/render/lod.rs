@@ -15,7 +15,7 @@
 
 use bricks::BrickGrid;
 
-use super::march::V3;
+use super::vector::V3;
 
 /// The cells of one frame.
 #[derive(Clone, Debug)]

@@ -20,9 +20,8 @@ use serde_json::{json, Map, Value};
 
 use bricks::{window, Boundary, BrickGrid, Encoding, Store, Volume, VolumeSpec};
 
-use super::RenderError;
-use crate::occlusion::volume::{record, resolve, Job};
-use crate::occlusion::{occlusion_into, Params, Tile};
+use super::error::RenderError;
+use crate::occlusion::{occlusion_into, record, resolve, Job, Params, Tile};
 use crate::store::names;
 
 /// A partial occlusion volume being filled in.

@@ -1,551 +1,308 @@
-//! The CPU reference raycaster: an orbit camera around the survey in its true proportions,
-//! front-to-back compositing with early ray termination, trilinear samples, opacity corrected
-//! for the step, and empty-space skipping by brick: a brick whose conservative (amplitude,
-//! occlusion) rectangle has no opacity in the TF (one summed-area-table query) is jumped over
-//! to the ray's exit from it (slab intersection, thesis §7.4). Samples sit on one regular grid
-//! along each ray whether or not bricks are skipped, and a skipped sample would have been
-//! transparent, so skipping never changes the picture. Bricks are decoded only when a ray
-//! samples them (through the scene's LRU cache), so a sparse TF loads few.
-//!
-//! The level of detail is chosen per brick ([`super::lod`]): each region is drawn at the
-//! coarsest level whose voxels, along their longest side, are no larger than a pixel's
-//! footprint at its nearest point × `quality`, on that level's sample grid. `--level` draws
-//! one level everywhere, and so does occlusion on demand (at [`frame_level`]).
+//! The march of one ray — the CPU twin of `shaders/raycast.wgsl`, which repeats it step for
+//! step: through the clip box cell by cell of the LOD cut ([`super::lod`]), each cell on its
+//! level's sample grid t0 + (k + ½)·step, jumping over bricks the TF leaves transparent (or, in
+//! MIP, bricks whose maximum cannot raise the ray's), compositing front to back with optional
+//! Phong shading from central differences, and stopping at the first opaque cutting plane.
 
-use std::collections::{BTreeMap, HashSet};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
-use std::time::Instant;
+use std::collections::HashSet;
 
-use rayon::prelude::*;
+use bricks::BrickGrid;
 
-use super::lod::{Cut, Footprint};
-use super::march::{cross, dot, norm, sub, Level, Reader, Tracer, View};
-pub use super::march::{Mode, Plane, V3};
+use super::error::RenderError;
+use super::lod::{nudge, Cut};
+use super::reader::Reader;
 use super::tf::Tables;
-use super::{BrickRanges, RenderError, Scene};
-use crate::store::names;
+use super::vector::{dot, V3};
 
-/// Where the camera is.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-pub struct Camera {
-    /// Degrees around the vertical axis, from the inline axis.
-    pub azimuth: f64,
-    /// Degrees above the horizontal.
-    pub elevation: f64,
-    /// Distance from the survey's centre in multiples of its bounding radius.
-    pub distance: f64,
-    /// Vertical field of view, degrees.
-    pub fov: f64,
+/// How samples become a pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Front-to-back compositing of the TF's colours and opacities.
+    Composite,
+    /// Maximum intensity projection: the largest intensity along the ray, through the colour
+    /// map (samples the TF makes transparent included; invalid ones not).
+    Mip,
 }
 
-impl Default for Camera {
-    fn default() -> Self {
-        Camera {
-            azimuth: 35.0,
-            elevation: 25.0,
-            distance: 2.2,
-            fov: 35.0,
-        }
-    }
+/// An opaque cutting plane: `axis` (0 inline, 1 crossline, 2 samples) at a level-0 voxel
+/// coordinate (voxel centres at integers).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Plane {
+    pub axis: usize,
+    pub at: f64,
 }
 
-/// What to draw.
-#[derive(Clone, Debug)]
-pub struct RenderOptions {
-    pub width: usize,
-    pub height: usize,
-    pub camera: Camera,
-    /// LOD: a voxel may be up to `quality` pixels wide (1: full detail where a pixel needs it).
-    pub quality: f64,
-    /// A level to use whatever the footprint.
-    pub level: Option<usize>,
-    /// Samples per voxel of the chosen level along a ray.
-    pub samples_per_voxel: f64,
-    pub skip: bool,
-    pub background: [f32; 3],
-    pub mode: Mode,
-    /// Phong shading from the amplitude's gradient.
-    pub shading: bool,
-    /// Only this box of level-0 voxels, [first, last] per axis (inclusive).
-    pub clip: Option<[[usize; 2]; 3]>,
-    /// Opaque cutting planes drawn into the scene.
-    pub planes: Vec<Plane>,
+/// What a ray gives.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Traced {
+    pub colour: [f32; 3],
+    pub alpha: f32,
+    pub taken: u64,
+    pub skipped: u64,
 }
 
-impl Default for RenderOptions {
-    fn default() -> Self {
-        RenderOptions {
-            width: 800,
-            height: 600,
-            camera: Camera::default(),
-            quality: 1.0,
-            level: None,
-            samples_per_voxel: 2.0,
-            skip: true,
-            background: [0.08, 0.08, 0.1],
-            mode: Mode::Composite,
-            shading: false,
-            clip: None,
-            planes: Vec::new(),
-        }
-    }
-}
-
-/// What a frame cost; the `--stats` JSON.
-#[derive(Clone, Debug, Default, serde::Serialize)]
-pub struct RenderStats {
-    /// The finest level drawn.
+/// One level of the cut as rays read it.
+pub(super) struct View {
     pub level: usize,
-    /// Cells of the LOD cut drawn at each level (bricks of that level).
-    pub cells_per_level: BTreeMap<usize, u64>,
-    /// Cells of the cut, per volume read (with one level: that level's bricks).
-    pub bricks_total: u64,
-    /// Cells the TF leaves any opacity in (empty-space skipping keeps the rest out).
-    pub bricks_visible: u64,
-    /// Distinct bricks decoded from the store, over all levels (visible ones, and the
-    /// neighbours whose first voxels their trilinear samples reach).
-    pub bricks_loaded: u64,
-    /// Bricks sent to a GPU (none on the CPU); more than loaded when a small pool evicted
-    /// bricks that rays needed again.
-    pub bricks_uploaded: u64,
-    /// Bricks the GPU's pool holds at once (what `--vram` left room for).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub pool_slots: Option<u64>,
-    pub samples_taken: u64,
-    /// Samples on the rays' grid jumped over in transparent bricks.
-    pub samples_skipped: u64,
-    /// Passes until nothing was missing (the CPU loads what it needs within one).
-    pub frames: u64,
-    pub seconds: f64,
-    pub device: String,
-    /// Occlusion on demand, when it ran.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub occlusion_on_demand: Option<OnDemandStats>,
+    pub grid: BrickGrid,
+    /// World size of a voxel of this level, per axis (2^level level-0 voxels).
+    pub vs: V3,
+    /// The sample spacing along rays in this level's cells.
+    pub step: f64,
+    /// The TF, opacities corrected for this level's step.
+    pub tables: Tables,
+    /// Bricks the TF leaves any opacity in.
+    pub visible: Vec<bool>,
+    /// MIP: each brick's largest intensity (conservative, as `visible`).
+    pub brick_max: Vec<f32>,
 }
 
-/// What occlusion on demand did for a frame.
-#[derive(Clone, Debug, Default, serde::Serialize)]
-pub struct OnDemandStats {
-    /// Occlusion bricks the frame's rays reach (amplitude-visible, any occlusion).
-    pub bricks_reached: u64,
-    /// Of those, computed now (the rest were in the store from earlier pictures).
-    pub bricks_computed: u64,
-    /// Bricks the partial volume now holds.
-    pub bricks_held: u64,
-}
+impl View {
+    /// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
+    fn brick_of(&self, u: V3) -> ([usize; 3], usize) {
+        let (b, nb) = (self.grid.brick, self.grid.bricks());
+        let bi = [0, 1, 2].map(|a| {
+            ((u[a].clamp(0.0, (self.grid.shape[a] - 1) as f64) as usize) / b).min(nb[a] - 1)
+        });
+        (bi, (bi[0] * nb[1] + bi[1]) * nb[2] + bi[2])
+    }
 
-/// An RGB image, rows top to bottom.
-pub struct Image {
-    pub width: usize,
-    pub height: usize,
-    pub rgb: Vec<u8>,
-    /// Accumulated opacity per pixel.
-    pub alpha: Vec<f32>,
-}
-
-/// The camera's frame in world units (x inline, y crossline, z the samples, downwards; the
-/// survey spans [0, extent) with voxel centres at (i + ½)·spacing).
-#[derive(Clone, Copy, Debug)]
-pub struct Frame {
-    pub extent: V3,
-    pub radius: f64,
-    pub eye: V3,
-    pub forward: V3,
-    pub right: V3,
-    pub up: V3,
-    /// tan(fov / 2), and width / height.
-    pub tan: f64,
-    pub aspect: f64,
-}
-
-impl Frame {
-    pub fn new(scene: &Scene, opts: &RenderOptions) -> Frame {
-        let n0 = scene.amplitude.levels()[0].shape;
-        let extent = [0, 1, 2].map(|a| n0[a] as f64 * scene.spacing[a]);
-        let centre = extent.map(|e| e / 2.0);
-        let radius = dot(extent, extent).sqrt() / 2.0;
-        let cam = opts.camera;
-        let (az, el) = (cam.azimuth.to_radians(), cam.elevation.to_radians());
-        // The camera's up is −z (the samples point down).
-        let dir_to_eye = [el.cos() * az.cos(), el.cos() * az.sin(), -el.sin()];
-        let eye = [0, 1, 2].map(|a| centre[a] + cam.distance * radius * dir_to_eye[a]);
-        let forward = norm(sub(centre, eye));
-        let mut right = cross(forward, [0.0, 0.0, -1.0]);
-        if dot(right, right) < 1e-12 {
-            // Straight down (or up): crosslines to the right.
-            right = [0.0, 1.0, 0.0];
+    /// Adds the bricks holding the corners a trilinear sample at u reads (as [`Reader::sample`]
+    /// picks them).
+    fn corner_bricks(&self, u: V3, out: &mut HashSet<[usize; 3]>) {
+        let (n, b) = (self.grid.shape, self.grid.brick);
+        let mut axes = [[0usize; 2]; 3];
+        for a in 0..3 {
+            let x = u[a].clamp(0.0, (n[a] - 1) as f64);
+            let i = (x as usize).min(n[a].saturating_sub(2));
+            axes[a] = [i / b, (i + 1).min(n[a] - 1) / b];
         }
-        let right = norm(right);
-        Frame {
-            extent,
-            radius,
-            eye,
-            forward,
-            right,
-            up: cross(right, forward),
-            tan: (cam.fov.to_radians() / 2.0).tan(),
-            aspect: opts.width as f64 / opts.height as f64,
+        for c in 0..8 {
+            out.insert([0, 1, 2].map(|a| axes[a][(c >> (2 - a)) & 1]));
         }
     }
 
-    /// The pixel (x, y, from the top left, fractional) a world point projects to, if it is in
-    /// front of the camera.
-    pub fn project(&self, p: V3, width: usize, height: usize) -> Option<(f64, f64)> {
-        let d = sub(p, self.eye);
-        let z = dot(d, self.forward);
-        if z <= 0.0 {
-            return None;
-        }
-        let sx = dot(d, self.right) / z / (self.tan * self.aspect);
-        let sy = dot(d, self.up) / z / self.tan;
-        Some((
-            (sx + 1.0) / 2.0 * width as f64,
-            (1.0 - sy) / 2.0 * height as f64,
-        ))
-    }
-}
-
-/// The one level for a frame drawn at one level (occlusion on demand): `opts.level`, or the
-/// coarsest whose voxels (along their longest side) are no larger than a pixel's footprint at
-/// the survey's centre × quality.
-pub fn frame_level(scene: &Scene, opts: &RenderOptions) -> usize {
-    let top = scene.amplitude.levels().len() - 1;
-    let frame = Frame::new(scene, opts);
-    opts.level.unwrap_or_else(|| {
-        footprint(scene, &frame, opts).level(opts.camera.distance * frame.radius, [0, top])
-    })
-}
-
-/// How large a pixel is where, for the LOD.
-fn footprint(scene: &Scene, frame: &Frame, opts: &RenderOptions) -> Footprint {
-    Footprint {
-        eye: frame.eye,
-        spacing: scene.spacing,
-        pixel: 2.0 * frame.tan / opts.height as f64,
-        quality: opts.quality,
-    }
-}
-
-/// Renders one frame on the CPU.
-pub fn render_cpu(
-    scene: &Scene,
-    tables: &Tables,
-    opts: &RenderOptions,
-) -> Result<(Image, RenderStats), RenderError> {
-    let (image, stats, _) = frame_cpu(scene, tables, opts, false)?;
-    Ok((image, stats))
-}
-
-/// The bricks (at the frame's level) that the frame's rays reach where the amplitude alone
-/// leaves the TF any opacity, whatever the occlusion — every brick a 2D TF's frame can read
-/// (early termination aside): what occlusion on demand computes.
-pub fn bricks_reached(
-    scene: &Scene,
-    tables: &Tables,
-    opts: &RenderOptions,
-) -> Result<(usize, HashSet<[usize; 3]>), RenderError> {
-    let (_, stats, reached) = frame_cpu(scene, tables, opts, true)?;
-    Ok((stats.level, reached))
-}
-
-/// What every renderer sets up for a frame: its camera frame, the occlusion volume it reads,
-/// and the tracer (the LOD cut and, per level drawn, step, step-corrected tables and visible
-/// bricks; the clip box).
-pub(super) struct Prepared<'s> {
-    pub frame: Frame,
-    /// The occlusion volume the TF classifies by (None: intensity only, or recording).
-    pub occlusion: Option<&'s bricks::Volume>,
-    pub tracer: Tracer,
-}
-
-/// Sets a frame up; with `record`, for a pass that records the bricks a 2D TF's rays reach
-/// whatever the occlusion (at one level: occlusion on demand computes one).
-pub(super) fn prepare<'s>(
-    scene: &'s Scene,
-    tables: &Tables,
-    opts: &RenderOptions,
-    record: bool,
-) -> Result<Prepared<'s>, RenderError> {
-    let levels = scene.amplitude.levels();
-    let top = levels.len() - 1;
-    let sp = scene.spacing;
-    let frame = Frame::new(scene, opts);
-    // The levels the cut may use: those the occlusion volume holds too.
-    let (occlusion, allowed) = match &scene.occlusion {
-        Some(o) if !record => {
-            let base = o
-                .attributes()
-                .get(names::BASE_LEVEL)
-                .and_then(serde_json::Value::as_u64)
-                .unwrap_or(0) as usize;
-            let ol = o.levels();
-            let hi = (base..ol.len().min(levels.len()))
-                .take_while(|&k| ol[k].shape == levels[k].shape)
-                .last()
-                .ok_or_else(|| {
-                    RenderError::Request(format!(
-                        "the occlusion volume '{}' has no level matching the amplitude's (from its base level {base})",
-                        o.name()
-                    ))
-                })?;
-            (Some(o), [base, hi])
-        }
-        _ => (None, [0, top]),
-    };
-    let cut = match opts.level {
-        Some(k) if k > top => {
-            return Err(RenderError::Request(format!(
-                "--level {k}: the store has levels 0..{top}"
-            )))
-        }
-        Some(k) if k < allowed[0] || k > allowed[1] => {
-            return Err(RenderError::Request(format!(
-            "--level {k}: the occlusion volume holds levels {}..{} (compute it at a finer level)",
-            allowed[0], allowed[1]
-        )))
-        }
-        Some(k) => Cut::uniform(levels, k),
-        // Occlusion on demand computes (and records for) one level.
-        None if record || scene.occlusion_ranges.is_some() => Cut::uniform(
-            levels,
-            frame_level(scene, opts).clamp(allowed[0], allowed[1]),
-        ),
-        None => Cut::by_footprint(levels, &footprint(scene, &frame, opts), allowed),
-    }
-    .with_spacing(levels[0].brick, sp);
-    let views = (cut.kmin..cut.kmin + cut.views())
-        .map(|k| view(scene, tables, opts, occlusion.is_some(), record, k))
-        .collect::<Result<Vec<_>, _>>()?;
-    let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
-    let n0f = levels[0].shape.map(|n| n as f64);
-    let clip = match opts.clip {
-        Some(c) => [0, 1, 2].map(|a| {
-            [
-                c[a][0] as f64 * sp[a],
-                ((c[a][1] + 1) as f64).min(n0f[a]) * sp[a],
-            ]
-        }),
-        None => [0, 1, 2].map(|a| [0.0, frame.extent[a]]),
-    };
-    let tracer = Tracer {
-        views,
-        cut,
-        eps: 1e-3 * vmin,
-        clip,
-        planes: opts.planes.clone(),
-        spacing: sp,
-        intensity: scene.intensity_map(),
-        mode: opts.mode,
-        shading: opts.shading,
-        skip: opts.skip,
-        colormap: tables.colormap,
-        light: frame.forward.map(|x| -x),
-    };
-    Ok(Prepared {
-        frame,
-        occlusion,
-        tracer,
-    })
-}
-
-/// Level `k` as the frame's rays read it: its step, the TF corrected for it, and which bricks
-/// the TF leaves any opacity in (by their conservative rectangles).
-fn view(
-    scene: &Scene,
-    tables: &Tables,
-    opts: &RenderOptions,
-    with_occlusion: bool,
-    record: bool,
-    k: usize,
-) -> Result<View, RenderError> {
-    let grid = scene.amplitude.levels()[k];
-    let sp = scene.spacing;
-    let vmin = sp.iter().copied().fold(f64::INFINITY, f64::min);
-    let scale = (1u64 << k) as f64;
-    let step = vmin * scale / opts.samples_per_voxel;
-    // Opacities are per level-0 voxel of travel: corrected for the step once, in the table.
-    let corrected = tables.corrected((step / vmin) as f32);
-    let amp_ranges = BrickRanges::read(&scene.store, scene.amplitude.name(), k, &grid)?;
-    let occ_ranges = match (&scene.occlusion, &scene.occlusion_ranges) {
-        _ if !with_occlusion => None,
-        (Some(_), Some(own)) => Some(BrickRanges::from_own(grid.bricks(), own)),
-        (Some(o), None) => Some(BrickRanges::read(&scene.store, o.name(), k, &grid)?),
-        (None, _) => None,
-    };
-    // Recording for a 2D TF: any occlusion may lie in a brick.
-    let occ_unknown = record && tables.rows > 1;
-    let visible: Vec<bool> = (0..amp_ranges.ranges.len())
-        .map(|i| {
-            let a = amp_ranges.ranges[i];
-            if a[0].is_nan() {
-                return false;
+    /// The ray parameter at which it leaves brick `bi`'s region of samples.
+    fn exit(&self, bi: [usize; 3], eye: V3, d: V3) -> f64 {
+        let (b, nb) = (self.grid.brick, self.grid.bricks());
+        let mut exit = f64::INFINITY;
+        for a in 0..3 {
+            if d[a].abs() < 1e-12 {
+                continue;
             }
-            let ia = [scene.intensity(a[0]), scene.intensity(a[1])];
-            let io = match &occ_ranges {
-                Some(o) if o.ranges[i][0].is_nan() => return false,
-                Some(o) => [
-                    o.ranges[i][0].clamp(0.0, 1.0),
-                    o.ranges[i][1].clamp(0.0, 1.0),
-                ],
-                None if occ_unknown => [0.0, 1.0],
-                None => [0.0, 0.0],
-            };
-            tables.any_opacity(ia, io)
-        })
-        .collect();
-    // MIP: each brick's largest intensity (conservative), to skip what cannot raise a ray's.
-    let brick_max: Vec<f32> = amp_ranges
-        .ranges
-        .iter()
-        .map(|r| {
-            if r[1].is_nan() {
-                f32::NEG_INFINITY
+            let edge = if d[a] > 0.0 {
+                (bi[a] + 1 < nb[a]).then(|| ((bi[a] + 1) * b) as f64)
             } else {
-                scene.intensity(r[1])
+                (bi[a] > 0).then(|| (bi[a] * b) as f64)
+            };
+            if let Some(edge) = edge {
+                exit = exit.min(((edge + 0.5) * self.vs[a] - eye[a]) / d[a]);
             }
-        })
-        .collect();
-    Ok(View {
-        level: k,
-        grid,
-        vs: sp.map(|s| s * scale),
-        step,
-        tables: corrected,
-        visible,
-        brick_max,
-    })
-}
-
-/// What the cut draws, for the stats: cells per volume read in all, those visible, and cells
-/// per level.
-pub(super) fn cut_counts(tracer: &Tracer, volumes: u64) -> (u64, u64, BTreeMap<usize, u64>) {
-    let (mut total, mut visible) = (0u64, 0u64);
-    for (view, b) in tracer.cut.cells() {
-        let v = &tracer.views[view];
-        let nb = v.grid.bricks();
-        total += 1;
-        visible += v.visible[(b[0] * nb[1] + b[1]) * nb[2] + b[2]] as u64;
+        }
+        exit
     }
-    let per_level = tracer
-        .cut
-        .cells
-        .iter()
-        .enumerate()
-        .map(|(i, &n)| (tracer.cut.kmin + i, n))
-        .filter(|&(_, n)| n > 0)
-        .collect();
-    (total * volumes, visible * volumes, per_level)
+
+    /// Continuous voxel coordinates (of this level) of a world point.
+    fn voxel_of(&self, w: V3) -> V3 {
+        [0, 1, 2].map(|a| w[a] / self.vs[a] - 0.5)
+    }
+
+    /// The unit gradient of the amplitude at u (central differences), or None where it is
+    /// flat or invalid.
+    fn normal(&self, r: &mut Reader, u: V3) -> Result<Option<V3>, RenderError> {
+        let mut g = [0.0; 3];
+        for a in 0..3 {
+            let (mut lo, mut hi) = (u, u);
+            lo[a] -= 1.0;
+            hi[a] += 1.0;
+            let (l, h) = (r.sample(lo)?, r.sample(hi)?);
+            if !(l.is_finite() && h.is_finite()) {
+                return Ok(None);
+            }
+            g[a] = (h - l) as f64 / (2.0 * self.vs[a]);
+        }
+        let len = dot(g, g).sqrt();
+        Ok((len > 0.0).then(|| g.map(|x| x / len)))
+    }
 }
 
-/// A frame; with `record`, no picture but the bricks every sample's corners lie in.
-fn frame_cpu(
-    scene: &Scene,
-    tables: &Tables,
-    opts: &RenderOptions,
-    record: bool,
-) -> Result<(Image, RenderStats, HashSet<[usize; 3]>), RenderError> {
-    let start = Instant::now();
-    let Prepared {
-        frame,
-        occlusion,
-        tracer,
-    } = prepare(scene, tables, opts, record)?;
-    let Frame {
-        eye,
-        forward,
-        right,
-        up,
-        tan,
-        aspect,
-        ..
-    } = frame;
-    let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
-    let levels = |volume, loaded| -> Vec<Level> {
-        tracer
-            .views
-            .iter()
-            .map(|v| Level {
-                volume,
-                grid: v.grid,
-                level: v.level,
-                scene,
-                loaded,
-            })
-            .collect()
-    };
-    let amp = levels(&scene.amplitude, &amp_loaded);
-    let occ = occlusion.map(|volume| levels(volume, &occ_loaded));
-    let taken = AtomicU64::new(0);
-    let skipped = AtomicU64::new(0);
+/// Everything a frame's rays share.
+pub(super) struct Tracer {
+    /// The cut's levels, from its finest up.
+    pub views: Vec<View>,
+    pub cut: Cut,
+    /// World distance by which a ray at a cell's face is nudged to find the cell it enters.
+    pub eps: f64,
+    /// The clip box in world units: [lo, hi) per axis.
+    pub clip: [[f64; 2]; 3],
+    pub planes: Vec<Plane>,
+    /// World size of a level-0 voxel, per axis (planes are in level-0 voxels).
+    pub spacing: V3,
+    pub intensity: (f32, f32),
+    pub mode: Mode,
+    pub shading: bool,
+    pub skip: bool,
+    pub colormap: crate::util::colormap::Colormap,
+    /// The light: a headlight, along −(view direction).
+    pub light: V3,
+}
 
-    // Each row: its RGB bytes and opacities, and the bricks it reached (recording).
-    type Row = Result<(Vec<u8>, Vec<f32>, HashSet<[usize; 3]>), RenderError>;
-    let rows: Vec<Row> = (0..opts.height)
-        .into_par_iter()
-        .map(|py| {
-            let mut rgb = vec![0u8; 3 * opts.width];
-            let mut alpha = vec![0f32; opts.width];
-            let mut ra: Vec<Reader> = amp.iter().map(Reader::new).collect();
-            let mut ro: Option<Vec<Reader>> =
-                occ.as_ref().map(|o| o.iter().map(Reader::new).collect());
-            let (mut t_taken, mut t_skipped) = (0u64, 0u64);
-            let mut reached = HashSet::new();
-            for px in 0..opts.width {
-                let sx = (2.0 * (px as f64 + 0.5) / opts.width as f64 - 1.0) * tan * aspect;
-                let sy = (1.0 - 2.0 * (py as f64 + 0.5) / opts.height as f64) * tan;
-                let d = norm([0, 1, 2].map(|a| forward[a] + sx * right[a] + sy * up[a]));
-                let ray = tracer.trace(
-                    &mut ra,
-                    ro.as_deref_mut(),
-                    eye,
-                    d,
-                    record.then_some(&mut reached),
-                )?;
-                for ch in 0..3 {
-                    rgb[3 * px + ch] =
-                        super::byte(ray.colour[ch] + (1.0 - ray.alpha) * opts.background[ch]);
+fn at(eye: V3, d: V3, t: f64) -> V3 {
+    [0, 1, 2].map(|a| eye[a] + t * d[a])
+}
+
+impl Tracer {
+    fn intensity(&self, v: f32) -> f32 {
+        ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
+    }
+
+    /// Traces one ray from `eye` along unit `d`, reading level `kmin + i` through `ra[i]` (and
+    /// `ro[i]` for the occlusion).
+    pub fn trace(
+        &self,
+        ra: &mut [Reader],
+        mut ro: Option<&mut [Reader]>,
+        eye: V3,
+        d: V3,
+        mut record: Option<&mut HashSet<[usize; 3]>>,
+    ) -> Result<Traced, RenderError> {
+        let mut out = Traced::default();
+        // The ray against the clip box.
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            let [lo, hi] = self.clip[a];
+            if d[a].abs() < 1e-12 {
+                if eye[a] < lo || eye[a] >= hi {
+                    return Ok(out);
                 }
-                alpha[px] = ray.alpha;
-                t_taken += ray.taken;
-                t_skipped += ray.skipped;
+                continue;
             }
-            taken.fetch_add(t_taken, Ordering::Relaxed);
-            skipped.fetch_add(t_skipped, Ordering::Relaxed);
-            Ok((rgb, alpha, reached))
-        })
-        .collect();
-    let mut image = Image {
-        width: opts.width,
-        height: opts.height,
-        rgb: Vec::with_capacity(3 * opts.width * opts.height),
-        alpha: Vec::with_capacity(opts.width * opts.height),
-    };
-    let mut reached = HashSet::new();
-    for row in rows {
-        let (rgb, alpha, r) = row?;
-        image.rgb.extend(rgb);
-        image.alpha.extend(alpha);
-        reached.extend(r);
+            let (ta, tb) = ((lo - eye[a]) / d[a], (hi - eye[a]) / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        if t1 <= t0 {
+            return Ok(out);
+        }
+        // The first cutting plane the ray meets inside the box ends it.
+        let plane = self
+            .planes
+            .iter()
+            .filter_map(|p| {
+                let w = (p.at + 0.5) * self.spacing[p.axis];
+                let t = (w - eye[p.axis]) / d[p.axis];
+                (d[p.axis].abs() > 1e-12 && t >= t0 && t < t1).then_some(t)
+            })
+            .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.min(t))));
+        let t_end = plane.unwrap_or(t1);
+        let mut best = f32::NEG_INFINITY;
+        // Cell by cell: [ta, tb) in one cell of the cut, sampled on its level's grid.
+        let mut ta = t0;
+        while ta < t_end {
+            let cell = self.cut.cell_at(at(eye, d, ta), d, self.eps);
+            let vi = cell.view;
+            let view = &self.views[vi];
+            // At least a nudge on, so that every cell moves the ray on (in the shader's f32 too).
+            let tb = cell.exit(eye, d).max(ta + nudge(self.eps, ta)).min(t_end);
+            // The first sample of this level's grid at or past t.
+            let first = |t: f64| ((t - t0) / view.step - 0.5).ceil().max(0.0) as u64;
+            let (mut k, end) = (first(ta), first(tb));
+            ta = tb;
+            while k < end {
+                let t = t0 + (k as f64 + 0.5) * view.step;
+                let u = view.voxel_of(at(eye, d, t));
+                let (bi, flat) = view.brick_of(u);
+                let skippable = match self.mode {
+                    Mode::Composite => !view.visible[flat],
+                    Mode::Mip => view.brick_max[flat] <= best,
+                };
+                if self.skip && skippable {
+                    // The first sample at or past the exit (rounding that leaves it inside
+                    // lands here again and moves on by one).
+                    let exit = view.exit(bi, eye, d);
+                    let next = if exit.is_finite() {
+                        first(exit).max(k + 1)
+                    } else {
+                        end
+                    }
+                    .min(end);
+                    out.skipped += next - k;
+                    k = next;
+                    continue;
+                }
+                out.taken += 1;
+                k += 1;
+                if let Some(r) = record.as_deref_mut() {
+                    // The bricks of the sample's eight corners; nothing composited.
+                    view.corner_bricks(u, r);
+                    continue;
+                }
+                let v = ra[vi].sample(u)?;
+                if !v.is_finite() {
+                    continue;
+                }
+                let i = self.intensity(v);
+                if self.mode == Mode::Mip {
+                    best = best.max(i);
+                    continue;
+                }
+                let o = match ro.as_deref_mut() {
+                    Some(r) => {
+                        let o = r[vi].sample(u)?;
+                        if !o.is_finite() {
+                            continue;
+                        }
+                        o.clamp(0.0, 1.0)
+                    }
+                    None => 0.0,
+                };
+                let mut c = view.tables.lookup(i, o);
+                if c[3] <= 0.0 {
+                    continue;
+                }
+                if self.shading {
+                    if let Some(n) = view.normal(&mut ra[vi], u)? {
+                        // Two-sided Phong with a headlight: ambient, diffuse, specular.
+                        let nl = dot(n, self.light).abs() as f32;
+                        let f = 0.3 + 0.7 * nl;
+                        let spec = 0.25 * nl.powi(24);
+                        for ch in c.iter_mut().take(3) {
+                            *ch = (*ch * f + spec).min(1.0);
+                        }
+                    }
+                }
+                let weight = (1.0 - out.alpha) * c[3];
+                for (o, c) in out.colour.iter_mut().zip(c) {
+                    *o += weight * c;
+                }
+                out.alpha += weight;
+                if out.alpha > 0.995 {
+                    return Ok(out);
+                }
+            }
+        }
+        if self.mode == Mode::Mip {
+            if best.is_finite() {
+                out.colour = self.colormap.rgb(best as f64).map(|c| c as f32);
+                out.alpha = 1.0;
+            }
+            return Ok(out);
+        }
+        // The cutting plane, opaque, coloured by its amplitude (at the level of its cell).
+        if let Some(t) = plane {
+            let p = at(eye, d, t);
+            let vi = self.cut.cell_at(p, d, self.eps).view;
+            let v = ra[vi].sample(self.views[vi].voxel_of(p))?;
+            if v.is_finite() {
+                let c = self.colormap.rgb(self.intensity(v) as f64);
+                let weight = 1.0 - out.alpha;
+                for (o, c) in out.colour.iter_mut().zip(c) {
+                    *o += weight * c as f32;
+                }
+                out.alpha = 1.0;
+            }
+        }
+        Ok(out)
     }
-    // Counted per volume read (amplitude, and occlusion when the TF classifies by it).
-    let (bricks_total, bricks_visible, cells_per_level) =
-        cut_counts(&tracer, 1 + occ.is_some() as u64);
-    let count = |m: Mutex<HashSet<_>>| m.into_inner().unwrap_or_else(|e| e.into_inner()).len();
-    let stats = RenderStats {
-        level: tracer.cut.kmin,
-        cells_per_level,
-        bricks_total,
-        bricks_visible,
-        bricks_loaded: (count(amp_loaded) + count(occ_loaded)) as u64,
-        bricks_uploaded: 0,
-        pool_slots: None,
-        samples_taken: taken.into_inner(),
-        samples_skipped: skipped.into_inner(),
-        frames: 1,
-        seconds: start.elapsed().as_secs_f64(),
-        device: format!("CPU ({} threads)", rayon::current_num_threads()),
-        occlusion_on_demand: None,
-    };
-    Ok((image, stats, reached))
 }

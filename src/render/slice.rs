@@ -13,7 +13,8 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use super::{byte, write_png, RenderError};
+use super::error::RenderError;
+use super::scene::{byte, write_png};
 use crate::store::names;
 use crate::util::colormap::Colormap;
 use bricks::Store;

@@ -23,7 +23,7 @@
 
 use serde_json::Value;
 
-use super::RenderError;
+use super::error::RenderError;
 use crate::util::colormap::Colormap;
 
 /// Entries per table axis.

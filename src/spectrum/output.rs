@@ -5,7 +5,8 @@ use std::path::Path;
 
 use bricks::durable::{write_whole, Durability};
 
-use super::{Spectrum, SpectrumError};
+use super::bins::Spectrum;
+use super::error::SpectrumError;
 
 /// Writes the counts as CSV, one row per bin (zeros included), occlusion bins outer: the
 /// amplitude, intensity and occlusion intervals of the bin, then its count. Written whole or not

@@ -11,12 +11,10 @@ use serde_json::Value;
 
 use bricks::{BrickGrid, BrickIndex, Store, Volume};
 
-use super::{
-    bin_of, intensity, open_volume, Spectrum, SpectrumError, SpectrumOptions, HISTOGRAM_BUDGET,
-    MAX_BINS,
-};
+use super::bins::{bin_of, intensity, Spectrum, SpectrumOptions, HISTOGRAM_BUDGET, MAX_BINS};
+use super::error::SpectrumError;
 use crate::store::names;
-use crate::store::region::VoxelRegion;
+use crate::store::region::{RegionSpec, VoxelRegion};
 use crate::util::per_thread::PerThread;
 
 /// A checked request: the volumes opened, the level and bricks chosen. [`Plan::run`] counts.
@@ -316,6 +314,36 @@ fn brick_bytes(grid: &BrickGrid, b: BrickIndex) -> u64 {
         .map(|(s, e)| (e - s) as u64)
         .product::<u64>()
         * 8
+}
+
+fn open_volume(store: &Store, name: &str) -> Result<Volume, SpectrumError> {
+    let valid = !name.is_empty() && !name.contains(['/', '\\']) && name != "." && name != "..";
+    if !valid || !store.exists(&format!("/{name}")) {
+        return Err(SpectrumError::NoVolume {
+            store: store.path().to_path_buf(),
+            name: name.into(),
+        });
+    }
+    Ok(store.volume(name)?)
+}
+
+/// A region in survey units as level-0 voxels of volume `name`, against the store's geometry.
+pub fn resolve_region(
+    store: &Store,
+    name: &str,
+    spec: &RegionSpec,
+) -> Result<VoxelRegion, SpectrumError> {
+    let volume = open_volume(store, name)?;
+    let geometry = store
+        .root_attributes()?
+        .get(names::GEOMETRY)
+        .cloned()
+        .unwrap_or(Value::Null);
+    spec.resolve(&geometry, volume.levels()[0].shape)
+        .map_err(|error| SpectrumError::Region {
+            store: store.path().to_path_buf(),
+            error,
+        })
 }
 
 #[cfg(test)]

@@ -10,9 +10,10 @@ use std::path::Path;
 
 use serde_json::Value;
 
+use super::bins::Spectrum;
+use super::error::SpectrumError;
 use super::font;
 use super::ticks::{format_count, format_g, format_tick, nice_ticks, with_separators};
-use super::{Spectrum, SpectrumError};
 use crate::store::names;
 use crate::util::colormap::viridis;
 use crate::util::png::write_rgb;

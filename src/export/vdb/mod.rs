@@ -8,7 +8,7 @@
 //! `AffineMap` transform, the topology and then every leaf's values ([`tree`], [`values`]).
 //! Index (i, j, k) is (inline, crossline, sample) of the exported level, absolute in that level
 //! so that exports of different regions line up; the transform puts each voxel where the survey
-//! is ([`super::Placement`]). Invalid voxels and missing traces are inactive; uniform leaves and
+//! is ([`super::placement::Placement`]). Invalid voxels and missing traces are inactive; uniform leaves and
 //! blocks become tiles. OpenVDB's own `io/` and `tree/` sources describe the layout.
 
 pub mod tree;
@@ -17,7 +17,10 @@ pub mod values;
 use rayon::prelude::*;
 use serde_json::Value;
 
-use super::{refused, ExportError, Layer, Placement, Staged};
+use super::error::{refused, ExportError};
+use super::layer::Layer;
+use super::placement::Placement;
+use super::staged::Staged;
 use crate::store::names;
 use crate::store::region::VoxelRegion;
 use tree::{leaf_origin, plan_block, Block, Census, Lower, Plan, N4};

@@ -18,8 +18,9 @@
 use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
+use super::divide::{divided, scaled};
 use super::mapping::{Mapping, Normalisation};
-use super::prepare::{is_linear, is_valid, visibility_of};
+use super::prepare::{is_linear, is_valid, round_fixed, visibility_of};
 use super::scratch;
 
 /// What the sweep needs besides the data.
@@ -447,28 +448,6 @@ fn pair_mut(buf: &mut [f64], len: usize, a: usize, b: usize) -> (&mut [f64], &[f
     }
 }
 
-/// O of a centre amplitude `a` from its box sum (fixed point) with a constant divisor:
-/// `f` = 2^-k / divisor, one multiplication; NaN where the centre is invalid.
-#[inline(always)]
-pub(super) fn scaled(sum: f64, f: f64, a: f32) -> f32 {
-    if is_valid(a) {
-        (sum * f) as f32
-    } else {
-        f32::NAN
-    }
-}
-
-/// O of a centre amplitude `a` from its box sum (fixed point, `inv` = 2^-k) and its own
-/// divisor `d` (valid weight); NaN where the centre is invalid or nothing valid is around it.
-#[inline(always)]
-pub(super) fn divided(sum: f64, inv: f64, a: f32, d: f64) -> f32 {
-    if is_valid(a) && d > 0.0 {
-        ((sum * inv) / d) as f32
-    } else {
-        f32::NAN
-    }
-}
-
 /// Output row (x, y) of a strip's view (rows are contiguous: the view splits only crosslines).
 #[inline(always)]
 fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [f32] {
@@ -529,11 +508,4 @@ fn add(o: &mut [f64], a: &[f64]) {
     for (o, a) in o.iter_mut().zip(a) {
         *o += a;
     }
-}
-
-/// Nearest integer of a value in [0, 2^52) (ties to even), without a libm call.
-#[inline]
-pub fn round_fixed(x: f64) -> f64 {
-    const BIG: f64 = 4503599627370496.0; // 2^52
-    (x + BIG) - BIG
 }

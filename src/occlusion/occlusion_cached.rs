@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use super::brute::Window;
+use super::prepare::Window;
 
 /// How the cached sweep accumulates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

@@ -1,0 +1,62 @@
+//! Errors of export, typed: the store, the region, SEG-Y writing, a refused request (naming the
+//! output or the store), or the file system (naming the file and what was being done).
+
+use std::path::{Path, PathBuf};
+
+use bricks::durable::StagedError;
+use bricks::BrickError;
+
+use crate::store::region::RegionError;
+
+/// Errors of export.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error(transparent)]
+    Store(#[from] BrickError),
+    #[error(transparent)]
+    Region(#[from] RegionError),
+    #[error(transparent)]
+    Segy(#[from] crate::segy::SegyError),
+    /// The request cannot be met (unknown array, missing level, an output that exists).
+    #[error("{path}: {problem}")]
+    Refused { path: PathBuf, problem: String },
+    #[error("{path}: {action}: {source}")]
+    Io {
+        path: PathBuf,
+        action: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl ExportError {
+    /// Whether the input (or the command) is at fault: exit code 2.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            ExportError::Store(BrickError::Io { .. }) | ExportError::Io { .. } => false,
+            ExportError::Segy(e) => e.is_bad_input(),
+            _ => true,
+        }
+    }
+
+    pub fn io(path: &Path, action: &'static str, source: std::io::Error) -> ExportError {
+        ExportError::Io {
+            path: path.to_path_buf(),
+            action,
+            source,
+        }
+    }
+}
+
+pub(crate) fn refused(path: &Path, problem: impl Into<String>) -> ExportError {
+    ExportError::Refused {
+        path: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+impl From<StagedError> for ExportError {
+    fn from(e: StagedError) -> ExportError {
+        ExportError::io(&e.path, e.action, e.source)
+    }
+}

@@ -1,0 +1,135 @@
+//! The parameters that define an occlusion volume — normalisation, visibility mapping, mask,
+//! boundary, kernel — and which kernel `auto` stands for, or why a kernel cannot compute a
+//! mask.
+
+use super::mapping::{Mapping, Normalisation};
+use super::mask::{self, Mask, MaskShape};
+use super::occlusion_cached::Accumulator;
+
+/// What lies outside the volume, and what divides.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoundaryMode {
+    /// Outside counts as 0 and the divisor is the full mask weight (the thesis, OpenVDB).
+    Zero,
+    /// The divisor is the weight of the valid voxels (VTK).
+    Normalized,
+}
+
+/// Which kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// The fastest exact kernel for the mask.
+    Auto,
+    Brute,
+    Cached(Accumulator),
+    /// Separable running sums (box) or convolutions (Gaussian, distance weights).
+    Separable,
+    /// Column prefix sums (ellipsoid, sphere).
+    Columns,
+}
+
+impl Algorithm {
+    /// The name recorded in attributes and reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Algorithm::Auto => "auto",
+            Algorithm::Brute => "brute",
+            Algorithm::Cached(_) => "cached",
+            Algorithm::Separable => "separable",
+            Algorithm::Columns => "columns",
+        }
+    }
+}
+
+/// Everything that defines an occlusion volume.
+#[derive(Clone, Debug)]
+pub struct Params {
+    pub norm: Normalisation,
+    pub mapping: Mapping,
+    pub mask: Mask,
+    pub boundary: BoundaryMode,
+    pub algorithm: Algorithm,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ParamsError {
+    #[error(
+        "--algorithm {algorithm} works with box masks without distance weights; use brute, or auto"
+    )]
+    CachedNeedsBox { algorithm: &'static str },
+    #[error("--algorithm {algorithm} does not compute a {mask} mask; use auto or brute")]
+    Unsupported {
+        algorithm: &'static str,
+        mask: &'static str,
+    },
+    #[error("radius {0} is larger than the largest supported ({max})", max = mask::MAX_RADIUS)]
+    Radius(usize),
+}
+
+impl Params {
+    /// The kernel `auto` stands for, or an error if the chosen one cannot do this mask.
+    pub fn resolved_algorithm(&self) -> Result<Algorithm, ParamsError> {
+        if let Some(&r) = self.mask.radii.iter().find(|&&r| r > mask::MAX_RADIUS) {
+            return Err(ParamsError::Radius(r));
+        }
+        let weighted = self.mapping.distance_sigma().is_some();
+        let mask_name = match self.mask.shape {
+            MaskShape::Box => "box",
+            MaskShape::Ellipsoid => "ellipsoid",
+            MaskShape::Gauss { .. } => "gauss",
+        };
+        let exact_box = self.mask.shape == MaskShape::Box && !weighted;
+        match self.algorithm {
+            Algorithm::Auto => Ok(match self.mask.shape {
+                MaskShape::Ellipsoid if !weighted => Algorithm::Columns,
+                MaskShape::Ellipsoid => Algorithm::Brute,
+                _ => Algorithm::Separable,
+            }),
+            Algorithm::Cached(_) if !exact_box => Err(ParamsError::CachedNeedsBox {
+                algorithm: "cached",
+            }),
+            Algorithm::Columns if self.mask.shape != MaskShape::Ellipsoid || weighted => {
+                Err(ParamsError::Unsupported {
+                    algorithm: "columns",
+                    mask: mask_name,
+                })
+            }
+            Algorithm::Separable if self.mask.shape == MaskShape::Ellipsoid => {
+                Err(ParamsError::Unsupported {
+                    algorithm: "separable",
+                    mask: mask_name,
+                })
+            }
+            a => Ok(a),
+        }
+    }
+
+    /// The mask with the distance weight of the mapping (the one place σ of `distance:` lives).
+    pub fn effective_mask(&self) -> Mask {
+        let mut m = self.mask;
+        m.distance_sigma = self.mapping.distance_sigma();
+        m
+    }
+
+    /// Whether `algorithm` (resolved) runs as the box plane sweep ([`sweep`]): separable, and
+    /// a box without distance weights.
+    pub fn is_box_sweep(&self, algorithm: Algorithm) -> bool {
+        algorithm == Algorithm::Separable && self.weights_1d().is_none()
+    }
+
+    /// The numerator's separable 1D passes (x, y, z), when the mask is separable.
+    pub(crate) fn weights_1d(&self) -> Option<[Vec<f64>; 3]> {
+        let sigma = match (self.mask.shape, self.mapping.distance_sigma()) {
+            (MaskShape::Gauss { sigma }, None) => sigma,
+            (MaskShape::Box, Some(s)) => s,
+            // A Gaussian mask with a distance weight: the product of two Gaussians.
+            (MaskShape::Gauss { sigma }, Some(s)) => {
+                1.0 / (1.0 / (sigma * sigma) + 1.0 / (s * s)).sqrt()
+            }
+            _ => return None,
+        };
+        Some([0, 1, 2].map(|a| self.mask.axis_weights(a, sigma)))
+    }
+}
