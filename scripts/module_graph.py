@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The module graph of the project's crates, and the rules the layout keeps.
 
-    scripts/module_graph.py            check the rules; exit 1 naming every break
-    scripts/module_graph.py --edges    print every file's dependencies as well
+    scripts/module_graph.py              check the rules; exit 1 naming every break
+    scripts/module_graph.py --edges      print every file's dependencies as well
+    scripts/module_graph.py --root DIR   check another tree of the same shape (the tests')
 
 A node is a source file (a module); an edge A -> B says A names an item of B: a `use`, a path
 such as `crate::x::y`, `super::z` or `child::f`, or a name imported from a module. Declaring a
@@ -283,6 +284,9 @@ def cycles(nodes, edges):
 
 
 def main():
+    global ROOT
+    if "--root" in sys.argv:
+        ROOT = os.path.abspath(sys.argv[sys.argv.index("--root") + 1])
     bricks = Crate("bricks", "bricks/src/lib.rs", {})
     lib = Crate("seisocc", "src/lib.rs", {"bricks": bricks})
     binary = Crate("seisocc-bin", "src/main.rs", {"bricks": bricks, "seisocc": lib})

@@ -8,19 +8,14 @@
 
 mod common;
 
-use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
-use common::{seisocc, seisocc_ok};
+use common::{os, seisocc, seisocc_ok};
 use serde_json::Value;
 
 use bricks::Store;
 
 const N: usize = 96;
-
-fn os(s: &str) -> &OsStr {
-    OsStr::new(s)
-}
 
 fn spheres(dir: &Path, brick: &str) -> PathBuf {
     let zarr = dir.join(format!("s{brick}.zarr"));

@@ -4,15 +4,9 @@
 
 mod common;
 
-use std::ffi::OsStr;
-
-use common::{seisocc, seisocc_ok};
+use common::{os, seisocc, seisocc_ok};
 
 use bricks::Store;
-
-fn os(s: &str) -> &OsStr {
-    OsStr::new(s)
-}
 
 fn write_f32(path: &std::path::Path, v: &[f32]) {
     std::fs::write(

@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 
 use bricks::Store;
 use common::{seisocc, seisocc_ok};
-use export_common::{dump, export, geometry, os, shape_of, survey};
+use export_common::{dump, dump_amplitude, export, geometry, os, survey};
 
 /// segyio's view of an export against its source.
 fn segy_compare(
@@ -83,16 +83,7 @@ fn segy_export_is_the_source_for_segyio_bit_for_bit() {
             "inline"
         };
         assert_eq!(summary["segy"]["sorting"], expect_sorting, "{name}");
-        let g = geometry(&zarr);
-        let shape = shape_of(&g);
-        let raw = dump(
-            &zarr,
-            "amplitude",
-            0,
-            [0; 3],
-            shape,
-            &dir.path().join(format!("{name}.f32")),
-        );
+        let (_, _, raw) = dump_amplitude(&zarr, dir.path(), &name);
         segy_compare(&python, &src, &ieee, endian, Some(&raw));
         let fmt = std::fs::read(&src).unwrap()[3224..3226].to_vec();
         let is_ibm = fmt == [0, 1] || fmt == [1, 0];

@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 
 use bricks::Store;
 use common::seisocc_ok;
-use export_common::{corners, dump, export, geometry, line_corners, os, shape_of, survey};
+use export_common::{corners, dump, dump_amplitude, export, geometry, line_corners, os, survey};
 
 #[test]
 fn openvdb_reads_every_grid_bit_for_bit_with_the_survey_transform() {
@@ -137,18 +137,9 @@ fn missing_traces_coarse_levels_and_regions_stay_sparse_and_placed() {
             os("-o"),
             zarr.as_os_str(),
         ]);
-        let g = geometry(&zarr);
-        let shape = shape_of(&g);
         let vdb = dir.path().join(format!("{name}.vdb"));
         export(&zarr, "vdb", &vdb, &[]);
-        let raw = dump(
-            &zarr,
-            "amplitude",
-            0,
-            [0; 3],
-            shape,
-            &dir.path().join(format!("{name}.f32")),
-        );
+        let (g, shape, raw) = dump_amplitude(&zarr, dir.path(), name);
         let corners = if by_lines {
             line_corners(&g, shape)
         } else {

@@ -17,14 +17,7 @@ use seisocc::occlusion::{
 };
 use seisocc::store::ranges::stored_range;
 
-fn seisocc(args: &[&str]) -> std::process::Output {
-    common::seisocc().args(args).output().unwrap()
-}
-
-fn ok(o: &std::process::Output) -> String {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+use common::{first_bit_difference, ok, run as seisocc};
 
 /// A synthetic survey with the traces of inlines 10..20 × crosslines 5..25 removed.
 fn survey_with_hole(dir: &Path, dims: [usize; 3]) -> PathBuf {
@@ -109,11 +102,7 @@ fn reference(store: &Path, job: &Job) -> Array3<f32> {
 
 fn assert_same_bits(a: &Array3<f32>, b: &Array3<f32>, what: &str) {
     assert_eq!(a.shape(), b.shape(), "{what}");
-    let bad = a
-        .iter()
-        .zip(b.iter())
-        .position(|(x, y)| x.to_bits() != y.to_bits());
-    if let Some(i) = bad {
+    if let Some(i) = first_bit_difference(a, b) {
         panic!(
             "{what}: voxel {i} differs: {} vs {}",
             a.iter().nth(i).unwrap(),
@@ -303,72 +292,24 @@ fn bad_input_exits_2_and_keeps_what_was_written() {
     let st = store.to_str().unwrap();
     ok(&seisocc(&["occlusion", st, "--radius", "2"]));
     let before = read(&store, "occlusion", 0);
-    for args in [
-        vec!["occlusion", st],
-        vec!["occlusion", st, "--radius", "2"],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--mapping",
-            "truncated:0.9,0.1",
-        ],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--mask",
-            "sphere",
-            "--algorithm",
-            "cached",
-        ],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--level",
-            "9",
-        ],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--region",
-            "5000:6000",
-        ],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--mapping",
-            "lut:/nonexistent.csv",
-        ],
-        vec![
-            "occlusion",
-            st,
-            "--radius",
-            "2",
-            "--name",
-            "x",
-            "--input",
-            "nothing",
-        ],
-    ] {
+    // Each bad request: the command's arguments after `occlusion STORE`; all but the first two
+    // also give `--radius 2 --name x`.
+    let bad: [&[&str]; 8] = [
+        &[],
+        &["--radius", "2"],
+        &["--mapping", "truncated:0.9,0.1"],
+        &["--mask", "sphere", "--algorithm", "cached"],
+        &["--level", "9"],
+        &["--region", "5000:6000"],
+        &["--mapping", "lut:/nonexistent.csv"],
+        &["--input", "nothing"],
+    ];
+    for (n, extra) in bad.into_iter().enumerate() {
+        let mut args = vec!["occlusion", st];
+        if n >= 2 {
+            args.extend(["--radius", "2", "--name", "x"]);
+        }
+        args.extend(extra);
         let o = seisocc(&args);
         assert_eq!(
             o.status.code(),

@@ -48,11 +48,7 @@ fn dump(python: &Path, dir: &Path, files: &[&Path]) -> Vec<(Value, Vec<f32>)> {
 
 fn assert_same_bits(what: &str, a: &[f32], b: &[f32]) {
     assert_eq!(a.len(), b.len(), "{what}: sample counts");
-    if let Some(i) = a
-        .iter()
-        .zip(b)
-        .position(|(x, y)| x.to_bits() != y.to_bits())
-    {
+    if let Some(i) = common::first_bit_difference(a, b) {
         panic!("{what}: sample {i}: {:e} vs {:e}", a[i], b[i]);
     }
 }

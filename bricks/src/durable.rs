@@ -6,25 +6,17 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use crate::error::{BrickError, Result};
+use crate::error::{BrickError, FileError, Result};
 
 pub fn sync_file(path: &Path) -> Result<()> {
     std::fs::File::open(path)
         .and_then(|f| f.sync_all())
-        .map_err(|e| BrickError::Io {
-            path: path.to_path_buf(),
-            action: "cannot sync",
-            source: e,
-        })
+        .map_err(|e| BrickError::Io(FileError::at(path, "cannot sync")(e)))
 }
 
 pub fn sync_tree(path: &Path) -> Result<()> {
     for entry in std::fs::read_dir(path)
-        .map_err(|e| BrickError::Io {
-            path: path.to_path_buf(),
-            action: "cannot list",
-            source: e,
-        })?
+        .map_err(|e| BrickError::Io(FileError::at(path, "cannot list")(e)))?
         .flatten()
     {
         let p = entry.path();
@@ -61,26 +53,6 @@ pub fn temp_path(path: &Path) -> PathBuf {
     PathBuf::from(temp)
 }
 
-/// A failure of a staged write: the file, what was being done, why.
-#[derive(Debug, thiserror::Error)]
-#[error("{}: {action}: {source}", path.display())]
-pub struct StagedError {
-    pub path: PathBuf,
-    pub action: &'static str,
-    #[source]
-    pub source: std::io::Error,
-}
-
-impl From<StagedError> for BrickError {
-    fn from(e: StagedError) -> BrickError {
-        BrickError::Io {
-            path: e.path,
-            action: e.action,
-            source: e.source,
-        }
-    }
-}
-
 /// Whether a committed file is synced to disk before its rename.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Durability {
@@ -102,7 +74,7 @@ pub struct StagedFile {
 
 impl StagedFile {
     /// Creates the temporary file for `path`, buffered by `capacity` bytes.
-    pub fn create(path: &Path, capacity: usize) -> Result<StagedFile, StagedError> {
+    pub fn create(path: &Path, capacity: usize) -> Result<StagedFile, FileError> {
         let temp = temp_path(path);
         let file = File::create(&temp).map_err(staged(&temp, "cannot create"))?;
         Ok(StagedFile {
@@ -123,28 +95,28 @@ impl StagedFile {
         &mut self.out
     }
 
-    pub fn write(&mut self, bytes: &[u8]) -> Result<(), StagedError> {
+    pub fn write(&mut self, bytes: &[u8]) -> Result<(), FileError> {
         self.out
             .write_all(bytes)
             .map_err(staged(&self.temp, "cannot write"))
     }
 
     /// The position the next byte goes to.
-    pub fn position(&mut self) -> Result<u64, StagedError> {
+    pub fn position(&mut self) -> Result<u64, FileError> {
         self.out
             .stream_position()
             .map_err(staged(&self.temp, "cannot seek"))
     }
 
     /// Overwrites bytes at `at` (before the current position), then returns to the end.
-    pub fn patch(&mut self, at: u64, bytes: &[u8]) -> Result<(), StagedError> {
+    pub fn patch(&mut self, at: u64, bytes: &[u8]) -> Result<(), FileError> {
         let end = self.position()?;
         self.seek(at)?;
         self.write(bytes)?;
         self.seek(end)
     }
 
-    fn seek(&mut self, to: u64) -> Result<(), StagedError> {
+    fn seek(&mut self, to: u64) -> Result<(), FileError> {
         self.out
             .seek(SeekFrom::Start(to))
             .map(|_| ())
@@ -152,7 +124,7 @@ impl StagedFile {
     }
 
     /// Writes `bytes` at `at` (anywhere), without moving the sequential position.
-    pub fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), StagedError> {
+    pub fn write_at(&mut self, at: u64, bytes: &[u8]) -> Result<(), FileError> {
         use std::os::unix::fs::FileExt;
         self.out
             .flush()
@@ -164,7 +136,7 @@ impl StagedFile {
     }
 
     /// Flushes, syncs (as `durability` says) and renames into place; returns the file's size.
-    pub fn commit(mut self, durability: Durability) -> Result<u64, StagedError> {
+    pub fn commit(mut self, durability: Durability) -> Result<u64, FileError> {
         self.out
             .flush()
             .map_err(staged(&self.temp, "cannot write"))?;
@@ -193,20 +165,15 @@ pub fn write_whole(
     path: &Path,
     durability: Durability,
     body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<u64, StagedError> {
+) -> Result<u64, FileError> {
     let mut file = StagedFile::create(path, 1 << 16)?;
     let temp = file.temp.clone();
     body(file.writer()).map_err(staged(&temp, "cannot write"))?;
     file.commit(durability)
 }
 
-fn staged(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> StagedError {
-    let path = path.to_path_buf();
-    move |source| StagedError {
-        path,
-        action,
-        source,
-    }
+fn staged(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> FileError {
+    FileError::at(path, action)
 }
 
 #[cfg(test)]

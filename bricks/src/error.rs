@@ -1,17 +1,35 @@
-//! The typed errors of the brick store.
+//! The typed errors of the brick store, and the file error every crate of the project uses.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// A file could not be opened, read, written, synced or renamed: which file, what was being
+/// done, and the system's reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {action}: {source}", path.display())]
+pub struct FileError {
+    pub path: PathBuf,
+    pub action: &'static str,
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl FileError {
+    /// What `map_err` takes to name `path` and `action` in an I/O error.
+    pub fn at(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> FileError {
+        let path = path.to_path_buf();
+        move |source| FileError {
+            path,
+            action,
+            source,
+        }
+    }
+}
 
 /// Errors of reading and writing brick stores.
 #[derive(Debug, thiserror::Error)]
 pub enum BrickError {
-    #[error("{path}: {action}: {source}")]
-    Io {
-        path: PathBuf,
-        action: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] FileError),
     /// The store's metadata or layout is not what this crate writes.
     #[error("{path}: {problem}")]
     Format { path: PathBuf, problem: String },

@@ -42,7 +42,7 @@ pub mod writer;
 
 pub use cache::{BrickCache, CacheStats, CachedSource};
 pub use codec::{BrickCodec, DEFAULT_ZSTD_LEVEL, ZSTD_LEVELS};
-pub use error::{BrickError, Result};
+pub use error::{BrickError, FileError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
 pub use lod::{halve, halve_brick, halve_brick_known, BrickStats};

@@ -29,7 +29,7 @@ use zarrs::group::{Group, GroupBuilder};
 
 use crate::codec::{brick_bytes_codecs, brick_codec_of, nz, BrickCodec, CHUNK_KEY_SEPARATOR};
 use crate::durable::{sync_file, sync_tree, tree_bytes};
-use crate::error::{BrickError, Result};
+use crate::error::{BrickError, FileError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{valid_brick_size, BrickGrid};
 use crate::quantise::Encoding;
@@ -83,11 +83,7 @@ impl Store {
                 path.display()
             )));
         }
-        std::fs::create_dir_all(path).map_err(|e| BrickError::Io {
-            path: path.to_path_buf(),
-            action: "cannot create",
-            source: e,
-        })?;
+        std::fs::create_dir_all(path).map_err(FileError::at(path, "cannot create"))?;
         let store = Store::at(path)?;
         let mut attrs = attributes;
         attrs.insert(
@@ -311,11 +307,9 @@ impl Store {
             )));
         }
         let dir = self.path.join(name);
-        std::fs::remove_dir_all(&dir).map_err(|e| BrickError::Io {
-            path: dir,
-            action: "cannot remove",
-            source: e,
-        })
+        std::fs::remove_dir_all(&dir)
+            .map_err(FileError::at(&dir, "cannot remove"))
+            .map_err(BrickError::from)
     }
 
     /// Opens volume `name`.

@@ -8,7 +8,7 @@ use serde_json::{Map, Value};
 use zarrs::array::{Array, ArrayShardedReadableExtCache, CodecChain};
 
 use crate::codec::BrickCodec;
-use crate::error::{BrickError, Result};
+use crate::error::{BrickError, FileError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{BrickGrid, BrickIndex};
 use crate::quantise::Encoding;
@@ -81,9 +81,7 @@ impl Volume {
 }
 
 pub(crate) fn queued_write_failed(path: &Path, e: zarrs::storage::StorageError) -> BrickError {
-    BrickError::Io {
-        path: path.to_path_buf(),
-        action: "write the store",
-        source: std::io::Error::other(e.to_string()),
-    }
+    BrickError::Io(FileError::at(path, "write the store")(
+        std::io::Error::other(e.to_string()),
+    ))
 }

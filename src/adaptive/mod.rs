@@ -54,7 +54,7 @@ impl AdaptiveError {
     /// Whether the request is at fault (exit code 2), not the machine.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            AdaptiveError::Store(e) => !matches!(e, BrickError::Io { .. }),
+            AdaptiveError::Store(e) => !matches!(e, BrickError::Io(_)),
             AdaptiveError::Request(_) => true,
             AdaptiveError::Write { .. } => false,
         }

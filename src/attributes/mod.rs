@@ -34,7 +34,7 @@ impl AttributeError {
     pub fn is_bad_input(&self) -> bool {
         match self {
             AttributeError::Refused { .. } => true,
-            AttributeError::Store(e) => !matches!(e, BrickError::Io { .. }),
+            AttributeError::Store(e) => !matches!(e, BrickError::Io(_)),
         }
     }
 }

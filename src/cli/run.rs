@@ -62,7 +62,7 @@ pub fn exit_code(e: &anyhow::Error) -> ExitCode {
             || c.downcast_ref::<SpectrumError>()
                 .is_some_and(SpectrumError::is_bad_input)
             || c.downcast_ref::<BrickError>()
-                .is_some_and(|b| !matches!(b, BrickError::Io { .. }))
+                .is_some_and(|b| !matches!(b, BrickError::Io(_)))
     });
     ExitCode::from(if bad_input { 2 } else { 1 })
 }

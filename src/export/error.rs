@@ -3,8 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use bricks::durable::StagedError;
-use bricks::BrickError;
+use bricks::{BrickError, FileError};
 
 use crate::store::region::RegionError;
 
@@ -20,31 +19,22 @@ pub enum ExportError {
     /// The request cannot be met (unknown array, missing level, an output that exists).
     #[error("{path}: {problem}")]
     Refused { path: PathBuf, problem: String },
-    #[error("{path}: {action}: {source}")]
-    Io {
-        path: PathBuf,
-        action: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] FileError),
 }
 
 impl ExportError {
     /// Whether the input (or the command) is at fault: exit code 2.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            ExportError::Store(BrickError::Io { .. }) | ExportError::Io { .. } => false,
+            ExportError::Store(BrickError::Io(_)) | ExportError::Io(_) => false,
             ExportError::Segy(e) => e.is_bad_input(),
             _ => true,
         }
     }
 
     pub fn io(path: &Path, action: &'static str, source: std::io::Error) -> ExportError {
-        ExportError::Io {
-            path: path.to_path_buf(),
-            action,
-            source,
-        }
+        ExportError::Io(FileError::at(path, action)(source))
     }
 }
 
@@ -52,11 +42,5 @@ pub(crate) fn refused(path: &Path, problem: impl Into<String>) -> ExportError {
     ExportError::Refused {
         path: path.to_path_buf(),
         problem: problem.into(),
-    }
-}
-
-impl From<StagedError> for ExportError {
-    fn from(e: StagedError) -> ExportError {
-        ExportError::io(&e.path, e.action, e.source)
     }
 }

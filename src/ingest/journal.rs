@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use bricks::durable::{write_whole, Durability};
-use bricks::{BrickError, QuantisationError};
+use bricks::{BrickError, FileError, QuantisationError};
 
 /// How far an ingest got.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -23,14 +23,6 @@ pub struct Journal {
     pub quantisation: Option<QuantisationError>,
     /// The source file and options the ingest was started with.
     pub source: Value,
-}
-
-fn io<'a>(path: &'a Path, action: &'static str) -> impl FnOnce(std::io::Error) -> BrickError + 'a {
-    move |source| BrickError::Io {
-        path: path.to_path_buf(),
-        action,
-        source,
-    }
 }
 
 impl Journal {
@@ -48,8 +40,8 @@ impl Journal {
 
     pub fn load(store: &Path) -> Result<Journal, BrickError> {
         let path = Journal::path(store);
-        let text =
-            std::fs::read_to_string(&path).map_err(io(&path, "cannot read the ingest journal"))?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(FileError::at(&path, "cannot read the ingest journal"))?;
         serde_json::from_str(&text).map_err(|e| BrickError::Format {
             path: path.clone(),
             problem: format!("unreadable ingest journal: {e}"),

@@ -96,7 +96,7 @@ impl IngestError {
     pub fn is_bad_input(&self) -> bool {
         match self {
             IngestError::Segy(e) => e.is_bad_input(),
-            IngestError::Store(BrickError::Io { .. }) => false,
+            IngestError::Store(BrickError::Io(_)) => false,
             _ => true,
         }
     }

@@ -14,7 +14,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, ShardWrite, Store, VolumeSpec,
+    halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, FileError, ShardWrite, Store,
+    VolumeSpec,
 };
 
 use crate::store::levels::{
@@ -98,20 +99,15 @@ pub enum ImportError {
     Store(#[from] BrickError),
     #[error("{path}: {problem}")]
     Refused { path: PathBuf, problem: String },
-    #[error("{path}: {action}: {source}")]
-    Io {
-        path: PathBuf,
-        action: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] FileError),
 }
 
 impl ImportError {
     pub fn is_bad_input(&self) -> bool {
         !matches!(
             self,
-            ImportError::Io { .. } | ImportError::Store(BrickError::Io { .. })
+            ImportError::Io(_) | ImportError::Store(BrickError::Io(_))
         )
     }
 }
@@ -142,11 +138,8 @@ fn sidecar(raw: &Path) -> Result<Option<Value>, ImportError> {
     if !p.exists() {
         return Ok(None);
     }
-    let text = std::fs::read(&p).map_err(|e| ImportError::Io {
-        path: p.clone(),
-        action: "cannot read",
-        source: e,
-    })?;
+    let text =
+        std::fs::read(&p).map_err(|e| ImportError::Io(FileError::at(&p, "cannot read")(e)))?;
     serde_json::from_slice(&text)
         .map(Some)
         .map_err(|e| refused(&p, format!("not a JSON sidecar: {e}")))
@@ -189,18 +182,11 @@ pub fn import_raw(
         .iter()
         .try_fold(dtype.size() as u64, |a, &d| a.checked_mul(d as u64))
         .ok_or_else(|| refused(path, "--dims overflow"))?;
-    let file = std::fs::File::open(path).map_err(|e| ImportError::Io {
-        path: path.clone(),
-        action: "cannot open",
-        source: e,
-    })?;
+    let file = std::fs::File::open(path)
+        .map_err(|e| ImportError::Io(FileError::at(&path, "cannot open")(e)))?;
     let len = file
         .metadata()
-        .map_err(|e| ImportError::Io {
-            path: path.clone(),
-            action: "cannot stat",
-            source: e,
-        })?
+        .map_err(|e| ImportError::Io(FileError::at(&path, "cannot stat")(e)))?
         .len();
     if len != want {
         return Err(refused(
@@ -237,11 +223,8 @@ pub fn import_raw(
     }
     // SAFETY: the file is only read, and a RAW file changed under us gives wrong values, not
     // unsafety in this process beyond what mmap of a shared file always implies.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| ImportError::Io {
-        path: path.clone(),
-        action: "cannot map",
-        source: e,
-    })?;
+    let map = unsafe { memmap2::Mmap::map(&file) }
+        .map_err(|e| ImportError::Io(FileError::at(&path, "cannot map")(e)))?;
     let shape = [0, 1, 2].map(|a| sub[a][1] - sub[a][0]);
     let grid = BrickGrid::new(shape, job.brick);
 

@@ -100,7 +100,7 @@ impl OcclusionError {
     /// Whether the user's input is at fault (exit code 2).
     pub fn is_bad_input(&self) -> bool {
         match self {
-            OcclusionError::Store(BrickError::Io { .. }) => false,
+            OcclusionError::Store(BrickError::Io(_)) => false,
             OcclusionError::Gpu(g) => g.is_bad_input(),
             _ => true,
         }

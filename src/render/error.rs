@@ -43,7 +43,7 @@ impl RenderError {
     /// Whether the request is at fault (exit code 2), not the machine.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            RenderError::Store(e) => !matches!(e, BrickError::Io { .. }),
+            RenderError::Store(e) => !matches!(e, BrickError::Io(_)),
             RenderError::Write { .. } => false,
             RenderError::Gpu(e) => e.is_bad_input(),
             _ => true,

@@ -5,17 +5,14 @@
 
 use std::path::PathBuf;
 
+use bricks::FileError;
+
 /// Errors of reading, inspecting and writing SEG-Y files.
 #[derive(Debug, thiserror::Error)]
 pub enum SegyError {
     /// The file could not be opened, mapped, read or written.
-    #[error("{path}: {action}: {source}")]
-    Io {
-        path: PathBuf,
-        action: &'static str,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] FileError),
 
     /// The content is not valid SEG-Y (or not what the options allow).
     #[error("{path}: byte {offset}: {field}: {problem}")]
@@ -62,11 +59,11 @@ impl SegyError {
         action: &'static str,
         source: std::io::Error,
     ) -> Self {
-        SegyError::Io {
+        SegyError::Io(FileError {
             path: path.into(),
             action,
             source,
-        }
+        })
     }
 }
 
@@ -74,9 +71,7 @@ impl SegyError {
     /// Whether the error is the input's fault (exit code 2), not the system's (exit code 1).
     pub fn is_bad_input(&self) -> bool {
         match self {
-            SegyError::Io { action, .. } => {
-                matches!(*action, "cannot open" | "cannot stat" | "cannot read")
-            }
+            SegyError::Io(e) => matches!(e.action, "cannot open" | "cannot stat" | "cannot read"),
             _ => true,
         }
     }

@@ -11,7 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use bricks::durable::{Durability, StagedError, StagedFile};
+use bricks::durable::{Durability, StagedFile};
 
 use super::binary::{byte, BINARY_HEADER_SIZE};
 use super::error::{Result, SegyError};
@@ -185,12 +185,6 @@ impl SegyWriter {
     pub fn finish(self) -> Result<u64> {
         self.out.commit(Durability::Synced)?;
         Ok(self.traces)
-    }
-}
-
-impl From<StagedError> for SegyError {
-    fn from(e: StagedError) -> SegyError {
-        SegyError::io(e.path, e.action, e.source)
     }
 }
 

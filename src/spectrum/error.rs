@@ -57,8 +57,8 @@ pub enum SpectrumError {
     Store(#[from] BrickError),
 }
 
-impl From<bricks::durable::StagedError> for SpectrumError {
-    fn from(e: bricks::durable::StagedError) -> SpectrumError {
+impl From<bricks::FileError> for SpectrumError {
+    fn from(e: bricks::FileError) -> SpectrumError {
         SpectrumError::Write {
             path: e.path,
             action: e.action,
@@ -72,7 +72,7 @@ impl SpectrumError {
     pub fn is_bad_input(&self) -> bool {
         match self {
             SpectrumError::Write { .. } => false,
-            SpectrumError::Store(e) => !matches!(e, BrickError::Io { .. }),
+            SpectrumError::Store(e) => !matches!(e, BrickError::Io(_)),
             _ => true,
         }
     }

@@ -2,10 +2,11 @@
 
 use std::path::Path;
 
-use bricks::durable::{write_whole, Durability, StagedError};
+use bricks::durable::{write_whole, Durability};
+use bricks::FileError;
 
 /// Writes 8-bit RGB pixels (`width × height × 3` bytes, rows from the top) as a PNG file.
-pub fn write_rgb(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<(), StagedError> {
+pub fn write_rgb(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<(), FileError> {
     write_whole(path, Durability::Synced, |w| {
         let mut enc = png::Encoder::new(w, width as u32, height as u32);
         enc.set_color(png::ColorType::Rgb);

@@ -2,7 +2,6 @@
 
 #![allow(dead_code)]
 
-use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
@@ -12,9 +11,7 @@ use seisocc::export::Layer;
 
 use crate::common::seisocc_ok;
 
-pub fn os(s: &str) -> &OsStr {
-    OsStr::new(s)
-}
+pub use crate::common::os;
 
 /// A synthetic survey ingested into `dir/NAME.zarr`.
 pub fn survey(dir: &Path, name: &str, kind: &str, dims: &str, format: &str) -> (PathBuf, PathBuf) {
@@ -49,6 +46,16 @@ pub fn dump(
     let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(out, bytes).unwrap();
     out.to_path_buf()
+}
+
+/// The whole amplitude at level 0 dumped to `dir/NAME.f32`: the store's geometry, the shape,
+/// and the file.
+pub fn dump_amplitude(zarr: &Path, dir: &Path, name: &str) -> (Value, [usize; 3], PathBuf) {
+    let g = geometry(zarr);
+    let shape = shape_of(&g);
+    let file = dir.join(format!("{name}.f32"));
+    let raw = dump(zarr, "amplitude", 0, [0; 3], shape, &file);
+    (g, shape, raw)
 }
 
 pub fn geometry(store: &Path) -> Value {

@@ -108,6 +108,32 @@ pub fn seisocc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_seisocc"))
 }
 
+/// An argument (for argument lists that mix strings and paths).
+pub fn os(s: &str) -> &std::ffi::OsStr {
+    std::ffi::OsStr::new(s)
+}
+
+/// Runs the seisocc binary with string arguments, whatever its exit.
+pub fn run(args: &[&str]) -> std::process::Output {
+    seisocc().args(args).output().expect("run seisocc")
+}
+
+/// The output's stdout; panics with its stderr unless the run succeeded.
+pub fn ok(o: &std::process::Output) -> String {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The first index at which two sample sequences differ in their bits (NaNs compared as bits).
+pub fn first_bit_difference<'a>(
+    a: impl IntoIterator<Item = &'a f32>,
+    b: impl IntoIterator<Item = &'a f32>,
+) -> Option<usize> {
+    a.into_iter()
+        .zip(b)
+        .position(|(x, y)| x.to_bits() != y.to_bits())
+}
+
 /// `/usr/bin/python3` when it imports Debian's pyopenvdb (the real OpenVDB library); `None`
 /// (after saying the test is skipped) where it does not, a panic under SEISOCC_REQUIRE_ORACLES.
 pub fn openvdb_python(test: &str) -> Option<PathBuf> {

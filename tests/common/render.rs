@@ -3,15 +3,12 @@
 
 #![allow(dead_code)]
 
-use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
 use crate::common::{seisocc, seisocc_ok};
 use serde_json::Value;
 
-pub fn os(s: &str) -> &OsStr {
-    OsStr::new(s)
-}
+pub use crate::common::os;
 
 /// A 128³ volume of zeros with one bright 32³ blob (value 1) filling 2×2×2 of its 16³ bricks,
 /// as a store: 512 bricks, 8 holding the blob. Visible under the TF below: those 8 and their
