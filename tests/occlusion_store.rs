@@ -11,7 +11,7 @@ use ndarray::{s, Array3};
 use serde_json::Value;
 
 use bricks::{BrickCodec, Store};
-use seisocc::occlusion::volume::{mask_at_level, run, Job};
+use seisocc::occlusion::{mask_at_level, run, Job};
 use seisocc::occlusion::{
     occlusion_of, Algorithm, BoundaryMode, Mapping, Mask, MaskShape, Normalisation, Params,
 };
@@ -79,7 +79,7 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
         boundary,
         algorithm: Algorithm::Auto,
         memory,
-        device: seisocc::occlusion::volume::Device::Cpu,
+        device: seisocc::occlusion::Device::Cpu,
         vram: None,
         codec: BrickCodec::default(),
         overwrite: true,

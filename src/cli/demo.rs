@@ -18,7 +18,7 @@ use seisocc::export::vdb::Compression;
 use seisocc::export::{ExportJob, ExportPlan, Format};
 use seisocc::gpu::{AdapterChoice, GpuContext};
 use seisocc::ingest::{ingest, IngestOptions};
-use seisocc::occlusion::volume::{run as occlusion, Device, Job};
+use seisocc::occlusion::{run as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::render::slice::{slice_png, SliceAt};
 use seisocc::render::{
@@ -250,9 +250,14 @@ fn gpu_view(
     // if that is more.
     let grid = scene.amplitude.levels()[0];
     let bricks = grid.brick_count();
-    let slots = (2 * bricks / 8).max(seisocc::render::gpu::MIN_SLOTS);
-    let vram =
-        seisocc::render::gpu::vram_for(slots, grid.brick, opts.width * opts.height, bricks, 2);
+    let slots = (2 * bricks / 8).max(seisocc::render::gpu_frame::MIN_SLOTS);
+    let vram = seisocc::render::gpu_frame::vram_for(
+        slots,
+        grid.brick,
+        opts.width * opts.height,
+        bricks,
+        2,
+    );
     let (image, stats) = gpu.render(scene, tables, opts, Some(vram))?;
     let png = args.dir.join("channel_2d_gpu.png");
     write_png(&png, image.width, image.height, &image.rgb)?;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
-use seisocc::occlusion::volume::{run as compute, Device, Job};
+use seisocc::occlusion::{run as compute, Device, Job};
 use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::store::region::RegionSpec;
 

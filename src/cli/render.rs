@@ -6,8 +6,8 @@ use anyhow::Result;
 use clap::Args;
 
 use seisocc::gpu::{AdapterChoice, GpuContext, VramBudget};
-use seisocc::occlusion::volume::{Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::occlusion::{Device, Job};
 use seisocc::render::ondemand::OnDemand;
 use seisocc::render::slice::{index_of, slice_png, SliceAt};
 use seisocc::render::{

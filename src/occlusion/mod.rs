@@ -14,8 +14,9 @@
 //! - [`divide`]: the divisor and the final division;
 //! - [`pipeline`]: the one place that calls them in that order, per unit of work;
 //! - [`gpu`]: the box kernels on the GPU, the same integers as their twins;
-//! - [`volume`]: the store driver (`seisocc occlusion STORE.zarr`), tile by tile with halos;
-//!   [`scratch`]: reused buffers.
+//! - [`job`]: a job on a store, its errors, report and recorded parameters; [`volume`]: the
+//!   store driver (`seisocc occlusion STORE.zarr`), tile by tile with halos; [`scratch`]:
+//!   reused buffers.
 //!
 //! Invalid voxels (missing traces, NaN, ±Inf, and outside the volume) never enter a sum; an
 //! invalid centre gives NaN. `zero` divides by the full mask weight, `normalized` by the weight
@@ -27,6 +28,7 @@ pub mod brute;
 pub mod divide;
 pub mod ellipsoid;
 pub mod gpu;
+pub mod job;
 pub mod mapping;
 pub mod mask;
 pub mod occlusion_box;
@@ -38,10 +40,11 @@ pub mod scratch;
 pub mod separable;
 pub mod volume;
 
+pub use job::{mask_at_level, record, resolve, Device, Job, OcclusionError, Summary};
 pub use mapping::{Mapping, MappingError, Normalisation};
 pub use mask::{Mask, MaskShape};
 pub use occlusion_cached::Accumulator;
 pub use params::{Algorithm, BoundaryMode, Params, ParamsError};
 pub use pipeline::{occlusion_into, occlusion_of, occlusion_tile, occlusion_tile_in, TileReport};
 pub use prepare::Tile;
-pub use volume::{mask_at_level, record, resolve, run, Device, Job, OcclusionError, Summary};
+pub use volume::run;

@@ -15,6 +15,7 @@ pub mod camera;
 pub mod cpu;
 pub mod error;
 pub mod gpu;
+pub mod gpu_frame;
 pub mod lod;
 pub mod ondemand;
 pub mod options;

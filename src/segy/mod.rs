@@ -17,6 +17,7 @@ pub mod error;
 pub mod format;
 pub mod geometry;
 pub mod header;
+pub mod ibm;
 pub mod reader;
 pub mod report;
 pub mod text;
