@@ -1,6 +1,6 @@
 //! The codec chain of a volume's bricks, from memory to stored bytes: the `bytes` step (an
 //! element's fill value and little-endian bytes, [`ShardElement`]), the optional byte shuffle
-//! (`numcodecs.shuffle`, [`crate::shuffle`]), zstd ([`BrickCodec`], [`compress`]) and crc32c; the
+//! (`numcodecs.shuffle`, [`crate::shuffle`]), zstd ([`BrickCodec`], `compress`) and crc32c; the
 //! same chain as zarrs codecs for its metadata and decoding, and read back from an array's
 //! metadata. Chunk keys use the `.` separator.
 
@@ -30,8 +30,8 @@ macro_rules! shard_element {
             fn all_fill(values: &[$t]) -> bool {
                 let (bits, fill) = ($bits, $bits(Self::FILL));
                 // Branch-free within a block of 64 (so that it vectorises), stopping at the first
-                // block that is not all fill: a brick with data usually stops at its first block
-                // (a whole pass over every brick was 0.8% of an ingest).
+                // block that is not all fill: a brick with data usually stops at its first block,
+                // so that most bricks are not scanned whole.
                 values
                     .chunks(64)
                     .all(|block| block.iter().fold(true, |acc, &v| acc & (bits(v) == fill)))

@@ -11,8 +11,8 @@
 //! Shards can also be written later, by a writer thread, from a page-aligned buffer handed over
 //! whole ([`UnsyncedFilesystem::write_later`]): with `O_DIRECT` where the file system takes it,
 //! so that the bytes go from that buffer to the disk without the kernel copying them into the
-//! page cache (measured: that copy, in `write`, was 12–15% of an ingest's time), and without the
-//! encoding thread waiting for the disk. The store stays consistent for its users: a read, a
+//! page cache (a copy, in `write`, of every byte an ingest stores), and without the encoding
+//! thread waiting for the disk. The store stays consistent for its users: a read, a
 //! listing, an erase or a plain write of a key still queued first waits for the queue, and
 //! [`UnsyncedFilesystem::after_writes`] runs a job (ingest's journal) only once every write
 //! queued before it is done.

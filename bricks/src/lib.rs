@@ -3,7 +3,7 @@
 //! The format, from the outside in:
 //! - [`store`]: the Zarr v3 hierarchy (zarrs): groups, attributes, the store's state, the
 //!   level arrays' metadata; [`plain`]: plain arrays beside the volumes (statistics, masks);
-//! - [`volume`]: one volume's levels; [`write`]: its write path (columns into shards);
+//! - [`volume`]: one volume's levels; [`write`](mod@write): its write path (columns into shards);
 //!   [`read`]: its verified reads (crc32c, decode, dequantise);
 //! - [`codec`]: the bricks' codec chain (bytes, shuffle, zstd, crc32c) and chunk keys;
 //!   [`shard`]: encoding a column's shard; [`shuffle`]: the byte shuffle; [`planes`]: zstd

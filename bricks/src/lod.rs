@@ -79,8 +79,8 @@ pub fn halve_brick_known(
     );
     let mut sum = vec![0f64; h];
     let mut count = vec![0u32; h];
-    // Output traces in (i, j) order, taken row by row rather than sliced one by one (slicing
-    // was 2% of an ingest).
+    // Output traces in (i, j) order, taken row by row rather than sliced one by one (a slice
+    // per trace costs more than walking the rows).
     let mut rows = out.rows_mut().into_iter();
     for i in 0..hx {
         for j in 0..hy {

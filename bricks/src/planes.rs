@@ -1,19 +1,18 @@
 //! One zstd frame for a brick's shuffled bytes ([`crate::shuffle`]) in which the planes that are
 //! noise are stored as zstd raw blocks, without passing through the compressor.
 //!
-//! Why: a shuffled f32 brick is four planes, and on seismic amplitudes the three low ones
-//! (mantissa bytes) are noise that zstd can only store as they are; at the fast levels it still
-//! counts every one of their bytes' histogram, runs its match finder over them and copies them
-//! twice, which was about a fifth of its time on a brick (measured on the bench survey's 64³
-//! bricks, level −200: 71 against 92 ms for 207 bricks, the same bytes out but for the raw
-//! blocks' 3-byte headers). Here a sample of each plane's bytes decides whether it is noise,
-//! and the frame is written by hand: its header, the noise planes before the first plane that
-//! is not as raw blocks, then the blocks zstd makes of the planes from the first to the last
-//! that are not noise (one frame of its own, whose header is dropped), then the noise planes
-//! after them as raw blocks. This is a standard frame (RFC 8878): raw blocks change no decoder
-//! state (no repeat offsets, no entropy tables), and the compressed blocks only refer to bytes
-//! of their own run, so any zstd decoder reads it (the tests decode it with zstd's own; the
-//! store's oracle test reads it with zarr-python).
+//! Why: a shuffled f32 brick is four planes, and on seismic amplitudes the three low ones (mantissa
+//! bytes) are noise that zstd can only store as they are; at the fast levels it still counts every
+//! one of their bytes' histogram, runs its match finder over them and copies them twice, a good
+//! part of its time on a brick, only to store them as raw blocks would (but for those blocks'
+//! 3-byte headers). Here a sample of each plane's bytes decides whether it is noise, and the frame
+//! is written by hand: its header, the noise planes before the first plane that is not as raw
+//! blocks, then the blocks zstd makes of the planes from the first to the last that are not noise
+//! (one frame of its own, whose header is dropped), then the noise planes after them as raw blocks.
+//! This is a standard frame (RFC 8878): raw blocks change no decoder state (no repeat offsets, no
+//! entropy tables), and the compressed blocks only refer to bytes of their own run, so any zstd
+//! decoder reads it (the tests decode it with zstd's own; the store's oracle test reads it with
+//! zarr-python).
 //!
 //! Only at zstd's fast (negative) levels, where matches are rare by design and a plane's bytes
 //! decide what it compresses to; at the other levels zstd sees every plane, as it would also
@@ -95,12 +94,12 @@ pub fn compress_planes(
     Ok(at)
 }
 
-/// Whether a plane's bytes look like noise, from a sample of them: the plug-in entropy
-/// estimate with the Miller–Madow correction for its bias (a sample of 4096 uniform bytes reads
-/// 8.00 ± 0.01 bits). The sample is 64 runs of 64 bytes (a cache line each, so that sampling
-/// costs a few microseconds), starting at the points of a Weyl sequence over the plane (steps
-/// of the golden ratio times its length): runs at even strides would all start at one depth of
-/// a brick's traces, and miss, say, traces that end in fill.
+/// Whether a plane's bytes look like noise, from a sample of them: the plug-in entropy estimate
+/// with the Miller–Madow correction for its bias (a sample of 4096 uniform bytes reads 8.00 ± 0.01
+/// bits). The sample is 64 runs of 64 bytes (a cache line each, so that sampling costs little
+/// beside compressing the plane), starting at the points of a Weyl sequence over the plane (steps
+/// of the golden ratio times its length): runs at even strides would all start at one depth of a
+/// brick's traces, and miss, say, traces that end in fill.
 fn is_noise(plane: &[u8]) -> bool {
     let len = plane.len();
     let mut counts = [0u32; 256];

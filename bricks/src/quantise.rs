@@ -2,7 +2,7 @@
 //! the quantiser and its inverse, and the error quantisation makes against the f32 values
 //! ([`QuantisationError`]).
 //!
-//! [`quantise_brick`] is the store's one pass over a quantised brick: it stores each value's
+//! `quantise_brick` is the store's one pass over a quantised brick: it stores each value's
 //! code, gives back the value the code reads back as, and folds the difference into the error,
 //! so that an ingest neither round-trips its voxels in a pass of their own nor quantises twice.
 
@@ -116,8 +116,9 @@ impl Encoding {
 fn quantise(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
     let nan = v.is_nan();
     let x = ((v as f64 - offset) / scale).clamp(-limit, limit);
-    // Rounding half away from zero, as f64::round, without its libm call (measured: a quarter
-    // of a quantised ingest's time): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast truncates.
+    // Rounding half away from zero, as f64::round, without its libm call (a call per value,
+    // which keeps the loop from vectorising): |x| ≤ 32767 keeps x ± 0.5 exact, and the cast
+    // truncates.
     let x = if nan { 0.0 } else { x + 0.5f64.copysign(x) };
     // SAFETY: |x| ≤ limit + 0.5 < 2^31, and x is not NaN.
     let q = unsafe { x.to_int_unchecked::<i32>() };
@@ -282,7 +283,7 @@ fn lanes<T: Quantised>(
 mod tests {
     use super::*;
 
-    /// The quantiser as it was written first, with f64::round.
+    /// The reference quantiser, with f64::round.
     fn by_round(v: f32, scale: f64, offset: f64, limit: f64) -> i32 {
         ((v as f64 - offset) / scale).round().clamp(-limit, limit) as i32
     }

@@ -5,19 +5,19 @@
 //! order with its own `crc32c`, at the end; an inner chunk wholly the fill value is not stored and
 //! has the entry (u64::MAX, u64::MAX); a shard with no stored chunk is not written).
 //!
-//! Why: ingest writes every byte of a survey once, and zarrs' encoder made three copies of each
-//! brick on the way (the subset it extracts, the bytes it encodes, the shard it assembles), built a
-//! zstd context per brick, and allocated each shard afresh. Here each thread keeps one zstd context
-//! and its buffers, a brick is compressed straight from the caller's memory into the shard
-//! (callers hold their columns brick after brick, so no brick is gathered), and the shard is
-//! written from the thread's buffer.
+//! Why: ingest writes every byte of a survey once, and zarrs' encoder makes three copies of each
+//! brick on the way (the subset it extracts, the bytes it encodes, the shard it assembles),
+//! builds a zstd context per brick, and allocates each shard afresh. Here each thread keeps one
+//! zstd context and its buffers, a brick is compressed straight from the caller's memory into
+//! the shard (callers hold their columns brick after brick, so no brick is gathered), and the
+//! shard is written from the thread's buffer.
 //!
 //! zstd always Huffman-codes literals here, at its negative ("fast") levels too, where it would
 //! otherwise store them raw: on shuffled floats the sign-and-exponent plane is where a brick
 //! compresses, by its bytes' entropy rather than by matches, so a fast level with Huffman-coded
-//! literals keeps level 1's compression, or all but 2-3% of it, at 2.5 to 3.5 times its speed
-//! (see [`crate::shuffle`] for the figures). Readers still decode through zarrs, and zarr-python reads
-//! the result (the store's oracle test), which is what keeps this honest.
+//! literals keeps nearly all of level 1's compression at several times its speed (see
+//! [`crate::shuffle`]). Readers still decode through zarrs, and zarr-python reads the result
+//! (the store's oracle test), which is what keeps this honest.
 
 use std::cell::RefCell;
 

@@ -4,11 +4,10 @@
 //!
 //! Why: a float's sign-and-exponent byte varies little from sample to sample while its low
 //! mantissa bytes are noise. Interleaved, zstd Huffman-codes a mix of the two and finds almost
-//! nothing; shuffled, the exponent plane compresses to about a third and the noise planes are
-//! stored as they are at almost no cost. Measured on the bench survey's 64³ bricks (f32):
-//! zstd 1 gives 0.927 of the bytes at about 600 MB/s, shuffled zstd −200 (literals Huffman-coded,
-//! as the shard encoder sets zstd) 0.837 at about 1.4 GB/s; on the real shot gathers of segyio's
-//! `viking_small.segy` 0.875 at 310 MB/s against 0.731 at about 1 GB/s.
+//! nothing; shuffled, the exponent plane compresses well and the noise planes are stored as they
+//! are at almost no cost, so that a fast zstd level on shuffled bytes (literals Huffman-coded,
+//! as the shard encoder sets zstd) stores bricks smaller than zstd 1 on interleaved ones, and
+//! faster.
 //!
 //! Only encoding is here: reading goes through zarrs' own `numcodecs.shuffle` decoder, which is
 //! also what the tests check this against.

@@ -26,8 +26,9 @@ pub struct Volume {
     pub(crate) caches: Vec<ArrayShardedReadableExtCache>,
     pub(crate) encoding: Encoding,
     pub(crate) attributes: Map<String, Value>,
-    /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes ourselves:
-    /// zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks it.
+    /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes
+    /// ourselves: zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks
+    /// it.
     pub(crate) brick_codecs: CodecChain,
 }
 

@@ -81,8 +81,7 @@ impl Volume {
         // The canonical NaN for every invalid voxel: the fill value is compared bit for bit.
         let canonical = |v: f32| if v.is_nan() { f32::NAN } else { v };
         // A column in standard layout (the pyramid's) is read as a slice: an ndarray view and
-        // its iterator for each segment cost more than the copy (measured: this gather was
-        // 2.6% of a 1 GB ingest's time).
+        // its iterator for each segment cost more than the copy.
         let all = data.as_slice();
         self.write_converted(
             &SCRATCH_F32,
@@ -259,8 +258,8 @@ impl Volume {
     /// `how`: with [`ShardWrite::Behind`] the shard is handed to the store's writer thread
     /// rather than written before this returns, so that the caller goes on while the disk
     /// writes (up to three shards wait in memory): reads of the store wait for it,
-    /// [`Volume::flush`] waits for it and reports its error, and so do [`Store::mark_complete`]
-    /// and [`Store::sync_volume`]. With [`ShardWrite::Direct`] the caller writes it (`O_DIRECT`
+    /// [`Volume::flush`] waits for it and reports its error, and so do
+    /// [`crate::store::Store::mark_complete`] and [`crate::store::Store::sync_volume`]. With [`ShardWrite::Direct`] the caller writes it (`O_DIRECT`
     /// where the file system takes it) and nothing waits, for callers whose memory budget is
     /// tight.
     pub fn write_shard(

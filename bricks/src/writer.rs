@@ -1,6 +1,6 @@
 //! The store's writer thread: one thread, shared by every store, that runs queued jobs in order
 //! (the file system's shard writes from page-aligned buffers, and the jobs queued behind them).
-//! Each store counts what it has queued ([`Queue`]), so that its users can wait for it and hear of
+//! Each store counts what it has queued (`Queue`), so that its users can wait for it and hear of
 //! its errors.
 
 use std::collections::HashMap;

@@ -10,9 +10,9 @@
 //! 3. For every candidate mapping M ([`candidates`]: linear, truncated to the interval, and the
 //!    seismic-ramp families of the thesis's Fig. 6.4, varying the intersection point c1…c8 and
 //!    the upper point s1…s7), the temporary spectrum gives each sample the occlusion
-//!    Σ_b h[b]·M(centre of b) / Σ_b h[b]: a weighted combination of its histogram, not a new
+//!    Σ_b h\[b\]·M(centre of b) / Σ_b h\[b\]: a weighted combination of its histogram, not a new
 //!    sweep over the volume.
-//! 4. k-means ([`kmeans`], deterministic) clusters each spectrum (along its occlusion axis,
+//! 4. k-means ([`kmeans`](mod@kmeans), deterministic) clusters each spectrum (along its occlusion axis,
 //!    intensity weighted by `intensity_weight`, default 0); a mapping is rated by the variance
 //!    of its cluster centres' occlusion, and the best one wins.
 
@@ -82,8 +82,8 @@ pub struct SelectOptions {
     /// The weight of intensity beside occlusion in k-means (the interval stretched to [0, 1]
     /// times this). Default 0: clusters along the spectrum's occlusion axis alone, because
     /// within an interval the intensity spread is mostly noise, which k-means splits before it
-    /// isolates a small structure (measured on the spheres survey: at 0.1 a seismic ramp that
-    /// does not separate the spheres wins; at 0 and 0.05, linear, which does).
+    /// isolates a small structure: a weight large enough to matter lets a mapping that does not
+    /// separate the structures win.
     pub intensity_weight: f64,
     /// Bytes of decoded bricks kept.
     #[serde(skip)]

@@ -1,10 +1,10 @@
 //! Complex-trace attributes of one trace (thesis §2.3.3, formulas 2.3–2.6): the analytic signal
-//! z = x + iH[x] by the FFT (the discrete Hilbert transform as scipy.signal.hilbert computes it:
+//! z = x + iH\[x\] by the FFT (the discrete Hilbert transform as scipy.signal.hilbert computes it:
 //! an N-point FFT, positive frequencies doubled, negative ones zeroed), then
 //! - envelope a = |z|;
 //! - instantaneous phase φ = arg z, radians in (−π, π];
 //! - instantaneous frequency f = (1/2π) dφ/dt in Hz, from the analytic signal itself:
-//!   (arg(z[n+1]·conj z[n]) + arg(z[n]·conj z[n−1])) / (2·2π·dt) in the interior (one-sided
+//!   (arg(z\[n+1\]·conj z\[n\]) + arg(z\[n\]·conj z\[n−1\])) / (2·2π·dt) in the interior (one-sided
 //!   at the ends): the central difference of the unwrapped phase, each step's phase change
 //!   taken in (−π, π] as unwrapping does, without unwrapping the whole trace (numpy's
 //!   `gradient(unwrap(angle(z)))`, up to the Nyquist frequency);

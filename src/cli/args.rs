@@ -95,8 +95,7 @@ impl SegyReadArgs {
 pub struct CodecArgs {
     /// zstd level of the bricks: negative levels are zstd's fast ones (literals stay
     /// Huffman-coded); 1 to 22 search harder for repeats, which shuffled seismic floats have few
-    /// of: level 1 compresses at a third to a half of the default's speed for bricks 0-3%
-    /// smaller.
+    /// of, so they compress much more slowly than the default for bricks barely smaller.
     #[arg(long, default_value_t = bricks::DEFAULT_ZSTD_LEVEL, allow_negative_numbers = true,
           value_parser = clap::value_parser!(i32).range(*bricks::ZSTD_LEVELS.start() as i64..=*bricks::ZSTD_LEVELS.end() as i64))]
     pub zstd_level: i32,

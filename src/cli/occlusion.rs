@@ -91,7 +91,7 @@ pub struct OcclusionArgs {
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub device: DeviceArg,
     /// With a GPU: the bytes its buffers may hold at once, over every tile in flight (tiles
-    /// are split to fit; default 2 GiB, or less where the adapter's storage binding limit is
+    /// are split to fit; default 1 GiB, or less where the adapter's storage binding limit is
     /// small: three bindings, 384 MiB on lavapipe).
     #[arg(long, value_parser = parse_size)]
     pub vram: Option<u64>,

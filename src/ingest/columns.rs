@@ -32,13 +32,13 @@ thread_local! {
 /// whose buffer is refilled when its length fits (a fresh column-sized allocation costs page
 /// faults and zeroing every time); a fresh one is on huge pages ([`crate::util::huge_pages`]: each
 /// trace is written into every brick of the column, a megabyte apart, so with 4 KiB pages
-/// nearly every segment missed the TLB).
+/// nearly every segment would miss the TLB).
 ///
 /// Each inline's traces are read a run of consecutive traces at a time
 /// ([`SegyFile::read_traces`]: one positioned read into a buffer that stays in cache, nothing
 /// mapped), and each trace is decoded straight into its rows of the column's bricks: the column
-/// is then written brick by brick without gathering its bricks (measured: the gather was 8% of
-/// an ingest's time, a strided read of a column far larger than the cache).
+/// is then written brick by brick without gathering its bricks, which would be a strided read of
+/// a column far larger than the cache.
 pub fn read_column(
     file: &SegyFile,
     geometry: &Geometry,

@@ -1,5 +1,5 @@
-//! The ingest journal: how far an unfinished ingest got, written atomically whenever the done prefix
-//! grows (temporary file, rename), and removed when the store is complete.
+//! The ingest journal: how far an unfinished ingest got, written atomically whenever the done
+//! prefix grows (temporary file, rename), and removed when the store is complete.
 //!
 //! It is not fsynced: a rename is atomic for a killed process, which is the failure resume is
 //! for, and an fsync per save would flush every dirty shard with it (ext4's ordered mode). After

@@ -6,8 +6,9 @@
 //! counts and half taken brick by brick as it is encoded, and its half fed to the LOD pyramid,
 //! whose coarse columns are encoded by the worker that completes them; the store's writer thread
 //! writes both. A journal records how many columns are done without a gap; the completion
-//! marker is written last, after every file is synced. `--resume` reopens an unfinished store, rebuilds statistics, histogram and pending
-//! coarse columns from what is stored, and continues, giving the values of an uninterrupted run.
+//! marker is written last, after every file is synced. `--resume` reopens an unfinished store,
+//! rebuilds statistics, histogram and pending coarse columns from what is stored, and continues,
+//! giving the values of an uninterrupted run.
 //!
 //! Quantised stores (i16, i8) span the survey's range, found by a first pass over the samples;
 //! every value stored, at every level, is what reads back (`Encoding::round_trip`), so that the
@@ -107,11 +108,9 @@ pub fn ingest(
     // workers, each holding one column at a time, is what the budget allows, at most one per
     // thread.
     //
-    // Shards a worker writes itself, with no queue behind it, leave about four per column
-    // (measured on 1 GB at --memory 256MiB: peak RSS 193 MB with two such workers, against
-    // 248 MB for two and 137 MB for one with the queue). When the budget allows more workers
-    // that way than with the queue, they write their own shards: a tight budget buys a second
-    // core's work with the disk's time on the worker's.
+    // Shards a worker writes itself, with no queue behind it, leave about four per column. When
+    // the budget allows more workers that way than with the queue, they write their own shards:
+    // a tight budget buys a second core's work with the disk's time on the worker's.
     let threads = rayon::current_num_threads();
     let workers_for = |per_column: u64| {
         ((options.memory / (per_column * column_bytes).max(1)) as usize).clamp(1, threads)

@@ -1,5 +1,6 @@
-//! Resume bookkeeping for ingest's LOD pyramid (the pyramid itself is [`crate::store::levels`]): which
-//! coarse columns are complete, or partly done, given how many level-0 columns are stored.
+//! Resume bookkeeping for ingest's LOD pyramid (the pyramid itself is
+//! [`crate::store::levels`]): which coarse columns are complete, or partly done, given how many
+//! level-0 columns are stored.
 
 use std::collections::HashMap;
 

@@ -3,17 +3,17 @@
 //! the radius, with amplitudes mapped and results divided on the fly, so that no field of the
 //! tile's size is ever written.
 //!
-//! Per input plane p: the running sum X over the last 2rx + 1 planes of the fixed-point
-//! visibility gains plane p and loses plane p − 2rx − 1, both mapped from their amplitudes as
-//! they are read (mapping a plane twice costs less than keeping 2rx + 2 planes of sums, which
-//! outgrow the caches for wide masks: measured 1.4× faster at r = 32, the same at r = 2). Once X
-//! spans 2rx + 1 planes, its rows are summed along the crosslines (vectorised along the
-//! samples) and then along the samples (four rows at a time, so the running sums' dependency
-//! chains overlap), and divided into one output plane. All sums are integers below 2^53,
-//! equal to every other exact kernel's whatever their order, and independent of bricking; with
-//! a constant divisor the final step is a multiplication by its reciprocal (at most an f64 ulp
-//! from the others' division, invisible in the f32 result but at rounding ties). Work splits
-//! into crossline strips (each with its own halo rows) when a tile runs alone.
+//! Per input plane p: the running sum X over the last 2rx + 1 planes of the fixed-point visibility
+//! gains plane p and loses plane p − 2rx − 1, both mapped from their amplitudes as they are read
+//! (mapping a plane twice costs less than keeping 2rx + 2 planes of sums, which outgrow the caches
+//! for wide masks; for narrow masks the two cost about the same). Once X spans 2rx + 1 planes, its
+//! rows are summed along the crosslines (vectorised along the samples) and then along the samples
+//! (four rows at a time, so the running sums' dependency chains overlap), and divided into one
+//! output plane. All sums are integers below 2^53, equal to every other exact kernel's whatever
+//! their order, and independent of bricking; with a constant divisor the final step is a
+//! multiplication by its reciprocal (at most an f64 ulp from the others' division, invisible in the
+//! f32 result but at rounding ties). Work splits into crossline strips (each with its own halo
+//! rows) when a tile runs alone.
 
 use ndarray::{Array3, ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
@@ -235,8 +235,8 @@ fn strip_impl(
             if enter.is_none() && leave.is_none() {
                 continue;
             }
-            // Rows ahead are fetched: a row is a short run of pages, where the hardware
-            // prefetcher starts again (measured: 5–10% at 512³).
+            // Rows ahead are fetched: a row is a short run of pages, and the hardware
+            // prefetcher starts afresh at each one.
             prefetch(data.row(p, y0 + q + PREFETCH_ROWS));
             if let Some(o) = old {
                 prefetch(data.row(o, y0 + q + PREFETCH_ROWS));

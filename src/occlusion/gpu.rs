@@ -276,8 +276,8 @@ impl GpuOcclusion {
     }
 }
 
-/// [`super::pipeline::occlusion_into`] for box masks on the GPU (the kernel [`Kernel::of`] picks): the
-/// same contract and the same bits.
+/// [`super::pipeline::occlusion_into`] for box masks on the GPU (the kernel [`Kernel::of`]
+/// picks): the same contract and the same bits.
 pub fn occlusion_into_gpu(
     gpu: &GpuOcclusion,
     tile: &Tile,

@@ -1,4 +1,4 @@
-//! Intensity normalisation and visibility mappings: amplitude → S ∈ [0,1] → M(S) ∈ [0,1].
+//! Intensity normalisation and visibility mappings: amplitude → S ∈ \[0,1\] → M(S) ∈ \[0,1\].
 //!
 //! Both run in f64 (an f32 range such as ±3e38 overflows in f32 arithmetic). The mappings are
 //! those of Correa & Ma (Fig. 1.5 of the thesis) plus the thesis's seismic ramps (§6.2.1),

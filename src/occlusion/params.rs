@@ -113,8 +113,8 @@ impl Params {
         m
     }
 
-    /// Whether `algorithm` (resolved) runs as the box plane sweep ([`sweep`]): separable, and
-    /// a box without distance weights.
+    /// Whether `algorithm` (resolved) runs as the box plane sweep (`box_sweep.rs`): separable,
+    /// and a box without distance weights.
     pub fn is_box_sweep(&self, algorithm: Algorithm) -> bool {
         algorithm == Algorithm::Separable && self.weights_1d().is_none()
     }

@@ -1,9 +1,9 @@
 //! Reusable f64 buffers for the kernels' fields.
 //!
 //! A tile's fields are tens to hundreds of MB; allocating them afresh for every tile costs a
-//! page fault and a page clear per 4 KiB (measured: 40% of a 256³ box run), so each thread
-//! keeps the buffers it used last and hands them out again. Contents are stale: every user
-//! writes each element before reading it, or asks for [`zeroed`].
+//! page fault and a page clear per 4 KiB, a large share of a box run, so each thread keeps the
+//! buffers it used last and hands them out again. Contents are stale: every user writes each
+//! element before reading it, or asks for [`zeroed`].
 
 use std::cell::RefCell;
 
@@ -59,8 +59,8 @@ pub fn give(v: Vec<f64>) {
 }
 
 /// A zeroed output volume whose pages the kernel backs with transparent huge pages where it
-/// can: an output is written once, in full, and at 4 KiB per fault its first touch costs
-/// about a fifth of a box run (measured at 512³); numpy asks for the same on its arrays.
+/// can: an output is written once, in full, and at 4 KiB per fault its first touch is a sizeable
+/// share of a box run; numpy asks for the same on its arrays.
 pub fn output_zeros(shape: [usize; 3]) -> ndarray::Array3<f32> {
     let v = vec![0.0f32; shape.iter().product()];
     crate::util::huge_pages::advise(v.as_ptr(), v.len());

@@ -4,10 +4,10 @@
 //! memory budget allows, since a larger tile reads relatively less halo), cut along the samples
 //! into slabs of whole bricks. Each slab is read with a halo of the mask's radii through the
 //! brick cache (`bricks::window`), clipped to the volume (outside it the kernel sees a virtual
-//! invalid halo, never stored), computed by the pipeline's `occlusion_into` straight into the tile's
-//! output columns; finished columns are
-//! written to `NAME/K` with their brick statistics, fed to the histogram, and halved into the
-//! coarser levels (`crate::store::levels`). Tiles run in parallel, a batch at a time, in Morton order.
+//! invalid halo, never stored), computed by the pipeline's `occlusion_into` straight into the
+//! tile's output columns; finished columns are written to `NAME/K` with their brick statistics,
+//! fed to the histogram, and halved into the coarser levels (`crate::store::levels`). Tiles run
+//! in parallel, a batch at a time, in Morton order.
 //!
 //! The exact kernels make the result independent of the tile and slab sizes (tests check it),
 //! so the bricking is only a matter of memory and speed. A `--region` computes only the

@@ -10,7 +10,7 @@
 //!
 //! A cell's box is in world units at level-0 voxel faces; rays sample it on its level's grid
 //! and read its level's voxels (trilinear corners may lie in that level's neighbouring bricks).
-//! The cut is looked up through a map over the bricks of its finest level ([`Cut::cell_at`]);
+//! The cut is looked up through a map over the bricks of its finest level (`Cut::cell_at`);
 //! the shader's `cell_at` is its GPU twin.
 
 use bricks::BrickGrid;

@@ -1,4 +1,4 @@
-//! Looking at a survey: slices of stored volumes through a colour map ([`slice`]), and the
+//! Looking at a survey: slices of stored volumes through a colour map ([`slice`](mod@slice)), and the
 //! raycaster over the brick store (CPU [`cpu`], GPU [`gpu`]), classifying with a transfer
 //! function ([`tf`]) over amplitude, or over (amplitude, occlusion) with selection polygons,
 //! skipping bricks the TF makes transparent (their min/max answered by a summed-area table),

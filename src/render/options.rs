@@ -1,5 +1,5 @@
-//! What a render is asked for ([`RenderOptions`], its [`Camera`]), what it gives ([`Image`]) and what it cost
-//! ([`RenderStats`], the `--stats` JSON).
+//! What a render is asked for ([`RenderOptions`], its [`Camera`]), what it gives ([`Image`])
+//! and what it cost ([`RenderStats`], the `--stats` JSON).
 
 use std::collections::BTreeMap;
 

@@ -1,8 +1,7 @@
 //! The GPU brick pool's bookkeeping on the host, with no device in it: a fixed number of
 //! slots (what `--vram` holds), the page table the shader reads (per volume and brick of every
 //! level the frame's LOD cut draws: a slot, [`MISSING`] or [`EMPTY`]), and least-recently-used
-//! replacement by the
-//! pass in which the shader last read each resident brick.
+//! replacement by the pass in which the shader last read each resident brick.
 //!
 //! [`Pool::place`] finds slots for the bricks the rays asked for: free slots first, then the
 //! slot read longest ago, never one read in the pass that asked (the waiting rays may need it

@@ -1,6 +1,6 @@
-//! Where the rays' samples come from: a level's bricks as a frame reads them ([`Level`],
+//! Where the rays' samples come from: a level's bricks as a frame reads them (`Level`,
 //! decoded on first use through the scene's LRU cache, each recorded as loaded), and a row's
-//! readers ([`Reader`]) that keep the bricks they last used and take trilinear samples with
+//! readers (`Reader`) that keep the bricks they last used and take trilinear samples with
 //! the corner rules the shader repeats.
 
 use std::collections::HashSet;

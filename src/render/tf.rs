@@ -16,10 +16,11 @@
 //! `colormap`: `seismic` (blue–white–red), `greys`, `viridis` (default `seismic`). `opacity`:
 //! points (x, α) with increasing x, α per level-0 voxel of travel, interpolated linearly,
 //! constant beyond the ends (default: 0.3 at both extremes falling to 0 over 0.3..0.7, so
-//! strong reflections of either polarity show). `polygons`: with any, the TF classifies by occlusion: a sample takes the
-//! colour and opacity of the last polygon containing (intensity, occlusion) — later polygons
-//! are drawn over earlier ones — and elsewhere is transparent; the 1D part then only colours
-//! nothing. Without polygons, colour and opacity come from intensity alone.
+//! strong reflections of either polarity show). `polygons`: with any, the TF classifies by
+//! occlusion: a sample takes the colour and opacity of the last polygon containing (intensity,
+//! occlusion) — later polygons are drawn over earlier ones — and elsewhere is transparent; the
+//! 1D opacity is then unused, and the colour map colours only MIP and cutting planes. Without
+//! polygons, colour and opacity come from intensity alone.
 
 use serde_json::Value;
 

@@ -213,8 +213,8 @@ impl SampleFormat {
 
     /// Decodes as [`SampleFormat::decode`] does and, in the same pass, makes NaN and infinite
     /// samples the canonical NaN (what a brick store holds for an invalid voxel). One pass
-    /// rather than a second over what was just written: measured, that second pass's loads
-    /// stalled on the column buffer's lines still being fetched for the first one's stores.
+    /// rather than a second over what was just written: a second pass's loads would stall on
+    /// the column buffer's lines still being fetched for the first one's stores.
     pub fn decode_valid(self, endian: Endian, src: &[u8], dst: &mut [f32]) {
         self.decode_as::<true>(endian, src, dst)
     }
@@ -222,8 +222,7 @@ impl SampleFormat {
     /// Decodes `samples` samples from `src` as [`SampleFormat::decode_valid`] does, in segments
     /// of `segment` samples: segment k goes to `dst[k * stride..][..segment]`, the canonical NaN
     /// after the last sample in the last one (a trace into the rows of a column's bricks: one
-    /// call for the trace rather than one per brick; measured on the bench's 1 GB ingest, the
-    /// decode's share 8.8% → 8.5%).
+    /// call for the trace rather than one per brick).
     pub fn decode_valid_segments(
         self,
         endian: Endian,

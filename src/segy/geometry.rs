@@ -147,7 +147,8 @@ pub struct SampleAxis {
     pub start: f64,
 }
 
-/// World coordinates of (inline, crossline): `origin + (il - il0)·per_inline + (xl - xl0)·per_crossline`.
+/// World coordinates of (inline, crossline):
+/// `origin + (il - il0)·per_inline + (xl - xl0)·per_crossline`.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Affine {
     pub inline0: i32,

@@ -6,7 +6,7 @@
 //! or a clear error on the files it does not (rev 2 extended headers, variable-count extended
 //! textual headers, formats 4, 7 and 15).
 //!
-//! - [`format`]: sample formats and byte order.
+//! - [`format`](mod@format): sample formats and byte order.
 //! - [`text`], [`binary`], [`header`]: the textual, binary and trace headers.
 //! - [`reader`]: opening a file, its trace layout, parallel trace access.
 //! - [`geometry`]: the inline × crossline grid and the world affine.

@@ -471,9 +471,9 @@ impl SegyFile {
     /// `buf` by a positioned read where the file is on disk (nothing is mapped, so nothing stays
     /// resident or needs handing back), borrowed where it is in memory.
     ///
-    /// Ingest reads a column's traces this way, a run of consecutive traces at a time (measured
-    /// on 1 GB: faulting the mapped pages in and handing them back cost 8% of its time; the
-    /// copy costs less, into a buffer that stays in cache for the decode).
+    /// Ingest reads a column's traces this way, a run of consecutive traces at a time: faulting
+    /// mapped pages in and handing them back costs more than the copy, into a buffer that stays
+    /// in cache for the decode.
     pub fn read_traces<'a>(&'a self, traces: Range<u64>, buf: &'a mut Vec<u8>) -> Result<&'a [u8]> {
         if traces.end > self.layout.traces {
             self.check_trace(traces.end - 1)?;
@@ -604,15 +604,11 @@ impl SegyFile {
     /// `HEADER_WINDOW_BYTES`, reads its headers from there and unmaps it: the pages it faulted
     /// in go with it, so what stays resident is a window per thread. Otherwise (or where a
     /// window cannot be mapped) each header is a positioned read of its 240 bytes
-    /// ([`SegyFile::header_copy`]). Measured on the bench's 1 GB survey (160,000 headers): one
-    /// thread took 40 ms through 32 MiB windows against 120-140 ms by positioned reads, a
-    /// system call each; in an ingest, on two threads, 31-45 ms with 16 MiB windows (4 MiB:
-    /// 44-63, the mapping calls contend) against 90-130 ms; an hour later, on a busier machine
-    /// whose faults cost more, 80-115 ms against 100-125 (CPU time 0.15-0.20 s against
-    /// 0.19-0.23). Mapping the windows whole up front (`MAP_POPULATE`) was slower: it maps
-    /// every page, not just the headers'. (Through the file's one long-lived
-    /// map, every header's pages had to be handed back with `MADV_DONTNEED` on the map all
-    /// workers share, which stalled them.)
+    /// ([`SegyFile::header_copy`]). A window's faults cost less than a system call per header,
+    /// and windows of this size keep the threads' mapping calls from contending. A window is not
+    /// populated up front (`MAP_POPULATE`), which would fault in every page rather than just the
+    /// headers', nor are headers read through the file's one long-lived map, whose pages would
+    /// then be handed back with `MADV_DONTNEED` on a map all workers share, stalling them.
     pub fn map_headers<T, F>(&self, traces: Range<u64>, f: F) -> Result<Vec<T>>
     where
         T: Send,

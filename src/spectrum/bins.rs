@@ -1,6 +1,6 @@
 //! What a spectrum is asked for and what it holds ([`SpectrumOptions`], [`Spectrum`]), and the
-//! binning rule: intensity by the occlusion's own
-//! normalisation, and `min(floor(v · bins), bins - 1)`, numpy.histogram2d's bins over [0, 1].
+//! binning rule: intensity by the occlusion's own normalisation, and
+//! `min(floor(v · bins), bins - 1)`, numpy.histogram2d's bins over [0, 1].
 
 use serde::Serialize;
 use serde_json::Value;

@@ -1,7 +1,7 @@
 //! The spectrum as a PNG a person can read: the histogram (log10(1 + count) through viridis,
 //! empty bins dark), amplitude along x with rounded ticks in amplitude units, occlusion along y,
 //! a colour bar with log-count ticks, and a title with the store, level, voxel count and the
-//! occlusion's parameters. Text is the [`font`](super::font) at twice its size. The image is
+//! occlusion's parameters. Text is the `font` module at twice its size. The image is
 //! always [`WIDTH`] × [`HEIGHT`]; with more bins than the plot has pixels, a pixel shows the
 //! largest count of the bins it covers (so that isolated bins stay visible and an even spectrum
 //! stays even).

@@ -2,9 +2,10 @@
 //! units (inline and crossline numbers, time or depth in the survey's vertical unit, ms for
 //! time), resolved against a store's geometry into voxel index ranges.
 //!
-//! Each range is inclusive (in either order), like a geophysicist's "inlines 1200 to 1300"; a part left empty
-//! (`:`, or nothing) means the whole axis, and either end may be left out (`1200:`). Ranges are
-//! clipped to the survey; a range that misses the survey entirely is an error naming the axis.
+//! Each range is inclusive (in either order), like a geophysicist's "inlines 1200 to 1300"; a
+//! part left empty (`:`, or nothing) means the whole axis, and either end may be left out
+//! (`1200:`). Ranges are clipped to the survey; a range that misses the survey entirely is an
+//! error naming the axis.
 
 use serde_json::Value;
 

@@ -1,8 +1,8 @@
 //! Memory the kernel backs with transparent huge pages where it can (`MADV_HUGEPAGE`, a hint
 //! where the system's THP setting is `madvise`): for large buffers written in full whose 4 KiB
 //! first-touch faults, or whose TLB misses under strided access, would cost. Used by the
-//! occlusion outputs and by ingest's column buffers (measured on a 1 GB ingest: CPU time −4 to
-//! −9% in alternated runs, the decode writing each trace into 24 bricks a megabyte apart).
+//! occlusion outputs and by ingest's column buffers (into which the decode writes each trace
+//! across every brick of the column, a megabyte apart).
 
 /// `n` values `value` in memory advised for huge pages before it is first touched.
 pub fn filled(n: usize, value: f32) -> Vec<f32> {

@@ -1,6 +1,6 @@
 //! Amplitude statistics over every sample, in one pass and bounded memory.
 //!
-//! Owns the accumulator that `info` (and later the store's ingest) folds samples into: counts of
+//! Owns the accumulator that `info` and the stores' histograms fold samples into: counts of
 //! finite, NaN and infinite samples, min, max, and the sum and sum of squares in `f64` (for the
 //! mean and RMS), plus a histogram over the order-preserving bit pattern of `f32` with
 //! 2^19 bins. Each bin spans a relative width of 2^-10 of its values (sign, exponent and the top

@@ -8,8 +8,9 @@
 //! `AffineMap` transform, the topology and then every leaf's values ([`tree`], [`values`]).
 //! Index (i, j, k) is (inline, crossline, sample) of the exported level, absolute in that level
 //! so that exports of different regions line up; the transform puts each voxel where the survey
-//! is ([`super::placement::Placement`]). Invalid voxels and missing traces are inactive; uniform leaves and
-//! blocks become tiles. OpenVDB's own `io/` and `tree/` sources describe the layout.
+//! is ([`super::placement::Placement`]). Invalid voxels and missing traces are inactive;
+//! uniform leaves and blocks become tiles. OpenVDB's own `io/` and `tree/` sources describe the
+//! layout.
 
 pub mod tree;
 pub mod values;

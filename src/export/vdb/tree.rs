@@ -407,7 +407,8 @@ mod tests {
 
     #[test]
     fn leaves_are_classified_and_counted() {
-        // x < 8: partial (z < 4 valid) in leaf row 0; elsewhere a ramp (full), except x ≥ 120 constant.
+        // x < 8: partial (z < 4 valid) in leaf row 0; elsewhere a ramp (full), except x ≥ 120
+        // constant.
         let b = block(|x, y, z| {
             if x < 8 {
                 if z < 4 {
