@@ -12,7 +12,6 @@
    computation alone, in memory;
 4. the largest difference between the two, over voxels whose envelope is above 5% of the peak.
 """
-import argparse
 import json
 import os
 import time
@@ -22,7 +21,7 @@ import zarr
 from scipy.signal import hilbert
 
 from measure import measure, rm
-from report import load_line, machine_lines, md_table, shell_line, versions
+from report import load_line, machine_lines, md_table, shell_line, store_bench_args, versions
 
 ATTRS = ["envelope", "phase", "frequency", "sweetness"]
 
@@ -42,13 +41,7 @@ def scipy_attr(x, name, dt):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seisocc", required=True)
-    ap.add_argument("--survey", required=True)
-    ap.add_argument("--store", required=True)
-    ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = store_bench_args()
     start = os.getloadavg()
     rm(a.store)
     ingest = [a.seisocc, "ingest", a.survey, "-o", a.store]

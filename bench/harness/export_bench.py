@@ -10,7 +10,6 @@
    OpenVDB itself wrote from the same array (`copyFromArray` of the RAW export, then
    `pyopenvdb.write`), each read timed N times in a fresh process.
 """
-import argparse
 import json
 import os
 import subprocess
@@ -18,7 +17,7 @@ import sys
 import time
 
 from measure import measure, rm, summarize
-from report import load_line, machine_lines, md_table, shell_line, versions
+from report import load_line, machine_lines, md_table, shell_line, store_bench_args, versions
 
 VARIANTS = [  # key, file, extra args
     ("vdb none", "amp-none.vdb", ["--format", "vdb", "--compression", "none"]),
@@ -54,13 +53,7 @@ print(time.perf_counter() - t)
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seisocc", required=True)
-    ap.add_argument("--survey", required=True)
-    ap.add_argument("--store", required=True)
-    ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = store_bench_args()
     start = os.getloadavg()
     work = os.path.dirname(os.path.abspath(a.store))
     errors, commands = [], []

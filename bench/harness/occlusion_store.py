@@ -12,7 +12,6 @@
    level-0 result) against the `--level K` result (`occ_r16_lK/K`), read with zarr-python: RMS
    and max abs over the voxels valid in both.
 """
-import argparse
 import json
 import os
 import sys
@@ -20,7 +19,7 @@ import sys
 import numpy as np
 
 from measure import measure, rm
-from report import shell_line
+from report import shell_line, store_bench_args
 
 VARIANTS = [  # key, radius, level
     ("occ_r2", 2, 0),
@@ -39,13 +38,7 @@ def last_json(text):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seisocc", required=True)
-    ap.add_argument("--survey", required=True)
-    ap.add_argument("--store", required=True)
-    ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = store_bench_args()
     out = {"commands": [], "variants": {}, "errors": []}
 
     def save():

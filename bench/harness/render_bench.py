@@ -21,7 +21,6 @@ synthetic survey.
    against the largest budget's (the same bytes expected).
 Every run is a fresh child measured by measure.py.
 """
-import argparse
 import json
 import os
 import subprocess
@@ -30,7 +29,7 @@ import zlib
 import numpy as np
 
 from measure import measure, rm
-from report import load_line, machine_lines, md_table, shell_line, versions
+from report import load_line, machine_lines, md_table, shell_line, store_bench_args, versions
 
 SIZE = "480x360"
 CAMERA = "35,30,2.2"
@@ -96,13 +95,7 @@ def run(cmd):
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seisocc", required=True)
-    ap.add_argument("--survey", required=True)
-    ap.add_argument("--store", required=True)
-    ap.add_argument("--reps", type=int, default=2)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = store_bench_args(reps=2)
     start = os.getloadavg()
     work = os.path.dirname(os.path.abspath(a.store))
     tf = os.path.join(work, "render_sparse_tf.json")
