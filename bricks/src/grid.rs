@@ -21,6 +21,7 @@ impl BrickGrid {
     }
 
     /// Bricks along each axis.
+    #[inline]
     pub fn bricks(&self) -> [usize; 3] {
         self.shape.map(|n| n.div_ceil(self.brick))
     }

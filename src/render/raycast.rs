@@ -62,9 +62,11 @@ impl View {
     /// The brick of continuous voxel coordinates u (by the floor, as samples read corners).
     fn brick_of(&self, u: V3) -> ([usize; 3], usize) {
         let (b, nb) = (self.grid.brick, self.grid.bricks());
-        let bi = [0, 1, 2].map(|a| {
+        // Called for every sample: an array literal of direct calls, which always inlines.
+        let axis = |a: usize| {
             ((u[a].clamp(0.0, (self.grid.shape[a] - 1) as f64) as usize) / b).min(nb[a] - 1)
-        });
+        };
+        let bi = [axis(0), axis(1), axis(2)];
         (bi, (bi[0] * nb[1] + bi[1]) * nb[2] + bi[2])
     }
 
@@ -158,7 +160,10 @@ impl Tracer {
     }
 
     /// Traces one ray from `eye` along unit `d`, reading level `kmin + i` through `ra[i]` (and
-    /// `ro[i]` for the occlusion).
+    /// `ro[i]` for the occlusion). Kept out of its callers, so that its own small helpers are
+    /// inlined into the march (inlined into a row's loop, the march's array maps were left as
+    /// calls).
+    #[inline(never)]
     pub fn trace(
         &self,
         ra: &mut [Reader],
