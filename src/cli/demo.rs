@@ -10,15 +10,16 @@
 //! intensities. Later stages join as they land.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::Args;
 
 use seisocc::export::vdb::Compression;
 use seisocc::export::{ExportJob, ExportPlan, Format};
-use seisocc::gpu::{AdapterChoice, GpuContext};
+use seisocc::gpu::{AdapterChoice, GpuContext, GpuError};
 use seisocc::ingest::{ingest, IngestOptions};
-use seisocc::occlusion::{run as occlusion, Device, Job};
+use seisocc::occlusion::{run_on as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::render::slice::{slice_png, SliceAt};
 use seisocc::render::{
@@ -117,7 +118,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
         codec: bricks::BrickCodec::default(),
         overwrite: true,
     };
-    let occ = occlusion(&store, &job, &|_| {})?;
+    // One device for the demo's GPU work, occlusion and rendering alike (a hardware one:
+    // lavapipe is slower than the CPU here).
+    let gpu = GpuContext::open(AdapterChoice::Hardware);
+    let occ = occlusion(&store, &job, gpu.as_ref().ok(), &|_| {})?;
     println!(
         "Occlusion ({} kernel, {}): {:.1} Mvoxels in {:.2} s, range {:.1}..{:.1}",
         occ.algorithm,
@@ -177,7 +181,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         s.segy.as_ref().map_or(0, |r| r.traces),
         s.bytes
     );
-    render_step(&args, &store)?;
+    render_step(&args, &store, &gpu)?;
     let sweet = seisocc::attributes::compute(
         &store,
         seisocc::attributes::Attribute::Sweetness,
@@ -230,13 +234,14 @@ const CHANNEL_TF_1D: &str = include_str!("../../examples/tf/channel_1d.json");
 fn gpu_view(
     args: &DemoArgs,
     store: &std::path::Path,
+    gpu: &Result<Arc<GpuContext>, GpuError>,
     tables: &Tables,
     opts: &RenderOptions,
     cpu: &Image,
 ) -> Result<()> {
     // A hardware GPU only: lavapipe draws this frame several times slower than the CPU.
-    let gpu = match GpuContext::open(AdapterChoice::Hardware) {
-        Ok(ctx) => GpuRenderer::new(ctx),
+    let gpu = match gpu {
+        Ok(ctx) => GpuRenderer::new(ctx.clone()),
         Err(e) => {
             println!(
                 "No channel_2d_gpu.png: {e} (`seisocc render --device gpu` takes lavapipe too)"
@@ -325,7 +330,11 @@ fn lod_view(
     Ok(())
 }
 
-fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
+fn render_step(
+    args: &DemoArgs,
+    store: &std::path::Path,
+    gpu: &Result<Arc<GpuContext>, GpuError>,
+) -> Result<()> {
     let views = [
         ("channel_2d.png", "channel_2d.json", CHANNEL_TF),
         ("channel_1d.png", "channel_1d.json", CHANNEL_TF_1D),
@@ -367,7 +376,7 @@ fn render_step(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
             stats.seconds
         );
         if tf.uses_occlusion() {
-            gpu_view(args, store, &tables, &opts, &image)?;
+            gpu_view(args, store, gpu, &tables, &opts, &image)?;
             lod_view(args, store, &tables, &opts, &image, &stats)?;
         }
     }

@@ -47,4 +47,4 @@ pub use occlusion_cached::Accumulator;
 pub use params::{Algorithm, BoundaryMode, Params, ParamsError};
 pub use pipeline::{occlusion_into, occlusion_of, occlusion_tile, occlusion_tile_in, TileReport};
 pub use prepare::Tile;
-pub use volume::run;
+pub use volume::{run, run_on};

@@ -15,6 +15,7 @@
 //! The volume's attributes record every parameter; `state` is `computing` until the end.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use ndarray::{s, Array3};
@@ -32,7 +33,7 @@ use super::params::Params;
 use super::pipeline::occlusion_into;
 use super::prepare::Tile;
 use super::scratch;
-use crate::gpu::{AdapterChoice, GpuContext};
+use crate::gpu::{AdapterChoice, GpuContext, GpuError};
 use crate::store::levels::{
     cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
 };
@@ -43,6 +44,17 @@ use crate::store::region::VoxelRegion;
 pub fn run(
     path: &Path,
     job: &Job,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Summary, OcclusionError> {
+    run_on(path, job, None, progress)
+}
+
+/// [`run`] on a device the caller has open (`context`), shared with its other GPU work,
+/// where `job.device` asks for a GPU; without one, the device `job.device` names is opened.
+pub fn run_on(
+    path: &Path,
+    job: &Job,
+    context: Option<&Arc<GpuContext>>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Summary, OcclusionError> {
     let start = Instant::now();
@@ -178,7 +190,13 @@ pub fn run(
         array: job.input.as_str().into(),
         level: k,
     };
-    let open = |choice| GpuContext::open(choice).map(|ctx| GpuOcclusion::new(ctx, job.vram));
+    let open = |choice| {
+        let ctx = match context {
+            Some(ctx) => ctx.clone(),
+            None => GpuContext::open(choice)?,
+        };
+        Ok::<_, GpuError>(GpuOcclusion::new(ctx, job.vram))
+    };
     let gpu = match job.device {
         Device::Cpu => None,
         Device::Gpu => {
