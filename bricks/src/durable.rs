@@ -76,7 +76,7 @@ impl StagedFile {
     /// Creates the temporary file for `path`, buffered by `capacity` bytes.
     pub fn create(path: &Path, capacity: usize) -> Result<StagedFile, FileError> {
         let temp = temp_path(path);
-        let file = File::create(&temp).map_err(staged(&temp, "cannot create"))?;
+        let file = File::create(&temp).map_err(FileError::at(&temp, "cannot create"))?;
         Ok(StagedFile {
             out: BufWriter::with_capacity(capacity, file),
             temp,
@@ -98,14 +98,14 @@ impl StagedFile {
     pub fn write(&mut self, bytes: &[u8]) -> Result<(), FileError> {
         self.out
             .write_all(bytes)
-            .map_err(staged(&self.temp, "cannot write"))
+            .map_err(FileError::at(&self.temp, "cannot write"))
     }
 
     /// The position the next byte goes to.
     pub fn position(&mut self) -> Result<u64, FileError> {
         self.out
             .stream_position()
-            .map_err(staged(&self.temp, "cannot seek"))
+            .map_err(FileError::at(&self.temp, "cannot seek"))
     }
 
     /// Overwrites bytes at `at` (before the current position), then returns to the end.
@@ -120,7 +120,7 @@ impl StagedFile {
         self.out
             .seek(SeekFrom::Start(to))
             .map(|_| ())
-            .map_err(staged(&self.temp, "cannot seek"))
+            .map_err(FileError::at(&self.temp, "cannot seek"))
     }
 
     /// Writes `bytes` at `at` (anywhere), without moving the sequential position.
@@ -128,25 +128,26 @@ impl StagedFile {
         use std::os::unix::fs::FileExt;
         self.out
             .flush()
-            .map_err(staged(&self.temp, "cannot write"))?;
+            .map_err(FileError::at(&self.temp, "cannot write"))?;
         self.out
             .get_ref()
             .write_all_at(bytes, at)
-            .map_err(staged(&self.temp, "cannot write"))
+            .map_err(FileError::at(&self.temp, "cannot write"))
     }
 
     /// Flushes, syncs (as `durability` says) and renames into place; returns the file's size.
     pub fn commit(mut self, durability: Durability) -> Result<u64, FileError> {
         self.out
             .flush()
-            .map_err(staged(&self.temp, "cannot write"))?;
+            .map_err(FileError::at(&self.temp, "cannot write"))?;
         let file = self.out.get_ref();
         if durability == Durability::Synced {
-            file.sync_all().map_err(staged(&self.temp, "cannot sync"))?;
+            file.sync_all()
+                .map_err(FileError::at(&self.temp, "cannot sync"))?;
         }
         let size = file.metadata().map(|m| m.len()).unwrap_or(0);
         std::fs::rename(&self.temp, &self.path)
-            .map_err(staged(&self.path, "cannot rename into place"))?;
+            .map_err(FileError::at(&self.path, "cannot rename into place"))?;
         self.committed = true;
         Ok(size)
     }
@@ -168,12 +169,8 @@ pub fn write_whole(
 ) -> Result<u64, FileError> {
     let mut file = StagedFile::create(path, 1 << 16)?;
     let temp = file.temp.clone();
-    body(file.writer()).map_err(staged(&temp, "cannot write"))?;
+    body(file.writer()).map_err(FileError::at(&temp, "cannot write"))?;
     file.commit(durability)
-}
-
-fn staged(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> FileError {
-    FileError::at(path, action)
 }
 
 #[cfg(test)]

@@ -32,10 +32,6 @@ impl ExportError {
             _ => true,
         }
     }
-
-    pub fn io(path: &Path, action: &'static str, source: std::io::Error) -> ExportError {
-        ExportError::Io(FileError::at(path, action)(source))
-    }
 }
 
 pub(crate) fn refused(path: &Path, problem: impl Into<String>) -> ExportError {

@@ -135,11 +135,6 @@ impl GpuOcclusion {
         }
     }
 
-    /// The context the pipelines run on.
-    pub fn context(&self) -> &GpuContext {
-        &self.ctx
-    }
-
     /// The `--vram` budget in bytes.
     pub fn vram(&self) -> u64 {
         self.ledger.budget()
