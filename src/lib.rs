@@ -13,7 +13,9 @@
 //! - [`adaptive`]: the adaptive choice of the visibility mapping (local histograms, k-means);
 //! - [`spectrum`]: the occlusion spectrum, a 2D histogram of (intensity, occlusion);
 //! - [`render`]: slices and the raycaster (CPU and GPU) with 2D transfer functions;
-//! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools.
+//! - [`export`]: stored arrays out as OpenVDB, SEG-Y or RAW, for cross-checking in other tools;
+//! - [`serve`]: the HTTP server and browser page that stream a store's slices, bricks and
+//!   statistics for inspection (`seisocc serve`).
 //!
 //! Shared by the stages:
 //! - [`gpu`]: the one GPU context (adapter, limits, `--vram` budget, shaders, readback);
@@ -26,6 +28,7 @@ pub mod ingest;
 pub mod occlusion;
 pub mod render;
 pub mod segy;
+pub mod serve;
 pub mod spectrum;
 pub mod store;
 pub mod synth;

@@ -88,6 +88,37 @@ impl Volume {
         ))
     }
 
+    /// Brick `b` of `level` as stored, checked: the encoded bytes (the shuffled elements'
+    /// zstd frame, or the plain elements' where the volume is not shuffled) with their crc32c
+    /// verified and removed, and that checksum; `None` where not stored.
+    pub fn read_encoded_brick(&self, level: usize, b: BrickIndex) -> Result<Option<(Vec<u8>, u32)>> {
+        self.check_level(level)?;
+        if !self.is_stored(level, b)? {
+            return Ok(None);
+        }
+        let idx = b.map(|i| i as u64);
+        let encoded = self.arrays[level]
+            .retrieve_encoded_subchunk(&self.caches[level], &idx)
+            .map_err(|e| self.corrupt(level, b, e))?;
+        let Some(mut encoded) = encoded else {
+            return Ok(None);
+        };
+        let split = encoded.len().checked_sub(4).ok_or_else(|| {
+            self.corrupt(level, b, format!("{} bytes: shorter than its checksum", encoded.len()))
+        })?;
+        let stored = u32::from_le_bytes(encoded[split..].try_into().expect("4 bytes"));
+        let actual = crc32c::crc32c(&encoded[..split]);
+        if stored != actual {
+            return Err(self.corrupt(
+                level,
+                b,
+                format!("crc32c {actual:08x} where {stored:08x} is stored"),
+            ));
+        }
+        encoded.truncate(split);
+        Ok(Some((encoded, stored)))
+    }
+
     /// The voxels of `level` in `start .. start + shape` (which must lie in the level).
     pub fn read_region(
         &self,

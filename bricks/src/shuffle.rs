@@ -9,8 +9,9 @@
 //! as the shard encoder sets zstd) stores bricks smaller than zstd 1 on interleaved ones, and
 //! faster.
 //!
-//! Only encoding is here: reading goes through zarrs' own `numcodecs.shuffle` decoder, which is
-//! also what the tests check this against.
+//! Reading goes through zarrs' own `numcodecs.shuffle` decoder, which is also what the tests
+//! check this against; [`unshuffle`], its plain inverse, serves stores' bricks to readers that
+//! have no shuffle codec.
 
 /// Writes `src` shuffled for elements of `element_size` bytes into `dst` (of the same length,
 /// a whole number of elements): `dst[k * n + i] = src[i * element_size + k]` for `n` elements.
@@ -34,6 +35,21 @@ pub fn shuffle(src: &[u8], dst: &mut [u8], element_size: usize) {
         return shuffle_tail(src, dst, element_size, done);
     }
     shuffle_tail(src, dst, element_size, 0)
+}
+
+/// The inverse of [`shuffle`]: `dst[i * element_size + k] = src[k * n + i]`.
+pub fn unshuffle(src: &[u8], dst: &mut [u8], element_size: usize) {
+    assert_eq!(src.len(), dst.len(), "unshuffle: output length");
+    assert!(
+        element_size > 0 && src.len() % element_size == 0,
+        "unshuffle: element size"
+    );
+    let n = src.len() / element_size;
+    for (k, plane) in src.chunks_exact(n.max(1)).enumerate().take(element_size) {
+        for (i, &b) in plane.iter().enumerate() {
+            dst[i * element_size + k] = b;
+        }
+    }
 }
 
 /// The scalar shuffle of elements `from..` (the vector kernels' tail, or all of them).
@@ -173,6 +189,18 @@ mod tests {
                 )
                 .expect("zarrs decodes it");
             assert_eq!(decoded.as_ref(), &src[..], "element size {element_size}");
+        }
+    }
+
+    #[test]
+    fn unshuffle_inverts_shuffle() {
+        for size in [1usize, 2, 4, 8] {
+            let src: Vec<u8> = (0..size * 37).map(|i| (i * 7 % 251) as u8).collect();
+            let mut shuffled = vec![0; src.len()];
+            let mut back = vec![0; src.len()];
+            shuffle(&src, &mut shuffled, size);
+            unshuffle(&shuffled, &mut back, size);
+            assert_eq!(back, src, "element size {size}");
         }
     }
 }

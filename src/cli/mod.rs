@@ -14,6 +14,7 @@ mod progress;
 mod render;
 mod run;
 mod select_mapping;
+mod serve;
 mod spectrum;
 mod synth;
 
@@ -42,7 +43,8 @@ const EXAMPLES: &str = "Examples:
   seisocc attribute survey.zarr sweetness                  envelope / √frequency, stored beside the amplitude
   seisocc select-mapping survey.zarr --radius 6 --interval 0.45:0.7    the mapping that separates best
   seisocc render survey.zarr --tf tf.json -o view.png      a raycast view, classified by the TF
-  seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks";
+  seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks
+  seisocc serve survey.zarr --open                         inspect it in the browser";
 
 #[derive(Subcommand)]
 enum Command {
@@ -70,6 +72,8 @@ enum Command {
     Slice(render::SliceArgs),
     /// List the GPU adapters, their limits and features.
     GpuInfo(gpu_info::GpuInfoArgs),
+    /// Serve stores to the browser: slices, histogram, spectrum, picks (and a Zarr view).
+    Serve(serve::ServeArgs),
     /// Run the whole pipeline on a built-in synthetic survey.
     Demo(demo::DemoArgs),
 }
@@ -90,6 +94,7 @@ pub fn main() -> ExitCode {
         Command::Attribute(a) => attribute::run(a),
         Command::Slice(a) => render::run_slice(a),
         Command::SelectMapping(a) => select_mapping::run(a),
+        Command::Serve(a) => serve::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

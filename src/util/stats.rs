@@ -78,6 +78,20 @@ impl StatsAccumulator {
         }
     }
 
+    /// An accumulator holding a stored histogram (as [`StatsAccumulator::histogram`] gave it)
+    /// and its finite samples' min and max, to read percentiles from; `None` when the table is
+    /// not the histogram's size.
+    pub fn from_histogram(counts: &[u64], min: f32, max: f32) -> Option<StatsAccumulator> {
+        if counts.len() != BINS {
+            return None;
+        }
+        let mut acc = StatsAccumulator::new();
+        acc.settled = counts.to_vec();
+        acc.finite = counts.iter().sum();
+        (acc.min, acc.max) = (min, max);
+        Some(acc)
+    }
+
     /// Folds `samples` in.
     ///
     /// All-finite slices (the usual case) take a branch-free path (min, max and the f64 sums in

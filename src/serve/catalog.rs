@@ -1,0 +1,347 @@
+//! The stores a server was started with ([`Catalog`]), each opened once as a [`Survey`]: its
+//! volumes, the survey axes that map line numbers and times to voxels, and the summary that
+//! `GET /api/stores/{id}` returns. One [`BrickCache`] holds decoded bricks for every store and
+//! every client; small computed results (histograms, spectra) are memoised beside it.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use bricks::{BrickCache, CachedSource, LevelSource, Store, Volume};
+use serde_json::{json, Value};
+
+use super::error::{ApiError, ServeError};
+use super::jobs::{Cancel, Cancellable};
+use crate::store::names;
+
+/// One survey axis: voxel `i` of level 0 lies at `first + i · step` survey units.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AxisMap {
+    pub name: &'static str,
+    pub first: f64,
+    pub step: f64,
+    pub count: usize,
+}
+
+impl AxisMap {
+    /// The nearest level-0 voxel to survey coordinate `v`, or an error naming `field` when `v`
+    /// lies more than half a step outside the axis.
+    pub fn snap(&self, v: f64, field: &str) -> Result<usize, ApiError> {
+        let x = ((v - self.first) / self.step).round();
+        if !v.is_finite() || !(0.0..self.count as f64).contains(&x) {
+            return Err(ApiError::bad(
+                field,
+                format!(
+                    "{field} {v}: outside the survey's {}s {}..{} (step {})",
+                    self.name,
+                    self.first,
+                    self.value(self.count.saturating_sub(1)),
+                    self.step
+                ),
+            ));
+        }
+        Ok(x as usize)
+    }
+
+    /// The survey coordinate of level-0 voxel `i`.
+    pub fn value(&self, i: usize) -> f64 {
+        self.first + self.step * i as f64
+    }
+}
+
+/// One served store.
+pub struct Survey {
+    pub id: String,
+    /// The store's directory, canonical (what `/zarr/` never leaves).
+    pub root: PathBuf,
+    pub store: Store,
+    pub volumes: BTreeMap<String, Volume>,
+    /// Inline, crossline, sample.
+    pub axes: [AxisMap; 3],
+    pub info: Value,
+    /// A key of the store's content (metadata and shard sizes and times): what immutable
+    /// caching of its bricks is keyed by.
+    pub version: String,
+}
+
+impl Survey {
+    pub fn open(id: String, path: &Path) -> Result<Survey, ServeError> {
+        let bad = |problem: String| ServeError::Store {
+            path: path.to_path_buf(),
+            problem,
+        };
+        let root = path.canonicalize().map_err(|e| bad(e.to_string()))?;
+        let store = Store::open_any(&root).map_err(|e| bad(e.to_string()))?;
+        let attrs = store.root_attributes().map_err(|e| bad(e.to_string()))?;
+        let geometry = attrs.get(names::GEOMETRY).cloned().unwrap_or(Value::Null);
+        let mut volumes = BTreeMap::new();
+        let mut entries: Vec<_> = std::fs::read_dir(&root)
+            .map_err(|e| bad(e.to_string()))?
+            .flatten()
+            .collect();
+        entries.sort_by_key(|e| e.file_name());
+        for entry in entries {
+            let Some(name) = entry.file_name().to_str().map(str::to_string) else {
+                continue;
+            };
+            let meta = entry.path().join("zarr.json");
+            let is_volume = std::fs::read(&meta)
+                .ok()
+                .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+                .is_some_and(|m| m["node_type"] == "group" && m["attributes"]["levels"].is_u64());
+            if is_volume {
+                let volume = store.volume(&name).map_err(|e| bad(e.to_string()))?;
+                volumes.insert(name, volume);
+            }
+        }
+        let shape0 = volumes
+            .get(names::AMPLITUDE)
+            .or_else(|| volumes.values().next())
+            .map(|v| v.levels()[0].shape)
+            .ok_or_else(|| bad("it holds no volume".into()))?;
+        let axes = axes_of(&geometry, shape0);
+        let version = content_version(&root);
+        let mut survey = Survey {
+            id,
+            root,
+            store,
+            volumes,
+            axes,
+            info: Value::Null,
+            version,
+        };
+        survey.info = survey.describe(&geometry);
+        Ok(survey)
+    }
+
+    /// A volume by name, or 404 naming `field`.
+    pub fn volume(&self, name: &str) -> Result<&Volume, ApiError> {
+        self.volumes.get(name).ok_or_else(|| {
+            ApiError::missing(
+                "array",
+                format!(
+                    "no volume '{name}' in store '{}' (it has {})",
+                    self.id,
+                    self.volumes.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+            )
+        })
+    }
+
+    /// A level of `volume`, or 400 naming the level.
+    pub fn level(&self, volume: &Volume, level: usize) -> Result<bricks::BrickGrid, ApiError> {
+        volume.levels().get(level).copied().ok_or_else(|| {
+            ApiError::bad(
+                "level",
+                format!(
+                    "level {level}: '{}' has levels 0..{}",
+                    volume.name(),
+                    volume.levels().len() - 1
+                ),
+            )
+        })
+    }
+
+    /// The recorded statistics of a volume (its histogram's attributes), if any.
+    pub fn statistics(&self, name: &str) -> Value {
+        let path = self
+            .root
+            .join(names::histogram(name).trim_start_matches('/'))
+            .join("zarr.json");
+        std::fs::read(path)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+            .map(|m| m["attributes"]["statistics"].clone())
+            .unwrap_or(Value::Null)
+    }
+
+    /// The store summary: geometry, axes, volumes with their levels, encodings, codecs,
+    /// statistics and attributes.
+    fn describe(&self, geometry: &Value) -> Value {
+        let volumes: Vec<Value> = self
+            .volumes
+            .iter()
+            .map(|(name, v)| {
+                let levels: Vec<Value> = v
+                    .levels()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, g)| json!({"level": k, "shape": g.shape, "bricks": g.bricks()}))
+                    .collect();
+                let mut attributes = v.attributes().clone();
+                attributes.remove("produced_by");
+                json!({
+                    "name": name,
+                    "brick": v.levels()[0].brick,
+                    "levels": levels,
+                    "encoding": v.attributes().get("encoding").cloned().unwrap_or(Value::Null),
+                    "codec": v.codec(),
+                    "statistics": self.statistics(name),
+                    "occlusion": v.attributes().get(names::OCCLUSION).cloned().unwrap_or(Value::Null),
+                    "state": v.attributes().get(names::STATE).cloned().unwrap_or(Value::Null),
+                })
+            })
+            .collect();
+        json!({
+            "id": self.id,
+            "name": self.root.file_name().map(|n| n.to_string_lossy().into_owned()),
+            "state": self.store.state().unwrap_or_default(),
+            "version": self.version,
+            "axes": self.axes,
+            "geometry": geometry,
+            "volumes": volumes,
+        })
+    }
+
+    /// Level `level` of `volume` read through the shared cache, failing once `cancel` is set.
+    pub fn with_source<R>(
+        &self,
+        catalog: &Catalog,
+        volume: &Volume,
+        level: usize,
+        cancel: &Cancel,
+        f: impl FnOnce(&dyn bricks::BrickSource) -> R,
+    ) -> R {
+        let source: LevelSource<'_> = volume.level(level);
+        let cached = CachedSource {
+            source: &source,
+            cache: &catalog.cache,
+            array: format!("{}/{}", self.id, volume.name()).into(),
+            level,
+        };
+        f(&Cancellable {
+            source: &cached,
+            cancel,
+        })
+    }
+}
+
+/// The survey axes from the store's geometry (voxel numbers where it has none).
+fn axes_of(geometry: &Value, shape: [usize; 3]) -> [AxisMap; 3] {
+    let line = |key: &str, name: &'static str, n: usize| AxisMap {
+        name,
+        first: geometry[key]["first"].as_f64().unwrap_or(0.0),
+        step: geometry[key]["step"].as_f64().filter(|s| *s != 0.0).unwrap_or(1.0),
+        count: n,
+    };
+    [
+        line("inlines", "inline", shape[0]),
+        line("crosslines", "crossline", shape[1]),
+        AxisMap {
+            name: "time",
+            first: geometry["samples"]["start"].as_f64().unwrap_or(0.0),
+            step: geometry["samples"]["interval_us"]
+                .as_f64()
+                .filter(|s| *s > 0.0)
+                .map_or(1.0, |us| us / 1000.0),
+            count: shape[2],
+        },
+    ]
+}
+
+/// A hash of every file's path, size and modification time under `root` (FNV-1a, hex).
+fn content_version(root: &Path) -> String {
+    let mut files = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            match entry.metadata() {
+                Ok(m) if m.is_dir() => stack.push(path),
+                Ok(m) => {
+                    let modified = m
+                        .modified()
+                        .ok()
+                        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                        .map_or(0, |d| d.as_nanos());
+                    files.push(format!("{}:{}:{modified}", path.display(), m.len()));
+                }
+                Err(_) => {}
+            }
+        }
+    }
+    files.sort();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in files.join("\n").bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Most memoised results kept (histograms and spectra are a few hundred KiB at most).
+const MEMO_ENTRIES: usize = 64;
+
+/// The served stores and what they share.
+pub struct Catalog {
+    pub surveys: Vec<Survey>,
+    pub cache: BrickCache,
+    memo: Mutex<HashMap<String, Arc<Value>>>,
+}
+
+impl Catalog {
+    /// Opens each store; ids are their file stems, made unique with `-2`, `-3`, ….
+    pub fn open(paths: &[PathBuf], cache_bytes: usize) -> Result<Catalog, ServeError> {
+        if paths.is_empty() {
+            return Err(ServeError::NoStores);
+        }
+        let mut surveys: Vec<Survey> = Vec::new();
+        for path in paths {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "store".into());
+            let stem: String = stem
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                .collect();
+            let mut id = stem.clone();
+            let mut n = 1;
+            while surveys.iter().any(|s| s.id == id) {
+                n += 1;
+                id = format!("{stem}-{n}");
+            }
+            surveys.push(Survey::open(id, path)?);
+        }
+        Ok(Catalog {
+            surveys,
+            cache: BrickCache::new(cache_bytes),
+            memo: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// A survey by id, or 404.
+    pub fn survey(&self, id: &str) -> Result<&Survey, ApiError> {
+        self.surveys.iter().find(|s| s.id == id).ok_or_else(|| {
+            ApiError::missing(
+                "store",
+                format!(
+                    "no store '{id}' (served: {})",
+                    self.surveys.iter().map(|s| s.id.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            )
+        })
+    }
+
+    /// The memoised result under `key`, computing it with `compute` when absent.
+    pub fn memo(
+        &self,
+        key: String,
+        compute: impl FnOnce() -> Result<Value, ApiError>,
+    ) -> Result<Arc<Value>, ApiError> {
+        let lock = |m: &Mutex<HashMap<String, Arc<Value>>>| {
+            m.lock().unwrap_or_else(|p| p.into_inner()).get(&key).cloned()
+        };
+        if let Some(v) = lock(&self.memo) {
+            return Ok(v);
+        }
+        let value = Arc::new(compute()?);
+        let mut memo = self.memo.lock().unwrap_or_else(|p| p.into_inner());
+        if memo.len() >= MEMO_ENTRIES {
+            if let Some(k) = memo.keys().next().cloned() {
+                memo.remove(&k);
+            }
+        }
+        memo.insert(key, value.clone());
+        Ok(value)
+    }
+}

@@ -1,0 +1,35 @@
+//! The inspection page, embedded in the binary: `index.html` and its ES modules under
+//! `src/serve/web/`, served as they are (no build step).
+
+use axum::http::header;
+use axum::response::IntoResponse;
+use axum::routing::get;
+use axum::Router;
+
+/// (path, content type, text) of every file of the page.
+pub const FILES: &[(&str, &str, &str)] = &[
+    ("/", "text/html; charset=utf-8", include_str!("web/index.html")),
+    ("/style.css", "text/css; charset=utf-8", include_str!("web/style.css")),
+    ("/app.js", "text/javascript; charset=utf-8", include_str!("web/app.js")),
+    ("/api.js", "text/javascript; charset=utf-8", include_str!("web/api.js")),
+    ("/colormaps.js", "text/javascript; charset=utf-8", include_str!("web/colormaps.js")),
+    ("/slices.js", "text/javascript; charset=utf-8", include_str!("web/slices.js")),
+    ("/panels.js", "text/javascript; charset=utf-8", include_str!("web/panels.js")),
+];
+
+pub fn routes() -> Router {
+    let mut r = Router::new();
+    for &(path, kind, text) in FILES {
+        r = r.route(
+            path,
+            get(move || async move {
+                (
+                    [(header::CONTENT_TYPE, kind), (header::CACHE_CONTROL, "no-cache")],
+                    text,
+                )
+                    .into_response()
+            }),
+        );
+    }
+    r
+}
