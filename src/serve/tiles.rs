@@ -178,7 +178,8 @@ pub fn section_traces(
         for a in 0..2 {
             let axis = &survey.axes[a];
             axis.snap(p[a], "path")?;
-            q[a] = (p[a] - axis.first) / axis.step / scale;
+            // Level-k voxel i is centred on level-0 voxel 2^k·i + (2^k − 1)/2.
+            q[a] = ((p[a] - axis.first) / axis.step - (scale - 1.0) / 2.0) / scale;
         }
         at.push(q);
     }
