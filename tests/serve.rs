@@ -428,3 +428,24 @@ fn zarr_python_reads_the_zarr_view() {
     ]);
     assert!(out.contains("arrays equal:"), "{out}");
 }
+
+#[test]
+fn the_page_works_in_a_real_browser() {
+    let f = fixture();
+    let Some(python) = common::oracle_python("the_page_works_in_a_real_browser", "playwright") else {
+        return;
+    };
+    if !Path::new("/usr/bin/chromium").exists() {
+        if std::env::var("SEISOCC_REQUIRE_ORACLES").is_ok_and(|v| v == "1") {
+            panic!("/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)");
+        }
+        eprintln!("SKIPPED the_page_works_in_a_real_browser: no /usr/bin/chromium");
+        return;
+    }
+    let _ = &f.plain;
+    // Screenshots are kept as CI artifacts under target/.
+    let out = common::repo_root().join("target/serve-browser");
+    let url = format!("http://{}/", addr());
+    let out_text = common::run_oracle(&python, "serve_browser.py", &[os(&url), out.as_os_str()]);
+    assert!(out_text.contains("browser checks passed"), "{out_text}");
+}

@@ -119,6 +119,8 @@ class App {
       v.index0 = Math.max(0, Math.min(n - 1, want));
       v.slider.min = 0; v.slider.max = n - 1; v.slider.value = v.index0;
       v.fitted = false;
+      v.everComplete = false;
+      v.previous = undefined;
       if (state[`z${a}`]) {
         const [z, cx, cy] = state[`z${a}`].split(',').map(Number);
         Object.assign(v, { zoom: z, cx, cy, fitted: true });

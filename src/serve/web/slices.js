@@ -72,8 +72,8 @@ export class TiledView {
   }
 
   /// Draws the tile held under `key` at level `l`, (tx, ty); whether it was held.
-  drawTile(l, tx, ty) {
-    const entry = this.app.tiles.get(this.key(l, tx, ty));
+  drawTile(l, tx, ty, from) {
+    const entry = this.app.tiles.get(this.key(l, tx, ty, from));
     if (!entry || !entry.tile) return false;
     const size = this.app.tileSize, s = 2 ** l;
     const [sx, sy] = this.toScreen(tx * size * s, ty * size * s);
@@ -82,14 +82,22 @@ export class TiledView {
     return true;
   }
 
-  /// Whether some coarser level holds the area of tile (tx, ty) of level l.
-  covered(l, tx, ty) {
-    const n = this.app.levels().length;
-    for (let c = l + 1; c < n; c++) {
+  /// The stand-ins of tile (tx, ty) of level l, coarsest first: tiles of coarser levels, and
+  /// (for a slice that moved) of the slice shown before, as [level, tx, ty, index0].
+  standIns(l, tx, ty) {
+    const out = [];
+    for (let c = this.app.levels().length - 1; c >= l; c--) {
       const f = 2 ** (c - l);
-      if (this.app.tiles.get(this.key(c, Math.floor(tx / f), Math.floor(ty / f)))?.tile) return true;
+      for (const from of [this.previous, undefined]) {
+        if (c === l && from === undefined) continue;
+        if (from === undefined || from !== this.shown()) out.push([c, Math.floor(tx / f), Math.floor(ty / f), from]);
+      }
     }
-    return false;
+    return out;
+  }
+
+  covered(l, tx, ty) {
+    return this.standIns(l, tx, ty).some(([c, x, y, from]) => this.app.tiles.get(this.key(c, x, y, from))?.tile);
   }
 
   render() {
@@ -101,12 +109,30 @@ export class TiledView {
     const l = this.level();
     const want = this.visible(l);
     const wanted = new Set(want.map(([tx, ty]) => this.key(l, tx, ty)));
+    const top = this.app.levels().length - 1;
+    for (const [tx, ty] of this.visible(top)) wanted.add(this.key(top, tx, ty));
     for (const [key, ctl] of this.inflight) {
       if (!wanted.has(key)) { ctl.abort(); this.inflight.delete(key); this.app.aborted++; }
     }
-    // Stand-ins, coarsest first.
-    for (let c = this.app.levels().length - 1; c > l; c--) {
-      for (const [tx, ty] of this.visible(c)) this.drawTile(c, tx, ty);
+    // Coarser tiles reach past the image's edge (a level's last voxel covers up to 2^l):
+    // drawing stays inside the image.
+    const [bw, bh] = this.bounds(l) || [0, 0];
+    const [x0, y0] = this.toScreen(0, 0), [x1, y1] = this.toScreen(bw, bh);
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(x0, y0, x1 - x0, y1 - y0);
+    ctx.clip();
+    // Stand-ins first, coarsest first; the coarsest level (a few tiles) is always fetched, so
+    // that zooming out or moving has one at hand.
+    const drawn = new Set();
+    for (const [tx, ty] of want) {
+      for (const [c, x, y, from] of this.standIns(l, tx, ty)) {
+        const k = this.key(c, x, y, from);
+        if (!drawn.has(k) && this.drawTile(c, x, y, from)) drawn.add(k);
+      }
+    }
+    for (const [tx, ty] of this.visible(top)) {
+      if (!this.app.tiles.get(this.key(top, tx, ty))) this.request(top, tx, ty);
     }
     let missing = 0, blank = 0;
     for (const [tx, ty] of want) {
@@ -116,9 +142,10 @@ export class TiledView {
         this.request(l, tx, ty);
       }
     }
+    ctx.restore();
     if (blank && this.everComplete) this.blankFrames++;
     this.complete = missing === 0 && want.length > 0;
-    if (this.complete) this.everComplete = true;
+    if (this.complete) { this.everComplete = true; this.previous = this.shown(); }
     this.overlay();
   }
 
@@ -141,8 +168,12 @@ export class TiledView {
     });
   }
 
+  /// The image's extent in level-0 coordinates, drawing at level l.
+  bounds(l) { return this.imageSize(l); }
+
   learn() {}
   overlay() {}
+  shown() { return undefined; }
 }
 
 /// A slice view: inline, crossline or time.
@@ -161,14 +192,20 @@ export class SliceView extends TiledView {
     return [shape[c], shape[r]];
   }
 
-  levelIndex(l) {
+  bounds() { return this.imageSize(0); }
+
+  levelIndex(l, index0 = this.index0) {
     const shape = this.app.levels()[l].shape;
-    return Math.min(this.index0 >> l, shape[this.a] - 1);
+    return Math.min(index0 >> l, shape[this.a] - 1);
   }
 
-  key(l, tx, ty) {
-    return `${this.app.storeId}|${this.app.array}|${this.axis}|${l}|${this.levelIndex(l)}|${tx}|${ty}`;
+  /// The key of a tile; `from` is another level-0 index (a stand-in of the slice shown before).
+  key(l, tx, ty, from) {
+    const index = from === undefined ? this.levelIndex(l) : this.levelIndex(l, from);
+    return `${this.app.storeId}|${this.app.array}|${this.axis}|${l}|${index}|${tx}|${ty}`;
   }
+
+  shown() { return this.index0; }
 
   position() {
     return this.app.axisValue(this.a, this.index0);
