@@ -399,5 +399,9 @@ fn render_step(
             s.width, s.height, s.bricks_read
         );
     }
+    println!(
+        "Inspect it in the browser: seisocc serve {} --open",
+        store.display()
+    );
     Ok(())
 }
