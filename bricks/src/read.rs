@@ -91,7 +91,11 @@ impl Volume {
     /// Brick `b` of `level` as stored, checked: the encoded bytes (the shuffled elements'
     /// zstd frame, or the plain elements' where the volume is not shuffled) with their crc32c
     /// verified and removed, and that checksum; `None` where not stored.
-    pub fn read_encoded_brick(&self, level: usize, b: BrickIndex) -> Result<Option<(Vec<u8>, u32)>> {
+    pub fn read_encoded_brick(
+        &self,
+        level: usize,
+        b: BrickIndex,
+    ) -> Result<Option<(Vec<u8>, u32)>> {
         self.check_level(level)?;
         if !self.is_stored(level, b)? {
             return Ok(None);
@@ -104,7 +108,11 @@ impl Volume {
             return Ok(None);
         };
         let split = encoded.len().checked_sub(4).ok_or_else(|| {
-            self.corrupt(level, b, format!("{} bytes: shorter than its checksum", encoded.len()))
+            self.corrupt(
+                level,
+                b,
+                format!("{} bytes: shorter than its checksum", encoded.len()),
+            )
         })?;
         let stored = u32::from_le_bytes(encoded[split..].try_into().expect("4 bytes"));
         let actual = crc32c::crc32c(&encoded[..split]);

@@ -61,12 +61,14 @@ pub fn exit_code(e: &anyhow::Error) -> ExitCode {
                 .is_some_and(|e| e.is_bad_input())
             || c.downcast_ref::<SpectrumError>()
                 .is_some_and(SpectrumError::is_bad_input)
-            || c.downcast_ref::<seisocc::serve::ServeError>().is_some_and(|e| {
-                !matches!(
-                    e,
-                    seisocc::serve::ServeError::Listen { .. } | seisocc::serve::ServeError::Runtime(_)
-                )
-            })
+            || c.downcast_ref::<seisocc::serve::ServeError>()
+                .is_some_and(|e| {
+                    !matches!(
+                        e,
+                        seisocc::serve::ServeError::Listen { .. }
+                            | seisocc::serve::ServeError::Runtime(_)
+                    )
+                })
             || c.downcast_ref::<BrickError>()
                 .is_some_and(|b| !matches!(b, BrickError::Io(_)))
     });

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use seisocc::serve::{Server, ServeError, ServeOptions};
+use seisocc::serve::{ServeError, ServeOptions, Server};
 
 use super::ingest::parse_size;
 
@@ -66,10 +66,16 @@ pub fn run(args: ServeArgs) -> Result<()> {
     options.allow_hosts = args.allow_hosts;
     options.tile = args.tile as usize;
     let server = Server::start(options)?;
-    eprintln!("seisocc serve: {} on {}", server.ids.join(", "), server.address);
+    eprintln!(
+        "seisocc serve: {} on {}",
+        server.ids.join(", "),
+        server.address
+    );
     println!("{}", server.url);
     if args.open {
-        let _ = std::process::Command::new("xdg-open").arg(&server.url).spawn();
+        let _ = std::process::Command::new("xdg-open")
+            .arg(&server.url)
+            .spawn();
     }
     eprintln!("(Ctrl-C to stop)");
     server.wait_for_interrupt();

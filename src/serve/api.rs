@@ -46,9 +46,18 @@ pub fn routes(app: Arc<App>) -> Router {
             "/api/stores/{id}/slice/{array}/{axis}/{position}/{level}/{tx}/{ty}",
             get(slice),
         )
-        .route("/api/stores/{id}/section/{array}/{level}/{tx}/{ty}", get(section))
-        .route("/api/stores/{id}/brick/{array}/{level}/{i}/{j}/{k}", get(brick))
-        .route("/api/stores/{id}/brick_stats/{array}/{level}", get(brick_stats))
+        .route(
+            "/api/stores/{id}/section/{array}/{level}/{tx}/{ty}",
+            get(section),
+        )
+        .route(
+            "/api/stores/{id}/brick/{array}/{level}/{i}/{j}/{k}",
+            get(brick),
+        )
+        .route(
+            "/api/stores/{id}/brick_stats/{array}/{level}",
+            get(brick_stats),
+        )
         .route("/api/stores/{id}/histogram/{array}", get(histogram))
         .route("/api/stores/{id}/percentiles/{array}", get(percentiles))
         .route("/api/stores/{id}/spectrum", get(spectrum))
@@ -74,8 +83,12 @@ fn parse<T: std::str::FromStr>(m: &HashMap<String, String>, field: &str) -> Resu
     let text = m
         .get(field)
         .ok_or_else(|| ApiError::bad(field, format!("{field}: missing")))?;
-    text.parse()
-        .map_err(|_| ApiError::bad(field, format!("{field} '{text}': not a valid {}", kind::<T>())))
+    text.parse().map_err(|_| {
+        ApiError::bad(
+            field,
+            format!("{field} '{text}': not a valid {}", kind::<T>()),
+        )
+    })
 }
 
 fn kind<T>() -> &'static str {
@@ -103,7 +116,10 @@ fn finite(v: f64, field: &str) -> Result<f64, ApiError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ApiError::bad(field, format!("{field} {v}: not a finite number")))
+        Err(ApiError::bad(
+            field,
+            format!("{field} {v}: not a finite number"),
+        ))
     }
 }
 
@@ -111,7 +127,10 @@ fn finite(v: f64, field: &str) -> Result<f64, ApiError> {
 fn numbers(text: &str, field: &str, max: usize) -> Result<Vec<f64>, ApiError> {
     let v: Vec<&str> = text.split(',').collect();
     if v.len() > max {
-        return Err(ApiError::bad(field, format!("{field}: more than {max} numbers")));
+        return Err(ApiError::bad(
+            field,
+            format!("{field}: more than {max} numbers"),
+        ));
     }
     v.iter()
         .map(|s| {
@@ -168,7 +187,10 @@ fn tile_options(
 ) -> Result<(usize, Option<Quantised>), ApiError> {
     let size = optional::<usize>(q, "size")?.unwrap_or(app.tile);
     if !(16..=1024).contains(&size) {
-        return Err(ApiError::bad("size", format!("size {size}: tiles are 16 to 1024 wide")));
+        return Err(ApiError::bad(
+            "size",
+            format!("size {size}: tiles are 16 to 1024 wide"),
+        ));
     }
     let quantised = match q.get("format").map(String::as_str) {
         None | Some("f32") => None,
@@ -201,7 +223,10 @@ fn tile_response(
     }
     let mut r = Response::new(Body::from(tiles::tile_bytes(tile, quantised)));
     let h = r.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream"));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
     h.insert(header::CACHE_CONTROL, cache);
     for (k, v) in headers {
         if let Ok(v) = HeaderValue::from_str(&v) {
@@ -235,7 +260,10 @@ async fn slice(State(app): Shared, p: Params, q: Queries) -> Result<Response, Ap
         })
         .await?;
     let headers = vec![
-        ("x-seisocc-image", format!("{},{}", place.image[0], place.image[1])),
+        (
+            "x-seisocc-image",
+            format!("{},{}", place.image[0], place.image[1]),
+        ),
         ("x-seisocc-index", place.index0.to_string()),
         ("x-seisocc-level-index", place.index.to_string()),
         ("x-seisocc-position", place.position.to_string()),
@@ -257,7 +285,10 @@ fn polyline(q: &HashMap<String, String>) -> Result<Vec<[f64; 2]>, ApiError> {
             let v = numbers(p, "path", 2)?;
             match v[..] {
                 [a, b] => Ok([a, b]),
-                _ => Err(ApiError::bad("path", format!("path: '{p}' is not inline,crossline"))),
+                _ => Err(ApiError::bad(
+                    "path",
+                    format!("path: '{p}' is not inline,crossline"),
+                )),
             }
         })
         .collect()
@@ -306,7 +337,11 @@ async fn brick(
         if b[a] >= grid.bricks()[a] {
             return Err(ApiError::bad(
                 f,
-                format!("{f} {}: level {level} has bricks 0..{} along it", b[a], grid.bricks()[a] - 1),
+                format!(
+                    "{f} {}: level {level} has bricks 0..{} along it",
+                    b[a],
+                    grid.bricks()[a] - 1
+                ),
             ));
         }
     }
@@ -340,13 +375,31 @@ async fn brick(
         bricks::Encoding::I16 { .. } => 2,
         bricks::Encoding::I8 { .. } => 1,
     };
-    let shuffle = if volume.codec().shuffle && element > 1 { element } else { 0 };
+    let shuffle = if volume.codec().shuffle && element > 1 {
+        element
+    } else {
+        0
+    };
     let e = grid.extent(b);
     let mut headers = vec![
         ("x-seisocc-brick", grid.brick.to_string()),
-        ("x-seisocc-extent", format!("{},{},{}", e[0].1 - e[0].0, e[1].1 - e[1].0, e[2].1 - e[2].0)),
+        (
+            "x-seisocc-extent",
+            format!(
+                "{},{},{}",
+                e[0].1 - e[0].0,
+                e[1].1 - e[1].0,
+                e[2].1 - e[2].0
+            ),
+        ),
         ("x-seisocc-shuffle", shuffle.to_string()),
-        ("x-seisocc-encoding", volume.attributes().get("encoding").map_or("{}".into(), |v| v.to_string())),
+        (
+            "x-seisocc-encoding",
+            volume
+                .attributes()
+                .get("encoding")
+                .map_or("{}".into(), |v| v.to_string()),
+        ),
     ];
     let body = if accepts_zstd {
         headers.push(("content-encoding", "zstd".into()));
@@ -356,7 +409,10 @@ async fn brick(
     };
     let mut r = Response::new(Body::from(body));
     let h = r.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/octet-stream"));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
     h.insert(header::CACHE_CONTROL, caching(s, &q));
     h.insert(header::VARY, HeaderValue::from_static("accept-encoding"));
     if let Ok(v) = HeaderValue::from_str(&etag) {
@@ -378,7 +434,10 @@ async fn brick_stats(State(app): Shared, p: Params) -> Result<Response, ApiError
     let grid = s.level(volume, level)?;
     let path = names::brick_stats(volume.name(), level);
     if !s.store.exists(&path) {
-        return Err(ApiError::missing("array", format!("'{}' has no brick statistics", volume.name())));
+        return Err(ApiError::missing(
+            "array",
+            format!("'{}' has no brick statistics", volume.name()),
+        ));
     }
     let (_, values, _) = s.store.read_plain::<f64>(&path)?;
     let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -386,8 +445,14 @@ async fn brick_stats(State(app): Shared, p: Params) -> Result<Response, ApiError
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (header::HeaderName::from_static("x-seisocc-bricks"), format!("{},{},{}", b[0], b[1], b[2])),
-            (header::HeaderName::from_static("x-seisocc-fields"), "min,max,valid,sum".to_string()),
+            (
+                header::HeaderName::from_static("x-seisocc-bricks"),
+                format!("{},{},{}", b[0], b[1], b[2]),
+            ),
+            (
+                header::HeaderName::from_static("x-seisocc-fields"),
+                "min,max,valid,sum".to_string(),
+            ),
         ],
         bytes,
     )
@@ -398,7 +463,10 @@ async fn brick_stats(State(app): Shared, p: Params) -> Result<Response, ApiError
 fn bins(q: &HashMap<String, String>) -> Result<usize, ApiError> {
     let bins = optional::<usize>(q, "bins")?.unwrap_or(256);
     if bins == 0 || bins > stats::MAX_BINS {
-        return Err(ApiError::bad("bins", format!("bins {bins}: 1 to {}", stats::MAX_BINS)));
+        return Err(ApiError::bad(
+            "bins",
+            format!("bins {bins}: 1 to {}", stats::MAX_BINS),
+        ));
     }
     Ok(bins)
 }
@@ -414,10 +482,19 @@ async fn histogram(State(app): Shared, p: Params, q: Queries) -> Result<Json<Val
     let range = match q.get("range") {
         Some(r) => match numbers(r, "range", 2)?[..] {
             [lo, hi] if hi > lo => (lo, hi),
-            _ => return Err(ApiError::bad("range", format!("range '{r}': lo,hi with hi > lo"))),
+            _ => {
+                return Err(ApiError::bad(
+                    "range",
+                    format!("range '{r}': lo,hi with hi > lo"),
+                ))
+            }
         },
-        None => stats::value_range(s, &array)
-            .ok_or_else(|| ApiError::bad("range", format!("'{array}' has no recorded range: give range=lo,hi")))?,
+        None => stats::value_range(s, &array).ok_or_else(|| {
+            ApiError::bad(
+                "range",
+                format!("'{array}' has no recorded range: give range=lo,hi"),
+            )
+        })?,
     };
     let region = match q.get("region").filter(|r| !r.is_empty()) {
         Some(r) => Some(stats::region(s, &array, r)?),
@@ -440,7 +517,11 @@ async fn histogram(State(app): Shared, p: Params, q: Queries) -> Result<Json<Val
 async fn percentiles(State(app): Shared, p: Params, q: Queries) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
     let s = survey(&app, &m)?;
-    let ps = numbers(q.get("p").map_or("0.1,1,50,99,99.9", String::as_str), "p", 64)?;
+    let ps = numbers(
+        q.get("p").map_or("0.1,1,50,99,99.9", String::as_str),
+        "p",
+        64,
+    )?;
     if ps.iter().any(|p| !(0.0..=100.0).contains(p)) {
         return Err(ApiError::bad("p", "p: percentiles are 0 to 100"));
     }
@@ -450,7 +531,10 @@ async fn percentiles(State(app): Shared, p: Params, q: Queries) -> Result<Json<V
 async fn spectrum(State(app): Shared, p: Params, q: Queries) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
     let s = survey(&app, &m)?;
-    let name = q.get("name").cloned().unwrap_or_else(|| names::OCCLUSION.into());
+    let name = q
+        .get("name")
+        .cloned()
+        .unwrap_or_else(|| names::OCCLUSION.into());
     let options = SpectrumOptions {
         bins: bins(&q)?,
         region: match q.get("region").filter(|r| !r.is_empty()) {
@@ -460,12 +544,16 @@ async fn spectrum(State(app): Shared, p: Params, q: Queries) -> Result<Json<Valu
         level: optional(&q, "level")?,
         name,
     };
-    let key = format!("s|{}|{}|{:?}|{}|{:?}", s.id, options.name, options.level, options.bins, options.region);
+    let key = format!(
+        "s|{}|{}|{:?}|{}|{:?}",
+        s.id, options.name, options.level, options.bins, options.region
+    );
     let (app2, id) = (app.clone(), s.id.clone());
     let v = app
         .jobs
         .run(move |_| {
-            app2.catalog.memo(key, || stats::spectrum(app2.catalog.survey(&id)?, &options))
+            app2.catalog
+                .memo(key, || stats::spectrum(app2.catalog.survey(&id)?, &options))
         })
         .await?;
     Ok(Json((*v).clone()))
@@ -499,13 +587,19 @@ async fn voxels(State(app): Shared, p: Params, q: Queries) -> Result<Json<Value>
         .ok_or_else(|| ApiError::bad("points", "points: missing (il,xl,t;il,xl,t;…)"))?;
     let list: Vec<&str> = text.split(';').filter(|p| !p.is_empty()).collect();
     if list.is_empty() || list.len() > MAX_POINTS {
-        return Err(ApiError::bad("points", format!("points: 1 to {MAX_POINTS} points")));
+        return Err(ApiError::bad(
+            "points",
+            format!("points: 1 to {MAX_POINTS} points"),
+        ));
     }
     let points: Vec<[f64; 3]> = list
         .iter()
         .map(|p| match numbers(p, "points", 3)?[..] {
             [a, b, c] => Ok([a, b, c]),
-            _ => Err(ApiError::bad("points", format!("points: '{p}' is not inline,crossline,time"))),
+            _ => Err(ApiError::bad(
+                "points",
+                format!("points: '{p}' is not inline,crossline,time"),
+            )),
         })
         .collect::<Result<_, _>>()?;
     let bins = bins(&q)?;
@@ -553,8 +647,15 @@ async fn zarr_file(
         })
         .await?;
     let len = bytes.len() as u64;
-    let range = zarr::byte_range(request.get(header::RANGE).and_then(|v| v.to_str().ok()), len)?;
-    let content_type = if file.ends_with("zarr.json") { "application/json" } else { "application/octet-stream" };
+    let range = zarr::byte_range(
+        request.get(header::RANGE).and_then(|v| v.to_str().ok()),
+        len,
+    )?;
+    let content_type = if file.ends_with("zarr.json") {
+        "application/json"
+    } else {
+        "application/octet-stream"
+    };
     let mut r = match range {
         None => Response::new(Body::from(bytes.to_vec())),
         Some((a, b)) => {
@@ -575,19 +676,27 @@ async fn zarr_file(
 
 /// Bricks per shard of a level array, from its metadata.
 fn chunks_per_shard(s: &Survey, volume: &str, level: usize) -> Result<usize, ApiError> {
-    let path = s.root.join(volume).join(level.to_string()).join("zarr.json");
+    let path = s
+        .root
+        .join(volume)
+        .join(level.to_string())
+        .join("zarr.json");
     let meta: Value = std::fs::read(&path)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .ok_or_else(|| ApiError::store(format!("{}: unreadable metadata", path.display())))?;
-    let shape = |v: &Value| -> Option<Vec<u64>> { v.as_array()?.iter().map(Value::as_u64).collect() };
+    let shape =
+        |v: &Value| -> Option<Vec<u64>> { v.as_array()?.iter().map(Value::as_u64).collect() };
     let outer = shape(&meta["chunk_grid"]["configuration"]["chunk_shape"]);
     let inner = shape(&meta["codecs"][0]["configuration"]["chunk_shape"]);
     match (outer, inner) {
         (Some(o), Some(i)) if o.len() == i.len() && i.iter().all(|&x| x > 0) => {
             Ok(o.iter().zip(&i).map(|(a, b)| (a / b) as usize).product())
         }
-        _ => Err(ApiError::store(format!("{}: no shard and brick shapes", path.display()))),
+        _ => Err(ApiError::store(format!(
+            "{}: no shard and brick shapes",
+            path.display()
+        ))),
     }
 }
 

@@ -221,7 +221,10 @@ fn axes_of(geometry: &Value, shape: [usize; 3]) -> [AxisMap; 3] {
     let line = |key: &str, name: &'static str, n: usize| AxisMap {
         name,
         first: geometry[key]["first"].as_f64().unwrap_or(0.0),
-        step: geometry[key]["step"].as_f64().filter(|s| *s != 0.0).unwrap_or(1.0),
+        step: geometry[key]["step"]
+            .as_f64()
+            .filter(|s| *s != 0.0)
+            .unwrap_or(1.0),
         count: n,
     };
     [
@@ -292,7 +295,13 @@ impl Catalog {
                 .unwrap_or_else(|| "store".into());
             let stem: String = stem
                 .chars()
-                .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
                 .collect();
             let mut id = stem.clone();
             let mut n = 1;
@@ -316,7 +325,11 @@ impl Catalog {
                 "store",
                 format!(
                     "no store '{id}' (served: {})",
-                    self.surveys.iter().map(|s| s.id.as_str()).collect::<Vec<_>>().join(", ")
+                    self.surveys
+                        .iter()
+                        .map(|s| s.id.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             )
         })
@@ -329,7 +342,10 @@ impl Catalog {
         compute: impl FnOnce() -> Result<Value, ApiError>,
     ) -> Result<Arc<Value>, ApiError> {
         let lock = |m: &Mutex<HashMap<String, Arc<Value>>>| {
-            m.lock().unwrap_or_else(|p| p.into_inner()).get(&key).cloned()
+            m.lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(&key)
+                .cloned()
         };
         if let Some(v) = lock(&self.memo) {
             return Ok(v);

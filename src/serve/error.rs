@@ -54,7 +54,11 @@ impl ApiError {
         }
     }
 
-    pub fn with_status(status: StatusCode, field: Option<&str>, error: impl Into<String>) -> ApiError {
+    pub fn with_status(
+        status: StatusCode,
+        field: Option<&str>,
+        error: impl Into<String>,
+    ) -> ApiError {
         ApiError {
             status,
             error: error.into(),

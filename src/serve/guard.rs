@@ -67,7 +67,9 @@ impl Guard {
         let bare = name.trim_start_matches('[').trim_end_matches(']');
         match &self.hosts {
             Hosts::Names(names) => names.iter().any(|n| n == bare),
-            Hosts::IpsOr(names) => bare.parse::<IpAddr>().is_ok() || names.iter().any(|n| n == bare),
+            Hosts::IpsOr(names) => {
+                bare.parse::<IpAddr>().is_ok() || names.iter().any(|n| n == bare)
+            }
         }
     }
 
@@ -115,7 +117,11 @@ impl Guard {
 
 /// Compares in time independent of where the strings differ.
 fn same(a: &str, b: &str) -> bool {
-    a.len() == b.len() && a.bytes().zip(b.bytes()).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
 }
 
 /// `%XX` and `+` decoded (invalid escapes kept as they are).
@@ -168,8 +174,12 @@ pub async fn check(
         .into_response();
     }
     if req.uri().path().len() > MAX_PATH {
-        return ApiError::with_status(StatusCode::URI_TOO_LONG, Some("path"), "the path is too long")
-            .into_response();
+        return ApiError::with_status(
+            StatusCode::URI_TOO_LONG,
+            Some("path"),
+            "the path is too long",
+        )
+        .into_response();
     }
     if req.uri().query().is_some_and(|q| q.len() > MAX_QUERY) {
         return ApiError::with_status(
@@ -202,7 +212,11 @@ pub async fn check(
         return ApiError::with_status(
             StatusCode::TOO_MANY_REQUESTS,
             None,
-            format!("more than {} requests in flight from {}", guard.per_client, peer.ip()),
+            format!(
+                "more than {} requests in flight from {}",
+                guard.per_client,
+                peer.ip()
+            ),
         )
         .into_response();
     };

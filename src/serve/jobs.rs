@@ -83,11 +83,7 @@ pub struct Cancellable<'a, S: BrickSource> {
 }
 
 impl<S: BrickSource> BrickSource for Cancellable<'_, S> {
-    fn brick(
-        &self,
-        grid: &BrickGrid,
-        b: BrickIndex,
-    ) -> bricks::Result<Option<Arc<Array3<f32>>>> {
+    fn brick(&self, grid: &BrickGrid, b: BrickIndex) -> bricks::Result<Option<Arc<Array3<f32>>>> {
         self.cancel.check()?;
         self.source.brick(grid, b)
     }

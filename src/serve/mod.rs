@@ -119,8 +119,14 @@ impl Server {
             }
         })?;
         let address = listener.local_addr().map_err(ServeError::Runtime)?;
-        listener.set_nonblocking(true).map_err(ServeError::Runtime)?;
-        let mut names: Vec<String> = options.allow_hosts.iter().map(|h| h.to_ascii_lowercase()).collect();
+        listener
+            .set_nonblocking(true)
+            .map_err(ServeError::Runtime)?;
+        let mut names: Vec<String> = options
+            .allow_hosts
+            .iter()
+            .map(|h| h.to_ascii_lowercase())
+            .collect();
         let hosts = if loopback {
             names.extend(["localhost", "127.0.0.1", "::1"].map(String::from));
             guard::Hosts::Names(names)
@@ -154,17 +160,33 @@ impl Server {
                     .filter(|_| ok)
                     .ok_or_else(|| ServeError::Cors(origin.clone()))?;
                 let exposed = [
-                    "x-seisocc-width", "x-seisocc-height", "x-seisocc-format", "x-seisocc-lo",
-                    "x-seisocc-step", "x-seisocc-image", "x-seisocc-index", "x-seisocc-level-index",
-                    "x-seisocc-position", "x-seisocc-brick", "x-seisocc-extent", "x-seisocc-shuffle",
-                    "x-seisocc-encoding", "x-seisocc-bricks", "content-range", "etag",
+                    "x-seisocc-width",
+                    "x-seisocc-height",
+                    "x-seisocc-format",
+                    "x-seisocc-lo",
+                    "x-seisocc-step",
+                    "x-seisocc-image",
+                    "x-seisocc-index",
+                    "x-seisocc-level-index",
+                    "x-seisocc-position",
+                    "x-seisocc-brick",
+                    "x-seisocc-extent",
+                    "x-seisocc-shuffle",
+                    "x-seisocc-encoding",
+                    "x-seisocc-bricks",
+                    "content-range",
+                    "etag",
                 ]
                 .map(HeaderName::from_static);
                 Some(
                     CorsLayer::new()
                         .allow_origin(value)
                         .allow_methods([Method::GET, Method::HEAD])
-                        .allow_headers([header::RANGE, header::AUTHORIZATION, header::IF_NONE_MATCH])
+                        .allow_headers([
+                            header::RANGE,
+                            header::AUTHORIZATION,
+                            header::IF_NONE_MATCH,
+                        ])
                         .expose_headers(exposed),
                 )
             }
@@ -176,7 +198,12 @@ impl Server {
             shards: zarr::ShardCache::new(memory / 4),
             tile: options.tile,
         });
-        let guard = Arc::new(guard::Guard::new(token.clone(), hosts, address.port(), options.per_client));
+        let guard = Arc::new(guard::Guard::new(
+            token.clone(),
+            hosts,
+            address.port(),
+            options.per_client,
+        ));
         let mut router: Router = api::routes(app)
             .merge(page::routes())
             .fallback(api::not_found)

@@ -8,13 +8,41 @@ use axum::Router;
 
 /// (path, content type, text) of every file of the page.
 pub const FILES: &[(&str, &str, &str)] = &[
-    ("/", "text/html; charset=utf-8", include_str!("web/index.html")),
-    ("/style.css", "text/css; charset=utf-8", include_str!("web/style.css")),
-    ("/app.js", "text/javascript; charset=utf-8", include_str!("web/app.js")),
-    ("/api.js", "text/javascript; charset=utf-8", include_str!("web/api.js")),
-    ("/colormaps.js", "text/javascript; charset=utf-8", include_str!("web/colormaps.js")),
-    ("/slices.js", "text/javascript; charset=utf-8", include_str!("web/slices.js")),
-    ("/panels.js", "text/javascript; charset=utf-8", include_str!("web/panels.js")),
+    (
+        "/",
+        "text/html; charset=utf-8",
+        include_str!("web/index.html"),
+    ),
+    (
+        "/style.css",
+        "text/css; charset=utf-8",
+        include_str!("web/style.css"),
+    ),
+    (
+        "/app.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/app.js"),
+    ),
+    (
+        "/api.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/api.js"),
+    ),
+    (
+        "/colormaps.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/colormaps.js"),
+    ),
+    (
+        "/slices.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/slices.js"),
+    ),
+    (
+        "/panels.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/panels.js"),
+    ),
 ];
 
 pub fn routes() -> Router {
@@ -24,7 +52,10 @@ pub fn routes() -> Router {
             path,
             get(move || async move {
                 (
-                    [(header::CONTENT_TYPE, kind), (header::CACHE_CONTROL, "no-cache")],
+                    [
+                        (header::CONTENT_TYPE, kind),
+                        (header::CACHE_CONTROL, "no-cache"),
+                    ],
                     text,
                 )
                     .into_response()

@@ -164,7 +164,10 @@ fn spectrum_error(e: SpectrumError) -> ApiError {
     };
     let e = ApiError::bad(field, e.to_string());
     if field == "name" {
-        ApiError { status: axum::http::StatusCode::NOT_FOUND, ..e }
+        ApiError {
+            status: axum::http::StatusCode::NOT_FOUND,
+            ..e
+        }
     } else {
         e
     }
@@ -200,12 +203,18 @@ pub fn voxel(
             bricks::window(source, &grid, p, [1, 1, 1], bricks::Boundary::Invalid)
         })?;
         let v = v.data[[0, 0, 0]];
-        values.insert(name.clone(), if v.is_finite() { json!(v) } else { Value::Null });
+        values.insert(
+            name.clone(),
+            if v.is_finite() { json!(v) } else { Value::Null },
+        );
     }
     let occlusion = survey.volumes.get(names::OCCLUSION);
     let bin = occlusion.and_then(|o| {
         let p = o.attributes().get(names::OCCLUSION)?;
-        let input = p.get("input").and_then(Value::as_str).unwrap_or(names::AMPLITUDE);
+        let input = p
+            .get("input")
+            .and_then(Value::as_str)
+            .unwrap_or(names::AMPLITUDE);
         let r = p.get("range")?.as_array()?;
         let range = (r.first()?.as_f64()?, r.get(1)?.as_f64()?);
         let a = values.get(input)?.as_f64()?;

@@ -104,7 +104,10 @@ pub fn tile_window(
         if t >= tiles {
             return Err(ApiError::bad(
                 field,
-                format!("{field} {t}: the image has tiles 0..{} of {size} along it", tiles - 1),
+                format!(
+                    "{field} {t}: the image has tiles 0..{} of {size} along it",
+                    tiles - 1
+                ),
             ));
         }
         lo[a] = t * size;
@@ -191,14 +194,21 @@ pub fn section_traces(
         for s in 0..=steps {
             let t = s as f64 / steps as f64;
             let ij = [
-                (w[0][0] + d0 * t).round().clamp(0.0, (grid.shape[0] - 1) as f64) as usize,
-                (w[0][1] + d1 * t).round().clamp(0.0, (grid.shape[1] - 1) as f64) as usize,
+                (w[0][0] + d0 * t)
+                    .round()
+                    .clamp(0.0, (grid.shape[0] - 1) as f64) as usize,
+                (w[0][1] + d1 * t)
+                    .round()
+                    .clamp(0.0, (grid.shape[1] - 1) as f64) as usize,
             ];
             if traces.last() != Some(&ij) {
                 traces.push(ij);
             }
             if traces.len() > limit {
-                return Err(ApiError::bad("path", format!("path: longer than {limit} traces")));
+                return Err(ApiError::bad(
+                    "path",
+                    format!("path: longer than {limit} traces"),
+                ));
             }
         }
     }
@@ -253,7 +263,10 @@ impl Quantised {
         if !v.is_finite() {
             return 0;
         }
-        (((v as f64 - self.lo) / self.step).round().clamp(0.0, 65534.0) as u16) + 1
+        (((v as f64 - self.lo) / self.step)
+            .round()
+            .clamp(0.0, 65534.0) as u16)
+            + 1
     }
 
     pub fn decode(&self, q: u16) -> f32 {
@@ -286,7 +299,10 @@ mod tests {
         let q = Quantised::over(-3.0, 5.0);
         for v in [-3.0f32, -1.234, 0.0, 4.999, 5.0] {
             let back = q.decode(q.encode(v));
-            assert!((back - v).abs() as f64 <= q.step / 2.0 + 1e-6, "{v} → {back}");
+            assert!(
+                (back - v).abs() as f64 <= q.step / 2.0 + 1e-6,
+                "{v} → {back}"
+            );
         }
         assert_eq!(q.encode(f32::NAN), 0);
         assert!(q.decode(0).is_nan());
@@ -296,7 +312,10 @@ mod tests {
 
     #[test]
     fn tile_windows_clip_and_refuse_outside() {
-        assert_eq!(tile_window([300, 100], 1, 0, 256).unwrap(), ([256, 0], [44, 100]));
+        assert_eq!(
+            tile_window([300, 100], 1, 0, 256).unwrap(),
+            ([256, 0], [44, 100])
+        );
         let e = tile_window([300, 100], 2, 0, 256).unwrap_err();
         assert_eq!(e.field.as_deref(), Some("tx"));
         let e = tile_window([300, 100], 0, 1, 256).unwrap_err();

@@ -25,7 +25,10 @@ use super::error::ApiError;
 pub fn resolve(survey: &Survey, path: &str) -> Result<PathBuf, ApiError> {
     let mut file = survey.root.clone();
     if path.starts_with('/') || path.contains(['\\', '\0']) {
-        return Err(ApiError::bad("path", format!("'{path}': not a relative path in the store")));
+        return Err(ApiError::bad(
+            "path",
+            format!("'{path}': not a relative path in the store"),
+        ));
     }
     for seg in path.split('/') {
         if seg.is_empty() || seg == "." || seg == ".." {
@@ -166,7 +169,8 @@ pub fn unshuffle_shard(shard: &[u8], chunks: usize, element: usize) -> Result<Ve
         if crc32c::crc32c(frame).to_le_bytes() != sum {
             return Err(format!("the brick at byte {offset}: crc32c does not match"));
         }
-        let shuffled = zstd::decode_all(frame).map_err(|e| format!("brick at byte {offset}: {e}"))?;
+        let shuffled =
+            zstd::decode_all(frame).map_err(|e| format!("brick at byte {offset}: {e}"))?;
         if shuffled.len() % element != 0 {
             return Err(format!("brick at byte {offset}: not whole elements"));
         }
@@ -255,7 +259,10 @@ pub fn byte_range(header: Option<&str>, len: u64) -> Result<Option<(u64, u64)>, 
         let e = if b.is_empty() {
             len
         } else {
-            b.parse::<u64>().map_err(|_| unsatisfiable())?.saturating_add(1).min(len)
+            b.parse::<u64>()
+                .map_err(|_| unsatisfiable())?
+                .saturating_add(1)
+                .min(len)
         };
         (s, e)
     };
@@ -276,7 +283,14 @@ mod tests {
         assert_eq!(byte_range(Some("bytes=7-"), 10).unwrap(), Some((7, 10)));
         assert_eq!(byte_range(Some("bytes=-3"), 10).unwrap(), Some((7, 10)));
         assert_eq!(byte_range(Some("bytes=5-100"), 10).unwrap(), Some((5, 10)));
-        for bad in ["bytes=10-", "bytes=4-2", "bytes=-0", "lines=1-2", "bytes=0-1,3-4", "bytes=x-"] {
+        for bad in [
+            "bytes=10-",
+            "bytes=4-2",
+            "bytes=-0",
+            "lines=1-2",
+            "bytes=0-1,3-4",
+            "bytes=x-",
+        ] {
             assert!(byte_range(Some(bad), 10).is_err(), "{bad}");
         }
     }
