@@ -746,7 +746,6 @@ fn the_page_works_in_a_real_browser() {
         eprintln!("SKIPPED the_page_works_in_a_real_browser: no /usr/bin/chromium");
         return;
     }
-    let _ = &f.plain;
     // Screenshots are kept as CI artifacts under target/.
     let out = common::repo_root().join("target/serve-browser");
     let url = format!("http://{}/", addr());

@@ -634,9 +634,7 @@ async fn zarr_file(
             let s = app2.catalog.survey(&id)?;
             let raw = || std::fs::read(&file2).map_err(|e| ApiError::store(format!("{path}: {e}")));
             if let Some((v, level, element)) = zarr::shuffled_shard(s, &path) {
-                let chunks = s.volumes[&v].levels()[level];
                 let per_shard = chunks_per_shard(s, &v, level)?;
-                let _ = chunks;
                 return app2.shards.get_or_make(&file2, || {
                     zarr::unshuffle_shard(&raw()?, per_shard, element)
                         .map_err(|e| ApiError::store(format!("{path}: {e}")))

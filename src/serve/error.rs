@@ -7,6 +7,9 @@ use std::path::PathBuf;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
+/// The message of the error a cancelled job's reads fail with.
+pub const CANCELLED: &str = "request cancelled";
+
 /// Why the server did not start.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -89,7 +92,7 @@ impl ApiError {
 impl From<bricks::BrickError> for ApiError {
     fn from(e: bricks::BrickError) -> ApiError {
         match e {
-            bricks::BrickError::Request(m) if m == super::jobs::CANCELLED => ApiError::cancelled(),
+            bricks::BrickError::Request(m) if m == CANCELLED => ApiError::cancelled(),
             e => ApiError::store(e),
         }
     }

@@ -10,10 +10,7 @@ use bricks::{BrickError, BrickGrid, BrickIndex, BrickSource};
 use ndarray::Array3;
 use tokio::sync::Semaphore;
 
-use super::error::ApiError;
-
-/// The message of the error a cancelled job's reads fail with.
-pub const CANCELLED: &str = "request cancelled";
+use super::error::{ApiError, CANCELLED};
 
 /// Whether the request a job serves is still wanted.
 #[derive(Clone, Default)]
