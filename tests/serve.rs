@@ -732,13 +732,13 @@ fn zarr_python_reads_the_zarr_view() {
 
 #[test]
 fn the_page_works_in_a_real_browser() {
-    let f = fixture();
+    fixture();
     let Some(python) = common::oracle_python("the_page_works_in_a_real_browser", "playwright")
     else {
         return;
     };
     if !Path::new("/usr/bin/chromium").exists() {
-        if std::env::var("SEISOCC_REQUIRE_ORACLES").is_ok_and(|v| v == "1") {
+        if common::required("SEISOCC_REQUIRE_ORACLES") {
             panic!(
                 "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
             );

@@ -17,7 +17,7 @@ use serde_json::{json, Value};
 
 use super::catalog::{Catalog, Survey};
 use super::error::ApiError;
-use super::jobs::Jobs;
+use super::jobs::{Cancel, Jobs};
 use super::stats;
 use super::tiles::{self, Axis, Quantised, Tile};
 use super::zarr::{self, ShardCache};
@@ -205,12 +205,15 @@ fn tile_options(
     Ok((size, quantised))
 }
 
+/// A tile's bytes with its headers: its size, the whole image's size, its wire format.
 fn tile_response(
     tile: &Tile,
+    image: [usize; 2],
     quantised: Option<Quantised>,
     mut headers: Vec<(&'static str, String)>,
     cache: HeaderValue,
 ) -> Response {
+    headers.push(("x-seisocc-image", format!("{},{}", image[0], image[1])));
     headers.push(("x-seisocc-width", tile.width.to_string()));
     headers.push(("x-seisocc-height", tile.height.to_string()));
     match quantised {
@@ -250,25 +253,35 @@ async fn slice(State(app): Shared, p: Params, q: Queries) -> Result<Response, Ap
     let (size, quantised) = tile_options(&app, s, &array, &q)?;
     let window = tiles::tile_window(place.image, tx, ty, size)?;
     let cache = caching(s, &q);
-    let (app2, id) = (app.clone(), s.id.clone());
-    let tile = app
-        .jobs
-        .run(move |cancel| {
-            let s = app2.catalog.survey(&id)?;
-            let volume = s.volume(&array)?;
-            tiles::slice_tile(&app2.catalog, s, volume, level, &place, window, cancel)
-        })
-        .await?;
+    let tile = on_volume(&app, &s.id, &array, move |c, s, v, cancel| {
+        tiles::slice_tile(c, s, v, level, &place, window, cancel)
+    })
+    .await?;
     let headers = vec![
-        (
-            "x-seisocc-image",
-            format!("{},{}", place.image[0], place.image[1]),
-        ),
         ("x-seisocc-index", place.index0.to_string()),
         ("x-seisocc-level-index", place.index.to_string()),
         ("x-seisocc-position", place.position.to_string()),
     ];
-    Ok(tile_response(&tile, quantised, headers, cache))
+    Ok(tile_response(&tile, place.image, quantised, headers, cache))
+}
+
+/// Runs `work` on volume `array` of store `id` through the jobs.
+async fn on_volume<T: Send + 'static>(
+    app: &Arc<App>,
+    id: &str,
+    array: &str,
+    work: impl FnOnce(&Catalog, &Survey, &bricks::Volume, &Cancel) -> Result<T, ApiError>
+        + Send
+        + 'static,
+) -> Result<T, ApiError> {
+    let (app, id, array) = (app.clone(), id.to_string(), array.to_string());
+    app.clone()
+        .jobs
+        .run(move |cancel| {
+            let s = app.catalog.survey(&id)?;
+            work(&app.catalog, s, s.volume(&array)?, cancel)
+        })
+        .await
 }
 
 /// `path=il,xl;il,xl;…` as points.
@@ -307,17 +320,11 @@ async fn section(State(app): Shared, p: Params, q: Queries) -> Result<Response, 
     let image = [traces.len(), grid.shape[2]];
     let window = tiles::tile_window(image, tx, ty, size)?;
     let cache = caching(s, &q);
-    let (app2, id) = (app.clone(), s.id.clone());
-    let tile = app
-        .jobs
-        .run(move |cancel| {
-            let s = app2.catalog.survey(&id)?;
-            let volume = s.volume(&array)?;
-            tiles::section_tile(&app2.catalog, s, volume, level, &traces, window, cancel)
-        })
-        .await?;
-    let headers = vec![("x-seisocc-image", format!("{},{}", image[0], image[1]))];
-    Ok(tile_response(&tile, quantised, headers, cache))
+    let tile = on_volume(&app, &s.id, &array, move |c, s, v, cancel| {
+        tiles::section_tile(c, s, v, level, &traces, window, cancel)
+    })
+    .await?;
+    Ok(tile_response(&tile, image, quantised, Vec::new(), cache))
 }
 
 async fn brick(
@@ -634,8 +641,8 @@ async fn zarr_file(
             let s = app2.catalog.survey(&id)?;
             let raw = || std::fs::read(&file2).map_err(|e| ApiError::store(format!("{path}: {e}")));
             if let Some((v, level, element)) = zarr::shuffled_shard(s, &path) {
-                let per_shard = chunks_per_shard(s, &v, level)?;
                 return app2.shards.get_or_make(&file2, || {
+                    let per_shard = chunks_per_shard(s, &v, level)?;
                     zarr::unshuffle_shard(&raw()?, per_shard, element)
                         .map_err(|e| ApiError::store(format!("{path}: {e}")))
                 });

@@ -59,6 +59,8 @@ pub struct Survey {
     /// Inline, crossline, sample.
     pub axes: [AxisMap; 3],
     pub info: Value,
+    /// Each volume's recorded statistics (Null where it has none), read once at open.
+    pub statistics: BTreeMap<String, Value>,
     /// A key of the store's content (metadata and shard sizes and times): what immutable
     /// caching of its bricks is keyed by.
     pub version: String,
@@ -101,6 +103,13 @@ impl Survey {
             .ok_or_else(|| bad("it holds no volume".into()))?;
         let axes = axes_of(&geometry, shape0);
         let version = content_version(&root);
+        let statistics = volumes
+            .keys()
+            .map(|n| {
+                let s = crate::store::ranges::stored_statistics(&store, n);
+                (n.clone(), s.unwrap_or(Value::Null))
+            })
+            .collect();
         let mut survey = Survey {
             id,
             root,
@@ -108,6 +117,7 @@ impl Survey {
             volumes,
             axes,
             info: Value::Null,
+            statistics,
             version,
         };
         survey.info = survey.describe(&geometry);
@@ -142,19 +152,6 @@ impl Survey {
         })
     }
 
-    /// The recorded statistics of a volume (its histogram's attributes), if any.
-    pub fn statistics(&self, name: &str) -> Value {
-        let path = self
-            .root
-            .join(names::histogram(name).trim_start_matches('/'))
-            .join("zarr.json");
-        std::fs::read(path)
-            .ok()
-            .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
-            .map(|m| m["attributes"]["statistics"].clone())
-            .unwrap_or(Value::Null)
-    }
-
     /// The store summary: geometry, axes, volumes with their levels, encodings, codecs,
     /// statistics and attributes.
     fn describe(&self, geometry: &Value) -> Value {
@@ -176,7 +173,7 @@ impl Survey {
                     "levels": levels,
                     "encoding": v.attributes().get("encoding").cloned().unwrap_or(Value::Null),
                     "codec": v.codec(),
-                    "statistics": self.statistics(name),
+                    "statistics": self.statistics[name],
                     "occlusion": v.attributes().get(names::OCCLUSION).cloned().unwrap_or(Value::Null),
                     "state": v.attributes().get(names::STATE).cloned().unwrap_or(Value::Null),
                 })

@@ -109,7 +109,7 @@ pub fn value_range(survey: &Survey, name: &str) -> Option<(f64, f64)> {
     if volume.attributes().get(names::OCCLUSION).is_some() {
         return Some((0.0, 1.0));
     }
-    let s = survey.statistics(name);
+    let s = &survey.statistics[name];
     Some((s["min"].as_f64()?, s["max"].as_f64()?))
 }
 

@@ -280,9 +280,9 @@ export class SectionView extends TiledView {
   }
 
   imageSize(l) {
+    // Columns: traces of level l, each 2^l level-0 traces apart; rows: level-0 samples.
     const s = this.sizes.get(l);
-    if (s) return [s[0] * 2 ** l, s[1] * 2 ** l].map((v, k) => (k === 1 ? this.app.levels()[0].shape[2] : v));
-    return null;
+    return s ? [s[0] * 2 ** l, this.app.levels()[0].shape[2]] : null;
   }
 
   visible(l) {
