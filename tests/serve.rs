@@ -731,21 +731,74 @@ fn zarr_python_reads_the_zarr_view() {
 }
 
 #[test]
-fn the_page_works_in_a_real_browser() {
-    fixture();
-    let Some(python) = common::oracle_python("the_page_works_in_a_real_browser", "playwright")
-    else {
-        return;
-    };
+fn zarr_files_go_as_stored_with_their_lengths_and_ranges() {
+    let f = fixture();
+    let file = std::fs::read(f.plain.join("amplitude/0/c.0.0.0")).unwrap();
+    let target = "/zarr/plain/amplitude/0/c.0.0.0";
+    // Range readers size a shard from its length, so a file is never re-encoded in transit.
+    let r = get_with(addr(), target, &[("Accept-Encoding", "gzip, deflate, br, zstd")]);
+    assert_eq!(r.status, 200);
+    assert_eq!(r.header("content-encoding"), None);
+    assert_eq!(r.header("content-length"), Some(file.len().to_string().as_str()));
+    assert_eq!(r.body, file);
+    let r = get_with(
+        addr(),
+        target,
+        &[("Accept-Encoding", "gzip, zstd"), ("Range", "bytes=-20")],
+    );
+    assert_eq!(r.status, 206);
+    let n = file.len();
+    assert_eq!(
+        r.header("content-range").unwrap(),
+        format!("bytes {}-{}/{n}", n - 20, n - 1)
+    );
+    assert_eq!(r.body, file[n - 20..]);
+}
+
+/// The oracles' Python when it has `module` and Debian's Chromium is installed (a panic under
+/// SEISOCC_REQUIRE_ORACLES when either is missing).
+fn browser_oracle(test: &str, module: &str) -> Option<PathBuf> {
+    let python = common::oracle_python(test, module)?;
     if !Path::new("/usr/bin/chromium").exists() {
         if common::required("SEISOCC_REQUIRE_ORACLES") {
             panic!(
                 "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
             );
         }
-        eprintln!("SKIPPED the_page_works_in_a_real_browser: no /usr/bin/chromium");
-        return;
+        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
+        return None;
     }
+    Some(python)
+}
+
+#[test]
+fn neuroglancer_draws_the_zarr_view_as_we_do() {
+    let f = fixture();
+    let Some(python) = browser_oracle("neuroglancer_draws_the_zarr_view_as_we_do", "neuroglancer")
+    else {
+        return;
+    };
+    // The oracle starts `seisocc serve` itself, with CORS for neuroglancer's origin.
+    let out = common::repo_root().join("target/serve-browser");
+    let text = common::run_oracle(
+        &python,
+        "serve_neuroglancer.py",
+        &[
+            os(env!("CARGO_BIN_EXE_seisocc")),
+            f.shuffled.as_os_str(),
+            f.plain.as_os_str(),
+            out.as_os_str(),
+        ],
+    );
+    assert!(text.contains("neuroglancer checks passed"), "{text}");
+}
+
+#[test]
+fn the_page_works_in_a_real_browser() {
+    fixture();
+    let Some(python) = browser_oracle("the_page_works_in_a_real_browser", "playwright") else {
+        return;
+    };
     // Screenshots are kept as CI artifacts under target/.
     let out = common::repo_root().join("target/serve-browser");
     let url = format!("http://{}/", addr());

@@ -23,8 +23,9 @@ use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use axum::http::{header, HeaderName, HeaderValue, Method};
+use axum::http::{header, HeaderMap, HeaderName, HeaderValue, Method};
 use axum::Router;
+use tower_http::compression::predicate::{DefaultPredicate, Predicate};
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::CorsLayer;
 
@@ -208,7 +209,15 @@ impl Server {
             .merge(page::routes())
             .fallback(api::not_found)
             .layer(axum::middleware::from_fn_with_state(guard, guard::check))
-            .layer(CompressionLayer::new());
+            .layer(CompressionLayer::new().compress_when(
+                // A resource served by byte range (the `/zarr/` files) goes as stored: its
+                // ranges and its length are then the file's, which range readers rely on
+                // (neuroglancer sizes a shard with HEAD before reading its index), and its
+                // shards are compressed already.
+                DefaultPredicate::new().and(|_, _, h: &HeaderMap, _: &_| {
+                    !h.contains_key(header::ACCEPT_RANGES)
+                }),
+            ));
         if let Some(c) = cors {
             router = router.layer(c);
         }
