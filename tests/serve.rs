@@ -736,10 +736,17 @@ fn zarr_files_go_as_stored_with_their_lengths_and_ranges() {
     let file = std::fs::read(f.plain.join("amplitude/0/c.0.0.0")).unwrap();
     let target = "/zarr/plain/amplitude/0/c.0.0.0";
     // Range readers size a shard from its length, so a file is never re-encoded in transit.
-    let r = get_with(addr(), target, &[("Accept-Encoding", "gzip, deflate, br, zstd")]);
+    let r = get_with(
+        addr(),
+        target,
+        &[("Accept-Encoding", "gzip, deflate, br, zstd")],
+    );
     assert_eq!(r.status, 200);
     assert_eq!(r.header("content-encoding"), None);
-    assert_eq!(r.header("content-length"), Some(file.len().to_string().as_str()));
+    assert_eq!(
+        r.header("content-length"),
+        Some(file.len().to_string().as_str())
+    );
     assert_eq!(r.body, file);
     let r = get_with(
         addr(),

@@ -209,15 +209,16 @@ impl Server {
             .merge(page::routes())
             .fallback(api::not_found)
             .layer(axum::middleware::from_fn_with_state(guard, guard::check))
-            .layer(CompressionLayer::new().compress_when(
-                // A resource served by byte range (the `/zarr/` files) goes as stored: its
-                // ranges and its length are then the file's, which range readers rely on
-                // (neuroglancer sizes a shard with HEAD before reading its index), and its
-                // shards are compressed already.
-                DefaultPredicate::new().and(|_, _, h: &HeaderMap, _: &_| {
-                    !h.contains_key(header::ACCEPT_RANGES)
-                }),
-            ));
+            .layer(
+                CompressionLayer::new().compress_when(
+                    // A resource served by byte range (the `/zarr/` files) goes as stored: its
+                    // ranges and its length are then the file's, which range readers rely on
+                    // (neuroglancer sizes a shard with HEAD before reading its index), and its
+                    // shards are compressed already.
+                    DefaultPredicate::new()
+                        .and(|_, _, h: &HeaderMap, _: &_| !h.contains_key(header::ACCEPT_RANGES)),
+                ),
+            );
         if let Some(c) = cors {
             router = router.layer(c);
         }
