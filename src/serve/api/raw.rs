@@ -1,0 +1,235 @@
+//! Raw routes: a stored brick's frame as stored (`/brick/…`), a level's brick statistics
+//! (`/brick_stats/…`), and the store's files as a Zarr v3 tree (`/zarr/…`, see
+//! `serve::zarr`).
+
+use std::sync::Arc;
+
+use axum::body::Body;
+use axum::extract::State;
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde_json::Value;
+
+use super::request::{caching, params, parse, queries, survey, Params, Queries, Shared};
+use crate::serve::catalog::Survey;
+use crate::serve::error::ApiError;
+use crate::serve::zarr;
+use crate::store::names;
+pub(super) async fn brick(
+    State(app): Shared,
+    p: Params,
+    q: Queries,
+    request: HeaderMap,
+) -> Result<Response, ApiError> {
+    let (m, q) = (params(p)?, queries(q)?);
+    let s = survey(&app, &m)?;
+    let array = m["array"].clone();
+    let volume = s.volume(&array)?;
+    let level: usize = parse(&m, "level")?;
+    let grid = s.level(volume, level)?;
+    let b: [usize; 3] = [parse(&m, "i")?, parse(&m, "j")?, parse(&m, "k")?];
+    for (a, f) in ["i", "j", "k"].into_iter().enumerate() {
+        if b[a] >= grid.bricks()[a] {
+            return Err(ApiError::bad(
+                f,
+                format!(
+                    "{f} {}: level {level} has bricks 0..{} along it",
+                    b[a],
+                    grid.bricks()[a] - 1
+                ),
+            ));
+        }
+    }
+    let (app2, id, name) = (app.clone(), s.id.clone(), array.clone());
+    let frame = app
+        .jobs
+        .run(move |_| {
+            let s = app2.catalog.survey(&id)?;
+            Ok(s.volume(&name)?.read_encoded_brick(level, b)?)
+        })
+        .await?;
+    let Some((frame, crc)) = frame else {
+        return Ok(StatusCode::NO_CONTENT.into_response());
+    };
+    let etag = format!("\"{crc:08x}-{}\"", frame.len());
+    if request
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.split(',').any(|t| t.trim() == etag))
+    {
+        return Ok(StatusCode::NOT_MODIFIED.into_response());
+    }
+    let accepts_zstd = request
+        .get_all(header::ACCEPT_ENCODING)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|e| e.trim().split(';').next() == Some("zstd"));
+    let element = match volume.encoding() {
+        bricks::Encoding::F32 => 4,
+        bricks::Encoding::I16 { .. } => 2,
+        bricks::Encoding::I8 { .. } => 1,
+    };
+    let shuffle = if volume.codec().shuffle && element > 1 {
+        element
+    } else {
+        0
+    };
+    let e = grid.extent(b);
+    let mut headers = vec![
+        ("x-seisocc-brick", grid.brick.to_string()),
+        (
+            "x-seisocc-extent",
+            format!(
+                "{},{},{}",
+                e[0].1 - e[0].0,
+                e[1].1 - e[1].0,
+                e[2].1 - e[2].0
+            ),
+        ),
+        ("x-seisocc-shuffle", shuffle.to_string()),
+        (
+            "x-seisocc-encoding",
+            volume
+                .attributes()
+                .get("encoding")
+                .map_or("{}".into(), |v| v.to_string()),
+        ),
+    ];
+    let body = if accepts_zstd {
+        headers.push(("content-encoding", "zstd".into()));
+        frame
+    } else {
+        zstd::decode_all(&frame[..]).map_err(ApiError::store)?
+    };
+    let mut r = Response::new(Body::from(body));
+    let h = r.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
+    h.insert(header::CACHE_CONTROL, caching(s, &q));
+    h.insert(header::VARY, HeaderValue::from_static("accept-encoding"));
+    if let Ok(v) = HeaderValue::from_str(&etag) {
+        h.insert(header::ETAG, v);
+    }
+    for (k, v) in headers {
+        if let Ok(v) = HeaderValue::from_str(&v) {
+            h.insert(k, v);
+        }
+    }
+    Ok(r)
+}
+
+pub(super) async fn brick_stats(State(app): Shared, p: Params) -> Result<Response, ApiError> {
+    let m = params(p)?;
+    let s = survey(&app, &m)?;
+    let volume = s.volume(&m["array"])?;
+    let level: usize = parse(&m, "level")?;
+    let grid = s.level(volume, level)?;
+    let path = names::brick_stats(volume.name(), level);
+    if !s.store.exists(&path) {
+        return Err(ApiError::missing(
+            "array",
+            format!("'{}' has no brick statistics", volume.name()),
+        ));
+    }
+    let (_, values, _) = s.store.read_plain::<f64>(&path)?;
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let b = grid.bricks();
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::HeaderName::from_static("x-seisocc-bricks"),
+                format!("{},{},{}", b[0], b[1], b[2]),
+            ),
+            (
+                header::HeaderName::from_static("x-seisocc-fields"),
+                "min,max,valid,sum".to_string(),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+pub(super) async fn zarr_file(
+    State(app): Shared,
+    p: Params,
+    request: HeaderMap,
+) -> Result<Response, ApiError> {
+    let m = params(p)?;
+    let s = survey(&app, &m)?;
+    let path = m.get("path").cloned().unwrap_or_default();
+    let file = zarr::resolve(s, &path)?;
+    let (app2, id, file2) = (app.clone(), s.id.clone(), file.clone());
+    let bytes: Arc<Vec<u8>> = app
+        .jobs
+        .run(move |_| {
+            let s = app2.catalog.survey(&id)?;
+            let raw = || std::fs::read(&file2).map_err(|e| ApiError::store(format!("{path}: {e}")));
+            if let Some((v, level, element)) = zarr::shuffled_shard(s, &path) {
+                return app2.shards.get_or_make(&file2, || {
+                    let per_shard = chunks_per_shard(s, &v, level)?;
+                    zarr::unshuffle_shard(&raw()?, per_shard, element)
+                        .map_err(|e| ApiError::store(format!("{path}: {e}")))
+                });
+            }
+            let bytes = raw()?;
+            Ok(Arc::new(zarr::metadata(s, &path, &bytes).unwrap_or(bytes)))
+        })
+        .await?;
+    let len = bytes.len() as u64;
+    let range = zarr::byte_range(
+        request.get(header::RANGE).and_then(|v| v.to_str().ok()),
+        len,
+    )?;
+    let content_type = if file.ends_with("zarr.json") {
+        "application/json"
+    } else {
+        "application/octet-stream"
+    };
+    let mut r = match range {
+        None => Response::new(Body::from(bytes.to_vec())),
+        Some((a, b)) => {
+            let mut r = Response::new(Body::from(bytes[a as usize..b as usize].to_vec()));
+            *r.status_mut() = StatusCode::PARTIAL_CONTENT;
+            if let Ok(v) = HeaderValue::from_str(&format!("bytes {a}-{}/{len}", b - 1)) {
+                r.headers_mut().insert(header::CONTENT_RANGE, v);
+            }
+            r
+        }
+    };
+    let h = r.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(r)
+}
+
+/// Bricks per shard of a level array, from its metadata.
+fn chunks_per_shard(s: &Survey, volume: &str, level: usize) -> Result<usize, ApiError> {
+    let path = s
+        .root
+        .join(volume)
+        .join(level.to_string())
+        .join("zarr.json");
+    let meta: Value = std::fs::read(&path)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .ok_or_else(|| ApiError::store(format!("{}: unreadable metadata", path.display())))?;
+    let shape =
+        |v: &Value| -> Option<Vec<u64>> { v.as_array()?.iter().map(Value::as_u64).collect() };
+    let outer = shape(&meta["chunk_grid"]["configuration"]["chunk_shape"]);
+    let inner = shape(&meta["codecs"][0]["configuration"]["chunk_shape"]);
+    match (outer, inner) {
+        (Some(o), Some(i)) if o.len() == i.len() && i.iter().all(|&x| x > 0) => {
+            Ok(o.iter().zip(&i).map(|(a, b)| (a / b) as usize).product())
+        }
+        _ => Err(ApiError::store(format!(
+            "{}: no shard and brick shapes",
+            path.display()
+        ))),
+    }
+}
