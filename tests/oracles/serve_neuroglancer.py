@@ -56,19 +56,21 @@ def tile(base, store, index):
         return w, h, struct.unpack(f"<{w * h}f", r.read())
 
 
-def show(viewer, base, store, lo, hi):
+def show(viewer, base, store, position, scale, shader=None):
+    """neuroglancer's xy view (inline across, crossline down) of `amplitude` centred on the
+    voxel `position`, `scale` voxels per screen pixel, its UI hidden."""
     with viewer.txn() as s:
         s.dimensions = neuroglancer.CoordinateSpace(
             names=["inline", "crossline", "sample"], units="", scales=[1, 1, 1])
         s.layers.clear()
-        s.layers["amplitude"] = neuroglancer.ImageLayer(
-            source=f"zarr3://{base}/zarr/{store}/amplitude/",
-            shader=f"void main() {{ emitGrayscale(clamp((getDataValue() - ({lo:.9g})) / ({hi - lo:.9g}), 0.0, 1.0)); }}",
-        )
+        layer = {"source": f"zarr3://{base}/zarr/{store}/amplitude/"}
+        if shader:
+            layer["shader"] = shader
+        s.layers["amplitude"] = neuroglancer.ImageLayer(**layer)
         s.layout = "xy"
         # neuroglancer reads OME-Zarr's transforms as voxel centres: voxel i spans i ± 0.5.
-        s.position = [75.0, 50.0, float(SAMPLE)]
-        s.cross_section_scale = 1 / PX
+        s.position = [float(x) for x in position]
+        s.cross_section_scale = scale
         s.show_axis_lines = False
         s.show_scale_bar = False
         s.show_default_annotations = False
@@ -76,6 +78,30 @@ def show(viewer, base, store, lo, hi):
     with viewer.config_state.txn() as c:
         c.show_ui_controls = False
         c.show_panel_borders = False
+
+
+def open_view(browser, viewer, width, height, errors):
+    """A page showing the viewer, once neuroglancer says every visible chunk is drawn; the
+    response bytes (over the wire) it fetched from /zarr/, as a list that the page grows."""
+    page = browser.new_page(viewport={"width": width, "height": height}, device_scale_factor=1)
+    fetched = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if "Error retrieving chunk" in m.text else None)
+    page.on("requestfinished",
+            lambda r: fetched.append(r.sizes()["responseBodySize"]) if "/zarr/" in r.url else None)
+    page.goto(viewer.get_viewer_url())
+    page.wait_for_function("() => window.viewer && window.viewer.layerManager.managedLayers.length === 1"
+                           " && window.viewer.display.isReady()", timeout=120000)
+    page.wait_for_timeout(300)
+    page.wait_for_function("() => window.viewer.display.isReady()", timeout=120000)
+    return page, fetched
+
+
+def start_viewer():
+    """neuroglancer's server on loopback: the viewer and its origin."""
+    neuroglancer.set_server_bind_address("127.0.0.1", 0)
+    viewer = neuroglancer.Viewer()
+    return viewer, re.match(r"http://[^/]+", viewer.get_viewer_url()).group(0)
 
 
 def model_at(page, x, y):
@@ -90,9 +116,7 @@ def model_at(page, x, y):
 def main():
     binary, stores, out = sys.argv[1], sys.argv[2:-1], sys.argv[-1]
     os.makedirs(out, exist_ok=True)
-    neuroglancer.set_server_bind_address("127.0.0.1", 0)
-    viewer = neuroglancer.Viewer()
-    origin = re.match(r"http://[^/]+", viewer.get_viewer_url()).group(0)
+    viewer, origin = start_viewer()
     base, proc = start_seisocc(binary, stores, origin)
     try:
         with sync_playwright() as p:
@@ -112,18 +136,11 @@ def check(browser, viewer, base, store, out):
     w, h, vals = tile(base, store, SAMPLE)
     finite = [v for v in vals if math.isfinite(v)]
     lo, hi = min(finite), max(finite)
-    show(viewer, base, store, lo, hi)
-    page = browser.new_page(viewport={"width": 800, "height": 600}, device_scale_factor=1)
-    errors, fetched = [], []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on("console", lambda m: errors.append(m.text) if "Error retrieving chunk" in m.text else None)
-    page.on("requestfinished",
-            lambda r: fetched.append(r.sizes()["responseBodySize"]) if "/zarr/" in r.url else None)
-    page.goto(viewer.get_viewer_url())
-    page.wait_for_function("() => window.viewer && window.viewer.layerManager.managedLayers.length === 1"
-                           " && window.viewer.display.isReady()", timeout=60000)
-    page.wait_for_timeout(300)
-    page.wait_for_function("() => window.viewer.display.isReady()", timeout=60000)
+    shader = (f"void main() {{ emitGrayscale(clamp((getDataValue() - ({lo:.9g})) / ({hi - lo:.9g}),"
+              " 0.0, 1.0)); }")
+    show(viewer, base, store, [75, 50, SAMPLE], 1 / PX, shader)
+    errors = []
+    page, fetched = open_view(browser, viewer, 800, 600, errors)
     shot = Image.open(io.BytesIO(page.screenshot())).convert("RGB")
     shot.save(f"{out}/neuroglancer-{store}.png")
     assert not errors, errors[:5]

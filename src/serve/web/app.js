@@ -126,6 +126,12 @@ class App {
         Object.assign(v, { zoom: z, cx, cy, fitted: true });
       }
     }
+    // Tiles are values, so they are fetched while the clip's percentiles are (coloured over the
+    // volume's range until those arrive, which is almost always first).
+    const s = this.volume().statistics || {};
+    this.clip = [s.min ?? 0, s.max ?? 1];
+    this.paint = painter(this.cmap, this.clip[0], this.clip[1], this.flip);
+    this.schedule();
     await this.setClip(state.clip || (this.volume().occlusion ? 'v:0,1' : 'p:0.1,99.9'));
     this.loadHistogram();
     this.loadSpectrum();
