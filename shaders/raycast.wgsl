@@ -4,7 +4,9 @@
 // on its level's grid t0 + (k + ½)·step, bricks the TF leaves transparent jumped over to the
 // ray's exit from them, trilinear samples with the CPU's corner rules, front-to-back
 // compositing with the level's step-corrected table, optional Phong shading from central
-// differences, maximum intensity projection, and the first opaque cutting plane.
+// differences, maximum intensity projection, the first crossing of an iso value (placed by
+// linear interpolation between the samples either side, always shaded), and the first opaque
+// cutting plane.
 //
 // Ray-guided streaming: the bricks live in a 3D texture atlas of fixed slots (the pool, sized
 // by --vram), found through a page table per volume over the bricks of every level the cut
@@ -36,10 +38,10 @@ struct Frame {
     cell: vec4<f32>,      // world size of a brick of the cut's finest level
     cut: vec4<u32>,       // bricks of the cut's finest level per axis; w: levels drawn
     image: vec4<u32>,     // width, height, this pass, number of planes
-    flags: vec4<u32>,     // mode (0 composite, 1 MIP), shading, skip, volumes (1 or 2)
+    flags: vec4<u32>,     // mode (0 composite, 1 MIP, 2 iso), shading, skip, volumes (1 or 2)
     atlas: vec4<u32>,     // slots per atlas axis (x, y, z); w: TF rows (1 or 256)
     tile: vec4<u32>,      // the pixels of this pass: [x0, x1) × [y0, y1) as (x0, y0, x1, y1)
-    misc: vec4<u32>,      // x: brick size; y: page entries per volume
+    misc: vec4<u32>,      // x: brick size; y: page entries per volume; z: the iso value's bits
     planes: array<vec4<f32>, 8>, // axis (0, 1, 2), position in level-0 voxels
     levels: array<Level, 16>,    // the cut's levels, finest first
 }
@@ -52,13 +54,16 @@ struct Ray {
     taken: u32,
     skipped: u32,
     ta: f32,     // where the current cell begins (< 0: not started)
+    prev_t: f32, // iso: the previous sample's ray parameter (the surface's, once hit)
+    side: u32,   // iso: the previous sample's side (NO_SIDE, BELOW, ABOVE; + VALUE_UNKNOWN), or ISO_HIT
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 // Per level drawn, the TF's rows × 256 RGBA (opacity corrected for its step); then 256 colours
 // of the colour map.
 @group(0) @binding(1) var<storage, read> tables: array<vec4<f32>>;
-// Per brick of every level drawn: visible (0/1) and, as bits, its largest intensity (MIP).
+// Per brick of every level drawn: visible (0/1; in iso mode its side: BELOW, SPANS, ABOVE,
+// EMPTY) and, as bits, its largest intensity (MIP).
 @group(0) @binding(2) var<storage, read> brick_info: array<vec2<u32>>;
 // Per volume and brick: the slot, or MISSING, or EMPTY (not stored: every voxel invalid).
 @group(0) @binding(3) var<storage, read> page: array<u32>;
@@ -77,6 +82,15 @@ const BINS: u32 = 256u;
 // "No intensity yet" (MIP), below any in [0, 1].
 const LOWEST: f32 = -3.0e38;
 const NEW: u32 = 0xffffffffu;
+// A brick's or a sample's side of the iso value (raycast.rs `IsoSide`); the previous sample's
+// value is in `best` unless VALUE_UNKNOWN is added (a skipped brick's side is known without).
+const BELOW: u32 = 0u;
+const SPANS: u32 = 1u;
+const ABOVE: u32 = 2u;
+const EMPTY_SIDE: u32 = 3u;
+const NO_SIDE: u32 = 4u;
+const VALUE_UNKNOWN: u32 = 16u;
+const ISO_HIT: u32 = 8u;
 
 const OK: u32 = 0u;
 const INVALID: u32 = 1u;
@@ -315,6 +329,14 @@ fn cell_exit(c: Cell, eye: vec3<f32>, d: vec3<f32>) -> f32 {
     return t;
 }
 
+// Two-sided Phong with a headlight: ambient, diffuse, specular.
+fn phong(c: vec4<f32>, n: vec3<f32>) -> vec4<f32> {
+    let nl = abs(dot(n, -frame.forward.xyz));
+    let f = 0.3 + 0.7 * nl;
+    let spec = 0.25 * pow(nl, 24.0);
+    return vec4<f32>(min(c.xyz * f + vec3<f32>(spec), vec3<f32>(1.0)), c.w);
+}
+
 struct Normal {
     n: vec3<f32>,
     // OK: n is the unit gradient; INVALID: flat or invalid (unshaded); ABSENT: a brick is missing.
@@ -428,6 +450,8 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
         t_end = plane;
     }
     let mip = frame.flags.x == 1u;
+    let iso = frame.flags.x == 2u;
+    let iso_v = bitcast<f32>(frame.misc.z);
     let two = frame.flags.w == 2u;
     let rows = frame.atlas.w;
     var ta = ray.ta;
@@ -462,6 +486,12 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
             if (mip) {
                 skippable = bitcast<f32>(info.y) <= ray.best;
             }
+            if (iso) {
+                // Not where the ray crosses into it: that crossing is sampled.
+                let prev = ray.side % VALUE_UNKNOWN;
+                skippable = info.x == EMPTY_SIDE
+                    || (info.x != SPANS && (prev == NO_SIDE || prev == info.x));
+            }
             if (frame.flags.z != 0u && skippable) {
                 // The first sample at or past the exit (rounding that leaves it inside lands
                 // here again and moves on by one).
@@ -472,6 +502,14 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
                 }
                 next = min(next, end);
                 ray.skipped += next - k;
+                if (iso) {
+                    if (info.x == EMPTY_SIDE) {
+                        ray.side = NO_SIDE;
+                    } else {
+                        ray.side = info.x + VALUE_UNKNOWN;
+                        ray.prev_t = t0 + (f32(next - 1u) + 0.5) * step;
+                    }
+                }
                 k = next;
                 continue;
             }
@@ -481,6 +519,56 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
                 return;
             }
             if (a.status == INVALID) {
+                ray.taken += 1u;
+                k += 1u;
+                if (iso) {
+                    ray.side = NO_SIDE;
+                }
+                continue;
+            }
+            if (iso) {
+                var side = BELOW;
+                if (a.v >= iso_v) {
+                    side = ABOVE;
+                }
+                let prev = ray.side % VALUE_UNKNOWN;
+                if (prev != NO_SIDE && prev != side) {
+                    // Crossed: between the previous sample and this one, by linear
+                    // interpolation (the previous value read now if the ray skipped past it).
+                    var pv = ray.best;
+                    var known = ray.side < VALUE_UNKNOWN;
+                    if (!known) {
+                        let ps = sample(0u, lv, voxel_of(lv, eye + ray.prev_t * d));
+                        if (ps.status == ABSENT) {
+                            suspend(id, ray, k, ta);
+                            return;
+                        }
+                        known = ps.status == OK;
+                        pv = ps.v;
+                    }
+                    var hit = t;
+                    if (known && pv != a.v) {
+                        hit = ray.prev_t + clamp((iso_v - pv) / (a.v - pv), 0.0, 1.0) * (t - ray.prev_t);
+                    }
+                    var c = vec4<f32>(colormap(intensity(iso_v)), 1.0);
+                    let nr = normal(lv, voxel_of(lv, eye + hit * d));
+                    if (nr.status == ABSENT) {
+                        suspend(id, ray, k, ta);
+                        return;
+                    }
+                    if (nr.status == OK) {
+                        c = phong(c, nr.n);
+                    }
+                    ray.taken += 1u;
+                    ray.rgba = c;
+                    ray.prev_t = hit;
+                    ray.side = ISO_HIT;
+                    opaque = true;
+                    break;
+                }
+                ray.best = a.v;
+                ray.prev_t = t;
+                ray.side = side;
                 ray.taken += 1u;
                 k += 1u;
                 continue;
@@ -518,11 +606,7 @@ fn trace(@builtin(global_invocation_id) local: vec3<u32>) {
                     return;
                 }
                 if (nr.status == OK) {
-                    // Two-sided Phong with a headlight: ambient, diffuse, specular.
-                    let nl = abs(dot(nr.n, -frame.forward.xyz));
-                    let f = 0.3 + 0.7 * nl;
-                    let spec = 0.25 * pow(nl, 24.0);
-                    c = vec4<f32>(min(c.xyz * f + vec3<f32>(spec), vec3<f32>(1.0)), c.w);
+                    c = phong(c, nr.n);
                 }
             }
             ray.taken += 1u;

@@ -1,6 +1,6 @@
 //! The GPU raycaster (`shaders/raycast.wgsl`) against its CPU twin, the reference renderer:
 //! within a mean of 1/255 and a maximum of 8/255 per channel over every mode (1D and 2D TFs,
-//! shading, MIP, cutting planes and a clip box, a coarser level, per-brick levels of detail,
+//! shading, MIP, iso surfaces, cutting planes and a clip box, a coarser level, per-brick levels of detail,
 //! occlusion on demand), with
 //! the same samples and the same bricks loaded; a VRAM budget far smaller than the picture's
 //! working set gives the same bytes; a sparse TF loads as few bricks as on the CPU. On
@@ -107,10 +107,17 @@ fn the_gpu_draws_what_the_cpu_draws_in_every_mode() {
     .unwrap();
     let select = select.to_str().unwrap();
     let size = ["--size", "96x72"];
-    let views: [(&str, Vec<&str>); 9] = [
+    let views: [(&str, Vec<&str>); 11] = [
         ("default", vec![]),
         ("shading", vec!["--shading"]),
         ("mip", vec!["--mode", "mip"]),
+        // Iso surfaces of the noise: crossings everywhere; then a rarer value, where bricks are
+        // skipped by their side of it, at per-brick levels of detail.
+        ("iso", vec!["--mode", "iso", "--iso", "1200"]),
+        (
+            "iso_lod",
+            vec!["--mode", "iso", "--iso", "3800", "--quality", "3"],
+        ),
         ("polygons", vec!["--tf", select, "--camera", "120,35,2.0"]),
         (
             "cut",

@@ -37,6 +37,7 @@ pub enum RenderDevice {
   seisocc render survey.zarr -o view.png --tf tf.json --stats stats.json --quality 2
   seisocc render survey.zarr -o cut.png --clip 1200:1300,,500:1500 --cut time:1200 --shading
   seisocc render survey.zarr -o mip.png --mode mip
+  seisocc render survey.zarr -o iso.png --mode iso --iso 1500
   seisocc render survey.zarr -o view.png --device gpu --vram 512MiB --stats stats.json
 
 The transfer function (--tf, JSON) has a colour map and an opacity curve over normalised
@@ -100,7 +101,10 @@ pub struct RenderArgs {
     /// How samples become a pixel.
     #[arg(long, value_enum, default_value_t = ModeArg::Composite)]
     pub mode: ModeArg,
-    /// Phong shading from the amplitude's gradient (a headlight).
+    /// The amplitude whose surface `--mode iso` draws (the first crossing along each ray).
+    #[arg(long, allow_hyphen_values = true)]
+    pub iso: Option<f64>,
+    /// Phong shading from the amplitude's gradient (a headlight; iso surfaces always are).
     #[arg(long)]
     pub shading: bool,
     /// Draw only this box, in survey units (inclusive; parts may be empty).
@@ -126,6 +130,8 @@ pub enum ModeArg {
     Composite,
     /// Maximum intensity projection through the TF's colour map.
     Mip,
+    /// The iso surface of `--iso VALUE`, shaded, in the colour map's colour of that value.
+    Iso,
 }
 
 fn parse_cut(s: &str) -> Result<SliceAt, String> {
@@ -171,8 +177,25 @@ pub fn run(args: RenderArgs) -> Result<()> {
         Some(p) => TransferFunction::load(p)?,
         None => TransferFunction::default(),
     };
-    let on_demand = tf.uses_occlusion() && args.occlusion_radius.is_some();
-    let occlusion = (tf.uses_occlusion() && !on_demand).then_some(args.occlusion.as_str());
+    let iso = match (args.mode, args.iso) {
+        (ModeArg::Iso, Some(v)) if v.is_finite() => Some(v),
+        (ModeArg::Iso, Some(v)) => {
+            return Err(RenderError::Request(format!("--iso {v}: not a finite amplitude")).into())
+        }
+        (ModeArg::Iso, None) => {
+            return Err(
+                RenderError::Request("--mode iso needs --iso VALUE (an amplitude)".into()).into(),
+            )
+        }
+        (_, Some(_)) => {
+            return Err(RenderError::Request("--iso is for --mode iso".into()).into());
+        }
+        (_, None) => None,
+    };
+    // Iso surfaces are of the amplitude: no occlusion is read.
+    let on_demand = iso.is_none() && tf.uses_occlusion() && args.occlusion_radius.is_some();
+    let occlusion =
+        (iso.is_none() && tf.uses_occlusion() && !on_demand).then_some(args.occlusion.as_str());
     let mut scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
     let shape = scene.amplitude.levels()[0].shape;
     let geometry = scene
@@ -219,7 +242,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
         mode: match args.mode {
             ModeArg::Composite => Mode::Composite,
             ModeArg::Mip => Mode::Mip,
+            ModeArg::Iso => Mode::Iso,
         },
+        iso: iso.unwrap_or(0.0),
         shading: args.shading,
         clip,
         planes,

@@ -51,6 +51,14 @@ impl Frame {
         }
     }
 
+    /// The unit direction of the ray through the centre of pixel (px, py) of a width × height
+    /// image (from the top left).
+    pub fn ray(&self, px: usize, py: usize, width: usize, height: usize) -> V3 {
+        let sx = (2.0 * (px as f64 + 0.5) / width as f64 - 1.0) * self.tan * self.aspect;
+        let sy = (1.0 - 2.0 * (py as f64 + 0.5) / height as f64) * self.tan;
+        norm([0, 1, 2].map(|a| self.forward[a] + sx * self.right[a] + sy * self.up[a]))
+    }
+
     /// The pixel (x, y, from the top left, fractional) a world point projects to, if it is in
     /// front of the camera.
     pub fn project(&self, p: V3, width: usize, height: usize) -> Option<(f64, f64)> {

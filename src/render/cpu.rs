@@ -11,14 +11,13 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::camera::Frame;
 use super::error::RenderError;
 use super::options::{Image, RenderOptions, RenderStats};
+use super::raycast::Mode;
 use super::reader::{Level, Reader};
 use super::scene::{byte, Scene};
 use super::setup::{cut_counts, setup_frame, FrameSetup};
 use super::tf::Tables;
-use super::vector::norm;
 
 /// Renders one frame on the CPU.
 pub fn render_cpu(
@@ -55,15 +54,7 @@ fn frame_cpu(
         occlusion,
         tracer,
     } = setup_frame(scene, tables, opts, record)?;
-    let Frame {
-        eye,
-        forward,
-        right,
-        up,
-        tan,
-        aspect,
-        ..
-    } = frame;
+    let eye = frame.eye;
     let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
     let levels = |volume, loaded| -> Vec<Level> {
         tracer
@@ -84,21 +75,21 @@ fn frame_cpu(
     let skipped = AtomicU64::new(0);
 
     // Each row: its RGB bytes and opacities, and the bricks it reached (recording).
-    type Row = Result<(Vec<u8>, Vec<f32>, HashSet<[usize; 3]>), RenderError>;
+    type Row = Result<(Vec<u8>, Vec<f32>, Vec<f32>, HashSet<[usize; 3]>), RenderError>;
+    let iso = opts.mode == Mode::Iso;
     let rows: Vec<Row> = (0..opts.height)
         .into_par_iter()
         .map(|py| {
             let mut rgb = vec![0u8; 3 * opts.width];
             let mut alpha = vec![0f32; opts.width];
+            let mut depth = Vec::with_capacity(if iso { opts.width } else { 0 });
             let mut ra: Vec<Reader> = amp.iter().map(Reader::new).collect();
             let mut ro: Option<Vec<Reader>> =
                 occ.as_ref().map(|o| o.iter().map(Reader::new).collect());
             let (mut t_taken, mut t_skipped) = (0u64, 0u64);
             let mut reached = HashSet::new();
             for px in 0..opts.width {
-                let sx = (2.0 * (px as f64 + 0.5) / opts.width as f64 - 1.0) * tan * aspect;
-                let sy = (1.0 - 2.0 * (py as f64 + 0.5) / opts.height as f64) * tan;
-                let d = norm([0, 1, 2].map(|a| forward[a] + sx * right[a] + sy * up[a]));
+                let d = frame.ray(px, py, opts.width, opts.height);
                 let ray = tracer.trace(
                     &mut ra,
                     ro.as_deref_mut(),
@@ -111,12 +102,15 @@ fn frame_cpu(
                         byte(ray.colour[ch] + (1.0 - ray.alpha) * opts.background[ch]);
                 }
                 alpha[px] = ray.alpha;
+                if iso {
+                    depth.push(ray.depth as f32);
+                }
                 t_taken += ray.taken;
                 t_skipped += ray.skipped;
             }
             taken.fetch_add(t_taken, Ordering::Relaxed);
             skipped.fetch_add(t_skipped, Ordering::Relaxed);
-            Ok((rgb, alpha, reached))
+            Ok((rgb, alpha, depth, reached))
         })
         .collect();
     let mut image = Image {
@@ -124,12 +118,14 @@ fn frame_cpu(
         height: opts.height,
         rgb: Vec::with_capacity(3 * opts.width * opts.height),
         alpha: Vec::with_capacity(opts.width * opts.height),
+        depth: Vec::new(),
     };
     let mut reached = HashSet::new();
     for row in rows {
-        let (rgb, alpha, r) = row?;
+        let (rgb, alpha, depth, r) = row?;
         image.rgb.extend(rgb);
         image.alpha.extend(alpha);
+        image.depth.extend(depth);
         reached.extend(r);
     }
     // Counted per volume read (amplitude, and occlusion when the TF classifies by it).

@@ -26,13 +26,13 @@ use rayon::prelude::*;
 
 use super::error::RenderError;
 use super::gpu_frame::{
-    entries_per_volume, frame_bytes, frame_words, FRAME_PASS, FRAME_TILE, MAX_LEVELS, MAX_PLANES,
-    MIN_SLOTS, RAY_BYTES,
+    entries_per_volume, frame_bytes, frame_words, FRAME_PASS, FRAME_TILE, ISO_HIT, ISO_NO_SIDE,
+    MAX_LEVELS, MAX_PLANES, MIN_SLOTS, RAY_BYTES,
 };
 use super::lod::unflatten;
 use super::options::{Image, RenderOptions, RenderStats};
 use super::pool::{Pool, MISSING};
-use super::raycast::Tracer;
+use super::raycast::{Mode, Tracer};
 use super::scene::{byte, Scene};
 use super::setup::{cut_counts, setup_frame};
 use super::tf::{Tables, BINS};
@@ -263,14 +263,22 @@ impl GpuRenderer {
             let c = tracer.colormap.rgb(i as f64 / (BINS - 1) as f64);
             [c[0] as f32, c[1] as f32, c[2] as f32, 1.0]
         }));
+        // The brick flag: visible (0/1), or in iso mode its side of the iso value.
+        let iso = tracer.mode == Mode::Iso;
         let info: Vec<[u32; 2]> = views
             .iter()
-            .flat_map(|v| v.visible.iter().zip(&v.brick_max))
-            .map(|(&visible, &m)| {
-                [
-                    visible as u32,
-                    if m.is_finite() { m } else { f32::MIN }.to_bits(),
-                ]
+            .flat_map(|v| {
+                (0..v.visible.len()).map(move |i| {
+                    let m = v.brick_max[i];
+                    [
+                        if iso {
+                            v.iso_side[i] as u32
+                        } else {
+                            v.visible[i] as u32
+                        },
+                        if m.is_finite() { m } else { f32::MIN }.to_bits(),
+                    ]
+                })
             })
             .collect();
         let leaf: Vec<u32> = tracer.cut.leaf.iter().map(|&l| l as u32).collect();
@@ -284,8 +292,10 @@ impl GpuRenderer {
         let feedback = self.storage("feedback", bytemuck::cast_slice(&zeros), src);
         let usage = self.storage("usage", bytemuck::cast_slice(&zeros), src);
         let mut ray0 = [0u32; RAY_BYTES / 4];
-        // No sample index yet, no intensity yet (MIP), not yet in a cell.
+        // No sample index yet, no intensity yet (MIP), not yet in a cell, no previous iso
+        // sample.
         ray0[4] = u32::MAX;
+        ray0[11] = ISO_NO_SIDE;
         ray0[5] = (-3.0e38f32).to_bits();
         ray0[9] = (-1.0f32).to_bits();
         let rays_init: Vec<u32> = (0..pixels).flat_map(|_| ray0).collect();
@@ -492,7 +502,9 @@ impl GpuRenderer {
             height: opts.height,
             rgb: Vec::with_capacity(3 * pixels),
             alpha: Vec::with_capacity(pixels),
+            depth: Vec::new(),
         };
+        let iso = opts.mode == Mode::Iso;
         let (mut taken, mut skipped) = (0u64, 0u64);
         for ray in state.chunks_exact(RAY_BYTES / 4) {
             let f = |i: usize| f32::from_bits(ray[i]);
@@ -503,6 +515,11 @@ impl GpuRenderer {
                     .push(byte(f(ch) + (1.0 - alpha) * opts.background[ch]));
             }
             image.alpha.push(alpha);
+            if iso {
+                // A ray that met the surface holds its distance in word 10.
+                let hit = ray[11] == ISO_HIT;
+                image.depth.push(if hit { f(10) } else { f32::INFINITY });
+            }
             taken += ray[7] as u64;
             skipped += ray[8] as u64;
         }

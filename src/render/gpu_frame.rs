@@ -15,6 +15,10 @@ pub const MAX_PLANES: usize = 8;
 pub const MAX_LEVELS: usize = 16;
 /// Bytes of one ray's state in the shader (`Ray`: a vec4 and six words, padded to 16).
 pub(super) const RAY_BYTES: usize = 48;
+/// Word 11 of a ray: no previous iso sample yet, or the iso surface met (`NO_SIDE`,
+/// `ISO_HIT` in the shader).
+pub(super) const ISO_NO_SIDE: u32 = 4;
+pub(super) const ISO_HIT: u32 = 8;
 /// The fewest slots that let any ray take its next sample (8 corners of two volumes).
 pub const MIN_SLOTS: usize = 16;
 /// Bytes of a frame's buffers beside the pool: the rays' state, the page table, feedback and
@@ -76,14 +80,23 @@ pub(super) fn frame_words(
         u4([cut.bricks[0], cut.bricks[1], cut.bricks[2], t.views.len()]),
         u4([opts.width, opts.height, 0, t.planes.len()]),
         u4([
-            (t.mode == Mode::Mip) as usize,
+            match t.mode {
+                Mode::Composite => 0,
+                Mode::Mip => 1,
+                Mode::Iso => 2,
+            },
             t.shading as usize,
             t.skip as usize,
             volumes,
         ]),
         u4([atlas[0], atlas[1], atlas[2], t.views[0].tables.rows]),
         u4([0, 0, opts.width, opts.height]),
-        u4([brick, entries_per_volume(t), 0, 0]),
+        [
+            brick as u32,
+            entries_per_volume(t) as u32,
+            t.iso.to_bits(),
+            0,
+        ],
     ] {
         words.extend(w);
     }

@@ -44,6 +44,8 @@ pub struct RenderOptions {
     pub skip: bool,
     pub background: [f32; 3],
     pub mode: Mode,
+    /// The iso value of [`Mode::Iso`], amplitude units.
+    pub iso: f64,
     /// Phong shading from the amplitude's gradient.
     pub shading: bool,
     /// Only this box of level-0 voxels, [first, last] per axis (inclusive).
@@ -64,6 +66,7 @@ impl Default for RenderOptions {
             skip: true,
             background: [0.08, 0.08, 0.1],
             mode: Mode::Composite,
+            iso: 0.0,
             shading: false,
             clip: None,
             planes: Vec::new(),
@@ -80,7 +83,8 @@ pub struct RenderStats {
     pub cells_per_level: BTreeMap<usize, u64>,
     /// Cells of the cut, per volume read (with one level: that level's bricks).
     pub bricks_total: u64,
-    /// Cells the TF leaves any opacity in (empty-space skipping keeps the rest out).
+    /// Cells the TF leaves any opacity in (empty-space skipping keeps the rest out); in iso
+    /// mode, those whose range holds the iso value.
     pub bricks_visible: u64,
     /// Distinct bricks decoded from the store, over all levels (visible ones, and the
     /// neighbours whose first voxels their trilinear samples reach).
@@ -121,4 +125,7 @@ pub struct Image {
     pub rgb: Vec<u8>,
     /// Accumulated opacity per pixel.
     pub alpha: Vec<f32>,
+    /// Iso mode: per pixel, the world distance from the eye along its ray to the surface (∞
+    /// where the ray meets none); empty in the other modes.
+    pub depth: Vec<f32>,
 }

@@ -1,8 +1,11 @@
 //! The march of one ray — the CPU twin of `shaders/raycast.wgsl`, which repeats it step for
 //! step: through the clip box cell by cell of the LOD cut ([`super::lod`]), each cell on its
 //! level's sample grid t0 + (k + ½)·step, jumping over bricks the TF leaves transparent (or, in
-//! MIP, bricks whose maximum cannot raise the ray's), compositing front to back with optional
-//! Phong shading from central differences, and stopping at the first opaque cutting plane.
+//! MIP, bricks whose maximum cannot raise the ray's; in iso mode, bricks wholly on the side of
+//! the iso value the ray is on), compositing front to back with optional Phong shading from
+//! central differences, and stopping at the first opaque cutting plane. Iso mode stops at the
+//! first crossing of the iso value between two samples instead, placed by linear interpolation
+//! and always shaded.
 
 use std::collections::HashSet;
 
@@ -23,6 +26,43 @@ pub enum Mode {
     /// Maximum intensity projection: the largest intensity along the ray, through the colour
     /// map (samples the TF makes transparent included; invalid ones not).
     Mip,
+    /// The first crossing of an iso value ([`super::RenderOptions::iso`], amplitude units),
+    /// opaque, in the colour map's colour of that value, Phong-shaded.
+    Iso,
+}
+
+/// Where a brick's samples lie against the iso value (its conservative range): all below,
+/// some on either side, all at or above, or none valid. The GPU reads it as the brick flag.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub(super) enum IsoSide {
+    Below = 0,
+    Spans = 1,
+    Above = 2,
+    Empty = 3,
+}
+
+impl IsoSide {
+    pub fn of(range: [f32; 2], iso: f32) -> IsoSide {
+        if range[0].is_nan() {
+            IsoSide::Empty
+        } else if range[1] < iso {
+            IsoSide::Below
+        } else if range[0] >= iso {
+            IsoSide::Above
+        } else {
+            IsoSide::Spans
+        }
+    }
+}
+
+/// The last sample an iso ray passed: its side, its value when it was read (a skipped brick's
+/// side is known without one) and its ray parameter.
+#[derive(Clone, Copy, Debug)]
+struct Previous {
+    side: IsoSide,
+    value: Option<f32>,
+    t: f64,
 }
 
 /// An opaque cutting plane: `axis` (0 inline, 1 crossline, 2 samples) at a level-0 voxel
@@ -34,12 +74,14 @@ pub struct Plane {
 }
 
 /// What a ray gives.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub(super) struct Traced {
     pub colour: [f32; 3],
     pub alpha: f32,
     pub taken: u64,
     pub skipped: u64,
+    /// Iso mode: the ray parameter (world distance) of the surface; ∞ where none.
+    pub depth: f64,
 }
 
 /// One level of the cut as rays read it.
@@ -56,6 +98,8 @@ pub(super) struct View {
     pub visible: Vec<bool>,
     /// MIP: each brick's largest intensity (conservative, as `visible`).
     pub brick_max: Vec<f32>,
+    /// Iso mode: each brick against the iso value (conservative, as `visible`).
+    pub iso_side: Vec<IsoSide>,
 }
 
 impl View {
@@ -143,6 +187,8 @@ pub(super) struct Tracer {
     pub spacing: V3,
     pub intensity: (f32, f32),
     pub mode: Mode,
+    /// Iso mode's value, amplitude units.
+    pub iso: f32,
     pub shading: bool,
     pub skip: bool,
     pub colormap: crate::util::colormap::Colormap,
@@ -159,6 +205,50 @@ impl Tracer {
         ((v - self.intensity.0) * self.intensity.1).clamp(0.0, 1.0)
     }
 
+    /// Two-sided Phong with a headlight: ambient, diffuse, specular.
+    fn phong(&self, c: &mut [f32; 4], n: V3) {
+        let nl = dot(n, self.light).abs() as f32;
+        let f = 0.3 + 0.7 * nl;
+        let spec = 0.25 * nl.powi(24);
+        for ch in c.iter_mut().take(3) {
+            *ch = (*ch * f + spec).min(1.0);
+        }
+    }
+
+    /// Where the iso value is crossed between the previous sample `p` and the sample `(t, v)`
+    /// on the other side: by linear interpolation of their values (the previous one read now
+    /// when the ray skipped past it; at `t` if it reads invalid).
+    fn iso_hit(
+        &self,
+        r: &mut Reader,
+        view: &View,
+        eye: V3,
+        d: V3,
+        p: Previous,
+        (t, v): (f64, f32),
+    ) -> Result<f64, RenderError> {
+        let pv = match p.value {
+            Some(x) => x,
+            None => r.sample(view.voxel_of(at(eye, d, p.t)))?,
+        };
+        if !pv.is_finite() || pv == v {
+            return Ok(t);
+        }
+        let f = ((self.iso - pv) as f64 / (v - pv) as f64).clamp(0.0, 1.0);
+        Ok(p.t + f * (t - p.t))
+    }
+
+    /// The surface's colour at world point `w`: the colour map at the iso value, shaded by the
+    /// gradient there (unshaded where it is flat or invalid).
+    fn iso_colour(&self, r: &mut Reader, view: &View, w: V3) -> Result<[f32; 3], RenderError> {
+        let rgb = self.colormap.rgb(self.intensity(self.iso) as f64);
+        let mut c = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0];
+        if let Some(n) = view.normal(r, view.voxel_of(w))? {
+            self.phong(&mut c, n);
+        }
+        Ok([c[0], c[1], c[2]])
+    }
+
     /// Traces one ray from `eye` along unit `d`, reading level `kmin + i` through `ra[i]` (and
     /// `ro[i]` for the occlusion). Kept out of its callers, so that its own small helpers are
     /// inlined into the march (inlined into a row's loop, the march's array maps were left as
@@ -172,7 +262,14 @@ impl Tracer {
         d: V3,
         mut record: Option<&mut HashSet<[usize; 3]>>,
     ) -> Result<Traced, RenderError> {
-        let mut out = Traced::default();
+        let mut out = Traced {
+            colour: [0.0; 3],
+            alpha: 0.0,
+            taken: 0,
+            skipped: 0,
+            depth: f64::INFINITY,
+        };
+        let mut prev: Option<Previous> = None;
         // The ray against the clip box.
         let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
         for a in 0..3 {
@@ -221,6 +318,12 @@ impl Tracer {
                 let skippable = match self.mode {
                     Mode::Composite => !view.visible[flat],
                     Mode::Mip => view.brick_max[flat] <= best,
+                    // Not where the ray crosses into it: that crossing is sampled.
+                    Mode::Iso => match (view.iso_side[flat], prev) {
+                        (IsoSide::Spans, _) => false,
+                        (IsoSide::Empty, _) | (_, None) => true,
+                        (side, Some(p)) => p.side == side,
+                    },
                 };
                 if self.skip && skippable {
                     // The first sample at or past the exit (rounding that leaves it inside
@@ -233,6 +336,14 @@ impl Tracer {
                     }
                     .min(end);
                     out.skipped += next - k;
+                    if self.mode == Mode::Iso {
+                        let side = view.iso_side[flat];
+                        prev = (side != IsoSide::Empty).then(|| Previous {
+                            side,
+                            value: None,
+                            t: t0 + ((next - 1) as f64 + 0.5) * view.step,
+                        });
+                    }
                     k = next;
                     continue;
                 }
@@ -245,6 +356,27 @@ impl Tracer {
                 }
                 let v = ra[vi].sample(u)?;
                 if !v.is_finite() {
+                    prev = None;
+                    continue;
+                }
+                if self.mode == Mode::Iso {
+                    let side = if v >= self.iso {
+                        IsoSide::Above
+                    } else {
+                        IsoSide::Below
+                    };
+                    if let Some(p) = prev.filter(|p| p.side != side) {
+                        let hit = self.iso_hit(&mut ra[vi], view, eye, d, p, (t, v))?;
+                        out.depth = hit;
+                        out.colour = self.iso_colour(&mut ra[vi], view, at(eye, d, hit))?;
+                        out.alpha = 1.0;
+                        return Ok(out);
+                    }
+                    prev = Some(Previous {
+                        side,
+                        value: Some(v),
+                        t,
+                    });
                     continue;
                 }
                 let i = self.intensity(v);
@@ -268,13 +400,7 @@ impl Tracer {
                 }
                 if self.shading {
                     if let Some(n) = view.normal(&mut ra[vi], u)? {
-                        // Two-sided Phong with a headlight: ambient, diffuse, specular.
-                        let nl = dot(n, self.light).abs() as f32;
-                        let f = 0.3 + 0.7 * nl;
-                        let spec = 0.25 * nl.powi(24);
-                        for ch in c.iter_mut().take(3) {
-                            *ch = (*ch * f + spec).min(1.0);
-                        }
+                        self.phong(&mut c, n);
                     }
                 }
                 let weight = (1.0 - out.alpha) * c[3];

@@ -10,7 +10,7 @@ use super::camera::Frame;
 use super::error::RenderError;
 use super::lod::{Cut, Footprint};
 use super::options::RenderOptions;
-use super::raycast::{Tracer, View};
+use super::raycast::{IsoSide, Mode, Tracer, View};
 use super::scene::{BrickRanges, Scene};
 use super::tf::Tables;
 use crate::store::names;
@@ -60,7 +60,8 @@ pub(super) fn setup_frame<'s>(
     let frame = Frame::new(scene, opts);
     // The levels the cut may use: those the occlusion volume holds too.
     let (occlusion, allowed) = match &scene.occlusion {
-        Some(o) if !record => {
+        // Iso mode reads the amplitude only.
+        Some(o) if !record && opts.mode != Mode::Iso => {
             let base = o
                 .attributes()
                 .get(names::BASE_LEVEL)
@@ -124,6 +125,7 @@ pub(super) fn setup_frame<'s>(
         spacing: sp,
         intensity: scene.intensity_map(),
         mode: opts.mode,
+        iso: opts.iso as f32,
         shading: opts.shading,
         skip: opts.skip,
         colormap: tables.colormap,
@@ -162,6 +164,15 @@ fn view(
     };
     // Recording for a 2D TF: any occlusion may lie in a brick.
     let occ_unknown = record && tables.rows > 1;
+    // Iso mode: each brick against the iso value; visible, those that may hold the surface.
+    let iso_side: Vec<IsoSide> = match opts.mode {
+        Mode::Iso => amp_ranges
+            .ranges
+            .iter()
+            .map(|&r| IsoSide::of(r, opts.iso as f32))
+            .collect(),
+        _ => Vec::new(),
+    };
     let visible: Vec<bool> = (0..amp_ranges.ranges.len())
         .map(|i| {
             let a = amp_ranges.ranges[i];
@@ -178,7 +189,10 @@ fn view(
                 None if occ_unknown => [0.0, 1.0],
                 None => [0.0, 0.0],
             };
-            tables.any_opacity(ia, io)
+            match opts.mode {
+                Mode::Iso => iso_side[i] == IsoSide::Spans,
+                _ => tables.any_opacity(ia, io),
+            }
         })
         .collect();
     // MIP: each brick's largest intensity (conservative), to skip what cannot raise a ray's.
@@ -201,6 +215,7 @@ fn view(
         tables: corrected,
         visible,
         brick_max,
+        iso_side,
     })
 }
 
