@@ -87,7 +87,8 @@ fn uniform(seed: u64, key: u64) -> f64 {
 }
 
 /// Amplitude scale of the noise (seismic amplitudes are rarely of order one).
-const SCALE: f32 = 1000.0;
+/// The amplitude of unit noise (the channel's mean is 0.25 of it).
+pub const SCALE: f32 = 1000.0;
 
 impl SynthSpec {
     fn voxel(&self, il: usize, xl: usize, t: usize) -> u64 {

@@ -23,8 +23,8 @@ use seisocc::occlusion::{run_on as occlusion, Device, Job};
 use seisocc::occlusion::{Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
 use seisocc::render::slice::{slice_png, SliceAt};
 use seisocc::render::{
-    render_cpu, write_png, Camera, GpuRenderer, Image, RenderOptions, RenderStats, Scene, Tables,
-    TransferFunction,
+    render_cpu, write_png, Camera, GpuRenderer, Image, Mode, RenderOptions, RenderStats, Scene,
+    Tables, TransferFunction,
 };
 use seisocc::segy::report::{survey_info, InfoOptions};
 use seisocc::segy::{Endian, SampleFormat};
@@ -330,6 +330,38 @@ fn lod_view(
     Ok(())
 }
 
+/// The channel as an iso surface: of level 2, whose voxels average 4³ samples, so that the
+/// noise (unit · SCALE) shrinks eightfold while the channel's mean (0.25 · SCALE) stays.
+fn iso_view(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
+    let scene = Scene::open(store, None, 1.0, 1 << 30)?;
+    let iso = 0.23 * seisocc::synth::SCALE as f64;
+    let level = 2.min(scene.amplitude.levels().len() - 1);
+    let opts = RenderOptions {
+        width: 640,
+        height: 480,
+        camera: Camera {
+            azimuth: 35.0,
+            elevation: 35.0,
+            distance: 2.0,
+            ..Camera::default()
+        },
+        level: Some(level),
+        mode: Mode::Iso,
+        iso,
+        ..RenderOptions::default()
+    };
+    let (image, stats) = render_cpu(&scene, &TransferFunction::default().bake(), &opts)?;
+    let png = "channel_iso.png";
+    write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
+    let hits = image.depth.iter().filter(|d| d.is_finite()).count();
+    println!(
+        "Rendered {png} (--mode iso --iso {iso:.0} --level {level}: the channel, and the noise's strongest peaks): {hits} pixels on the surface, {:.1} M samples in {:.2} s",
+        stats.samples_taken as f64 / 1e6,
+        stats.seconds
+    );
+    Ok(())
+}
+
 fn render_step(
     args: &DemoArgs,
     store: &std::path::Path,
@@ -380,6 +412,7 @@ fn render_step(
             lod_view(args, store, &tables, &opts, &image, &stats)?;
         }
     }
+    iso_view(args, store)?;
     // Amplitude beside occlusion on the inline through the channel's first meander.
     let inline = 100.0 + (args.dims[0] / 2) as f64;
     for (array, png) in [
