@@ -2,6 +2,9 @@
 //! line sent exactly as given (no normalisation of `..` or `%2e%2e`, any Host header), so that
 //! the tests see what the server answers to what a hostile client could send.
 
+// Shared by test crates that each use part of it.
+#![allow(dead_code)]
+
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 
