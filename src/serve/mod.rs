@@ -106,7 +106,8 @@ impl Server {
     /// Opens the stores, binds and starts serving in the background.
     pub fn start(options: ServeOptions) -> Result<Server, ServeError> {
         let memory = options.memory as usize;
-        let catalog = Arc::new(catalog::Catalog::open(&options.stores, memory / 4 * 3)?);
+        // Of the memory: 5/8 decoded bricks, 1/4 transcoded shards, 1/8 a render's bricks.
+        let catalog = Arc::new(catalog::Catalog::open(&options.stores, memory / 8 * 5)?);
         let loopback = options.bind.is_loopback();
         let token = match (&options.token, loopback) {
             (Some(t), _) => Some(t.clone()),
@@ -175,6 +176,7 @@ impl Server {
                     "x-seisocc-shuffle",
                     "x-seisocc-encoding",
                     "x-seisocc-bricks",
+                    "x-seisocc-stats",
                     "content-range",
                     "etag",
                 ]
@@ -198,6 +200,9 @@ impl Server {
             jobs: jobs::Jobs::new(2 * cores),
             shards: zarr::ShardCache::new(memory / 4),
             tile: options.tile,
+            renders: tokio::sync::Semaphore::new(1),
+            render_cache: memory / 8,
+            gpu: std::sync::OnceLock::new(),
         });
         let guard = Arc::new(guard::Guard::new(
             token.clone(),

@@ -1,10 +1,12 @@
 //! The HTTP API: its routes (the table is in the README) and their handlers, grouped by what
 //! they answer: `images` (slice and section tiles), `statistics` (histograms, the spectrum,
-//! picks), `raw` (bricks as stored, the Zarr tree). Each handler parses its path and query
+//! picks), `raw` (bricks as stored, the Zarr tree), `render` (a picture from the server's
+//! raycaster). Each handler parses its path and query
 //! through `request`, runs its work off the async threads, and answers JSON or binary.
 
 mod images;
 mod raw;
+mod render;
 mod request;
 mod statistics;
 
@@ -49,6 +51,7 @@ pub fn routes(app: Arc<App>) -> Router {
         .route("/api/stores/{id}/spectrum", get(spectrum))
         .route("/api/stores/{id}/voxel", get(voxel))
         .route("/api/stores/{id}/voxels", get(voxels))
+        .route("/api/stores/{id}/render", get(render::render))
         .route("/zarr/{id}/{*path}", get(zarr_file))
         .with_state(app)
 }

@@ -21,6 +21,12 @@ pub struct App {
     pub shards: ShardCache,
     /// The default tile size.
     pub tile: usize,
+    /// Renders take turns (each holds a scene and its brick cache).
+    pub renders: tokio::sync::Semaphore,
+    /// Bytes of decoded bricks a render's scene may cache.
+    pub render_cache: usize,
+    /// The hardware GPU renders use, found at the first (None: there is none).
+    pub gpu: std::sync::OnceLock<Option<crate::render::GpuRenderer>>,
 }
 
 pub(super) type Shared = State<Arc<App>>;
