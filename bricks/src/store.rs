@@ -312,6 +312,34 @@ impl Store {
             .map_err(BrickError::from)
     }
 
+    /// Puts volume `from` (complete, synced) in the place of volume `to`, which may exist:
+    /// `to` is moved aside to a hidden folder, `from` renamed to `to`, the old one deleted and
+    /// the store's folder synced. Readers see the old volume or the new one; a crash between
+    /// the two renames leaves `to` absent and both folders on disk, nothing half-written.
+    pub fn replace_volume(&self, from: &str, to: &str) -> Result<()> {
+        for name in [from, to] {
+            if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+                return Err(BrickError::Request(format!(
+                    "'{name}' is not a volume name"
+                )));
+            }
+        }
+        let (src, dst) = (self.path.join(from), self.path.join(to));
+        let aside = self.path.join(format!(".{to}.replaced"));
+        if aside.exists() {
+            std::fs::remove_dir_all(&aside).map_err(FileError::at(&aside, "cannot remove"))?;
+        }
+        if dst.exists() {
+            std::fs::rename(&dst, &aside).map_err(FileError::at(&dst, "cannot move aside"))?;
+        }
+        std::fs::rename(&src, &dst).map_err(FileError::at(&src, "cannot rename"))?;
+        sync_file(&self.path)?;
+        if aside.exists() {
+            std::fs::remove_dir_all(&aside).map_err(FileError::at(&aside, "cannot remove"))?;
+        }
+        Ok(())
+    }
+
     /// Opens volume `name`.
     pub fn volume(&self, name: &str) -> Result<Volume> {
         let g = Group::open(self.zarr.clone(), &format!("/{name}"))

@@ -6,7 +6,7 @@ use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 
 use seisocc::occlusion::{run as compute, Device, Job};
-use seisocc::occlusion::{Accumulator, Algorithm, BoundaryMode, Mapping, Mask, MaskShape};
+use seisocc::occlusion::{JobRequest, KernelKind, MaskKind, RequestError};
 use seisocc::store::region::RegionSpec;
 
 use super::args::{parse_interval, BoundaryArg, CodecArgs};
@@ -153,44 +153,50 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
     Ok((lo, hi))
 }
 
-/// The job an invocation asks for.
+/// The job an invocation asks for (checked by the library's request, each refusal naming
+/// its flag).
 pub fn job(args: &OcclusionArgs) -> Result<Job> {
-    let radii = match (args.radius, args.radii) {
-        (_, Some(r)) => r,
-        (Some(r), None) => [r; 3],
-        (None, None) => bail!(BadInput("give --radius R or --radii RX,RY,RZ".into())),
+    let bad = |e: RequestError| BadInput(format!("--{}: {}", e.field, e.message));
+    let mut request = JobRequest {
+        radius: args.radius,
+        radii: args.radii,
+        mask: match args.mask {
+            MaskArg::Box => MaskKind::Box,
+            MaskArg::Ellipsoid => MaskKind::Ellipsoid,
+            MaskArg::Sphere => MaskKind::Sphere,
+            MaskArg::Gauss => MaskKind::Gauss,
+        },
+        sigma: args.sigma,
+        mapping: args.mapping.clone(),
+        auto_interval: Some([args.auto_interval.0, args.auto_interval.1]),
+        boundary: args.boundary.into(),
+        algorithm: match args.algorithm {
+            AlgorithmArg::Auto => KernelKind::Auto,
+            AlgorithmArg::Brute => KernelKind::Brute,
+            AlgorithmArg::Cached => KernelKind::Cached,
+            AlgorithmArg::Fast => KernelKind::Fast,
+        },
+        device: match args.device {
+            DeviceArg::Cpu => Device::Cpu,
+            DeviceArg::Gpu => Device::Gpu,
+            DeviceArg::Auto => Device::Auto,
+        },
+        region: None,
+        range: args.range.map(|(lo, hi)| [lo, hi]),
+        level: args.level,
+        input: args.input.clone(),
+        name: args.name.clone(),
+        overwrite: args.overwrite,
+        memory: args.memory,
     };
-    let shape = match args.mask {
-        MaskArg::Box => MaskShape::Box,
-        MaskArg::Ellipsoid => MaskShape::Ellipsoid,
-        MaskArg::Sphere => {
-            if radii[0] != radii[1] || radii[1] != radii[2] {
-                bail!(BadInput(
-                    "--mask sphere takes one --radius (use --mask ellipsoid for --radii)".into()
-                ));
-            }
-            MaskShape::Ellipsoid
-        }
-        MaskArg::Gauss => {
-            let sigma = args
-                .sigma
-                .unwrap_or(radii.iter().copied().max().unwrap_or(0) as f64 / 3.0);
-            if !(sigma > 0.0 && sigma.is_finite()) {
-                bail!(BadInput(
-                    "--mask gauss needs --sigma > 0 (or a radius > 0)".into()
-                ));
-            }
-            MaskShape::Gauss { sigma }
-        }
-    };
-    let spec = if args.mapping == "auto" {
+    if request.mapping == "auto" {
         if args.range.is_some() {
             bail!(BadInput(
                 "--mapping auto normalises by the stored percentiles: drop --range".into()
             ));
         }
         // The selection's box at the level, as the occlusion's mask is scaled.
-        let r = radii.iter().copied().max().unwrap_or(0);
+        let r = request.radii().map_err(bad)?.into_iter().max().unwrap_or(0);
         let r = (r as f64 / (1u64 << args.level) as f64).round() as usize;
         let opts = super::select_mapping::options(r, args.auto_interval, &args.input, args.level);
         let sel = seisocc::adaptive::select(&args.store, &opts)?;
@@ -198,42 +204,13 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             super::select_mapping::print_ranking(&sel);
             eprintln!("--mapping auto: {}", sel.winner);
         }
-        sel.winner
-    } else {
-        args.mapping.clone()
-    };
-    let mapping: Mapping = spec
-        .parse()
-        .map_err(|e: seisocc::occlusion::MappingError| BadInput(e.to_string()))?;
-    // A distance mapping's σ reaches the mask through `Params::effective_mask`.
-    let mask = Mask::new(shape, radii);
-    Ok(Job {
-        input: args.input.clone(),
-        name: args.name.clone(),
-        level: args.level,
-        region: args.region,
-        range: args.range,
-        mapping,
-        mask,
-        boundary: match args.boundary {
-            BoundaryArg::Zero => BoundaryMode::Zero,
-            BoundaryArg::Normalized => BoundaryMode::Normalized,
-        },
-        algorithm: match args.algorithm {
-            AlgorithmArg::Auto | AlgorithmArg::Fast => Algorithm::Auto,
-            AlgorithmArg::Brute => Algorithm::Brute,
-            AlgorithmArg::Cached => Algorithm::Cached(Accumulator::Integer),
-        },
-        memory: args.memory,
-        device: match args.device {
-            DeviceArg::Cpu => Device::Cpu,
-            DeviceArg::Gpu => Device::Gpu,
-            DeviceArg::Auto => Device::Auto,
-        },
-        vram: args.vram.map(seisocc::gpu::VramBudget),
-        codec: args.codec.codec(),
-        overwrite: args.overwrite,
-    })
+        request.mapping = sel.winner;
+    }
+    let mut job = request.job().map_err(bad)?;
+    job.region = args.region;
+    job.codec = args.codec.codec();
+    job.vram = args.vram.map(seisocc::gpu::VramBudget);
+    Ok(job)
 }
 
 pub fn run(args: OcclusionArgs) -> Result<()> {

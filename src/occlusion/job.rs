@@ -46,7 +46,7 @@ pub struct Job {
 }
 
 /// Where to compute.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Device {
     Cpu,
@@ -70,6 +70,8 @@ pub enum OcclusionError {
     Refused { path: PathBuf, problem: String },
     #[error(transparent)]
     Gpu(#[from] GpuError),
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl OcclusionError {

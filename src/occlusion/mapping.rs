@@ -12,6 +12,7 @@
 //! | `opacity:TF.json` | α of a 1D transfer function, piecewise linear over S |
 //! | `seismic-ramp:C,S[,M]` | clamp((|S − M| − C)/(S − C), 0, 1): symmetric about the middle peak M (default: the normalised median) |
 //! | `lut:FILE.csv` | piecewise linear over rows `intensity,visibility` |
+//! | `points:S0,M0;S1,M1;…` | piecewise linear over the points given (what the page's painter sends) |
 
 use std::path::{Path, PathBuf};
 
@@ -50,7 +51,8 @@ pub enum Mapping {
     Distance {
         sigma: f64,
     },
-    /// Piecewise linear (intensity, visibility) points, sorted by intensity: `opacity:` and `lut:`.
+    /// Piecewise linear (intensity, visibility) points, sorted by intensity: `opacity:` and
+    /// `lut:` (read from `source`), `points:` (given inline, no source).
     Table {
         points: Vec<(f64, f64)>,
         source: PathBuf,
@@ -130,6 +132,21 @@ impl std::str::FromStr for Mapping {
                     middle: v.get(2).copied(),
                 })
             }
+            "points" if !args.is_empty() => {
+                let mut points = Vec::new();
+                for pair in args.split(';') {
+                    let v = numbers(spec, pair, 2..=2)?;
+                    points.push((v[0], v[1]));
+                }
+                Ok(Mapping::Table {
+                    points: check_points(points, |problem| MappingError::Spec {
+                        spec: spec.into(),
+                        problem,
+                    })?,
+                    source: PathBuf::new(),
+                    kind: "points",
+                })
+            }
             "opacity" | "lut" if !args.is_empty() => {
                 let path = PathBuf::from(args);
                 let points = if name == "opacity" {
@@ -144,7 +161,7 @@ impl std::str::FromStr for Mapping {
                 })
             }
             _ => Err(bad(
-                "expected linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M] or lut:FILE.csv",
+                "expected linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M], lut:FILE.csv or points:S0,M0;S1,M1;…",
             )),
         }
     }
@@ -209,6 +226,10 @@ impl Mapping {
                 Some(m) => format!("seismic-ramp:{c},{s},{m}"),
                 None => format!("seismic-ramp:{c},{s}"),
             },
+            Mapping::Table { points, kind, .. } if *kind == "points" => {
+                let pairs: Vec<String> = points.iter().map(|(s, m)| format!("{s},{m}")).collect();
+                format!("points:{}", pairs.join(";"))
+            }
             Mapping::Table { source, kind, .. } => format!("{kind}:{}", source.display()),
         }
     }
@@ -227,11 +248,11 @@ fn interpolate(points: &[(f64, f64)], s: f64) -> f64 {
     v.clamp(0.0, 1.0)
 }
 
-fn check_points(path: &Path, mut points: Vec<(f64, f64)>) -> Result<Vec<(f64, f64)>, MappingError> {
-    let bad = |problem: String| MappingError::File {
-        path: path.to_path_buf(),
-        problem,
-    };
+/// The points in range, sorted by intensity, one per intensity.
+fn check_points(
+    mut points: Vec<(f64, f64)>,
+    bad: impl Fn(String) -> MappingError,
+) -> Result<Vec<(f64, f64)>, MappingError> {
     if points.is_empty() {
         return Err(bad("no points".into()));
     }
@@ -262,7 +283,10 @@ fn read_transfer_function(path: &Path) -> Result<Vec<(f64, f64)>, MappingError> 
     let points: Vec<(f64, f64)> = serde_json::from_value(list.clone()).map_err(|_| {
         bad("expected {\"points\": [[intensity, alpha], ...]} with intensities in [0, 1]".into())
     })?;
-    check_points(path, points)
+    check_points(points, |problem| MappingError::File {
+        path: path.to_path_buf(),
+        problem,
+    })
 }
 
 /// A LUT: CSV rows `intensity,visibility` (a header line and `#` comments are skipped).
@@ -293,7 +317,10 @@ fn read_lut(path: &Path) -> Result<Vec<(f64, f64)>, MappingError> {
             }
         }
     }
-    check_points(path, points)
+    check_points(points, |problem| MappingError::File {
+        path: path.to_path_buf(),
+        problem,
+    })
 }
 
 #[cfg(test)]
@@ -319,7 +346,15 @@ mod tests {
             "distance:2".parse::<Mapping>().unwrap().distance_sigma(),
             Some(2.0)
         );
+        let m: Mapping = "points:0,0;0.5,1;1,0.25".parse().unwrap();
+        assert_eq!(m.visibility(0.25), 0.5);
+        assert_eq!(m.visibility(0.75), 0.625);
+        assert_eq!(m.describe().parse::<Mapping>().unwrap(), m);
         for bad in [
+            "points:",
+            "points:0.5",
+            "points:0,0;2,1",
+            "points:0,0;x,1",
             "truncated:0.8,0.2",
             "linear:1",
             "distance:0",

@@ -15,6 +15,7 @@
 //! The volume's attributes record every parameter; `state` is `computing` until the end.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -56,6 +57,20 @@ pub fn run_on(
     job: &Job,
     context: Option<&Arc<GpuContext>>,
     progress: &(dyn Fn(u64) + Sync),
+) -> Result<Summary, OcclusionError> {
+    run_until(path, job, context, progress, &AtomicBool::new(false))
+}
+
+/// [`run_on`], stopped with [`OcclusionError::Cancelled`] soon after `cancel` is set (at the
+/// next slab). The output is written under a staging name and takes the place of an older
+/// volume of its name only once complete, so a cancelled or failed job leaves the store as it
+/// was (its staging volume deleted), and a job can always be started again.
+pub fn run_until(
+    path: &Path,
+    job: &Job,
+    context: Option<&Arc<GpuContext>>,
+    progress: &(dyn Fn(u64) + Sync),
+    cancel: &AtomicBool,
 ) -> Result<Summary, OcclusionError> {
     let start = Instant::now();
     let store = Store::open_any(path)?;
@@ -108,7 +123,11 @@ pub fn run_on(
         if job.name == job.input {
             return Err(refused(path, "--name must differ from --input"));
         }
-        store.remove_volume(&job.name)?;
+    }
+    let staging = names::staging(&job.name);
+    if store.exists(&staging) {
+        // A job that was killed left it: it is nobody's.
+        store.remove_volume(&staging)?;
     }
     let mut record = record(job, &params, &mask, (lo, hi))?;
     record["region"] = json!(region);
@@ -117,193 +136,208 @@ pub fn run_on(
     attrs.insert(names::BASE_LEVEL.into(), json!(k));
     attrs.insert(names::STATE.into(), json!(names::COMPUTING));
     let out = store.create_volume(&VolumeSpec {
-        name: job.name.clone(),
+        name: staging.clone(),
         grid: levels[0],
         encoding: Encoding::F32,
         codec: job.codec,
         attributes: attrs.clone(),
     })?;
-
-    // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
-    let b = grid.brick;
-    let r = mask.radii;
-    let threads = rayon::current_num_threads().max(1);
-    let cache = BrickCache::new((job.memory / 4) as usize);
-    let budget = (job.memory as f64 * 0.6).max(1.0);
-    // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
-    // sweep; the fixed-point fields and passes of the other kernels.
-    let sweep = params.is_box_sweep(algorithm);
-    let per_voxel = if sweep { 12.0 } else { 48.0 };
-    // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
-    // share the threads, so fewer tiles run side by side.
-    let in_flight = |g: usize| {
-        let strips = if sweep { (g * b).div_ceil(128) } else { 1 };
-        threads.div_ceil(strips).max(1)
-    };
-    let cost = |g: usize, h: usize| -> f64 {
-        let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
-        // The tile's output columns (f32), their halves and copies on the way to the store.
-        (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
-    };
-    let depth = grid.shape[2].div_ceil(b) * b;
-    // The tile (g columns square, slabs of h samples) that fits and reads the least halo per
-    // voxel: (gB + 2r)²(h + 2r) / ((gB)² h), no wider than the level nor deeper than it.
-    let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
-    let overhead = |g: usize, h: usize| {
-        let w = (g * b) as f64;
-        (w + 2.0 * r[0] as f64) * (w + 2.0 * r[1] as f64) * (h + 2 * r[2]) as f64
-            / (w * w * h as f64)
-    };
-    let mut best = (1, b);
-    for g in [1, 2, 4, 8].into_iter().filter(|&g| g <= widest) {
-        let mut h = b;
-        while h < depth && cost(g, h + b) <= budget {
-            h += b;
-        }
-        if cost(g, h) <= budget && overhead(g, h) < overhead(best.0, best.1) {
-            best = (g, h);
-        }
-    }
-    let (g, h) = best;
-    let batch_size = in_flight(g);
-
-    let needed: Vec<[usize; 2]> = columns_in_order(&grid)
-        .into_iter()
-        .filter(|c| {
-            let e = grid.extent([c[0], c[1], 0]);
-            region_k.overlaps(
-                [e[0].0, e[1].0, region_k.lo[2]],
-                [e[0].1, e[1].1, region_k.hi[2]],
-            )
-        })
-        .collect();
-    let mut tiles: Vec<[usize; 2]> = needed.iter().map(|c| [c[0] / g, c[1] / g]).collect();
-    tiles.sort_by_key(|t| morton(t[0], t[1]));
-    tiles.dedup();
-    let needed_set: std::collections::HashSet<[usize; 2]> = needed.iter().copied().collect();
-    let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
-
-    let source = input.level(k);
-    let cached = CachedSource {
-        source: &source,
-        cache: &cache,
-        array: job.input.as_str().into(),
-        level: k,
-    };
-    let open = |choice| {
-        let ctx = match context {
-            Some(ctx) => ctx.clone(),
-            None => GpuContext::open(choice)?,
+    let computed = (|| {
+        // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
+        let b = grid.brick;
+        let r = mask.radii;
+        let threads = rayon::current_num_threads().max(1);
+        let cache = BrickCache::new((job.memory / 4) as usize);
+        let budget = (job.memory as f64 * 0.6).max(1.0);
+        // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
+        // sweep; the fixed-point fields and passes of the other kernels.
+        let sweep = params.is_box_sweep(algorithm);
+        let per_voxel = if sweep { 12.0 } else { 48.0 };
+        // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
+        // share the threads, so fewer tiles run side by side.
+        let in_flight = |g: usize| {
+            let strips = if sweep { (g * b).div_ceil(128) } else { 1 };
+            threads.div_ceil(strips).max(1)
         };
-        Ok::<_, GpuError>(GpuOcclusion::new(ctx, job.vram))
-    };
-    let gpu = match job.device {
-        Device::Cpu => None,
-        Device::Gpu => {
-            Kernel::of(&params)?;
-            Some(open(AdapterChoice::AnyIncludingSoftware)?)
-        }
-        Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
-        Device::Auto => None,
-    };
-    let device = match &gpu {
-        Some(g) => format!(
-            "GPU: {} ({}, {})",
-            g.adapter.name, g.adapter.backend, g.adapter.device_type
-        ),
-        None => format!("CPU ({threads} threads)"),
-    };
-    let ctx = TileContext {
-        gpu: gpu.as_ref(),
-        grid,
-        params: &params,
-        input: &input,
-        source: &cached,
-        g,
-        slab: h,
-        z_bricks,
-        in_flight: batch_size,
-    };
-    let histograms = Histograms::new();
-    let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), k, &needed));
-    let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
-    let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
-    for batch in tiles.chunks(batch_size) {
-        // Per column, in parallel: write it, take its statistics and histogram, halve it.
-        let results: Vec<(TileOutput, Vec<ColumnDone>)> = batch
-            .par_iter()
-            .map(|&t| {
-                let mut o = compute_tile(&ctx, t, &needed_set)?;
-                let done = std::mem::take(&mut o.columns)
-                    .into_par_iter()
-                    .map(|(c, data)| {
-                        out.write_column(k, c, data.view())?;
-                        histograms.add(data.view());
-                        Ok(ColumnDone {
-                            column: c,
-                            stats: column_stats(&grid, data.view()),
-                            halved: bricks::halve(data.view()),
-                        })
-                    })
-                    .collect::<Result<Vec<_>, OcclusionError>>()?;
-                progress(o.voxels);
-                Ok((o, done))
-            })
-            .collect::<Result<_, OcclusionError>>()?;
-        let mut children = Vec::new();
-        for (o, done) in results {
-            voxels += o.voxels;
-            invalid += o.invalid;
-            read += o.read;
-            for d in done {
-                let c = d.column;
-                for (kz, s) in d.stats.into_iter().enumerate() {
-                    base_stats[[c[0], c[1], kz]] = s;
-                }
-                children.push((c, d.halved));
+        let cost = |g: usize, h: usize| -> f64 {
+            let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
+            // The tile's output columns (f32), their halves and copies on the way to the store.
+            (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
+        };
+        let depth = grid.shape[2].div_ceil(b) * b;
+        // The tile (g columns square, slabs of h samples) that fits and reads the least halo per
+        // voxel: (gB + 2r)²(h + 2r) / ((gB)² h), no wider than the level nor deeper than it.
+        let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
+        let overhead = |g: usize, h: usize| {
+            let w = (g * b) as f64;
+            (w + 2.0 * r[0] as f64) * (w + 2.0 * r[1] as f64) * (h + 2 * r[2]) as f64
+                / (w * w * h as f64)
+        };
+        let mut best = (1, b);
+        for g in [1, 2, 4, 8].into_iter().filter(|&g| g <= widest) {
+            let mut h = b;
+            while h < depth && cost(g, h + b) <= budget {
+                h += b;
+            }
+            if cost(g, h) <= budget && overhead(g, h) < overhead(best.0, best.1) {
+                best = (g, h);
             }
         }
-        cascade(&out, &pyramid, children, (k + 1, ShardWrite::Buffered))?;
+        let (g, h) = best;
+        let batch_size = in_flight(g);
+
+        let needed: Vec<[usize; 2]> = columns_in_order(&grid)
+            .into_iter()
+            .filter(|c| {
+                let e = grid.extent([c[0], c[1], 0]);
+                region_k.overlaps(
+                    [e[0].0, e[1].0, region_k.lo[2]],
+                    [e[0].1, e[1].1, region_k.hi[2]],
+                )
+            })
+            .collect();
+        let mut tiles: Vec<[usize; 2]> = needed.iter().map(|c| [c[0] / g, c[1] / g]).collect();
+        tiles.sort_by_key(|t| morton(t[0], t[1]));
+        tiles.dedup();
+        let needed_set: std::collections::HashSet<[usize; 2]> = needed.iter().copied().collect();
+        let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
+
+        let source = input.level(k);
+        let cached = CachedSource {
+            source: &source,
+            cache: &cache,
+            array: job.input.as_str().into(),
+            level: k,
+        };
+        let open = |choice| {
+            let ctx = match context {
+                Some(ctx) => ctx.clone(),
+                None => GpuContext::open(choice)?,
+            };
+            Ok::<_, GpuError>(GpuOcclusion::new(ctx, job.vram))
+        };
+        let gpu = match job.device {
+            Device::Cpu => None,
+            Device::Gpu => {
+                Kernel::of(&params)?;
+                Some(open(AdapterChoice::AnyIncludingSoftware)?)
+            }
+            Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
+            Device::Auto => None,
+        };
+        let device = match &gpu {
+            Some(g) => format!(
+                "GPU: {} ({}, {})",
+                g.adapter.name, g.adapter.backend, g.adapter.device_type
+            ),
+            None => format!("CPU ({threads} threads)"),
+        };
+        let ctx = TileContext {
+            cancel,
+            gpu: gpu.as_ref(),
+            grid,
+            params: &params,
+            input: &input,
+            source: &cached,
+            g,
+            slab: h,
+            z_bricks,
+            in_flight: batch_size,
+        };
+        let histograms = Histograms::new();
+        let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), k, &needed));
+        let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
+        let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
+        for batch in tiles.chunks(batch_size) {
+            // Per column, in parallel: write it, take its statistics and histogram, halve it.
+            let results: Vec<(TileOutput, Vec<ColumnDone>)> = batch
+                .par_iter()
+                .map(|&t| {
+                    let mut o = compute_tile(&ctx, t, &needed_set)?;
+                    let done = std::mem::take(&mut o.columns)
+                        .into_par_iter()
+                        .map(|(c, data)| {
+                            out.write_column(k, c, data.view())?;
+                            histograms.add(data.view());
+                            Ok(ColumnDone {
+                                column: c,
+                                stats: column_stats(&grid, data.view()),
+                                halved: bricks::halve(data.view()),
+                            })
+                        })
+                        .collect::<Result<Vec<_>, OcclusionError>>()?;
+                    progress(o.voxels);
+                    Ok((o, done))
+                })
+                .collect::<Result<_, OcclusionError>>()?;
+            let mut children = Vec::new();
+            for (o, done) in results {
+                voxels += o.voxels;
+                invalid += o.invalid;
+                read += o.read;
+                for d in done {
+                    let c = d.column;
+                    for (kz, s) in d.stats.into_iter().enumerate() {
+                        base_stats[[c[0], c[1], kz]] = s;
+                    }
+                    children.push((c, d.halved));
+                }
+            }
+            cascade(&out, &pyramid, children, (k + 1, ShardWrite::Buffered))?;
+        }
+        write_statistics(&store, &out, k, base_stats, &histograms.total())?;
+        let summary = Summary {
+            store: path.display().to_string(),
+            name: job.name.clone(),
+            input: job.input.clone(),
+            level: k,
+            shape: grid.shape,
+            radii: r,
+            mask,
+            mapping: params.mapping.describe(),
+            boundary: job.boundary,
+            algorithm: algorithm.name(),
+            range: [lo, hi],
+            region,
+            tile_columns: g,
+            slab_samples: h,
+            columns: needed.len(),
+            voxels,
+            invalid_voxels: invalid,
+            read_per_output: read as f64 / voxels.max(1) as f64,
+            bricks_decoded: cache.stats().misses,
+            device,
+            gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        attrs.insert(names::STATE.into(), json!(names::COMPLETE));
+        attrs.insert(
+            "summary".into(),
+            serde_json::to_value(&summary).unwrap_or(Value::Null),
+        );
+        // The volume's files reach the disk before its state says complete (the rest of the store
+        // is untouched, and already synced by the stage that wrote it).
+        store.sync_volume(&staging)?;
+        store.set_volume_attributes(&staging, attrs)?;
+        store.sync_volume(&staging)?;
+        Ok(summary)
+    })();
+    match computed {
+        Ok(summary) => {
+            store.replace_volume(&staging, &job.name)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            // Best effort: the error is what the caller needs to hear.
+            let _ = store.remove_volume(&staging);
+            Err(e)
+        }
     }
-    write_statistics(&store, &out, k, base_stats, &histograms.total())?;
-    let summary = Summary {
-        store: path.display().to_string(),
-        name: job.name.clone(),
-        input: job.input.clone(),
-        level: k,
-        shape: grid.shape,
-        radii: r,
-        mask,
-        mapping: params.mapping.describe(),
-        boundary: job.boundary,
-        algorithm: algorithm.name(),
-        range: [lo, hi],
-        region,
-        tile_columns: g,
-        slab_samples: h,
-        columns: needed.len(),
-        voxels,
-        invalid_voxels: invalid,
-        read_per_output: read as f64 / voxels.max(1) as f64,
-        bricks_decoded: cache.stats().misses,
-        device,
-        gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
-        seconds: start.elapsed().as_secs_f64(),
-    };
-    attrs.insert(names::STATE.into(), json!(names::COMPLETE));
-    attrs.insert(
-        "summary".into(),
-        serde_json::to_value(&summary).unwrap_or(Value::Null),
-    );
-    // The volume's files reach the disk before its state says complete (the rest of the store
-    // is untouched, and already synced by the stage that wrote it).
-    store.sync_volume(&job.name)?;
-    store.set_volume_attributes(&job.name, attrs)?;
-    store.sync_volume(&job.name)?;
-    Ok(summary)
 }
 
 struct TileContext<'a> {
+    /// Set when the job is to stop.
+    cancel: &'a AtomicBool,
     /// The GPU the box sums run on, if any.
     gpu: Option<&'a GpuOcclusion>,
     grid: BrickGrid,
@@ -357,6 +391,9 @@ fn compute_tile(
         let kz_end = (kz + slab_bricks).min(ctx.z_bricks.1).min(nk);
         let (z0, z1) = (kz * b, (kz_end * b).min(grid.shape[2]));
         kz = kz_end;
+        if ctx.cancel.load(Ordering::Relaxed) {
+            return Err(OcclusionError::Cancelled);
+        }
         // Nothing stored in or around the slab: every output is invalid.
         if !any_stored(ctx, lo, hi, (z0, z1))? {
             continue;

@@ -33,3 +33,13 @@ pub fn brick_stats(volume: &str, level: usize) -> String {
 pub fn histogram(volume: &str) -> String {
     format!("/{volume}/histogram")
 }
+
+/// The name a volume is computed under until it is complete and takes the place of `volume`.
+pub fn staging(volume: &str) -> String {
+    format!("{volume}.staging")
+}
+
+/// Whether `name` is a volume still being computed under [`staging`]'s name.
+pub fn is_staging(name: &str) -> bool {
+    name.ends_with(".staging")
+}
