@@ -32,6 +32,7 @@ pub use camera::Frame;
 pub use cpu::{bricks_reached, render_cpu};
 pub use error::RenderError;
 pub use gpu::GpuRenderer;
+pub use gpu_frame::MAX_PLANES;
 pub use options::{Camera, Image, OnDemandStats, RenderOptions, RenderStats};
 pub use raycast::{Mode, Plane};
 pub use scene::{byte, spacing_of, write_png, BrickRanges, Scene};

@@ -26,7 +26,7 @@ pub enum Mode {
     /// Maximum intensity projection: the largest intensity along the ray, through the colour
     /// map (samples the TF makes transparent included; invalid ones not).
     Mip,
-    /// The first crossing of an iso value ([`super::RenderOptions::iso`], amplitude units),
+    /// The first crossing of an iso value (`RenderOptions::iso`, amplitude units),
     /// opaque, in the colour map's colour of that value, Phong-shaded.
     Iso,
 }

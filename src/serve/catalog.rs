@@ -5,7 +5,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 
 use bricks::{BrickCache, CachedSource, LevelSource, Store, Volume};
 use serde_json::{json, Value};
@@ -91,7 +91,7 @@ impl Survey {
                 .ok()
                 .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
                 .is_some_and(|m| m["node_type"] == "group" && m["attributes"]["levels"].is_u64());
-            if is_volume {
+            if is_volume && !names::is_staging(&name) {
                 let volume = store.volume(&name).map_err(|e| bad(e.to_string()))?;
                 volumes.insert(name, volume);
             }
@@ -122,6 +122,11 @@ impl Survey {
         };
         survey.info = survey.describe(&geometry);
         Ok(survey)
+    }
+
+    /// What caches of this survey's content are keyed by: its id and content version.
+    pub fn key(&self) -> String {
+        format!("{}@{}", self.id, self.version)
     }
 
     /// A volume by name, or 404 naming `field`.
@@ -203,7 +208,7 @@ impl Survey {
         let cached = CachedSource {
             source: &source,
             cache: &catalog.cache,
-            array: format!("{}/{}", self.id, volume.name()).into(),
+            array: format!("{}/{}", self.key(), volume.name()).into(),
             level,
         };
         f(&Cancellable {
@@ -273,9 +278,17 @@ const MEMO_ENTRIES: usize = 64;
 
 /// The served stores and what they share.
 pub struct Catalog {
-    pub surveys: Vec<Survey>,
+    slots: Vec<Slot>,
     pub cache: BrickCache,
     memo: Mutex<HashMap<String, Arc<Value>>>,
+}
+
+/// A served store: its id, where it is, and what it holds now (reopened when a job the
+/// server ran changed it; requests in flight keep the survey they started with).
+struct Slot {
+    id: String,
+    path: PathBuf,
+    current: RwLock<Arc<Survey>>,
 }
 
 impl Catalog {
@@ -284,7 +297,7 @@ impl Catalog {
         if paths.is_empty() {
             return Err(ServeError::NoStores);
         }
-        let mut surveys: Vec<Survey> = Vec::new();
+        let mut slots: Vec<Slot> = Vec::new();
         for path in paths {
             let stem = path
                 .file_stem()
@@ -302,34 +315,59 @@ impl Catalog {
                 .collect();
             let mut id = stem.clone();
             let mut n = 1;
-            while surveys.iter().any(|s| s.id == id) {
+            while slots.iter().any(|s| s.id == id) {
                 n += 1;
                 id = format!("{stem}-{n}");
             }
-            surveys.push(Survey::open(id, path)?);
+            let survey = Arc::new(Survey::open(id.clone(), path)?);
+            slots.push(Slot {
+                id,
+                path: path.clone(),
+                current: RwLock::new(survey),
+            });
         }
         Ok(Catalog {
-            surveys,
+            slots,
             cache: BrickCache::new(cache_bytes),
             memo: Mutex::new(HashMap::new()),
         })
     }
 
+    /// The served stores' ids, in the order given.
+    pub fn ids(&self) -> Vec<String> {
+        self.slots.iter().map(|s| s.id.clone()).collect()
+    }
+
+    /// Every survey as it is now.
+    pub fn surveys(&self) -> Vec<Arc<Survey>> {
+        self.slots.iter().map(Slot::get).collect()
+    }
+
     /// A survey by id, or 404.
-    pub fn survey(&self, id: &str) -> Result<&Survey, ApiError> {
-        self.surveys.iter().find(|s| s.id == id).ok_or_else(|| {
-            ApiError::missing(
-                "store",
-                format!(
-                    "no store '{id}' (served: {})",
-                    self.surveys
-                        .iter()
-                        .map(|s| s.id.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            )
-        })
+    pub fn survey(&self, id: &str) -> Result<Arc<Survey>, ApiError> {
+        self.slots
+            .iter()
+            .find(|s| s.id == id)
+            .map(Slot::get)
+            .ok_or_else(|| {
+                ApiError::missing(
+                    "store",
+                    format!("no store '{id}' (served: {})", self.ids().join(", ")),
+                )
+            })
+    }
+
+    /// Reopens store `id` from disk (after a job changed it). Cached bricks and results are
+    /// keyed by the survey's content version, so nothing of the old content is served again.
+    pub fn reload(&self, id: &str) -> Result<Arc<Survey>, ServeError> {
+        let slot = self
+            .slots
+            .iter()
+            .find(|s| s.id == id)
+            .ok_or(ServeError::NoStores)?;
+        let survey = Arc::new(Survey::open(id.to_string(), &slot.path)?);
+        *slot.current.write().unwrap_or_else(|p| p.into_inner()) = survey.clone();
+        Ok(survey)
     }
 
     /// The memoised result under `key`, computing it with `compute` when absent.
@@ -356,5 +394,14 @@ impl Catalog {
         }
         memo.insert(key, value.clone());
         Ok(value)
+    }
+}
+
+impl Slot {
+    fn get(&self) -> Arc<Survey> {
+        self.current
+            .read()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 }

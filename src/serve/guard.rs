@@ -5,6 +5,7 @@
 //!
 //! The token is accepted as `?token=`, `Authorization: Bearer`, or the `seisocc_token` cookie
 //! that a page loaded with `?token=` receives, so that the page's own requests carry it.
+//! Requests that change a store come only from the server's own page (its origin, a JSON body).
 
 use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
@@ -149,6 +150,52 @@ pub fn percent_decode(s: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
+/// A request that changes something (any method but GET, HEAD and OPTIONS) must come from
+/// this server's own page: its `Origin`, where the browser sends one, is this host, and its
+/// body is JSON (which no cross-site form can send without a CORS preflight, which is
+/// refused). So a page on another site cannot start jobs on a local server.
+fn same_origin_write(req: &Request, host: &str) -> Result<(), ApiError> {
+    use axum::http::Method;
+    if matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS) {
+        return Ok(());
+    }
+    let refuse = |field, why: String| {
+        Err(ApiError::with_status(
+            StatusCode::FORBIDDEN,
+            Some(field),
+            why,
+        ))
+    };
+    if let Some(origin) = req.headers().get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or_default();
+        let own = origin
+            .strip_prefix("http://")
+            .or_else(|| origin.strip_prefix("https://"))
+            .is_some_and(|o| o.eq_ignore_ascii_case(host));
+        if !own {
+            return refuse(
+                "origin",
+                format!(
+                    "{} from origin '{origin}': only this server's page may change a store",
+                    req.method()
+                ),
+            );
+        }
+    }
+    let json = req
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.split(';').next().unwrap_or_default().trim() == "application/json");
+    if *req.method() == Method::POST && !json {
+        return refuse(
+            "content-type",
+            "a POST's body is JSON (Content-Type: application/json)".into(),
+        );
+    }
+    Ok(())
+}
+
 /// The middleware.
 pub async fn check(
     State(guard): State<Arc<Guard>>,
@@ -172,6 +219,9 @@ pub async fn check(
             ),
         )
         .into_response();
+    }
+    if let Err(e) = same_origin_write(&req, host.as_deref().unwrap_or_default()) {
+        return e.into_response();
     }
     if req.uri().path().len() > MAX_PATH {
         return ApiError::with_status(

@@ -16,6 +16,7 @@ pub mod guard;
 pub mod jobs;
 pub mod page;
 pub mod stats;
+pub mod tasks;
 pub mod tiles;
 pub mod zarr;
 
@@ -203,6 +204,8 @@ impl Server {
             renders: tokio::sync::Semaphore::new(1),
             render_cache: memory / 8,
             gpu: std::sync::OnceLock::new(),
+            tasks: tasks::Tasks::default(),
+            job_memory: options.memory / 4,
         });
         let guard = Arc::new(guard::Guard::new(
             token.clone(),
@@ -250,7 +253,7 @@ impl Server {
             address,
             url,
             token,
-            ids: catalog.surveys.iter().map(|s| s.id.clone()).collect(),
+            ids: catalog.ids(),
             runtime: Some(runtime),
             stop: Some(stop),
         })

@@ -39,16 +39,31 @@ impl Reply {
 /// GET `target` (path and query, sent verbatim) with extra headers; `Host` defaults to the
 /// address.
 pub fn get_with(addr: SocketAddr, target: &str, headers: &[(&str, &str)]) -> Reply {
+    request(addr, "GET", target, headers, b"")
+}
+
+/// Any method, with a body (its length sent); `Host` defaults to the address.
+pub fn request(
+    addr: SocketAddr,
+    method: &str,
+    target: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> Reply {
     let mut s = TcpStream::connect(addr).expect("connect");
-    let mut req = format!("GET {target} HTTP/1.1\r\nConnection: close\r\n");
+    let mut req = format!("{method} {target} HTTP/1.1\r\nConnection: close\r\n");
     if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
         req.push_str(&format!("Host: {addr}\r\n"));
     }
     for (k, v) in headers {
         req.push_str(&format!("{k}: {v}\r\n"));
     }
+    if !body.is_empty() {
+        req.push_str(&format!("Content-Length: {}\r\n", body.len()));
+    }
     req.push_str("\r\n");
     s.write_all(req.as_bytes()).expect("send");
+    s.write_all(body).expect("send the body");
     let mut raw = Vec::new();
     s.read_to_end(&mut raw).expect("read");
     let split = raw

@@ -81,7 +81,7 @@ fn tile_response(
 
 pub(super) async fn slice(State(app): Shared, p: Params, q: Queries) -> Result<Response, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let array = m["array"].clone();
     let volume = s.volume(&array)?;
     let axis: Axis = m["axis"].parse()?;
@@ -134,7 +134,7 @@ pub(super) async fn section(
     q: Queries,
 ) -> Result<Response, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let array = m["array"].clone();
     let volume = s.volume(&array)?;
     let level: usize = parse(&m, "level")?;

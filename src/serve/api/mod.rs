@@ -4,6 +4,7 @@
 //! raycaster). Each handler parses its path and query
 //! through `request`, runs its work off the async threads, and answers JSON or binary.
 
+mod compute;
 mod images;
 mod raw;
 mod render;
@@ -13,7 +14,7 @@ mod statistics;
 use std::sync::Arc;
 
 use axum::extract::State;
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde_json::{json, Value};
 
@@ -52,6 +53,13 @@ pub fn routes(app: Arc<App>) -> Router {
         .route("/api/stores/{id}/voxel", get(voxel))
         .route("/api/stores/{id}/voxels", get(voxels))
         .route("/api/stores/{id}/render", get(render::render))
+        .route("/api/stores/{id}/occlusion", post(compute::start_occlusion))
+        .route("/api/stores/{id}/jobs", get(compute::latest))
+        .route(
+            "/api/stores/{id}/jobs/{job}",
+            get(compute::status).delete(compute::cancel),
+        )
+        .route("/api/stores/{id}/jobs/{job}/events", get(compute::events))
         .route("/zarr/{id}/{*path}", get(zarr_file))
         .with_state(app)
 }
@@ -59,7 +67,7 @@ pub fn routes(app: Arc<App>) -> Router {
 async fn list(State(app): Shared) -> Json<Value> {
     let stores: Vec<Value> = app
         .catalog
-        .surveys
+        .surveys()
         .iter()
         .map(|s| {
             json!({

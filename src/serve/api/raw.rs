@@ -22,7 +22,7 @@ pub(super) async fn brick(
     request: HeaderMap,
 ) -> Result<Response, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let array = m["array"].clone();
     let volume = s.volume(&array)?;
     let level: usize = parse(&m, "level")?;
@@ -44,7 +44,7 @@ pub(super) async fn brick(
     let frame = app
         .jobs
         .run(move |_| {
-            let s = app2.catalog.survey(&id)?;
+            let s = &app2.catalog.survey(&id)?;
             Ok(s.volume(&name)?.read_encoded_brick(level, b)?)
         })
         .await?;
@@ -123,7 +123,7 @@ pub(super) async fn brick(
 
 pub(super) async fn brick_stats(State(app): Shared, p: Params) -> Result<Response, ApiError> {
     let m = params(p)?;
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let volume = s.volume(&m["array"])?;
     let level: usize = parse(&m, "level")?;
     let grid = s.level(volume, level)?;
@@ -160,17 +160,18 @@ pub(super) async fn zarr_file(
     request: HeaderMap,
 ) -> Result<Response, ApiError> {
     let m = params(p)?;
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let path = m.get("path").cloned().unwrap_or_default();
     let file = zarr::resolve(s, &path)?;
     let (app2, id, file2) = (app.clone(), s.id.clone(), file.clone());
     let bytes: Arc<Vec<u8>> = app
         .jobs
         .run(move |_| {
-            let s = app2.catalog.survey(&id)?;
+            let s = &app2.catalog.survey(&id)?;
             let raw = || std::fs::read(&file2).map_err(|e| ApiError::store(format!("{path}: {e}")));
             if let Some((v, level, element)) = zarr::shuffled_shard(s, &path) {
-                return app2.shards.get_or_make(&file2, || {
+                let key = std::path::PathBuf::from(format!("{}#{}", s.version, file2.display()));
+                return app2.shards.get_or_make(&key, || {
                     let per_shard = chunks_per_shard(s, &v, level)?;
                     zarr::unshuffle_shard(&raw()?, per_shard, element)
                         .map_err(|e| ApiError::store(format!("{path}: {e}")))

@@ -26,7 +26,7 @@ use crate::store::region::RegionSpec;
 /// The largest picture side.
 pub const MAX_SIDE: usize = 2048;
 /// The most cutting planes (what the GPU draws).
-pub const MAX_PLANES: usize = crate::render::gpu_frame::MAX_PLANES;
+pub const MAX_PLANES: usize = crate::render::MAX_PLANES;
 
 /// The options a render request asks for (defaults: `seisocc render`'s).
 fn options(s: &Survey, q: &HashMap<String, String>) -> Result<RenderOptions, ApiError> {
@@ -181,7 +181,7 @@ pub(super) async fn render(
     q: Queries,
 ) -> Result<Response, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let opts = options(s, &q)?;
     let tf = match q.get("tf") {
         Some(text) => TransferFunction::parse(text, "tf").map_err(render_error)?,

@@ -27,6 +27,10 @@ pub struct App {
     pub render_cache: usize,
     /// The hardware GPU renders use, found at the first (None: there is none).
     pub gpu: std::sync::OnceLock<Option<crate::render::GpuRenderer>>,
+    /// Jobs that change a store (one per store).
+    pub tasks: crate::serve::tasks::Tasks,
+    /// The memory a job may use.
+    pub job_memory: u64,
 }
 
 pub(super) type Shared = State<Arc<App>>;
@@ -112,10 +116,7 @@ pub(super) fn numbers(text: &str, field: &str, max: usize) -> Result<Vec<f64>, A
         .collect()
 }
 
-pub(super) fn survey<'a>(
-    app: &'a App,
-    m: &HashMap<String, String>,
-) -> Result<&'a Survey, ApiError> {
+pub(super) fn survey(app: &App, m: &HashMap<String, String>) -> Result<Arc<Survey>, ApiError> {
     app.catalog.survey(m.get("id").map_or("", String::as_str))
 }
 
@@ -141,7 +142,7 @@ pub(super) async fn on_volume<T: Send + 'static>(
     app.clone()
         .jobs
         .run(move |cancel| {
-            let s = app.catalog.survey(&id)?;
+            let s = &app.catalog.survey(&id)?;
             work(&app.catalog, s, s.volume(&array)?, cancel)
         })
         .await

@@ -32,7 +32,7 @@ pub(super) async fn histogram(
     q: Queries,
 ) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let array = m["array"].clone();
     let volume = s.volume(&array)?;
     let bins = bins(&q)?;
@@ -59,13 +59,13 @@ pub(super) async fn histogram(
         Some(r) => Some(stats::region(s, &array, r)?),
         None => None,
     };
-    let key = format!("h|{}|{array}|{level}|{bins}|{range:?}|{region:?}", s.id);
+    let key = format!("h|{}|{array}|{level}|{bins}|{range:?}|{region:?}", s.key());
     let (app2, id) = (app.clone(), s.id.clone());
     let v = app
         .jobs
         .run(move |cancel| {
             app2.catalog.memo(key, || {
-                let s = app2.catalog.survey(&id)?;
+                let s = &app2.catalog.survey(&id)?;
                 stats::histogram(s, &array, level, bins, range, region, cancel)
             })
         })
@@ -79,7 +79,7 @@ pub(super) async fn percentiles(
     q: Queries,
 ) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let ps = numbers(
         q.get("p").map_or("0.1,1,50,99,99.9", String::as_str),
         "p",
@@ -97,7 +97,7 @@ pub(super) async fn spectrum(
     q: Queries,
 ) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let name = q
         .get("name")
         .cloned()
@@ -113,14 +113,19 @@ pub(super) async fn spectrum(
     };
     let key = format!(
         "s|{}|{}|{:?}|{}|{:?}",
-        s.id, options.name, options.level, options.bins, options.region
+        s.key(),
+        options.name,
+        options.level,
+        options.bins,
+        options.region
     );
     let (app2, id) = (app.clone(), s.id.clone());
     let v = app
         .jobs
         .run(move |_| {
-            app2.catalog
-                .memo(key, || stats::spectrum(app2.catalog.survey(&id)?, &options))
+            app2.catalog.memo(key, || {
+                stats::spectrum(&*app2.catalog.survey(&id)?, &options)
+            })
         })
         .await?;
     Ok(Json((*v).clone()))
@@ -132,7 +137,7 @@ pub(super) async fn voxel(
     q: Queries,
 ) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let at = [
         finite(parse(&q, "inline")?, "inline")?,
         finite(parse(&q, "crossline")?, "crossline")?,
@@ -142,7 +147,9 @@ pub(super) async fn voxel(
     let (app2, id) = (app.clone(), s.id.clone());
     let v = app
         .jobs
-        .run(move |cancel| stats::voxel(&app2.catalog, app2.catalog.survey(&id)?, at, bins, cancel))
+        .run(move |cancel| {
+            stats::voxel(&app2.catalog, &*app2.catalog.survey(&id)?, at, bins, cancel)
+        })
         .await?;
     Ok(Json(v))
 }
@@ -156,7 +163,7 @@ pub(super) async fn voxels(
     q: Queries,
 ) -> Result<Json<Value>, ApiError> {
     let (m, q) = (params(p)?, queries(q)?);
-    let s = survey(&app, &m)?;
+    let s = &survey(&app, &m)?;
     let text = q
         .get("points")
         .ok_or_else(|| ApiError::bad("points", "points: missing (il,xl,t;il,xl,t;…)"))?;
@@ -182,7 +189,7 @@ pub(super) async fn voxels(
     let v = app
         .jobs
         .run(move |cancel| {
-            let s = app2.catalog.survey(&id)?;
+            let s = &app2.catalog.survey(&id)?;
             let picks: Vec<Value> = points
                 .iter()
                 .map(|&at| stats::voxel(&app2.catalog, s, at, bins, cancel))
