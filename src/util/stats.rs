@@ -1,12 +1,14 @@
 //! Amplitude statistics over every sample, in one pass and bounded memory.
 //!
 //! Owns the accumulator that `info` and the stores' histograms fold samples into: counts of
-//! finite, NaN and infinite samples, min, max, and the sum and sum of squares in `f64` (for the
-//! mean and RMS), plus a histogram over the order-preserving bit pattern of `f32` with
+//! finite, NaN and infinite samples, min, max, and the sum and sum of squares (exact,
+//! [`ExactSum`]: the same bits whatever order threads add and merge in; for the mean and RMS), plus a histogram over the order-preserving bit pattern of `f32` with
 //! 2^19 bins. Each bin spans a relative width of 2^-10 of its values (sign, exponent and the top
 //! 10 mantissa bits), so a percentile read from it, interpolated within its bin, is within 0.1 %
 //! of the exact order statistic (relative to its magnitude) whatever the data's range: no first
 //! pass for the range is needed. Accumulators merge, so threads fold independently.
+
+use super::exact_sum::ExactSum;
 
 /// Percentiles reported by default (in percent).
 pub const DEFAULT_PERCENTILES: [f64; 5] = [0.1, 1.0, 50.0, 99.0, 99.9];
@@ -44,8 +46,9 @@ pub struct StatsAccumulator {
     inf: u64,
     min: f32,
     max: f32,
-    sum: f64,
-    sum_sq: f64,
+    /// The moments, exact: equal for any order of additions and merges.
+    sum: ExactSum,
+    sum_sq: ExactSum,
     /// Counts since the last [`StatsAccumulator::settle`]: u32, so that the table the hot loop
     /// scatters into takes half the cache a u64 one would (2 MiB, of which real data touch tens
     /// of thousands of bins).
@@ -70,8 +73,8 @@ impl StatsAccumulator {
             inf: 0,
             min: f32::INFINITY,
             max: f32::NEG_INFINITY,
-            sum: 0.0,
-            sum_sq: 0.0,
+            sum: ExactSum::new(),
+            sum_sq: ExactSum::new(),
             recent: vec![0; BINS],
             recent_samples: 0,
             settled: Vec::new(),
@@ -152,8 +155,8 @@ impl StatsAccumulator {
     fn add_moments(&mut self, n: usize, sum: f64, sum_sq: f64, min: f32, max: f32) {
         self.min = self.min.min(min);
         self.max = self.max.max(max);
-        self.sum += sum;
-        self.sum_sq += sum_sq;
+        self.sum.add(sum);
+        self.sum_sq.add(sum_sq);
         self.finite += n as u64;
     }
 
@@ -197,8 +200,8 @@ impl StatsAccumulator {
         self.inf += other.inf;
         self.min = self.min.min(other.min);
         self.max = self.max.max(other.max);
-        self.sum += other.sum;
-        self.sum_sq += other.sum_sq;
+        self.sum.merge(&other.sum);
+        self.sum_sq.merge(&other.sum_sq);
         self.settle();
         for (a, b) in self.settled.iter_mut().zip(other.counts()) {
             *a += b;
@@ -249,16 +252,17 @@ impl StatsAccumulator {
     pub fn finish(&self, percentiles: &[f64]) -> AmplitudeStats {
         let n = self.finite;
         let some = n > 0;
+        let (sum, sum_sq) = (self.sum.value(), self.sum_sq.value());
         AmplitudeStats {
             count: n,
             nan: self.nan,
             inf: self.inf,
             min: some.then_some(self.min as f64),
             max: some.then_some(self.max as f64),
-            mean: some.then(|| self.sum / n as f64),
-            rms: some.then(|| (self.sum_sq / n as f64).sqrt()),
+            mean: some.then(|| sum / n as f64),
+            rms: some.then(|| (sum_sq / n as f64).sqrt()),
             std: some.then(|| {
-                (self.sum_sq / n as f64 - (self.sum / n as f64).powi(2))
+                (sum_sq / n as f64 - (sum / n as f64).powi(2))
                     .max(0.0)
                     .sqrt()
             }),
