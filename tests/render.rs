@@ -296,31 +296,6 @@ fn bad_input_is_refused_naming_the_field() {
     assert!(!out.exists(), "nothing written on bad input");
 }
 
-/// The synthetic channel's voxels (src/synth.rs, `channel_trace`): (inline, crossline, sample)
-/// indices inside the meandering tube, its elliptic section scaled by `scale` (1: the channel;
-/// ½: its core, farther than the occlusion mask's reach from the noise around it).
-fn channel_voxels(dims: [usize; 3], scale: f64) -> Vec<[usize; 3]> {
-    let [ni, nx, ns] = dims.map(|d| d as f64);
-    let (half_w, half_h) = ((nx / 16.0).max(2.0), (ns / 24.0).max(2.0));
-    let mut out = Vec::new();
-    for il in 0..dims[0] {
-        let phase = std::f64::consts::TAU * il as f64 / (ni / 1.5).max(1.0);
-        let (cx, ct) = (
-            nx / 2.0 + nx / 5.0 * phase.sin(),
-            ns / 2.0 + ns / 12.0 * (phase / 2.0).sin(),
-        );
-        for xl in 0..dims[1] {
-            for t in 0..dims[2] {
-                let (dx, dt) = ((xl as f64 - cx) / half_w, (t as f64 - ct) / half_h);
-                if dx * dx + dt * dt <= scale * scale {
-                    out.push([il, xl, t]);
-                }
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn a_2d_tf_draws_the_channel_and_little_else_where_a_1d_tf_draws_noise() {
     use seisocc::render::Scene;
@@ -371,42 +346,11 @@ fn a_2d_tf_draws_the_channel_and_little_else_where_a_1d_tf_draws_noise() {
     };
     let (two, frame, sp) = opaque("channel.json");
     let (one, _, _) = opaque("channel_1d.json");
-    // The channel's footprint (its voxel centres projected) and its core's; "near" the
-    // channel is within 2 pixels of its footprint.
-    let (w, h) = (opts.width, opts.height);
-    let project = |voxels: Vec<[usize; 3]>| {
-        let mut f = vec![false; w * h];
-        for v in voxels {
-            let p = [0, 1, 2].map(|a| (v[a] as f64 + 0.5) * sp[a]);
-            if let Some((x, y)) = frame.project(p, w, h) {
-                let (x, y) = (x as isize, y as isize);
-                if (0..w as isize).contains(&x) && (0..h as isize).contains(&y) {
-                    f[y as usize * w + x as usize] = true;
-                }
-            }
-        }
-        f
-    };
-    let footprint = project(channel_voxels(dims, 1.0));
-    let core = project(channel_voxels(dims, 0.5));
-    let near = |i: usize| {
-        let (x, y) = ((i % w) as isize, (i / w) as isize);
-        (-2..=2).any(|dy| {
-            (-2..=2).any(|dx| {
-                let (a, b) = (x + dx, y + dy);
-                (0..w as isize).contains(&a)
-                    && (0..h as isize).contains(&b)
-                    && footprint[b as usize * w + a as usize]
-            })
-        })
-    };
+    let check = ChannelCheck::new(dims, &frame, sp, opts.width, opts.height);
     let count = |v: &[bool]| v.iter().filter(|&&b| b).count();
-    let covers =
-        |f: &[bool]| (0..w * h).filter(|&i| f[i] && two[i]).count() as f64 / count(f) as f64;
-    let (covered, core_covered) = (covers(&footprint), covers(&core));
-    let inside = |o: &[bool]| {
-        (0..w * h).filter(|&i| o[i] && near(i)).count() as f64 / count(o).max(1) as f64
-    };
+    let (covered, core_covered) = check.covers(&two);
+    let inside = |o: &[bool]| check.inside(o);
+    let footprint = vec![true; check.footprint_px()];
     eprintln!(
         "footprint {} px: 2D TF covers {:.0}% of it ({:.0}% of its core), {:.0}% of its {} opaque px near it; 1D TF {} opaque px, {:.0}% near it",
         count(&footprint),

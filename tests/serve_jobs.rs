@@ -10,11 +10,10 @@ mod http;
 #[path = "common/render.rs"]
 mod render_common;
 
-use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::Path;
 
-use common::{os, seisocc_ok};
+use common::{os, seisocc_ok, volume_files};
 use http::{get, request, Reply};
 use render_common::channel_store;
 use seisocc::serve::{ServeOptions, Server};
@@ -31,35 +30,6 @@ fn post(addr: SocketAddr, target: &str, body: &str) -> Reply {
         &[("Content-Type", "application/json")],
         body.as_bytes(),
     )
-}
-
-/// Every file of volume `name` (path → bytes), the `zarr.json` files with the run's own
-/// summary (its time, device, store path) left out.
-fn volume_files(store: &Path, name: &str) -> BTreeMap<String, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let root = store.join(name);
-    let mut stack = vec![root.clone()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let mut bytes = std::fs::read(&p).unwrap();
-            if p.file_name().unwrap() == "zarr.json" {
-                let mut v: Value = serde_json::from_slice(&bytes).unwrap();
-                if let Some(a) = v["attributes"].as_object_mut() {
-                    a.remove("summary");
-                    a.remove("produced_by");
-                }
-                bytes = serde_json::to_vec(&v).unwrap();
-            }
-            let key = p.strip_prefix(&root).unwrap().display().to_string();
-            files.insert(key, bytes);
-        }
-    }
-    files
 }
 
 /// Follows a job's events to its end: the `end` event's snapshot, and how many progress

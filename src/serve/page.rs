@@ -43,6 +43,26 @@ pub const FILES: &[(&str, &str, &str)] = &[
         "text/javascript; charset=utf-8",
         include_str!("web/panels.js"),
     ),
+    (
+        "/curves.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/curves.js"),
+    ),
+    (
+        "/compute.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/compute.js"),
+    ),
+    (
+        "/tf.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/tf.js"),
+    ),
+    (
+        "/view3d.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/view3d.js"),
+    ),
 ];
 
 pub fn routes() -> Router {

@@ -245,3 +245,32 @@ pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str)
     ]);
     zarr.to_path_buf()
 }
+
+/// Every file of volume `name` (path → bytes), the `zarr.json` files with the run's own
+/// summary (its time, device, store path) left out.
+pub fn volume_files(store: &Path, name: &str) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut files = std::collections::BTreeMap::new();
+    let root = store.join(name);
+    let mut stack = vec![root.clone()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let mut bytes = std::fs::read(&p).unwrap();
+            if p.file_name().unwrap() == "zarr.json" {
+                let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+                if let Some(a) = v["attributes"].as_object_mut() {
+                    a.remove("summary");
+                    a.remove("produced_by");
+                }
+                bytes = serde_json::to_vec(&v).unwrap();
+            }
+            let key = p.strip_prefix(&root).unwrap().display().to_string();
+            files.insert(key, bytes);
+        }
+    }
+    files
+}

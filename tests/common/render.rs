@@ -92,7 +92,107 @@ pub fn png_rgb(path: &Path) -> (usize, usize, Vec<u8>) {
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
     let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgb);
     buf.truncate(info.buffer_size());
+    // A browser's canvas saves RGBA (opaque): its alpha is dropped.
+    if info.color_type == png::ColorType::Rgba {
+        buf = buf.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    } else {
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+    }
     (info.width as usize, info.height as usize, buf)
+}
+
+/// The synthetic channel's voxels (src/synth.rs, `channel_trace`): (inline, crossline, sample)
+/// indices inside the meandering tube, its elliptic section scaled by `scale` (1: the channel;
+/// ½: its core, farther than the occlusion mask's reach from the noise around it).
+pub fn channel_voxels(dims: [usize; 3], scale: f64) -> Vec<[usize; 3]> {
+    let [ni, nx, ns] = dims.map(|d| d as f64);
+    let (half_w, half_h) = ((nx / 16.0).max(2.0), (ns / 24.0).max(2.0));
+    let mut out = Vec::new();
+    for il in 0..dims[0] {
+        let phase = std::f64::consts::TAU * il as f64 / (ni / 1.5).max(1.0);
+        let (cx, ct) = (
+            nx / 2.0 + nx / 5.0 * phase.sin(),
+            ns / 2.0 + ns / 12.0 * (phase / 2.0).sin(),
+        );
+        for xl in 0..dims[1] {
+            for t in 0..dims[2] {
+                let (dx, dt) = ((xl as f64 - cx) / half_w, (t as f64 - ct) / half_h);
+                if dx * dx + dt * dt <= scale * scale {
+                    out.push([il, xl, t]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Where the channel lies in a picture: the pixels its voxel centres project to (its
+/// footprint) and its core's; "near" it is within 2 pixels of the footprint.
+pub struct ChannelCheck {
+    w: usize,
+    h: usize,
+    footprint: Vec<bool>,
+    core: Vec<bool>,
+}
+
+impl ChannelCheck {
+    pub fn new(
+        dims: [usize; 3],
+        frame: &seisocc::render::Frame,
+        spacing: [f64; 3],
+        w: usize,
+        h: usize,
+    ) -> ChannelCheck {
+        let project = |voxels: Vec<[usize; 3]>| {
+            let mut f = vec![false; w * h];
+            for v in voxels {
+                let p = [0, 1, 2].map(|a| (v[a] as f64 + 0.5) * spacing[a]);
+                if let Some((x, y)) = frame.project(p, w, h) {
+                    let (x, y) = (x as isize, y as isize);
+                    if (0..w as isize).contains(&x) && (0..h as isize).contains(&y) {
+                        f[y as usize * w + x as usize] = true;
+                    }
+                }
+            }
+            f
+        };
+        ChannelCheck {
+            w,
+            h,
+            footprint: project(channel_voxels(dims, 1.0)),
+            core: project(channel_voxels(dims, 0.5)),
+        }
+    }
+
+    pub fn footprint_px(&self) -> usize {
+        self.footprint.iter().filter(|&&b| b).count()
+    }
+
+    /// The fractions of the footprint and of the core that `opaque` covers.
+    pub fn covers(&self, opaque: &[bool]) -> (f64, f64) {
+        let of = |f: &[bool]| {
+            let n = f.iter().filter(|&&b| b).count().max(1);
+            (0..f.len()).filter(|&i| f[i] && opaque[i]).count() as f64 / n as f64
+        };
+        (of(&self.footprint), of(&self.core))
+    }
+
+    /// The fraction of `opaque` pixels near the channel.
+    pub fn inside(&self, opaque: &[bool]) -> f64 {
+        let (w, h) = (self.w as isize, self.h as isize);
+        let near = |i: usize| {
+            let (x, y) = ((i % self.w) as isize, (i / self.w) as isize);
+            (-2..=2).any(|dy| {
+                (-2..=2).any(|dx| {
+                    let (a, b) = (x + dx, y + dy);
+                    (0..w).contains(&a)
+                        && (0..h).contains(&b)
+                        && self.footprint[(b * w + a) as usize]
+                })
+            })
+        };
+        let n = opaque.iter().filter(|&&b| b).count().max(1);
+        (0..opaque.len()).filter(|&i| opaque[i] && near(i)).count() as f64 / n as f64
+    }
 }

@@ -53,6 +53,10 @@ pub fn routes(app: Arc<App>) -> Router {
         .route("/api/stores/{id}/voxel", get(voxel))
         .route("/api/stores/{id}/voxels", get(voxels))
         .route("/api/stores/{id}/render", get(render::render))
+        .route(
+            "/api/transfer-function",
+            get(render::check_transfer_function),
+        )
         .route("/api/stores/{id}/occlusion", post(compute::start_occlusion))
         .route("/api/stores/{id}/jobs", get(compute::latest))
         .route(

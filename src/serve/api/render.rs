@@ -261,3 +261,18 @@ pub(super) async fn render(
     }
     Ok(r)
 }
+
+/// `GET /api/transfer-function?tf=JSON`: the TF checked as `seisocc render --tf` checks it,
+/// returned as parsed (the page loads files through it), or 400 with the renderer's message.
+pub(super) async fn check_transfer_function(
+    q: Queries,
+) -> Result<axum::Json<serde_json::Value>, ApiError> {
+    let q = queries(q)?;
+    let text = q
+        .get("tf")
+        .ok_or_else(|| ApiError::bad("tf", "tf: missing (the TF JSON)"))?;
+    let tf = TransferFunction::parse(text, "tf").map_err(render_error)?;
+    Ok(axum::Json(
+        serde_json::to_value(&tf).map_err(ApiError::store)?,
+    ))
+}

@@ -7,6 +7,9 @@ import { json } from './api.js';
 import { COLORMAPS, painter } from './colormaps.js';
 import { drawColorbar, drawHistogram, drawSpectrum } from './panels.js';
 import { SectionView, SliceView } from './slices.js';
+import { Compute } from './compute.js';
+import { TransferEditor } from './tf.js';
+import { View3D } from './view3d.js';
 
 const AXES = ['inline', 'crossline', 'time'];
 const SPECTRUM_BINS = 128;
@@ -92,9 +95,38 @@ class App {
     }
     if (this.section.path) this.section.render();
     drawSpectrum($('#spectrum'), this.spectrum, this.picks);
+    this.transfer?.draw($('#spectrum').getContext('2d'));
     const complete = AXES.every((a) => this.views[a].complete);
     if (complete && this.histogram && (this.spectrum || !this.hasOcclusion())) this.ready = true;
     this.writeHash();
+  }
+
+  /// The TF changed: the 3D view follows (one frame per animation frame at most).
+  transferChanged() {
+    if (this.view3d) this.view3d.complete = false;
+    if (this.tfPending) return;
+    this.tfPending = requestAnimationFrame(() => { this.tfPending = 0; this.view3d?.draw(); });
+  }
+
+  /// The polygon whose voxels the slices highlight (null: none).
+  highlight(polygon) {
+    this.highlighted = polygon;
+    this.paintVersion++;
+    this.schedule();
+  }
+
+  /// Reloads the store's summary after a job changed it: the new volumes, their spectrum,
+  /// tiles and 3D view.
+  async refresh() {
+    this.info = await json(this.base());
+    const names = this.info.volumes.map((v) => v.name);
+    fill($('#array'), names, names.includes(this.array) ? this.array : 'amplitude');
+    this.array = $('#array').value;
+    this.tiles.clear();
+    this.spectrum = null;
+    await this.loadSpectrum();
+    this.view3d?.draw();
+    this.schedule();
   }
 
   hasOcclusion() { return this.info.volumes.some((v) => v.occlusion && v.name === 'occlusion'); }
@@ -135,6 +167,8 @@ class App {
     await this.setClip(state.clip || (this.volume().occlusion ? 'v:0,1' : 'p:0.1,99.9'));
     this.loadHistogram();
     this.loadSpectrum();
+    this.compute?.load();
+    this.view3d?.draw();
     this.schedule();
   }
 
@@ -212,6 +246,7 @@ class App {
     v.index0 = Math.max(0, Math.min(n - 1, index));
     v.slider.value = v.index0;
     if ($('#spectrum-scope').value === 'slice' && this.focus === axis) this.loadSpectrum();
+    if ($('#v3-cut').checked) this.view3d?.moved();
     this.schedule();
   }
 
@@ -308,6 +343,9 @@ function wire(app) {
 async function main() {
   const app = new App();
   window.seisocc = app;
+  app.transfer = new TransferEditor(app);
+  app.compute = new Compute(app);
+  app.view3d = new View3D(app);
   fill($('#cmap'), Object.keys(COLORMAPS), 'seismic');
   wire(app);
   const state = Object.fromEntries(new URLSearchParams(location.hash.slice(1)));

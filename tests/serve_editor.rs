@@ -1,0 +1,179 @@
+//! The editor loop in a real browser (`tests/oracles/serve_editor.py`): a visibility mapping
+//! painted by mouse and computed from the page gives the store `seisocc occlusion` gives with
+//! that mapping, byte for byte; a polygon drawn by mouse over the channel's band of the
+//! spectrum makes the 3D view show the channel (its footprint, as the render tests measure it),
+//! a 1D TF over the same intensities shows noise; the convex hull of picked channel voxels
+//! contains their spectrum points and shows the channel; a bad TF file is refused with the
+//! renderer's message; orbiting changes the picture and no page frame stalls.
+
+mod common;
+#[path = "common/render.rs"]
+mod render_common;
+
+use std::ffi::OsStr;
+use std::path::Path;
+
+use common::{os, seisocc_ok, volume_files};
+use render_common::{png_rgb, ChannelCheck};
+use seisocc::render::{Camera, Frame, RenderOptions, Scene};
+use seisocc::serve::{ServeOptions, Server};
+use serde_json::Value;
+
+const DIMS: [usize; 3] = [96, 96, 128];
+/// The page's 3D view.
+const VIEW: (usize, usize) = (420, 320);
+
+/// The pixels of a saved 3D view the TF drew on: farther than 45 levels from the background
+/// ([0.08, 0.08, 0.1]) in some channel, as a sample of opacity ≥ 0.2 over it is.
+fn opaque(png: &Path) -> Vec<bool> {
+    let (w, h, rgb) = png_rgb(png);
+    assert_eq!((w, h), VIEW);
+    let bg = [20i32, 20, 26];
+    rgb.chunks(3)
+        .map(|p| (0..3).any(|c| (p[c] as i32 - bg[c]).abs() > 45))
+        .collect()
+}
+
+#[test]
+fn the_editor_loop_works_in_a_real_browser() {
+    let test = "the_editor_loop_works_in_a_real_browser";
+    let Some(python) = common::oracle_python(test, "playwright") else {
+        return;
+    };
+    if !Path::new("/usr/bin/chromium").exists() {
+        assert!(
+            !common::required("SEISOCC_REQUIRE_ORACLES"),
+            "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
+        );
+        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
+        return;
+    }
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let served = render_common::channel_store(a.path(), "96,96,128", "32");
+    let by_cli = render_common::channel_store(b.path(), "96,96,128", "32");
+    let mut options = ServeOptions::new(vec![served.clone()]);
+    options.port = 0;
+    let server = Server::start(options).expect("server starts");
+    let out = common::repo_root().join("target/serve-editor");
+    let text = common::run_oracle(
+        &python,
+        "serve_editor.py",
+        &[OsStr::new(&server.url), out.as_os_str()],
+    );
+    let report: Value =
+        serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| {
+            panic!("the oracle's report: {e}\n{text}");
+        });
+    eprintln!("{report}");
+    assert_eq!(report["errors"], serde_json::json!([]), "page errors");
+
+    // 1. The painted mapping's job against seisocc occlusion with its spec.
+    let painted = report["painted"].as_str().unwrap();
+    seisocc_ok(&[
+        os("occlusion"),
+        by_cli.as_os_str(),
+        os("--radius"),
+        os("2"),
+        os("--mapping"),
+        os(painted),
+        os("--name"),
+        os("occlusion_painted"),
+    ]);
+    let (page, cli) = (
+        volume_files(&served, "occlusion_painted"),
+        volume_files(&by_cli, "occlusion_painted"),
+    );
+    assert!(cli.len() > 4, "{:?}", cli.keys());
+    let differ: Vec<_> = cli.keys().filter(|k| page.get(*k) != cli.get(*k)).collect();
+    assert!(
+        differ.is_empty() && page.len() == cli.len(),
+        "the page's occlusion differs from seisocc occlusion --mapping {painted}: {differ:?}"
+    );
+
+    // 2. The 3D view's pictures against the channel's footprint in the same map view.
+    let scene = Scene::open(&served, None, 1.0, 1 << 28).unwrap();
+    let opts = RenderOptions {
+        width: VIEW.0,
+        height: VIEW.1,
+        camera: Camera {
+            azimuth: 0.0,
+            elevation: 90.0,
+            distance: 30.0,
+            fov: 4.0,
+        },
+        ..RenderOptions::default()
+    };
+    let check = ChannelCheck::new(
+        DIMS,
+        &Frame::new(&scene, &opts),
+        scene.spacing,
+        VIEW.0,
+        VIEW.1,
+    );
+    assert!(check.footprint_px() > 500, "{}", check.footprint_px());
+    let count = |o: &[bool]| o.iter().filter(|&&b| b).count();
+    let two = opaque(&out.join("channel_2d.png"));
+    let one = opaque(&out.join("channel_1d.png"));
+    let hull = opaque(&out.join("channel_hull.png"));
+    let (covered, core) = check.covers(&two);
+    let (hull_covered, hull_core) = check.covers(&hull);
+    eprintln!(
+        "footprint {} px; polygon: {:.0}% of it, {:.0}% of its core, {:.0}% of {} px near it; 1D: {} px, {:.0}% near; hull: {:.0}%, {:.0}% of the core, {:.0}% near",
+        check.footprint_px(),
+        100.0 * covered,
+        100.0 * core,
+        100.0 * check.inside(&two),
+        count(&two),
+        count(&one),
+        100.0 * check.inside(&one),
+        100.0 * hull_covered,
+        100.0 * hull_core,
+        100.0 * check.inside(&hull)
+    );
+    assert!(
+        core >= 0.9 && covered >= 0.55,
+        "the polygon's view misses the channel"
+    );
+    assert!(
+        check.inside(&two) >= 0.9,
+        "the polygon's view shows more than the channel"
+    );
+    assert!(
+        check.inside(&one) < 0.5 && count(&one) > 2 * count(&two),
+        "the 1D TF should show noise"
+    );
+    assert_eq!(report["hull"]["outside"], 0, "picks outside their hull");
+    assert!(report["hull"]["picks"].as_u64().unwrap() >= 10);
+    assert!(
+        hull_core >= 0.6 && check.inside(&hull) >= 0.9,
+        "the hull's view misses the channel"
+    );
+
+    // 3. The polygon is where the mouse put it; a bad TF is refused as the CLI refuses it.
+    let band = [[0.47, 0.02], [0.58, 0.02], [0.58, 0.17], [0.47, 0.17]];
+    for (p, q) in report["polygon"].as_array().unwrap().iter().zip(band) {
+        for k in 0..2 {
+            assert!(
+                (p[k].as_f64().unwrap() - q[k]).abs() <= 1.5 / 300.0,
+                "{p} vs {q:?}"
+            );
+        }
+    }
+    let bad = report["bad_tf_error"].as_str().unwrap();
+    assert!(
+        bad.contains("polygons[0].points") && bad.contains("at least 3"),
+        "{bad}"
+    );
+
+    // 4. Orbiting drew new pictures and moved the camera; no page frame stalled.
+    let orbit = &report["orbit"];
+    assert!(orbit["frames"].as_u64().unwrap() >= 2, "{orbit}");
+    assert!(
+        orbit["camera"]["azimuth"].as_f64().unwrap() < -30.0,
+        "{orbit}"
+    );
+    assert!(
+        orbit["longest_frame_ms"].as_f64().unwrap() < 250.0,
+        "{orbit}"
+    );
+}
