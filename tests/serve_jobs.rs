@@ -11,7 +11,6 @@ mod http;
 mod render_common;
 
 use std::net::SocketAddr;
-use std::path::Path;
 
 use common::{os, seisocc_ok, volume_files};
 use http::{get, request, Reply};

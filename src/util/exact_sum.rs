@@ -118,10 +118,10 @@ mod tests {
 
     #[test]
     fn the_order_of_additions_changes_no_bit() {
-        let mut values: Vec<f64> = (0..5000)
+        let mut values: Vec<f64> = (0..5000i32)
             .map(|i| {
                 let x = ((i * 7919) % 10007) as f64 - 5003.0;
-                x * 10f64.powi((i % 13) as i32 - 6) + 1e-300 * (i % 3) as f64
+                x * 10f64.powi(i % 13 - 6) + 1e-300 * (i % 3) as f64
             })
             .collect();
         let sum = |v: &[f64]| {

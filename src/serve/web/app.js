@@ -108,13 +108,6 @@ class App {
     this.tfPending = requestAnimationFrame(() => { this.tfPending = 0; this.view3d?.draw(); });
   }
 
-  /// The polygon whose voxels the slices highlight (null: none).
-  highlight(polygon) {
-    this.highlighted = polygon;
-    this.paintVersion++;
-    this.schedule();
-  }
-
   /// Reloads the store's summary after a job changed it: the new volumes, their spectrum,
   /// tiles and 3D view.
   async refresh() {

@@ -197,7 +197,7 @@ export class TransferEditor {
       const p = this.at(e);
       if (!drag) {
         const h = this.drawing ? -1 : this.polygonAt(p);
-        if (h !== this.hover) { this.hover = h; this.app.highlight(h >= 0 ? this.polygons[h] : null); this.app.schedule(); }
+        if (h !== this.hover) { this.hover = h; this.app.schedule(); }
         return;
       }
       drag.moved = true;
@@ -211,7 +211,7 @@ export class TransferEditor {
       this.app.schedule();
     });
     c.addEventListener('mouseup', () => { if (drag?.moved) this.changed(); drag = null; });
-    c.addEventListener('mouseleave', () => { if (this.hover >= 0) { this.hover = -1; this.app.highlight(null); this.app.schedule(); } });
+    c.addEventListener('mouseleave', () => { if (this.hover >= 0) { this.hover = -1; this.app.schedule(); } });
     c.addEventListener('dblclick', (e) => {
       if (this.drawing) { this.drawing.pop(); this.close(); return; }
       const p = this.at(e);
