@@ -723,3 +723,79 @@ fn each_brick_is_drawn_at_the_level_its_footprint_needs() {
         n(&full, "samples_taken")
     );
 }
+
+#[test]
+fn the_outline_frames_the_survey_and_labels_its_axes() {
+    use seisocc::render::{Camera, Frame, RenderOptions, Scene};
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = channel_store(dir.path(), "48,40,64", "16");
+    let (framed, bare) = (dir.path().join("framed.png"), dir.path().join("bare.png"));
+    let view = ["--size", "320x240", "--camera", "35,25,3.5"];
+    render(&zarr, &framed, &[&view[..], &["--frame"]].concat());
+    render(&zarr, &bare, &view);
+    let ((w, h, a), (_, _, b)) = (png_rgb(&framed), png_rgb(&bare));
+    // The box's corners where the renderer's camera puts them.
+    let scene = Scene::open(&zarr, None, 1.0, 1 << 26).unwrap();
+    let opts = RenderOptions {
+        width: w,
+        height: h,
+        camera: Camera {
+            azimuth: 35.0,
+            elevation: 25.0,
+            distance: 3.5,
+            ..Camera::default()
+        },
+        ..RenderOptions::default()
+    };
+    let frame = Frame::new(&scene, &opts);
+    let e = frame.extent;
+    let corners: Vec<(f64, f64)> = (0..8)
+        .map(|c| {
+            let p = [0, 1, 2].map(|k| if c >> k & 1 == 1 { e[k] } else { 0.0 });
+            frame.project(p, w, h).expect("in front of the camera")
+        })
+        .collect();
+    let changed = |x: usize, y: usize| {
+        let i = 3 * (y * w + x);
+        a[i..i + 3] != b[i..i + 3]
+    };
+    for &(cx, cy) in &corners {
+        assert!((8.0..w as f64 - 8.0).contains(&cx) && (8.0..h as f64 - 8.0).contains(&cy));
+        let near = (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| changed((cx as isize + dx) as usize, (cy as isize + dy) as usize))
+        });
+        assert!(near, "no outline at the corner ({cx:.1}, {cy:.1})");
+    }
+    // Everything drawn lies near the box (edges, ticks, labels): within 70 px of its corners'
+    // bounding box; labels (the text colour) lie outside the box's own bounding box.
+    let (x0, x1) = corners
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, r), c| (l.min(c.0), r.max(c.0)));
+    let (y0, y1) = corners
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, r), c| (l.min(c.1), r.max(c.1)));
+    let (mut drawn, mut text_outside) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            if !changed(x, y) {
+                continue;
+            }
+            drawn += 1;
+            let (fx, fy) = (x as f64, y as f64);
+            assert!(
+                fx > x0 - 70.0 && fx < x1 + 70.0 && fy > y0 - 70.0 && fy < y1 + 70.0,
+                "outline pixel ({x}, {y}) far from the box"
+            );
+            let i = 3 * (y * w + x);
+            let outside = fx < x0 || fx > x1 || fy < y0 || fy > y1;
+            if outside && a[i..i + 3] == [235, 235, 240] {
+                text_outside += 1;
+            }
+        }
+    }
+    assert!(drawn > 400, "{drawn} pixels of outline");
+    assert!(
+        text_outside > 60,
+        "{text_outside} label pixels outside the box"
+    );
+}

@@ -37,7 +37,10 @@ fn encode(s: &str) -> String {
 /// The API's picture and stats for `query`, and `seisocc render`'s for `flags`: equal bytes,
 /// equal sample counts.
 fn same_as_the_cli(addr: SocketAddr, zarr: &Path, dir: &Path, query: &str, flags: &[&str]) {
-    let r = get(addr, &format!("/api/stores/c/render?device=cpu&{query}"));
+    let r = get(
+        addr,
+        &format!("/api/stores/c/render?device=cpu&frame=0&{query}"),
+    );
     assert_eq!(
         r.status,
         200,
@@ -176,6 +179,26 @@ fn renders_equal_seisocc_render_and_bad_requests_name_the_field() {
         );
         assert_eq!(r.json()["field"], field, "{query}: {}", r.json());
     }
+    // The outline, drawn by default, is the one `seisocc render` draws.
+    let r = get(
+        addr,
+        "/api/stores/c/render?device=cpu&size=96x72&camera=40,30,3",
+    );
+    assert_eq!(r.status, 200);
+    std::fs::write(dir.path().join("api_framed.png"), &r.body).unwrap();
+    let cli = dir.path().join("cli_framed.png");
+    render(
+        &zarr,
+        &cli,
+        &[
+            "--size", "96x72", "--camera", "40,30,3", "--device", "cpu", "--frame",
+        ],
+    );
+    let (framed, bare) = (png_rgb(&dir.path().join("api_framed.png")), png_rgb(&cli));
+    assert!(
+        framed.2 == bare.2,
+        "the API's outline differs from seisocc render's"
+    );
     // Without `device`, the server picks (a hardware GPU where there is one, else the CPU).
     let r = get(addr, "/api/stores/c/render?size=64x48");
     assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));

@@ -265,7 +265,7 @@ fn gpu_view(
     );
     let (image, stats) = gpu.render(scene, tables, opts, Some(vram))?;
     let png = args.dir.join("channel_2d_gpu.png");
-    write_png(&png, image.width, image.height, &image.rgb)?;
+    write_framed(&png, &image, scene, opts)?;
     let d: Vec<u8> = image
         .rgb
         .iter()
@@ -306,7 +306,7 @@ fn lod_view(
     let scene = &Scene::open(store, Some(names::OCCLUSION), 1.0, 1 << 30)?;
     let (image, stats) = render_cpu(scene, tables, &opts)?;
     let png = args.dir.join("channel_2d_quality16.png");
-    write_png(&png, image.width, image.height, &image.rgb)?;
+    write_framed(&png, &image, scene, &opts)?;
     let mse = image
         .rgb
         .iter()
@@ -352,7 +352,7 @@ fn iso_view(args: &DemoArgs, store: &std::path::Path) -> Result<()> {
     };
     let (image, stats) = render_cpu(&scene, &TransferFunction::default().bake(), &opts)?;
     let png = "channel_iso.png";
-    write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
+    write_framed(&args.dir.join(png), &image, &scene, &opts)?;
     let hits = image.depth.iter().filter(|d| d.is_finite()).count();
     println!(
         "Rendered {png} (--mode iso --iso {iso:.0} --level {level}: the channel, and the noise's strongest peaks): {hits} pixels on the surface, {:.1} M samples in {:.2} s",
@@ -396,7 +396,7 @@ fn render_step(
         };
         let tables = tf.bake();
         let (image, stats) = render_cpu(&scene, &tables, &opts)?;
-        write_png(&args.dir.join(png), image.width, image.height, &image.rgb)?;
+        write_framed(&args.dir.join(png), &image, &scene, &opts)?;
         println!(
             "Rendered {png} ({}, TF {json}): {} of {} bricks visible, {} loaded, {:.1} M samples ({:.1} M skipped) in {:.2} s",
             stats.device,
@@ -436,5 +436,23 @@ fn render_step(
         "Inspect it in the browser: seisocc serve {} --open",
         store.display()
     );
+    Ok(())
+}
+
+/// Writes a picture with the survey's outline and axis labels, as `seisocc render` does (on a
+/// copy: the comparisons above are of the raycaster's picture alone).
+fn write_framed(
+    path: &std::path::Path,
+    image: &Image,
+    scene: &Scene,
+    opts: &RenderOptions,
+) -> Result<()> {
+    let mut framed = image.clone();
+    seisocc::render::draw_outline(
+        &mut framed,
+        &seisocc::render::Frame::new(scene, opts),
+        &scene.axes,
+    );
+    write_png(path, framed.width, framed.height, &framed.rgb)?;
     Ok(())
 }

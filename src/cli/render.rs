@@ -11,8 +11,8 @@ use seisocc::occlusion::{Device, Job};
 use seisocc::render::ondemand::OnDemand;
 use seisocc::render::slice::{index_of, slice_png, SliceAt};
 use seisocc::render::{
-    bricks_reached, frame_level, render_cpu, write_png, Camera, GpuRenderer, Mode, OnDemandStats,
-    Plane, RenderError, RenderOptions, Scene, TransferFunction,
+    bricks_reached, draw_outline, frame_level, render_cpu, write_png, Camera, Frame, GpuRenderer,
+    Mode, OnDemandStats, Plane, RenderError, RenderOptions, Scene, TransferFunction,
 };
 use seisocc::store::region::RegionSpec;
 use seisocc::util::colormap::Colormap;
@@ -116,6 +116,9 @@ pub struct RenderArgs {
     /// Sample every brick, even those the TF makes transparent.
     #[arg(long)]
     pub no_skip: bool,
+    /// Leave out the survey's outline and its inline, crossline and time labels.
+    #[arg(long)]
+    pub no_frame: bool,
     /// Write the frame's statistics as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub stats: Option<PathBuf>,
@@ -300,7 +303,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .ok()
             .map(GpuRenderer::new),
     };
-    let (image, mut stats) = match &gpu {
+    let (mut image, mut stats) = match &gpu {
         Some(g) => match g.render(&scene, &tables, &opts, args.vram.map(VramBudget)) {
             // `auto`: what this GPU cannot draw (its limits, the budget), the CPU draws.
             Err(RenderError::Request(why)) if matches!(args.device, RenderDevice::Auto) => {
@@ -317,6 +320,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
             bricks_computed: computed,
             bricks_held: held as u64,
         });
+    }
+    if !args.no_frame {
+        draw_outline(&mut image, &Frame::new(&scene, &opts), &scene.axes);
     }
     write_png(&args.output, image.width, image.height, &image.rgb)?;
     let json = serde_json::to_string_pretty(&stats)?;

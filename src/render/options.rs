@@ -119,6 +119,7 @@ pub struct OnDemandStats {
 }
 
 /// An RGB image, rows top to bottom.
+#[derive(Clone, Debug)]
 pub struct Image {
     pub width: usize,
     pub height: usize,

@@ -2,6 +2,7 @@
 //! [0, 1], the voxel spacing in world units, per-brick (min, max) for empty-space skipping, the
 //! brick cache; and writing a picture as PNG.
 
+use crate::store::axes::{survey_axes, SurveyAxis};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -93,6 +94,8 @@ pub struct Scene {
     pub occlusion_ranges: Option<Vec<[f32; 2]>>,
     /// World size (metres; samples: milliseconds × z-scale) of a level-0 voxel per axis.
     pub spacing: [f64; 3],
+    /// The survey's axes in survey units (the outline's labels).
+    pub axes: [SurveyAxis; 3],
     pub cache: Arc<BrickCache>,
 }
 
@@ -151,6 +154,7 @@ impl Scene {
             .cloned()
             .unwrap_or(Value::Null);
         let spacing = spacing_of(&geometry, z_scale);
+        let axes = survey_axes(&geometry, amplitude.levels()[0].shape);
         Ok(Scene {
             store,
             amplitude,
@@ -158,6 +162,7 @@ impl Scene {
             range,
             occlusion_ranges: None,
             spacing,
+            axes,
             cache: Arc::new(BrickCache::new(cache_bytes)),
         })
     }

@@ -12,21 +12,21 @@ use serde_json::{json, Value};
 
 use super::error::{ApiError, ServeError};
 use super::jobs::{Cancel, Cancellable};
+use crate::store::axes::{survey_axes, SurveyAxis};
 use crate::store::names;
 
-/// One survey axis: voxel `i` of level 0 lies at `first + i · step` survey units.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct AxisMap {
-    pub name: &'static str,
-    pub first: f64,
-    pub step: f64,
-    pub count: usize,
-}
+/// One survey axis (the store's [`SurveyAxis`]), as the API names it.
+pub type AxisMap = SurveyAxis;
 
-impl AxisMap {
+/// Positions in survey units snapped to voxels, refused naming their field.
+pub trait Snap {
     /// The nearest level-0 voxel to survey coordinate `v`, or an error naming `field` when `v`
     /// lies more than half a step outside the axis.
-    pub fn snap(&self, v: f64, field: &str) -> Result<usize, ApiError> {
+    fn snap(&self, v: f64, field: &str) -> Result<usize, ApiError>;
+}
+
+impl Snap for SurveyAxis {
+    fn snap(&self, v: f64, field: &str) -> Result<usize, ApiError> {
         let x = ((v - self.first) / self.step).round();
         if !v.is_finite() || !(0.0..self.count as f64).contains(&x) {
             return Err(ApiError::bad(
@@ -41,11 +41,6 @@ impl AxisMap {
             ));
         }
         Ok(x as usize)
-    }
-
-    /// The survey coordinate of level-0 voxel `i`.
-    pub fn value(&self, i: usize) -> f64 {
-        self.first + self.step * i as f64
     }
 }
 
@@ -101,7 +96,7 @@ impl Survey {
             .or_else(|| volumes.values().next())
             .map(|v| v.levels()[0].shape)
             .ok_or_else(|| bad("it holds no volume".into()))?;
-        let axes = axes_of(&geometry, shape0);
+        let axes = survey_axes(&geometry, shape0);
         let version = content_version(&root);
         let statistics = volumes
             .keys()
@@ -216,32 +211,6 @@ impl Survey {
             cancel,
         })
     }
-}
-
-/// The survey axes from the store's geometry (voxel numbers where it has none).
-fn axes_of(geometry: &Value, shape: [usize; 3]) -> [AxisMap; 3] {
-    let line = |key: &str, name: &'static str, n: usize| AxisMap {
-        name,
-        first: geometry[key]["first"].as_f64().unwrap_or(0.0),
-        step: geometry[key]["step"]
-            .as_f64()
-            .filter(|s| *s != 0.0)
-            .unwrap_or(1.0),
-        count: n,
-    };
-    [
-        line("inlines", "inline", shape[0]),
-        line("crosslines", "crossline", shape[1]),
-        AxisMap {
-            name: "time",
-            first: geometry["samples"]["start"].as_f64().unwrap_or(0.0),
-            step: geometry["samples"]["interval_us"]
-                .as_f64()
-                .filter(|s| *s > 0.0)
-                .map_or(1.0, |us| us / 1000.0),
-            count: shape[2],
-        },
-    ]
 }
 
 /// A hash of every file's path, size and modification time under `root` (FNV-1a, hex).

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
-use super::catalog::{Catalog, Survey};
+use super::catalog::{Catalog, Snap, Survey};
 use super::error::ApiError;
 use super::jobs::Cancel;
 use crate::spectrum::{bin_of, intensity, Plan, SpectrumError, SpectrumOptions};

@@ -10,7 +10,7 @@
 
 use bricks::{Boundary, BrickGrid, Volume};
 
-use super::catalog::{Catalog, Survey};
+use super::catalog::{Catalog, Snap, Survey};
 use super::error::ApiError;
 use super::jobs::Cancel;
 

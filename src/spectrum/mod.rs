@@ -2,7 +2,7 @@
 //! (normalised intensity, occlusion) over the voxels valid in both volumes, computed brick by
 //! brick from a store's amplitude and occlusion volumes. [`bins`] owns the request and
 //! result types and the binning rule, [`error`] the typed errors; [`plan`] counts, [`output`]
-//! writes the CSV, [`render`] draws the histogram as a PNG with [`ticks`] and [`font`].
+//! writes the CSV, [`render`] draws the histogram as a PNG with the ticks and font of `util`.
 //!
 //! What is counted: at level K (the level the occlusion was computed at, from the occlusion
 //! volume's `occlusion.level` attribute, unless asked otherwise), every stored occlusion brick
@@ -20,11 +20,9 @@
 
 pub mod bins;
 pub mod error;
-pub mod font;
 pub mod output;
 pub mod plan;
 pub mod render;
-pub mod ticks;
 
 pub use bins::{bin_of, intensity, Spectrum, SpectrumOptions, HISTOGRAM_BUDGET, MAX_BINS};
 pub use error::SpectrumError;

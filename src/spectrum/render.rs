@@ -12,11 +12,11 @@ use serde_json::Value;
 
 use super::bins::Spectrum;
 use super::error::SpectrumError;
-use super::font;
-use super::ticks::{format_count, format_g, format_tick, nice_ticks, with_separators};
 use crate::store::names;
 use crate::util::colormap::viridis;
+use crate::util::font;
 use crate::util::png::write_rgb;
+use crate::util::ticks::{format_count, format_g, format_tick, nice_ticks, with_separators};
 
 pub const WIDTH: u32 = 860;
 pub const HEIGHT: u32 = 760;

@@ -1,8 +1,9 @@
 //! What seisocc keeps in a brick store beside the bricks (the `bricks` crate knows nothing of
 //! surveys): the arrays' names ([`names`]), a stored volume's levels, brick statistics and
-//! histogram ([`levels`]), subvolumes in survey units ([`region`]), the recorded intensity
+//! histogram ([`levels`]), the survey's axes ([`axes`]), subvolumes in survey units ([`region`]), the recorded intensity
 //! range ([`ranges`]) and the report behind `seisocc info STORE.zarr` ([`report`]).
 
+pub mod axes;
 pub mod levels;
 pub mod names;
 pub mod ranges;

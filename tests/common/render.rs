@@ -66,6 +66,8 @@ pub fn channel_store(dir: &Path, dims: &str, brick: &str) -> PathBuf {
     )
 }
 
+/// `seisocc render` with `extra` flags (160×120 and no outline unless they say otherwise);
+/// its stats.
 pub fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
     let mut args = vec![
         os("render"),
@@ -77,7 +79,11 @@ pub fn render(zarr: &Path, out: &Path, extra: &[&str]) -> Value {
     if !extra.contains(&"--size") {
         args.extend([os("--size"), os("160x120")]);
     }
-    args.extend(extra.iter().map(|s| os(s)));
+    // The raycaster's picture alone (the outline has its own test); `--frame` keeps it.
+    if !extra.contains(&"--frame") {
+        args.push(os("--no-frame"));
+    }
+    args.extend(extra.iter().filter(|&&s| s != "--frame").map(|s| os(s)));
     let o = seisocc().args(&args).output().unwrap();
     assert!(
         o.status.success(),

@@ -98,6 +98,8 @@ def main():
         polygons = page.evaluate("seisocc.transfer.toJSON().polygons")
         assert len(polygons) == 1 and len(polygons[0]["points"]) == 4, polygons
         report["polygon"] = polygons[0]["points"]
+        # The raycaster's picture alone: the outline off (the render tests check it).
+        page.uncheck("#v3-frame")
         page.evaluate(f"() => {{ seisocc.view3d.camera = {MAP_VIEW}; seisocc.view3d.draw(); }}")
         save_3d(page, "channel_2d.png")
         report["tf_2d"] = page.evaluate("seisocc.transfer.toJSON()")

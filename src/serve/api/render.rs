@@ -15,9 +15,10 @@ use super::request::{finite, numbers, optional, params, queries, survey, Params,
 use crate::gpu::{AdapterChoice, GpuContext};
 use crate::render::Plane;
 use crate::render::{
-    render_cpu, Camera, GpuRenderer, Mode, RenderError, RenderOptions, Scene, TransferFunction,
+    draw_outline, render_cpu, Camera, Frame, GpuRenderer, Mode, RenderError, RenderOptions, Scene,
+    TransferFunction,
 };
-use crate::serve::catalog::Survey;
+use crate::serve::catalog::{Snap, Survey};
 use crate::serve::error::ApiError;
 use crate::serve::tiles::Axis;
 use crate::store::names;
@@ -201,6 +202,11 @@ pub(super) async fn render(
         .get("occlusion")
         .cloned()
         .unwrap_or_else(|| names::OCCLUSION.into());
+    let frame = match q.get("frame").map(String::as_str) {
+        None | Some("1") | Some("true") => true,
+        Some("0") | Some("false") => false,
+        Some(f) => return Err(ApiError::bad("frame", format!("frame '{f}': 0 or 1"))),
+    };
     let z_scale = match optional::<f64>(&q, "z_scale")? {
         Some(z) if finite(z, "z_scale")? > 0.0 => z,
         Some(z) => return Err(ApiError::bad("z_scale", format!("z_scale {z}: > 0"))),
@@ -236,7 +242,7 @@ pub(super) async fn render(
                     })
                     .as_ref(),
             };
-            let (image, stats) = match gpu {
+            let (mut image, stats) = match gpu {
                 // What this GPU cannot draw (its limits), the CPU draws.
                 Some(g) => match g.render(&scene, &tables, &opts, None) {
                     Err(RenderError::Request(_)) => render_cpu(&scene, &tables, &opts),
@@ -245,6 +251,9 @@ pub(super) async fn render(
                 None => render_cpu(&scene, &tables, &opts),
             }
             .map_err(render_error)?;
+            if frame {
+                draw_outline(&mut image, &Frame::new(&scene, &opts), &scene.axes);
+            }
             let mut png = Vec::new();
             crate::util::png::encode_rgb(&mut png, image.width, image.height, &image.rgb)
                 .map_err(ApiError::store)?;

@@ -3,7 +3,8 @@
 // transfer function. Drag orbits, the wheel moves the camera in and out; while the camera moves
 // each frame is drawn at half size and coarser detail, and the full picture follows once it
 // stops. One request is in flight at a time, the latest view asked for sent next. The slices
-// can cut the volume open at their positions.
+// can cut the volume open at their positions; the survey's outline and axis labels are drawn
+// unless switched off.
 
 const $ = (s) => document.querySelector(s);
 
@@ -30,6 +31,7 @@ export class View3D {
       mode: $('#v3-mode').value,
       quality: moving ? '4' : '1',
       shading: $('#v3-shading').checked ? '1' : '0',
+      frame: $('#v3-frame').checked ? '1' : '0',
       tf: JSON.stringify(this.app.transfer.toJSON()),
     });
     if (q.get('mode') === 'iso') q.set('iso', $('#v3-iso').value);
@@ -99,7 +101,7 @@ export class View3D {
       this.camera.distance = Math.max(0.3, Math.min(20, this.camera.distance * (e.deltaY < 0 ? 0.9 : 1.1)));
       this.moved();
     }, { passive: false });
-    for (const id of ['#v3-mode', '#v3-iso', '#v3-shading', '#v3-cut']) {
+    for (const id of ['#v3-mode', '#v3-iso', '#v3-shading', '#v3-cut', '#v3-frame']) {
       $(id).addEventListener('change', () => {
         $('#v3-iso').hidden = $('#v3-mode').value !== 'iso';
         this.draw();
