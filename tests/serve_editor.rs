@@ -3,7 +3,8 @@
 //! that mapping, byte for byte; a polygon drawn by mouse over the channel's band of the
 //! spectrum makes the 3D view show the channel (its footprint, as the render tests measure it),
 //! a 1D TF over the same intensities shows noise; the convex hull of picked channel voxels
-//! contains their spectrum points and shows the channel; a bad TF file is refused with the
+//! contains their spectrum points and shows the channel; hovering a polygon marks on a slice
+//! exactly the voxels it selects; a bad TF file is refused with the
 //! renderer's message; orbiting changes the picture and no page frame stalls.
 
 mod common;
@@ -159,6 +160,11 @@ fn the_editor_loop_works_in_a_real_browser() {
             );
         }
     }
+    // Forward highlight: the marked voxels of the time slice are those the polygon selects.
+    let hl = &report["highlight"];
+    assert!(hl["checked"].as_u64().unwrap() > 5000, "{hl}");
+    assert!(hl["selected"].as_u64().unwrap() > 20, "{hl}");
+    assert_eq!(hl["wrong"], 0, "{hl}");
     let bad = report["bad_tf_error"].as_str().unwrap();
     assert!(
         bad.contains("polygons[0].points") && bad.contains("at least 3"),

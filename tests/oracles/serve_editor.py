@@ -15,12 +15,15 @@ the mapping specs, job summaries, the polygons, the hull check and the frame gap
 """
 
 import base64
+import io
 import json
 import math
 import os
+import struct
 import sys
-import time
+import urllib.request
 
+from PIL import Image
 from playwright.sync_api import sync_playwright
 
 URL, OUT = sys.argv[1], sys.argv[2]
@@ -52,6 +55,53 @@ def save_3d(page, name):
     data = page.evaluate("seisocc.view3d.canvas.toDataURL('image/png')")
     with open(f"{OUT}/{name}", "wb") as f:
         f.write(base64.b64decode(data.split(",", 1)[1]))
+
+
+def u16_tile(base, array, position, size):
+    """A level-0 time-slice tile (0, 0) as the page receives it: u16, decoded."""
+    url = f"{base}/slice/{array}/time/{position}/0/0/0?format=u16&size={size}"
+    with urllib.request.urlopen(url) as r:
+        w, h = int(r.headers["x-seisocc-width"]), int(r.headers["x-seisocc-height"])
+        lo, step = float(r.headers["x-seisocc-lo"]), float(r.headers["x-seisocc-step"])
+        q = struct.unpack(f"<{w * h}H", r.read())
+    return w, h, [math.nan if v == 0 else lo + (v - 1) * step for v in q]
+
+
+def inside(poly, x, y):
+    c = False
+    j = len(poly) - 1
+    for i in range(len(poly)):
+        (xi, yi), (xj, yj) = poly[i], poly[j]
+        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
+            c = not c
+        j = i
+    return c
+
+
+def highlight_check(page, shot, polygon):
+    """Voxels whose (intensity, occlusion) lie in the polygon, against the marked pixels."""
+    state = page.evaluate("({base: seisocc.base(), position: seisocc.views.time.position(), size: seisocc.tileSize,"
+                          " range: seisocc.info.volumes.find(v => v.name === 'occlusion').occlusion.range})")
+    base = URL.rstrip("/") + state["base"]
+    w, h, amp = u16_tile(base, "amplitude", state["position"], state["size"])
+    _, _, occ = u16_tile(base, "occlusion", state["position"], state["size"])
+    lo, hi = state["range"]
+    colour = tuple(round(255 * c + 1e-9) for c in polygon["color"])
+    W, H = shot.size
+    selected = bad = checked = 0
+    for y in range(h):
+        for x in range(w):
+            px, py = 2 * (x - 30) + W // 2, 2 * (y - 40) + H // 2
+            if not (0 <= px < W - 1 and 0 <= py < H - 1):
+                continue
+            a, o = amp[y * w + x], occ[y * w + x]
+            s = min(1.0, max(0.0, (a - lo) / (hi - lo)))
+            want = math.isfinite(a) and math.isfinite(o) and inside(polygon["points"], s, o)
+            got = shot.getpixel((px, py)) == colour
+            selected += want
+            bad += want != got
+            checked += 1
+    return {"checked": checked, "selected": selected, "wrong": bad}
 
 
 def main():
@@ -103,6 +153,18 @@ def main():
         page.evaluate(f"() => {{ seisocc.view3d.camera = {MAP_VIEW}; seisocc.view3d.draw(); }}")
         save_3d(page, "channel_2d.png")
         report["tf_2d"] = page.evaluate("seisocc.transfer.toJSON()")
+
+        # 3b. Forward highlight: hovering the polygon marks on the time slice the voxels it
+        # selects, checked pixel by pixel against the tiles' values here.
+        page.evaluate("() => { const v = seisocc.views.time; v.zoom = 2; v.cx = 30; v.cy = 40; seisocc.schedule(); }")
+        page.mouse.move(*canvas_point(page, "#spectrum", 0.525, 0.095))
+        page.wait_for_function("seisocc.highlighted && seisocc.views.time.complete && seisocc.views.time.inflight.size === 0"
+                               " && [...seisocc.tiles.keys()].some(k => k.includes('|occlusion|time|0|'))", timeout=30000)
+        page.wait_for_timeout(300)
+        shot = Image.open(io.BytesIO(page.locator('.view[data-axis="time"] canvas').screenshot())).convert("RGB")
+        shot.save(f"{OUT}/highlight.png")
+        report["highlight"] = highlight_check(page, shot, polygons[0])
+        page.mouse.move(10, 10)
 
         # 4. The same intensities as a 1D TF, loaded from a file; a bad file is refused.
         page.set_input_files("#tf-load", os.path.join(ROOT, "examples/tf/channel_1d.json"))

@@ -8,7 +8,7 @@ import { COLORMAPS, painter } from './colormaps.js';
 import { drawColorbar, drawHistogram, drawSpectrum } from './panels.js';
 import { SectionView, SliceView } from './slices.js';
 import { Compute } from './compute.js';
-import { TransferEditor } from './tf.js';
+import { TransferEditor, inside } from './tf.js';
 import { View3D } from './view3d.js';
 
 const AXES = ['inline', 'crossline', 'time'];
@@ -120,6 +120,37 @@ class App {
     await this.loadSpectrum();
     this.view3d?.draw();
     this.schedule();
+  }
+
+  /// The polygon whose voxels the slices highlight (null: none).
+  highlight(polygon) {
+    this.highlighted = polygon;
+    this.schedule();
+  }
+
+  /// An amplitude tile's voxels that the highlighted polygon selects, with `occ` the occlusion
+  /// tile of the same place: (intensity, occlusion) inside it, intensity normalised as the
+  /// spectrum and the renderer normalise it (the occlusion's recorded range).
+  selection(entry, occ) {
+    const poly = this.highlighted;
+    const sig = JSON.stringify(poly);
+    if (entry.selection?.sig === sig && entry.selection.occ === occ) return entry.selection.canvas;
+    const t = entry.tile;
+    const [lo, hi] = this.info.volumes.find((v) => v.name === 'occlusion')?.occlusion?.range || [0, 1];
+    const img = new ImageData(t.width, t.height);
+    const [r, g, b] = poly.color.map((c) => Math.round(255 * c));
+    for (let i = 0; i < t.values.length; i++) {
+      const a = t.values[i], o = occ.values[i];
+      if (!Number.isFinite(a) || !Number.isFinite(o)) continue;
+      const s = hi > lo ? Math.min(1, Math.max(0, (a - lo) / (hi - lo))) : (a >= lo ? 1 : 0);
+      if (inside(poly.points, s, o)) {
+        img.data[4 * i] = r; img.data[4 * i + 1] = g; img.data[4 * i + 2] = b; img.data[4 * i + 3] = 255;
+      }
+    }
+    const canvas = new OffscreenCanvas(t.width, t.height);
+    canvas.getContext('2d').putImageData(img, 0, 0);
+    entry.selection = { sig, occ, canvas };
+    return canvas;
   }
 
   hasOcclusion() { return this.info.volumes.some((v) => v.occlusion && v.name === 'occlusion'); }

@@ -75,11 +75,16 @@ export class TiledView {
   drawTile(l, tx, ty, from) {
     const entry = this.app.tiles.get(this.key(l, tx, ty, from));
     if (!entry || !entry.tile) return false;
+    this.drawOver(this.app.painted(entry), l, tx, ty, entry.tile);
+    return true;
+  }
+
+  /// Draws `image` where tile (tx, ty) of level l (of `tile`'s size) lies on screen.
+  drawOver(image, l, tx, ty, tile) {
     const size = this.app.tileSize, s = 2 ** l;
     const [sx, sy] = this.toScreen(tx * size * s, ty * size * s);
-    const [ex, ey] = this.toScreen((tx * size + entry.tile.width) * s, (ty * size + entry.tile.height) * s);
-    this.ctx.drawImage(this.app.painted(entry), sx, sy, ex - sx, ey - sy);
-    return true;
+    const [ex, ey] = this.toScreen((tx * size + tile.width) * s, (ty * size + tile.height) * s);
+    this.ctx.drawImage(image, sx, sy, ex - sx, ey - sy);
   }
 
   /// The stand-ins of tile (tx, ty) of level l, coarsest first: tiles of coarser levels, and
@@ -109,6 +114,7 @@ export class TiledView {
     const l = this.level();
     const want = this.visible(l);
     const wanted = new Set(want.map(([tx, ty]) => this.key(l, tx, ty)));
+    if (this.highlighting()) for (const [tx, ty] of want) wanted.add(this.key(l, tx, ty, undefined, 'occlusion'));
     const top = this.app.levels().length - 1;
     for (const [tx, ty] of this.visible(top)) wanted.add(this.key(top, tx, ty));
     for (const [key, ctl] of this.inflight) {
@@ -149,12 +155,12 @@ export class TiledView {
     this.overlay();
   }
 
-  request(l, tx, ty) {
-    const key = this.key(l, tx, ty);
+  request(l, tx, ty, array) {
+    const key = this.key(l, tx, ty, undefined, array);
     if (this.inflight.has(key) || this.app.tiles.get(key)) return;
     const ctl = new AbortController();
     this.inflight.set(key, ctl);
-    const url = this.tileUrl(l, tx, ty);
+    const url = this.tileUrl(l, tx, ty, array);
     if (!url) { this.inflight.delete(key); return; }
     fetchTile(url, ctl.signal).then((t) => {
       this.inflight.delete(key);
@@ -173,6 +179,7 @@ export class TiledView {
 
   learn() {}
   overlay() {}
+  highlighting() { return false; }
   shown() { return undefined; }
 }
 
@@ -200,9 +207,28 @@ export class SliceView extends TiledView {
   }
 
   /// The key of a tile; `from` is another level-0 index (a stand-in of the slice shown before).
-  key(l, tx, ty, from) {
+  key(l, tx, ty, from, array = this.app.array) {
     const index = from === undefined ? this.levelIndex(l) : this.levelIndex(l, from);
-    return `${this.app.storeId}|${this.app.array}|${this.axis}|${l}|${index}|${tx}|${ty}`;
+    return `${this.app.storeId}|${array}|${this.axis}|${l}|${index}|${tx}|${ty}`;
+  }
+
+  /// Forward highlight: while a polygon of the TF is hovered, the voxels it selects (their
+  /// intensity and occlusion inside it) are marked in its colour over the amplitude.
+  highlighting() {
+    return !!this.app.highlighted && this.app.array !== 'occlusion' && this.app.hasOcclusion();
+  }
+
+  drawTile(l, tx, ty, from) {
+    if (!super.drawTile(l, tx, ty, from)) return false;
+    if (!this.highlighting()) return true;
+    const occ = this.app.tiles.get(this.key(l, tx, ty, from, 'occlusion'));
+    if (occ?.tile) {
+      const entry = this.app.tiles.get(this.key(l, tx, ty, from));
+      this.drawOver(this.app.selection(entry, occ.tile), l, tx, ty, entry.tile);
+    } else if (from === undefined) {
+      this.request(l, tx, ty, 'occlusion');
+    }
+    return true;
   }
 
   shown() { return this.index0; }
@@ -211,9 +237,9 @@ export class SliceView extends TiledView {
     return this.app.axisValue(this.a, this.index0);
   }
 
-  tileUrl(l, tx, ty) {
+  tileUrl(l, tx, ty, array = this.app.array) {
     const pos = this.app.axisValue(this.a, this.levelIndex(l) << l);
-    return `${this.app.base()}/slice/${this.app.array}/${this.axis}/${pos}/${l}/${tx}/${ty}` +
+    return `${this.app.base()}/slice/${array}/${this.axis}/${pos}/${l}/${tx}/${ty}` +
       `?format=u16&size=${this.app.tileSize}&v=${this.app.info.version}`;
   }
 

@@ -5,7 +5,8 @@
 // then click its vertices and double-click (or Enter) to close it; drag a vertex or a polygon;
 // double-click an edge to add a vertex, a vertex to delete it; Delete removes the selected
 // polygon. A polygon can also be proposed from the picks: the convex hull of their spectrum
-// points, dilated by a number of bins.
+// points, dilated by a number of bins. Hovering a polygon highlights on the slices the voxels
+// it selects.
 
 import { json } from './api.js';
 import { COLORMAPS, byte } from './colormaps.js';
@@ -41,7 +42,7 @@ export function dilatedHull(points, d) {
   return convexHull(around.map(([x, y]) => [Math.min(1, Math.max(0, x)), Math.min(1, Math.max(0, y))]));
 }
 
-function inside(poly, x, y) {
+export function inside(poly, x, y) {
   let c = false;
   for (let i = 0, j = poly.length - 1; i < poly.length; j = i++) {
     const [xi, yi] = poly[i], [xj, yj] = poly[j];
@@ -197,7 +198,7 @@ export class TransferEditor {
       const p = this.at(e);
       if (!drag) {
         const h = this.drawing ? -1 : this.polygonAt(p);
-        if (h !== this.hover) { this.hover = h; this.app.schedule(); }
+        if (h !== this.hover) { this.hover = h; this.app.highlight(h >= 0 ? this.polygons[h] : null); }
         return;
       }
       drag.moved = true;
@@ -211,7 +212,7 @@ export class TransferEditor {
       this.app.schedule();
     });
     c.addEventListener('mouseup', () => { if (drag?.moved) this.changed(); drag = null; });
-    c.addEventListener('mouseleave', () => { if (this.hover >= 0) { this.hover = -1; this.app.schedule(); } });
+    c.addEventListener('mouseleave', () => { if (this.hover >= 0) { this.hover = -1; this.app.highlight(null); } });
     c.addEventListener('dblclick', (e) => {
       if (this.drawing) { this.drawing.pop(); this.close(); return; }
       const p = this.at(e);
