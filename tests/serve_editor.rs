@@ -1,6 +1,6 @@
 //! The editor loop in a real browser (`tests/oracles/serve_editor.py`): a visibility mapping
 //! painted by mouse and computed from the page gives the store `seisocc occlusion` gives with
-//! that mapping, byte for byte; a polygon drawn by mouse over the channel's band of the
+//! that mapping, byte for byte; its "auto" ranking is `seisocc select-mapping`'s; a polygon drawn by mouse over the channel's band of the
 //! spectrum makes the 3D view show the channel (its footprint, as the render tests measure it),
 //! a 1D TF over the same intensities shows noise; the convex hull of picked channel voxels
 //! contains their spectrum points and shows the channel; hovering a polygon marks on a slice
@@ -90,6 +90,35 @@ fn the_editor_loop_works_in_a_real_browser() {
         differ.is_empty() && page.len() == cli.len(),
         "the page's occlusion differs from seisocc occlusion --mapping {painted}: {differ:?}"
     );
+
+    // 1b. The page's ranking is `seisocc select-mapping`'s, and a click takes a candidate.
+    let radius = report["ranking_radius"].to_string();
+    let o = common::seisocc()
+        .args([
+            os("select-mapping"),
+            by_cli.as_os_str(),
+            os("--radius"),
+            os(&radius),
+            os("--json"),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cli: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cli_ranking: Vec<&str> = cli["ranking"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["mapping"].as_str().unwrap())
+        .collect();
+    let page_ranking: Vec<&str> = report["ranking"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(page_ranking, cli_ranking, "the page's ranking");
+    assert_eq!(report["chosen"], cli_ranking[1]);
 
     // 2. The 3D view's pictures against the channel's footprint in the same map view.
     let scene = Scene::open(&served, None, 1.0, 1 << 28).unwrap();

@@ -140,6 +140,15 @@ def main():
         report["ramp_summary"] = job["summary"]
         page.wait_for_function("seisocc.spectrum && seisocc.hasOcclusion()", timeout=30000)
 
+        # 2b. "auto": select-mapping's ranking with thumbnails; a click takes a candidate.
+        page.select_option("#map-family", "auto")
+        page.wait_for_function("document.querySelectorAll('#map-ranking li').length >= 3", timeout=60000)
+        ranking = page.evaluate("[...document.querySelectorAll('#map-ranking li')].map(li => li.dataset.mapping)")
+        page.click("#map-ranking li:nth-child(2)")
+        report["ranking"] = ranking
+        report["ranking_radius"] = int(page.input_value("#occ-radius"))
+        report["chosen"] = page.inner_text("#map-spec")
+
         # 3. The channel's band of the spectrum as a polygon, by mouse.
         page.click("#tf-new")
         for x, y in BAND:

@@ -228,3 +228,75 @@ pub(super) async fn latest(State(app): Shared, p: Params) -> Result<Json<Value>,
         json!({ "job": latest, "volumes": s.volumes.keys().filter(|n| *n != names::AMPLITUDE).collect::<Vec<_>>() }),
     ))
 }
+
+/// Cells per axis of a candidate's spectrum thumbnail.
+const THUMB: usize = 32;
+
+/// `GET …/mappings?radius=R&interval=LO,HI&level=K`: `seisocc select-mapping` — the mapping
+/// families ranked by how well they separate the interval's structures — with each
+/// candidate's sampled spectrum as a THUMB² grid of counts (intensity fastest, occlusion
+/// upwards), for the page's "auto" choice. Memoised per store version and request.
+pub(super) async fn mappings(
+    State(app): Shared,
+    p: Params,
+    q: super::request::Queries,
+) -> Result<Json<Value>, ApiError> {
+    let (m, q) = (params(p)?, super::request::queries(q)?);
+    let s = survey(&app, &m)?;
+    let radius: usize = super::request::parse(&q, "radius")?;
+    let level = super::request::optional::<usize>(&q, "level")?.unwrap_or(0);
+    let interval = match q.get("interval") {
+        None => (0.0, 1.0),
+        Some(text) => match super::request::numbers(text, "interval", 2)?[..] {
+            [a, b] => (a, b),
+            _ => {
+                return Err(ApiError::bad(
+                    "interval",
+                    format!("interval '{text}': LO,HI"),
+                ))
+            }
+        },
+    };
+    let key = format!("m|{}|{radius}|{level}|{interval:?}", s.key());
+    let (root, app2) = (s.root.clone(), app.clone());
+    let v = app
+        .jobs
+        .run(move |_| {
+            app2.catalog.memo(key, || {
+                let options = crate::adaptive::SelectOptions {
+                    level,
+                    radius,
+                    interval,
+                    ..Default::default()
+                };
+                let sel = crate::adaptive::select(&root, &options).map_err(|e| match e {
+                    crate::adaptive::AdaptiveError::Request(why) => {
+                        let field = ["interval", "level"]
+                            .into_iter()
+                            .find(|f| why.contains(f))
+                            .unwrap_or("radius");
+                        ApiError::bad(field, why)
+                    }
+                    e => ApiError::store(e),
+                })?;
+                let thumbnails: Vec<Vec<u32>> = sel
+                    .spectra
+                    .iter()
+                    .map(|points| {
+                        let mut grid = vec![0u32; THUMB * THUMB];
+                        let cell = |x: f64| ((x * THUMB as f64) as usize).min(THUMB - 1);
+                        for [i, o] in points {
+                            grid[cell(*o) * THUMB + cell(*i)] += 1;
+                        }
+                        grid
+                    })
+                    .collect();
+                let mut v = serde_json::to_value(&sel).map_err(ApiError::store)?;
+                v["thumbnails"] = json!(thumbnails);
+                v["thumbnail_size"] = json!(THUMB);
+                Ok(v)
+            })
+        })
+        .await?;
+    Ok(Json((*v).clone()))
+}

@@ -59,6 +59,7 @@ pub fn routes(app: Arc<App>) -> Router {
         )
         .route("/api/stores/{id}/occlusion", post(compute::start_occlusion))
         .route("/api/stores/{id}/jobs", get(compute::latest))
+        .route("/api/stores/{id}/mappings", get(compute::mappings))
         .route(
             "/api/stores/{id}/jobs/{job}",
             get(compute::status).delete(compute::cancel),

@@ -6,6 +6,7 @@
 
 import { json } from './api.js';
 import { CurveEditor } from './curves.js';
+import { COLORMAPS, byte } from './colormaps.js';
 
 const $ = (s) => document.querySelector(s);
 
@@ -55,8 +56,51 @@ export class Compute {
 
   describe() { $('#map-spec').textContent = this.spec(); }
 
+  /// "auto": `select-mapping`'s ranking at the job's radius and level, each candidate with a
+  /// thumbnail of its sampled spectrum; a click takes that mapping.
+  async rank() {
+    const level = +$('#occ-level').value;
+    const radius = Math.max(1, Math.round(+$('#occ-radius').value / 2 ** level));
+    const list = $('#map-ranking');
+    list.hidden = false;
+    list.textContent = 'ranking the mappings…';
+    const sel = await json(`${this.app.base()}/mappings?radius=${radius}&level=${level}`);
+    list.textContent = '';
+    const n = sel.thumbnail_size;
+    sel.ranking.forEach((r, k) => {
+      const li = document.createElement('li');
+      const c = document.createElement('canvas');
+      c.width = c.height = n;
+      c.style.width = c.style.height = `${2 * n}px`;
+      const counts = sel.thumbnails[k], top = Math.log10(1 + Math.max(1, ...counts));
+      const img = c.getContext('2d').createImageData(n, n);
+      counts.forEach((v, i) => {
+        const at = 4 * ((n - 1 - Math.floor(i / n)) * n + (i % n));
+        const rgb = v ? COLORMAPS.viridis(Math.log10(1 + v) / top) : [0, 0, 0];
+        img.data.set([...rgb.map(byte), 255], at);
+      });
+      c.getContext('2d').putImageData(img, 0, 0);
+      li.append(c, `${r.mapping} (score ${r.score.toPrecision(3)})`);
+      li.dataset.mapping = r.mapping;
+      li.addEventListener('click', () => this.choose(r.mapping));
+      list.appendChild(li);
+    });
+    this.ranking = sel;
+    return sel;
+  }
+
+  /// Takes a mapping spec of a family into the painter's controls.
+  choose(spec) {
+    const [name, args] = spec.split(':');
+    $('#map-family').value = name;
+    if (args) $('#map-args').value = args;
+    this.family();
+  }
+
   family() {
     const family = $('#map-family').value;
+    $('#map-ranking').hidden = family !== 'auto';
+    if (family === 'auto') this.rank().catch((e) => this.say(`ranking: ${e.message}`));
     const args = { truncated: '0.3,0.7', 'seismic-ramp': '0.05,0.3' }[family];
     $('#map-args').hidden = !args;
     if (args && !$('#map-args').value.includes(',')) $('#map-args').value = args;
