@@ -196,4 +196,11 @@ fn jobs_write_what_the_cli_writes_take_turns_and_cancel_cleanly() {
         get(addr, "/api/stores/c/jobs/occlusion-99").json()["field"],
         "job"
     );
+    // A server that stops with a job running cancels it: nothing staged is left behind.
+    let before = volume_files(&served, "occlusion");
+    let r = post(addr, "/api/stores/c/occlusion", slow);
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    drop(server);
+    assert!(!served.join("occlusion.staging").exists());
+    assert!(volume_files(&served, "occlusion") == before);
 }

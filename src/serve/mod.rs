@@ -79,6 +79,7 @@ pub struct Server {
     pub ids: Vec<String>,
     runtime: Option<tokio::runtime::Runtime>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
+    app: Arc<api::App>,
 }
 
 /// A token of 128 random bits, hex.
@@ -213,7 +214,7 @@ impl Server {
             address.port(),
             options.per_client,
         ));
-        let mut router: Router = api::routes(app)
+        let mut router: Router = api::routes(app.clone())
             .merge(page::routes())
             .fallback(api::not_found)
             .layer(axum::middleware::from_fn_with_state(guard, guard::check))
@@ -256,6 +257,7 @@ impl Server {
             ids: catalog.ids(),
             runtime: Some(runtime),
             stop: Some(stop),
+            app,
         })
     }
 
@@ -287,6 +289,10 @@ impl Server {
 
 impl Drop for Server {
     fn drop(&mut self) {
+        // Running jobs stop at their next slab and delete their staging volumes.
+        self.app
+            .tasks
+            .cancel_all_and_wait(std::time::Duration::from_secs(10));
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }

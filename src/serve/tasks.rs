@@ -210,11 +210,21 @@ impl Tasks {
         by_store.get(store).cloned()
     }
 
-    /// Asks every running job to stop (the server is stopping).
-    pub fn cancel_all(&self) {
-        let by_store = self.by_store.lock().unwrap_or_else(|p| p.into_inner());
-        for t in by_store.values() {
-            t.cancel();
+    /// Asks every running job to stop (the server is stopping) and waits up to `timeout` for
+    /// them to end, so that none leaves its staging volume behind.
+    pub fn cancel_all_and_wait(&self, timeout: Duration) {
+        let tasks: Vec<Arc<Task>> = {
+            let by_store = self.by_store.lock().unwrap_or_else(|p| p.into_inner());
+            by_store.values().cloned().collect()
+        };
+        tasks.iter().for_each(|t| t.cancel());
+        let until = Instant::now() + timeout;
+        while Instant::now() < until
+            && tasks
+                .iter()
+                .any(|t| t.snapshot().state == TaskState::Running)
+        {
+            std::thread::sleep(Duration::from_millis(20));
         }
     }
 }
