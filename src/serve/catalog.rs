@@ -333,7 +333,10 @@ impl Catalog {
             .slots
             .iter()
             .find(|s| s.id == id)
-            .ok_or(ServeError::NoStores)?;
+            .ok_or_else(|| ServeError::Store {
+                path: id.into(),
+                problem: "not a store this server serves".into(),
+            })?;
         let survey = Arc::new(Survey::open(id.to_string(), &slot.path)?);
         *slot.current.write().unwrap_or_else(|p| p.into_inner()) = survey.clone();
         Ok(survey)

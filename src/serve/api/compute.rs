@@ -100,7 +100,7 @@ async fn start(
         ));
     }
     let (root, id, catalog) = (s.root.clone(), s.id.clone(), app.catalog.clone());
-    let echo = serde_json::to_value(RequestEcho(&request)).unwrap_or(Value::Null);
+    let echo = echo(&request);
     let task = app
         .tasks
         .start(&id.clone(), "occlusion", total, echo, move |task| {
@@ -142,23 +142,17 @@ fn failed(e: impl std::fmt::Display) -> (TaskState, String) {
 }
 
 /// What a job was asked, as the page shows it.
-struct RequestEcho<'a>(&'a JobRequest);
-
-impl serde::Serialize for RequestEcho<'_> {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let r = self.0;
-        json!({
-            "radii": r.radii().ok(),
-            "mask": format!("{:?}", r.mask).to_lowercase(),
-            "mapping": r.mapping,
-            "boundary": r.boundary,
-            "level": r.level,
-            "input": r.input,
-            "name": r.name,
-            "region": r.region,
-        })
-        .serialize(s)
-    }
+fn echo(r: &JobRequest) -> Value {
+    json!({
+        "radii": r.radii().ok(),
+        "mask": format!("{:?}", r.mask).to_lowercase(),
+        "mapping": r.mapping,
+        "boundary": r.boundary,
+        "level": r.level,
+        "input": r.input,
+        "name": r.name,
+        "region": r.region,
+    })
 }
 
 fn task_of(

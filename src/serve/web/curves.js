@@ -3,6 +3,8 @@
 // function. Click adds a point, drag moves one, double-click deletes one; points stay sorted by
 // intensity and inside [0, 1]², and the ends are kept (a curve has at least two points).
 
+import { drawBars } from './panels.js';
+
 const R = 5;
 
 export class CurveEditor {
@@ -91,15 +93,7 @@ export class CurveEditor {
       }
     }
     const h = this.histogram;
-    if (h) {
-      const max = Math.max(1, ...h.counts.map((c) => Math.log10(1 + c)));
-      ctx.fillStyle = '#456';
-      h.counts.forEach((c, i) => {
-        const x0 = Math.floor((i / h.bins) * W), x1 = Math.floor(((i + 1) / h.bins) * W);
-        const bar = (Math.log10(1 + c) / max) * (H - 8);
-        ctx.fillRect(x0, H - 6 - bar, Math.max(1, x1 - x0), bar);
-      });
-    }
+    if (h) drawBars(ctx, h, 6, H - 8, '#456');
     ctx.strokeStyle = '#fc3';
     ctx.lineWidth = 1.5;
     ctx.beginPath();

@@ -4,20 +4,27 @@
 
 import { COLORMAPS, byte } from './colormaps.js';
 
+/// A histogram's log10(1 + count) bars across the canvas, standing on `base` (pixels from the
+/// bottom), at most `height` tall.
+export function drawBars(ctx, h, base, height, colour) {
+  const W = ctx.canvas.width, H = ctx.canvas.height;
+  const max = Math.max(1, ...h.counts.map((c) => Math.log10(1 + c)));
+  ctx.fillStyle = colour;
+  h.counts.forEach((c, i) => {
+    const x0 = Math.floor((i / h.bins) * W), x1 = Math.floor(((i + 1) / h.bins) * W);
+    const bar = (Math.log10(1 + c) / max) * height;
+    ctx.fillRect(x0, H - base - bar, Math.max(1, x1 - x0), bar);
+  });
+}
+
 export function drawHistogram(canvas, h, clip) {
   const ctx = canvas.getContext('2d');
   const { width: W, height: H } = canvas;
   ctx.fillStyle = '#111';
   ctx.fillRect(0, 0, W, H);
   if (!h) return;
-  const max = Math.max(1, ...h.counts.map((c) => Math.log10(1 + c)));
   const [lo, hi] = h.range;
-  ctx.fillStyle = '#8ab';
-  h.counts.forEach((c, i) => {
-    const x0 = Math.floor((i / h.bins) * W), x1 = Math.floor(((i + 1) / h.bins) * W);
-    const bar = (Math.log10(1 + c) / max) * (H - 12);
-    ctx.fillRect(x0, H - 12 - bar, Math.max(1, x1 - x0), bar);
-  });
+  drawBars(ctx, h, 12, H - 12, '#8ab');
   ctx.strokeStyle = '#fc3';
   for (const v of clip) {
     const x = Math.round(((v - lo) / (hi - lo)) * W) + 0.5;
