@@ -16,7 +16,6 @@ use std::path::Path;
 
 use common::{os, seisocc_ok, volume_files};
 use render_common::{png_rgb, ChannelCheck};
-use seisocc::render::{Camera, Frame, RenderOptions, Scene};
 use seisocc::serve::{ServeOptions, Server};
 use serde_json::Value;
 
@@ -121,25 +120,7 @@ fn the_editor_loop_works_in_a_real_browser() {
     assert_eq!(report["chosen"], cli_ranking[1]);
 
     // 2. The 3D view's pictures against the channel's footprint in the same map view.
-    let scene = Scene::open(&served, None, 1.0, 1 << 28).unwrap();
-    let opts = RenderOptions {
-        width: VIEW.0,
-        height: VIEW.1,
-        camera: Camera {
-            azimuth: 0.0,
-            elevation: 90.0,
-            distance: 30.0,
-            fov: 4.0,
-        },
-        ..RenderOptions::default()
-    };
-    let check = ChannelCheck::new(
-        DIMS,
-        &Frame::new(&scene, &opts),
-        scene.spacing,
-        VIEW.0,
-        VIEW.1,
-    );
+    let check = ChannelCheck::map_view(&served, DIMS, VIEW.0, VIEW.1);
     assert!(check.footprint_px() > 500, "{}", check.footprint_px());
     let count = |o: &[bool]| o.iter().filter(|&&b| b).count();
     let two = opaque(&out.join("channel_2d.png"));

@@ -38,6 +38,6 @@ pub use options::{Camera, Image, OnDemandStats, RenderOptions, RenderStats};
 pub use outline::draw_outline;
 pub use raycast::{Mode, Plane};
 pub use scene::{byte, spacing_of, write_png, BrickRanges, Scene};
-pub use setup::frame_level;
+pub use setup::{frame_level, occlusion_levels};
 pub use tf::{Tables, TransferFunction};
 pub use vector::V3;

@@ -36,6 +36,28 @@ fn footprint(scene: &Scene, frame: &Frame, opts: &RenderOptions) -> Footprint {
     }
 }
 
+/// The levels a frame that classifies by occlusion volume `o` may draw: from its base level
+/// up while its levels' shapes are the amplitude's.
+pub fn occlusion_levels(scene: &Scene, o: &bricks::Volume) -> Result<[usize; 2], RenderError> {
+    let levels = scene.amplitude.levels();
+    let base = o
+        .attributes()
+        .get(names::BASE_LEVEL)
+        .and_then(serde_json::Value::as_u64)
+        .unwrap_or(0) as usize;
+    let ol = o.levels();
+    let hi = (base..ol.len().min(levels.len()))
+        .take_while(|&k| ol[k].shape == levels[k].shape)
+        .last()
+        .ok_or_else(|| {
+            RenderError::Request(format!(
+                "the occlusion volume '{}' has no level matching the amplitude's (from its base level {base})",
+                o.name()
+            ))
+        })?;
+    Ok([base, hi])
+}
+
 /// What every renderer sets up for a frame: its camera frame, the occlusion volume it reads,
 /// and the tracer (the LOD cut and, per level drawn, step, step-corrected tables and visible
 /// bricks; the clip box).
@@ -61,24 +83,7 @@ pub(super) fn setup_frame<'s>(
     // The levels the cut may use: those the occlusion volume holds too.
     let (occlusion, allowed) = match &scene.occlusion {
         // Iso mode reads the amplitude only.
-        Some(o) if !record && opts.mode != Mode::Iso => {
-            let base = o
-                .attributes()
-                .get(names::BASE_LEVEL)
-                .and_then(serde_json::Value::as_u64)
-                .unwrap_or(0) as usize;
-            let ol = o.levels();
-            let hi = (base..ol.len().min(levels.len()))
-                .take_while(|&k| ol[k].shape == levels[k].shape)
-                .last()
-                .ok_or_else(|| {
-                    RenderError::Request(format!(
-                        "the occlusion volume '{}' has no level matching the amplitude's (from its base level {base})",
-                        o.name()
-                    ))
-                })?;
-            (Some(o), [base, hi])
-        }
+        Some(o) if !record && opts.mode != Mode::Iso => (Some(o), occlusion_levels(scene, o)?),
         _ => (None, [0, top]),
     };
     let cut = match opts.level {

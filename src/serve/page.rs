@@ -1,5 +1,6 @@
 //! The inspection page, embedded in the binary: `index.html` and its ES modules under
-//! `src/serve/web/`, served as they are (no build step).
+//! `src/serve/web/`, and the page raycaster's shader from `shaders/`, served as they are (no
+//! build step).
 
 use axum::http::header;
 use axum::response::IntoResponse;
@@ -62,6 +63,31 @@ pub const FILES: &[(&str, &str, &str)] = &[
         "/view3d.js",
         "text/javascript; charset=utf-8",
         include_str!("web/view3d.js"),
+    ),
+    (
+        "/client3d.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/client3d.js"),
+    ),
+    (
+        "/scene3d.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/scene3d.js"),
+    ),
+    (
+        "/pool.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/pool.js"),
+    ),
+    (
+        "/bricks_worker.js",
+        "text/javascript; charset=utf-8",
+        include_str!("web/bricks_worker.js"),
+    ),
+    (
+        "/shaders/raycast.frag.glsl",
+        "text/plain; charset=utf-8",
+        include_str!("../../shaders/raycast.frag.glsl"),
     ),
 ];
 

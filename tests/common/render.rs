@@ -143,6 +143,25 @@ pub struct ChannelCheck {
 }
 
 impl ChannelCheck {
+    /// The channel of a `dims` store in the page's map view (straight down from far away, a
+    /// narrow field of view) of a `w` × `h` picture.
+    pub fn map_view(store: &Path, dims: [usize; 3], w: usize, h: usize) -> ChannelCheck {
+        use seisocc::render::{Camera, Frame, RenderOptions, Scene};
+        let scene = Scene::open(store, None, 1.0, 1 << 28).unwrap();
+        let opts = RenderOptions {
+            width: w,
+            height: h,
+            camera: Camera {
+                azimuth: 0.0,
+                elevation: 90.0,
+                distance: 30.0,
+                fov: 4.0,
+            },
+            ..RenderOptions::default()
+        };
+        ChannelCheck::new(dims, &Frame::new(&scene, &opts), scene.spacing, w, h)
+    }
+
     pub fn new(
         dims: [usize; 3],
         frame: &seisocc::render::Frame,

@@ -1,7 +1,7 @@
 //! The HTTP API: its routes (the table is in the README) and their handlers, grouped by what
 //! they answer: `images` (slice and section tiles), `statistics` (histograms, the spectrum,
 //! picks), `raw` (bricks as stored, the Zarr tree), `render` (a picture from the server's
-//! raycaster). Each handler parses its path and query
+//! raycaster), `scene` (what the page's raycaster needs to draw as the server does). Each handler parses its path and query
 //! through `request`, runs its work off the async threads, and answers JSON or binary.
 
 mod compute;
@@ -9,6 +9,7 @@ mod images;
 mod raw;
 mod render;
 mod request;
+mod scene;
 mod statistics;
 
 use std::sync::Arc;
@@ -53,6 +54,7 @@ pub fn routes(app: Arc<App>) -> Router {
         .route("/api/stores/{id}/voxel", get(voxel))
         .route("/api/stores/{id}/voxels", get(voxels))
         .route("/api/stores/{id}/render", get(render::render))
+        .route("/api/stores/{id}/scene", get(scene::scene))
         .route(
             "/api/transfer-function",
             get(render::check_transfer_function),

@@ -165,8 +165,17 @@ fn options(s: &Survey, q: &HashMap<String, String>) -> Result<RenderOptions, Api
     Ok(o)
 }
 
+/// The `z_scale` a request asks for (world units per ms of the samples; default 1).
+pub(super) fn z_scale(q: &HashMap<String, String>) -> Result<f64, ApiError> {
+    match optional::<f64>(q, "z_scale")? {
+        Some(z) if finite(z, "z_scale")? > 0.0 => Ok(z),
+        Some(z) => Err(ApiError::bad("z_scale", format!("z_scale {z}: > 0"))),
+        None => Ok(1.0),
+    }
+}
+
 /// A renderer's refusal as a 400 (the TF's own field named), its failures as 500.
-fn render_error(e: RenderError) -> ApiError {
+pub(super) fn render_error(e: RenderError) -> ApiError {
     match e {
         RenderError::TransferFunctionSyntax { .. } | RenderError::TransferFunction { .. } => {
             ApiError::bad("tf", e.to_string())
@@ -207,11 +216,7 @@ pub(super) async fn render(
         Some("0") | Some("false") => false,
         Some(f) => return Err(ApiError::bad("frame", format!("frame '{f}': 0 or 1"))),
     };
-    let z_scale = match optional::<f64>(&q, "z_scale")? {
-        Some(z) if finite(z, "z_scale")? > 0.0 => z,
-        Some(z) => return Err(ApiError::bad("z_scale", format!("z_scale {z}: > 0"))),
-        None => 1.0,
-    };
+    let z_scale = z_scale(&q)?;
     let root = s.root.clone();
     let _turn = app
         .renders

@@ -93,6 +93,7 @@ class App {
       v.render();
       v.label.textContent = `${v.position()} (level ${v.level()})`;
     }
+    this.view3d?.followSlices();
     if (this.section.path) this.section.render();
     drawSpectrum($('#spectrum'), this.spectrum, this.picks);
     this.transfer?.draw($('#spectrum').getContext('2d'));

@@ -8,7 +8,8 @@ function table(points, t) {
   const x = t * (points.length - 1);
   const i = Math.min(Math.floor(x), points.length - 2);
   const f = x - i;
-  return points[i].map((c, k) => (c + (points[i + 1][k] - c) * f) / 255);
+  // Rounded to bytes before scaling, as src/util/colormap.rs does.
+  return points[i].map((c, k) => Math.round(c + (points[i + 1][k] - c) * f) / 255);
 }
 
 export const COLORMAPS = {
