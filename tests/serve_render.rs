@@ -1,6 +1,7 @@
 //! `GET /api/stores/{id}/render` against `seisocc render`: the same camera, TF, mode, clip box
 //! and cutting planes give the same bytes (both the CPU reference renderer) and the same
-//! statistics; bad requests get 400 naming the field, as the CLI names its flag.
+//! statistics; bad requests get 400 naming the field, as the CLI names its flag; `/scene` gives
+//! the page's raycaster the renderer's own intensity map, spacing and levels.
 
 mod common;
 #[path = "common/http.rs"]
@@ -207,4 +208,25 @@ fn renders_equal_seisocc_render_and_bad_requests_name_the_field() {
     assert!(stats["samples_taken"].as_u64().unwrap() > 0, "{stats}");
     let r = get(addr, "/api/stores/nope/render");
     assert_eq!(r.status, 404);
+
+    // What the page's raycaster reads is what the renderer uses.
+    let r = get(addr, "/api/stores/c/scene");
+    assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+    let scene: Value = serde_json::from_slice(&r.body).unwrap();
+    let reference = seisocc::render::Scene::open(&zarr, Some("occlusion"), 1.0, 1 << 20).unwrap();
+    let (lo, inv) = reference.intensity_map();
+    assert_eq!(scene["intensity"], serde_json::json!([lo, inv]), "{scene}");
+    assert_eq!(scene["spacing"], serde_json::json!(reference.spacing));
+    assert_eq!(scene["brick"], 16);
+    let levels = reference.amplitude.levels();
+    assert_eq!(scene["levels"].as_array().unwrap().len(), levels.len());
+    assert_eq!(scene["levels"][1]["shape"], serde_json::json!(levels[1].shape));
+    assert_eq!(scene["levels"][1]["bricks"], serde_json::json!(levels[1].bricks()));
+    assert_eq!(scene["occlusion"]["name"], "occlusion");
+    assert_eq!(scene["occlusion"]["levels"][0], 0);
+    // A store without the volume named is drawn by intensity alone.
+    let r = get(addr, "/api/stores/c/scene?occlusion=nothing");
+    let bare: Value = serde_json::from_slice(&r.body).unwrap();
+    assert_eq!(bare["occlusion"], Value::Null, "{bare}");
+    assert_eq!(get(addr, "/api/stores/c/scene?z_scale=-1").status, 400);
 }
