@@ -799,3 +799,61 @@ fn the_outline_frames_the_survey_and_labels_its_axes() {
         "{text_outside} label pixels outside the box"
     );
 }
+
+#[test]
+fn a_depth_survey_is_drawn_in_metres_not_through_the_time_z_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("d.sgy");
+    seisocc_ok(&[
+        OsStr::new("synth"),
+        OsStr::new("channel"),
+        OsStr::new("--dims"),
+        OsStr::new("24,20,32"),
+        OsStr::new("-o"),
+        sgy.as_os_str(),
+    ]);
+    let (depth, time) = (dir.path().join("depth.zarr"), dir.path().join("time.zarr"));
+    for (zarr, domain) in [(&depth, "depth"), (&time, "time")] {
+        seisocc_ok(&[
+            OsStr::new("ingest"),
+            sgy.as_os_str(),
+            OsStr::new("-o"),
+            zarr.as_os_str(),
+            OsStr::new("--brick"),
+            OsStr::new("16"),
+            OsStr::new("--domain"),
+            OsStr::new(domain),
+        ]);
+    }
+    let geometry = |zarr: &std::path::Path| {
+        Store::open_any(zarr).unwrap().root_attributes().unwrap()["geometry"]["samples"].clone()
+    };
+    assert_eq!(geometry(&depth)["domain"], "depth");
+    // A time store is written as before: no domain recorded.
+    assert!(
+        geometry(&time).get("domain").is_none(),
+        "{}",
+        geometry(&time)
+    );
+    let interval = geometry(&depth)["interval_us"].as_f64().unwrap();
+    for z in [1.0, 5.0] {
+        let d = seisocc::render::Scene::open(&depth, None, z, 1 << 20).unwrap();
+        assert_eq!(d.spacing[2], interval / 1000.0, "depth in metres, unscaled");
+        assert_eq!(d.axes[2].name, "depth");
+        let t = seisocc::render::Scene::open(&time, None, z, 1 << 20).unwrap();
+        assert_eq!(t.spacing[2], interval / 1000.0 * z);
+        assert_eq!(t.axes[2].name, "time");
+    }
+    // The picture of a depth survey does not change with --z-scale.
+    let (a, b) = (dir.path().join("z1.png"), dir.path().join("z5.png"));
+    render(&depth, &a, &["--z-scale", "1"]);
+    render(&depth, &b, &["--z-scale", "5"]);
+    assert_eq!(png_rgb(&a), png_rgb(&b));
+    let c = dir.path().join("t5.png");
+    render(&time, &c, &["--z-scale", "5"]);
+    assert_ne!(
+        png_rgb(&a),
+        png_rgb(&c),
+        "the time survey's z-scale changes its picture"
+    );
+}

@@ -467,6 +467,35 @@ fn bricks_decode_to_the_stores_bricks() {
                 let plain = get(addr(), &url);
                 assert_eq!(plain.header("content-encoding"), None);
                 assert_eq!(plain.body, raw);
+                // For display: u16 over the array's range, within half a step of each voxel.
+                let r = get_with(
+                    addr(),
+                    &format!("{url}?format=u16"),
+                    &[("Accept-Encoding", "zstd")],
+                );
+                assert_eq!(r.status, 200, "{url}?format=u16");
+                let enc: serde_json::Value =
+                    serde_json::from_str(r.header("x-seisocc-encoding").unwrap()).unwrap();
+                assert_eq!(enc["type"], "u16");
+                let (lo, step) = (enc["lo"].as_f64().unwrap(), enc["step"].as_f64().unwrap());
+                assert_eq!(r.header("x-seisocc-shuffle"), Some("2"));
+                let raw = zstd::decode_all(&r.body[..]).unwrap();
+                let mut bytes = vec![0u8; raw.len()];
+                bricks::shuffle::unshuffle(&raw, &mut bytes, 2);
+                assert_eq!(bytes.len(), 2 * n * n * n);
+                for ((i, j, k), w) in want.indexed_iter() {
+                    let at = 2 * ((i * n + j) * n + k);
+                    let q = u16::from_le_bytes([bytes[at], bytes[at + 1]]);
+                    if w.is_finite() {
+                        let v = lo + (q as f64 - 1.0) * step;
+                        assert!(
+                            q > 0 && (v - *w as f64).abs() <= 0.5001 * step,
+                            "{url} u16 ({i},{j},{k})"
+                        );
+                    } else {
+                        assert_eq!(q, 0, "{url} u16 ({i},{j},{k}): invalid is 0");
+                    }
+                }
             }
         }
         assert!(stored > 0, "{id} {array}: no stored brick");
@@ -541,6 +570,11 @@ fn bad_requests_get_4xx_naming_the_field() {
         ),
         ("/api/stores/layers/brick/amplitude/0/99/0/0", 400, "i"),
         ("/api/stores/layers/brick/amplitude/0/0/0/x", 400, "k"),
+        (
+            "/api/stores/layers/brick/amplitude/0/0/0/0?format=png",
+            400,
+            "format",
+        ),
         ("/api/stores/layers/histogram/amplitude?bins=0", 400, "bins"),
         (
             "/api/stores/layers/histogram/amplitude?bins=100000",

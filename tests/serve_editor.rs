@@ -1,10 +1,11 @@
 //! The editor loop in a real browser (`tests/oracles/serve_editor.py`): a visibility mapping
 //! painted by mouse and computed from the page gives the store `seisocc occlusion` gives with
-//! that mapping, byte for byte; its "auto" ranking is `seisocc select-mapping`'s; a polygon drawn by mouse over the channel's band of the
+//! that mapping, byte for byte; a job cancelled by the page's button leaves nothing behind; its "auto" ranking is `seisocc select-mapping`'s; a polygon drawn by mouse over the channel's band of the
 //! spectrum makes the 3D view show the channel (its footprint, as the render tests measure it),
 //! a 1D TF over the same intensities shows noise; the convex hull of picked channel voxels
 //! contains their spectrum points and shows the channel; hovering a polygon marks on a slice
-//! exactly the voxels it selects; a bad TF file is refused with the
+//! exactly the voxels it selects; the TF saved by the page's button is one `seisocc render`
+//! reads; a bad TF file is refused with the
 //! renderer's message; orbiting changes the picture and no page frame stalls.
 
 mod common;
@@ -90,6 +91,19 @@ fn the_editor_loop_works_in_a_real_browser() {
         "the page's occlusion differs from seisocc occlusion --mapping {painted}: {differ:?}"
     );
 
+    // 1a. The job cancelled by the page's button left nothing behind.
+    assert_eq!(
+        report["cancelled"]["state"], "cancelled",
+        "{}",
+        report["cancelled"]
+    );
+    for leftover in ["occlusion_cancelled", "occlusion_cancelled.staging"] {
+        assert!(
+            !served.join(leftover).exists(),
+            "{leftover} is left in the store"
+        );
+    }
+
     // 1b. The page's ranking is `seisocc select-mapping`'s, and a click takes a candidate.
     let radius = report["ranking_radius"].to_string();
     let o = common::seisocc()
@@ -160,7 +174,8 @@ fn the_editor_loop_works_in_a_real_browser() {
         "the hull's view misses the channel"
     );
 
-    // 3. The polygon is where the mouse put it; a bad TF is refused as the CLI refuses it.
+    // 3. The polygon is where the mouse put it, and the TF the page saves is one
+    // `seisocc render --tf` reads, with that polygon; a bad TF is refused as the CLI refuses it.
     let band = [[0.47, 0.02], [0.58, 0.02], [0.58, 0.17], [0.47, 0.17]];
     for (p, q) in report["polygon"].as_array().unwrap().iter().zip(band) {
         for k in 0..2 {
@@ -169,6 +184,13 @@ fn the_editor_loop_works_in_a_real_browser() {
                 "{p} vs {q:?}"
             );
         }
+    }
+    let saved =
+        seisocc::render::TransferFunction::parse(report["saved_tf"].as_str().unwrap(), "saved")
+            .expect("the page's saved TF parses as seisocc render reads it");
+    assert_eq!(saved.polygons.len(), 1);
+    for (p, q) in saved.polygons[0].points.iter().zip(band) {
+        assert!((p[0] - q[0]).abs() <= 1.5 / 300.0 && (p[1] - q[1]).abs() <= 1.5 / 300.0);
     }
     // Forward highlight: the marked voxels of the time slice are those the polygon selects.
     let hl = &report["highlight"];

@@ -220,8 +220,14 @@ fn renders_equal_seisocc_render_and_bad_requests_name_the_field() {
     assert_eq!(scene["brick"], 16);
     let levels = reference.amplitude.levels();
     assert_eq!(scene["levels"].as_array().unwrap().len(), levels.len());
-    assert_eq!(scene["levels"][1]["shape"], serde_json::json!(levels[1].shape));
-    assert_eq!(scene["levels"][1]["bricks"], serde_json::json!(levels[1].bricks()));
+    assert_eq!(
+        scene["levels"][1]["shape"],
+        serde_json::json!(levels[1].shape)
+    );
+    assert_eq!(
+        scene["levels"][1]["bricks"],
+        serde_json::json!(levels[1].bricks())
+    );
     assert_eq!(scene["occlusion"]["name"], "occlusion");
     assert_eq!(scene["occlusion"]["levels"][0], 0);
     // A store without the volume named is drawn by intensity alone.

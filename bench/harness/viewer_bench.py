@@ -121,7 +121,7 @@ def client_orbit(url, base, sid, size):
         query = page.evaluate("seisocc.view3d.query(seisocc.view3d.view(false), false).toString()")
         counts = "({f: seisocc.view3d.frames, b: seisocc.view3d.renderer3d.stream.fetched, w: seisocc.view3d.renderer3d.stream.wire})"
         s0 = page.evaluate(counts)
-        seconds, gaps = drag(page, 30, 4, 200)
+        seconds, gaps = drag(page, 60, 3, 100)
         s1 = page.evaluate(counts)
         browser.close()
     server_ms, _, _ = render_ms(base, sid, query + "&frame=0", reps=3)
@@ -180,13 +180,13 @@ def main():
         ["longest page frame while pictures stream", f"{longest:.0f} ms"],
     ]))
     st = client["stats"]
-    lines += ["The page's own WebGL2 raycaster (`#renderer=client`, 210×160, pool 256 MiB) in the same browser: "
+    lines += ["The page's own WebGL2 raycaster (`#renderer=client`, 210×160, pool 512 MiB) in the same browser: "
               "SwiftShader draws WebGL on the CPU here, so its times are a CPU's, not a GPU's.", ""]
     lines.append(report.md_table(["the page's raycaster", "value"], [
         ["first complete picture, bricks streamed cold (page load to done)", f"{client['first_s']:.1f} s"],
         ["its passes, bricks fetched, KiB over the wire", f"{st['passes']}, {st['fetched']}, {st['wire'] / 1024:.0f}"],
         ["`/api/…/render` of the same view on the server (CPU), median", f"{client['server_ms']:.0f} ms"],
-        ["frames per second while orbiting (coarse interim frames)", f"{client['fps']:.2f}"],
+        ["pictures per second while orbiting (interim frames from what is resident)", f"{client['fps']:.2f}"],
         ["bricks fetched per frame while orbiting", f"{client['bricks_per_frame']:.1f}"],
         ["bytes over the wire per frame while orbiting", f"{client['bytes_per_frame'] / 1024:.0f} KiB"],
         ["longest page frame while bricks stream", f"{client['longest']:.0f} ms"],

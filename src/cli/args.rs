@@ -3,7 +3,7 @@
 
 use clap::{Args, ValueEnum};
 
-use seisocc::segy::{DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat};
+use seisocc::segy::{Domain, DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat};
 
 fn parse_format(s: &str) -> Result<SampleFormat, String> {
     s.parse::<i64>()
@@ -24,6 +24,15 @@ pub enum DuplicatesArg {
     Error,
     First,
     Last,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum DomainArg {
+    /// Two-way time in ms (the sample interval field in µs).
+    Time,
+    /// Depth in metres (the sample interval field in mm): drawn in metres, not through a
+    /// time z-scale.
+    Depth,
 }
 
 /// How to read a SEG-Y file.
@@ -47,6 +56,9 @@ pub struct SegyReadArgs {
     /// Read the traces as one line in file order, ignoring inline/crossline numbers.
     #[arg(long)]
     pub unstructured: bool,
+    /// What the samples measure: SEG-Y files do not say.
+    #[arg(long, value_enum, default_value_t = DomainArg::Time)]
+    pub domain: DomainArg,
     /// Byte order (detected by default).
     #[arg(long, value_enum, default_value_t = EndianArg::Auto)]
     pub endian: EndianArg,
@@ -86,6 +98,10 @@ impl SegyReadArgs {
             },
             offset: self.offset,
             unstructured: self.unstructured,
+            domain: match self.domain {
+                DomainArg::Time => Domain::Time,
+                DomainArg::Depth => Domain::Depth,
+            },
         }
     }
 }

@@ -76,7 +76,8 @@ pub struct RenderArgs {
     /// On demand: normalize at the survey's faces (as `seisocc occlusion --boundary normalized`).
     #[arg(long)]
     pub occlusion_normalized: bool,
-    /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way).
+    /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way); a depth
+    /// survey is drawn in its own metres.
     #[arg(long, default_value_t = 1.0)]
     pub z_scale: f64,
     /// Level of detail per brick: each region drawn at the coarsest level whose voxels are at

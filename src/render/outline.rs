@@ -111,10 +111,10 @@ fn label_axis(
         line(image, p, (p.0 + 5.0 * d.0, p.1 + 5.0 * d.1), TEXT, 1.0);
         text_at(image, (p.0 + 14.0 * d.0, p.1 + 14.0 * d.1), &label);
     }
-    let name = if axis.name == "time" {
-        "time (ms)"
-    } else {
-        axis.name
+    let name = match axis.name {
+        "time" => "time (ms)",
+        "depth" => "depth (m)",
+        other => other,
     };
     let middle = (axis.value(0) + axis.value(axis.count.saturating_sub(1))) / 2.0;
     if let Some(p) = at(frame, axis, a, start, middle, w, h) {

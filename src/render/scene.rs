@@ -187,7 +187,8 @@ impl Scene {
 }
 
 /// Level-0 voxel size in world units: inline and crossline steps from the survey's affine
-/// (metres), the sample interval in ms × `z_scale`; 1 where the geometry says nothing.
+/// (metres), the sample interval in ms × `z_scale` (in depth: in metres, unscaled); 1 where
+/// the geometry says nothing.
 pub fn spacing_of(geometry: &Value, z_scale: f64) -> [f64; 3] {
     let len = |key: &str| {
         geometry["affine"][key]
@@ -201,8 +202,13 @@ pub fn spacing_of(geometry: &Value, z_scale: f64) -> [f64; 3] {
     let dy = len("per_crossline").map_or(1.0, |l| l * step("crosslines"));
     let dz = geometry["samples"]["interval_us"]
         .as_f64()
-        .map_or(1.0, |us| us / 1000.0)
-        * z_scale;
+        .map_or(1.0, |us| us / 1000.0);
+    // Depth is in metres already, as the horizontal axes are.
+    let dz = if crate::store::axes::is_depth(geometry) {
+        dz
+    } else {
+        dz * z_scale
+    };
     [dx, dy, dz]
 }
 

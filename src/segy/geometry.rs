@@ -37,6 +37,8 @@ pub struct GeometryOptions {
     pub offset: Option<i32>,
     /// Read the traces as one unstructured line, whatever the headers say.
     pub unstructured: bool,
+    /// What the samples measure (the file cannot say).
+    pub domain: Domain,
 }
 
 impl Default for GeometryOptions {
@@ -48,6 +50,7 @@ impl Default for GeometryOptions {
             duplicates: DuplicatePolicy::Error,
             offset: None,
             unstructured: false,
+            domain: Domain::Time,
         }
     }
 }
@@ -137,14 +140,36 @@ pub enum SurveyKind {
     Unstructured,
 }
 
+/// What the vertical axis measures. SEG-Y does not say: a depth survey's files keep the
+/// sample interval field in the vertical unit × 1000 (mm for metres), as time's holds µs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Domain {
+    /// Two-way time, ms.
+    #[default]
+    Time,
+    /// Depth, metres.
+    Depth,
+}
+
+impl Domain {
+    pub fn is_time(&self) -> bool {
+        *self == Domain::Time
+    }
+}
+
 /// The vertical axis.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SampleAxis {
     pub count: usize,
     /// Sample interval in microseconds (or the file's vertical unit × 1000).
     pub interval_us: f64,
-    /// Time of the first sample in milliseconds (the delay recording time, scaled).
+    /// The first sample's position in ms, or metres in depth (the delay recording time,
+    /// scaled).
     pub start: f64,
+    /// Time or depth (written only for depth: a store without it is in time).
+    #[serde(skip_serializing_if = "Domain::is_time")]
+    pub domain: Domain,
 }
 
 /// World coordinates of (inline, crossline):
@@ -292,7 +317,7 @@ pub fn geometry_from_keys(
     let path = file.path();
     options.validate(path)?;
     let n = file.traces();
-    let samples = sample_axis(file)?;
+    let samples = sample_axis(file, options.domain)?;
     if options.unstructured {
         return Ok(unstructured(n, samples));
     }
@@ -499,7 +524,7 @@ fn sorting(selected: &[(u64, TraceKey)], inlines: &LineAxis, crosslines: &LineAx
 /// trace's (117), whichever is positive; when both are and they disagree, neither is trusted
 /// and 4000 µs is assumed, as when both are zero (then a rev 2 64-bit interval at 3273 is used
 /// if present). The first sample's time is the first trace's delay (109) with its scalar (215).
-fn sample_axis(file: &SegyFile) -> Result<SampleAxis> {
+fn sample_axis(file: &SegyFile, domain: Domain) -> Result<SampleAxis> {
     let first = file.header_copy(0)?;
     let h = TraceHeader::new(&first, file.layout.endian);
     let binary = file.binary.field(super::binary::byte::INTERVAL, 2) as f64;
@@ -515,6 +540,7 @@ fn sample_axis(file: &SegyFile) -> Result<SampleAxis> {
         count: file.samples(),
         interval_us,
         start: h.delay_ms(),
+        domain,
     })
 }
 

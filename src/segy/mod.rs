@@ -26,7 +26,8 @@ pub mod writer;
 pub use error::SegyError;
 pub use format::{Endian, SampleFormat};
 pub use geometry::{
-    infer_geometry, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting, SurveyKind,
+    infer_geometry, Domain, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting,
+    SurveyKind,
 };
 pub use header::{byte as trace_header_byte, TRACE_HEADER_SIZE};
 pub use reader::{ReadOptions, SegyFile, TraceLayout};

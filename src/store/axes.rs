@@ -1,5 +1,5 @@
 //! The survey's axes: voxel `i` of level 0 along each lies at `first + i · step` survey units
-//! (inline and crossline numbers, time in ms), read from the store's geometry (voxel numbers
+//! (inline and crossline numbers, time in ms or depth in metres), read from the store's geometry (voxel numbers
 //! where it has none). What the server's positions and the pictures' axis labels are in.
 
 use serde_json::Value;
@@ -20,6 +20,11 @@ impl SurveyAxis {
     }
 }
 
+/// Whether the survey's samples are in depth (metres), not time (ms).
+pub fn is_depth(geometry: &Value) -> bool {
+    geometry["samples"]["domain"].as_str() == Some("depth")
+}
+
 /// The axes of a survey of level-0 `shape` with `geometry` (the store's root attribute).
 pub fn survey_axes(geometry: &Value, shape: [usize; 3]) -> [SurveyAxis; 3] {
     let line = |key: &str, name: &'static str, n: usize| SurveyAxis {
@@ -35,7 +40,7 @@ pub fn survey_axes(geometry: &Value, shape: [usize; 3]) -> [SurveyAxis; 3] {
         line("inlines", "inline", shape[0]),
         line("crosslines", "crossline", shape[1]),
         SurveyAxis {
-            name: "time",
+            name: if is_depth(geometry) { "depth" } else { "time" },
             first: geometry["samples"]["start"].as_f64().unwrap_or(0.0),
             step: geometry["samples"]["interval_us"]
                 .as_f64()

@@ -52,17 +52,18 @@ def save(name, data_url):
 
 
 def show(page, case):
-    """Sets the 3D view as `case` says and waits for the page's final picture."""
-    page.evaluate("""(c) => {
-        const set = (id, v) => { const e = document.querySelector(id); if (e.type === 'checkbox') e.checked = v; else e.value = v; };
-        set('#v3-mode', c.mode); set('#v3-iso', String(c.iso ?? 0)); set('#v3-shading', !!c.shading);
-        set('#v3-cut', !!c.cut); set('#v3-clip', !!c.clip); set('#v3-frame', false);
-        if (c.js) (new Function(c.js))();
-        document.querySelector('#v3-iso').hidden = c.mode !== 'iso';
-        seisocc.view3d.camera = { ...c.camera };
-        seisocc.view3d.complete = false;
-        seisocc.transfer.apply(c.tf);
-        seisocc.view3d.draw(); }""", case)
+    """Sets the 3D view as `case` says, its switches by the page's own controls, and waits
+    for the page's final picture."""
+    page.evaluate("""(c) => { if (c.js) (new Function(c.js))(); seisocc.view3d.camera = { ...c.camera };
+        seisocc.transfer.apply(c.tf); }""", case)
+    page.select_option("#v3-mode", case["mode"])
+    if case["mode"] == "iso":
+        page.fill("#v3-iso", str(case["iso"]))
+        page.dispatch_event("#v3-iso", "change")
+    for box, on in [("#v3-shading", case.get("shading")), ("#v3-cut", case.get("cut")),
+                    ("#v3-clip", case.get("clip")), ("#v3-frame", False)]:
+        page.set_checked(box, bool(on))
+    page.evaluate("() => { seisocc.view3d.complete = false; seisocc.view3d.draw(); }")
     page.wait_for_function("seisocc.view3d.complete && !seisocc.view3d.inflight", timeout=300000)
 
 

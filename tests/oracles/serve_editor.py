@@ -6,8 +6,8 @@ occlusion from the page, draw a selection polygon on the spectrum, see it in the
 On a store without occlusion: paints a visibility mapping by mouse over the histogram and
 computes `occlusion_painted` from the page (radius 2, level 0, box, zero boundary); then computes
 `occlusion` with the seismic ramp 0.02,0.3 (radius 3, normalised), the channel's separating
-mapping; draws the channel's band of the spectrum as a polygon by mouse clicks; sets a map view
-and saves the 3D view (channel_2d.png); loads examples/tf/channel_1d.json through the page's file
+mapping; starts a slow job (Gaussian mask) and cancels it by the page's button; draws the channel's band of the spectrum as a polygon by mouse clicks; sets a map view
+and saves the 3D view (channel_2d.png) and the TF by the page's button; loads examples/tf/channel_1d.json through the page's file
 input (channel_1d.png); refuses a TF with a two-point polygon with the renderer's message;
 picks channel voxels and makes the convex hull of their spectrum points a polygon
 (channel_hull.png); orbits by mouse, timing the page's frames. Prints one JSON report line:
@@ -140,6 +140,19 @@ def main():
         report["ramp_summary"] = job["summary"]
         page.wait_for_function("seisocc.spectrum && seisocc.hasOcclusion()", timeout=30000)
 
+        # 2a. A slow job (a Gaussian mask) cancelled by the page's button: nothing is left of it.
+        page.evaluate("(s) => { for (const [k, v] of Object.entries(s)) { const e = document.querySelector(k); e.value = v;"
+                      " e.dispatchEvent(new Event('change')); } }",
+                      {"#occ-radius": "8", "#occ-level": "0", "#occ-mask": "gauss", "#occ-name": "occlusion_cancelled"})
+        ended = page.evaluate("seisocc.compute.ended || 0")
+        page.click("#occ-compute")
+        page.wait_for_function("seisocc.compute.job && seisocc.compute.job.state === 'running'"
+                               " && !document.querySelector('#occ-cancel').disabled", timeout=60000)
+        page.click("#occ-cancel")
+        page.wait_for_function(f"(seisocc.compute.ended || 0) > {ended}", timeout=120000)
+        report["cancelled"] = page.evaluate("seisocc.compute.job")
+        page.select_option("#occ-mask", "box")
+
         # 2b. "auto": select-mapping's ranking with thumbnails; a click takes a candidate.
         page.select_option("#map-family", "auto")
         page.wait_for_function("document.querySelectorAll('#map-ranking li').length >= 3", timeout=60000)
@@ -162,6 +175,12 @@ def main():
         page.evaluate(f"() => {{ seisocc.view3d.camera = {MAP_VIEW}; seisocc.view3d.draw(); }}")
         save_3d(page, "channel_2d.png")
         report["tf_2d"] = page.evaluate("seisocc.transfer.toJSON()")
+
+        # 3a. The TF saved by the page's button, as a file.
+        with page.expect_download() as download:
+            page.click("#tf-save")
+        with open(download.value.path()) as f:
+            report["saved_tf"] = f.read()
 
         # 3b. Forward highlight: hovering the polygon marks on the time slice the voxels it
         # selects, checked pixel by pixel against the tiles' values here.

@@ -1,4 +1,5 @@
-//! Raw routes: a stored brick's frame as stored (`/brick/…`), a level's brick statistics
+//! Raw routes: a stored brick's frame as stored, or for display as u16 over the array's range
+//! (`/brick/…?format=u16`), a level's brick statistics
 //! (`/brick_stats/…`), and the store's files as a Zarr v3 tree (`/zarr/…`, see
 //! `serve::zarr`).
 
@@ -13,7 +14,8 @@ use serde_json::Value;
 use super::request::{caching, params, parse, queries, survey, Params, Queries, Shared};
 use crate::serve::catalog::Survey;
 use crate::serve::error::ApiError;
-use crate::serve::zarr;
+use crate::serve::tiles::Quantised;
+use crate::serve::{stats, zarr};
 use crate::store::names;
 pub(super) async fn brick(
     State(app): Shared,
@@ -40,12 +42,47 @@ pub(super) async fn brick(
             ));
         }
     }
+    // For display: u16 over the array's range (0 invalid), shuffled and zstd-compressed here.
+    let quantised = match q.get("format").map(String::as_str) {
+        None | Some("stored") => None,
+        Some("u16") => {
+            let (lo, hi) = stats::value_range(s, &array).ok_or_else(|| {
+                ApiError::bad("format", format!("'{array}' has no recorded range for u16"))
+            })?;
+            Some(Quantised::over(lo, hi))
+        }
+        Some(f) => {
+            return Err(ApiError::bad(
+                "format",
+                format!("format '{f}': stored or u16"),
+            ))
+        }
+    };
     let (app2, id, name) = (app.clone(), s.id.clone(), array.clone());
     let frame = app
         .jobs
         .run(move |_| {
             let s = &app2.catalog.survey(&id)?;
-            Ok(s.volume(&name)?.read_encoded_brick(level, b)?)
+            let volume = s.volume(&name)?;
+            let Some(q) = quantised else {
+                return Ok(volume.read_encoded_brick(level, b)?);
+            };
+            let Some(data) = volume.read_brick(level, b)? else {
+                return Ok(None);
+            };
+            // The brick's whole shape, as stored bricks are: voxels past the survey's edge are
+            // invalid.
+            let n = volume.levels()[level].brick;
+            let mut bytes = vec![0u8; 2 * n * n * n];
+            for ((i, j, k), &v) in data.indexed_iter() {
+                let at = 2 * ((i * n + j) * n + k);
+                bytes[at..at + 2].copy_from_slice(&q.encode(v).to_le_bytes());
+            }
+            let mut shuffled = vec![0u8; bytes.len()];
+            bricks::shuffle::shuffle(&bytes, &mut shuffled, 2);
+            let frame = zstd::encode_all(&shuffled[..], 1).map_err(ApiError::store)?;
+            let crc = crc32c::crc32c(&frame);
+            Ok(Some((frame, crc)))
         })
         .await?;
     let Some((frame, crc)) = frame else {
@@ -66,11 +103,12 @@ pub(super) async fn brick(
         .flat_map(|v| v.split(','))
         .any(|e| e.trim().split(';').next() == Some("zstd"));
     let element = match volume.encoding() {
+        _ if quantised.is_some() => 2,
         bricks::Encoding::F32 => 4,
         bricks::Encoding::I16 { .. } => 2,
         bricks::Encoding::I8 { .. } => 1,
     };
-    let shuffle = if volume.codec().shuffle && element > 1 {
+    let shuffle = if (quantised.is_some() || volume.codec().shuffle) && element > 1 {
         element
     } else {
         0
@@ -90,10 +128,15 @@ pub(super) async fn brick(
         ("x-seisocc-shuffle", shuffle.to_string()),
         (
             "x-seisocc-encoding",
-            volume
-                .attributes()
-                .get("encoding")
-                .map_or("{}".into(), |v| v.to_string()),
+            match quantised {
+                Some(q) => {
+                    serde_json::json!({"type": "u16", "lo": q.lo, "step": q.step}).to_string()
+                }
+                None => volume
+                    .attributes()
+                    .get("encoding")
+                    .map_or("{}".into(), |v| v.to_string()),
+            },
         ),
     ];
     let body = if accepts_zstd {

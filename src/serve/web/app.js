@@ -169,6 +169,9 @@ class App {
     this.flip = state.flip === '1';
     $('#flip').checked = this.flip;
     this.picks = [];
+    // The vertical view is named by the survey's domain: time (ms) or depth (m).
+    const vertical = this.info.axes[2].name;
+    $('.view[data-axis="time"] figcaption').firstChild.textContent = `${vertical[0].toUpperCase()}${vertical.slice(1)} `;
     for (const [a, axis] of AXES.entries()) {
       const v = this.views[axis];
       const n = this.info.axes[a].count;

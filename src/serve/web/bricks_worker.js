@@ -1,6 +1,6 @@
-// A worker that fetches bricks as stored (`/api/…/brick/…`: the zstd frame, which the browser
-// decodes as the response's content encoding) and undoes the byte shuffle and the
-// quantisation off the page's thread: each answer is the brick's voxels as f32, NaN where
+// A worker that fetches bricks (`/api/…/brick/…`: the zstd frame as stored, or for display as
+// u16 over the array's range, which the browser decodes as the response's content encoding)
+// and undoes the byte shuffle and the quantisation off the page's thread: each answer is the brick's voxels as f32, NaN where
 // invalid, in C order (inline, crossline, sample), with the bytes that crossed the wire.
 
 /// Undoes a byte shuffle of `element`-byte values (byte b of value i was at b·n + i).
@@ -18,6 +18,13 @@ function unshuffle(bytes, element) {
 /// The voxels of a brick's unshuffled bytes under its encoding (bricks/src/quantise.rs).
 function decode(bytes, encoding) {
   const type = encoding.type || 'float32';
+  if (type === 'u16') {
+    // For display: 0 invalid, q ≥ 1 is lo + (q − 1)·step (src/serve/tiles.rs `Quantised`).
+    const q = new Uint16Array(bytes.buffer, bytes.byteOffset, bytes.length / 2);
+    const out = new Float32Array(q.length);
+    for (let i = 0; i < q.length; i++) out[i] = q[i] === 0 ? NaN : encoding.lo + (q[i] - 1) * encoding.step;
+    return out;
+  }
   if (type === 'float32') return new Float32Array(bytes.buffer, bytes.byteOffset, bytes.length / 4).slice();
   const q = type === 'int16' ? new Int16Array(bytes.buffer, bytes.byteOffset, bytes.length / 2) : new Int8Array(bytes.buffer, bytes.byteOffset, bytes.length);
   const invalid = type === 'int16' ? -32768 : -128;

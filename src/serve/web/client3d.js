@@ -137,6 +137,9 @@ export class ClientRenderer {
     this.stats = { passes: 0, fetched: 0, wire: 0 };
     // Pixels per band of a pass (adapted to the GPU's speed).
     this.band = 16384;
+    // Bricks travel as u16 over each array's range (an error of half a step, 1/131068 of the
+    // range: far below a TF bin), a half or less of the stored f32; `stored` sends them as stored.
+    this.format = 'u16';
     this.setBudget(budget);
   }
 
@@ -247,7 +250,7 @@ export class ClientRenderer {
       let k = this.offsets.length - 1;
       while (this.offsets[k] > at) k--;
       const [i, j, l] = unflatten(at - this.offsets[k], this.scene.levels[k].bricks);
-      const values = await this.stream.get(`${this.base}/brick/${names[vol]}/${k}/${i}/${j}/${l}`, b ** 3);
+      const values = await this.stream.get(`${this.base}/brick/${names[vol]}/${k}/${i}/${j}/${l}?format=${this.format}`, b ** 3);
       // Still this brick's slot (a newer round, or a new pool, may have taken it meanwhile).
       if (this.pool.page[entry] !== slot) return;
       if (values === null) { this.pool.setEmpty(entry, slot); return; }

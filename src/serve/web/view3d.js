@@ -177,10 +177,10 @@ export class View3D {
         if (moving || r.missing(view) > 0) {
           await r.interim(view);
           this.drawOutline(r.scene, view);
+          this.frames++;
         }
         if (moving) {
           await r.prefetch(view, 32);
-          this.frames++;
           continue;
         }
         await r.prefetch(view);
@@ -247,7 +247,8 @@ export class View3D {
         const m = c === 0 && at(corner(0).map((v, i) => (i === a ? e[a] / 2 : v)));
         if (m) {
           const x = this.app.info.axes[a];
-          ctx.fillText(`${AXES[a]} ${x.first}–${x.first + x.step * (x.count - 1)}`, m[0] + 3, m[1] - 3);
+          const unit = { time: ' ms', depth: ' m' }[x.name] || '';
+          ctx.fillText(`${x.name} ${x.first}–${x.first + x.step * (x.count - 1)}${unit}`, m[0] + 3, m[1] - 3);
         }
       }
     }
