@@ -804,27 +804,24 @@ fn the_outline_frames_the_survey_and_labels_its_axes() {
 fn a_depth_survey_is_drawn_in_metres_not_through_the_time_z_scale() {
     let dir = tempfile::tempdir().unwrap();
     let sgy = dir.path().join("d.sgy");
+    let time = common::synth_store(
+        "channel",
+        "24,20,32",
+        &sgy,
+        &dir.path().join("time.zarr"),
+        "16",
+    );
+    let depth = dir.path().join("depth.zarr");
     seisocc_ok(&[
-        OsStr::new("synth"),
-        OsStr::new("channel"),
-        OsStr::new("--dims"),
-        OsStr::new("24,20,32"),
-        OsStr::new("-o"),
+        OsStr::new("ingest"),
         sgy.as_os_str(),
+        OsStr::new("-o"),
+        depth.as_os_str(),
+        OsStr::new("--brick"),
+        OsStr::new("16"),
+        OsStr::new("--domain"),
+        OsStr::new("depth"),
     ]);
-    let (depth, time) = (dir.path().join("depth.zarr"), dir.path().join("time.zarr"));
-    for (zarr, domain) in [(&depth, "depth"), (&time, "time")] {
-        seisocc_ok(&[
-            OsStr::new("ingest"),
-            sgy.as_os_str(),
-            OsStr::new("-o"),
-            zarr.as_os_str(),
-            OsStr::new("--brick"),
-            OsStr::new("16"),
-            OsStr::new("--domain"),
-            OsStr::new(domain),
-        ]);
-    }
     let geometry = |zarr: &std::path::Path| {
         Store::open_any(zarr).unwrap().root_attributes().unwrap()["geometry"]["samples"].clone()
     };

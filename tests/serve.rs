@@ -796,26 +796,11 @@ fn zarr_files_go_as_stored_with_their_lengths_and_ranges() {
     assert_eq!(r.body, file[n - 20..]);
 }
 
-/// The oracles' Python when it has `module` and Debian's Chromium is installed (a panic under
-/// SEISOCC_REQUIRE_ORACLES when either is missing).
-fn browser_oracle(test: &str, module: &str) -> Option<PathBuf> {
-    let python = common::oracle_python(test, module)?;
-    if !Path::new("/usr/bin/chromium").exists() {
-        if common::required("SEISOCC_REQUIRE_ORACLES") {
-            panic!(
-                "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
-            );
-        }
-        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
-        return None;
-    }
-    Some(python)
-}
-
 #[test]
 fn neuroglancer_draws_the_zarr_view_as_we_do() {
     let f = fixture();
-    let Some(python) = browser_oracle("neuroglancer_draws_the_zarr_view_as_we_do", "neuroglancer")
+    let Some(python) =
+        common::browser_oracle("neuroglancer_draws_the_zarr_view_as_we_do", "neuroglancer")
     else {
         return;
     };
@@ -837,7 +822,8 @@ fn neuroglancer_draws_the_zarr_view_as_we_do() {
 #[test]
 fn the_page_works_in_a_real_browser() {
     fixture();
-    let Some(python) = browser_oracle("the_page_works_in_a_real_browser", "playwright") else {
+    let Some(python) = common::browser_oracle("the_page_works_in_a_real_browser", "playwright")
+    else {
         return;
     };
     // Screenshots are kept as CI artifacts under target/.

@@ -60,17 +60,9 @@ fn opaque(png: &Path) -> Vec<bool> {
 #[test]
 fn the_page_raycaster_draws_what_the_server_draws() {
     let test = "the_page_raycaster_draws_what_the_server_draws";
-    let Some(python) = common::oracle_python(test, "playwright") else {
+    let Some(python) = common::browser_oracle(test, "playwright") else {
         return;
     };
-    if !Path::new("/usr/bin/chromium").exists() {
-        assert!(
-            !common::required("SEISOCC_REQUIRE_ORACLES"),
-            "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
-        );
-        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let store = render_common::channel_store(dir.path(), "96,96,128", &BRICK.to_string());
     // The channel's separating mapping (its band of the spectrum is the oracle's polygon).
@@ -172,6 +164,11 @@ fn the_page_raycaster_draws_what_the_server_draws() {
         mean <= 2.0 && max <= 16,
         "a small pool's picture differs from the server's: mean {mean:.3}/255, max {max}/255"
     );
+
+    // The frustum keeps what a narrow view shows, not the rest.
+    let f = &report["frustum"];
+    let (shown, total) = (f["shown"].as_u64().unwrap(), f["total"].as_u64().unwrap());
+    assert!(shown > 0 && shown < total / 2, "{f}");
 
     // 4. Orbiting changes the picture; the page's frames never stall.
     let orbit = &report["orbit"];

@@ -38,17 +38,9 @@ fn opaque(png: &Path) -> Vec<bool> {
 #[test]
 fn the_editor_loop_works_in_a_real_browser() {
     let test = "the_editor_loop_works_in_a_real_browser";
-    let Some(python) = common::oracle_python(test, "playwright") else {
+    let Some(python) = common::browser_oracle(test, "playwright") else {
         return;
     };
-    if !Path::new("/usr/bin/chromium").exists() {
-        assert!(
-            !common::required("SEISOCC_REQUIRE_ORACLES"),
-            "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
-        );
-        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
-        return;
-    }
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let served = render_common::channel_store(a.path(), "96,96,128", "32");
     let by_cli = render_common::channel_store(b.path(), "96,96,128", "32");

@@ -61,6 +61,22 @@ pub fn oracle_python(test: &str, module: &str) -> Option<PathBuf> {
     None
 }
 
+/// The oracles' Python when it has `module` and Debian's Chromium is installed (a panic under
+/// SEISOCC_REQUIRE_ORACLES when either is missing).
+pub fn browser_oracle(test: &str, module: &str) -> Option<PathBuf> {
+    let python = oracle_python(test, module)?;
+    if !Path::new("/usr/bin/chromium").exists() {
+        if required("SEISOCC_REQUIRE_ORACLES") {
+            panic!(
+                "/usr/bin/chromium is missing (SEISOCC_REQUIRE_ORACLES is set; run scripts/test)"
+            );
+        }
+        eprintln!("SKIPPED {test}: no /usr/bin/chromium");
+        return None;
+    }
+    Some(python)
+}
+
 /// Runs an oracle script from tests/oracles with arguments; panics with its stderr on failure.
 pub fn run_oracle(python: &Path, script: &str, args: &[&std::ffi::OsStr]) -> String {
     let out = Command::new(python)

@@ -14,7 +14,7 @@
 // the survey completes the same picture.
 
 import { json } from './api.js';
-import { BINS, bake, brickFlags, brickRanges, flatten, setupFrame, unflatten } from './scene3d.js';
+import { BINS, bake, brickFlags, brickRanges, flatten, project, setupFrame, unflatten } from './scene3d.js';
 import { BrickStream, MISSING, Pool } from './pool.js';
 
 const ROW = 2048;
@@ -449,18 +449,24 @@ export class ClientRenderer {
     return setup;
   }
 
+  /// The frame's setup for `view` (its cut as the footprint asks).
+  frameSetup(view, tables) {
+    return setupFrame(this.scene, view, tables, view.mode !== 'iso' && tables.rows > 1);
+  }
+
   /// The bricks `view` wants, as page entries — its cells and their ancestors (which stand in
-  /// while finer bricks stream) that the TF shows, coarse and near first, with the neighbours
-  /// their trilinear samples reach.
+  /// while finer bricks stream) that the TF shows and the frustum holds, coarse and near first,
+  /// with the neighbours their trilinear samples reach.
   wanted(view) {
     const { tables, occlusion, volumes } = this.prepare(view);
-    const setup = setupFrame(this.scene, view, tables, occlusion);
+    const setup = this.frameSetup(view, tables);
     const eye = setup.frame.eye, sp = this.scene.spacing, b = this.scene.brick;
     const cells = setup.cut.visited
       .filter(([k, bi]) => {
         const flag = this.flags(view, tables, k, occlusion)[2 * flatten(bi, this.scene.levels[k].bricks)];
         return view.mode === 'iso' ? flag === 1 : view.mode === 'mip' || flag !== 0;
       })
+      .filter(([k, bi]) => this.onScreen(setup, view, k, bi))
       .map(([k, bi]) => {
         const c = [0, 1, 2].map((a) => (bi[a] + 0.5) * (b << k) * sp[a] - eye[a]);
         return { k, bi, d: Math.hypot(...c) };
@@ -480,6 +486,26 @@ export class ClientRenderer {
       }
     }
     return wanted;
+  }
+
+  /// Whether brick bi of level k may show in the picture: some of it in front of the camera
+  /// and its projection over the screen (the frustum test), inside the clip box.
+  onScreen(setup, view, k, bi) {
+    const s = this.scene.brick << k, n0 = this.scene.levels[0].shape, sp = this.scene.spacing;
+    const box = [0, 1, 2].map((a) => [
+      Math.max(Math.min(bi[a] * s, n0[a]) * sp[a], setup.clip[a][0]),
+      Math.min(Math.min((bi[a] + 1) * s, n0[a]) * sp[a], setup.clip[a][1]),
+    ]);
+    if (box.some(([lo, hi]) => lo >= hi)) return false;
+    const xs = [], ys = [];
+    for (let c = 0; c < 8; c++) {
+      const p = project(setup.frame, [0, 1, 2].map((a) => box[a][(c >> a) & 1]), view.width, view.height);
+      // A corner behind the camera: keep the brick (it may reach into view).
+      if (!p) return true;
+      xs.push(p[0]);
+      ys.push(p[1]);
+    }
+    return Math.max(...xs) >= 0 && Math.min(...xs) <= view.width && Math.max(...ys) >= 0 && Math.min(...ys) <= view.height;
   }
 
   /// How many of the bricks `view` wants are not resident.
