@@ -1,13 +1,13 @@
 // The 3D view, drawn by one of two renderers for the page's camera, mode and transfer
-// function. "page" (the default where the browser has a GPU): the page's own raycaster over a brick pool
-// streamed from the server (client3d.js), sized by the budget set beside it; the TF is a
-// table in the page, so an edit redraws without a round trip. "server": the picture of
+// function. "page" (the default where the browser has a GPU): the page's own raycaster over a
+// brick pool streamed from the server (client3d.js), sized by the budget set beside it; the TF
+// is a table in the page, so an edit redraws without a round trip. "server": the picture of
 // `/api/…/render`, the renderer of `seisocc render` (on the server's GPU where it has one),
 // the page raycaster's reference and the fallback without WebGL2. Drag orbits, the wheel moves
-// the camera in and out; while the camera moves frames are quick (coarser, and from the server
-// half size) and the full picture follows once it stops. The slices can cut the volume open
-// at their positions, and clip it to the box their views show (following their pans and
-// zooms); the survey's outline and axis labels are drawn unless switched off.
+// the camera in and out; while the camera moves frames are quick (coarser, half size, and in
+// the page with half the samples) and the full picture follows once it stops. The slices can
+// cut the volume open at their positions, and clip it to the box their views show (following
+// their pans and zooms); the survey's outline and axis labels are drawn unless switched off.
 
 import { ClientRenderer } from './client3d.js';
 import { cameraFrame, project } from './scene3d.js';
@@ -48,7 +48,7 @@ export class View3D {
     const [width, height] = this.size || [this.canvas.width, this.canvas.height];
     const mode = $('#v3-mode').value;
     const v = {
-      width, height, camera: { ...this.camera }, mode, quality: moving ? 4 : 1, samples: 2,
+      width, height, camera: { ...this.camera }, mode, quality: moving ? 4 : 1, samples: moving ? 1 : 2,
       shading: $('#v3-shading').checked, tf: this.app.transfer.toJSON(),
       iso: mode === 'iso' ? Number($('#v3-iso').value) : 0, planes: [],
     };
@@ -172,6 +172,8 @@ export class View3D {
         const moving = this.want === 'moving';
         this.want = null;
         const view = this.view(moving);
+        // While moving: half the rays, each with half the samples, at a coarser level.
+        if (moving) [view.width, view.height] = [Math.max(16, view.width >> 1), Math.max(16, view.height >> 1)];
         const t0 = performance.now();
         // What is resident stands in while the rest streams (and is all a moving frame draws).
         if (moving || r.missing(view) > 0) {
@@ -180,7 +182,8 @@ export class View3D {
           this.frames++;
         }
         if (moving) {
-          await r.prefetch(view, 32);
+          // A few MiB of bricks a moving frame, so that the next one is not held up.
+          await r.prefetch(view, Math.max(2, Math.floor(2 ** 22 / (4 * r.scene.brick ** 3))));
           continue;
         }
         await r.prefetch(view);
