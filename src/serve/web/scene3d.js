@@ -73,7 +73,7 @@ function voxels(scene, k, b) {
 /// cell when the footprint admits its level (`Cut::by_footprint`), or when `refine` says its
 /// children cannot be drawn yet (the page's interim frames: only what is resident). Every
 /// brick the descent passed, cells and their ancestors, goes to `visited`.
-export function cutLeaves(scene, fp, allowed, refine = () => true, visited = []) {
+function cutLeaves(scene, fp, allowed, refine = () => true, visited = []) {
   const leaves = [];
   const top = allowed[1];
   const stack = [];
@@ -98,7 +98,7 @@ export function cutLeaves(scene, fp, allowed, refine = () => true, visited = [])
 
 /// The cut from its leaves: its finest level, and per brick of that level its cell's level
 /// less the finest (`Cut::from_leaves`).
-export function cutOf(scene, leaves) {
+function cutOf(scene, leaves) {
   const kmin = Math.min(...leaves.map((l) => l[0]));
   const kmax = Math.max(...leaves.map((l) => l[0]));
   const bricks = scene.levels[kmin].bricks;
@@ -183,7 +183,7 @@ export function bake(tf) {
   return { rgba, rows, sat, colours };
 }
 
-export function bin(x) {
+function bin(x) {
   return Math.max(0, Math.min(BINS - 1, Math.trunc(f32(x * BINS))));
 }
 
@@ -203,7 +203,7 @@ function corrected(t, steps) {
 }
 
 /// Normalised intensity of an amplitude, in f32 as the renderers compute it.
-export function intensityOf(scene, a) {
+function intensityOf(scene, a) {
   const [lo, inv] = scene.intensity;
   return Math.min(1, Math.max(0, f32(f32(a - lo) * inv)));
 }
