@@ -16,7 +16,7 @@ use std::ffi::OsStr;
 use std::path::Path;
 
 use common::{os, seisocc_ok};
-use render_common::{png_rgb, ChannelCheck};
+use render_common::{drawn, png_rgb, ChannelCheck};
 use seisocc::serve::{ServeOptions, Server};
 use serde_json::Value;
 
@@ -46,15 +46,6 @@ fn difference(a: &Path, b: &Path, size: (usize, usize)) -> (f64, u8) {
     let d: Vec<u8> = pa.iter().zip(&pb).map(|(x, y)| x.abs_diff(*y)).collect();
     let mean = d.iter().map(|&x| x as f64).sum::<f64>() / d.len() as f64;
     (mean, d.iter().copied().max().unwrap_or(0))
-}
-
-/// Pixels the TF drew on: farther than 45 levels from the background in some channel.
-fn opaque(png: &Path) -> Vec<bool> {
-    let (_, _, rgb) = png_rgb(png);
-    let bg = [20i32, 20, 26];
-    rgb.chunks(3)
-        .map(|p| (0..3).any(|c| (p[c] as i32 - bg[c]).abs() > 45))
-        .collect()
 }
 
 #[test]
@@ -130,7 +121,7 @@ fn the_page_raycaster_draws_what_the_server_draws() {
     // 2. The map view shows the channel where it lies.
     let check = ChannelCheck::map_view(&store, DIMS, SIZE.0, SIZE.1);
     assert!(check.footprint_px() > 50, "{}", check.footprint_px());
-    let shown = opaque(&out.join("channel_map.client.png"));
+    let shown = drawn(&out.join("channel_map.client.png"), SIZE);
     let (covered, core) = check.covers(&shown);
     eprintln!(
         "channel: {:.0}% of its footprint, {:.0}% of its core, {:.0}% of what is drawn near it",

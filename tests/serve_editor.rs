@@ -13,27 +13,15 @@ mod common;
 mod render_common;
 
 use std::ffi::OsStr;
-use std::path::Path;
 
 use common::{os, seisocc_ok, volume_files};
-use render_common::{png_rgb, ChannelCheck};
+use render_common::{drawn, ChannelCheck};
 use seisocc::serve::{ServeOptions, Server};
 use serde_json::Value;
 
 const DIMS: [usize; 3] = [96, 96, 128];
 /// The page's 3D view.
 const VIEW: (usize, usize) = (420, 320);
-
-/// The pixels of a saved 3D view the TF drew on: farther than 45 levels from the background
-/// ([0.08, 0.08, 0.1]) in some channel, as a sample of opacity ≥ 0.2 over it is.
-fn opaque(png: &Path) -> Vec<bool> {
-    let (w, h, rgb) = png_rgb(png);
-    assert_eq!((w, h), VIEW);
-    let bg = [20i32, 20, 26];
-    rgb.chunks(3)
-        .map(|p| (0..3).any(|c| (p[c] as i32 - bg[c]).abs() > 45))
-        .collect()
-}
 
 #[test]
 fn the_editor_loop_works_in_a_real_browser() {
@@ -129,9 +117,9 @@ fn the_editor_loop_works_in_a_real_browser() {
     let check = ChannelCheck::map_view(&served, DIMS, VIEW.0, VIEW.1);
     assert!(check.footprint_px() > 500, "{}", check.footprint_px());
     let count = |o: &[bool]| o.iter().filter(|&&b| b).count();
-    let two = opaque(&out.join("channel_2d.png"));
-    let one = opaque(&out.join("channel_1d.png"));
-    let hull = opaque(&out.join("channel_hull.png"));
+    let two = drawn(&out.join("channel_2d.png"), VIEW);
+    let one = drawn(&out.join("channel_1d.png"), VIEW);
+    let hull = drawn(&out.join("channel_hull.png"), VIEW);
     let (covered, core) = check.covers(&two);
     let (hull_covered, hull_core) = check.covers(&hull);
     eprintln!(

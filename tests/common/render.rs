@@ -133,6 +133,17 @@ pub fn channel_voxels(dims: [usize; 3], scale: f64) -> Vec<[usize; 3]> {
     out
 }
 
+/// The pixels of a `size` picture that a TF drew on: farther than 45 levels from the
+/// renderers' background ([0.08, 0.08, 0.1]) in some channel, as a sample of opacity ≥ 0.2 is.
+pub fn drawn(png: &Path, size: (usize, usize)) -> Vec<bool> {
+    let (w, h, rgb) = png_rgb(png);
+    assert_eq!((w, h), size, "{}", png.display());
+    let bg = [20i32, 20, 26];
+    rgb.chunks(3)
+        .map(|p| (0..3).any(|c| (p[c] as i32 - bg[c]).abs() > 45))
+        .collect()
+}
+
 /// Where the channel lies in a picture: the pixels its voxel centres project to (its
 /// footprint) and its core's; "near" it is within 2 pixels of the footprint.
 pub struct ChannelCheck {

@@ -101,8 +101,7 @@ def main():
         # The frustum: with a narrow field of view, only some level-0 bricks may show.
         report["frustum"] = page.evaluate("""() => { const r = seisocc.view3d.renderer3d, v = seisocc.view3d.view(false);
             const narrow = { ...v, camera: { ...v.camera, fov: 6 } };
-            const tables = r.prepare(narrow).tables;
-            const setup = r.frameSetup(narrow, tables);
+            const { setup } = r.frameSetup(narrow);
             const n = r.scene.levels[0].bricks; let shown = 0;
             for (let i = 0; i < n[0]; i++) for (let j = 0; j < n[1]; j++) for (let k = 0; k < n[2]; k++) shown += r.onScreen(setup, narrow, 0, [i, j, k]);
             return { shown, total: n[0] * n[1] * n[2] }; }""")

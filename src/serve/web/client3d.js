@@ -140,6 +140,9 @@ export class ClientRenderer {
     // Bricks travel as u16 over each array's range (an error of half a step, 1/131068 of the
     // range: far below a TF bin), a half or less of the stored f32; `stored` sends them as stored.
     this.format = 'u16';
+    // The page table's texture (both volumes' entries, rows of ROW) and its padded copy.
+    this.pageRows = new Uint32Array(ROW * rowsOf(2 * this.entries));
+    this.pageTexture = texture2d(gl, gl.R32UI, ROW, this.pageRows.length / ROW);
     this.setBudget(budget);
   }
 
@@ -276,8 +279,6 @@ export class ClientRenderer {
     for (const l of setup.levels) info.set(this.flags(view, tables, l.level, volumes === 2), 2 * this.offsets[l.level]);
     const cut = new Uint32Array(ROW * rowsOf(setup.cut.leaf.length));
     cut.set(setup.cut.leaf);
-    const page = new Uint32Array(ROW * rowsOf(this.pool.page.length));
-    page.set(this.pool.page);
     this.lookups = this.lookups || {};
     const upload = (name, format, kind, type, w, h, data) => {
       if (this.lookups[name]) gl.deleteTexture(this.lookups[name]);
@@ -289,8 +290,6 @@ export class ClientRenderer {
     upload('tables', gl.RGBA32F, gl.RGBA, gl.FLOAT, BINS, tab.length / 4 / BINS, tab);
     upload('info', gl.RG32F, gl.RG, gl.FLOAT, ROW, rowsOf(this.entries), info);
     upload('cut', gl.R32UI, gl.RED_INTEGER, gl.UNSIGNED_INT, ROW, rowsOf(setup.cut.leaf.length), cut);
-    this.pageShape = [ROW, rowsOf(this.pool.page.length)];
-    upload('page', gl.R32UI, gl.RED_INTEGER, gl.UNSIGNED_INT, ...this.pageShape, page);
     const v4 = (name, a, w) => gl.uniform4f(u[name], a[0], a[1], a[2], w);
     v4('uEye', f.eye, f.tan);
     v4('uForward', f.forward, f.aspect);
@@ -325,14 +324,14 @@ export class ClientRenderer {
   /// One pass over `tile` ([x0, y0, x1, y1) from the top left); the state moves on.
   pass(tile) {
     const gl = this.gl, { u } = this.trace;
-    const page = new Uint32Array(this.pageShape[0] * this.pageShape[1]);
-    page.set(this.pool.page);
+    // The page table as it stands after the last round of streaming.
+    this.pageRows.set(this.pool.page);
     gl.activeTexture(gl.TEXTURE0);
-    gl.bindTexture(gl.TEXTURE_2D, this.lookups.page);
-    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, ...this.pageShape, gl.RED_INTEGER, gl.UNSIGNED_INT, page);
+    gl.bindTexture(gl.TEXTURE_2D, this.pageTexture);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, ROW, this.pageRows.length / ROW, gl.RED_INTEGER, gl.UNSIGNED_INT, this.pageRows);
     gl.uniform4ui(u.uTile, ...tile);
     const from = this.sets[this.current], to = this.sets[1 - this.current];
-    const units = [['uAtlas', gl.TEXTURE_3D, this.atlas], ['uPage', gl.TEXTURE_2D, this.lookups.page],
+    const units = [['uAtlas', gl.TEXTURE_3D, this.atlas], ['uPage', gl.TEXTURE_2D, this.pageTexture],
       ['uInfo', gl.TEXTURE_2D, this.lookups.info], ['uCut', gl.TEXTURE_2D, this.lookups.cut],
       ['uTables', gl.TEXTURE_2D, this.lookups.tables], ['uState0', gl.TEXTURE_2D, from.tex[0]],
       ['uState1', gl.TEXTURE_2D, from.tex[1]], ['uState2', gl.TEXTURE_2D, from.tex[2]]];
@@ -449,17 +448,17 @@ export class ClientRenderer {
     return setup;
   }
 
-  /// The frame's setup for `view` (its cut as the footprint asks).
-  frameSetup(view, tables) {
-    return setupFrame(this.scene, view, tables, view.mode !== 'iso' && tables.rows > 1);
+  /// What `view` reads (`prepare`) and its frame's setup (its cut as the footprint asks).
+  frameSetup(view) {
+    const p = this.prepare(view);
+    return { ...p, setup: setupFrame(this.scene, view, p.tables, p.occlusion) };
   }
 
   /// The bricks `view` wants, as page entries — its cells and their ancestors (which stand in
   /// while finer bricks stream) that the TF shows and the frustum holds, coarse and near first,
   /// with the neighbours their trilinear samples reach.
   wanted(view) {
-    const { tables, occlusion, volumes } = this.prepare(view);
-    const setup = this.frameSetup(view, tables);
+    const { tables, occlusion, volumes, setup } = this.frameSetup(view);
     const eye = setup.frame.eye, sp = this.scene.spacing, b = this.scene.brick;
     const cells = setup.cut.visited
       .filter(([k, bi]) => {
@@ -527,8 +526,7 @@ export class ClientRenderer {
   /// The final frame of `view`, ray-guided until no ray waits; false if `stale()` said to stop
   /// (a newer view) before it completed.
   async final(view, stale = () => false) {
-    const { tables, occlusion, volumes } = this.prepare(view);
-    const setup = setupFrame(this.scene, view, tables, occlusion);
+    const { tables, volumes, setup } = this.frameSetup(view);
     this.targets(view.width, view.height);
     this.bind(setup, view, tables, volumes, false);
     this.resetRays();
