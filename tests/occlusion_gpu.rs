@@ -162,14 +162,28 @@ fn tiles_larger_than_the_vram_budget_give_the_same_bits() {
     let Some(g) = gpu(test, Some(24 << 10)) else {
         return;
     };
-    let v = random_volume([48, 20, 30], 65);
-    for alg in [Algorithm::Auto, Algorithm::Cached(Accumulator::Integer)] {
+    let mut v = random_volume([48, 20, 30], 65);
+    drop_traces(&mut v, &[(5, 5), (30, 12)]);
+    let exact = [
+        (boxm([2, 3, 1]), Algorithm::Auto),
+        (boxm([2, 3, 1]), Algorithm::Cached(Accumulator::Integer)),
+        (ellipsoid([3, 2, 3]), Algorithm::Auto),
+    ];
+    for (mask, alg) in exact {
         for b in BOUNDARIES {
-            let p = with(&params(boxm([2, 3, 1]), -1.0, 1.0), b, alg);
+            let p = with(&params(mask, -1.0, 1.0), b, alg);
             if let Some(d) = first_difference(&gpu_occ(&g, &v, &p), &occ(&v, &p)) {
-                panic!("{} {b:?}: {d}", alg.name());
+                panic!("{:?} {} {b:?}: {d}", mask.shape, alg.name());
             }
         }
+    }
+    for b in BOUNDARIES {
+        let p = with(
+            &params(gauss([3, 2, 3], 2.0), -1.0, 1.0),
+            b,
+            Algorithm::Auto,
+        );
+        assert_close(&gpu_occ(&g, &v, &p), &occ(&v, &p), CONV_TOLERANCE, "gauss");
     }
     let t = g.take_timings();
     assert!(t.dispatches > 8, "expected many dispatches, got {t:?}");
@@ -208,25 +222,140 @@ fn tiles_in_flight_from_many_threads_share_the_budget() {
     assert!(t.dispatches >= 16, "{t:?}");
 }
 
+/// The hard cases of the box test, for the other masks.
+fn hard_cases(seed: u64) -> Vec<(&'static str, Array3<f32>)> {
+    let mut holes = random_volume([30, 26, 40], seed);
+    drop_traces(&mut holes, &[(0, 0), (7, 9), (7, 10), (29, 25), (20, 15)]);
+    holes.slice_mut(s![10..14, 5..9, 20..30]).fill(f32::NAN);
+    holes[[3, 3, 3]] = f32::INFINITY;
+    vec![
+        ("random with holes", holes),
+        ("clean", random_volume([21, 17, 48], seed + 1)),
+        ("constant", Array3::from_elem([16, 16, 16], 0.25)),
+        ("1x1xN", random_volume([1, 1, 70], seed + 2)),
+        ("Nx1x1", random_volume([50, 1, 1], seed + 3)),
+    ]
+}
+
 #[test]
-fn non_box_masks_are_refused_clearly() {
-    let test = "non_box_masks_are_refused_clearly";
+fn gpu_spheres_and_ellipsoids_are_the_cpu_bit_for_bit() {
+    let test = "gpu_spheres_and_ellipsoids_are_the_cpu_bit_for_bit";
+    let Some(g) = gpu(test, None) else { return };
+    let mut failures = Vec::new();
+    for (name, v) in &hard_cases(71) {
+        for r in [[0, 0, 0], [1, 1, 1], [3, 2, 4], [5, 5, 5], [4, 4, 0]] {
+            for b in BOUNDARIES {
+                let p = with(&params(ellipsoid(r), -1.0, 1.0), b, Algorithm::Auto);
+                if let Some(d) = first_difference(&gpu_occ(&g, v, &p), &occ(v, &p)) {
+                    failures.push(format!("{name} r={r:?} {b:?}: {d}"));
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "GPU ellipsoids differ from the CPU on {} ({}):\n{}",
+        g.adapter.name,
+        g.adapter.backend,
+        failures.join("\n")
+    );
+}
+
+/// Gaussians and distance-weighted boxes sum in f32 on the GPU: within this of the CPU's f64.
+const CONV_TOLERANCE: f64 = 1e-5;
+
+#[test]
+fn gpu_gaussians_and_distance_weights_are_the_cpu_within_f32_rounding() {
+    let test = "gpu_gaussians_and_distance_weights_are_the_cpu_within_f32_rounding";
+    let Some(g) = gpu(test, None) else { return };
+    let mut worst = 0f64;
+    for (name, v) in &hard_cases(81) {
+        for r in [[0, 0, 0], [1, 1, 1], [3, 2, 4], [6, 6, 6]] {
+            let templates = [
+                ("gauss", params(gauss(r, 2.0), -1.0, 1.0)),
+                (
+                    "distance",
+                    with_distance(params(boxm(r), -1.0, 1.0), "distance:1.5"),
+                ),
+                (
+                    "gauss+distance",
+                    with_distance(params(gauss(r, 3.0), -1.0, 1.0), "distance:2"),
+                ),
+            ];
+            for (mask, template) in &templates {
+                for b in BOUNDARIES {
+                    let p = with(template, b, Algorithm::Auto);
+                    let what = format!("{name} {mask} r={r:?} {b:?}");
+                    let w = assert_close(&gpu_occ(&g, v, &p), &occ(v, &p), CONV_TOLERANCE, &what);
+                    worst = worst.max(w.diff);
+                }
+            }
+        }
+    }
+    eprintln!("{test}: max |GPU − CPU| = {worst:e} on {}", g.adapter.name);
+}
+
+#[test]
+fn gpu_mask_sums_are_their_cpu_twins() {
+    use seisocc::occlusion::occlusion_columns::{column_sums, Columns};
+    use seisocc::occlusion::occlusion_conv::conv_sums;
+    let test = "gpu_mask_sums_are_their_cpu_twins";
+    let Some(g) = gpu(test, None) else { return };
+    for (dims, r) in [
+        ([9, 7, 11], [1, 2, 3]),
+        ([1, 1, 40], [0, 0, 5]),
+        ([20, 3, 2], [4, 1, 0]),
+        ([30, 30, 16], [13, 13, 2]),
+    ] {
+        let n = dims.iter().product::<usize>();
+        let values: Vec<u64> = (0..n)
+            .map(|i| (i as u64).wrapping_mul(2_654_435_761) % (1 << 40))
+            .collect();
+        let c = Columns::new(dims, &ellipsoid(r));
+        assert!(
+            g.column_sums(&values, &c).unwrap() == column_sums(&values, &c),
+            "columns {dims:?} r {r:?}: the GPU's sums differ from the twin's"
+        );
+        let f: Vec<f32> = values.iter().map(|&v| (v % 1000) as f32 / 999.0).collect();
+        let w: [Vec<f32>; 3] = r.map(|r| {
+            (-(r as i32)..=r as i32)
+                .map(|d| (-(d * d) as f32 / 8.0).exp())
+                .collect()
+        });
+        let ws = [&w[0][..], &w[1][..], &w[2][..]];
+        let (on_gpu, twin) = (g.conv_sums(&f, dims, ws).unwrap(), conv_sums(&f, dims, ws));
+        assert_eq!(on_gpu.len(), twin.len());
+        for (a, b) in on_gpu.iter().zip(&twin) {
+            // The same sums in the same order; a device may fuse a multiply and an add.
+            assert!(
+                (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+                "conv {dims:?} r {r:?}: {a} vs {b}"
+            );
+        }
+    }
+}
+
+#[test]
+fn brute_and_float_kernels_are_refused_clearly() {
+    let test = "brute_and_float_kernels_are_refused_clearly";
     let Some(g) = gpu(test, None) else { return };
     let v = random_volume([8, 8, 8], 66);
-    let p = params(ellipsoid([2, 2, 2]), -1.0, 1.0);
     let mut out = Array3::zeros([8, 8, 8]);
     let tile = Tile {
         data: v.view(),
         origin: [0; 3],
         volume: [8, 8, 8],
     };
-    // The cached sweep's inexact accumulators are for the accuracy bench, on the CPU.
+    // An ellipsoid with a distance weight has only the brute force; the cached sweep's
+    // inexact accumulators are for the accuracy bench, on the CPU.
+    let weighted = with_distance(params(ellipsoid([2, 2, 2]), -1.0, 1.0), "distance:2");
+    let weighted = with(&weighted, BOUNDARIES[0], Algorithm::Auto);
     let f32_cached = with(
         &params(boxm([2, 2, 2]), -1.0, 1.0),
         BOUNDARIES[0],
         Algorithm::Cached(Accumulator::F32),
     );
-    for (p, named) in [(p, "Ellipsoid"), (f32_cached, "F32")] {
+    for (p, named) in [(weighted, "brute"), (f32_cached, "F32")] {
         match occlusion_into_gpu(&g, &tile, &p, [0; 3], out.view_mut()) {
             Err(GpuError::Unsupported(why)) => assert!(why.contains(named), "{why}"),
             other => panic!("expected a refusal naming {named}, got {other:?}"),
@@ -306,7 +435,8 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
             "{name}: the GPU's store differs from the CPU's"
         );
     }
-    // Masks the GPU does not compute are refused (exit code 2), not silently moved to the CPU.
+    // A mask the GPU does not compute (an ellipsoid with a distance weight: the brute force) is
+    // refused (exit code 2), not silently moved to the CPU.
     let o = run(&[
         "occlusion",
         &path(&zarr),
@@ -314,6 +444,8 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
         "sphere",
         "--radius",
         "2",
+        "--mapping",
+        "distance:2",
         "--name",
         "s",
         "--device",
@@ -325,7 +457,79 @@ fn seisocc_occlusion_on_the_gpu_stores_the_cpu_bits() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(String::from_utf8_lossy(&o.stderr).contains("box masks only"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("use --device cpu"));
+}
+
+#[test]
+fn every_mask_on_the_gpu_stores_the_cpu_volume_at_every_brick_size() {
+    let test = "every_mask_on_the_gpu_stores_the_cpu_volume_at_every_brick_size";
+    if gpu(test, None).is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("s.sgy");
+    let run = |args: &[&str]| common::seisocc().args(args).output().unwrap();
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let dims = [40, 36, 150];
+    assert!(
+        run(&["synth", "spheres", "--dims", "40,36,150", "-o", &path(&sgy)])
+            .status
+            .success()
+    );
+    for brick in ["16", "64", "128"] {
+        let zarr = dir.path().join(format!("b{brick}.zarr"));
+        assert!(
+            run(&["ingest", &path(&sgy), "-o", &path(&zarr), "--brick", brick])
+                .status
+                .success()
+        );
+        let masks: [(&str, &[&str]); 3] = [
+            ("sphere", &["--mask", "sphere", "--radius", "3"]),
+            ("ellipsoid", &["--mask", "ellipsoid", "--radii", "4,2,5"]),
+            (
+                "gauss",
+                &["--mask", "gauss", "--sigma", "1.5", "--radius", "4"],
+            ),
+        ];
+        for (mask, spec) in masks {
+            for device in ["cpu", "gpu"] {
+                let (name, store) = (format!("{mask}_{device}"), path(&zarr));
+                let mut args = vec!["occlusion", &store, "--name", &name];
+                args.extend_from_slice(spec);
+                // A tight --vram: every tile is split into several dispatches.
+                args.extend_from_slice(&["--device", device, "--vram", "1MiB"]);
+                args.extend_from_slice(&["--boundary", "normalized", "--json"]);
+                let o = run(&args);
+                assert!(
+                    o.status.success(),
+                    "{brick} {mask} {device}: {}",
+                    String::from_utf8_lossy(&o.stderr)
+                );
+                let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+                let on = summary["device"].as_str().unwrap_or_default();
+                assert_eq!(on.starts_with("GPU"), device == "gpu", "{summary}");
+            }
+            let store = bricks::Store::open_any(&zarr).unwrap();
+            let read = |name: String| {
+                store
+                    .volume(&name)
+                    .unwrap()
+                    .read_region(0, [0; 3], dims)
+                    .unwrap()
+            };
+            let (c, g) = (read(format!("{mask}_cpu")), read(format!("{mask}_gpu")));
+            if mask == "gauss" {
+                assert_close(&g, &c, CONV_TOLERANCE, &format!("brick {brick} gauss"));
+            } else {
+                assert!(
+                    c.iter()
+                        .zip(g.iter())
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "brick {brick} {mask}: the GPU's store differs from the CPU's"
+                );
+            }
+        }
+    }
 }
 
 #[test]

@@ -8,7 +8,9 @@
 //! Rows: the thesis grid (constant cubes 50³…250³, r = 2…10, box mask, zero boundary), by the
 //! box kernel and by the thesis's cached kernel (on a software adapter only up to 100³: it is
 //! O(r²) per voxel), and seeded random 256³ and 512³ volumes (1024³ on a GPU with the memory)
-//! at r = 2, 8, 16, 32. Per row: the CPU fast path on every thread (`occlusion_of`), the GPU
+//! at r = 2, 8, 16, 32; then the other masks on the 256³ volume at r = 2, 4, 8 (16 on a GPU):
+//! the sphere by the column kernel (exact) and the Gaussian (σ = r/3) by the convolutions
+//! (f32: `identical` is false and `max_abs_diff` its error). Per row: the CPU fast path on every thread (`occlusion_of`), the GPU
 //! path (`occlusion_into_gpu`: quantise on the CPU, upload, dispatches, download, divide on the
 //! CPU) with its stage times, and whether the results are bit-identical. On a software adapter
 //! (lavapipe) only the correctness means anything; the report says so. Nothing here asserts on
@@ -26,15 +28,23 @@ use seisocc::occlusion::{
     Params, Tile,
 };
 
+/// The mask each kernel computes (box, sphere, Gaussian of σ = r/3), by `kernel` on the GPU.
 fn params(r: usize, kernel: Kernel) -> Params {
+    let shape = match kernel {
+        Kernel::Box | Kernel::Cached => MaskShape::Box,
+        Kernel::Columns => MaskShape::Ellipsoid,
+        Kernel::Conv => MaskShape::Gauss {
+            sigma: (r as f64 / 3.0).max(0.5),
+        },
+    };
     Params {
         norm: Normalisation { lo: 0.0, hi: 1.0 },
         mapping: Mapping::Linear,
-        mask: Mask::new(MaskShape::Box, [r; 3]),
+        mask: Mask::new(shape, [r; 3]),
         boundary: BoundaryMode::Zero,
         algorithm: match kernel {
-            Kernel::Box => Algorithm::Auto,
             Kernel::Cached => Algorithm::Cached(Accumulator::Integer),
+            _ => Algorithm::Auto,
         },
     }
 }
@@ -73,8 +83,15 @@ fn row(
 ) -> Value {
     let p = params(r, kernel);
     let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
-    // The CPU side is always the CPU's fast path (the same bits whatever the kernel).
-    let fast = params(r, Kernel::Box);
+    // The CPU side is always the CPU's fast path for the mask (the same bits for boxes
+    // whatever the kernel).
+    let fast = params(
+        r,
+        match kernel {
+            Kernel::Cached => Kernel::Box,
+            k => k,
+        },
+    );
     let (cpu_s, (cpu, _)) = best(reps, || occlusion_of(v.view(), &fast).expect("parameters"));
     gpu.take_timings();
     let (gpu_s, out) = best(reps, || {
@@ -103,10 +120,15 @@ fn row(
     );
     let voxels: usize = n.iter().map(|&d| d + 2 * r).product();
     // Bytes the device's passes read and write: box, three running sums (8 B in, 8 B out per
-    // voxel); cached, the faces from workgroup memory, so 8 B in and 8 B out once per voxel.
+    // voxel); cached, the faces from workgroup memory, so 8 B in and 8 B out once per voxel;
+    // columns, the prefix sums (16 B) and two 8 B reads per column per output voxel;
+    // convolutions, three passes of 2r + 1 reads and one write of 4 B.
+    let columns = p.mask.columns().len();
     let device_bytes = match kernel {
         Kernel::Box => 3 * 16 * voxels,
         Kernel::Cached => 16 * voxels,
+        Kernel::Columns => 16 * voxels + 16 * columns * n.iter().product::<usize>(),
+        Kernel::Conv => 3 * 4 * (2 * r + 2) * voxels,
     };
     json!({
         "case": name, "kernel": format!("{kernel:?}").to_lowercase(), "n": n, "r": r,
@@ -176,6 +198,18 @@ fn main() {
                     }
                     let name = format!("random {n}^3");
                     rows.push(row(&gpu, &name, &v, r, Kernel::Box, reps.min(2)));
+                }
+                if n == 256 {
+                    for kernel in [Kernel::Columns, Kernel::Conv] {
+                        for r in [2, 4, 8, 16] {
+                            // The sphere at r = 16 sums 800 columns a voxel: minutes on lavapipe.
+                            if software && r > 8 {
+                                continue;
+                            }
+                            let name = format!("random {n}^3");
+                            rows.push(row(&gpu, &name, &v, r, kernel, reps.min(2)));
+                        }
+                    }
                 }
             }
             json!({ "adapter": gpu.adapter, "threads": rayon::current_num_threads(), "rows": rows })

@@ -43,10 +43,10 @@ pub enum AlgorithmArg {
 pub enum DeviceArg {
     /// The CPU, every thread.
     Cpu,
-    /// A GPU (box masks: --algorithm auto, fast or cached), a software adapter such as
-    /// lavapipe included.
+    /// A GPU (every mask by its fast kernel; boxes also by --algorithm cached), a software
+    /// adapter such as lavapipe included.
     Gpu,
-    /// A hardware GPU for box masks when there is one, else the CPU.
+    /// A hardware GPU when there is one and it computes the request, else the CPU.
     Auto,
 }
 
@@ -59,6 +59,7 @@ pub enum DeviceArg {
   seisocc occlusion survey.zarr --mask gauss --sigma 3 --radius 9 --boundary normalized
   seisocc occlusion survey.zarr --radius 10 --device gpu --vram 512MiB
   seisocc occlusion survey.zarr --radius 10 --device gpu --algorithm cached   # the thesis's kernel
+  seisocc occlusion survey.zarr --mask sphere --radius 8 --device gpu
 
 Mappings: linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M],
 lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles), and

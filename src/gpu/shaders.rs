@@ -23,6 +23,18 @@ pub const OCCLUSION_CACHED: Shader = Shader {
     text: include_str!("../../shaders/occlusion_cached.wgsl"),
 };
 
+/// Ellipsoid and sphere sums: prefix sums per trace, then the mask's columns.
+pub const OCCLUSION_COLUMNS: Shader = Shader {
+    name: "occlusion_columns",
+    text: include_str!("../../shaders/occlusion_columns.wgsl"),
+};
+
+/// Gaussian and distance-weighted sums: a 1D convolution along one axis.
+pub const OCCLUSION_CONV: Shader = Shader {
+    name: "occlusion_conv",
+    text: include_str!("../../shaders/occlusion_conv.wgsl"),
+};
+
 /// The raycaster over the brick pool.
 pub const RAYCAST: Shader = Shader {
     name: "raycast",
@@ -30,7 +42,13 @@ pub const RAYCAST: Shader = Shader {
 };
 
 /// Every kernel in `shaders/`.
-pub const KERNELS: [Shader; 3] = [OCCLUSION_BOX, OCCLUSION_CACHED, RAYCAST];
+pub const KERNELS: [Shader; 5] = [
+    OCCLUSION_BOX,
+    OCCLUSION_CACHED,
+    OCCLUSION_COLUMNS,
+    OCCLUSION_CONV,
+    RAYCAST,
+];
 
 /// The shared files kernels include, by their path below `shaders/`.
 pub const SHARED: [(&str, &str); 1] = [(

@@ -93,13 +93,13 @@ pub fn divided(sum: f64, inv: f64, a: f32, d: f64) -> f32 {
 
 /// Valid-voxel counts of a box: the product of per-axis in-volume counts when the tile holds
 /// no invalid voxel inside the volume (exact integers either way), else `count`.
-pub fn box_counts(
+pub fn box_counts<E>(
     p: &Fields,
     tile: &Tile,
     window: Window,
     radii: [usize; 3],
-    count: impl FnOnce() -> Vec<f64>,
-) -> Vec<f64> {
+    count: impl FnOnce() -> Result<Vec<f64>, E>,
+) -> Result<Vec<f64>, E> {
     if p.invalid_inside > 0 {
         return count();
     }
@@ -121,5 +121,5 @@ pub fn box_counts(
             }
         }
     }
-    out
+    Ok(out)
 }

@@ -14,26 +14,28 @@
 //! room in the budget ([`Ledger`]), uploads, submits and waits for its own submission only, so
 //! one tile's upload, quantisation or division overlaps another's compute.
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use ndarray::ArrayViewMut3;
 use rayon::prelude::*;
 
 use super::divide::{divided, scaled};
+pub use super::gpu_dispatch::GpuTimings;
+use super::gpu_dispatch::{groups, Dispatcher};
+use super::gpu_masks::{MaskPipelines, MaskSums};
 use super::occlusion_box::passes;
 use super::occlusion_cached::Accumulator;
+use super::occlusion_columns::Columns;
 use super::params::{Algorithm, BoundaryMode, Params};
 use super::pipeline::TileReport;
 use super::prepare::{
     axis_counts, fixed_point_scale, is_linear, is_valid, round_fixed, visibility_of, Tile,
 };
 use crate::gpu::bind::{self, Binding};
-use crate::gpu::readback::read_back;
 use crate::gpu::shaders::{OCCLUSION_BOX, OCCLUSION_CACHED};
 use crate::gpu::{AdapterReport, GpuContext, GpuError, Ledger, VramBudget};
 
-const WORKGROUP: u32 = 64;
 /// The cached sweep's tile of output columns per workgroup (8×8), and the largest face that
 /// fits its workgroup memory (as in the shader).
 const CACHED_TILE: usize = 8;
@@ -46,63 +48,65 @@ pub enum Kernel {
     Box,
     /// The thesis's cached sweep: O(r²) per voxel (the baseline).
     Cached,
+    /// Ellipsoids and spheres by column prefix sums (`occlusion_columns.wgsl`): exact.
+    Columns,
+    /// Gaussians and distance weights by three 1D convolutions (`occlusion_conv.wgsl`): f32.
+    Conv,
 }
 
 impl Kernel {
     /// The kernel for these parameters: box masks by the separable sweep (`auto`,
-    /// `separable`) or the Integer cached sweep (`cached`); anything else is refused.
+    /// `separable`) or the Integer cached sweep (`cached`), ellipsoids and spheres by columns,
+    /// Gaussians and distance-weighted boxes by convolutions; the brute force and the thesis's
+    /// float accumulators (and so an ellipsoid with a distance weight) are refused.
     pub fn of(params: &Params) -> Result<Kernel, GpuError> {
         let unsupported = |what: String| {
-            GpuError::Unsupported(format!("--device gpu computes box masks only, by the separable or the Integer cached kernel (this is {what}): use --device cpu"))
+            GpuError::Unsupported(format!("--device gpu computes every mask by its fast kernel (separable, columns, or the Integer cached sweep), not {what}: use --device cpu"))
         };
         let algorithm = params
             .resolved_algorithm()
             .map_err(|e| unsupported(e.to_string()))?;
-        if params.is_box_sweep(algorithm) {
-            Ok(Kernel::Box)
-        } else if algorithm == Algorithm::Cached(Accumulator::Integer) {
-            Ok(Kernel::Cached)
-        } else {
-            Err(unsupported(format!(
-                "{:?} mask, {} kernel",
-                params.mask.shape,
-                match algorithm {
+        match algorithm {
+            a if params.is_box_sweep(a) => Ok(Kernel::Box),
+            Algorithm::Cached(Accumulator::Integer) => Ok(Kernel::Cached),
+            Algorithm::Columns => Ok(Kernel::Columns),
+            Algorithm::Separable => Ok(Kernel::Conv),
+            a => Err(unsupported(format!(
+                "a {} mask by the {} kernel",
+                params.mask.shape.name(),
+                match a {
                     Algorithm::Cached(a) => format!("cached {a:?} accumulator"),
                     a => a.name().to_string(),
                 }
-            )))
+            ))),
+        }
+    }
+
+    /// Bytes on the device per voxel of a dispatch's haloed input (buffers and readback).
+    fn bytes_per_voxel(self) -> u64 {
+        match self {
+            Kernel::Box | Kernel::Cached => 24,
+            // Values, prefix sums, sums and their readback.
+            Kernel::Columns => 32,
+            // f32 values, a scratch buffer and the readback.
+            Kernel::Conv => 12,
         }
     }
 }
 
-/// Seconds spent in the GPU stages (wall clock on the host, summed over dispatches).
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
-pub struct GpuTimings {
-    /// Waiting for room in the `--vram` budget (other tiles in flight).
-    pub wait: f64,
-    /// Creating and filling the input buffer.
-    pub upload: f64,
-    /// Submitting the passes and the copy, until the device is done and the readback is
-    /// mapped.
-    pub compute: f64,
-    /// Copying the sums out of the mapped readback.
-    pub download: f64,
-    pub dispatches: u64,
-}
-
 /// The occlusion pipelines on a device.
 pub struct GpuOcclusion {
-    ctx: Arc<GpuContext>,
+    /// The device, the `--vram` ledger and the stage times.
+    dev: Dispatcher,
     box_sum: wgpu::ComputePipeline,
     cached: wgpu::ComputePipeline,
     cached_global: wgpu::ComputePipeline,
+    /// The column and convolution kernels.
+    masks: MaskPipelines,
     layout: wgpu::BindGroupLayout,
     pub adapter: AdapterReport,
     /// Workgroups a dispatch may have along one dimension.
     max_groups: usize,
-    /// The bytes of every dispatch in flight, under `--vram`.
-    ledger: Ledger,
-    timings: Mutex<GpuTimings>,
 }
 
 impl GpuOcclusion {
@@ -126,36 +130,41 @@ impl GpuOcclusion {
             box_sum: ctx.compute_pipeline(&OCCLUSION_BOX, "running_sum", &layout),
             cached: ctx.compute_pipeline(&OCCLUSION_CACHED, "cached_sweep", &layout),
             cached_global: ctx.compute_pipeline(&OCCLUSION_CACHED, "cached_sweep_global", &layout),
+            masks: MaskPipelines::new(&ctx),
             layout,
             adapter: ctx.adapter.clone(),
             max_groups: ctx.limits.max_compute_workgroups_per_dimension as usize,
-            ledger: Ledger::new(budget),
-            timings: Mutex::new(GpuTimings::default()),
-            ctx,
+            dev: Dispatcher::new(ctx, Ledger::new(budget)),
         }
     }
 
     /// The `--vram` budget in bytes.
     pub fn vram(&self) -> u64 {
-        self.ledger.budget()
+        self.dev.ledger.budget()
     }
 
     /// The stage times since the last call, reset.
     pub fn take_timings(&self) -> GpuTimings {
-        std::mem::take(&mut *self.timings.lock().unwrap_or_else(|e| e.into_inner()))
+        self.dev.take_timings()
     }
 
-    /// Voxels of the largest haloed input one dispatch takes (two buffers of 8 bytes per voxel
-    /// and the readback).
-    pub fn max_voxels(&self) -> usize {
-        ((self.ctx.max_binding() / 8).min(self.vram() / 24)) as usize
+    /// Voxels of the largest haloed input one dispatch of `kernel` takes (its buffers and the
+    /// readback under the budget, each buffer within a binding; a trace's prefix sums hold
+    /// one value more than its samples, so the column kernel leaves a margin).
+    pub fn max_voxels(&self, kernel: Kernel) -> usize {
+        let binding = self.dev.ctx.max_binding() / 8;
+        let binding = match kernel {
+            Kernel::Columns => binding / 2,
+            _ => binding,
+        };
+        binding.min(self.vram() / kernel.bytes_per_voxel()) as usize
     }
 
     /// Whether one dispatch of `kernel` takes an output of shape `n` (workgroups per dimension).
     fn dispatchable(&self, kernel: Kernel, n: [usize; 3]) -> bool {
         match kernel {
-            // Lines run in up to 65535 × 65535 groups of 64: never the limit here.
-            Kernel::Box => true,
+            // Lines and voxels run in up to 65535 × 65535 groups of 64: never the limit here.
+            Kernel::Box | Kernel::Columns | Kernel::Conv => true,
             Kernel::Cached => {
                 n[1].div_ceil(CACHED_TILE) <= self.max_groups
                     && n[2].div_ceil(CACHED_TILE) <= self.max_groups
@@ -169,16 +178,24 @@ impl GpuOcclusion {
         src: &wgpu::Buffer,
         dst: &wgpu::Buffer,
     ) -> wgpu::BindGroup {
-        bind::group(
-            &self.ctx.device,
-            "occlusion",
-            &self.layout,
-            &[
-                uniform.as_entire_binding(),
-                src.as_entire_binding(),
-                dst.as_entire_binding(),
-            ],
-        )
+        self.dev.group(&self.layout, &[uniform, src, dst])
+    }
+
+    /// The column sums of `values` (fixed-point integers, C order, `c.dims`): `c.out()` of
+    /// them, exact (`occlusion_columns.wgsl`).
+    pub fn column_sums(&self, values: &[u64], c: &Columns) -> Result<Vec<u64>, GpuError> {
+        self.masks.column_sums(&self.dev, values, c)
+    }
+
+    /// The separable sums of `values` (C order, `dims`) with these 1D weights (x, y, z; 2r + 1
+    /// each): dims − 2r of them, in f32 (`occlusion_conv.wgsl`).
+    pub fn conv_sums(
+        &self,
+        values: &[f32],
+        dims: [usize; 3],
+        weights: [&[f32]; 3],
+    ) -> Result<Vec<f32>, GpuError> {
+        self.masks.conv_sums(&self.dev, values, dims, weights)
     }
 
     /// The box sums (radii `r`) of `values` (C order, `dims`) by `kernel`: dims − 2r of them,
@@ -191,6 +208,11 @@ impl GpuOcclusion {
         dims: [usize; 3],
         r: [usize; 3],
     ) -> Result<Vec<u64>, GpuError> {
+        if matches!(kernel, Kernel::Columns | Kernel::Conv) {
+            return Err(GpuError::Unsupported(format!(
+                "{kernel:?} sums are not box sums"
+            )));
+        }
         let out = [0, 1, 2].map(|a| dims[a] - 2 * r[a]);
         let n_out: usize = out.iter().product();
         if n_out == 0 {
@@ -200,36 +222,26 @@ impl GpuOcclusion {
         let bytes = (values.len() * 8) as u64;
         let out_bytes = (n_out * 8) as u64;
         let scratch = match kernel {
-            Kernel::Box => bytes,
             Kernel::Cached => out_bytes,
+            _ => bytes,
         };
-        let _held = self.ledger.hold(bytes + scratch + out_bytes);
+        let _held = self.dev.ledger.hold(bytes + scratch + out_bytes);
         let t1 = Instant::now();
-        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
-        let a = self
-            .ctx
-            .buffer_with("values", bytemuck::cast_slice(values), storage);
-        let b = self.ctx.buffer("sums", scratch, storage);
-        let readback = self.ctx.readback_buffer(out_bytes);
-        let uniform = |words: &[u32]| {
-            self.ctx.buffer_with(
-                "parameters",
-                bytemuck::cast_slice(words),
-                wgpu::BufferUsages::UNIFORM,
-            )
-        };
+        let a = self.dev.storage("values", bytemuck::cast_slice(values));
+        let b = self.dev.scratch("sums", scratch);
+        let readback = self.dev.ctx.readback_buffer(out_bytes);
+        let uniform = |words: &[u32]| self.dev.uniform(words);
         // (pipeline, bind group, workgroups in x and y) of each pass; the result ends in `b`.
         let mut dispatches = Vec::new();
         match kernel {
-            Kernel::Box => {
+            Kernel::Box | Kernel::Columns | Kernel::Conv => {
                 // The twin's passes, ping-ponging a → b → a → b.
                 for (n, (pass, _)) in passes(dims, r).into_iter().enumerate() {
                     let (src, dst) = if n % 2 == 0 { (&a, &b) } else { (&b, &a) };
-                    let groups = (pass.lines() as u32).div_ceil(WORKGROUP);
                     dispatches.push((
                         &self.box_sum,
                         self.bind(&uniform(&pass.words()), src, dst),
-                        [groups.min(65535), groups.div_ceil(65535)],
+                        groups(pass.lines()),
                     ));
                 }
             }
@@ -248,31 +260,15 @@ impl GpuOcclusion {
                 dispatches.push((pipeline, self.bind(&uniform(&words), &a, &b), groups));
             }
         }
-        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        for (pipeline, group, [gx, gy]) in &dispatches {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, group, &[]);
-            pass.dispatch_workgroups(*gx, *gy, 1);
-        }
-        encoder.copy_buffer_to_buffer(&b, 0, &readback, 0, out_bytes);
-        let t2 = Instant::now();
-        let index = self.ctx.queue.submit([encoder.finish()]);
-        let bytes = read_back(&self.ctx.device, &readback, index)?;
-        let t3 = Instant::now();
-        let sums: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
-        let mut timings = self.timings.lock().unwrap_or_else(|e| e.into_inner());
-        timings.wait += (t1 - t0).as_secs_f64();
-        timings.upload += (t2 - t1).as_secs_f64();
-        timings.compute += (t3 - t2).as_secs_f64();
-        timings.download += t3.elapsed().as_secs_f64();
-        timings.dispatches += 1;
-        Ok(sums)
+        let bytes = self
+            .dev
+            .submit(&dispatches, (&b, &readback, out_bytes), t0, t1)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 }
 
-/// [`super::pipeline::occlusion_into`] for box masks on the GPU (the kernel [`Kernel::of`]
-/// picks): the same contract and the same bits.
+/// [`super::pipeline::occlusion_into`] on the GPU, by the kernel [`Kernel::of`] picks: the same
+/// contract, and the same bits for the exact kernels (boxes, the cached sweep, ellipsoids).
 pub fn occlusion_into_gpu(
     gpu: &GpuOcclusion,
     tile: &Tile,
@@ -284,15 +280,20 @@ pub fn occlusion_into_gpu(
     let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
     let r = params.mask.radii;
     let volume = tile.volume;
-    let r_sum = [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1)));
+    // The box kernels sum no more of an axis than the volume holds; the others take the full
+    // halo (their weights are not a window's).
+    let r_sum = match kernel {
+        Kernel::Box | Kernel::Cached => [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1))),
+        Kernel::Columns | Kernel::Conv => r,
+    };
     let dims = [0, 1, 2].map(|a| n[a] + 2 * r_sum[a]);
     // Too large for one dispatch: halves along the longest axis, each with its own halo.
-    if dims.iter().product::<usize>() > gpu.max_voxels() || !gpu.dispatchable(kernel, n) {
+    if dims.iter().product::<usize>() > gpu.max_voxels(kernel) || !gpu.dispatchable(kernel, n) {
         let a = (0..3).max_by_key(|&a| n[a]).expect("three axes");
         if n[a] < 2 {
             return Err(GpuError::Device(format!(
                 "a haloed voxel box of {dims:?} exceeds the GPU budget of {} voxels: raise --vram or use --device cpu",
-                gpu.max_voxels()
+                gpu.max_voxels(kernel)
             )));
         }
         let h = n[a] / 2;
@@ -306,6 +307,14 @@ pub fn occlusion_into_gpu(
             invalid: x.invalid + y.invalid,
             ..TileReport::default()
         });
+    }
+    if matches!(kernel, Kernel::Columns | Kernel::Conv) {
+        let sums = MaskSums {
+            dev: &gpu.dev,
+            masks: &gpu.masks,
+            boxes: &|values: &[u64], dims, r| gpu.box_sums(Kernel::Box, values, dims, r),
+        };
+        return sums.occlusion_into(tile, params, out_start, out);
     }
     let origin = [0, 1, 2].map(|a| out_start[a] as isize - r_sum[a] as isize);
     let scale = fixed_point_scale(params.mask.box_voxels());

@@ -52,7 +52,7 @@ pub enum Device {
     Cpu,
     /// A GPU, a software adapter (lavapipe) included: asked for by name.
     Gpu,
-    /// A hardware GPU for box masks when there is one, else the CPU.
+    /// A hardware GPU when there is one and it computes the request, else the CPU.
     Auto,
 }
 

@@ -17,6 +17,17 @@ pub enum MaskShape {
     Gauss { sigma: f64 },
 }
 
+impl MaskShape {
+    /// The shape's name, as `--mask` spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            MaskShape::Box => "box",
+            MaskShape::Ellipsoid => "ellipsoid",
+            MaskShape::Gauss { .. } => "gauss",
+        }
+    }
+}
+
 /// A mask: a shape, its radii along (inline, crossline, sample), and an optional distance
 /// weight on the numerator.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]

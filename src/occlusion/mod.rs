@@ -13,7 +13,10 @@
 //!   `shaders/occlusion_box.wgsl`), [`brute`] (f64, any mask: the reference);
 //! - [`divide`]: the divisor and the final division;
 //! - [`pipeline`]: the one place that calls them in that order, per unit of work;
-//! - [`gpu`]: the box kernels on the GPU, the same integers as their twins;
+//! - [`gpu`]: the box kernels on the GPU, the same integers as their twins, over
+//!   [`gpu_dispatch`] (device, budget, submissions); [`gpu_masks`]:
+//!   the other masks on the GPU ([`occlusion_columns`], twin of `occlusion_columns.wgsl`, the
+//!   ellipsoid's integers; [`occlusion_conv`], twin of `occlusion_conv.wgsl`, Gaussians in f32);
 //! - [`job`]: a job on a store, its errors, report and recorded parameters; [`volume`]: the
 //!   store driver (`seisocc occlusion STORE.zarr`), tile by tile with halos; [`scratch`]:
 //!   reused buffers.
@@ -28,11 +31,15 @@ pub mod brute;
 pub mod divide;
 pub mod ellipsoid;
 pub mod gpu;
+pub mod gpu_dispatch;
+pub mod gpu_masks;
 pub mod job;
 pub mod mapping;
 pub mod mask;
 pub mod occlusion_box;
 pub mod occlusion_cached;
+pub mod occlusion_columns;
+pub mod occlusion_conv;
 pub mod params;
 pub mod pipeline;
 pub mod prepare;

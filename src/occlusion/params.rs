@@ -75,11 +75,7 @@ impl Params {
             return Err(ParamsError::Radius(r));
         }
         let weighted = self.mapping.distance_sigma().is_some();
-        let mask_name = match self.mask.shape {
-            MaskShape::Box => "box",
-            MaskShape::Ellipsoid => "ellipsoid",
-            MaskShape::Gauss { .. } => "gauss",
-        };
+        let mask_name = self.mask.shape.name();
         let exact_box = self.mask.shape == MaskShape::Box && !weighted;
         match self.algorithm {
             Algorithm::Auto => Ok(match self.mask.shape {

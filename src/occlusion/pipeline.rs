@@ -14,7 +14,7 @@ use super::box_sweep::{box_sweep_into, Divisor, SweepSpec};
 use super::brute::brute_sums;
 use super::divide::{box_counts, finish_into, Denominator};
 use super::ellipsoid::ellipsoid_sums;
-use super::mask::MaskShape;
+use super::mask::{Mask, MaskShape};
 use super::occlusion_cached::{cached_sums, Accumulator};
 use super::params::{Algorithm, BoundaryMode, Params, ParamsError};
 use super::prepare::{
@@ -90,8 +90,27 @@ pub fn occlusion_into(
             out,
         ));
     }
-    let r = params.mask.radii;
     let n = [out.shape()[0], out.shape()[1], out.shape()[2]];
+    let (haloed, origin) = haloed(tile, out_start, n, params.mask.radii);
+    let t = Tile {
+        data: haloed.view(),
+        origin,
+        volume: tile.volume,
+    };
+    let (o, report) = occlusion_tile_in(&t, params, strips)?;
+    out.assign(&o);
+    Ok(report)
+}
+
+/// The box `out_start .. out_start + n` of a volume grown by `r` on every side, copied from
+/// `tile` (NaN where the tile or the volume has nothing), and the global index of its first
+/// voxel: a tile for [`occlusion_tile_in`] from what [`occlusion_into`] is given.
+pub fn haloed(
+    tile: &Tile,
+    out_start: [usize; 3],
+    n: [usize; 3],
+    r: [usize; 3],
+) -> (Array3<f32>, [isize; 3]) {
     let origin = [0, 1, 2].map(|a| out_start[a] as isize - r[a] as isize);
     let mut haloed = Array3::from_elem([0, 1, 2].map(|a| n[a] + 2 * r[a]), f32::NAN);
     let span = |a: usize| {
@@ -115,14 +134,7 @@ pub fn occlusion_into(
             at(y, tile.origin[1]),
             at(z, tile.origin[2])
         ]));
-    let t = Tile {
-        data: haloed.view(),
-        origin,
-        volume: tile.volume,
-    };
-    let (o, report) = occlusion_tile_in(&t, params, strips)?;
-    out.assign(&o);
-    Ok(report)
+    (haloed, origin)
 }
 
 /// Occlusion of a whole in-memory volume (tests, benches, small surveys). The brute force and
@@ -191,12 +203,84 @@ pub fn occlusion_of(
     }
 }
 
+/// Where the sums of the column and convolution kernels run: [`CpuSums`] (the CPU kernels), or
+/// the GPU (`super::gpu_masks`), which gives the same integers for the columns and f32 sums for
+/// the convolutions. The rest of the pipeline (quantisation, divisors, division) is the same
+/// code for both, so an exact kernel gives the same bits on either.
+pub trait Sums {
+    type Error: From<ParamsError>;
+    /// The ellipsoid's sums of `field` (fixed-point integers, `shape` with the mask's halo).
+    fn columns(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        mask: &Mask,
+    ) -> Result<Vec<f64>, Self::Error>;
+    /// Three 1D convolutions (x, y, z) with these weights (2r + 1 each).
+    fn convolve(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        weights: [&[f64]; 3],
+    ) -> Result<Vec<f64>, Self::Error>;
+    /// Box sums of radii `r` (valid counts, exact integers).
+    fn running(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        r: [usize; 3],
+    ) -> Result<Vec<f64>, Self::Error>;
+}
+
+/// The CPU kernels' sums.
+pub struct CpuSums;
+
+impl Sums for CpuSums {
+    type Error = ParamsError;
+    fn columns(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        mask: &Mask,
+    ) -> Result<Vec<f64>, ParamsError> {
+        Ok(ellipsoid_sums(field, shape, mask).0)
+    }
+    fn convolve(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        w: [&[f64]; 3],
+    ) -> Result<Vec<f64>, ParamsError> {
+        Ok(separable(field, shape, w.map(Pass::Conv)).0)
+    }
+    fn running(
+        &self,
+        field: &[f64],
+        shape: [usize; 3],
+        r: [usize; 3],
+    ) -> Result<Vec<f64>, ParamsError> {
+        Ok(separable(field, shape, r.map(Pass::Running)).0)
+    }
+}
+
 fn compute(
     tile: &Tile,
     params: &Params,
     window: Window,
     strips: usize,
 ) -> Result<(Array3<f32>, TileReport), ParamsError> {
+    compute_with(tile, params, window, strips, &CpuSums)
+}
+
+/// The pipeline over a tile with its halo ([`occlusion_tile_in`]'s contract), the column and
+/// convolution sums taken by `sums`.
+pub fn compute_with<S: Sums>(
+    tile: &Tile,
+    params: &Params,
+    window: Window,
+    strips: usize,
+    sums: &S,
+) -> Result<(Array3<f32>, TileReport), S::Error> {
     let algorithm = params.resolved_algorithm()?;
     let mask = &params.effective_mask();
     let normalized = params.boundary == BoundaryMode::Normalized;
@@ -281,25 +365,25 @@ fn compute(
                     den_field = Some(counts());
                 }
             } else if normalized {
-                den_field = Some(box_counts(&p, tile, window, mask.radii, counts));
+                den_field = Some(box_counts(&p, tile, window, mask.radii, || {
+                    Ok::<_, S::Error>(counts())
+                })?);
             }
             num
         }
         Algorithm::Separable => {
             // Unweighted boxes went to the sweep above: these are Gaussians or distance weights.
             let w = params.weights_1d().expect("weighted separable mask");
-            let passes = [Pass::Conv(&w[0]), Pass::Conv(&w[1]), Pass::Conv(&w[2])];
-            let (num, _) = separable(&p.v, p.shape, passes);
+            let num = sums.convolve(&p.v, p.shape, [&w[0][..], &w[1][..], &w[2][..]])?;
             if normalized {
                 den_field = Some(match mask.shape {
                     MaskShape::Box => box_counts(&p, tile, window, mask.radii, || {
-                        separable(&p.valid, p.shape, mask.radii.map(Pass::Running)).0
-                    }),
+                        sums.running(&p.valid, p.shape, mask.radii)
+                    })?,
                     // The divisor carries the mask's weights only, not the distance's.
                     MaskShape::Gauss { sigma } => {
                         let g = [0, 1, 2].map(|a| mask.axis_weights(a, sigma));
-                        let passes = [Pass::Conv(&g[0]), Pass::Conv(&g[1]), Pass::Conv(&g[2])];
-                        separable(&p.valid, p.shape, passes).0
+                        sums.convolve(&p.valid, p.shape, [&g[0][..], &g[1][..], &g[2][..]])?
                     }
                     MaskShape::Ellipsoid => unreachable!("not separable"),
                 });
@@ -307,11 +391,11 @@ fn compute(
             num
         }
         Algorithm::Columns => {
-            let (num, _) = ellipsoid_sums(&p.v, p.shape, mask);
+            let num = sums.columns(&p.v, p.shape, mask)?;
             if normalized {
                 // Without invalid voxels in the tile, every count is the full weight.
                 if p.invalid_inside > 0 || p.outside > 0 {
-                    den_field = Some(ellipsoid_sums(&p.valid, p.shape, mask).0);
+                    den_field = Some(sums.columns(&p.valid, p.shape, mask)?);
                 }
             }
             num
