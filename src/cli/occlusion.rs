@@ -60,6 +60,7 @@ pub enum DeviceArg {
   seisocc occlusion survey.zarr --radius 10 --device gpu --vram 512MiB
   seisocc occlusion survey.zarr --radius 10 --device gpu --algorithm cached   # the thesis's kernel
   seisocc occlusion survey.zarr --mask sphere --radius 8 --device gpu
+  seisocc occlusion survey.zarr --mask sphere --radius 8 --range-sigma 0.1   # edge-preserving
 
 Mappings: linear, truncated:T0,T1, distance:SIGMA, opacity:TF.json, seismic-ramp:C,S[,M],
 lut:FILE.csv (intensities normalised to 0..1 by --range, default the 0.1/99.9 percentiles), and
@@ -78,6 +79,14 @@ pub struct OcclusionArgs {
     /// Gaussian σ in voxels (--mask gauss; default radius / 3).
     #[arg(long)]
     pub sigma: Option<f64>,
+    /// Edge-preserving (bilateral) occlusion: each neighbour also weighted by
+    /// e^(−ΔS²/2σr²), ΔS its normalised intensity's distance from the centre's (e.g. 0.1).
+    #[arg(long, alias = "bilateral", value_name = "SIGMA_R")]
+    pub range_sigma: Option<f64>,
+    /// With --range-sigma: the fast kernel's intensity levels B (default 2/σr + 1, at least
+    /// 4; error O((1/B)^4/σr^4), see bench/RESULTS.md).
+    #[arg(long, value_name = "B")]
+    pub range_levels: Option<usize>,
     /// The visibility mapping (see below).
     #[arg(long, default_value = "linear")]
     pub mapping: String,
@@ -168,6 +177,8 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
             MaskArg::Gauss => MaskKind::Gauss,
         },
         sigma: args.sigma,
+        range_sigma: args.range_sigma,
+        range_levels: args.range_levels,
         mapping: args.mapping.clone(),
         auto_interval: Some([args.auto_interval.0, args.auto_interval.1]),
         boundary: args.boundary.into(),

@@ -52,6 +52,8 @@ pub enum Kernel {
     Columns,
     /// Gaussians and distance weights by three 1D convolutions (`occlusion_conv.wgsl`): f32.
     Conv,
+    /// Bilateral masks: intensity levels, each summed by the mask's kernel above.
+    Levels,
 }
 
 impl Kernel {
@@ -71,6 +73,7 @@ impl Kernel {
             Algorithm::Cached(Accumulator::Integer) => Ok(Kernel::Cached),
             Algorithm::Columns => Ok(Kernel::Columns),
             Algorithm::Separable => Ok(Kernel::Conv),
+            Algorithm::Levels(_) => Ok(Kernel::Levels),
             a => Err(unsupported(format!(
                 "a {} mask by the {} kernel",
                 params.mask.shape.name(),
@@ -87,7 +90,7 @@ impl Kernel {
         match self {
             Kernel::Box | Kernel::Cached => 24,
             // Values, prefix sums, sums and their readback.
-            Kernel::Columns => 32,
+            Kernel::Columns | Kernel::Levels => 32,
             // f32 values, a scratch buffer and the readback.
             Kernel::Conv => 12,
         }
@@ -164,7 +167,7 @@ impl GpuOcclusion {
     fn dispatchable(&self, kernel: Kernel, n: [usize; 3]) -> bool {
         match kernel {
             // Lines and voxels run in up to 65535 × 65535 groups of 64: never the limit here.
-            Kernel::Box | Kernel::Columns | Kernel::Conv => true,
+            Kernel::Box | Kernel::Columns | Kernel::Conv | Kernel::Levels => true,
             Kernel::Cached => {
                 n[1].div_ceil(CACHED_TILE) <= self.max_groups
                     && n[2].div_ceil(CACHED_TILE) <= self.max_groups
@@ -208,7 +211,7 @@ impl GpuOcclusion {
         dims: [usize; 3],
         r: [usize; 3],
     ) -> Result<Vec<u64>, GpuError> {
-        if matches!(kernel, Kernel::Columns | Kernel::Conv) {
+        if matches!(kernel, Kernel::Columns | Kernel::Conv | Kernel::Levels) {
             return Err(GpuError::Unsupported(format!(
                 "{kernel:?} sums are not box sums"
             )));
@@ -234,7 +237,7 @@ impl GpuOcclusion {
         // (pipeline, bind group, workgroups in x and y) of each pass; the result ends in `b`.
         let mut dispatches = Vec::new();
         match kernel {
-            Kernel::Box | Kernel::Columns | Kernel::Conv => {
+            Kernel::Box | Kernel::Columns | Kernel::Conv | Kernel::Levels => {
                 // The twin's passes, ping-ponging a → b → a → b.
                 for (n, (pass, _)) in passes(dims, r).into_iter().enumerate() {
                     let (src, dst) = if n % 2 == 0 { (&a, &b) } else { (&b, &a) };
@@ -284,7 +287,7 @@ pub fn occlusion_into_gpu(
     // halo (their weights are not a window's).
     let r_sum = match kernel {
         Kernel::Box | Kernel::Cached => [0, 1, 2].map(|a| r[a].min(volume[a].saturating_sub(1))),
-        Kernel::Columns | Kernel::Conv => r,
+        Kernel::Columns | Kernel::Conv | Kernel::Levels => r,
     };
     let dims = [0, 1, 2].map(|a| n[a] + 2 * r_sum[a]);
     // Too large for one dispatch: halves along the longest axis, each with its own halo.
@@ -308,7 +311,7 @@ pub fn occlusion_into_gpu(
             ..TileReport::default()
         });
     }
-    if matches!(kernel, Kernel::Columns | Kernel::Conv) {
+    if matches!(kernel, Kernel::Columns | Kernel::Conv | Kernel::Levels) {
         let sums = MaskSums {
             dev: &gpu.dev,
             masks: &gpu.masks,

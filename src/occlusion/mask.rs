@@ -5,6 +5,9 @@
 //!   with equal radii (Correa & Ma's mask);
 //! - `gauss`: e^(−|d|²/2σ²) on the box |d_a| ≤ r_a (truncated per axis, so it stays separable).
 //!
+//! A bilateral range weight (`--range-sigma`) multiplies both by e^(−ΔS²/2σr²), ΔS the
+//! difference of the neighbour's normalised intensity from the centre's ([`super::bilateral`]).
+//!
 //! A distance-weighted mapping multiplies the numerator's weights by e^(−|d|²/2σ²) and leaves
 //! the divisor's alone (Correa & Ma's `M(x) = S(x)·e^(−|x−x_c|²)`).
 
@@ -35,6 +38,9 @@ pub struct Mask {
     pub shape: MaskShape,
     pub radii: [usize; 3],
     pub distance_sigma: Option<f64>,
+    /// A bilateral range weight e^(−ΔS²/2σr²) on every neighbour, σr in normalised intensity
+    /// ([`super::bilateral`]).
+    pub range_sigma: Option<f64>,
 }
 
 /// The largest radius accepted: a mask of (2·1024+1)³ voxels is already 8.6·10⁹ samples per voxel
@@ -47,6 +53,7 @@ impl Mask {
             shape,
             radii,
             distance_sigma: None,
+            range_sigma: None,
         }
     }
 

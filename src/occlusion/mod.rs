@@ -10,7 +10,8 @@
 //!   [`separable`] (three 1D passes: Gaussians, distance weights), [`ellipsoid`] (ellipsoids
 //!   and spheres by column prefix sums), [`occlusion_cached`] (the thesis's cached sweep, twin
 //!   of `shaders/occlusion_cached.wgsl`), [`occlusion_box`] (running sums axis by axis, twin of
-//!   `shaders/occlusion_box.wgsl`), [`brute`] (f64, any mask: the reference);
+//!   `shaders/occlusion_box.wgsl`), [`brute`] (f64, any mask: the reference); [`bilateral`]
+//!   (edge-preserving masks: a brute force, and intensity levels summed by the kernels above);
 //! - [`divide`]: the divisor and the final division;
 //! - [`pipeline`]: the one place that calls them in that order, per unit of work;
 //! - [`gpu`]: the box kernels on the GPU, the same integers as their twins, over
@@ -26,6 +27,7 @@
 //! of the valid voxels. Exact kernels sum fixed-point integers, so bricking, thread count and
 //! kernel do not change a bit.
 
+pub mod bilateral;
 pub mod box_sweep;
 pub mod brute;
 pub mod divide;

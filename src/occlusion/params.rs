@@ -2,6 +2,7 @@
 //! boundary, kernel — and which kernel `auto` stands for, or why a kernel cannot compute a
 //! mask.
 
+use super::bilateral;
 use super::mapping::{Mapping, Normalisation};
 use super::mask::{self, Mask, MaskShape};
 use super::occlusion_cached::Accumulator;
@@ -28,6 +29,8 @@ pub enum Algorithm {
     Separable,
     /// Column prefix sums (ellipsoid, sphere).
     Columns,
+    /// Bilateral masks: this many intensity levels, each summed by the mask's fast kernel.
+    Levels(usize),
 }
 
 impl Algorithm {
@@ -39,6 +42,7 @@ impl Algorithm {
             Algorithm::Cached(_) => "cached",
             Algorithm::Separable => "separable",
             Algorithm::Columns => "columns",
+            Algorithm::Levels(_) => "levels",
         }
     }
 }
@@ -66,6 +70,8 @@ pub enum ParamsError {
     },
     #[error("radius {0} is larger than the largest supported ({max})", max = mask::MAX_RADIUS)]
     Radius(usize),
+    #[error("--range-levels {0}: the bilateral kernel needs 4 to 4096 levels")]
+    Levels(usize),
 }
 
 impl Params {
@@ -77,7 +83,31 @@ impl Params {
         let weighted = self.mapping.distance_sigma().is_some();
         let mask_name = self.mask.shape.name();
         let exact_box = self.mask.shape == MaskShape::Box && !weighted;
+        if let Some(sigma) = self.mask.range_sigma {
+            // Bilateral: the brute force, or levels summed by the mask's fast kernel (none for
+            // an ellipsoid with a distance weight).
+            let no_fast = self.mask.shape == MaskShape::Ellipsoid && weighted;
+            return match self.algorithm {
+                Algorithm::Brute => Ok(Algorithm::Brute),
+                Algorithm::Auto if no_fast => Ok(Algorithm::Brute),
+                Algorithm::Auto => Ok(Algorithm::Levels(bilateral::default_levels(sigma))),
+                Algorithm::Levels(b) if !(4..=4096).contains(&b) => Err(ParamsError::Levels(b)),
+                Algorithm::Levels(_) if no_fast => Err(ParamsError::Unsupported {
+                    algorithm: "levels",
+                    mask: "distance-weighted ellipsoid",
+                }),
+                Algorithm::Levels(b) => Ok(Algorithm::Levels(b)),
+                a => Err(ParamsError::Unsupported {
+                    algorithm: a.name(),
+                    mask: "bilateral",
+                }),
+            };
+        }
         match self.algorithm {
+            Algorithm::Levels(_) => Err(ParamsError::Unsupported {
+                algorithm: "levels",
+                mask: "non-bilateral (no --range-sigma)",
+            }),
             Algorithm::Auto => Ok(match self.mask.shape {
                 MaskShape::Ellipsoid if !weighted => Algorithm::Columns,
                 MaskShape::Ellipsoid => Algorithm::Brute,

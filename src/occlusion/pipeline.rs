@@ -10,6 +10,7 @@
 use ndarray::{Array3, ArrayView3};
 use rayon::prelude::*;
 
+use super::bilateral;
 use super::box_sweep::{box_sweep_into, Divisor, SweepSpec};
 use super::brute::brute_sums;
 use super::divide::{box_counts, finish_into, Denominator};
@@ -282,6 +283,20 @@ pub fn compute_with<S: Sums>(
     sums: &S,
 ) -> Result<(Array3<f32>, TileReport), S::Error> {
     let algorithm = params.resolved_algorithm()?;
+    if let Some(sigma) = params.mask.range_sigma {
+        let o = match algorithm {
+            Algorithm::Levels(b) => bilateral::levels(tile, params, window, sigma, b, sums)?,
+            _ => bilateral::brute(tile, params, window, sigma),
+        };
+        let invalid = o.iter().filter(|v| v.is_nan()).count() as u64;
+        let out = Array3::from_shape_vec(window.shape, o).expect("the window's voxels");
+        let report = TileReport {
+            voxels: out.len() as u64,
+            invalid,
+            ..TileReport::default()
+        };
+        return Ok((out, report));
+    }
     let mask = &params.effective_mask();
     let normalized = params.boundary == BoundaryMode::Normalized;
     let box_sweep = params.is_box_sweep(algorithm);
@@ -400,7 +415,7 @@ pub fn compute_with<S: Sums>(
             }
             num
         }
-        Algorithm::Auto => unreachable!("resolved"),
+        Algorithm::Auto | Algorithm::Levels(_) => unreachable!("resolved, or bilateral"),
     };
     let mut out = Array3::from_elem(window.shape, f32::NAN);
     let den = match &den_field {

@@ -1,4 +1,5 @@
-//! An occlusion job as a user asks for it ([`JobRequest`]: radius or radii, mask, σ, mapping,
+//! An occlusion job as a user asks for it ([`JobRequest`]: radius or radii, mask, σ, range σr
+//! and levels, mapping,
 //! boundary, kernel, device, region, range, level, input, name), checked into a [`Job`] with
 //! each refusal naming its field: `seisocc occlusion` builds one from its flags (the field is
 //! the flag), the server from a page's JSON body (the field is the key), so that both refuse
@@ -52,6 +53,10 @@ pub struct JobRequest {
     pub radii: Option<[usize; 3]>,
     pub mask: MaskKind,
     pub sigma: Option<f64>,
+    /// A bilateral range weight's σr, in normalised intensity (edge-preserving occlusion).
+    pub range_sigma: Option<f64>,
+    /// The bilateral fast kernel's intensity levels (default from σr).
+    pub range_levels: Option<usize>,
     /// A mapping spec (`auto` is resolved by the caller, which runs the selection).
     pub mapping: String,
     /// With `auto`: the intensity interval of interest, normalised (default 0..1).
@@ -77,6 +82,8 @@ impl Default for JobRequest {
             radii: None,
             mask: MaskKind::Box,
             sigma: None,
+            range_sigma: None,
+            range_levels: None,
             mapping: "linear".into(),
             auto_interval: None,
             boundary: BoundaryMode::Zero,
@@ -157,6 +164,36 @@ impl JobRequest {
                 MaskShape::Gauss { sigma }
             }
         };
+        if let Some(s) = self.range_sigma {
+            if !(s > 0.0 && s.is_finite()) {
+                return Err(refuse(
+                    "range-sigma",
+                    format!("{s}: a range weight needs σr > 0 (normalised intensity, e.g. 0.1)"),
+                ));
+            }
+        }
+        let levels = match (self.range_levels, self.range_sigma, self.algorithm) {
+            (None, _, _) => None,
+            (Some(_), None, _) => {
+                return Err(refuse(
+                    "range-levels",
+                    "levels are for a bilateral mask: give --range-sigma",
+                ))
+            }
+            (Some(_), _, KernelKind::Brute | KernelKind::Cached) => {
+                return Err(refuse(
+                    "range-levels",
+                    "levels are the fast kernel's: drop them or --algorithm",
+                ))
+            }
+            (Some(b), Some(_), _) if !(4..=4096).contains(&b) => {
+                return Err(refuse(
+                    "range-levels",
+                    format!("{b}: give 4 to 4096 levels"),
+                ))
+            }
+            (Some(b), Some(_), _) => Some(b),
+        };
         if self.mapping == "auto" {
             return Err(refuse(
                 "mapping",
@@ -206,9 +243,13 @@ impl JobRequest {
             region,
             range: self.range.map(|[lo, hi]| (lo, hi)),
             mapping,
-            mask: Mask::new(shape, radii),
+            mask: Mask {
+                range_sigma: self.range_sigma,
+                ..Mask::new(shape, radii)
+            },
             boundary: self.boundary,
             algorithm: match self.algorithm {
+                _ if levels.is_some() => Algorithm::Levels(levels.unwrap_or_default()),
                 KernelKind::Auto | KernelKind::Fast => Algorithm::Auto,
                 KernelKind::Brute => Algorithm::Brute,
                 KernelKind::Cached => Algorithm::Cached(Accumulator::Integer),

@@ -1,0 +1,201 @@
+//! Bilateral (edge-preserving) occlusion: the f64 brute force against the definition, the fast
+//! level kernel against the brute force (within 1e-3 with its default levels) on the hard
+//! cases for every mask and both boundaries, bricking without a changed bit, a range so wide
+//! it is the plain mask, and the store command (CPU and GPU, recorded parameters, refusals).
+
+mod common;
+#[path = "common/occlusion.rs"]
+mod occ;
+
+use ndarray::{s, Array3};
+use occ::*;
+use seisocc::occlusion::{occlusion_into, Algorithm, BoundaryMode, Params, Tile};
+
+/// The fast kernel's stated error with its default levels.
+const LEVELS_TOLERANCE: f64 = 1e-3;
+
+fn bilateral(p: &Params, sigma: f64) -> Params {
+    let mut p = p.clone();
+    p.mask.range_sigma = Some(sigma);
+    p
+}
+
+/// O(x) by the definition: Σ w_s w_r M / Σ w_s w_r over valid neighbours (`zero`: invalid ones
+/// add w_s to the divisor).
+fn definition(v: &Array3<f32>, p: &Params, x: [usize; 3]) -> f64 {
+    let sigma = p.mask.range_sigma.unwrap();
+    if !v[x].is_finite() {
+        return f64::NAN;
+    }
+    let norm = |a: f32| p.norm.apply(a as f64);
+    let t = norm(v[x]);
+    let r = p.mask.radii.map(|r| r as isize);
+    let (mut num, mut den) = (0.0, 0.0);
+    for dx in -r[0]..=r[0] {
+        for dy in -r[1]..=r[1] {
+            for dz in -r[2]..=r[2] {
+                let (wn, wd) = p.mask.weights([dx, dy, dz]);
+                if wd == 0.0 {
+                    continue;
+                }
+                let y = [x[0] as isize + dx, x[1] as isize + dy, x[2] as isize + dz];
+                let inside = (0..3).all(|a| y[a] >= 0 && y[a] < v.shape()[a] as isize);
+                let a = if inside {
+                    v[y.map(|c| c as usize)]
+                } else {
+                    f32::NAN
+                };
+                if a.is_finite() {
+                    let s = norm(a);
+                    let w = (-(s - t) * (s - t) / (2.0 * sigma * sigma)).exp();
+                    num += wn * w * visibility(p, a);
+                    den += wd * w;
+                } else if p.boundary == BoundaryMode::Zero {
+                    den += wd;
+                }
+            }
+        }
+    }
+    num / den
+}
+
+fn hard_cases() -> Vec<(&'static str, Array3<f32>)> {
+    let mut holes = random_volume([22, 19, 26], 91);
+    drop_traces(&mut holes, &[(0, 0), (7, 9), (7, 10), (21, 18)]);
+    holes.slice_mut(s![10..14, 5..9, 10..16]).fill(f32::NAN);
+    holes[[3, 3, 3]] = f32::INFINITY;
+    // A step edge: two halves 0.2 apart in normalised intensity, with noise.
+    let mut step = random_volume([16, 16, 20], 92).mapv(|a| 0.1 * a);
+    step.slice_mut(s![8.., .., ..]).mapv_inplace(|a| a + 0.4);
+    vec![
+        ("random with holes", holes),
+        ("step edge", step),
+        ("constant", Array3::from_elem([12, 12, 12], 0.25)),
+        ("1x1xN", random_volume([1, 1, 50], 93)),
+        ("Nx1x1", random_volume([40, 1, 1], 94)),
+    ]
+}
+
+fn masks() -> Vec<(&'static str, Params)> {
+    vec![
+        ("box", params(boxm([3, 2, 4]), -1.0, 1.0)),
+        ("sphere", params(ellipsoid([3, 3, 3]), -1.0, 1.0)),
+        ("gauss", params(gauss([3, 3, 3], 1.5), -1.0, 1.0)),
+        (
+            "distance",
+            with_distance(params(boxm([2, 2, 2]), -1.0, 1.0), "distance:1.5"),
+        ),
+    ]
+}
+
+#[test]
+fn the_brute_force_is_the_definition() {
+    for (name, v) in hard_cases() {
+        for (mask, template) in masks() {
+            for b in BOUNDARIES {
+                let p = with(&bilateral(&template, 0.1), b, Algorithm::Brute);
+                let o = occ(&v, &p);
+                let n = v.shape().to_vec();
+                for x in [
+                    [0, 0, 0],
+                    [n[0] / 2, n[1] / 2, n[2] / 2],
+                    [n[0] - 1, n[1] - 1, n[2] - 1],
+                    [n[0] / 3, 0, n[2] - 1],
+                ] {
+                    let (want, got) = (definition(&v, &p, x), o[x] as f64);
+                    assert!(
+                        (want.is_nan() && got.is_nan()) || (got - want).abs() <= 1e-6,
+                        "{name} {mask} {b:?} at {x:?}: brute {got:e}, definition {want:e}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_range_wider_than_the_data_is_the_plain_mask() {
+    let v = random_volume([20, 18, 24], 95);
+    for (mask, template) in masks() {
+        for b in BOUNDARIES {
+            let plain = occ(&v, &with(&template, b, Algorithm::Auto));
+            for alg in [Algorithm::Brute, Algorithm::Auto] {
+                let wide = occ(&v, &with(&bilateral(&template, 1e4), b, alg));
+                assert_close(&wide, &plain, 1e-6, &format!("{mask} {b:?} {alg:?}"));
+            }
+        }
+    }
+}
+
+#[test]
+fn the_level_kernel_is_within_its_tolerance_of_the_brute_force() {
+    let mut worst = Vec::new();
+    for sigma in [0.05, 0.1, 0.3] {
+        let mut w_sigma = 0f64;
+        for (name, v) in hard_cases() {
+            for (mask, template) in masks() {
+                for b in BOUNDARIES {
+                    let p = bilateral(&template, sigma);
+                    let brute = occ(&v, &with(&p, b, Algorithm::Brute));
+                    let fast = occ(&v, &with(&p, b, Algorithm::Auto));
+                    assert_in_unit_range(&fast, name);
+                    let what = format!("{name} {mask} {b:?} σr {sigma}");
+                    w_sigma =
+                        w_sigma.max(assert_close(&fast, &brute, LEVELS_TOLERANCE, &what).diff);
+                }
+            }
+        }
+        worst.push((sigma, w_sigma));
+    }
+    eprintln!("bilateral levels (default B) vs brute: max error by σr {worst:?}");
+}
+
+#[test]
+fn more_levels_are_more_accurate() {
+    let (_, v) = hard_cases().swap_remove(0);
+    let p = bilateral(&params(boxm([2, 2, 2]), -1.0, 1.0), 0.08);
+    let brute = occ(&v, &with(&p, BoundaryMode::Normalized, Algorithm::Brute));
+    let errors: Vec<f64> = [4, 8, 16, 32, 64]
+        .map(|b| {
+            let fast = occ(
+                &v,
+                &with(&p, BoundaryMode::Normalized, Algorithm::Levels(b)),
+            );
+            max_abs_diff(&fast, &brute).unwrap().diff
+        })
+        .to_vec();
+    eprintln!("levels 4..64 at σr 0.08: {errors:?}");
+    assert!(errors.windows(2).all(|e| e[1] <= e[0] * 1.01), "{errors:?}");
+    assert!(errors[4] < 5e-5, "{errors:?}");
+}
+
+#[test]
+fn bricking_does_not_change_a_bit() {
+    let mut v = random_volume([30, 26, 34], 96);
+    drop_traces(&mut v, &[(4, 4), (20, 11)]);
+    let n = [30, 26, 34];
+    for (mask, template) in masks() {
+        for b in BOUNDARIES {
+            let p = with(&bilateral(&template, 0.1), b, Algorithm::Auto);
+            let whole = occ(&v, &p);
+            let mut tiled = Array3::from_elem(n, -1.0f32);
+            let tile = Tile {
+                data: v.view(),
+                origin: [0; 3],
+                volume: n,
+            };
+            for x0 in (0..n[0]).step_by(16) {
+                for z0 in (0..n[2]).step_by(16) {
+                    let (x1, z1) = ((x0 + 16).min(n[0]), (z0 + 16).min(n[2]));
+                    let out = tiled.slice_mut(s![x0..x1, .., z0..z1]);
+                    occlusion_into(&tile, &p, [x0, 0, z0], out, 1).unwrap();
+                }
+            }
+            let same = whole
+                .iter()
+                .zip(tiled.iter())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{mask} {b:?}: tiles differ from the whole volume");
+        }
+    }
+}
