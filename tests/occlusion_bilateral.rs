@@ -199,3 +199,90 @@ fn bricking_does_not_change_a_bit() {
         }
     }
 }
+
+#[test]
+fn seisocc_occlusion_stores_the_bilateral_volume_and_refuses_bad_requests() {
+    let dir = tempfile::tempdir().unwrap();
+    let (sgy, zarr) = (dir.path().join("s.sgy"), dir.path().join("s.zarr"));
+    let run = |args: &[&str]| common::seisocc().args(args).output().unwrap();
+    let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    assert!(
+        run(&["synth", "spheres", "--dims", "40,36,60", "-o", &path(&sgy)])
+            .status
+            .success()
+    );
+    assert!(
+        run(&["ingest", &path(&sgy), "-o", &path(&zarr), "--brick", "16"])
+            .status
+            .success()
+    );
+    let o = run(&[
+        "occlusion",
+        &path(&zarr),
+        "--mask",
+        "sphere",
+        "--radius",
+        "3",
+        "--range-sigma",
+        "0.1",
+        "--boundary",
+        "normalized",
+        "--name",
+        "bil",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let store = bricks::Store::open_any(&zarr).unwrap();
+    let volume = store.volume("bil").unwrap();
+    let record = volume.attributes()["occlusion"].clone();
+    assert_eq!(record["algorithm"], "levels", "{record}");
+    assert_eq!(record["mask"]["range_sigma"], 0.1, "{record}");
+    let levels = record["range_levels"].as_u64().unwrap() as usize;
+    assert_eq!(levels, seisocc::occlusion::bilateral::default_levels(0.1));
+    // The stored volume, brick by brick, is the whole volume's bits.
+    let dims = [40, 36, 60];
+    let amp = store
+        .volume("amplitude")
+        .unwrap()
+        .read_region(0, [0; 3], dims)
+        .unwrap();
+    let (lo, hi) = (
+        record["range"][0].as_f64().unwrap(),
+        record["range"][1].as_f64().unwrap(),
+    );
+    let mut p = with(
+        &params(ellipsoid([3, 3, 3]), lo, hi),
+        BoundaryMode::Normalized,
+        Algorithm::Auto,
+    );
+    p.mask.range_sigma = Some(0.1);
+    let want = occ(&amp, &p);
+    let got = volume.read_region(0, [0; 3], dims).unwrap();
+    assert!(
+        want.iter()
+            .zip(got.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "the stored bilateral volume differs from the whole volume's"
+    );
+    for (args, says) in [
+        (&["--range-sigma", "0"][..], "σr > 0"),
+        (
+            &["--range-sigma", "0.1", "--range-levels", "2"][..],
+            "4 to 4096",
+        ),
+        (&["--range-levels", "8"][..], "--range-sigma"),
+        (
+            &["--range-sigma", "0.1", "--algorithm", "cached"][..],
+            "bilateral",
+        ),
+    ] {
+        let z = path(&zarr);
+        let mut a = vec!["occlusion", &z, "--radius", "2", "--name", "bad"];
+        a.extend_from_slice(args);
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    assert!(!store.exists("bad"), "a refused request left a volume");
+}

@@ -296,6 +296,27 @@ fn gpu_gaussians_and_distance_weights_are_the_cpu_within_f32_rounding() {
 }
 
 #[test]
+fn gpu_bilateral_occlusion_is_the_cpu_bit_for_bit() {
+    let test = "gpu_bilateral_occlusion_is_the_cpu_bit_for_bit";
+    let Some(g) = gpu(test, None) else { return };
+    let mut v = random_volume([14, 12, 18], 97);
+    drop_traces(&mut v, &[(0, 0), (6, 5)]);
+    v[[3, 3, 3]] = f32::NAN;
+    for b in BOUNDARIES {
+        for mask in [boxm([2, 1, 3]), ellipsoid([2, 2, 2]), gauss([2, 2, 2], 1.0)] {
+            let mut p = with(&params(mask, -1.0, 1.0), b, Algorithm::Levels(8));
+            p.mask.range_sigma = Some(0.15);
+            let (on_gpu, on_cpu) = (gpu_occ(&g, &v, &p), occ(&v, &p));
+            if matches!(mask.shape, seisocc::occlusion::MaskShape::Gauss { .. }) {
+                assert_close(&on_gpu, &on_cpu, CONV_TOLERANCE, "bilateral gauss");
+            } else if let Some(d) = first_difference(&on_gpu, &on_cpu) {
+                panic!("bilateral {:?} {b:?}: {d}", mask.shape);
+            }
+        }
+    }
+}
+
+#[test]
 fn gpu_mask_sums_are_their_cpu_twins() {
     use seisocc::occlusion::occlusion_columns::{column_sums, Columns};
     use seisocc::occlusion::occlusion_conv::conv_sums;

@@ -131,6 +131,24 @@ pub fn run(args: DemoArgs) -> Result<()> {
         occ.range[0],
         occ.range[1]
     );
+    // Past the thesis: the same mask, edge-preserving (a range weight of σr = 0.1).
+    let bilateral = Job {
+        name: "occlusion_bilateral".into(),
+        mask: Mask {
+            range_sigma: Some(0.1),
+            ..job.mask
+        },
+        ..job.clone()
+    };
+    let bil = occlusion(&store, &bilateral, gpu.as_ref().ok(), &|_| {})?;
+    println!(
+        "Bilateral occlusion (σr 0.1, {} kernel, {}): {:.1} Mvoxels in {:.2} s, as {}",
+        bil.algorithm,
+        bil.device,
+        bil.voxels as f64 / 1e6,
+        bil.seconds,
+        bilateral.name
+    );
     let png = args.dir.join("spectrum.png");
     let csv = args.dir.join("spectrum.csv");
     eprintln!("[5/7] occlusion spectrum -> {}", png.display());

@@ -181,8 +181,12 @@ pub fn record(
         "mask_level0": job.mask,
         "boundary": job.boundary,
         "algorithm": params.resolved_algorithm()?.name(),
+        "range_levels": match params.resolved_algorithm()? {
+            Algorithm::Levels(b) => json!(b),
+            _ => Value::Null,
+        },
         "level": job.level,
         "region": Value::Null,
-        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact)",
+        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact); bilateral levels: integer sums of round(w_r·M·2^k) and round(w_r·2^k) per level",
     }))
 }
