@@ -9,18 +9,7 @@
 
 // #include shared/int64.wgsl
 
-struct Pass {
-    lines_u: u32,
-    lines_v: u32,
-    in_u: u32,
-    in_v: u32,
-    in_axis: u32,
-    out_u: u32,
-    out_v: u32,
-    out_axis: u32,
-    len_out: u32,
-    r: u32,
-}
+// #include shared/axis_pass.wgsl
 
 @group(0) @binding(0) var<uniform> pass_: Pass;
 @group(0) @binding(1) var<storage, read> src: array<vec2<u32>>;

@@ -204,18 +204,9 @@ fn bricking_does_not_change_a_bit() {
 fn seisocc_occlusion_stores_the_bilateral_volume_and_refuses_bad_requests() {
     let dir = tempfile::tempdir().unwrap();
     let (sgy, zarr) = (dir.path().join("s.sgy"), dir.path().join("s.zarr"));
+    common::synth_store("spheres", "40,36,60", &sgy, &zarr, "16");
     let run = |args: &[&str]| common::seisocc().args(args).output().unwrap();
     let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
-    assert!(
-        run(&["synth", "spheres", "--dims", "40,36,60", "-o", &path(&sgy)])
-            .status
-            .success()
-    );
-    assert!(
-        run(&["ingest", &path(&sgy), "-o", &path(&zarr), "--brick", "16"])
-            .status
-            .success()
-    );
     let o = run(&[
         "occlusion",
         &path(&zarr),

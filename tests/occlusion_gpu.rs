@@ -492,18 +492,9 @@ fn every_mask_on_the_gpu_stores_the_cpu_volume_at_every_brick_size() {
     let run = |args: &[&str]| common::seisocc().args(args).output().unwrap();
     let path = |p: &std::path::Path| p.to_str().unwrap().to_string();
     let dims = [40, 36, 150];
-    assert!(
-        run(&["synth", "spheres", "--dims", "40,36,150", "-o", &path(&sgy)])
-            .status
-            .success()
-    );
     for brick in ["16", "64", "128"] {
         let zarr = dir.path().join(format!("b{brick}.zarr"));
-        assert!(
-            run(&["ingest", &path(&sgy), "-o", &path(&zarr), "--brick", brick])
-                .status
-                .success()
-        );
+        common::synth_store("spheres", "40,36,150", &sgy, &zarr, brick);
         let masks: [(&str, &[&str]); 3] = [
             ("sphere", &["--mask", "sphere", "--radius", "3"]),
             ("ellipsoid", &["--mask", "ellipsoid", "--radii", "4,2,5"]),

@@ -51,10 +51,16 @@ pub const KERNELS: [Shader; 5] = [
 ];
 
 /// The shared files kernels include, by their path below `shaders/`.
-pub const SHARED: [(&str, &str); 1] = [(
-    "shared/int64.wgsl",
-    include_str!("../../shaders/shared/int64.wgsl"),
-)];
+pub const SHARED: [(&str, &str); 2] = [
+    (
+        "shared/int64.wgsl",
+        include_str!("../../shaders/shared/int64.wgsl"),
+    ),
+    (
+        "shared/axis_pass.wgsl",
+        include_str!("../../shaders/shared/axis_pass.wgsl"),
+    ),
+];
 
 const INCLUDE: &str = "// #include ";
 
@@ -113,7 +119,10 @@ mod tests {
     #[test]
     fn includes_are_resolved_in_place() {
         let source = OCCLUSION_BOX.source();
-        assert_eq!(OCCLUSION_BOX.includes(), vec!["shared/int64.wgsl"]);
+        assert_eq!(
+            OCCLUSION_BOX.includes(),
+            vec!["shared/int64.wgsl", "shared/axis_pass.wgsl"]
+        );
         assert!(source.contains("fn add64"));
         assert!(!source.lines().any(|l| l.starts_with(INCLUDE)));
         assert!(RAYCAST.includes().is_empty());
