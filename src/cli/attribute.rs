@@ -1,11 +1,14 @@
-//! `seisocc attribute STORE.zarr envelope|phase|frequency|sweetness`.
+//! `seisocc attribute STORE.zarr envelope|phase|frequency|sweetness|coherence|semblance`.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use seisocc::attributes::{compute, Attribute};
+use seisocc::attributes::{
+    compute, compute_coherence, Attribute, AttributeError, CoherenceSpec, Measure, Window,
+    DEFAULT_WINDOW,
+};
 
 use super::progress::bytes_bar;
 use seisocc::store::names;
@@ -20,6 +23,10 @@ pub enum AttributeArg {
     Frequency,
     /// envelope / √frequency (Hart's sweetness: bright, low-frequency sands).
     Sweetness,
+    /// Eigenstructure coherence λmax / trace(C) over a window of traces (Gersztenkorn & Marfurt's C3).
+    Coherence,
+    /// Semblance over a window of traces (Marfurt et al.'s C2).
+    Semblance,
 }
 
 #[derive(Args)]
@@ -27,9 +34,17 @@ pub enum AttributeArg {
   seisocc attribute survey.zarr sweetness
   seisocc attribute survey.zarr envelope --name env --json
   seisocc occlusion survey.zarr --input sweetness --radius 6 --name occ_sweetness
+  seisocc attribute survey.zarr coherence --window 1,1,5 --dip-steered
+  seisocc attribute survey.zarr semblance --window 2,2,8 --name c2
+  seisocc occlusion survey.zarr --input coherence --radius 4 --name occ_coherence
 
-From the analytic signal of every trace (an FFT per trace, as scipy.signal.hilbert), stored as
-a volume beside the amplitude with statistics, a histogram and LODs.")]
+Envelope, phase, frequency and sweetness come from the analytic signal of every trace (an FFT
+per trace, as scipy.signal.hilbert). Coherence (C3) and semblance (C2) compare the traces of a
+window around each sample: --window IL,XL,T half-widths (default 1,1,5: 3×3 traces, 11
+samples); --dip-steered scans dips of −1..1 samples per trace in steps of 0.5 along inlines and
+crosslines and keeps the largest. Missing traces are left out of the window; a window without
+energy (a mute) gives 1. Each is stored as a volume beside the amplitude with statistics, a
+histogram and LODs.")]
 pub struct AttributeArgs {
     /// The store.
     pub store: PathBuf,
@@ -42,6 +57,13 @@ pub struct AttributeArgs {
     /// The input volume.
     #[arg(long, default_value = names::AMPLITUDE)]
     pub input: String,
+    /// Coherence and semblance: the window's half-widths in traces along inlines and crosslines
+    /// and in samples [default: 1,1,5].
+    #[arg(long, value_name = "IL,XL,T")]
+    pub window: Option<Window>,
+    /// Coherence and semblance: scan dips (±1 sample per trace, steps of 0.5) and keep the largest.
+    #[arg(long)]
+    pub dip_steered: bool,
     /// Replace an existing output volume.
     #[arg(long)]
     pub overwrite: bool,
@@ -50,37 +72,61 @@ pub struct AttributeArgs {
     pub json: bool,
 }
 
+enum Which {
+    Trace(Attribute),
+    Window(Measure),
+}
+
 pub fn run(args: AttributeArgs) -> Result<()> {
-    let attribute = match args.attribute {
-        AttributeArg::Envelope => Attribute::Envelope,
-        AttributeArg::Phase => Attribute::Phase,
-        AttributeArg::Frequency => Attribute::Frequency,
-        AttributeArg::Sweetness => Attribute::Sweetness,
+    let which = match args.attribute {
+        AttributeArg::Envelope => Which::Trace(Attribute::Envelope),
+        AttributeArg::Phase => Which::Trace(Attribute::Phase),
+        AttributeArg::Frequency => Which::Trace(Attribute::Frequency),
+        AttributeArg::Sweetness => Which::Trace(Attribute::Sweetness),
+        AttributeArg::Coherence => Which::Window(Measure::Coherence),
+        AttributeArg::Semblance => Which::Window(Measure::Semblance),
     };
-    let name = args.name.clone().unwrap_or_else(|| attribute.name().into());
+    let label = match which {
+        Which::Trace(a) => a.name(),
+        Which::Window(m) => m.name(),
+    };
+    if matches!(which, Which::Trace(_)) && (args.window.is_some() || args.dip_steered) {
+        return Err(AttributeError::Refused {
+            path: args.store.display().to_string(),
+            problem: format!(
+                "--window and --dip-steered are for coherence and semblance, not {label}"
+            ),
+        }
+        .into());
+    }
+    let name = args.name.clone().unwrap_or_else(|| label.into());
     let store = bricks::Store::open_any(&args.store)?;
     let shape = store.volume(&args.input)?.levels()[0].shape;
     // Progress in bytes of f32 traces (a trace is all its samples).
     let trace_bytes = 4 * shape[2] as u64;
-    let bar = bytes_bar(
-        shape[0] as u64 * shape[1] as u64 * trace_bytes,
-        attribute.name(),
-    );
-    let summary = compute(
-        &args.store,
-        attribute,
-        &args.input,
-        &name,
-        args.overwrite,
-        &|n| bar.inc(n * trace_bytes),
-    )?;
+    let bar = bytes_bar(shape[0] as u64 * shape[1] as u64 * trace_bytes, label);
+    let progress = |n| bar.inc(n * trace_bytes);
+    let (input, overwrite) = (&args.input, args.overwrite);
+    let summary = match which {
+        Which::Trace(attribute) => {
+            compute(&args.store, attribute, input, &name, overwrite, &progress)?
+        }
+        Which::Window(measure) => {
+            let spec = CoherenceSpec {
+                measure,
+                window: args.window.unwrap_or(DEFAULT_WINDOW),
+                dip_steered: args.dip_steered,
+            };
+            compute_coherence(&args.store, &spec, input, &name, overwrite, &progress)?
+        }
+    };
     bar.finish_and_clear();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         eprintln!(
             "{} of {} into '{}' ({}): {} traces in {:.2} s",
-            attribute.name(),
+            summary.attribute,
             summary.input,
             summary.name,
             summary.unit,

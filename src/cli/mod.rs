@@ -62,7 +62,7 @@ enum Command {
     Export(export::ExportArgs),
     /// Import a RAW volume (C order, no header) into a store, or a subvolume of it.
     ImportRaw(import_raw::ImportRawArgs),
-    /// Compute a seismic attribute (envelope, phase, frequency, sweetness) into the store.
+    /// Compute a seismic attribute (envelope, phase, frequency, sweetness, coherence, semblance) into the store.
     Attribute(attribute::AttributeArgs),
     /// Choose the visibility mapping for an intensity interval (local histograms, k-means).
     SelectMapping(select_mapping::SelectMappingArgs),
