@@ -230,16 +230,28 @@ pub fn column(
                     }
                 }
                 let out = &mut row[jj * ns..(jj + 1) * ns];
-                for (t, o) in out.iter_mut().enumerate() {
-                    let k0 = t.saturating_sub(w);
-                    let k1 = (t + w).min(ns - 1);
-                    let best = dips
+                let mut best = vec![f64::NEG_INFINITY; ns];
+                for &(p, q) in &dips {
+                    // Each trace read along the dip: its samples at t + p·di + q·dj, all t (a
+                    // shift constant along the trace, so interpolated once per dip).
+                    let shifted: Vec<std::borrow::Cow<[f64]>> = traces
                         .iter()
-                        .map(|&(p, q)| {
-                            window_value(spec.measure, &traces, k0..k1 + 1, p, q, &mut work)
+                        .map(|(di, dj, tr)| {
+                            let shift = p * di + q * dj;
+                            if shift == 0.0 {
+                                std::borrow::Cow::Borrowed(tr.as_slice())
+                            } else {
+                                (0..ns).map(|t| sample(tr, t as f64 + shift)).collect()
+                            }
                         })
-                        .fold(f64::NEG_INFINITY, f64::max);
-                    *o = best as f32;
+                        .collect();
+                    for (t, b) in best.iter_mut().enumerate() {
+                        let ks = t.saturating_sub(w)..(t + w).min(ns - 1) + 1;
+                        *b = b.max(window_value(spec.measure, &shifted, ks, &mut work));
+                    }
+                }
+                for (o, b) in out.iter_mut().zip(&best) {
+                    *o = *b as f32;
                 }
             }
             row
@@ -252,34 +264,27 @@ pub fn column(
 fn sample(tr: &[f64], x: f64) -> f64 {
     let last = tr.len() - 1;
     let x = x.clamp(0.0, last as f64);
-    let i = x.floor() as usize;
+    // x ≥ 0: truncation is the floor.
+    let i = (x as usize).min(last);
     let f = x - i as f64;
     if f == 0.0 || i >= last {
-        tr[i.min(last)]
+        tr[i]
     } else {
         tr[i] + f * (tr[i + 1] - tr[i])
     }
 }
 
-/// C2 or C3 of `traces` (offsets and samples) over samples `ks`, along dip (p, q).
+/// C2 or C3 of `traces` (each already read along the dip) over samples `ks`.
 fn window_value(
     measure: Measure,
-    traces: &[(f64, f64, Vec<f64>)],
+    traces: &[std::borrow::Cow<[f64]>],
     ks: std::ops::Range<usize>,
-    p: f64,
-    q: f64,
     work: &mut Work,
 ) -> f64 {
     let (nj, nk) = (traces.len(), ks.len());
     work.u.clear();
-    for (di, dj, tr) in traces {
-        let shift = p * di + q * dj;
-        if shift == 0.0 {
-            work.u.extend_from_slice(&tr[ks.clone()]);
-        } else {
-            work.u
-                .extend(ks.clone().map(|k| sample(tr, k as f64 + shift)));
-        }
+    for tr in traces {
+        work.u.extend_from_slice(&tr[ks.clone()]);
     }
     let u = &work.u;
     let energy: f64 = u.iter().map(|v| v * v).sum();
