@@ -40,7 +40,12 @@ fn the_demo_runs_every_step() {
         std::fs::read_dir(out.join("mappings")).unwrap().count() > 0,
         "no mapping thumbnails:\n{text}"
     );
-    for step in ["channel_iso.png", "pixels on the surface", "seisocc serve"] {
+    for step in [
+        "channel_iso.png",
+        "pixels on the surface",
+        "seisocc serve",
+        "eigenstructure coherence",
+    ] {
         assert!(text.contains(step), "'{step}' not in:\n{text}");
     }
 }

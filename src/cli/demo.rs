@@ -4,7 +4,7 @@
 //! amplitude and occlusion as OpenVDB and the occlusion as SEG-Y, and render: the channel
 //! isolated by a 2D TF over (intensity, occlusion), the same intensities by a 1D TF (the noise
 //! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel, and store
-//! its sweetness attribute, draw it again on a hardware GPU where there is one through
+//! its sweetness and coherence attributes, draw it again on a hardware GPU where there is one through
 //! a brick pool of an eighth of the survey, draw it with per-brick level of detail (near bricks
 //! fine, far ones coarse), and rank the candidate visibility mappings for the channel's
 //! intensities. Later stages join as they land.
@@ -193,6 +193,23 @@ pub fn run(args: DemoArgs) -> Result<()> {
     println!(
         "Attribute: sweetness (envelope / √instantaneous frequency) of {} traces in {:.2} s, stored as '{}'",
         sweet.traces, sweet.seconds, sweet.name
+    );
+    let coherence = seisocc::attributes::CoherenceSpec {
+        measure: seisocc::attributes::Measure::Coherence,
+        window: seisocc::attributes::DEFAULT_WINDOW,
+        dip_steered: false,
+    };
+    let coh = seisocc::attributes::compute_coherence(
+        &store,
+        &coherence,
+        names::AMPLITUDE,
+        "coherence",
+        true,
+        &|_| {},
+    )?;
+    println!(
+        "Attribute: eigenstructure coherence (C3, 3×3 traces × 11 samples) of {} traces in {:.2} s, stored as '{}'",
+        coh.traces, coh.seconds, coh.name
     );
     // Which mapping separates the channel's intensities best (it lies near the middle peak).
     let opts = seisocc::adaptive::SelectOptions {

@@ -41,6 +41,7 @@ const EXAMPLES: &str = "Examples:
   seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
   seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools
   seisocc attribute survey.zarr sweetness                  envelope / √frequency, stored beside the amplitude
+  seisocc attribute survey.zarr coherence --dip-steered    eigenstructure coherence (C3): faults are low
   seisocc select-mapping survey.zarr --radius 6 --interval 0.45:0.7    the mapping that separates best
   seisocc render survey.zarr --tf tf.json -o view.png      a raycast view, classified by the TF
   seisocc slice survey.zarr --inline 1250 -o il.png        one slice, reading only its bricks
