@@ -7,7 +7,8 @@
 2. time per voxel of C2 (semblance) and C3 (coherence) against the window's size, and
    dip-steered (25 dips), each a fresh `seisocc attribute … --overwrite` store to store, best
    of N (of 1 for runs over 20 s);
-3. occlusion (`--radius 4`, default mapping) of the amplitude, of sweetness and of coherence
+3. occlusion (`--radius 4 --boundary normalized`, so the survey's faces keep their occlusion;
+   the default mapping) of the amplitude, of sweetness and of coherence
    (1,1,5), each with its spectrum (`seisocc spectrum`) and a picture (`seisocc render`, a TF
    showing the 10% lowest occlusion) under bench/work/ (not committed), summarised: the
    occlusion's spread (standard deviation, 1–99% range, the spectrum's non-empty bins) and
@@ -80,7 +81,8 @@ def main():
     occ_rows = []
     for inp in ["amplitude", "sweetness", "coherence"]:
         name = f"occ_{inp}"
-        c = [a.seisocc, "occlusion", a.store, "--input", inp, "--radius", "4", "--name", name, "--overwrite"]
+        c = [a.seisocc, "occlusion", a.store, "--input", inp, "--radius", "4", "--boundary", "normalized",
+             "--name", name, "--overwrite"]
         cmds.append(c)
         r = run(c)
         png, csv = os.path.join(work, f"coherence_spectrum_{inp}.png"), os.path.join(work, f"coherence_spectrum_{inp}.csv")
@@ -122,7 +124,7 @@ def main():
     out.append("Commands:\n\n```\n" + "\n".join(shell_line(c) for c in cmds) + "\n```\n")
     out.append(md_table(["measure", "window IL,XL,T", "traces J", "samples", "dips", "s",
                          "ns/voxel/dip", "ns/voxel", "runs"], rows))
-    out.append("\nOcclusion (`--radius 4`) of each input; its spectrum and a picture (TF: the 10% lowest "
+    out.append("\nOcclusion (`--radius 4 --boundary normalized`) of each input; its spectrum and a picture (TF: the 10% lowest "
                "occlusion, every intensity) were written under bench/work/ (not committed). Spread: the "
                "occlusion's standard deviation, its 1–99% range and the spectrum's non-empty bins (of 256²). "
                "Fault: mean occlusion in the fault zone / away from it, d′, the AUC of 'a fault voxel is lower', "
