@@ -229,7 +229,7 @@ fn seisocc_occlusion_stores_the_bilateral_volume_and_refuses_bad_requests() {
     assert_eq!(record["algorithm"], "levels", "{record}");
     assert_eq!(record["mask"]["range_sigma"], 0.1, "{record}");
     let levels = record["range_levels"].as_u64().unwrap() as usize;
-    assert_eq!(levels, seisocc::occlusion::bilateral::default_levels(0.1));
+    assert_eq!(levels, seisocc::occlusion::params::default_levels(0.1));
     // The stored volume, brick by brick, is the whole volume's bits.
     let dims = [40, 36, 60];
     let amp = store

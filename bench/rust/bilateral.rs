@@ -126,7 +126,7 @@ fn levels_rows(reps: usize) -> Vec<Value> {
                 occlusion_of(v.view(), &params(mask, *range, Algorithm::Auto))
             });
             for sigma in [0.05, 0.1, 0.2] {
-                let default = seisocc::occlusion::bilateral::default_levels(sigma);
+                let default = seisocc::occlusion::params::default_levels(sigma);
                 for b in [8, default] {
                     let p = bilateral(params(mask, *range, Algorithm::Levels(b)), sigma);
                     let (t, (o, _)) =

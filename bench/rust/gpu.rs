@@ -33,7 +33,7 @@ fn params(r: usize, kernel: Kernel) -> Params {
     let shape = match kernel {
         Kernel::Box | Kernel::Cached => MaskShape::Box,
         Kernel::Columns => MaskShape::Ellipsoid,
-        Kernel::Conv => MaskShape::Gauss {
+        Kernel::Conv | Kernel::Levels => MaskShape::Gauss {
             sigma: (r as f64 / 3.0).max(0.5),
         },
     };
@@ -128,7 +128,7 @@ fn row(
         Kernel::Box => 3 * 16 * voxels,
         Kernel::Cached => 16 * voxels,
         Kernel::Columns => 16 * voxels + 16 * columns * n.iter().product::<usize>(),
-        Kernel::Conv => 3 * 4 * (2 * r + 2) * voxels,
+        Kernel::Conv | Kernel::Levels => 3 * 4 * (2 * r + 2) * voxels,
     };
     json!({
         "case": name, "kernel": format!("{kernel:?}").to_lowercase(), "n": n, "r": r,

@@ -29,15 +29,8 @@ use rayon::prelude::*;
 
 use super::mask::{Mask, MaskShape};
 use super::params::{BoundaryMode, Params};
-use super::pipeline::Sums;
 use super::prepare::{fixed_point_scale, is_linear, is_valid, round_fixed, Tile, Window};
-
-/// The levels `auto` takes for σr: a spacing h ≤ 0.35·σr (the error falls as (h/σr)⁴: about
-/// 1e-3 at 0.4 where a voxel has few neighbours, 5e-3 at 0.8; tests/occlusion_bilateral.rs
-/// holds the default to 1e-3), at least 4, at most 256.
-pub fn default_levels(sigma: f64) -> usize {
-    ((1.0 / (0.35 * sigma)).ceil() as usize + 1).clamp(4, 256)
-}
+use super::sums::Sums;
 
 /// The tile's normalised intensity S (NaN where invalid) and visibility M (0 where invalid).
 fn intensity_and_visibility(tile: &Tile, params: &Params) -> (Vec<f64>, Vec<f64>) {
@@ -293,7 +286,5 @@ mod tests {
                 }
             }
         }
-        assert_eq!(default_levels(0.5), 7);
-        assert_eq!(default_levels(1e-9), 256);
     }
 }

@@ -6,7 +6,7 @@
 //! - `gauss`: e^(−|d|²/2σ²) on the box |d_a| ≤ r_a (truncated per axis, so it stays separable).
 //!
 //! A bilateral range weight (`--range-sigma`) multiplies both by e^(−ΔS²/2σr²), ΔS the
-//! difference of the neighbour's normalised intensity from the centre's ([`super::bilateral`]).
+//! difference of the neighbour's normalised intensity from the centre's (`bilateral.rs`).
 //!
 //! A distance-weighted mapping multiplies the numerator's weights by e^(−|d|²/2σ²) and leaves
 //! the divisor's alone (Correa & Ma's `M(x) = S(x)·e^(−|x−x_c|²)`).
@@ -39,7 +39,7 @@ pub struct Mask {
     pub radii: [usize; 3],
     pub distance_sigma: Option<f64>,
     /// A bilateral range weight e^(−ΔS²/2σr²) on every neighbour, σr in normalised intensity
-    /// ([`super::bilateral`]).
+    /// (`bilateral.rs`).
     pub range_sigma: Option<f64>,
 }
 

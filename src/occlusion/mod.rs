@@ -13,7 +13,8 @@
 //!   `shaders/occlusion_box.wgsl`), [`brute`] (f64, any mask: the reference); [`bilateral`]
 //!   (edge-preserving masks: a brute force, and intensity levels summed by the kernels above);
 //! - [`divide`]: the divisor and the final division;
-//! - [`pipeline`]: the one place that calls them in that order, per unit of work;
+//! - [`pipeline`]: the one place that calls them in that order, per unit of work; [`sums`]:
+//!   where the column and convolution sums run (the CPU, or the GPU);
 //! - [`gpu`]: the box kernels on the GPU, the same integers as their twins, over
 //!   [`gpu_dispatch`] (device, budget, submissions); [`gpu_masks`]:
 //!   the other masks on the GPU ([`occlusion_columns`], twin of `occlusion_columns.wgsl`, the
@@ -48,6 +49,7 @@ pub mod prepare;
 pub mod request;
 pub mod scratch;
 pub mod separable;
+pub mod sums;
 pub mod volume;
 
 pub use job::{mask_at_level, record, resolve, Device, Job, OcclusionError, Summary};

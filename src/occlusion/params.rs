@@ -2,7 +2,6 @@
 //! boundary, kernel — and which kernel `auto` stands for, or why a kernel cannot compute a
 //! mask.
 
-use super::bilateral;
 use super::mapping::{Mapping, Normalisation};
 use super::mask::{self, Mask, MaskShape};
 use super::occlusion_cached::Accumulator;
@@ -74,6 +73,13 @@ pub enum ParamsError {
     Levels(usize),
 }
 
+/// The levels `auto` takes for σr: a spacing h ≤ 0.35·σr (the error falls as (h/σr)⁴: about
+/// 1e-3 at 0.4 where a voxel has few neighbours, 5e-3 at 0.8; tests/occlusion_bilateral.rs
+/// holds the default to 1e-3), at least 4, at most 256.
+pub fn default_levels(sigma: f64) -> usize {
+    ((1.0 / (0.35 * sigma)).ceil() as usize + 1).clamp(4, 256)
+}
+
 impl Params {
     /// The kernel `auto` stands for, or an error if the chosen one cannot do this mask.
     pub fn resolved_algorithm(&self) -> Result<Algorithm, ParamsError> {
@@ -90,7 +96,7 @@ impl Params {
             return match self.algorithm {
                 Algorithm::Brute => Ok(Algorithm::Brute),
                 Algorithm::Auto if no_fast => Ok(Algorithm::Brute),
-                Algorithm::Auto => Ok(Algorithm::Levels(bilateral::default_levels(sigma))),
+                Algorithm::Auto => Ok(Algorithm::Levels(default_levels(sigma))),
                 Algorithm::Levels(b) if !(4..=4096).contains(&b) => Err(ParamsError::Levels(b)),
                 Algorithm::Levels(_) if no_fast => Err(ParamsError::Unsupported {
                     algorithm: "levels",

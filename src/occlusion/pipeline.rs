@@ -14,15 +14,14 @@ use super::bilateral;
 use super::box_sweep::{box_sweep_into, Divisor, SweepSpec};
 use super::brute::brute_sums;
 use super::divide::{box_counts, finish_into, Denominator};
-use super::ellipsoid::ellipsoid_sums;
-use super::mask::{Mask, MaskShape};
+use super::mask::MaskShape;
 use super::occlusion_cached::{cached_sums, Accumulator};
 use super::params::{Algorithm, BoundaryMode, Params, ParamsError};
 use super::prepare::{
     axis_counts, count_invalid, fixed_point_scale, is_valid, prepare, validity, Tile, Window,
 };
 use super::scratch;
-use super::separable::{separable, Pass};
+use super::sums::{CpuSums, Sums};
 
 /// Counters from one tile: what was computed, and what was skipped as invalid.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -201,66 +200,6 @@ pub fn occlusion_of(
                 params,
             )
         }
-    }
-}
-
-/// Where the sums of the column and convolution kernels run: [`CpuSums`] (the CPU kernels), or
-/// the GPU (`super::gpu_masks`), which gives the same integers for the columns and f32 sums for
-/// the convolutions. The rest of the pipeline (quantisation, divisors, division) is the same
-/// code for both, so an exact kernel gives the same bits on either.
-pub trait Sums {
-    type Error: From<ParamsError>;
-    /// The ellipsoid's sums of `field` (fixed-point integers, `shape` with the mask's halo).
-    fn columns(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        mask: &Mask,
-    ) -> Result<Vec<f64>, Self::Error>;
-    /// Three 1D convolutions (x, y, z) with these weights (2r + 1 each).
-    fn convolve(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        weights: [&[f64]; 3],
-    ) -> Result<Vec<f64>, Self::Error>;
-    /// Box sums of radii `r` (valid counts, exact integers).
-    fn running(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        r: [usize; 3],
-    ) -> Result<Vec<f64>, Self::Error>;
-}
-
-/// The CPU kernels' sums.
-pub struct CpuSums;
-
-impl Sums for CpuSums {
-    type Error = ParamsError;
-    fn columns(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        mask: &Mask,
-    ) -> Result<Vec<f64>, ParamsError> {
-        Ok(ellipsoid_sums(field, shape, mask).0)
-    }
-    fn convolve(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        w: [&[f64]; 3],
-    ) -> Result<Vec<f64>, ParamsError> {
-        Ok(separable(field, shape, w.map(Pass::Conv)).0)
-    }
-    fn running(
-        &self,
-        field: &[f64],
-        shape: [usize; 3],
-        r: [usize; 3],
-    ) -> Result<Vec<f64>, ParamsError> {
-        Ok(separable(field, shape, r.map(Pass::Running)).0)
     }
 }
 
