@@ -8,7 +8,7 @@ use super::params::ParamsError;
 use super::separable::{separable, Pass};
 
 /// Where the sums of the column and convolution kernels run: [`CpuSums`] (the CPU kernels), or
-/// the GPU (`super::gpu_masks`), which gives the same integers for the columns and f32 sums for
+/// the GPU (`gpu_masks.rs`), which gives the same integers for the columns and f32 sums for
 /// the convolutions. The rest of the pipeline (quantisation, divisors, division) is the same
 /// code for both, so an exact kernel gives the same bits on either.
 pub trait Sums {
@@ -27,7 +27,7 @@ pub trait Sums {
         shape: [usize; 3],
         weights: [&[f64]; 3],
     ) -> Result<Vec<f64>, Self::Error>;
-    /// Box sums of radii `r` (valid counts, exact integers).
+    /// Box sums of radii `r` (exact on fixed-point integers).
     fn running(
         &self,
         field: &[f64],
