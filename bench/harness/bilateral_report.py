@@ -15,7 +15,7 @@ def main():
     a = ap.parse_args()
     start = tuple(float(x) for x in a.load.split(","))
     out = ["## bilateral: edge-preserving occlusion, its speed against its error, and the thesis's scenes\n"]
-    out += machine_lines() + versions(a.seisocc, []) + [load_line(start), ""]
+    out += machine_lines() + versions(a.seisocc, ["numpy"]) + [load_line(start), ""]
     out.append(open(a.block).read())
     open(a.out, "w").write("\n".join(out) + "\n")
     return 0 if os.path.getsize(a.block) > 0 else 1
