@@ -27,14 +27,7 @@ fn attributes_of_f3_equal_scipy_hilbert() {
     };
     let dir = tempfile::tempdir().unwrap();
     let zarr = dir.path().join("f3.zarr");
-    seisocc_ok(&[
-        os("ingest"),
-        data.join("segy/segyio/f3.sgy").as_os_str(),
-        os("-o"),
-        zarr.as_os_str(),
-        os("--brick"),
-        os("16"),
-    ]);
+    common::f3_store(&data, &zarr);
     for a in ["envelope", "phase", "frequency", "sweetness"] {
         seisocc_ok(&[os("attribute"), zarr.as_os_str(), os(a)]);
     }

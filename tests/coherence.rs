@@ -39,14 +39,7 @@ fn coherence_of_f3_equals_the_numpy_oracle() {
     };
     let dir = tempfile::tempdir().unwrap();
     let f3 = dir.path().join("f3.zarr");
-    seisocc_ok(&[
-        os("ingest"),
-        data.join("segy/segyio/f3.sgy").as_os_str(),
-        os("-o"),
-        f3.as_os_str(),
-        os("--brick"),
-        os("16"),
-    ]);
+    common::f3_store(&data, &f3);
     let (mut x, shape) = {
         let store = Store::open_any(&f3).unwrap();
         let v = store.volume("amplitude").unwrap();

@@ -239,6 +239,20 @@ pub fn seisocc_ok(args: &[&std::ffi::OsStr]) -> String {
 
 /// `seisocc synth KIND --dims DIMS -o SGY` then `seisocc ingest SGY -o ZARR --brick BRICK`
 /// (the SEG-Y is written only when it is not there yet, so several stores can share it).
+/// segyio's F3 cut (from the test data) ingested into `zarr` with 16³ bricks.
+pub fn f3_store(data: &Path, zarr: &Path) {
+    use std::ffi::OsStr;
+    let sgy = data.join("segy/segyio/f3.sgy");
+    seisocc_ok(&[
+        OsStr::new("ingest"),
+        sgy.as_os_str(),
+        OsStr::new("-o"),
+        zarr.as_os_str(),
+        OsStr::new("--brick"),
+        OsStr::new("16"),
+    ]);
+}
+
 pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str) -> PathBuf {
     use std::ffi::OsStr;
     if !sgy.exists() {
