@@ -33,9 +33,10 @@ fn params(r: usize, kernel: Kernel) -> Params {
     let shape = match kernel {
         Kernel::Box | Kernel::Cached => MaskShape::Box,
         Kernel::Columns => MaskShape::Ellipsoid,
-        Kernel::Conv | Kernel::Levels => MaskShape::Gauss {
+        Kernel::Conv => MaskShape::Gauss {
             sigma: (r as f64 / 3.0).max(0.5),
         },
+        Kernel::Levels => unreachable!("no bilateral rows here: bench/rust/bilateral.rs"),
     };
     Params {
         norm: Normalisation { lo: 0.0, hi: 1.0 },
@@ -128,7 +129,8 @@ fn row(
         Kernel::Box => 3 * 16 * voxels,
         Kernel::Cached => 16 * voxels,
         Kernel::Columns => 16 * voxels + 16 * columns * n.iter().product::<usize>(),
-        Kernel::Conv | Kernel::Levels => 3 * 4 * (2 * r + 2) * voxels,
+        Kernel::Conv => 3 * 4 * (2 * r + 2) * voxels,
+        Kernel::Levels => unreachable!("no bilateral rows here"),
     };
     json!({
         "case": name, "kernel": format!("{kernel:?}").to_lowercase(), "n": n, "r": r,

@@ -73,9 +73,9 @@ pub enum ParamsError {
     Levels(usize),
 }
 
-/// The levels `auto` takes for σr: a spacing h ≤ 0.35·σr (the error falls as (h/σr)⁴: about
-/// 1e-3 at 0.4 where a voxel has few neighbours, 5e-3 at 0.8; tests/occlusion_bilateral.rs
-/// holds the default to 1e-3), at least 4, at most 256.
+/// The levels `auto` takes for σr: a spacing h ≤ 0.35·σr (the error falls as (h/σr)⁴;
+/// tests/occlusion_bilateral.rs holds the default to 1e-3, bench/RESULTS.md `bilateral`
+/// reports it against B), at least 4, at most 256.
 pub fn default_levels(sigma: f64) -> usize {
     ((1.0 / (0.35 * sigma)).ceil() as usize + 1).clamp(4, 256)
 }

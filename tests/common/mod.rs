@@ -237,22 +237,26 @@ pub fn seisocc_ok(args: &[&std::ffi::OsStr]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-/// `seisocc synth KIND --dims DIMS -o SGY` then `seisocc ingest SGY -o ZARR --brick BRICK`
-/// (the SEG-Y is written only when it is not there yet, so several stores can share it).
-/// segyio's F3 cut (from the test data) ingested into `zarr` with 16³ bricks.
-pub fn f3_store(data: &Path, zarr: &Path) {
+/// `seisocc ingest SGY -o ZARR --brick BRICK`.
+pub fn ingest(sgy: &Path, zarr: &Path, brick: &str) {
     use std::ffi::OsStr;
-    let sgy = data.join("segy/segyio/f3.sgy");
     seisocc_ok(&[
         OsStr::new("ingest"),
         sgy.as_os_str(),
         OsStr::new("-o"),
         zarr.as_os_str(),
         OsStr::new("--brick"),
-        OsStr::new("16"),
+        OsStr::new(brick),
     ]);
 }
 
+/// segyio's F3 cut (from the test data) ingested into `zarr` with 16³ bricks.
+pub fn f3_store(data: &Path, zarr: &Path) {
+    ingest(&data.join("segy/segyio/f3.sgy"), zarr, "16");
+}
+
+/// `seisocc synth KIND --dims DIMS -o SGY` then `seisocc ingest SGY -o ZARR --brick BRICK`
+/// (the SEG-Y is written only when it is not there yet, so several stores can share it).
 pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str) -> PathBuf {
     use std::ffi::OsStr;
     if !sgy.exists() {
@@ -265,14 +269,7 @@ pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str)
             sgy.as_os_str(),
         ]);
     }
-    seisocc_ok(&[
-        OsStr::new("ingest"),
-        sgy.as_os_str(),
-        OsStr::new("-o"),
-        zarr.as_os_str(),
-        OsStr::new("--brick"),
-        OsStr::new(brick),
-    ]);
+    ingest(sgy, zarr, brick);
     zarr.to_path_buf()
 }
 
