@@ -1,7 +1,8 @@
 //! Bilateral (edge-preserving) occlusion: the f64 brute force against the definition, the fast
-//! level kernel against the brute force (within 1e-3 with its default levels) on the hard
-//! cases for every mask and both boundaries, bricking without a changed bit, a range so wide
-//! it is the plain mask, and the store command (CPU and GPU, recorded parameters, refusals).
+//! kernels (levels for every mask; the histogram sweep for boxes) against the brute force
+//! (within 1e-3 with their defaults) on the hard cases for every mask, mapping and both
+//! boundaries, bricking without a changed bit, a range so wide it is the plain mask, and the
+//! store command (CPU and GPU, recorded parameters, refusals).
 
 mod common;
 #[path = "common/occlusion.rs"]
@@ -148,6 +149,121 @@ fn the_level_kernel_is_within_its_tolerance_of_the_brute_force() {
         worst.push((sigma, w_sigma));
     }
     eprintln!("bilateral levels (default B) vs brute: max error by σr {worst:?}");
+}
+
+/// Box masks for the histogram sweep: a flat axis, an uneven box, and a wide one, each with
+/// the linear mapping (H lanes only) and a truncated one (H and G lanes).
+fn histogram_masks() -> Vec<(String, Params)> {
+    let mut out = Vec::new();
+    for r in [[0, 2, 3], [3, 2, 4], [4, 4, 4]] {
+        let p = params(boxm(r), -1.0, 1.0);
+        out.push((format!("box {r:?} linear"), p.clone()));
+        out.push((
+            format!("box {r:?} truncated"),
+            with_distance(p, "truncated:0.3,0.85"),
+        ));
+    }
+    out
+}
+
+#[test]
+fn the_histogram_kernel_is_within_its_tolerance_of_the_brute_force() {
+    let mut worst = Vec::new();
+    for sigma in [0.05, 0.1, 0.3] {
+        let mut w_sigma = 0f64;
+        for (name, v) in hard_cases() {
+            for (mask, template) in histogram_masks() {
+                for b in BOUNDARIES {
+                    let p = bilateral(&template, sigma);
+                    let auto = with(&p, b, Algorithm::Auto);
+                    let bins = seisocc::occlusion::params::default_bins(sigma);
+                    assert_eq!(auto.resolved_algorithm(), Ok(Algorithm::Histogram(bins)));
+                    let brute = occ(&v, &with(&p, b, Algorithm::Brute));
+                    let fast = occ(&v, &auto);
+                    assert_in_unit_range(&fast, name);
+                    let what = format!("{name} {mask} {b:?} σr {sigma}");
+                    w_sigma =
+                        w_sigma.max(assert_close(&fast, &brute, LEVELS_TOLERANCE, &what).diff);
+                }
+            }
+        }
+        worst.push((sigma, w_sigma));
+    }
+    eprintln!("bilateral histogram (default B) vs brute: max error by σr {worst:?}");
+}
+
+#[test]
+fn the_histogram_kernel_keeps_its_bits_across_bricks_and_refuses_what_it_cannot_sum() {
+    let mut v = random_volume([30, 26, 34], 98);
+    drop_traces(&mut v, &[(4, 4), (20, 11)]);
+    v[[9, 9, 9]] = f32::NAN;
+    let n = [30, 26, 34];
+    for (mask, template) in histogram_masks() {
+        for b in BOUNDARIES {
+            let p = with(&bilateral(&template, 0.12), b, Algorithm::Histogram(13));
+            let whole = occ(&v, &p);
+            let mut tiled = Array3::from_elem(n, -1.0f32);
+            let tile = Tile {
+                data: v.view(),
+                origin: [0; 3],
+                volume: n,
+            };
+            for x0 in (0..n[0]).step_by(11) {
+                for y0 in (0..n[1]).step_by(9) {
+                    for z0 in (0..n[2]).step_by(16) {
+                        let e = [(x0 + 11).min(n[0]), (y0 + 9).min(n[1]), (z0 + 16).min(n[2])];
+                        let out = tiled.slice_mut(s![x0..e[0], y0..e[1], z0..e[2]]);
+                        occlusion_into(&tile, &p, [x0, y0, z0], out, 1).unwrap();
+                    }
+                }
+            }
+            if let Some(d) = first_difference(&tiled, &whole) {
+                panic!("{mask} {b:?}: tiles differ from the whole volume: {d}");
+            }
+        }
+    }
+    // Not a box, a distance weight, too many bins, or a box its fixed point cannot hold.
+    let refused = [
+        bilateral(&params(ellipsoid([2, 2, 2]), -1.0, 1.0), 0.1),
+        with_distance(
+            bilateral(&params(boxm([2, 2, 2]), -1.0, 1.0), 0.1),
+            "distance:1.5",
+        ),
+        bilateral(&params(boxm([18, 18, 18]), -1.0, 1.0), 0.1),
+    ];
+    for p in refused {
+        let p = with(&p, BoundaryMode::Normalized, Algorithm::Histogram(16));
+        let e = p.resolved_algorithm().expect_err("refused").to_string();
+        assert!(e.contains("histogram kernel takes a box"), "{e}");
+    }
+    let p = with(
+        &bilateral(&params(boxm([2, 2, 2]), -1.0, 1.0), 0.1),
+        BoundaryMode::Normalized,
+        Algorithm::Histogram(257),
+    );
+    assert!(p.resolved_algorithm().is_err());
+    // Auto takes the level kernel where the histogram cannot run, and the GPU always does.
+    let wide = with(
+        &bilateral(&params(boxm([18, 18, 18]), -1.0, 1.0), 0.1),
+        BoundaryMode::Normalized,
+        Algorithm::Auto,
+    );
+    let levels = seisocc::occlusion::params::default_levels(0.1);
+    assert_eq!(wide.resolved_algorithm(), Ok(Algorithm::Levels(levels)));
+    let boxed = with(&wide, BoundaryMode::Normalized, Algorithm::Auto);
+    let mut boxed = boxed;
+    boxed.mask = seisocc::occlusion::Mask {
+        range_sigma: Some(0.1),
+        ..boxm([3, 3, 3])
+    };
+    assert!(matches!(
+        boxed.resolved_algorithm(),
+        Ok(Algorithm::Histogram(_))
+    ));
+    assert_eq!(
+        boxed.on_gpu().resolved_algorithm(),
+        Ok(Algorithm::Levels(levels))
+    );
 }
 
 #[test]

@@ -41,12 +41,6 @@ fn gpu_occ(g: &GpuOcclusion, v: &Array3<f32>, p: &Params) -> Array3<f32> {
     out
 }
 
-fn first_difference(a: &Array3<f32>, b: &Array3<f32>) -> Option<String> {
-    a.indexed_iter()
-        .find(|(x, v)| v.to_bits() != b[*x].to_bits())
-        .map(|(x, v)| format!("voxel {x:?}: gpu {v:e}, cpu {:e}", b[x]))
-}
-
 #[test]
 fn every_shader_validates_with_naga() {
     let dir = common::repo_root().join("shaders");

@@ -5,10 +5,11 @@
 //! cargo bench --bench bilateral -- --out FILE.json --block FILE.md [--reps N]
 //! ```
 //!
-//! - levels: seeded uniform random and layered 256³ volumes, box mask r = 4 and 8, normalized
-//!   boundary, σr = 0.05, 0.1, 0.2: the box kernel (the fused sweep), the level kernel with
-//!   B = 8 and its default, its time over the box's, and its max error against the
-//!   f64 brute force on a 24³ block at the centre;
+//! - kernels: seeded uniform random and layered 256³ volumes, box mask r = 4, 8 and 16,
+//!   normalized boundary, σr = 0.05, 0.1, 0.2: the box kernel (the fused sweep), the histogram
+//!   kernel with B = 8, 16 and its default (and at r = 8 the level kernel with its default),
+//!   each one's time over the box's, and its max error against the f64 brute force on a 24³
+//!   block at the centre;
 //! - spheres (`seisocc synth spheres`, 96³): box against bilateral (σr = 0.1) at r = 4, 8, 16:
 //!   the two spheres' separation (|mean_A − mean_B| / pooled σ of the occlusion of their
 //!   voxels) and the 10–90% width of the radial occlusion profile across sphere A's surface;
@@ -120,21 +121,39 @@ fn levels_rows(reps: usize) -> Vec<Value> {
         ("layered 256³", layered(n), (-1.3, 1.3)),
     ];
     for (name, v, range) in &cases {
-        for r in [4usize, 8] {
+        for r in [4usize, 8, 16] {
             let mask = Mask::new(MaskShape::Box, [r; 3]);
             let (box_s, _) = best(reps, || {
                 occlusion_of(v.view(), &params(mask, *range, Algorithm::Auto))
             });
             for sigma in [0.05, 0.1, 0.2] {
-                let default = seisocc::occlusion::params::default_levels(sigma);
-                for b in [8, default] {
-                    let p = bilateral(params(mask, *range, Algorithm::Levels(b)), sigma);
-                    let (t, (o, _)) =
-                        best(reps.min(2), || occlusion_of(v.view(), &p).expect("levels"));
+                let bins = seisocc::occlusion::params::default_bins(sigma);
+                let mut kernels = vec![
+                    (Algorithm::Histogram(8), false),
+                    (Algorithm::Histogram(16), false),
+                    (Algorithm::Histogram(bins), true),
+                ];
+                if r == 8 {
+                    // The level kernel, the one every mask and the GPU take, as the peer.
+                    let levels = seisocc::occlusion::params::default_levels(sigma);
+                    kernels.push((Algorithm::Levels(levels), true));
+                }
+                for (algorithm, default) in kernels {
+                    let p = bilateral(params(mask, *range, algorithm), sigma);
+                    let (t, (o, _)) = best(reps.min(2), || {
+                        occlusion_of(v.view(), &p).expect("bilateral")
+                    });
                     let err = centre_error(v, &p, &o);
-                    eprintln!("bilateral {name} r={r} σr={sigma} B={b}: {t:.2} s ({:.1}× box), max err {err:.1e}", t / box_s);
-                    rows.push(json!({"case": name, "r": r, "sigma": sigma, "levels": b, "default": b == default,
-                        "box_s": box_s, "levels_s": t, "ratio": t / box_s, "max_err": err}));
+                    let b = match algorithm {
+                        Algorithm::Histogram(b) | Algorithm::Levels(b) => b,
+                        _ => unreachable!("a bilateral kernel"),
+                    };
+                    eprintln!("bilateral {name} r={r} σr={sigma} {} B={b}: {t:.2} s ({:.1}× box), max err {err:.1e}", algorithm.name(), t / box_s);
+                    rows.push(
+                        json!({"case": name, "r": r, "sigma": sigma, "kernel": algorithm.name(),
+                        "levels": b, "default": default, "box_s": box_s, "levels_s": t,
+                        "ratio": t / box_s, "max_err": err}),
+                    );
                 }
             }
         }
@@ -311,7 +330,7 @@ fn md_table(head: &[&str], rows: Vec<Vec<String>>) -> String {
 fn block(levels: &[Value], spheres: &[Value], channel: &[Value]) -> String {
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let mut out = String::new();
-    out += "Box mask, normalized boundary, linear mapping; 2 threads. *levels s / box s*: the level kernel's time over the box sweep's at the same radius (the goal: at most 8×). *max err*: against the f64 brute force on the 24³ block at the volume's centre (the goal: 1e-3). The default B is 1/(0.35·σr) + 1.\n\n";
+    out += &format!("Box mask, normalized boundary, linear mapping; {} threads. Kernels: *histogram* (the CPU's for boxes: one sweep of local histograms over B intensity nodes) and *levels* (B levels, each summed by the mask's kernel: every mask, and the GPU), at r = 8 as the peer. *s / box s*: the kernel's time over the box sweep's at the same radius (the goal: at most 8×). *max err*: against the f64 brute force on the 24³ block at the volume's centre (the goal: 1e-3). Default B: 1/(0.35·σr) + 1 for levels, rounded up to a multiple of 8 for the histogram.\n\n", rayon::current_num_threads());
     out += &md_table(
         &[
             "volume",
@@ -319,8 +338,9 @@ fn block(levels: &[Value], spheres: &[Value], channel: &[Value]) -> String {
             "σr",
             "B",
             "box s",
-            "levels s",
-            "levels / box",
+            "kernel",
+            "kernel s",
+            "kernel / box",
             "max err",
         ],
         levels
@@ -340,6 +360,7 @@ fn block(levels: &[Value], spheres: &[Value], channel: &[Value]) -> String {
                         }
                     ),
                     format!("{:.3}", f(v, "box_s")),
+                    v["kernel"].as_str().unwrap_or("").to_string(),
                     format!("{:.2}", f(v, "levels_s")),
                     format!("{:.1}×", f(v, "ratio")),
                     format!("{:.1e}", f(v, "max_err")),
@@ -347,13 +368,14 @@ fn block(levels: &[Value], spheres: &[Value], channel: &[Value]) -> String {
             })
             .collect(),
     );
+    // The goals hold for `auto`'s kernel on a box: the histogram at its default B.
     let defaults: Vec<&Value> = levels
         .iter()
-        .filter(|v| v["default"].as_bool() == Some(true))
+        .filter(|v| v["default"].as_bool() == Some(true) && v["kernel"] == "histogram")
         .collect();
     let within = defaults.iter().all(|v| f(v, "max_err") <= 1e-3);
     let fast = defaults.iter().filter(|v| f(v, "ratio") <= 8.0).count();
-    out += &format!("\nGoals with the default B: within 1e-3 on {} of {} rows ({}); at most 8× the box on {} of {} rows.\n\n",
+    out += &format!("\nGoals, the histogram kernel with its default B: within 1e-3 on {} of {} rows ({}); at most 8× the box on {} of {} rows.\n\n",
         defaults.iter().filter(|v| f(v, "max_err") <= 1e-3).count(), defaults.len(),
         if within { "**met**" } else { "**not met**" }, fast, defaults.len());
     out += "**Spheres** (`synth spheres`, 96³; two spheres of the same intensity in cubes of −2 and +2; box mask, normalized): separation of the two spheres along occlusion, and the 10–90% width of the radial occlusion profile across sphere A's surface (its radius 11.5 voxels; the data's own edge is one voxel wide).\n\n";

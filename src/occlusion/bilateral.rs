@@ -15,8 +15,10 @@
 //! nothing to the numerator, so that σr → ∞ gives the box's own two boundaries. An invalid
 //! centre gives NaN.
 //!
-//! Two kernels:
+//! Three kernels:
 //! - [`brute`]: every neighbour, in f64 (the reference);
+//! - [`histogram`]: a box mask without a distance weight, on the CPU: one sweep of local
+//!   histograms over B intensity nodes (`bilateral_sweep.rs`), the fastest;
 //! - [`levels`]: B intensity levels i_k = k/(B − 1) on the normalised range (Durand & Dorsey
 //!   2002's piecewise approach, with cubic interpolation): per level, the mask's sums of
 //!   w_r(S(y) − i_k)·M(S(y)) and of w_r(S(y) − i_k) in fixed point, by the mask's own fast
@@ -27,6 +29,7 @@
 
 use rayon::prelude::*;
 
+use super::bilateral_sweep::{cubic, fixed_scale, histogram_sweep_into, HistogramSpec};
 use super::mask::{Mask, MaskShape};
 use super::params::{BoundaryMode, Params};
 use super::prepare::{fixed_point_scale, is_linear, is_valid, round_fixed, Tile, Window};
@@ -123,6 +126,41 @@ pub fn brute(tile: &Tile, params: &Params, window: Window, sigma: f64) -> Vec<f3
     out
 }
 
+/// The histogram kernel (`bilateral_sweep.rs`) over the window: a box mask without a distance
+/// weight, B ≤ its most bins, and a box its fixed point holds (`resolved_algorithm` checks).
+/// Neighbours outside the tile count as invalid.
+pub fn histogram(
+    tile: &Tile,
+    params: &Params,
+    window: Window,
+    sigma: f64,
+    bins: usize,
+    strips: usize,
+) -> Vec<f32> {
+    let r = params.mask.radii;
+    let dims = [0, 1, 2].map(|a| tile.data.shape()[a]);
+    // The window's haloed box in the tile, and how far it reaches past the tile's sides.
+    let from = [0, 1, 2].map(|a| window.offset[a].saturating_sub(r[a]));
+    let to = [0, 1, 2].map(|a| (window.offset[a] + window.shape[a] + r[a]).min(dims[a]));
+    let lo = [0, 1, 2].map(|a| r[a].saturating_sub(window.offset[a]));
+    let hi = [0, 1, 2].map(|a| (window.offset[a] + window.shape[a] + r[a]).saturating_sub(dims[a]));
+    let data = tile
+        .data
+        .slice(ndarray::s![from[0]..to[0], from[1]..to[1], from[2]..to[2]]);
+    let spec = HistogramSpec {
+        norm: params.norm,
+        mapping: &params.mapping,
+        radii: r,
+        sigma,
+        bins,
+        zero: params.boundary == BoundaryMode::Zero,
+        scale: fixed_scale(params.mask.box_voxels()).expect("a box the kernel holds"),
+    };
+    let mut out = ndarray::Array3::<f32>::zeros(window.shape);
+    histogram_sweep_into(data, lo, hi, &spec, strips, out.view_mut());
+    out.into_raw_vec_and_offset().0
+}
+
 /// Which weights a field's sums take: the numerator's (with a distance weight) or the
 /// divisor's.
 #[derive(Clone, Copy, PartialEq)]
@@ -150,23 +188,6 @@ fn mask_sums<S: Sums>(
         (MaskShape::Box, _, _) => sums.running(field, shape, mask.radii),
         (MaskShape::Gauss { .. }, Side::Numerator, None) => unreachable!("a Gaussian is separable"),
     }
-}
-
-/// Lagrange's cubic through the four levels around `t` (h = 1/(B − 1)): the first level and
-/// the four weights (they sum to 1; exact at a level).
-#[inline]
-fn cubic(t: f64, levels: usize) -> (usize, [f64; 4]) {
-    let u = t * (levels - 1) as f64;
-    let k = (u.floor() as usize).min(levels - 2);
-    let first = k.saturating_sub(1).min(levels - 4);
-    let v = u - first as f64; // the position on the nodes 0, 1, 2, 3
-    let w = [
-        -(v - 1.0) * (v - 2.0) * (v - 3.0) / 6.0,
-        v * (v - 2.0) * (v - 3.0) / 2.0,
-        -v * (v - 1.0) * (v - 3.0) / 2.0,
-        v * (v - 1.0) * (v - 2.0) / 6.0,
-    ];
-    (first, w)
 }
 
 /// The fast kernel: `levels` (≥ 4) intensity levels, each two sums by the mask's own kernel,
@@ -267,24 +288,4 @@ pub fn levels<S: Sums>(
             }
         })
         .collect())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_cubic_is_exact_at_levels_and_sums_to_one() {
-        for levels in [4, 5, 9] {
-            for k in 0..levels {
-                let t = k as f64 / (levels - 1) as f64;
-                let (first, w) = cubic(t, levels);
-                assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-                for (j, &wj) in w.iter().enumerate() {
-                    let want = if first + j == k { 1.0 } else { 0.0 };
-                    assert!((wj - want).abs() < 1e-12, "{levels} {k}: {w:?}");
-                }
-            }
-        }
-    }
 }

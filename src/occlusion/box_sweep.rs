@@ -81,23 +81,51 @@ pub fn box_sweep_into(
     }
     // Strips of about STRIP_ROWS crosslines keep a strip's running sums in the core's L2, at
     // the cost of their halo rows; wide masks get wider strips, as halo rows cost more.
-    // A multiple of the strips asked for, so that threads finish together.
     let rows = STRIP_ROWS.max(8 * spec.radii[1]);
-    let per = n[1].div_ceil(rows).div_ceil(strips.max(1));
-    let strips = (strips.max(1) * per).clamp(1, n[1]);
+    let views = split_strips(out, rows, strips);
+    with_padded(data, lo, hi, |view| {
+        views
+            .into_par_iter()
+            .map(|(y0, y1, part)| strip(view, spec, y0, y1, part))
+            .sum()
+    })
+}
+
+/// `out` split along the crosslines into strips of about `rows`, a multiple of `strips` of
+/// them (so that threads finish together): (first, end, view) each, none empty.
+pub(super) fn split_strips(
+    out: ArrayViewMut3<f32>,
+    rows: usize,
+    strips: usize,
+) -> Vec<(usize, usize, ArrayViewMut3<f32>)> {
+    let n = out.shape()[1];
+    let per = n.div_ceil(rows.max(1)).div_ceil(strips.max(1));
+    let strips = (strips.max(1) * per).clamp(1, n.max(1));
     let mut views = Vec::new();
     let mut rest = out;
     let mut y0 = 0;
     for i in 0..strips {
-        let y1 = (i + 1) * n[1] / strips;
+        let y1 = (i + 1) * n / strips;
         let (part, tail) = rest.split_at(ndarray::Axis(1), y1 - y0);
-        views.push((y0, y1, part));
+        if y0 < y1 {
+            views.push((y0, y1, part));
+        }
         rest = tail;
         y0 = y1;
     }
+    views
+}
+
+/// `f` over `data` seen with `lo[a]` voxels of virtual invalid halo before it and `hi[a]` after
+/// it on axis a. Rows are read in place wherever the samples are contiguous (a tile's view of
+/// a larger volume included); anything else is copied to standard layout first.
+pub(super) fn with_padded<R>(
+    data: ArrayView3<f32>,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    f: impl FnOnce(&Padded) -> R,
+) -> R {
     let dims = [data.shape()[0], data.shape()[1], data.shape()[2]];
-    // Rows are read in place wherever the samples are contiguous (a tile's view of a larger
-    // volume included); anything else is copied to standard layout first.
     let standard;
     let st = data.strides();
     let (slice, strides) = if st[2] == 1 && st[0] >= 0 && st[1] >= 0 && !dims.contains(&0) {
@@ -114,39 +142,34 @@ pub fn box_sweep_into(
             [dims[1] * dims[2], dims[2]],
         )
     };
-    let view = Padded {
+    f(&Padded {
         data: slice,
         strides,
         dims,
         lo,
         hi,
-    };
-    views
-        .into_par_iter()
-        .filter(|(a, b, _)| a < b)
-        .map(|(y0, y1, part)| strip(&view, spec, y0, y1, part))
-        .sum()
+    })
 }
 
 /// A view with a virtual invalid halo: haloed coordinate h is data coordinate h − lo. Row
 /// (i, j) of the data starts at element i·strides[0] + j·strides[1] and is contiguous (rows
 /// found by index: per-row ndarray slicing costs more than a row's work).
-struct Padded<'a> {
+pub(super) struct Padded<'a> {
     data: &'a [f32],
     strides: [usize; 2],
-    dims: [usize; 3],
-    lo: [usize; 3],
+    pub(super) dims: [usize; 3],
+    pub(super) lo: [usize; 3],
     hi: [usize; 3],
 }
 
 impl Padded<'_> {
-    fn shape(&self) -> [usize; 3] {
+    pub(super) fn shape(&self) -> [usize; 3] {
         [0, 1, 2].map(|a| self.dims[a] + self.lo[a] + self.hi[a])
     }
 
     /// Haloed row (p, y) of the data, if it lies in the data.
     #[inline(always)]
-    fn row(&self, p: usize, y: usize) -> Option<&[f32]> {
+    pub(super) fn row(&self, p: usize, y: usize) -> Option<&[f32]> {
         let (dp, dy) = (p.checked_sub(self.lo[0])?, y.checked_sub(self.lo[1])?);
         if dp >= self.dims[0] || dy >= self.dims[1] {
             return None;
@@ -415,11 +438,11 @@ fn emit_row(
 }
 
 /// Rows ahead of the one being read that are fetched into cache.
-const PREFETCH_ROWS: usize = 2;
+pub(super) const PREFETCH_ROWS: usize = 2;
 
 /// Asks for a row's cache lines (a hint; nothing on other targets).
 #[inline(always)]
-fn prefetch(row: Option<&[f32]>) {
+pub(super) fn prefetch(row: Option<&[f32]>) {
     #[cfg(target_arch = "x86_64")]
     if let Some(row) = row {
         for line in row.chunks(16) {
@@ -450,7 +473,7 @@ fn pair_mut(buf: &mut [f64], len: usize, a: usize, b: usize) -> (&mut [f64], &[f
 
 /// Output row (x, y) of a strip's view (rows are contiguous: the view splits only crosslines).
 #[inline(always)]
-fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [f32] {
+pub(super) fn row_mut<'a>(out: &'a mut ArrayViewMut3<f32>, x: usize, y: usize) -> &'a mut [f32] {
     let (st, nz) = (out.strides().to_vec(), out.shape()[2]);
     debug_assert_eq!(st[2], 1);
     let offset = x as isize * st[0] + y as isize * st[1];

@@ -182,11 +182,11 @@ pub fn record(
         "boundary": job.boundary,
         "algorithm": params.resolved_algorithm()?.name(),
         "range_levels": match params.resolved_algorithm()? {
-            Algorithm::Levels(b) => json!(b),
+            Algorithm::Levels(b) | Algorithm::Histogram(b) => json!(b),
             _ => Value::Null,
         },
         "level": job.level,
         "region": Value::Null,
-        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact); bilateral levels: integer sums of round(w_r·M·2^k) and round(w_r·2^k) per level",
+        "fixed_point": "integer sums of round(M·2^k) for box, sphere and ellipsoid (exact); bilateral levels: integer sums of round(w_r·M·2^k) and round(w_r·2^k) per level; bilateral histogram: wrapping i32 sums of round(L_b·2^k) (and round(L_b·M·2^k)) per intensity node",
     }))
 }

@@ -11,7 +11,9 @@
 //!   and spheres by column prefix sums), [`occlusion_cached`] (the thesis's cached sweep, twin
 //!   of `shaders/occlusion_cached.wgsl`), [`occlusion_box`] (running sums axis by axis, twin of
 //!   `shaders/occlusion_box.wgsl`), [`brute`] (f64, any mask: the reference); [`bilateral`]
-//!   (edge-preserving masks: a brute force, and intensity levels summed by the kernels above);
+//!   (edge-preserving masks: a brute force, intensity levels summed by the kernels above, and
+//!   for boxes [`bilateral_sweep`], one sweep of local histograms, its lanes in
+//!   [`bilateral_lanes`]);
 //! - [`divide`]: the divisor and the final division;
 //! - [`pipeline`]: the one place that calls them in that order, per unit of work; [`sums`]:
 //!   where the column and convolution sums run (the CPU, or the GPU);
@@ -29,6 +31,8 @@
 //! kernel do not change a bit.
 
 pub mod bilateral;
+pub mod bilateral_lanes;
+pub mod bilateral_sweep;
 pub mod box_sweep;
 pub mod brute;
 pub mod divide;

@@ -2,6 +2,7 @@
 //! boundary, kernel — and which kernel `auto` stands for, or why a kernel cannot compute a
 //! mask.
 
+use super::bilateral_sweep::{fixed_scale, MAX_BINS, MAX_VOXELS};
 use super::mapping::{Mapping, Normalisation};
 use super::mask::{self, Mask, MaskShape};
 use super::occlusion_cached::Accumulator;
@@ -30,6 +31,9 @@ pub enum Algorithm {
     Columns,
     /// Bilateral masks: this many intensity levels, each summed by the mask's fast kernel.
     Levels(usize),
+    /// Bilateral boxes without a distance weight, on the CPU: one sweep of local histograms
+    /// over this many intensity nodes (`bilateral_sweep.rs`).
+    Histogram(usize),
 }
 
 impl Algorithm {
@@ -42,6 +46,7 @@ impl Algorithm {
             Algorithm::Separable => "separable",
             Algorithm::Columns => "columns",
             Algorithm::Levels(_) => "levels",
+            Algorithm::Histogram(_) => "histogram",
         }
     }
 }
@@ -71,16 +76,64 @@ pub enum ParamsError {
     Radius(usize),
     #[error("--range-levels {0}: the bilateral kernel needs 4 to 4096 levels")]
     Levels(usize),
+    #[error("the histogram kernel takes a box mask without a distance weight, of at most {max_voxels} voxels, with 4 to {max_bins} levels (not {bins} levels on a {voxels}-voxel {mask}); use the levels kernel", max_voxels = MAX_VOXELS, max_bins = MAX_BINS)]
+    Histogram {
+        bins: usize,
+        voxels: u64,
+        mask: &'static str,
+    },
 }
 
-/// The levels `auto` takes for σr: a spacing h ≤ 0.35·σr (the error falls as (h/σr)⁴;
-/// tests/occlusion_bilateral.rs holds the default to 1e-3, bench/RESULTS.md `bilateral`
-/// reports it against B), at least 4, at most 256.
+/// A bilateral mask's fast kernel with `levels` levels: the histogram sweep where it can run (a
+/// box without a distance weight that its fixed point holds, at most its bins), else the level
+/// kernel.
+pub fn fast_bilateral(mask: &Mask, weighted: bool, levels: usize) -> Algorithm {
+    let fits = mask.shape == MaskShape::Box
+        && !weighted
+        && (4..=MAX_BINS).contains(&levels)
+        && fixed_scale(mask.box_voxels()).is_some();
+    if fits {
+        Algorithm::Histogram(levels)
+    } else {
+        Algorithm::Levels(levels)
+    }
+}
+
+/// The levels `auto` takes for σr with the level kernel: a spacing h ≤ 0.35·σr (the error
+/// falls as (h/σr)⁴; tests/occlusion_bilateral.rs holds the default to 1e-3 on the hard cases,
+/// bench/RESULTS.md `bilateral` reports it against B), at least 4, at most 256.
 pub fn default_levels(sigma: f64) -> usize {
     ((1.0 / (0.35 * sigma)).ceil() as usize + 1).clamp(4, 256)
 }
 
+/// The nodes `auto` takes for σr with the histogram kernel: the level kernel's, rounded up to
+/// fill its lanes of eight (the extra nodes cost nothing; the same tests and bench block hold
+/// and report it).
+pub fn default_bins(sigma: f64) -> usize {
+    default_levels(sigma).next_multiple_of(8).min(MAX_BINS)
+}
+
 impl Params {
+    /// These parameters as the GPU computes them: its bilateral kernel is the level kernel (the
+    /// histogram sweep is the CPU's), with the same levels.
+    pub fn on_gpu(&self) -> Params {
+        let algorithm = match (self.mask.range_sigma, self.algorithm) {
+            (Some(sigma), Algorithm::Auto)
+                if self
+                    .resolved_algorithm()
+                    .is_ok_and(|a| matches!(a, Algorithm::Histogram(_))) =>
+            {
+                Algorithm::Levels(default_levels(sigma))
+            }
+            (Some(_), Algorithm::Histogram(b)) => Algorithm::Levels(b),
+            (_, a) => a,
+        };
+        Params {
+            algorithm,
+            ..self.clone()
+        }
+    }
+
     /// The kernel `auto` stands for, or an error if the chosen one cannot do this mask.
     pub fn resolved_algorithm(&self) -> Result<Algorithm, ParamsError> {
         if let Some(&r) = self.mask.radii.iter().find(|&&r| r > mask::MAX_RADIUS) {
@@ -96,7 +149,24 @@ impl Params {
             return match self.algorithm {
                 Algorithm::Brute => Ok(Algorithm::Brute),
                 Algorithm::Auto if no_fast => Ok(Algorithm::Brute),
-                Algorithm::Auto => Ok(Algorithm::Levels(default_levels(sigma))),
+                Algorithm::Auto => Ok(
+                    match fast_bilateral(&self.mask, weighted, default_bins(sigma)) {
+                        Algorithm::Histogram(b) => Algorithm::Histogram(b),
+                        _ => Algorithm::Levels(default_levels(sigma)),
+                    },
+                ),
+                Algorithm::Histogram(b) => match fast_bilateral(&self.mask, weighted, b) {
+                    Algorithm::Histogram(b) => Ok(Algorithm::Histogram(b)),
+                    _ => Err(ParamsError::Histogram {
+                        bins: b,
+                        voxels: self.mask.box_voxels(),
+                        mask: if weighted {
+                            "distance-weighted mask"
+                        } else {
+                            mask_name
+                        },
+                    }),
+                },
                 Algorithm::Levels(b) if !(4..=4096).contains(&b) => Err(ParamsError::Levels(b)),
                 Algorithm::Levels(_) if no_fast => Err(ParamsError::Unsupported {
                     algorithm: "levels",
@@ -110,8 +180,8 @@ impl Params {
             };
         }
         match self.algorithm {
-            Algorithm::Levels(_) => Err(ParamsError::Unsupported {
-                algorithm: "levels",
+            a @ (Algorithm::Levels(_) | Algorithm::Histogram(_)) => Err(ParamsError::Unsupported {
+                algorithm: a.name(),
                 mask: "non-bilateral (no --range-sigma)",
             }),
             Algorithm::Auto => Ok(match self.mask.shape {

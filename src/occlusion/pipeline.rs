@@ -225,6 +225,7 @@ pub fn compute_with<S: Sums>(
     if let Some(sigma) = params.mask.range_sigma {
         let o = match algorithm {
             Algorithm::Levels(b) => bilateral::levels(tile, params, window, sigma, b, sums)?,
+            Algorithm::Histogram(b) => bilateral::histogram(tile, params, window, sigma, b, strips),
             _ => bilateral::brute(tile, params, window, sigma),
         };
         let invalid = o.iter().filter(|v| v.is_nan()).count() as u64;
@@ -354,7 +355,9 @@ pub fn compute_with<S: Sums>(
             }
             num
         }
-        Algorithm::Auto | Algorithm::Levels(_) => unreachable!("resolved, or bilateral"),
+        Algorithm::Auto | Algorithm::Levels(_) | Algorithm::Histogram(_) => {
+            unreachable!("resolved, or bilateral")
+        }
     };
     let mut out = Array3::from_elem(window.shape, f32::NAN);
     let den = match &den_field {

@@ -236,6 +236,7 @@ impl JobRequest {
         if self.name == self.input {
             return Err(refuse("name", "the output must differ from the input"));
         }
+        let weighted = mapping.distance_sigma().is_some();
         Ok(Job {
             input: self.input.clone(),
             name: self.name.clone(),
@@ -249,7 +250,11 @@ impl JobRequest {
             },
             boundary: self.boundary,
             algorithm: match self.algorithm {
-                _ if levels.is_some() => Algorithm::Levels(levels.unwrap_or_default()),
+                _ if levels.is_some() => super::params::fast_bilateral(
+                    &Mask::new(shape, radii),
+                    weighted,
+                    levels.unwrap_or_default(),
+                ),
                 KernelKind::Auto | KernelKind::Fast => Algorithm::Auto,
                 KernelKind::Brute => Algorithm::Brute,
                 KernelKind::Cached => Algorithm::Cached(Accumulator::Integer),

@@ -91,6 +91,11 @@ pub fn run_until(
         ));
     }
     let (params, mask, (lo, hi)) = resolve(&store, job)?;
+    // On the GPU a bilateral mask takes the level kernel: recorded as what runs.
+    let params = match job.device {
+        Device::Gpu => params.on_gpu(),
+        _ => params,
+    };
     let algorithm = params.resolved_algorithm()?;
     let grid = levels[k];
     let region = match &job.region {

@@ -154,6 +154,14 @@ pub struct Worst {
 
 /// Max |fast − reference| over voxels where both are numbers; Err if the NaN positions differ
 /// (or either holds ±Inf).
+/// The first voxel where `a` and `b` differ in a bit (a: the one under test, b: the
+/// reference).
+pub fn first_difference(a: &Array3<f32>, b: &Array3<f32>) -> Option<String> {
+    a.indexed_iter()
+        .find(|(x, v)| v.to_bits() != b[*x].to_bits())
+        .map(|(x, v)| format!("voxel {x:?}: {v:e}, reference {:e}", b[x]))
+}
+
 pub fn max_abs_diff(fast: &Array3<f32>, reference: &Array3<f32>) -> Result<Worst, String> {
     assert_eq!(fast.shape(), reference.shape(), "output shapes");
     let mut worst = Worst {
