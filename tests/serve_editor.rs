@@ -84,7 +84,39 @@ fn the_editor_loop_works_in_a_real_browser() {
         );
     }
 
-    // 1b. The page's ranking is `seisocc select-mapping`'s, and a click takes a candidate.
+    // 1b. The page's bilateral job is `seisocc occlusion --range-sigma 0.1`'s, bit for bit,
+    //     and a bad σr is refused by name.
+    let mapping = report["bilateral_mapping"].as_str().unwrap();
+    seisocc_ok(&[
+        os("occlusion"),
+        by_cli.as_os_str(),
+        os("--radius"),
+        os("2"),
+        os("--mapping"),
+        os(mapping),
+        os("--range-sigma"),
+        os("0.1"),
+        os("--name"),
+        os("occlusion_bilateral"),
+    ]);
+    let (page, cli) = (
+        volume_files(&served, "occlusion_bilateral"),
+        volume_files(&by_cli, "occlusion_bilateral"),
+    );
+    let differ: Vec<_> = cli.keys().filter(|k| page.get(*k) != cli.get(*k)).collect();
+    assert!(
+        cli.len() > 4 && differ.is_empty() && page.len() == cli.len(),
+        "the page's bilateral occlusion differs from the CLI's: {differ:?}"
+    );
+    assert_eq!(
+        report["bilateral_summary"]["algorithm"], "histogram",
+        "{}",
+        report["bilateral_summary"]
+    );
+    let refused = report["bilateral_refused"].as_str().unwrap();
+    assert!(refused.contains("range"), "{refused}");
+
+    // 1c. The page's ranking is `seisocc select-mapping`'s, and a click takes a candidate.
     let radius = report["ranking_radius"].to_string();
     let o = common::seisocc()
         .args([

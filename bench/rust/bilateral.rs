@@ -128,11 +128,12 @@ fn levels_rows(reps: usize) -> Vec<Value> {
             });
             for sigma in [0.05, 0.1, 0.2] {
                 let bins = seisocc::occlusion::params::default_bins(sigma);
-                let mut kernels = vec![
-                    (Algorithm::Histogram(8), false),
-                    (Algorithm::Histogram(16), false),
-                    (Algorithm::Histogram(bins), true),
-                ];
+                let mut kernels: Vec<(Algorithm, bool)> = [8, 16]
+                    .into_iter()
+                    .filter(|&b| b != bins)
+                    .map(|b| (Algorithm::Histogram(b), false))
+                    .collect();
+                kernels.push((Algorithm::Histogram(bins), true));
                 if r == 8 {
                     // The level kernel, the one every mask and the GPU take, as the peer.
                     let levels = seisocc::occlusion::params::default_levels(sigma);

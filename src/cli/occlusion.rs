@@ -83,8 +83,9 @@ pub struct OcclusionArgs {
     /// e^(−ΔS²/2σr²), ΔS its normalised intensity's distance from the centre's (e.g. 0.1).
     #[arg(long, alias = "bilateral", value_name = "SIGMA_R")]
     pub range_sigma: Option<f64>,
-    /// With --range-sigma: the fast kernel's intensity levels B (default 2/σr + 1, at least
-    /// 4; error O((1/B)^4/σr^4), see bench/RESULTS.md).
+    /// With --range-sigma: the fast kernel's intensity levels B (default 1/(0.35·σr) + 1, at
+    /// least 4, rounded up to a multiple of 8 for the CPU's histogram kernel on boxes; error
+    /// O((1/B)^4/σr^4), see bench/RESULTS.md).
     #[arg(long, value_name = "B")]
     pub range_levels: Option<usize>,
     /// The visibility mapping (see below).

@@ -153,7 +153,21 @@ def main():
         report["cancelled"] = page.evaluate("seisocc.compute.job")
         page.select_option("#occ-mask", "box")
 
-        # 2b. "auto": select-mapping's ranking with thumbnails; a click takes a candidate.
+        # 2b. Edge-preserving (bilateral) occlusion from the σr field, and a bad σr refused
+        #     with the field marked.
+        report["bilateral_mapping"] = page.inner_text("#map-spec")
+        job = compute(page, {"#occ-radius": "2", "#occ-level": "0", "#occ-mask": "box",
+                             "#occ-boundary": "zero", "#occ-range-sigma": "0.1",
+                             "#occ-name": "occlusion_bilateral"})
+        report["bilateral_summary"] = job["summary"]
+        page.fill("#occ-range-sigma", "-0.5")
+        page.click("#occ-compute")
+        page.wait_for_function("document.querySelector('#occ-range-sigma').getAttribute('aria-invalid') === 'true'",
+                               timeout=30000)
+        report["bilateral_refused"] = page.inner_text("#occ-status")
+        page.fill("#occ-range-sigma", "")
+
+        # 2c. "auto": select-mapping's ranking with thumbnails; a click takes a candidate.
         page.select_option("#map-family", "auto")
         page.wait_for_function("document.querySelectorAll('#map-ranking li').length >= 3", timeout=60000)
         ranking = page.evaluate("[...document.querySelectorAll('#map-ranking li')].map(li => li.dataset.mapping)")

@@ -148,6 +148,7 @@ fn echo(r: &JobRequest) -> Value {
         "mask": format!("{:?}", r.mask).to_lowercase(),
         "mapping": r.mapping,
         "boundary": r.boundary,
+        "range_sigma": r.range_sigma,
         "level": r.level,
         "input": r.input,
         "name": r.name,

@@ -142,12 +142,15 @@ export class Compute {
       name: $('#occ-name').value,
       overwrite: true,
     };
+    // Edge-preserving (bilateral) occlusion when σr is given.
+    const sigmaR = $('#occ-range-sigma').value.trim();
+    if (sigmaR !== '') body.range_sigma = +sigmaR;
     const r = await fetch(`${this.app.base()}/occlusion`, {
       method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(body),
     });
     const reply = await r.json();
     if (!r.ok) {
-      const field = { radius: '#occ-radius', mask: '#occ-mask', boundary: '#occ-boundary', level: '#occ-level', mapping: '#map-family', name: '#occ-name' }[reply.field];
+      const field = { radius: '#occ-radius', mask: '#occ-mask', boundary: '#occ-boundary', level: '#occ-level', mapping: '#map-family', name: '#occ-name', 'range-sigma': '#occ-range-sigma' }[reply.field];
       if (field) $(field).setAttribute('aria-invalid', 'true');
       this.say(reply.error);
       this.app.error(`occlusion: ${reply.error}`);
