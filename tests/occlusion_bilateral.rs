@@ -128,17 +128,22 @@ fn a_range_wider_than_the_data_is_the_plain_mask() {
     }
 }
 
-#[test]
-fn the_level_kernel_is_within_its_tolerance_of_the_brute_force() {
+/// The worst |fast − brute| per σr over the hard cases, `masks` and both boundaries, each
+/// within the stated tolerance; `kernel` picks the fast kernel for each `auto` request.
+fn worst_against_brute(
+    masks: &[(String, Params)],
+    kernel: impl Fn(&Params, f64) -> Algorithm,
+) -> Vec<(f64, f64)> {
     let mut worst = Vec::new();
     for sigma in [0.05, 0.1, 0.3] {
         let mut w_sigma = 0f64;
         for (name, v) in hard_cases() {
-            for (mask, template) in masks() {
+            for (mask, template) in masks {
                 for b in BOUNDARIES {
-                    let p = bilateral(&template, sigma);
+                    let p = bilateral(template, sigma);
+                    let auto = with(&p, b, Algorithm::Auto);
                     let brute = occ(&v, &with(&p, b, Algorithm::Brute));
-                    let fast = occ(&v, &with(&p, b, Algorithm::Auto));
+                    let fast = occ(&v, &with(&p, b, kernel(&auto, sigma)));
                     assert_in_unit_range(&fast, name);
                     let what = format!("{name} {mask} {b:?} σr {sigma}");
                     w_sigma =
@@ -148,7 +153,42 @@ fn the_level_kernel_is_within_its_tolerance_of_the_brute_force() {
         }
         worst.push((sigma, w_sigma));
     }
+    worst
+}
+
+#[test]
+fn the_level_kernel_is_within_its_tolerance_of_the_brute_force() {
+    // Every mask (boxes too, as the GPU takes them) by levels at auto's default.
+    let masks: Vec<(String, Params)> = masks()
+        .into_iter()
+        .map(|(n, p)| (n.to_string(), p))
+        .collect();
+    let worst = worst_against_brute(&masks, |_, sigma| {
+        Algorithm::Levels(seisocc::occlusion::params::default_levels(sigma))
+    });
     eprintln!("bilateral levels (default B) vs brute: max error by σr {worst:?}");
+}
+
+/// `p` over `v` brick by brick (bricks of `step`, the last ones cut), each from the whole
+/// volume's tile.
+fn by_bricks(v: &Array3<f32>, p: &Params, step: [usize; 3]) -> Array3<f32> {
+    let n = [v.shape()[0], v.shape()[1], v.shape()[2]];
+    let mut tiled = Array3::from_elem(n, -1.0f32);
+    let tile = Tile {
+        data: v.view(),
+        origin: [0; 3],
+        volume: n,
+    };
+    for x0 in (0..n[0]).step_by(step[0]) {
+        for y0 in (0..n[1]).step_by(step[1]) {
+            for z0 in (0..n[2]).step_by(step[2]) {
+                let e = [0, 1, 2].map(|a| ([x0, y0, z0][a] + step[a]).min(n[a]));
+                let out = tiled.slice_mut(s![x0..e[0], y0..e[1], z0..e[2]]);
+                occlusion_into(&tile, p, [x0, y0, z0], out, 1).unwrap();
+            }
+        }
+    }
+    tiled
 }
 
 /// Box masks for the histogram sweep: a flat axis, an uneven box, and a wide one, each with
@@ -168,27 +208,11 @@ fn histogram_masks() -> Vec<(String, Params)> {
 
 #[test]
 fn the_histogram_kernel_is_within_its_tolerance_of_the_brute_force() {
-    let mut worst = Vec::new();
-    for sigma in [0.05, 0.1, 0.3] {
-        let mut w_sigma = 0f64;
-        for (name, v) in hard_cases() {
-            for (mask, template) in histogram_masks() {
-                for b in BOUNDARIES {
-                    let p = bilateral(&template, sigma);
-                    let auto = with(&p, b, Algorithm::Auto);
-                    let bins = seisocc::occlusion::params::default_bins(sigma);
-                    assert_eq!(auto.resolved_algorithm(), Ok(Algorithm::Histogram(bins)));
-                    let brute = occ(&v, &with(&p, b, Algorithm::Brute));
-                    let fast = occ(&v, &auto);
-                    assert_in_unit_range(&fast, name);
-                    let what = format!("{name} {mask} {b:?} σr {sigma}");
-                    w_sigma =
-                        w_sigma.max(assert_close(&fast, &brute, LEVELS_TOLERANCE, &what).diff);
-                }
-            }
-        }
-        worst.push((sigma, w_sigma));
-    }
+    let worst = worst_against_brute(&histogram_masks(), |p, sigma| {
+        let bins = seisocc::occlusion::params::default_bins(sigma);
+        assert_eq!(p.resolved_algorithm(), Ok(Algorithm::Histogram(bins)));
+        Algorithm::Auto
+    });
     eprintln!("bilateral histogram (default B) vs brute: max error by σr {worst:?}");
 }
 
@@ -197,26 +221,11 @@ fn the_histogram_kernel_keeps_its_bits_across_bricks_and_refuses_what_it_cannot_
     let mut v = random_volume([30, 26, 34], 98);
     drop_traces(&mut v, &[(4, 4), (20, 11)]);
     v[[9, 9, 9]] = f32::NAN;
-    let n = [30, 26, 34];
     for (mask, template) in histogram_masks() {
         for b in BOUNDARIES {
             let p = with(&bilateral(&template, 0.12), b, Algorithm::Histogram(13));
             let whole = occ(&v, &p);
-            let mut tiled = Array3::from_elem(n, -1.0f32);
-            let tile = Tile {
-                data: v.view(),
-                origin: [0; 3],
-                volume: n,
-            };
-            for x0 in (0..n[0]).step_by(11) {
-                for y0 in (0..n[1]).step_by(9) {
-                    for z0 in (0..n[2]).step_by(16) {
-                        let e = [(x0 + 11).min(n[0]), (y0 + 9).min(n[1]), (z0 + 16).min(n[2])];
-                        let out = tiled.slice_mut(s![x0..e[0], y0..e[1], z0..e[2]]);
-                        occlusion_into(&tile, &p, [x0, y0, z0], out, 1).unwrap();
-                    }
-                }
-            }
+            let tiled = by_bricks(&v, &p, [11, 9, 16]);
             if let Some(d) = first_difference(&tiled, &whole) {
                 panic!("{mask} {b:?}: tiles differ from the whole volume: {d}");
             }
@@ -294,19 +303,7 @@ fn bricking_does_not_change_a_bit() {
         for b in BOUNDARIES {
             let p = with(&bilateral(&template, 0.1), b, Algorithm::Auto);
             let whole = occ(&v, &p);
-            let mut tiled = Array3::from_elem(n, -1.0f32);
-            let tile = Tile {
-                data: v.view(),
-                origin: [0; 3],
-                volume: n,
-            };
-            for x0 in (0..n[0]).step_by(16) {
-                for z0 in (0..n[2]).step_by(16) {
-                    let (x1, z1) = ((x0 + 16).min(n[0]), (z0 + 16).min(n[2]));
-                    let out = tiled.slice_mut(s![x0..x1, .., z0..z1]);
-                    occlusion_into(&tile, &p, [x0, 0, z0], out, 1).unwrap();
-                }
-            }
+            let tiled = by_bricks(&v, &p, [16, n[1], 16]);
             let same = whole
                 .iter()
                 .zip(tiled.iter())

@@ -13,6 +13,7 @@ mod common;
 mod render_common;
 
 use std::ffi::OsStr;
+use std::path::Path;
 
 use common::{os, seisocc_ok, volume_files};
 use render_common::{drawn, ChannelCheck};
@@ -50,25 +51,11 @@ fn the_editor_loop_works_in_a_real_browser() {
 
     // 1. The painted mapping's job against seisocc occlusion with its spec.
     let painted = report["painted"].as_str().unwrap();
-    seisocc_ok(&[
-        os("occlusion"),
-        by_cli.as_os_str(),
-        os("--radius"),
-        os("2"),
-        os("--mapping"),
-        os(painted),
-        os("--name"),
-        os("occlusion_painted"),
-    ]);
-    let (page, cli) = (
-        volume_files(&served, "occlusion_painted"),
-        volume_files(&by_cli, "occlusion_painted"),
-    );
-    assert!(cli.len() > 4, "{:?}", cli.keys());
-    let differ: Vec<_> = cli.keys().filter(|k| page.get(*k) != cli.get(*k)).collect();
-    assert!(
-        differ.is_empty() && page.len() == cli.len(),
-        "the page's occlusion differs from seisocc occlusion --mapping {painted}: {differ:?}"
+    same_as_cli(
+        &served,
+        &by_cli,
+        "occlusion_painted",
+        &["--mapping", painted],
     );
 
     // 1a. The job cancelled by the page's button left nothing behind.
@@ -87,26 +74,11 @@ fn the_editor_loop_works_in_a_real_browser() {
     // 1b. The page's bilateral job is `seisocc occlusion --range-sigma 0.1`'s, bit for bit,
     //     and a bad σr is refused by name.
     let mapping = report["bilateral_mapping"].as_str().unwrap();
-    seisocc_ok(&[
-        os("occlusion"),
-        by_cli.as_os_str(),
-        os("--radius"),
-        os("2"),
-        os("--mapping"),
-        os(mapping),
-        os("--range-sigma"),
-        os("0.1"),
-        os("--name"),
-        os("occlusion_bilateral"),
-    ]);
-    let (page, cli) = (
-        volume_files(&served, "occlusion_bilateral"),
-        volume_files(&by_cli, "occlusion_bilateral"),
-    );
-    let differ: Vec<_> = cli.keys().filter(|k| page.get(*k) != cli.get(*k)).collect();
-    assert!(
-        cli.len() > 4 && differ.is_empty() && page.len() == cli.len(),
-        "the page's bilateral occlusion differs from the CLI's: {differ:?}"
+    same_as_cli(
+        &served,
+        &by_cli,
+        "occlusion_bilateral",
+        &["--mapping", mapping, "--range-sigma", "0.1"],
     );
     assert_eq!(
         report["bilateral_summary"]["algorithm"], "histogram",
@@ -225,5 +197,21 @@ fn the_editor_loop_works_in_a_real_browser() {
     assert!(
         orbit["longest_frame_ms"].as_f64().unwrap() < 250.0,
         "{orbit}"
+    );
+}
+
+/// The page's job `name` (radius 2) is `seisocc occlusion --radius 2 ARGS` on `by_cli`, file for
+/// file.
+fn same_as_cli(served: &Path, by_cli: &Path, name: &str, args: &[&str]) {
+    let mut cmd = vec![os("occlusion"), by_cli.as_os_str(), os("--radius"), os("2")];
+    cmd.extend(args.iter().map(|a| os(a)));
+    cmd.extend([os("--name"), os(name)]);
+    seisocc_ok(&cmd);
+    let (page, cli) = (volume_files(served, name), volume_files(by_cli, name));
+    assert!(cli.len() > 4, "{:?}", cli.keys());
+    let differ: Vec<_> = cli.keys().filter(|k| page.get(*k) != cli.get(*k)).collect();
+    assert!(
+        differ.is_empty() && page.len() == cli.len(),
+        "the page's {name} differs from seisocc occlusion {args:?}: {differ:?}"
     );
 }

@@ -25,7 +25,9 @@ use ndarray::{ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
 use super::bilateral_lanes::{step, Weights};
-use super::box_sweep::{prefetch, row_mut, split_strips, with_padded, Padded, PREFETCH_ROWS};
+use super::box_sweep::{
+    interior, prefetch, row_mut, split_strips, with_padded, Padded, PREFETCH_ROWS,
+};
 use super::mapping::{Mapping, Normalisation};
 use super::prepare::{is_linear, is_valid};
 
@@ -305,7 +307,7 @@ pub fn histogram_sweep_into(
     out: ArrayViewMut3<f32>,
 ) -> u64 {
     let r = spec.radii;
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
+    let n = interior(&data, lo, hi, r);
     debug_assert_eq!(out.shape(), n);
     if n.contains(&0) {
         return 0;

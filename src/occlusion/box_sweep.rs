@@ -57,8 +57,7 @@ pub fn box_sweep(
     spec: &SweepSpec,
     strips: usize,
 ) -> (Array3<f32>, u64) {
-    let r = spec.radii;
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
+    let n = interior(&data, lo, hi, spec.radii);
     let mut out = scratch::output_zeros(n);
     let invalid = box_sweep_into(data, lo, hi, spec, strips, out.view_mut());
     (out, invalid)
@@ -73,8 +72,7 @@ pub fn box_sweep_into(
     strips: usize,
     out: ArrayViewMut3<f32>,
 ) -> u64 {
-    let r = spec.radii;
-    let n = [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]));
+    let n = interior(&data, lo, hi, spec.radii);
     debug_assert_eq!(out.shape(), n);
     if n.contains(&0) {
         return 0;
@@ -89,6 +87,17 @@ pub fn box_sweep_into(
             .map(|(y0, y1, part)| strip(view, spec, y0, y1, part))
             .sum()
     })
+}
+
+/// The output shape of a box sweep of radii `r` over `data` with `lo` and `hi` voxels of
+/// virtual halo: the haloed shape less 2r (0 where the halo is wider).
+pub(super) fn interior(
+    data: &ArrayView3<f32>,
+    lo: [usize; 3],
+    hi: [usize; 3],
+    r: [usize; 3],
+) -> [usize; 3] {
+    [0, 1, 2].map(|a| (data.shape()[a] + lo[a] + hi[a]).saturating_sub(2 * r[a]))
 }
 
 /// `out` split along the crosslines into strips of about `rows`, a multiple of `strips` of
