@@ -9,14 +9,16 @@
 //! Σ_y w_r(S(y) − t)·M(S(y)) ≈ Σ_b G_b(x)·w_r(c_b − t),   Σ_y w_r(S(y) − t) ≈ Σ_b H_b(x)·w_r(c_b − t),
 //!
 //! at the centre's own intensity t = S(x), where G_b = Σ_y L_b(S(y))·M(S(y)) (for the linear
-//! mapping G_b = c_b·H_b, so only H is summed). The only error is the cubic interpolation of
-//! the range weight (O(h⁴/σr⁴), h = 1/(B − 1)) and the rounding of the splat weights.
+//! mapping G_b = c_b·H_b, so only H is summed). The error is the cubic interpolation of the
+//! range weight (O(h⁴/σr⁴), h = 1/(B − 1)), the linear interpolation of its table
+//! ([`TABLE_STEPS`]) and the rounding of the splat weights.
 //!
 //! The sums run as the box sweep does (`box_sweep.rs`): a running sum across inline planes
 //! gains plane p and loses plane p − 2rx − 1 (each voxel's four weights, splatted again from
 //! its amplitude), then running sums along the crosslines (whole rows of histograms, vectorised)
-//! and along the samples, and at each voxel the two dot products with w_r(c_b − t). A strip's
-//! histograms stay in cache; nothing of the tile's size is written. The weights are integers
+//! and along the samples, and at each voxel the two dot products with w_r(c_b − t). Work runs in
+//! blocks of crosslines × samples whose histograms stay in L2; nothing of the tile's size is
+//! written. The weights are integers
 //! round(L·2^k), summed in wrapping i32 (only the final box sums need to fit, and do: see
 //! [`fixed_scale`]), so the sums are the same integers on any bricking and the result the same
 //! bits.
@@ -81,14 +83,15 @@ struct Layout {
     den: Vec<f32>,
     num: Vec<f32>,
     /// w_r(c_b − t) per lane (0 past the nodes) at t = i·h/Q, row i = 0..=(B − 1)·Q + 1:
-    /// interpolated linearly between rows (error below σr-independent 2e-5 of the peak).
+    /// interpolated linearly between rows ([`TABLE_STEPS`]).
     table: Vec<f32>,
     rows: usize,
     full: f32,
 }
 
 /// Rows of the range weights' table per node spacing: the linear interpolation between them
-/// errs by at most h²/(8Q²σr²) ≤ 2e-5 at the default spacing h ≤ 0.5σr, 8e-5 at h = σr.
+/// errs by at most h²/(8Q²σr²) of the peak weight: 1.5e-5 at the default spacing h ≤ 0.35σr,
+/// 1.2e-4 at h = σr.
 const TABLE_STEPS: usize = 32;
 
 impl Layout {
