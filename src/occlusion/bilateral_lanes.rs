@@ -16,7 +16,7 @@ pub struct Weights<'a> {
 
 /// `acc` += `enter` − `leave` (wrapping i32, lanes a multiple of 8), and with `w` the sums
 /// (Σ_k acc_k·w_k·den_k, Σ_k acc_k·w_k·num_k): each lane position's products summed in lane
-/// order, then the eight positions in [`reduce`]'s order. `avx2`: the CPU has AVX2.
+/// order, then the eight positions in `reduce`'s order. `avx2`: the CPU has AVX2.
 #[inline(always)]
 pub fn step(
     acc: &mut [i32],

@@ -11,7 +11,7 @@
 //! at the centre's own intensity t = S(x), where G_b = Σ_y L_b(S(y))·M(S(y)) (for the linear
 //! mapping G_b = c_b·H_b, so only H is summed). The error is the cubic interpolation of the
 //! range weight (O(h⁴/σr⁴), h = 1/(B − 1)), the linear interpolation of its table
-//! ([`TABLE_STEPS`]) and the rounding of the splat weights.
+//! (`TABLE_STEPS`) and the rounding of the splat weights.
 //!
 //! The sums run as the box sweep does (`box_sweep.rs`): a running sum across inline planes
 //! gains plane p and loses plane p − 2rx − 1 (each voxel's four weights, splatted again from
