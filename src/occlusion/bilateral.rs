@@ -29,7 +29,7 @@
 
 use rayon::prelude::*;
 
-use super::bilateral_sweep::{cubic, fixed_scale, histogram_sweep_into, HistogramSpec};
+use super::bilateral_sweep::{fixed_scale, histogram_sweep_into, HistogramSpec};
 use super::mask::{Mask, MaskShape};
 use super::params::{BoundaryMode, Params};
 use super::prepare::{fixed_point_scale, is_linear, is_valid, round_fixed, Tile, Window};
@@ -190,6 +190,23 @@ fn mask_sums<S: Sums>(
     }
 }
 
+/// Lagrange's cubic through the four levels around `t` (h = 1/(B − 1)): the first level and
+/// the four weights (they sum to 1; exact at a level).
+#[inline]
+fn cubic(t: f64, levels: usize) -> (usize, [f64; 4]) {
+    let u = t * (levels - 1) as f64;
+    let k = (u.floor() as usize).min(levels - 2);
+    let first = k.saturating_sub(1).min(levels - 4);
+    let v = u - first as f64; // the position on the nodes 0, 1, 2, 3
+    let w = [
+        -(v - 1.0) * (v - 2.0) * (v - 3.0) / 6.0,
+        v * (v - 2.0) * (v - 3.0) / 2.0,
+        -v * (v - 1.0) * (v - 3.0) / 2.0,
+        v * (v - 1.0) * (v - 2.0) / 6.0,
+    ];
+    (first, w)
+}
+
 /// The fast kernel: `levels` (≥ 4) intensity levels, each two sums by the mask's own kernel,
 /// interpolated at each voxel's intensity. The mask must have a fast kernel (not an ellipsoid
 /// with a distance weight: the caller checks).
@@ -288,4 +305,24 @@ pub fn levels<S: Sums>(
             }
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cubic_is_exact_at_levels_and_sums_to_one() {
+        for levels in [4, 5, 9] {
+            for k in 0..levels {
+                let t = k as f64 / (levels - 1) as f64;
+                let (first, w) = cubic(t, levels);
+                assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+                for (j, &wj) in w.iter().enumerate() {
+                    let want = if first + j == k { 1.0 } else { 0.0 };
+                    assert!((wj - want).abs() < 1e-12, "{levels} {k}: {w:?}");
+                }
+            }
+        }
+    }
 }

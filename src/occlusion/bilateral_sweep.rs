@@ -165,7 +165,7 @@ impl Layout {
             };
             let u = if valid { s * top } else { 0.0 };
             let f = (u.floor().min(top - 1.0) - 1.0).max(0.0).min(top - 3.0);
-            let v = u - f; // the position on the nodes f, f + 1, f + 2, f + 3
+            let v = u - f; // the position on the nodes f, f + 1, f + 2, f + 3 (`bilateral::cubic`'s)
             let w = [
                 -(v - 1.0) * (v - 2.0) * (v - 3.0) * (1.0 / 6.0),
                 v * (v - 2.0) * (v - 3.0) * 0.5,
@@ -269,23 +269,6 @@ impl RowSplats {
             q: std::array::from_fn(|_| vec![0; len]),
         }
     }
-}
-
-/// Lagrange's cubic through the four levels around `t` (h = 1/(B − 1)): the first level and
-/// the four weights (they sum to 1; exact at a level).
-#[inline]
-pub(super) fn cubic(t: f64, levels: usize) -> (usize, [f64; 4]) {
-    let u = t * (levels - 1) as f64;
-    let k = (u.floor() as usize).min(levels - 2);
-    let first = k.saturating_sub(1).min(levels - 4);
-    let v = u - first as f64; // the position on the nodes 0, 1, 2, 3
-    let w = [
-        -(v - 1.0) * (v - 2.0) * (v - 3.0) / 6.0,
-        v * (v - 2.0) * (v - 3.0) / 2.0,
-        -v * (v - 1.0) * (v - 3.0) / 2.0,
-        v * (v - 1.0) * (v - 2.0) / 6.0,
-    ];
-    (first, w)
 }
 
 /// The nearest integer of |x| < 2^51 (ties to even) as i32, without a libm call.
@@ -475,21 +458,6 @@ fn add(o: &mut [i32], a: &[i32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_cubic_is_exact_at_levels_and_sums_to_one() {
-        for levels in [4, 5, 9] {
-            for k in 0..levels {
-                let t = k as f64 / (levels - 1) as f64;
-                let (first, w) = cubic(t, levels);
-                assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-                for (j, &wj) in w.iter().enumerate() {
-                    let want = if first + j == k { 1.0 } else { 0.0 };
-                    assert!((wj - want).abs() < 1e-12, "{levels} {k}: {w:?}");
-                }
-            }
-        }
-    }
 
     #[test]
     fn the_scale_leaves_every_box_sum_inside_an_i32() {
