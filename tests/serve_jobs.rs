@@ -104,9 +104,10 @@ fn jobs_write_what_the_cli_writes_take_turns_and_cancel_cleanly() {
     assert!(names.contains(&"occlusion"), "{names:?}");
     assert_eq!(get(addr, "/api/stores/c/spectrum?bins=32").status, 200);
 
-    // A slow job (the f64 reference kernel, seconds at radius 14: at radius 10 it could end
-    // before the cancel arrived), then a second while it runs, then cancelled.
-    let slow = r#"{"radius": 14, "algorithm": "brute", "overwrite": true, "device": "cpu"}"#;
+    // A slow job (the f64 reference kernel), then a second while it runs, then cancelled. A
+    // small memory budget makes it many tiles, so that the cancel (seen between tiles) lands
+    // however fast the job starts.
+    let slow = r#"{"radius": 10, "algorithm": "brute", "overwrite": true, "device": "cpu", "memory": 4000000}"#;
     let r = post(addr, "/api/stores/c/occlusion", slow);
     assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
     let started = r.json();
