@@ -259,12 +259,11 @@ fn the_histogram_kernel_keeps_its_bits_across_bricks_and_refuses_what_it_cannot_
     );
     let levels = seisocc::occlusion::params::default_levels(0.1);
     assert_eq!(wide.resolved_algorithm(), Ok(Algorithm::Levels(levels)));
-    let boxed = with(&wide, BoundaryMode::Normalized, Algorithm::Auto);
-    let mut boxed = boxed;
-    boxed.mask = seisocc::occlusion::Mask {
-        range_sigma: Some(0.1),
-        ..boxm([3, 3, 3])
-    };
+    let boxed = with(
+        &bilateral(&params(boxm([3, 3, 3]), -1.0, 1.0), 0.1),
+        BoundaryMode::Normalized,
+        Algorithm::Auto,
+    );
     assert!(matches!(
         boxed.resolved_algorithm(),
         Ok(Algorithm::Histogram(_))

@@ -279,7 +279,7 @@ fn round_signed(x: f64) -> i32 {
 }
 
 /// Bytes a block's histograms may take (they are swept once per plane: L2 and L3 hold them).
-const STRIP_BYTES: usize = 2 << 20;
+const BLOCK_BYTES: usize = 2 << 20;
 
 /// The bilateral box sums of `data` seen with `lo[a]` voxels of invalid halo before it and
 /// `hi[a]` after it (virtual), divided into `out` (the haloed shape less 2·radii), in
@@ -299,8 +299,8 @@ pub fn histogram_sweep_into(
         return 0;
     }
     let layout = Layout::new(spec);
-    // Blocks of about as many haloed rows as haloed samples whose histograms fill STRIP_BYTES.
-    let side = ((STRIP_BYTES / (layout.lanes * 4)) as f64).sqrt() as usize;
+    // Blocks of about as many haloed rows as haloed samples whose histograms fill BLOCK_BYTES.
+    let side = ((BLOCK_BYTES / (layout.lanes * 4)) as f64).sqrt() as usize;
     let rows = side.saturating_sub(2 * r[1]).max(8);
     let samples = side.saturating_sub(2 * r[2]).max(8);
     let mut blocks = Vec::new();
