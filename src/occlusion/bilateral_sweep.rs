@@ -33,7 +33,7 @@ use super::box_sweep::{
 use super::mapping::{Mapping, Normalisation};
 use super::prepare::{is_linear, is_valid};
 
-/// The most bins the kernel takes (a strip's histograms grow with them).
+/// The most bins the kernel takes (a block's histograms grow with them).
 pub const MAX_BINS: usize = 256;
 
 /// The smallest fixed-point scale the kernel accepts: each weight rounds by at most 2^-16 of
@@ -283,7 +283,7 @@ const BLOCK_BYTES: usize = 2 << 20;
 
 /// The bilateral box sums of `data` seen with `lo[a]` voxels of invalid halo before it and
 /// `hi[a]` after it (virtual), divided into `out` (the haloed shape less 2·radii), in
-/// crossline strips over `strips` threads. Returns the invalid centres.
+/// blocks of crosslines × samples over `strips` threads. Returns the invalid centres.
 pub fn histogram_sweep_into(
     data: ArrayView3<f32>,
     lo: [usize; 3],
