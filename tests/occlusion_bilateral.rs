@@ -238,7 +238,7 @@ fn the_histogram_kernel_keeps_its_bits_across_bricks_and_refuses_what_it_cannot_
             bilateral(&params(boxm([2, 2, 2]), -1.0, 1.0), 0.1),
             "distance:1.5",
         ),
-        bilateral(&params(boxm([18, 18, 18]), -1.0, 1.0), 0.1),
+        bilateral(&params(boxm([23, 23, 23]), -1.0, 1.0), 0.1),
     ];
     for p in refused {
         let p = with(&p, BoundaryMode::Normalized, Algorithm::Histogram(16));
@@ -253,7 +253,7 @@ fn the_histogram_kernel_keeps_its_bits_across_bricks_and_refuses_what_it_cannot_
     assert!(p.resolved_algorithm().is_err());
     // Auto takes the level kernel where the histogram cannot run, and the GPU always does.
     let wide = with(
-        &bilateral(&params(boxm([18, 18, 18]), -1.0, 1.0), 0.1),
+        &bilateral(&params(boxm([23, 23, 23]), -1.0, 1.0), 0.1),
         BoundaryMode::Normalized,
         Algorithm::Auto,
     );

@@ -84,8 +84,9 @@ pub struct OcclusionArgs {
     #[arg(long, alias = "bilateral", value_name = "SIGMA_R")]
     pub range_sigma: Option<f64>,
     /// With --range-sigma: the fast kernel's intensity levels B (default 1/(0.35·σr) + 1, at
-    /// least 4, rounded up to a multiple of 8 for the CPU's histogram kernel on boxes; error
-    /// O((1/B)^4/σr^4), see bench/RESULTS.md).
+    /// least 4), or for the CPU's histogram kernel on boxes its B-splines (default
+    /// 1/(0.6·σr) + 3, rounded up to a multiple of 8); error about (1/(B·σr))^4, see
+    /// bench/RESULTS.md.
     #[arg(long, value_name = "B")]
     pub range_levels: Option<usize>,
     /// The visibility mapping (see below).

@@ -18,7 +18,7 @@
 //! Three kernels:
 //! - [`brute`]: every neighbour, in f64 (the reference);
 //! - [`histogram`]: a box mask without a distance weight, on the CPU: one sweep of local
-//!   histograms over B intensity nodes (`bilateral_sweep.rs`), the fastest;
+//!   histograms over B cubic B-splines in intensity (`bilateral_sweep.rs`), the fastest;
 //! - [`levels`]: B intensity levels i_k = k/(B − 1) on the normalised range (Durand & Dorsey
 //!   2002's piecewise approach, with cubic interpolation): per level, the mask's sums of
 //!   w_r(S(y) − i_k)·M(S(y)) and of w_r(S(y) − i_k) in fixed point, by the mask's own fast

@@ -3,20 +3,18 @@
 //! operations in the same order, so both give the same bits (Rust never fuses a multiply and
 //! an add).
 
-/// The range weights at one centre and each lane's factors: lane k weighs
-/// w_k = t0_k + f·(t1_k − t0_k) (the table's two rows around the centre's intensity), and adds
-/// w_k·den_k to the divisor and w_k·num_k to the numerator.
+/// Each lane's factors at one centre, from the table's two rows around the centre's intensity
+/// (each row: the n lanes' factors in the divisor, then in the numerator): lane k adds
+/// acc_k·(d0_k + f·(d1_k − d0_k)) to the divisor and likewise from the numerator's halves.
 pub struct Weights<'a> {
     pub t0: &'a [f32],
     pub t1: &'a [f32],
     pub f: f32,
-    pub den: &'a [f32],
-    pub num: &'a [f32],
 }
 
 /// `acc` += `enter` − `leave` (wrapping i32, lanes a multiple of 8), and with `w` the sums
-/// (Σ_k acc_k·w_k·den_k, Σ_k acc_k·w_k·num_k): each lane position's products summed in lane
-/// order, then the eight positions in `reduce`'s order. `avx2`: the CPU has AVX2.
+/// (Σ_k acc_k·den_k, Σ_k acc_k·num_k) of its factors: each lane position's products summed in
+/// lane order, then the eight positions in `reduce`'s order. `avx2`: the CPU has AVX2.
 #[inline(always)]
 pub fn step(
     acc: &mut [i32],
@@ -28,7 +26,7 @@ pub fn step(
     let n = acc.len();
     assert!(n % 8 == 0 && enter.len() >= n && leave.len() >= n);
     if let Some(w) = w {
-        assert!([w.t0, w.t1, w.den, w.num].iter().all(|s| s.len() >= n));
+        assert!(w.t0.len() >= 2 * n && w.t1.len() >= 2 * n);
     }
     #[cfg(target_arch = "x86_64")]
     if avx2 {
@@ -46,9 +44,10 @@ fn step_scalar(acc: &mut [i32], enter: &[i32], leave: &[i32], w: Option<&Weights
             let k = c + i;
             acc[k] = acc[k].wrapping_add(enter[k].wrapping_sub(leave[k]));
             if let Some(w) = w {
-                let hw = acc[k] as f32 * (w.t0[k] + w.f * (w.t1[k] - w.t0[k]));
-                den[i] += hw * w.den[k];
-                num[i] += hw * w.num[k];
+                let a = acc[k] as f32;
+                let (j, t0, t1) = (k + acc.len(), w.t0, w.t1);
+                den[i] += a * (t0[k] + w.f * (t1[k] - t0[k]));
+                num[i] += a * (t0[j] + w.f * (t1[j] - t0[j]));
             }
         }
     }
@@ -86,22 +85,18 @@ unsafe fn step_avx2(
     };
     let f = _mm256_set1_ps(w.f);
     let (mut den, mut num) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+    // The factor at offset o of both rows: t0 + f·(t1 − t0) (o + 8 ≤ 2n, `step` checks).
+    macro_rules! factor {
+        ($o:expr) => {{
+            let t0 = _mm256_loadu_ps(w.t0.as_ptr().add($o));
+            let t1 = _mm256_loadu_ps(w.t1.as_ptr().add($o));
+            _mm256_add_ps(t0, _mm256_mul_ps(f, _mm256_sub_ps(t1, t0)))
+        }};
+    }
     for c in (0..n).step_by(8) {
         let s = _mm256_cvtepi32_ps(update!(c));
-        let t0 = _mm256_loadu_ps(w.t0.as_ptr().add(c));
-        let t1 = _mm256_loadu_ps(w.t1.as_ptr().add(c));
-        let hw = _mm256_mul_ps(
-            s,
-            _mm256_add_ps(t0, _mm256_mul_ps(f, _mm256_sub_ps(t1, t0))),
-        );
-        den = _mm256_add_ps(
-            den,
-            _mm256_mul_ps(hw, _mm256_loadu_ps(w.den.as_ptr().add(c))),
-        );
-        num = _mm256_add_ps(
-            num,
-            _mm256_mul_ps(hw, _mm256_loadu_ps(w.num.as_ptr().add(c))),
-        );
+        den = _mm256_add_ps(den, _mm256_mul_ps(s, factor!(c)));
+        num = _mm256_add_ps(num, _mm256_mul_ps(s, factor!(c + n)));
     }
     let (mut d, mut m) = ([0f32; 8], [0f32; 8]);
     _mm256_storeu_ps(d.as_mut_ptr(), den);
@@ -135,11 +130,9 @@ mod tests {
         let start: Vec<i32> = (0..n).map(|_| next()).collect();
         let table: Vec<f32> = (0..4 * n).map(|_| (next() % 1000) as f32 / 997.0).collect();
         let w = Weights {
-            t0: &table[..n],
-            t1: &table[n..2 * n],
+            t0: &table[..2 * n],
+            t1: &table[2 * n..],
             f: 0.3718,
-            den: &table[2 * n..3 * n],
-            num: &table[3 * n..],
         };
         for weights in [None, Some(&w)] {
             let (mut a, mut b) = (start.clone(), start.clone());

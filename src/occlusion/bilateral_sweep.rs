@@ -1,31 +1,31 @@
 //! The bilateral box kernel as one sweep of local histograms: the CPU's fast kernel for a
 //! bilateral box mask without a distance weight (`Algorithm::Histogram`).
 //!
-//! Each valid voxel y is splatted onto the B intensity nodes c_b = b/(B − 1) by Lagrange's
-//! cubic through the four nodes around S(y): weights L_b(S(y)), so that Σ_b L_b(s)·f(c_b) is
-//! the cubic interpolant of f at s. The box sums of those weights are a local histogram
-//! H_b(x) = Σ_y L_b(S(y)), and then, with w_r(d) = e^(−d²/2σr²),
+//! Each valid voxel y is splatted onto the B cubic B-splines of `bilateral_basis.rs`: weights
+//! φ_k(S(y)), four of them non-zero. The box sums of those weights are a local histogram
+//! H_k(x) = Σ_y φ_k(S(y)), and with the range weight's least-squares coefficients a_k(t) and
+//! n_k(t) (w_r(s − t) ≈ Σ_k φ_k(s)·a_k(t), s·w_r(s − t) ≈ Σ_k φ_k(s)·n_k(t)),
 //!
-//! Σ_y w_r(S(y) − t)·M(S(y)) ≈ Σ_b G_b(x)·w_r(c_b − t),   Σ_y w_r(S(y) − t) ≈ Σ_b H_b(x)·w_r(c_b − t),
+//! Σ_y w_r(S(y) − t)·M(S(y)) ≈ Σ_k G_k(x)·a_k(t),   Σ_y w_r(S(y) − t) ≈ Σ_k H_k(x)·a_k(t),
 //!
-//! at the centre's own intensity t = S(x), where G_b = Σ_y L_b(S(y))·M(S(y)) (for the linear
-//! mapping G_b = c_b·H_b, so only H is summed). The error is the cubic interpolation of the
-//! range weight (O(h⁴/σr⁴), h = 1/(B − 1)), the linear interpolation of its table
-//! (`TABLE_STEPS`) and the rounding of the splat weights.
+//! at the centre's own intensity t = S(x), where G_k = Σ_y φ_k(S(y))·M(S(y)) (for the linear
+//! mapping the numerator is Σ_k H_k(x)·n_k(t), so only H is summed). The error is the fit's
+//! (about (h/σr)⁴, h = 1/(B − 3)), the linear interpolation of its coefficients between the
+//! table's rows (`TABLE_STEPS`) and the rounding of the splat weights.
 //!
 //! The sums run as the box sweep does (`box_sweep.rs`): a running sum across inline planes
 //! gains plane p and loses plane p − 2rx − 1 (each voxel's four weights, splatted again from
 //! its amplitude), then running sums along the crosslines (whole rows of histograms, vectorised)
-//! and along the samples, and at each voxel the two dot products with w_r(c_b − t). Work runs in
-//! blocks of crosslines × samples whose histograms stay in L2; nothing of the tile's size is
-//! written. The weights are integers
-//! round(L·2^k), summed in wrapping i32 (only the final box sums need to fit, and do: see
-//! [`fixed_scale`]), so the sums are the same integers on any bricking and the result the same
-//! bits.
+//! and along the samples, and at each voxel the two dot products with the coefficients. Work
+//! runs in blocks of crosslines × samples whose histograms stay in L2; nothing of the tile's
+//! size is written. The weights are integers round(φ·2^k), summed in wrapping i32 (only the
+//! final box sums need to fit, and do: see [`fixed_scale`]), so the sums are the same integers
+//! on any bricking and the result the same bits.
 
 use ndarray::{ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
+use super::bilateral_basis::{fit, weights};
 use super::bilateral_lanes::{step, Weights};
 use super::box_sweep::{
     interior, prefetch, row_mut, split_strips, with_padded, Padded, PREFETCH_ROWS,
@@ -40,18 +40,19 @@ pub const MAX_BINS: usize = 256;
 /// a voxel's weight.
 const MIN_SCALE_BITS: i32 = 15;
 
-/// The largest box the kernel takes: 1.5·2^15 + 1 per voxel inside an i32 (radius 17 on every
-/// axis is 42 875 voxels, 18 is too many).
-pub const MAX_VOXELS: u64 = i32::MAX as u64 / ((3 << (MIN_SCALE_BITS - 1)) + 1);
+/// The largest box the kernel takes: (2/3)·2^15 + 1 per voxel inside an i32 (radius 22 on every
+/// axis is 91 125 voxels, 23 is too many).
+pub const MAX_VOXELS: u64 = i32::MAX as u64 * 3 / ((2 << MIN_SCALE_BITS) + 3);
 
 /// The fixed-point scale 2^k for a box of `voxels`: the largest with every box sum of weights
-/// (|L_b| ≤ 1.5 per voxel, and the valid count) inside an i32; `None` when that is below
+/// (φ_k ≤ 2/3 per voxel, and the valid count) inside an i32; `None` when that is below
 /// 2^15 (boxes above [`MAX_VOXELS`]), which the level kernel takes.
 pub fn fixed_scale(voxels: u64) -> Option<f64> {
     if voxels > MAX_VOXELS {
         return None;
     }
-    let fits = |bits: i32| 1.5 * voxels as f64 * 2f64.powi(bits) + voxels as f64 <= i32::MAX as f64;
+    let fits =
+        |bits: i32| 2.0 / 3.0 * voxels as f64 * 2f64.powi(bits) + voxels as f64 <= i32::MAX as f64;
     let bits = (MIN_SCALE_BITS..=30).take_while(|&b| fits(b)).last()?;
     Some(2f64.powi(bits))
 }
@@ -63,7 +64,7 @@ pub struct HistogramSpec<'a> {
     pub radii: [usize; 3],
     /// The range weight's σr (normalised intensity).
     pub sigma: f64,
-    /// B: the intensity nodes (4..=[`MAX_BINS`]).
+    /// B: the basis functions (4..=[`MAX_BINS`]).
     pub bins: usize,
     /// The `zero` boundary: invalid neighbours weigh 1 in the divisor.
     pub zero: bool,
@@ -79,19 +80,15 @@ struct Layout {
     weighted: bool,
     lanes: usize,
     count: usize,
-    /// Per lane: its factor in the divisor and in the numerator.
-    den: Vec<f32>,
-    num: Vec<f32>,
-    /// w_r(c_b − t) per lane (0 past the nodes) at t = i·h/Q, row i = 0..=(B − 1)·Q + 1:
-    /// interpolated linearly between rows ([`TABLE_STEPS`]).
+    /// Per row i (t = i·h/Q, i = 0..=(B − 3)·Q + 1) each lane's factor in the divisor, then in
+    /// the numerator (0 past the basis): interpolated linearly between rows ([`TABLE_STEPS`]).
     table: Vec<f32>,
     rows: usize,
     full: f32,
 }
 
-/// Rows of the range weights' table per node spacing: the linear interpolation between them
-/// errs by at most h²/(8Q²σr²) of the peak weight: 1.5e-5 at the default spacing h ≤ 0.35σr,
-/// 1.2e-4 at h = σr.
+/// Rows of the coefficients' table per interval of the basis: their linear interpolation errs
+/// by about h²/(8Q²σr²) of the peak weight, 3e-5 at h = σr/2.
 const TABLE_STEPS: usize = 32;
 
 impl Layout {
@@ -101,28 +98,18 @@ impl Layout {
         let count = if weighted { 2 * b } else { b };
         // The valid count's lane only where the `zero` boundary reads it.
         let lanes = (count + spec.zero as usize).div_ceil(8) * 8;
-        let h = 1.0 / (b - 1) as f64;
-        let (mut node, mut den, mut num) =
-            (vec![f64::NAN; lanes], vec![0f32; lanes], vec![0f32; lanes]);
-        for k in 0..b {
-            node[k] = k as f64;
-            den[k] = 1.0;
-            if weighted {
-                node[b + k] = k as f64;
-                num[b + k] = 1.0;
-            } else {
-                num[k] = (k as f64 * h) as f32;
-            }
-        }
-        // exp(−(b − u)²·h²/2σr²) at u = i/Q nodes, b the lane's node.
-        let alpha = h * h / (2.0 * spec.sigma * spec.sigma);
-        let rows = (b - 1) * TABLE_STEPS + 2;
-        let mut table = vec![0f32; rows * lanes];
-        for (i, row) in table.chunks_exact_mut(lanes).enumerate() {
-            let u = i as f64 / TABLE_STEPS as f64;
-            for (w, &node) in row.iter_mut().zip(&node) {
-                if !node.is_nan() {
-                    *w = (-(node - u) * (node - u) * alpha).exp() as f32;
+        let fit = fit(b, spec.sigma, TABLE_STEPS);
+        let rows = fit.rows;
+        let mut table = vec![0f32; rows * 2 * lanes];
+        for (i, row) in table.chunks_exact_mut(2 * lanes).enumerate() {
+            let (den, num) = row.split_at_mut(lanes);
+            let (a, n) = (&fit.den[i * b..(i + 1) * b], &fit.num[i * b..(i + 1) * b]);
+            for k in 0..b {
+                den[k] = a[k] as f32;
+                if weighted {
+                    num[b + k] = a[k] as f32;
+                } else {
+                    num[k] = n[k] as f32;
                 }
             }
         }
@@ -132,21 +119,20 @@ impl Layout {
             weighted,
             lanes,
             count,
-            den,
-            num,
             table,
             rows,
             full,
         }
     }
 
-    /// A row's splats into `out`: per sample its first node and four weights round(L·2^k),
-    /// zeros where the sample is invalid. Branch-free f32 arithmetic, so that it vectorises.
+    /// A row's splats into `out`: per sample its first function and four weights
+    /// round(`sign`·φ·2^k) (rounding is symmetric: the same integers negated), zeros where the
+    /// sample is invalid. Branch-free f32 arithmetic, so that it vectorises.
     #[inline(always)]
-    fn splat_weights(&self, spec: &HistogramSpec, row: &[f32], out: &mut RowSplats) {
+    fn splat_weights(&self, spec: &HistogramSpec, row: &[f32], sign: i32, out: &mut RowSplats) {
         let n = row.len();
-        let top = (self.bins - 1) as f32;
-        let scale = spec.scale as f32;
+        let top = (self.bins - 3) as f32;
+        let scale = (sign as f64 * spec.scale) as f32;
         let (lo, hi) = (spec.norm.lo as f32, spec.norm.hi as f32);
         let k = if hi > lo { 1.0 / (hi - lo) } else { 0.0 };
         let step = hi <= lo;
@@ -164,15 +150,10 @@ impl Layout {
                 ((a - lo) * k).clamp(0.0, 1.0)
             };
             let u = if valid { s * top } else { 0.0 };
-            let f = (u.floor().min(top - 1.0) - 1.0).max(0.0).min(top - 3.0);
-            let v = u - f; // the position on the nodes f, f + 1, f + 2, f + 3 (`bilateral::cubic`'s)
-            let w = [
-                -(v - 1.0) * (v - 2.0) * (v - 3.0) * (1.0 / 6.0),
-                v * (v - 2.0) * (v - 3.0) * 0.5,
-                -v * (v - 1.0) * (v - 3.0) * 0.5,
-                v * (v - 1.0) * (v - 2.0) * (1.0 / 6.0),
-            ];
-            // SAFETY: |L·2^k| ≤ 1.5·2^30 and 0 ≤ f ≤ B − 4 are finite and in range.
+            // Interval f of the basis (functions f..f + 4), at position v in it.
+            let f = u.floor().min(top - 1.0);
+            let w = weights(u - f);
+            // SAFETY: |φ·2^k| ≤ (2/3)·2^30 and 0 ≤ f ≤ B − 4 are finite and in range.
             let q = w.map(|w| {
                 let q = unsafe { (w * scale).round_ties_even().to_int_unchecked::<i32>() };
                 if valid {
@@ -196,22 +177,21 @@ impl Layout {
         sign: i32,
         buf: &mut RowSplats,
     ) {
-        self.splat_weights(spec, row, buf);
+        self.splat_weights(spec, row, sign, buf);
         let b = self.bins;
         // Only the `zero` boundary reads the valid counts.
         let counted = spec.zero;
         for (i, (cell, &a)) in cells.chunks_exact_mut(self.lanes).zip(row).enumerate() {
             let first = buf.first[i] as usize;
-            let q = [0, 1, 2, 3].map(|j| buf.q[j][i]);
+            let q = [buf.q[0][i], buf.q[1][i], buf.q[2][i], buf.q[3][i]];
             for (c, &q) in cell[first..first + 4].iter_mut().zip(&q) {
-                *c = c.wrapping_add(sign.wrapping_mul(q));
+                *c = c.wrapping_add(q);
             }
             let valid = is_valid(a);
             if self.weighted && valid {
                 let m = spec.mapping.visibility(spec.norm.apply(a as f64));
                 for (c, &q) in cell[b + first..b + first + 4].iter_mut().zip(&q) {
-                    let g = round_signed(q as f64 * m);
-                    *c = c.wrapping_add(sign.wrapping_mul(g));
+                    *c = c.wrapping_add(round_signed(q as f64 * m));
                 }
             }
             if counted {
@@ -234,15 +214,13 @@ impl Layout {
             step(acc, enter, leave, None, avx2);
             return f32::NAN;
         };
-        let uq = t * ((self.bins - 1) * TABLE_STEPS) as f64;
+        let uq = t * ((self.bins - 3) * TABLE_STEPS) as f64;
         let i = (uq as usize).min(self.rows - 2);
-        let l = self.lanes;
+        let l = 2 * self.lanes;
         let w = Weights {
             t0: &self.table[i * l..(i + 1) * l],
             t1: &self.table[(i + 1) * l..(i + 2) * l],
             f: (uq - i as f64) as f32,
-            den: &self.den,
-            num: &self.num,
         };
         let (mut d, n) = step(acc, enter, leave, Some(&w), avx2);
         if zero {
@@ -463,7 +441,7 @@ mod tests {
     fn the_scale_leaves_every_box_sum_inside_an_i32() {
         for voxels in [1u64, 27, 729, 4913, 35937, MAX_VOXELS] {
             let s = fixed_scale(voxels).expect("a scale");
-            assert!(1.5 * voxels as f64 * s + voxels as f64 <= i32::MAX as f64);
+            assert!(2.0 / 3.0 * voxels as f64 * s + voxels as f64 <= i32::MAX as f64);
             assert!(s >= 2f64.powi(MIN_SCALE_BITS));
         }
         assert_eq!(fixed_scale(MAX_VOXELS + 1), None);

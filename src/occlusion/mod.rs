@@ -31,6 +31,7 @@
 //! kernel do not change a bit.
 
 pub mod bilateral;
+pub mod bilateral_basis;
 pub mod bilateral_lanes;
 pub mod bilateral_sweep;
 pub mod box_sweep;

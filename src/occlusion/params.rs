@@ -106,11 +106,15 @@ pub fn default_levels(sigma: f64) -> usize {
     ((1.0 / (0.35 * sigma)).ceil() as usize + 1).clamp(4, 256)
 }
 
-/// The nodes `auto` takes for σr with the histogram kernel: the level kernel's, rounded up to
-/// fill its lanes of eight (the extra nodes cost nothing; the same tests and bench block hold
-/// and report it).
+/// The basis functions `auto` takes for σr with the histogram kernel: a spacing h ≤ 0.6·σr
+/// (B = 1/h + 3: its B-splines fit the range weight about twenty times closer than the level
+/// kernel's sampling at the same spacing; tests/occlusion_bilateral.rs holds the default to
+/// 1e-3 on the hard cases, and h = 0.8·σr fails them), rounded up to fill its lanes of eight
+/// (the extra functions cost nothing; bench/RESULTS.md `bilateral` reports it against B).
 pub fn default_bins(sigma: f64) -> usize {
-    default_levels(sigma).next_multiple_of(8).min(MAX_BINS)
+    ((1.0 / (0.6 * sigma)).ceil() as usize + 3)
+        .next_multiple_of(8)
+        .clamp(8, MAX_BINS)
 }
 
 impl Params {
