@@ -33,6 +33,7 @@ use super::bilateral_sweep::{fixed_scale, histogram_sweep_into, HistogramSpec};
 use super::mask::{Mask, MaskShape};
 use super::params::{BoundaryMode, Params};
 use super::prepare::{fixed_point_scale, is_linear, is_valid, round_fixed, Tile, Window};
+use super::scratch;
 use super::sums::Sums;
 
 /// The tile's normalised intensity S (NaN where invalid) and visibility M (0 where invalid).
@@ -156,7 +157,7 @@ pub fn histogram(
         zero: params.boundary == BoundaryMode::Zero,
         scale: fixed_scale(params.mask.box_voxels()).expect("a box the kernel holds"),
     };
-    let mut out = ndarray::Array3::<f32>::zeros(window.shape);
+    let mut out = scratch::output_zeros(window.shape);
     histogram_sweep_into(data, lo, hi, &spec, strips, out.view_mut());
     out.into_raw_vec_and_offset().0
 }

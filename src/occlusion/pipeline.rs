@@ -168,7 +168,8 @@ pub fn occlusion_of(
         return Ok((out, report));
     }
     match algorithm {
-        Algorithm::Brute | Algorithm::Cached(_) => compute(
+        // The histogram sweep reads its halo as virtual invalid voxels: no padded copy.
+        Algorithm::Brute | Algorithm::Cached(_) | Algorithm::Histogram(_) => compute(
             &Tile {
                 data: volume,
                 origin: [0; 3],
