@@ -12,17 +12,22 @@ pub struct Weights<'a> {
     pub f: f32,
 }
 
+/// Per lane position (k mod 8) of the divisor's and the numerator's products, summed in lane
+/// order: [`reduce`] finishes each sum.
+pub type Parts = ([f32; 8], [f32; 8]);
+
 /// `acc` += `enter` − `leave` (wrapping i32, lanes a multiple of 8), and with `w` the sums
-/// (Σ_k acc_k·den_k, Σ_k acc_k·num_k) of its factors: each lane position's products summed in
-/// lane order, then the eight positions in `reduce`'s order. `avx2`: the CPU has AVX2.
+/// (Σ_k acc_k·den_k, Σ_k acc_k·num_k) of its factors, unreduced, into `out` (left as it was
+/// without `w`). `avx2`: the CPU has AVX2.
 #[inline(always)]
 pub fn step(
     acc: &mut [i32],
     enter: &[i32],
     leave: &[i32],
     w: Option<&Weights>,
+    out: &mut Parts,
     avx2: bool,
-) -> (f32, f32) {
+) {
     let n = acc.len();
     assert!(n % 8 == 0 && enter.len() >= n && leave.len() >= n);
     if let Some(w) = w {
@@ -31,13 +36,19 @@ pub fn step(
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the caller has checked that the CPU has AVX2; the lengths are checked above.
-        return unsafe { step_avx2(acc, enter, leave, w) };
+        return unsafe { step_avx2(acc, enter, leave, w, out) };
     }
     let _ = avx2;
-    step_scalar(acc, enter, leave, w)
+    step_scalar(acc, enter, leave, w, out)
 }
 
-fn step_scalar(acc: &mut [i32], enter: &[i32], leave: &[i32], w: Option<&Weights>) -> (f32, f32) {
+fn step_scalar(
+    acc: &mut [i32],
+    enter: &[i32],
+    leave: &[i32],
+    w: Option<&Weights>,
+    out: &mut Parts,
+) {
     let (mut den, mut num) = ([0f32; 8], [0f32; 8]);
     for c in (0..acc.len()).step_by(8) {
         for i in 0..8 {
@@ -51,7 +62,9 @@ fn step_scalar(acc: &mut [i32], enter: &[i32], leave: &[i32], w: Option<&Weights
             }
         }
     }
-    (reduce(den), reduce(num))
+    if w.is_some() {
+        *out = (den, num);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -61,7 +74,8 @@ unsafe fn step_avx2(
     enter: &[i32],
     leave: &[i32],
     w: Option<&Weights>,
-) -> (f32, f32) {
+    out: &mut Parts,
+) {
     use std::arch::x86_64::*;
     let n = acc.len();
     let (pa, pe, pl) = (acc.as_mut_ptr(), enter.as_ptr(), leave.as_ptr());
@@ -81,7 +95,7 @@ unsafe fn step_avx2(
         for c in (0..n).step_by(8) {
             update!(c);
         }
-        return (0.0, 0.0);
+        return;
     };
     let f = _mm256_set1_ps(w.f);
     let (mut den, mut num) = (_mm256_setzero_ps(), _mm256_setzero_ps());
@@ -98,15 +112,13 @@ unsafe fn step_avx2(
         den = _mm256_add_ps(den, _mm256_mul_ps(s, factor!(c)));
         num = _mm256_add_ps(num, _mm256_mul_ps(s, factor!(c + n)));
     }
-    let (mut d, mut m) = ([0f32; 8], [0f32; 8]);
-    _mm256_storeu_ps(d.as_mut_ptr(), den);
-    _mm256_storeu_ps(m.as_mut_ptr(), num);
-    (reduce(d), reduce(m))
+    _mm256_storeu_ps(out.0.as_mut_ptr(), den);
+    _mm256_storeu_ps(out.1.as_mut_ptr(), num);
 }
 
 /// The eight lane positions' sum, in a fixed order.
 #[inline(always)]
-fn reduce(v: [f32; 8]) -> f32 {
+pub fn reduce(v: [f32; 8]) -> f32 {
     ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
 }
 
@@ -136,13 +148,12 @@ mod tests {
         };
         for weights in [None, Some(&w)] {
             let (mut a, mut b) = (start.clone(), start.clone());
-            let x = step(&mut a, &enter, &leave, weights, true);
-            let y = step(&mut b, &enter, &leave, weights, false);
+            let (mut x, mut y) = (([1.0; 8], [2.0; 8]), ([1.0; 8], [2.0; 8]));
+            step(&mut a, &enter, &leave, weights, &mut x, true);
+            step(&mut b, &enter, &leave, weights, &mut y, false);
             assert_eq!(a, b);
-            assert_eq!(
-                (x.0.to_bits(), x.1.to_bits()),
-                (y.0.to_bits(), y.1.to_bits())
-            );
+            let bits = |p: Parts| [p.0, p.1].map(|v| v.map(f32::to_bits));
+            assert_eq!(bits(x), bits(y));
         }
     }
 }

@@ -26,7 +26,7 @@ use ndarray::{ArrayView3, ArrayViewMut3};
 use rayon::prelude::*;
 
 use super::bilateral_basis::{fit, weights};
-use super::bilateral_lanes::{step, Weights};
+use super::bilateral_lanes::{reduce, step, Parts, Weights};
 use super::box_sweep::{
     interior, prefetch, row_mut, split_strips, with_padded, Padded, PREFETCH_ROWS,
 };
@@ -133,9 +133,7 @@ impl Layout {
         let n = row.len();
         let top = (self.bins - 3) as f32;
         let scale = (sign as f64 * spec.scale) as f32;
-        let (lo, hi) = (spec.norm.lo as f32, spec.norm.hi as f32);
-        let k = if hi > lo { 1.0 / (hi - lo) } else { 0.0 };
-        let step = hi <= lo;
+        let norm = Norm32::new(spec.norm);
         let [q0, q1, q2, q3] = &mut out.q;
         let items = row
             .iter()
@@ -144,12 +142,7 @@ impl Layout {
             .zip(q2[..n].iter_mut().zip(&mut q3[..n]));
         for (((&a, first), (q0, q1)), (q2, q3)) in items {
             let valid = a.is_finite();
-            let s = if step {
-                (a >= lo) as u8 as f32
-            } else {
-                ((a - lo) * k).clamp(0.0, 1.0)
-            };
-            let u = if valid { s * top } else { 0.0 };
+            let u = if valid { norm.apply(a) * top } else { 0.0 };
             // Interval f of the basis (functions f..f + 4), at position v in it.
             let f = u.floor().min(top - 1.0);
             let w = weights(u - f);
@@ -200,36 +193,108 @@ impl Layout {
         }
     }
 
-    /// One voxel along the samples: `acc` (the box sums of the previous voxel) gains `enter`
-    /// and loses `leave`; then O at a valid centre of normalised intensity `t`.
+    /// A row's centres into `at`: per sample its table row and the fraction past it (NaN where
+    /// the centre is invalid). Branch-free f32 arithmetic, so that it vectorises.
     #[inline(always)]
-    fn step_and_evaluate(
+    fn centres(&self, spec: &HistogramSpec, row: &[f32], at: &mut RowCentres) {
+        let norm = Norm32::new(spec.norm);
+        let steps = ((self.bins - 3) * TABLE_STEPS) as f32;
+        let last = (self.rows - 2) as f32;
+        for ((i, f), &a) in at.row.iter_mut().zip(&mut at.frac).zip(row) {
+            let uq = norm.apply(a) * steps;
+            let r = uq.floor().min(last);
+            // SAFETY: 0 ≤ r ≤ rows − 2 where a is finite; 0 otherwise.
+            *i = unsafe { if a.is_finite() { r } else { 0.0 }.to_int_unchecked::<u32>() };
+            *f = if a.is_finite() { uq - r } else { f32::NAN };
+        }
+    }
+
+    /// One voxel along the samples: `acc` (the box sums of the previous voxel) gains `enter`
+    /// and loses `leave`; then at a valid centre (table row `i`, fraction `f`) its unreduced
+    /// sums into `parts` and the valid count.
+    #[inline(always)]
+    fn step_at(
         &self,
         acc: &mut [i32],
         (enter, leave): (&[i32], &[i32]),
-        t: Option<f64>,
-        (zero, scale, avx2): (bool, f32, bool),
-    ) -> f32 {
-        let Some(t) = t else {
-            step(acc, enter, leave, None, avx2);
-            return f32::NAN;
-        };
-        let uq = t * ((self.bins - 3) * TABLE_STEPS) as f64;
-        let i = (uq as usize).min(self.rows - 2);
+        (i, f): (usize, f32),
+        (parts, avx2): (&mut Parts, bool),
+    ) -> i32 {
+        if f.is_nan() {
+            step(acc, enter, leave, None, parts, avx2);
+            return 0;
+        }
         let l = 2 * self.lanes;
         let w = Weights {
             t0: &self.table[i * l..(i + 1) * l],
             t1: &self.table[(i + 1) * l..(i + 2) * l],
-            f: (uq - i as f64) as f32,
+            f,
         };
-        let (mut d, n) = step(acc, enter, leave, Some(&w), avx2);
+        step(acc, enter, leave, Some(&w), parts, avx2);
+        // The valid count's lane, where there is one (the `zero` boundary).
+        acc.get(self.count).copied().unwrap_or(0)
+    }
+
+    /// O at a centre from its sums (NaN where invalid or where nothing weighs).
+    #[inline(always)]
+    fn divide(&self, valid: bool, (den, num): &Parts, count: i32, zero: bool, scale: f32) -> f32 {
+        let mut d = reduce(*den);
+        let n = reduce(*num);
         if zero {
-            d += (self.full - acc[self.count] as f32) * scale;
+            d += (self.full - count as f32) * scale;
         }
-        if d > 0.0 {
+        if valid && d > 0.0 {
             (n / d).clamp(0.0, 1.0)
         } else {
             f32::NAN
+        }
+    }
+}
+
+/// The normalisation in f32, as the splats and the centres take it.
+#[derive(Clone, Copy)]
+struct Norm32 {
+    lo: f32,
+    k: f32,
+    step: bool,
+}
+
+impl Norm32 {
+    fn new(norm: Normalisation) -> Norm32 {
+        let (lo, hi) = (norm.lo as f32, norm.hi as f32);
+        Norm32 {
+            lo,
+            k: if hi > lo { 1.0 / (hi - lo) } else { 0.0 },
+            step: hi <= lo,
+        }
+    }
+
+    /// S(a) in [0, 1] (any value for a non-finite a).
+    #[inline(always)]
+    fn apply(self, a: f32) -> f32 {
+        if self.step {
+            (a >= self.lo) as u8 as f32
+        } else {
+            ((a - self.lo) * self.k).clamp(0.0, 1.0)
+        }
+    }
+}
+
+/// A row's centres (`Layout::centres`), its sums and valid counts, reused from row to row.
+struct RowCentres {
+    row: Vec<u32>,
+    frac: Vec<f32>,
+    parts: Vec<Parts>,
+    counts: Vec<i32>,
+}
+
+impl RowCentres {
+    fn new(len: usize) -> RowCentres {
+        RowCentres {
+            row: vec![0; len],
+            frac: vec![0.0; len],
+            parts: vec![([0.0; 8], [0.0; 8]); len],
+            counts: vec![0; len],
         }
     }
 }
@@ -357,6 +422,7 @@ fn strip_impl(
     let mut ys = vec![0i32; line_len];
     let mut acc = vec![0i32; l];
     let mut splats = RowSplats::new(len);
+    let mut at = RowCentres::new(nz);
     let zeros = vec![0i32; l];
     let scale = spec.scale as f32;
     let mut invalid = 0u64;
@@ -406,8 +472,20 @@ fn strip_impl(
                 .row(p - rx, y0 + j + ry)
                 .expect("centres lie in the data");
             let centres = &centres[z0 + rz - pz..z0 + rz - pz + nz];
-            let o = row_mut(&mut out, x, j);
-            for (z, (o, &a)) in o.iter_mut().zip(centres).enumerate() {
+            // Three passes over the row, each a short loop: the centres' table rows, the
+            // running sums with their unreduced products, and the divisions.
+            layout.centres(spec, centres, &mut at);
+            let RowCentres {
+                row,
+                frac,
+                parts,
+                counts,
+            } = &mut at;
+            let items = row
+                .iter()
+                .zip(frac.iter())
+                .zip(parts.iter_mut().zip(counts.iter_mut()));
+            for (z, ((&i, &f), (part, count))) in items.enumerate() {
                 // The sums of voxel z from those of z − 1: + sample z + 2rz, − sample z − 1
                 // (for z = 0, the first 2rz samples are in and sample 2rz enters).
                 let enter = &ys[(z + 2 * rz) * l..(z + 2 * rz + 1) * l];
@@ -416,10 +494,17 @@ fn strip_impl(
                 } else {
                     &zeros[..]
                 };
-                let t = is_valid(a).then(|| spec.norm.apply(a as f64));
-                invalid += t.is_none() as u64;
-                *o =
-                    layout.step_and_evaluate(&mut acc, (enter, leave), t, (spec.zero, scale, avx2));
+                *count = layout.step_at(&mut acc, (enter, leave), (i as usize, f), (part, avx2));
+            }
+            let o = row_mut(&mut out, x, j);
+            for ((o, &f), (part, &count)) in o
+                .iter_mut()
+                .zip(&at.frac)
+                .zip(at.parts.iter().zip(&at.counts))
+            {
+                let valid = !f.is_nan();
+                invalid += !valid as u64;
+                *o = layout.divide(valid, part, count, spec.zero, scale);
             }
         }
     }
