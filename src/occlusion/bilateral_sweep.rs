@@ -342,8 +342,11 @@ pub fn histogram_sweep_into(
         return 0;
     }
     let layout = Layout::new(spec);
-    // Blocks of about as many haloed rows as haloed samples whose histograms fill BLOCK_BYTES.
+    // Blocks of about as many haloed rows as haloed samples whose histograms fill BLOCK_BYTES,
+    // or for wide boxes 12 radii a side (the halo then costs at most (12/10)² more splats,
+    // which outweighs the histograms' spill to L3: 10% faster at r = 16 than 2 MB blocks).
     let side = ((BLOCK_BYTES / (layout.lanes * 4)) as f64).sqrt() as usize;
+    let side = side.max(12 * r[1].max(r[2]));
     let rows = side.saturating_sub(2 * r[1]).max(8);
     let samples = side.saturating_sub(2 * r[2]).max(8);
     let mut blocks = Vec::new();
