@@ -331,7 +331,7 @@ fn md_table(head: &[&str], rows: Vec<Vec<String>>) -> String {
 fn block(levels: &[Value], spheres: &[Value], channel: &[Value]) -> String {
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let mut out = String::new();
-    out += &format!("Box mask, normalized boundary, linear mapping; {} threads. Kernels: *histogram* (the CPU's for boxes: one sweep of local histograms over B intensity nodes) and *levels* (B levels, each summed by the mask's kernel: every mask, and the GPU), at r = 8 as the peer. *s / box s*: the kernel's time over the box sweep's at the same radius (the goal: at most 8×). *max err*: against the f64 brute force on the 24³ block at the volume's centre (the goal: 1e-3). Default B: 1/(0.35·σr) + 1 for levels, rounded up to a multiple of 8 for the histogram.\n\n", rayon::current_num_threads());
+    out += &format!("Box mask, normalized boundary, linear mapping; {} threads. Kernels: *histogram* (the CPU's for boxes: one sweep of local histograms over B cubic B-splines in intensity, the range weight fitted by least squares) and *levels* (B levels, each summed by the mask's kernel: every mask, and the GPU), at r = 8 as the peer. *s / box s*: the kernel's time over the box sweep's at the same radius (the goal: at most 8×). *max err*: against the f64 brute force on the 24³ block at the volume's centre (the goal: 1e-3). Default B: 1/(0.35·σr) + 1 levels; 1/(0.6·σr) + 3 B-splines, rounded up to a multiple of 8.\n\n", rayon::current_num_threads());
     out += &md_table(
         &[
             "volume",
