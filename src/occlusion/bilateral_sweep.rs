@@ -88,8 +88,10 @@ struct Layout {
 }
 
 /// Rows of the coefficients' table per interval of the basis: their linear interpolation errs
-/// by about h²/(8Q²σr²) of the peak weight, 3e-5 at h = σr/2.
-const TABLE_STEPS: usize = 32;
+/// by about h²/(8Q²σr²) of the peak weight, 1.2e-4 at h = σr/2. Twice as many rows cut the
+/// hard cases' error (tests/occlusion_bilateral.rs: 2.5e-4 at σr = 0.05 falls to 2.0e-4) but
+/// double the table, which each voxel reads at random (at B = 40, 380 KiB, 7% slower).
+const TABLE_STEPS: usize = 16;
 
 impl Layout {
     fn new(spec: &HistogramSpec) -> Layout {
