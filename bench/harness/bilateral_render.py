@@ -55,7 +55,7 @@ def channel_geometry():
 
 def masks():
     """The true channel voxels, and the far background (beyond 20 crosslines of the centre)."""
-    ni, nx, ns = DIMS
+    _, nx, ns = DIMS
     cx, ct, hw, hh = channel_geometry()
     x = np.arange(nx)[None, :, None]
     t = np.arange(ns)[None, None, :]
@@ -87,7 +87,7 @@ def pixels_per_crossline(store_info):
     w, h = SIZE
     per_m_x = (w / 2) / (dist * tan * (w / h))
     per_m_y = (h / 2) / (dist * tan)
-    return per_m_x * dx, per_m_y * di, extent
+    return per_m_x * dx, per_m_y * di
 
 
 def measure_picture(rgb, colour, store_info):
@@ -98,7 +98,7 @@ def measure_picture(rgb, colour, store_info):
     # Lit: nearer the polygon's colour than the background's.
     bg = np.array([0.08, 0.08, 0.1]) * 255
     lit = np.linalg.norm(img - target, axis=2) < np.linalg.norm(img - bg, axis=2)
-    px, py, extent = pixels_per_crossline(store_info)
+    px, py = pixels_per_crossline(store_info)
     cx, _, _, _ = channel_geometry()
     runs, far_lit, far_all = [], 0, 0
     for il in range(DIMS[0]):

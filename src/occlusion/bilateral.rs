@@ -312,6 +312,37 @@ pub fn levels<S: Sums>(
 mod tests {
     use super::*;
 
+    /// Sampling w_r at `levels` nodes and Lagrange's cubic through them (the level kernel's
+    /// approximation): its largest error over s, t ∈ [0, 1].
+    fn sampled_error(levels: usize, sigma: f64) -> f64 {
+        let w = |d: f64| (-d * d / (2.0 * sigma * sigma)).exp();
+        let mut err = 0f64;
+        for i in 0..=200 {
+            let t = i as f64 / 200.0;
+            for q in 0..=400 {
+                let s = q as f64 / 400.0;
+                let (first, l) = cubic(s, levels);
+                let node = |j: usize| (first + j) as f64 / (levels - 1) as f64;
+                let approx: f64 = (0..4).map(|j| l[j] * w(node(j) - t)).sum();
+                err = err.max((approx - w(s - t)).abs());
+            }
+        }
+        err
+    }
+
+    #[test]
+    fn the_histogram_basis_fits_the_range_weight_ten_times_closer_than_sampling() {
+        for (b, sigma) in [(16, 0.2), (24, 0.1), (40, 0.05)] {
+            let (fit, _) = super::super::bilateral_basis::worst_error(b, sigma);
+            let sampled = sampled_error(b, sigma);
+            eprintln!("B {b} σr {sigma}: fit {fit:.1e}, sampled {sampled:.1e}");
+            assert!(
+                10.0 * fit < sampled,
+                "B {b} σr {sigma}: {fit:e} against {sampled:e}"
+            );
+        }
+    }
+
     #[test]
     fn the_cubic_is_exact_at_levels_and_sums_to_one() {
         for levels in [4, 5, 9] {

@@ -6,9 +6,10 @@
 //! weights in [0, 2/3] that sum to 1. For each centre intensity t the range weight
 //! w_r(s − t) = e^(−(s − t)²/2σr²) is fitted by least squares over s ∈ [0, 1]:
 //! w_r(s − t) ≈ Σ_k φ_k(s)·a_k(t), and for the linear mapping's numerator
-//! s·w_r(s − t) ≈ Σ_k φ_k(s)·n_k(t). Against sampling w_r at nodes and interpolating (Lagrange's
-//! cubic, which the level kernel uses) the fit errs about twenty times less at the same B, so
-//! the sweep needs about half the lanes for the same error.
+//! s·w_r(s − t) ≈ Σ_k φ_k(s)·n_k(t). Against sampling w_r at B nodes and interpolating by
+//! Lagrange's cubic (the level kernel's approximation) the fit errs over ten times less at the
+//! same B (`bilateral.rs`'s tests measure both), so the sweep needs fewer lanes for the same
+//! error.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -157,6 +158,29 @@ fn solve(l: &[f64], n: usize, mut b: Vec<f64>) -> Vec<f64> {
     b
 }
 
+/// The fit's largest error over s ∈ [0, 1] and its rows' t, for the range weight and the numerator's s·w_r.
+#[cfg(test)]
+pub(super) fn worst_error(bins: usize, sigma: f64) -> (f64, f64) {
+    let steps = 4;
+    let f = fit(bins, sigma, steps);
+    let h = 1.0 / (bins - 3) as f64;
+    let mut err = (0f64, 0f64);
+    for r in 0..f.rows - 1 {
+        let t = r as f64 * h / steps as f64;
+        for q in 0..=400 {
+            let s = q as f64 / 400.0;
+            let u = (s / h).min((bins - 4) as f64 + 1.0);
+            let i = (u.floor() as usize).min(bins - 4);
+            let p = [0, 1, 2, 3].map(|j| beta(u - i as f64 + 1.0 - j as f64));
+            let at = |c: &[f64]| (0..4).map(|j| p[j] * c[r * bins + i + j]).sum::<f64>();
+            let w = (-(s - t) * (s - t) / (2.0 * sigma * sigma)).exp();
+            err.0 = err.0.max((at(&f.den) - w).abs());
+            err.1 = err.1.max((at(&f.num) - s * w).abs());
+        }
+    }
+    err
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,34 +216,11 @@ mod tests {
         }
     }
 
-    /// The fit's largest error over s and t, for the range weight and the numerator's s·w_r.
-    fn worst(bins: usize, sigma: f64) -> (f64, f64) {
-        let steps = 4;
-        let f = fit(bins, sigma, steps);
-        let h = 1.0 / (bins - 3) as f64;
-        let mut err = (0f64, 0f64);
-        for r in 0..f.rows - 1 {
-            let t = r as f64 * h / steps as f64;
-            for q in 0..=400 {
-                let s = q as f64 / 400.0;
-                let u = (s / h).min((bins - 4) as f64 + 1.0);
-                let i = (u.floor() as usize).min(bins - 4);
-                let p = [0, 1, 2, 3].map(|j| beta(u - i as f64 + 1.0 - j as f64));
-                let at = |c: &[f64]| (0..4).map(|j| p[j] * c[r * bins + i + j]).sum::<f64>();
-                let w = (-(s - t) * (s - t) / (2.0 * sigma * sigma)).exp();
-                err.0 = err.0.max((at(&f.den) - w).abs());
-                err.1 = err.1.max((at(&f.num) - s * w).abs());
-            }
-        }
-        err
-    }
-
     #[test]
     fn the_fit_errs_as_measured_in_its_docs() {
-        // Sampling and Lagrange's cubic err 4e-3 at 24 nodes for σr = 0.1, 1.3e-3 at 32.
-        let (d, n) = worst(24, 0.1);
+        let (d, n) = worst_error(24, 0.1);
         assert!(d < 4e-4 && n < 4e-4, "{d:e} {n:e}");
-        let (d, _) = worst(16, 0.1);
+        let (d, _) = worst_error(16, 0.1);
         assert!(d > 1e-3 && d < 5e-3, "{d:e}");
     }
 }

@@ -88,9 +88,8 @@ struct Layout {
 }
 
 /// Rows of the coefficients' table per interval of the basis: their linear interpolation errs
-/// by about h²/(8Q²σr²) of the peak weight, 1.2e-4 at h = σr/2. Twice as many rows cut the
-/// hard cases' error (tests/occlusion_bilateral.rs: 2.5e-4 at σr = 0.05 falls to 2.0e-4) but
-/// double the table, which each voxel reads at random (at B = 40, 380 KiB, 7% slower).
+/// by about h²/(8Q²σr²) of the peak weight, 1.2e-4 at h = σr/2. Each voxel reads two rows at
+/// random, so the table is kept small enough to stay in L2 (190 KiB at B = 40).
 const TABLE_STEPS: usize = 16;
 
 impl Layout {
@@ -345,8 +344,8 @@ pub fn histogram_sweep_into(
     }
     let layout = Layout::new(spec);
     // Blocks of about as many haloed rows as haloed samples whose histograms fill BLOCK_BYTES,
-    // or for wide boxes 12 radii a side (the halo then costs at most (12/10)² more splats,
-    // which outweighs the histograms' spill to L3: 10% faster at r = 16 than 2 MB blocks).
+    // or for wide boxes 12 radii a side, so that the halo costs at most (12/10)² more splats
+    // (for those, fewer splats are worth more than histograms that stay in L2).
     let side = ((BLOCK_BYTES / (layout.lanes * 4)) as f64).sqrt() as usize;
     let side = side.max(12 * r[1].max(r[2]));
     let rows = side.saturating_sub(2 * r[1]).max(8);

@@ -107,10 +107,9 @@ pub fn default_levels(sigma: f64) -> usize {
 }
 
 /// The basis functions `auto` takes for σr with the histogram kernel: a spacing h ≤ 0.6·σr
-/// (B = 1/h + 3: its B-splines fit the range weight about twenty times closer than the level
-/// kernel's sampling at the same spacing; tests/occlusion_bilateral.rs holds the default to
-/// 1e-3 on the hard cases, and h = 0.8·σr fails them), rounded up to fill its lanes of eight
-/// (the extra functions cost nothing; bench/RESULTS.md `bilateral` reports it against B).
+/// (B = 1/h + 3; tests/occlusion_bilateral.rs holds the default to 1e-3 on the hard cases),
+/// rounded up to fill its lanes of eight (the extra functions cost nothing; bench/RESULTS.md
+/// `bilateral` reports the error and time against B).
 pub fn default_bins(sigma: f64) -> usize {
     ((1.0 / (0.6 * sigma)).ceil() as usize + 3)
         .next_multiple_of(8)
