@@ -83,6 +83,7 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
         vram: None,
         codec: BrickCodec::default(),
         overwrite: true,
+        break_lock: false,
     }
 }
 

@@ -45,6 +45,9 @@ pub enum BrickError {
     /// The store was not finished (its writer stopped before the completion marker).
     #[error("{path}: the store is incomplete: {hint}")]
     Incomplete { path: PathBuf, hint: String },
+    /// Another process writes the volume, or a killed writer left its lock (`lock.rs`).
+    #[error("{}: {problem}", path.display())]
+    Locked { path: PathBuf, problem: String },
     /// A request outside what the store holds.
     #[error("{0}")]
     Request(String),

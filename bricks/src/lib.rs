@@ -12,6 +12,7 @@
 //! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
 //!   [`writer`]: the writer thread those writes queue on; [`aligned`]: page-aligned buffers;
 //!   [`durable`]: syncing files and trees, and files staged under a temporary name;
+//!   [`lock`]: one writer per volume;
 //!
 //! and what works on bricks:
 //! - [`grid`]: how a volume is cut into bricks, level by level (the LOD pyramid's shapes);
@@ -28,6 +29,7 @@ pub mod error;
 pub mod fs;
 pub mod grid;
 pub mod halo;
+pub mod lock;
 pub mod lod;
 pub mod plain;
 pub mod planes;
@@ -45,6 +47,7 @@ pub use codec::{BrickCodec, DEFAULT_ZSTD_LEVEL, ZSTD_LEVELS};
 pub use error::{BrickError, FileError, Result};
 pub use grid::{BrickGrid, BrickIndex};
 pub use halo::{brick_with_halo, window, Boundary, BrickSource, HaloBrick};
+pub use lock::WriteLock;
 pub use lod::{halve, halve_brick, halve_brick_known, BrickStats};
 pub use plain::{PlainArray, PlainSpec};
 pub use quantise::{Encoding, QuantisationError};

@@ -83,7 +83,19 @@ impl Store {
                 path.display()
             )));
         }
-        std::fs::create_dir_all(path).map_err(FileError::at(path, "cannot create"))?;
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(FileError::at(parent, "cannot create"))?;
+        }
+        // One creator wins a race for the same path: the others find it exists.
+        match std::fs::create_dir(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                return Err(BrickError::Request(format!(
+                    "{} already exists",
+                    path.display()
+                )))
+            }
+            r => r.map_err(FileError::at(path, "cannot create"))?,
+        }
         let store = Store::at(path)?;
         let mut attrs = attributes;
         attrs.insert(
@@ -299,13 +311,17 @@ impl Store {
             .map_err(|e| self.err(format!("cannot write volume '{name}': {e}")))
     }
 
+    /// Takes the writer's lock of volume `name` (held until the guard drops): refused while
+    /// another process writes it, or when a killed writer left it, unless `break_stale`
+    /// ([`crate::lock`]).
+    pub fn lock_volume(&self, name: &str, break_stale: bool) -> Result<crate::lock::WriteLock> {
+        check_name(name)?;
+        crate::lock::acquire(&self.path, name, break_stale)
+    }
+
     /// Deletes volume `name` (its group and every level) from disk.
     pub fn remove_volume(&self, name: &str) -> Result<()> {
-        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
-            return Err(BrickError::Request(format!(
-                "'{name}' is not a volume name"
-            )));
-        }
+        check_name(name)?;
         let dir = self.path.join(name);
         std::fs::remove_dir_all(&dir)
             .map_err(FileError::at(&dir, "cannot remove"))
@@ -318,11 +334,7 @@ impl Store {
     /// the two renames leaves `to` absent and both folders on disk, nothing half-written.
     pub fn replace_volume(&self, from: &str, to: &str) -> Result<()> {
         for name in [from, to] {
-            if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
-                return Err(BrickError::Request(format!(
-                    "'{name}' is not a volume name"
-                )));
-            }
+            check_name(name)?;
         }
         let (src, dst) = (self.path.join(from), self.path.join(to));
         let aside = self.path.join(format!(".{to}.replaced"));
@@ -419,4 +431,14 @@ impl Store {
             .wait()
             .map_err(|e| queued_write_failed(&self.path, e))
     }
+}
+
+/// A volume's name: one path component, not hidden (staging, lock and aside names are).
+fn check_name(name: &str) -> Result<()> {
+    if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        return Err(BrickError::Request(format!(
+            "'{name}' is not a volume name"
+        )));
+    }
+    Ok(())
 }

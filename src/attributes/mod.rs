@@ -20,6 +20,7 @@ use serde_json::{json, Map};
 
 pub use coherence::{CoherenceSpec, Measure, Window, DEFAULT_WINDOW, DIP_MAX, DIP_STEP};
 pub use error::AttributeError;
+pub use output::Claim;
 use output::{prepare, refused, store_columns};
 pub use trace::{Analytic, Attribute};
 
@@ -46,11 +47,11 @@ pub fn compute(
     attribute: Attribute,
     input: &str,
     name: &str,
-    overwrite: bool,
+    claim: Claim,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<AttributeSummary, AttributeError> {
     let start = Instant::now();
-    let prepared = prepare(path, input, name, overwrite)?;
+    let prepared = prepare(path, input, name, claim)?;
     let dt_ms = prepared.dt_ms;
     let mut attrs = Map::new();
     attrs.insert(
@@ -92,11 +93,11 @@ pub fn compute_coherence(
     spec: &CoherenceSpec,
     input: &str,
     name: &str,
-    overwrite: bool,
+    claim: Claim,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<AttributeSummary, AttributeError> {
     let start = Instant::now();
-    let prepared = prepare(path, input, name, overwrite)?;
+    let prepared = prepare(path, input, name, claim)?;
     let grid = prepared.source.levels()[0];
     spec.window
         .check(grid.shape)

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use seisocc::attributes::{
-    compute, compute_coherence, Attribute, AttributeError, CoherenceSpec, Measure, Window,
+    compute, compute_coherence, Attribute, AttributeError, Claim, CoherenceSpec, Measure, Window,
     DEFAULT_WINDOW,
 };
 
@@ -64,9 +64,13 @@ pub struct AttributeArgs {
     /// Coherence and semblance: scan dips (±1 sample per trace, steps of 0.5) and keep the largest.
     #[arg(long)]
     pub dip_steered: bool,
-    /// Replace an existing output volume.
+    /// Replace an existing output volume (once the new one is complete).
     #[arg(long)]
     pub overwrite: bool,
+    /// Take over the output's lock when a writer that was killed left it (never one whose
+    /// process still runs).
+    #[arg(long)]
+    pub break_lock: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -106,18 +110,20 @@ pub fn run(args: AttributeArgs) -> Result<()> {
     let trace_bytes = 4 * shape[2] as u64;
     let bar = bytes_bar(shape[0] as u64 * shape[1] as u64 * trace_bytes, label);
     let progress = |n| bar.inc(n * trace_bytes);
-    let (input, overwrite) = (&args.input, args.overwrite);
+    let input = &args.input;
+    let claim = Claim {
+        overwrite: args.overwrite,
+        break_lock: args.break_lock,
+    };
     let summary = match which {
-        Which::Trace(attribute) => {
-            compute(&args.store, attribute, input, &name, overwrite, &progress)?
-        }
+        Which::Trace(attribute) => compute(&args.store, attribute, input, &name, claim, &progress)?,
         Which::Window(measure) => {
             let spec = CoherenceSpec {
                 measure,
                 window: args.window.unwrap_or(DEFAULT_WINDOW),
                 dip_steered: args.dip_steered,
             };
-            compute_coherence(&args.store, &spec, input, &name, overwrite, &progress)?
+            compute_coherence(&args.store, &spec, input, &name, claim, &progress)?
         }
     };
     bar.finish_and_clear();

@@ -117,6 +117,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         memory: 1 << 30,
         codec: bricks::BrickCodec::default(),
         overwrite: true,
+        break_lock: false,
     };
     // One device for the demo's GPU work, occlusion and rendering alike (a hardware one:
     // lavapipe is slower than the CPU here).
@@ -205,7 +206,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
         seisocc::attributes::Attribute::Sweetness,
         names::AMPLITUDE,
         seisocc::attributes::Attribute::Sweetness.name(),
-        true,
+        seisocc::attributes::Claim {
+            overwrite: true,
+            break_lock: false,
+        },
         &|_| {},
     )?;
     println!(
@@ -222,7 +226,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
         &coherence,
         names::AMPLITUDE,
         "coherence",
-        true,
+        seisocc::attributes::Claim {
+            overwrite: true,
+            break_lock: false,
+        },
         &|_| {},
     )?;
     println!(

@@ -125,6 +125,10 @@ pub struct OcclusionArgs {
     /// Replace an existing output volume of that name.
     #[arg(long)]
     pub overwrite: bool,
+    /// Take over the output's lock when a writer that was killed left it (never one whose
+    /// process still runs).
+    #[arg(long)]
+    pub break_lock: bool,
     /// Memory budget (tiles in flight and the brick cache).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
@@ -201,6 +205,7 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
         input: args.input.clone(),
         name: args.name.clone(),
         overwrite: args.overwrite,
+        break_lock: args.break_lock,
         memory: args.memory,
     };
     if request.mapping == "auto" {
@@ -242,6 +247,9 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
     let work = || compute(&args.store, &job, &|n| bar.inc(n));
     let summary = super::run::with_threads(args.threads, work)??;
     bar.finish_and_clear();
+    if let Some(owner) = &summary.took_over_lock {
+        eprintln!("took over the stale lock of {owner}");
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());

@@ -76,6 +76,9 @@ pub struct RenderArgs {
     /// On demand: normalize at the survey's faces (as `seisocc occlusion --boundary normalized`).
     #[arg(long)]
     pub occlusion_normalized: bool,
+    /// On demand: take over the partial volume's lock when a render that was killed left it.
+    #[arg(long)]
+    pub break_lock: bool,
     /// Metres per millisecond of the samples (vertical scale; 1 ≈ 2000 m/s two-way); a depth
     /// survey is drawn in its own metres.
     #[arg(long, default_value_t = 1.0)]
@@ -278,6 +281,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             memory: args.memory,
             codec: bricks::BrickCodec::default(),
             overwrite: false,
+            break_lock: args.break_lock,
             device: Device::Cpu,
             vram: None,
         };

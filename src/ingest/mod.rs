@@ -70,7 +70,8 @@ pub fn ingest(
     let order = columns_in_order(&grid);
     let source = source_record(segy, &file, options);
 
-    let (store, volume, journal) = if options.resume {
+    // The lock is held until the store is complete.
+    let (store, volume, journal, _lock) = if options.resume {
         resume_store(out, &source)?
     } else {
         if out.exists() {

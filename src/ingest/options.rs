@@ -28,6 +28,7 @@ pub struct IngestOptions {
     pub codec: BrickCodec,
     /// Memory budget in bytes for columns in flight.
     pub memory: u64,
+    /// Continue an unfinished ingest (taking over the lock its killed writer left).
     pub resume: bool,
 }
 

@@ -9,6 +9,7 @@ use serde_json::{json, Map, Value};
 
 use bricks::{
     halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
+    WriteLock,
 };
 
 use super::journal::Journal;
@@ -70,7 +71,7 @@ pub(super) fn create_store(
     encoding: Encoding,
     options: &IngestOptions,
     source: &Value,
-) -> Result<(Store, Volume, Journal), IngestError> {
+) -> Result<(Store, Volume, Journal, WriteLock), IngestError> {
     let mut attrs = Map::new();
     attrs.insert(
         "seisocc".into(),
@@ -93,6 +94,7 @@ pub(super) fn create_store(
         }),
     );
     let store = Store::create(out, attrs)?;
+    let lock = store.lock_volume(names::AMPLITUDE, false)?;
     let mut produced = Map::new();
     produced.insert(
         "produced_by".into(),
@@ -112,14 +114,16 @@ pub(super) fn create_store(
         source: source.clone(),
     };
     journal.save(out)?;
-    Ok((store, volume, journal))
+    Ok((store, volume, journal, lock))
 }
 
 pub(super) fn resume_store(
     out: &Path,
     source: &Value,
-) -> Result<(Store, Volume, Journal), IngestError> {
+) -> Result<(Store, Volume, Journal, WriteLock), IngestError> {
     let store = Store::open_any(out)?;
+    // Resuming is what a killed ingest's stale lock asks for: taken over; a running one is not.
+    let lock = store.lock_volume(names::AMPLITUDE, true)?;
     if store.state()? == "complete" {
         return Err(IngestError::Refused {
             path: out.to_path_buf(),
@@ -137,7 +141,7 @@ pub(super) fn resume_store(
         });
     }
     let volume = store.volume(names::AMPLITUDE)?;
-    Ok((store, volume, journal))
+    Ok((store, volume, journal, lock))
 }
 
 /// The raw trace headers, one chunk per column (re-creating the metadata on resume keeps the

@@ -38,6 +38,8 @@ pub struct Job {
     pub codec: BrickCodec,
     /// Replace an existing output volume.
     pub overwrite: bool,
+    /// Take over the output's lock when a killed writer left it (`bricks::lock`).
+    pub break_lock: bool,
     /// Where the box sums run.
     pub device: Device,
     /// Bytes the GPU may hold at once (default: [`VramBudget::DEFAULT`], at most three
@@ -115,6 +117,8 @@ pub struct Summary {
     /// On a GPU: seconds in each stage, summed over the dispatches (tiles in flight overlap,
     /// so the sum may exceed the wall time), and the dispatch count.
     pub gpu_stages: Option<GpuTimings>,
+    /// The owner of the stale lock this job took over (`--break-lock`).
+    pub took_over_lock: Option<String>,
 }
 
 /// The mask at LOD level k: radii and a Gaussian's σ scaled by 2^-k (a distance weight's σ

@@ -71,6 +71,9 @@ pub struct JobRequest {
     pub input: String,
     pub name: String,
     pub overwrite: bool,
+    /// Take over a stale lock (the CLI's `--break-lock`; never from a request body).
+    #[serde(skip)]
+    pub break_lock: bool,
     /// Bytes for tiles in flight and the brick cache.
     pub memory: u64,
 }
@@ -95,6 +98,7 @@ impl Default for JobRequest {
             input: names::AMPLITUDE.into(),
             name: names::OCCLUSION.into(),
             overwrite: false,
+            break_lock: false,
             memory: 1 << 30,
         }
     }
@@ -262,6 +266,7 @@ impl JobRequest {
             memory: self.memory,
             codec: bricks::BrickCodec::default(),
             overwrite: self.overwrite,
+            break_lock: self.break_lock,
             device: self.device,
             vram: None,
         })

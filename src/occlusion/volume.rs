@@ -129,9 +129,11 @@ pub fn run_until(
             return Err(refused(path, "--name must differ from --input"));
         }
     }
+    // One writer per volume: held until the staging volume has taken the old one's place.
+    let lock = store.lock_volume(&job.name, job.break_lock)?;
     let staging = names::staging(&job.name);
     if store.exists(&staging) {
-        // A job that was killed left it: it is nobody's.
+        // A job that was killed left it (its lock says so): it is nobody's.
         store.remove_volume(&staging)?;
     }
     let mut record = record(job, &params, &mask, (lo, hi))?;
@@ -313,6 +315,7 @@ pub fn run_until(
             bricks_decoded: cache.stats().misses,
             device,
             gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
+            took_over_lock: lock.broke.as_ref().map(|o| o.describe()),
             seconds: start.elapsed().as_secs_f64(),
         };
         attrs.insert(names::STATE.into(), json!(names::COMPLETE));

@@ -18,7 +18,7 @@ use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{window, Boundary, BrickGrid, Encoding, Store, Volume, VolumeSpec};
+use bricks::{window, Boundary, BrickGrid, Encoding, Store, Volume, VolumeSpec, WriteLock};
 
 use super::error::RenderError;
 use crate::occlusion::{occlusion_into, record, resolve, Job, Params, Tile};
@@ -26,6 +26,8 @@ use crate::store::names;
 
 /// A partial occlusion volume being filled in.
 pub struct OnDemand {
+    /// The writer's lock of the partial volume, held while it is filled in.
+    _lock: WriteLock,
     store: Store,
     name: String,
     params: Params,
@@ -63,6 +65,21 @@ impl OnDemand {
                 amplitude.levels().len() - 1
             ))
         })?;
+        // A complete volume is read without its lock (its writer replaces it whole); a partial
+        // one is written, by one process at a time.
+        let complete = |store: &Store| -> Result<bool, RenderError> {
+            Ok(store.exists(&job.name) && {
+                let a = store.volume(&job.name)?.attributes().clone();
+                let theirs = a.get(names::OCCLUSION).cloned().unwrap_or(Value::Null);
+                let state = a.get(names::STATE).and_then(Value::as_str);
+                SAME.iter().all(|k| theirs.get(*k) == rec.get(*k))
+                    && !matches!(state, Some(names::PARTIAL | names::COMPUTING))
+            })
+        };
+        if complete(&store)? {
+            return Ok(None);
+        }
+        let lock = store.lock_volume(&job.name, job.break_lock)?;
         let mut computed = BTreeMap::new();
         let attrs = if store.exists(&job.name) {
             let v = store.volume(&job.name)?;
@@ -107,6 +124,7 @@ impl OnDemand {
             a
         };
         Ok(Some(OnDemand {
+            _lock: lock,
             store,
             name: job.name.clone(),
             params,

@@ -220,6 +220,12 @@ fn content_version(root: &Path) -> String {
     while let Some(dir) = stack.pop() {
         for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
             let path = entry.path();
+            // A writer's lock comes and goes without changing what is stored.
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with('.') && name.ends_with(".lock") {
+                continue;
+            }
             match entry.metadata() {
                 Ok(m) if m.is_dir() => stack.push(path),
                 Ok(m) => {
