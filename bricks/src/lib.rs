@@ -4,7 +4,8 @@
 //! - [`store`]: the Zarr v3 hierarchy (zarrs): groups, attributes, the store's state, the
 //!   level arrays' metadata; [`plain`]: plain arrays beside the volumes (statistics, masks);
 //! - [`volume`]: one volume's levels; [`write`](mod@write): its write path (columns into shards);
-//!   [`read`]: its verified reads (crc32c, decode, dequantise);
+//!   [`read`]: its verified reads (crc32c, decode, dequantise), each from one version of its
+//!   shard (`versions.rs`);
 //! - [`codec`]: the bricks' codec chain (bytes, shuffle, zstd, crc32c) and chunk keys;
 //!   [`shard`]: encoding a column's shard; [`shuffle`]: the byte shuffle; [`planes`]: zstd
 //!   frames whose noise planes are stored raw; [`quantise`]: the stored encodings (f32, i16,
@@ -38,6 +39,7 @@ pub mod read;
 pub mod shard;
 pub mod shuffle;
 pub mod store;
+pub(crate) mod versions;
 pub mod volume;
 pub mod write;
 pub mod writer;

@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use ndarray::{s, Array3};
 use zarrs::array::{
-    ArrayShardedReadableExt, ArrayToBytesCodecTraits, CodecOptions, FromArrayBytes,
+    ArrayShardedReadableExt, ArrayShardedReadableExtCache, ArrayToBytesCodecTraits, CodecOptions,
+    FromArrayBytes,
 };
 use zarrs::storage::byte_range::ByteRange;
 
@@ -21,9 +22,18 @@ impl Volume {
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
     pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
         self.check_level(level)?;
-        let idx = b.map(|i| i as u64);
+        self.in_one_version(level, b, |cache| self.stored_in(level, b, cache))
+    }
+
+    /// Whether brick `b` is stored, by the shard index in `cache`.
+    fn stored_in(
+        &self,
+        level: usize,
+        b: BrickIndex,
+        cache: &ArrayShardedReadableExtCache,
+    ) -> Result<bool> {
         let range = self.arrays[level]
-            .subchunk_byte_range(&self.caches[level], &idx)
+            .subchunk_byte_range(cache, &b.map(|i| i as u64))
             .map_err(|e| self.corrupt(level, b, e))?;
         // An empty brick inside a stored shard has the index entry (u64::MAX, u64::MAX).
         Ok(!matches!(
@@ -32,22 +42,42 @@ impl Volume {
         ))
     }
 
+    /// `read` of brick `b` with its shard's index, all from one version of the shard's file
+    /// (`versions.rs`).
+    fn in_one_version<T>(
+        &self,
+        level: usize,
+        b: BrickIndex,
+        read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
+    ) -> Result<T> {
+        let shard = [b[0] as u64, b[1] as u64];
+        self.indexes[level].read(&self.arrays[level], shard, read, |p| {
+            self.corrupt(level, b, p)
+        })
+    }
+
+    /// Brick `b`'s encoded bytes as stored, `None` where not stored.
+    fn encoded(&self, level: usize, b: BrickIndex) -> Result<Option<Vec<u8>>> {
+        self.check_level(level)?;
+        self.in_one_version(level, b, |cache| {
+            if !self.stored_in(level, b, cache)? {
+                return Ok(None);
+            }
+            self.arrays[level]
+                .retrieve_encoded_subchunk(cache, &b.map(|i| i as u64))
+                .map_err(|e| self.corrupt(level, b, e))
+        })
+    }
+
     /// Brick `b` of `level` (its extent's shape, values decoded), or `None` where not stored.
     /// A brick whose checksum fails is an error naming it.
     pub fn read_brick(&self, level: usize, b: BrickIndex) -> Result<Option<Array3<f32>>> {
         let grid = *self.check_level(level)?;
-        if !self.is_stored(level, b)? {
-            return Ok(None);
-        }
-        let n = grid.brick;
-        let idx = b.map(|i| i as u64);
-        let array = &self.arrays[level];
-        let encoded = array
-            .retrieve_encoded_subchunk(&self.caches[level], &idx)
-            .map_err(|e| self.corrupt(level, b, e))?;
-        let Some(encoded) = encoded else {
+        let Some(encoded) = self.encoded(level, b)? else {
             return Ok(None);
         };
+        let n = grid.brick;
+        let array = &self.arrays[level];
         let shape = nz([n, n, n]);
         let decoded = self
             .brick_codecs
@@ -96,15 +126,7 @@ impl Volume {
         level: usize,
         b: BrickIndex,
     ) -> Result<Option<(Vec<u8>, u32)>> {
-        self.check_level(level)?;
-        if !self.is_stored(level, b)? {
-            return Ok(None);
-        }
-        let idx = b.map(|i| i as u64);
-        let encoded = self.arrays[level]
-            .retrieve_encoded_subchunk(&self.caches[level], &idx)
-            .map_err(|e| self.corrupt(level, b, e))?;
-        let Some(mut encoded) = encoded else {
+        let Some(mut encoded) = self.encoded(level, b)? else {
             return Ok(None);
         };
         let split = encoded.len().checked_sub(4).ok_or_else(|| {

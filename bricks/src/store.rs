@@ -24,7 +24,7 @@ use std::sync::Arc;
 
 use serde_json::{json, Map, Value};
 use zarrs::array::codec::{BytesCodec, Crc32cCodec, ShardingCodecBuilder, ShardingIndexLocation};
-use zarrs::array::{data_type, Array, ArrayBuilder, ArrayShardedReadableExtCache, CodecChain};
+use zarrs::array::{data_type, Array, ArrayBuilder, CodecChain};
 use zarrs::group::{Group, GroupBuilder};
 
 use crate::codec::{brick_bytes_codecs, brick_codec_of, nz, BrickCodec, CHUNK_KEY_SEPARATOR};
@@ -33,6 +33,7 @@ use crate::error::{BrickError, FileError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{valid_brick_size, BrickGrid};
 use crate::quantise::Encoding;
+use crate::versions::ShardIndexes;
 use crate::volume::{queued_write_failed, Volume};
 
 /// What to create.
@@ -380,9 +381,9 @@ impl Store {
                 .map_err(|e| self.err(format!("volume '{name}' level {k}: {e}")))?;
             arrays.push(array);
         }
-        let caches = arrays
+        let indexes = arrays
             .iter()
-            .map(ArrayShardedReadableExtCache::new)
+            .map(|_| ShardIndexes::new(&self.path))
             .collect();
         let codec = arrays.first().map_or(
             BrickCodec {
@@ -403,7 +404,7 @@ impl Store {
             storage: self.zarr.clone(),
             codec,
             arrays,
-            caches,
+            indexes,
             encoding,
             attributes: a.clone(),
             brick_codecs,

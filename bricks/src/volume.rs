@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde_json::{Map, Value};
-use zarrs::array::{Array, ArrayShardedReadableExtCache, CodecChain};
+use zarrs::array::{Array, CodecChain};
 
 use crate::codec::BrickCodec;
 use crate::error::{BrickError, FileError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{BrickGrid, BrickIndex};
 use crate::quantise::Encoding;
+use crate::versions::ShardIndexes;
 
 /// One volume: its levels.
 pub struct Volume {
@@ -23,7 +24,8 @@ pub struct Volume {
     pub(crate) storage: Arc<UnsyncedFilesystem>,
     /// How bricks are encoded (from the arrays' metadata).
     pub(crate) codec: BrickCodec,
-    pub(crate) caches: Vec<ArrayShardedReadableExtCache>,
+    /// Per level, the shards' cached indexes, each with the version of the file it is from.
+    pub(crate) indexes: Vec<ShardIndexes>,
     pub(crate) encoding: Encoding,
     pub(crate) attributes: Map<String, Value>,
     /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes

@@ -237,3 +237,76 @@ fn halo_reads_through_the_store_equal_the_in_memory_volume() {
         "each brick decoded at most once: {s:?}"
     );
 }
+
+/// Version `w` of brick `k`'s voxels: voxel 0 is w·100 + k; the rest equal it in even versions
+/// (a tiny frame) and are noise in odd ones (a large one), so versions' offsets differ.
+fn version_voxel(w: usize, k: usize, v: usize) -> f32 {
+    let first = (w * 100 + k) as f32;
+    if v == 0 || w % 2 == 0 {
+        return first;
+    }
+    let h = ((w * 7919 + k) * 1_000_003 + v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    first + (h >> 40) as f32 / (1u64 << 24) as f32
+}
+
+#[test]
+fn a_reader_never_sees_a_half_written_brick() {
+    use std::sync::atomic::{AtomicBool, Ordering::SeqCst};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.zarr");
+    let writer = Store::create(&path, Map::new()).unwrap();
+    let column = |w: usize| {
+        Array3::from_shape_fn([16, 16, 64], |(x, y, z)| {
+            version_voxel(w, z / 16, (x * 16 + y) * 16 + z % 16)
+        })
+    };
+    let vol = write(&writer, "v", &column(0), Encoding::F32);
+    writer.flush().unwrap();
+    let versions = 300;
+    let (reading, done) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        scope.spawn(|| {
+            // Once the reader has read version 0.
+            while !reading.load(SeqCst) {
+                std::thread::yield_now();
+            }
+            for w in 1..versions {
+                vol.write_column(0, [0, 0], column(w).view()).unwrap();
+                writer.flush().unwrap();
+            }
+            done.store(true, SeqCst);
+        });
+        // Another process's view: its own store, its volume (and shard index cache) kept open.
+        let reader = Store::open_any(&path).unwrap().volume("v").unwrap();
+        let (mut reads, mut seen) = (0u64, std::collections::BTreeSet::new());
+        loop {
+            // A pass that starts once the writer is done reads its last version.
+            let finished = done.load(SeqCst);
+            for k in 0..4 {
+                let b = reader.read_brick(0, [0, 0, k]).unwrap().expect("stored");
+                let flat: Vec<f32> = b.iter().copied().collect();
+                let w = ((flat[0] - k as f32) / 100.0).round() as usize;
+                assert!(w < versions, "voxel 0 is {}", flat[0]);
+                // Voxels in C order of the 16³ brick: (x·16 + y)·16 + z.
+                for (v, &got) in flat.iter().enumerate() {
+                    assert_eq!(
+                        got.to_bits(),
+                        version_voxel(w, k, v).to_bits(),
+                        "brick {k}, version {w}, voxel {v}"
+                    );
+                }
+                seen.insert(w);
+                reads += 1;
+            }
+            reading.store(true, SeqCst);
+            if finished && reads >= 50 {
+                break;
+            }
+        }
+        // Version 0, the last one, and whatever the reads met on the way.
+        assert!(
+            seen.contains(&0) && seen.contains(&(versions - 1)),
+            "{seen:?}"
+        );
+    });
+}
