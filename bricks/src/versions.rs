@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 
 use zarrs::array::{Array, ArrayShardedReadableExtCache};
 
-use crate::error::Result;
+use crate::error::{BrickError, Result};
 use crate::fs::UnsyncedFilesystem;
 
 /// One version of a shard's file (`None`: no file, the shard is not stored).
@@ -82,7 +82,7 @@ impl ShardIndexes {
         array: &Array<UnsyncedFilesystem>,
         shard: [u64; 2],
         read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
-        corrupt: impl Fn(String) -> crate::BrickError,
+        corrupt: impl Fn(String) -> BrickError,
     ) -> Result<T> {
         let key = array.chunk_key(&[shard[0], shard[1], 0]);
         let path = self.root.join(key.as_str());
