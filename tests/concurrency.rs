@@ -4,6 +4,8 @@
 //! `--break-lock` (or by `ingest --resume`); a killed overwrite leaves the old volume as it was.
 
 mod common;
+#[path = "common/http.rs"]
+mod http;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Output};
@@ -11,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use bricks::Store;
 use common::{run, synth_store, volume_files};
+use seisocc::serve::{ServeOptions, Server};
 
 fn store(dir: &Path) -> PathBuf {
     synth_store(
@@ -27,7 +30,7 @@ fn slow_occlusion(store: &Path, name: &str) -> Child {
     common::seisocc()
         .arg("occlusion")
         .arg(store)
-        .args(["--radius", "9", "--algorithm", "brute", "--threads", "1"])
+        .args(["--radius", "10", "--algorithm", "brute", "--threads", "1"])
         .args(["--name", name])
         .stderr(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
@@ -126,12 +129,27 @@ fn a_second_writer_is_refused_while_other_volumes_are_read_and_written() {
         zarr.join("slow.staging").exists(),
         "the first writer's output is left alone"
     );
+    let info = common::ok(&run(&["info", z]));
+    assert!(
+        info.contains(&format!("Volume slow is being written by PID {pid}")),
+        "{info}"
+    );
 
-    // Meanwhile: readers of the other volumes, and a writer of another volume.
+    // Meanwhile: readers of the other volumes (a server's, the CLI's), and a writer of another.
+    let mut options = ServeOptions::new(vec![zarr.clone()]);
+    options.port = 0;
+    let server = Server::start(options).expect("the server starts");
+    let tile = |array: &str| {
+        let url = format!("/api/stores/c/slice/{array}/inline/120/0/0/0?size=64&format=f32");
+        http::get(server.address, &url).status
+    };
+    assert_eq!((tile("amplitude"), tile("occlusion")), (200, 200));
+    assert_ne!(tile("slow"), 200, "the unfinished volume is not served");
     let png = dir.path().join("s.png");
     for array in ["amplitude", "occlusion"] {
         common::ok(&slice(z, array, &png));
     }
+    common::ok(&run(&["render", z, "--size", "64x48", "-o", s(&png)]));
     common::ok(&run(&["attribute", z, "sweetness"]));
     common::ok(&run(&["occlusion", z, "--radius", "3", "--name", "other"]));
     let o = slice(z, "slow", &png);
@@ -141,6 +159,10 @@ fn a_second_writer_is_refused_while_other_volumes_are_read_and_written() {
         "the unfinished volume is not there to read"
     );
 
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the writer ran all along (make it slower if this fails)"
+    );
     let status = first.wait().unwrap();
     assert!(status.success());
     assert!(!zarr.join(".slow.lock").exists(), "released");
@@ -159,6 +181,17 @@ fn a_killed_writers_lock_is_stale_and_taken_over_only_with_the_flag() {
     killed.kill().unwrap(); // SIGKILL
     killed.wait().unwrap();
     assert!(zarr.join(".occ.lock").exists() && !zarr.join("occ").exists());
+    let info = common::ok(&run(&["info", z]));
+    assert!(
+        info.contains("Volume occ has a stale lock") && info.contains(&format!("PID {pid}")),
+        "{info}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&common::ok(&run(&["info", z, "--json"]))).unwrap();
+    assert_eq!(
+        (&json["locks"][0]["volume"], &json["locks"][0]["running"]),
+        (&serde_json::json!("occ"), &serde_json::json!(false))
+    );
 
     let args = ["occlusion", z, "--radius", "3", "--name", "occ"];
     let o = run(&args);

@@ -105,6 +105,41 @@ impl Drop for WriteLock {
     }
 }
 
+/// A lock file found in a store: its volume, its owner (`None`: unreadable) and whether that
+/// owner still runs ([`Owner::running`]).
+#[derive(Clone, Debug)]
+pub struct Found {
+    pub volume: String,
+    pub owner: Option<Owner>,
+    pub running: Option<bool>,
+}
+
+/// The lock files of the store at `store`, by volume name: the writers at work, and the stale
+/// locks killed writers left. Looks at the records only (it takes no lock, so it never gets in a
+/// writer's way).
+pub fn list(store: &Path) -> Vec<Found> {
+    let mut found: Vec<Found> = std::fs::read_dir(store)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let volume = name.strip_prefix('.')?.strip_suffix(".lock")?.to_string();
+            let owner = std::fs::read(e.path())
+                .ok()
+                .and_then(|b| serde_json::from_slice::<Owner>(&b).ok());
+            let running = owner.as_ref().and_then(Owner::running);
+            Some(Found {
+                volume,
+                owner,
+                running,
+            })
+        })
+        .collect();
+    found.sort_by(|a, b| a.volume.cmp(&b.volume));
+    found
+}
+
 /// The lock file of volume `name` in the store at `store`.
 pub fn lock_path(store: &Path, name: &str) -> PathBuf {
     store.join(format!(".{name}.lock"))
@@ -336,6 +371,38 @@ mod tests {
         assert_eq!(lock.broke.as_ref().map(|o| o.pid), Some(owner.pid));
         let now: Owner = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(now.pid, std::process::id());
+    }
+
+    #[test]
+    fn a_store_lists_its_writers_and_stale_locks() {
+        let dir = tempfile::tempdir().unwrap();
+        let held = acquire(dir.path(), "occlusion", false).unwrap();
+        let mut dead = Owner::me();
+        dead.pid = dead_pid();
+        std::fs::write(
+            lock_path(dir.path(), "sweetness"),
+            serde_json::to_string(&dead).unwrap(),
+        )
+        .unwrap();
+        let found = list(dir.path());
+        let summary: Vec<_> = found
+            .iter()
+            .map(|f| {
+                (
+                    f.volume.as_str(),
+                    f.owner.as_ref().map(|o| o.pid),
+                    f.running,
+                )
+            })
+            .collect();
+        assert_eq!(
+            summary,
+            [
+                ("occlusion", Some(std::process::id()), Some(true)),
+                ("sweetness", Some(dead.pid), Some(false)),
+            ]
+        );
+        drop(held);
     }
 
     #[test]

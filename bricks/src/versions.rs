@@ -59,10 +59,13 @@ fn stamp(path: &Path) -> Option<Stamp> {
 /// the shard faster than it can be read); between tries the reader waits 1, 2, 4 … ms.
 const TRIES: u32 = 10;
 
+/// A shard's cached index and the version of the file it came from.
+type Cached = (Option<Stamp>, Arc<ArrayShardedReadableExtCache>);
+
 /// Per shard of one level: the version its index was cached from, and that cache.
 pub(crate) struct ShardIndexes {
     root: PathBuf,
-    shards: Mutex<HashMap<[u64; 2], (Option<Stamp>, Arc<ArrayShardedReadableExtCache>)>>,
+    shards: Mutex<HashMap<[u64; 2], Cached>>,
 }
 
 impl ShardIndexes {

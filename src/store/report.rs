@@ -52,6 +52,18 @@ pub struct StoreReport {
     pub missing_traces: Value,
     pub sorting: Value,
     pub corners: Value,
+    /// Volumes being written, and stale locks left by writers that were killed.
+    pub locks: Vec<LockReport>,
+}
+
+/// A volume's writer's lock (`bricks::lock`).
+#[derive(Clone, Debug, Serialize)]
+pub struct LockReport {
+    pub volume: String,
+    /// Who holds or held it ("PID … on host … (command), since …"); `None`: unreadable.
+    pub owner: Option<String>,
+    /// Whether that process still runs (`None`: another host, or no `/proc`).
+    pub running: Option<bool>,
 }
 
 /// Whether `path` is a store (a directory with a Zarr root).
@@ -119,6 +131,14 @@ pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
         missing_traces: g("missing_traces"),
         sorting: g("sorting"),
         corners: g("corners"),
+        locks: bricks::lock::list(path)
+            .into_iter()
+            .map(|f| LockReport {
+                volume: f.volume,
+                owner: f.owner.map(|o| o.describe()),
+                running: f.running,
+            })
+            .collect(),
     })
 }
 
@@ -183,6 +203,15 @@ impl StoreReport {
                 "  min {}  max {}  mean {}  rms {}",
                 st["min"], st["max"], st["mean"], st["rms"]
             );
+        }
+        for l in &self.locks {
+            let line = match (&l.owner, l.running) {
+                (None, _) => "has a lock file with an unreadable owner: its next writer takes it over with --break-lock".to_string(),
+                (Some(o), Some(true)) => format!("is being written by {o}"),
+                (Some(o), Some(false)) => format!("has a stale lock, left by {o}, which stopped without finishing: its next writer takes it over with --break-lock"),
+                (Some(o), None) => format!("is locked by {o}, on another host (it may still run)"),
+            };
+            let _ = writeln!(s, "\nVolume {} {line}", l.volume);
         }
         s
     }
