@@ -8,8 +8,8 @@
 //! left by a writer that was killed, so its output may be unfinished: a *stale* lock, refused
 //! unless the caller breaks it (`--break-lock`), which takes it over. A lock whose owner still
 //! runs is never broken. Where the file system has no `flock` (some network file systems), the
-//! record alone decides: its PID still running on this host (same boot, same start time) holds
-//! it; anything else is stale.
+//! record alone decides: it holds the lock while its PID still runs on this host (same boot,
+//! same start time), or when it is another host's (which this one cannot look at).
 
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
@@ -84,16 +84,10 @@ impl Owner {
 #[derive(Debug)]
 pub struct WriteLock {
     path: PathBuf,
-    file: Option<File>,
+    /// Holds the flock; closed after `drop` deletes the file.
+    _file: File,
     /// The owner this lock took over (a stale lock broken by the caller).
     pub broke: Option<Owner>,
-}
-
-impl WriteLock {
-    /// The lock file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
 }
 
 impl Drop for WriteLock {
@@ -101,7 +95,6 @@ impl Drop for WriteLock {
         // Deleted while still held, so that nobody takes an unlinked file for the lock (a
         // writer that opened it before checks, once it holds it, that the path is still it).
         let _ = std::fs::remove_file(&self.path);
-        self.file.take();
     }
 }
 
@@ -124,7 +117,7 @@ pub fn list(store: &Path) -> Vec<Found> {
         .flatten()
         .filter_map(|e| {
             let name = e.file_name().into_string().ok()?;
-            let volume = name.strip_prefix('.')?.strip_suffix(".lock")?.to_string();
+            let volume = volume_of(&name)?.to_string();
             let owner = std::fs::read(e.path())
                 .ok()
                 .and_then(|b| serde_json::from_slice::<Owner>(&b).ok());
@@ -138,6 +131,11 @@ pub fn list(store: &Path) -> Vec<Found> {
         .collect();
     found.sort_by(|a, b| a.volume.cmp(&b.volume));
     found
+}
+
+/// The volume whose lock file is named `file` (`None`: not a lock file).
+pub fn volume_of(file: &str) -> Option<&str> {
+    file.strip_prefix('.')?.strip_suffix(".lock")
 }
 
 /// The lock file of volume `name` in the store at `store`.
@@ -174,7 +172,9 @@ pub fn acquire(store: &Path, name: &str, break_stale: bool) -> Result<WriteLock>
             (Ok(true), _) => false,
             (Ok(false), _) => true,
             // No flock here: the record alone decides.
-            (Err(_), Some(Ok(owner))) => owner.running().unwrap_or(true) && owner.pid != me(),
+            (Err(_), Some(Ok(owner))) => {
+                owner.running().unwrap_or(true) && owner.pid != std::process::id()
+            }
             (Err(_), _) => false,
         };
         if held {
@@ -215,7 +215,7 @@ pub fn acquire(store: &Path, name: &str, break_stale: bool) -> Result<WriteLock>
             .map_err(at("cannot write the lock file"))?;
         return Ok(WriteLock {
             path,
-            file: Some(file),
+            _file: file,
             broke,
         });
     }
@@ -230,10 +230,6 @@ fn locked_error(path: &Path, problem: String) -> BrickError {
         path: path.to_path_buf(),
         problem,
     }
-}
-
-fn me() -> u32 {
-    std::process::id()
 }
 
 /// `flock(LOCK_EX | LOCK_NB)`: Ok(true) taken, Ok(false) held by another open file, Err where

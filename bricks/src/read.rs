@@ -51,7 +51,7 @@ impl Volume {
         read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
     ) -> Result<T> {
         let shard = [b[0] as u64, b[1] as u64];
-        self.indexes[level].read(&self.arrays[level], shard, read, |p| {
+        self.indexes[level].read(&self.path, &self.arrays[level], shard, read, |p| {
             self.corrupt(level, b, p)
         })
     }

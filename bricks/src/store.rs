@@ -78,16 +78,11 @@ impl Store {
 
     /// Creates a new, empty store (state `writing`); fails if `path` exists.
     pub fn create(path: &Path, attributes: Map<String, Value>) -> Result<Store> {
-        if path.exists() {
-            return Err(BrickError::Request(format!(
-                "{} already exists",
-                path.display()
-            )));
-        }
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(FileError::at(parent, "cannot create"))?;
         }
-        // One creator wins a race for the same path: the others find it exists.
+        // One creator wins a race for the same path: the others, and any other file there, find
+        // it exists.
         match std::fs::create_dir(path) {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                 return Err(BrickError::Request(format!(
@@ -381,10 +376,7 @@ impl Store {
                 .map_err(|e| self.err(format!("volume '{name}' level {k}: {e}")))?;
             arrays.push(array);
         }
-        let indexes = arrays
-            .iter()
-            .map(|_| ShardIndexes::new(&self.path))
-            .collect();
+        let indexes = arrays.iter().map(|_| ShardIndexes::default()).collect();
         let codec = arrays.first().map_or(
             BrickCodec {
                 shuffle: false,

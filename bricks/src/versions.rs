@@ -10,7 +10,7 @@
 //! before and after each read, and a read during which it changed is done again.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 use zarrs::array::{Array, ArrayShardedReadableExtCache};
@@ -63,32 +63,25 @@ const TRIES: u32 = 10;
 type Cached = (Option<Stamp>, Arc<ArrayShardedReadableExtCache>);
 
 /// Per shard of one level: the version its index was cached from, and that cache.
+#[derive(Default)]
 pub(crate) struct ShardIndexes {
-    root: PathBuf,
     shards: Mutex<HashMap<[u64; 2], Cached>>,
 }
 
 impl ShardIndexes {
-    /// For a level of the store at `root`.
-    pub fn new(root: &Path) -> ShardIndexes {
-        ShardIndexes {
-            root: root.to_path_buf(),
-            shards: Mutex::new(HashMap::new()),
-        }
-    }
-
-    /// `read(cache)` for shard `shard` of `array`, with the index cache of the shard's current
+    /// `read(cache)` for shard `shard` of `array` (a level of the store at `root`), with the index cache of the shard's current
     /// file, run again while the file changes under it. `corrupt` names the failure when it
     /// never holds still.
     pub fn read<T>(
         &self,
+        root: &Path,
         array: &Array<UnsyncedFilesystem>,
         shard: [u64; 2],
         read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
         corrupt: impl Fn(String) -> BrickError,
     ) -> Result<T> {
         let key = array.chunk_key(&[shard[0], shard[1], 0]);
-        let path = self.root.join(key.as_str());
+        let path = root.join(key.as_str());
         for t in 0..TRIES {
             if t > 0 {
                 std::thread::sleep(std::time::Duration::from_millis(1 << (t - 1).min(6)));

@@ -49,6 +49,37 @@ fn request(e: impl std::fmt::Display) -> RenderError {
     RenderError::Request(e.to_string())
 }
 
+/// What the store holds under the on-demand volume's name.
+enum Existing {
+    Absent,
+    /// Complete, with the asked parameters: render from it.
+    Complete,
+    /// Partial, with the asked parameters: its attributes.
+    Partial(Map<String, Value>),
+}
+
+/// Volume `name` against the record `rec` of the asked parameters; other parameters, and a
+/// volume being computed (or interrupted), are refused.
+fn existing(store: &Store, name: &str, rec: &Value) -> Result<Existing, RenderError> {
+    if !store.exists(name) {
+        return Ok(Existing::Absent);
+    }
+    let a = store.volume(name)?.attributes().clone();
+    let theirs = a.get(names::OCCLUSION).cloned().unwrap_or(Value::Null);
+    if SAME.iter().any(|k| theirs.get(*k) != rec.get(*k)) {
+        return Err(request(format!(
+            "the store has an occlusion volume '{name}' with other parameters ({theirs}): choose another --occlusion NAME"
+        )));
+    }
+    match a.get(names::STATE).and_then(Value::as_str) {
+        Some(names::PARTIAL) => Ok(Existing::Partial(a)),
+        Some(names::COMPUTING) => Err(request(format!(
+            "'{name}' is being computed, or its computation was interrupted: run `seisocc occlusion --overwrite`"
+        ))),
+        _ => Ok(Existing::Complete),
+    }
+}
+
 impl OnDemand {
     /// The partial volume `job.name` for `job` (created when absent), or `None` when a complete
     /// volume with the same parameters exists (render from it). A volume of that name with other
@@ -66,62 +97,42 @@ impl OnDemand {
             ))
         })?;
         // A complete volume is read without its lock (its writer replaces it whole); a partial
-        // one is written, by one process at a time.
-        let complete = |store: &Store| -> Result<bool, RenderError> {
-            Ok(store.exists(&job.name) && {
-                let a = store.volume(&job.name)?.attributes().clone();
-                let theirs = a.get(names::OCCLUSION).cloned().unwrap_or(Value::Null);
-                let state = a.get(names::STATE).and_then(Value::as_str);
-                SAME.iter().all(|k| theirs.get(*k) == rec.get(*k))
-                    && !matches!(state, Some(names::PARTIAL | names::COMPUTING))
-            })
-        };
-        if complete(&store)? {
+        // one is written, by one process at a time, and looked at again once locked.
+        if let Existing::Complete = existing(&store, &job.name, &rec)? {
             return Ok(None);
         }
         let lock = store.lock_volume(&job.name, job.break_lock)?;
         let mut computed = BTreeMap::new();
-        let attrs = if store.exists(&job.name) {
-            let v = store.volume(&job.name)?;
-            let a = v.attributes().clone();
-            let theirs = a.get(names::OCCLUSION).cloned().unwrap_or(Value::Null);
-            if SAME.iter().any(|k| theirs.get(*k) != rec.get(*k)) {
-                return Err(request(format!(
-                    "the store has an occlusion volume '{}' with other parameters ({}): choose another --occlusion NAME",
-                    job.name, theirs
-                )));
-            }
-            match a.get(names::STATE).and_then(Value::as_str) {
-                Some(names::PARTIAL) => {}
-                Some(names::COMPUTING) => {
-                    return Err(request(format!("'{}' is being computed, or its computation was interrupted: run `seisocc occlusion --overwrite`", job.name)))
+        let attrs = match existing(&store, &job.name, &rec)? {
+            // Completed by another writer before the lock was this one's.
+            Existing::Complete => return Ok(None),
+            Existing::Partial(a) => {
+                for entry in a["on_demand"]["computed"].as_array().into_iter().flatten() {
+                    let f = |i: usize| entry[i].as_f64();
+                    if let (Some(i), Some(j), Some(k)) = (f(0), f(1), f(2)) {
+                        let r = [
+                            f(3).unwrap_or(f64::NAN) as f32,
+                            f(4).unwrap_or(f64::NAN) as f32,
+                        ];
+                        computed.insert([i as usize, j as usize, k as usize], r);
+                    }
                 }
-                _ => return Ok(None),
+                a
             }
-            for entry in a["on_demand"]["computed"].as_array().into_iter().flatten() {
-                let f = |i: usize| entry[i].as_f64();
-                if let (Some(i), Some(j), Some(k)) = (f(0), f(1), f(2)) {
-                    let r = [
-                        f(3).unwrap_or(f64::NAN) as f32,
-                        f(4).unwrap_or(f64::NAN) as f32,
-                    ];
-                    computed.insert([i as usize, j as usize, k as usize], r);
-                }
+            Existing::Absent => {
+                let mut a = Map::new();
+                a.insert(names::OCCLUSION.into(), rec);
+                a.insert(names::BASE_LEVEL.into(), json!(job.level));
+                a.insert(names::STATE.into(), json!(names::PARTIAL));
+                store.create_volume(&VolumeSpec {
+                    name: job.name.clone(),
+                    grid: amplitude.levels()[0],
+                    encoding: Encoding::F32,
+                    codec: job.codec,
+                    attributes: a.clone(),
+                })?;
+                a
             }
-            a
-        } else {
-            let mut a = Map::new();
-            a.insert(names::OCCLUSION.into(), rec);
-            a.insert(names::BASE_LEVEL.into(), json!(job.level));
-            a.insert(names::STATE.into(), json!(names::PARTIAL));
-            store.create_volume(&VolumeSpec {
-                name: job.name.clone(),
-                grid: amplitude.levels()[0],
-                encoding: Encoding::F32,
-                codec: job.codec,
-                attributes: a.clone(),
-            })?;
-            a
         };
         Ok(Some(OnDemand {
             _lock: lock,

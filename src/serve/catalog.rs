@@ -221,9 +221,7 @@ fn content_version(root: &Path) -> String {
         for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
             let path = entry.path();
             // A writer's lock comes and goes without changing what is stored.
-            let name = entry.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with('.') && name.ends_with(".lock") {
+            if bricks::lock::volume_of(&entry.file_name().to_string_lossy()).is_some() {
                 continue;
             }
             match entry.metadata() {
