@@ -53,6 +53,59 @@ pub fn temp_path(path: &Path) -> PathBuf {
     PathBuf::from(temp)
 }
 
+/// The process that wrote temporary file `name` ([`temp_path`]), if it is one.
+fn partial_pid(name: &std::ffi::OsStr) -> Option<u32> {
+    let (_, pid) = name.to_str()?.rsplit_once(".partial-")?;
+    pid.parse().ok()
+}
+
+/// Whether process `pid` runs on this machine.
+fn running(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: signal 0 sends nothing; it only checks that the process exists.
+    let alive = unsafe { libc::kill(pid, 0) } == 0;
+    alive || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Deletes the temporary files ([`temp_path`]) that writers which no longer run left under
+/// `dir` (every level below it; `only`: just those of that one file), what a killed writer
+/// leaves behind; returns how many. A writer's own, and a running one's, are kept.
+pub fn remove_stale_partials(dir: &Path, only: Option<&std::ffi::OsStr>) -> Result<usize> {
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(0);
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let name = entry.file_name();
+        let is_dir = path.is_dir();
+        let stale = partial_pid(&name).filter(|&pid| {
+            let of = |file: &std::ffi::OsStr| {
+                let mut want = file.to_os_string();
+                want.push(format!(".partial-{pid}"));
+                want == name
+            };
+            pid != std::process::id() && !running(pid) && only.is_none_or(of)
+        });
+        if stale.is_some() {
+            let gone = match is_dir {
+                true => std::fs::remove_dir_all(&path),
+                false => std::fs::remove_file(&path),
+            };
+            match gone {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(BrickError::Io(FileError::at(&path, "cannot remove")(e))),
+            }
+        } else if is_dir && only.is_none() {
+            removed += remove_stale_partials(&path, None)?;
+        }
+    }
+    Ok(removed)
+}
+
 /// Whether a committed file is synced to disk before its rename.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Durability {
@@ -73,8 +126,18 @@ pub struct StagedFile {
 }
 
 impl StagedFile {
-    /// Creates the temporary file for `path`, buffered by `capacity` bytes.
+    /// Creates the temporary file for `path`, buffered by `capacity` bytes (first deleting
+    /// the temporary files of `path` that killed writers left).
     pub fn create(path: &Path, capacity: usize) -> Result<StagedFile, FileError> {
+        if let (Some(dir), Some(name)) = (path.parent(), path.file_name()) {
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            // Best effort: leftovers cost space, not correctness.
+            let _ = remove_stale_partials(dir, Some(name));
+        }
         let temp = temp_path(path);
         let file = File::create(&temp).map_err(FileError::at(&temp, "cannot create"))?;
         Ok(StagedFile {
@@ -133,6 +196,34 @@ impl StagedFile {
             .get_ref()
             .write_all_at(bytes, at)
             .map_err(FileError::at(&self.temp, "cannot write"))
+    }
+
+    /// Reads back what is written so far, in order, to `f`: in chunks of 1 MiB (the last one
+    /// shorter), the same however the system splits the reads.
+    pub fn read_back(&mut self, mut f: impl FnMut(&[u8])) -> Result<(), FileError> {
+        use std::io::Read;
+        self.out
+            .flush()
+            .map_err(FileError::at(&self.temp, "cannot write"))?;
+        let mut file = File::open(&self.temp).map_err(FileError::at(&self.temp, "cannot open"))?;
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let mut n = 0;
+            while n < buf.len() {
+                match file.read(&mut buf[n..]) {
+                    Ok(0) => break,
+                    Ok(k) => n += k,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(FileError::at(&self.temp, "cannot read")(e)),
+                }
+            }
+            if n > 0 {
+                f(&buf[..n]);
+            }
+            if n < buf.len() {
+                return Ok(());
+            }
+        }
     }
 
     /// Flushes, syncs (as `durability` says) and renames into place; returns the file's size.

@@ -19,6 +19,7 @@
 //! bit) and `MIN` in quantised ones, whose values are `q · scale_factor + add_offset` (the CF
 //! attributes, which xarray applies when it opens the array).
 
+use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -35,6 +36,17 @@ use crate::grid::{valid_brick_size, BrickGrid};
 use crate::quantise::Encoding;
 use crate::versions::ShardIndexes;
 use crate::volume::{queued_write_failed, Volume};
+
+/// The name a volume is written under until it is complete and takes its own name's place
+/// ([`Store::replace_volume`]).
+pub fn staging_name(volume: &str) -> String {
+    format!("{volume}.staging")
+}
+
+/// Whether `name` is a volume still being written under [`staging_name`]'s name.
+pub fn is_staging_name(name: &str) -> bool {
+    name.ends_with(".staging")
+}
 
 /// What to create.
 #[derive(Clone, Debug)]
@@ -76,30 +88,51 @@ impl Store {
         })
     }
 
-    /// Creates a new, empty store (state `writing`); fails if `path` exists.
+    /// Creates a new, empty store (state `writing`); fails if `path` exists. The store appears
+    /// whole: its folder and root metadata are made under a temporary name beside it, then
+    /// renamed into place, so a creator killed on the way leaves no folder at `path`.
     pub fn create(path: &Path, attributes: Map<String, Value>) -> Result<Store> {
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(FileError::at(parent, "cannot create"))?;
         }
+        let exists = || BrickError::Request(format!("{} already exists", path.display()));
+        if path.exists() {
+            return Err(exists());
+        }
+        if let (Some(dir), Some(name)) = (path.parent(), path.file_name()) {
+            // Best effort: what creators that were killed left beside it.
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            let _ = crate::durable::remove_stale_partials(dir, Some(name));
+        }
+        let temp = crate::durable::temp_path(path);
+        if temp.exists() {
+            std::fs::remove_dir_all(&temp).map_err(FileError::at(&temp, "cannot remove"))?;
+        }
+        std::fs::create_dir(&temp).map_err(FileError::at(&temp, "cannot create"))?;
+        let made = (|| {
+            let mut attrs = attributes;
+            attrs.insert(
+                "bricks".into(),
+                json!({"format_version": 1, "state": "writing"}),
+            );
+            Store::at(&temp)?.write_root_attributes(attrs)?;
+            sync_file(&temp.join("zarr.json"))
+        })();
         // One creator wins a race for the same path: the others, and any other file there, find
         // it exists.
-        match std::fs::create_dir(path) {
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                return Err(BrickError::Request(format!(
-                    "{} already exists",
-                    path.display()
-                )))
-            }
-            r => r.map_err(FileError::at(path, "cannot create"))?,
+        let placed = made.and_then(|()| match rename_new(&temp, path) {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(exists()),
+            r => r.map_err(|e| FileError::at(&temp, "cannot rename")(e).into()),
+        });
+        if let Err(e) = placed {
+            let _ = std::fs::remove_dir_all(&temp);
+            return Err(e);
         }
-        let store = Store::at(path)?;
-        let mut attrs = attributes;
-        attrs.insert(
-            "bricks".into(),
-            json!({"format_version": 1, "state": "writing"}),
-        );
-        store.write_root_attributes(attrs)?;
-        Ok(store)
+        Store::at(path)
     }
 
     /// Opens a finished store; an unfinished one is refused with `hint` (how to finish it).
@@ -201,11 +234,8 @@ impl Store {
         attrs.insert("brick".into(), json!(spec.grid.brick));
         attrs.insert("levels".into(), json!(levels.len()));
         attrs.insert("encoding".into(), spec.encoding.describe());
-        let g = GroupBuilder::new()
-            .attributes(attrs)
-            .build(self.zarr.clone(), &format!("/{}", spec.name))
-            .map_err(|e| self.err(e))?;
-        g.store_metadata().map_err(|e| self.err(e))?;
+        // The levels first, the group last: a volume whose writer was killed on the way does not
+        // exist (`exists`, `volume`), and creating it again overwrites what there was.
         for (k, grid) in levels.iter().enumerate() {
             let array = self
                 .level_builder(spec, grid, k)
@@ -213,6 +243,11 @@ impl Store {
                 .map_err(|e| self.err(e))?;
             array.store_metadata().map_err(|e| self.err(e))?;
         }
+        let g = GroupBuilder::new()
+            .attributes(attrs)
+            .build(self.zarr.clone(), &format!("/{}", spec.name))
+            .map_err(|e| self.err(e))?;
+        g.store_metadata().map_err(|e| self.err(e))?;
         self.volume(&spec.name)
     }
 
@@ -325,9 +360,11 @@ impl Store {
     }
 
     /// Puts volume `from` (complete, synced) in the place of volume `to`, which may exist:
-    /// `to` is moved aside to a hidden folder, `from` renamed to `to`, the old one deleted and
-    /// the store's folder synced. Readers see the old volume or the new one; a crash between
-    /// the two renames leaves `to` absent and both folders on disk, nothing half-written.
+    /// the two folders are swapped in one step (`renameat2`'s `RENAME_EXCHANGE`), the old one
+    /// moved to a hidden folder and deleted, and the store's folder synced. Readers see the old
+    /// volume or the new one, never neither. Where the file system cannot swap, `to` is moved
+    /// aside first: a crash between the two renames then leaves `to` absent and both folders on
+    /// disk, nothing half-written.
     pub fn replace_volume(&self, from: &str, to: &str) -> Result<()> {
         for name in [from, to] {
             check_name(name)?;
@@ -337,10 +374,15 @@ impl Store {
         if aside.exists() {
             std::fs::remove_dir_all(&aside).map_err(FileError::at(&aside, "cannot remove"))?;
         }
-        if dst.exists() {
-            std::fs::rename(&dst, &aside).map_err(FileError::at(&dst, "cannot move aside"))?;
+        if dst.exists() && exchange(&src, &dst).is_ok() {
+            // `from` now holds the old volume.
+            std::fs::rename(&src, &aside).map_err(FileError::at(&src, "cannot move aside"))?;
+        } else {
+            if dst.exists() {
+                std::fs::rename(&dst, &aside).map_err(FileError::at(&dst, "cannot move aside"))?;
+            }
+            std::fs::rename(&src, &dst).map_err(FileError::at(&src, "cannot rename"))?;
         }
-        std::fs::rename(&src, &dst).map_err(FileError::at(&src, "cannot rename"))?;
         sync_file(&self.path)?;
         if aside.exists() {
             std::fs::remove_dir_all(&aside).map_err(FileError::at(&aside, "cannot remove"))?;
@@ -348,10 +390,31 @@ impl Store {
         Ok(())
     }
 
+    /// Why volume `name` cannot be opened: absent, or still under its staging name, being
+    /// written or left so by a writer that was stopped (then how to go on).
+    fn missing(&self, name: &str, e: impl std::fmt::Display) -> String {
+        let staging = staging_name(name);
+        if !self.path.join(&staging).is_dir() {
+            return format!("no volume '{name}': {e}");
+        }
+        let writing = crate::lock::list(&self.path)
+            .iter()
+            .any(|f| f.volume == name && f.running != Some(false));
+        if writing {
+            format!("volume '{name}' is being computed (under '{staging}'): wait for its writer to finish")
+        } else {
+            format!(
+                "volume '{name}' is not finished: the run computing it was stopped (its work so far \
+                 is in '{staging}'); run the same command again with --resume to continue it, or \
+                 without --resume to start over"
+            )
+        }
+    }
+
     /// Opens volume `name`.
     pub fn volume(&self, name: &str) -> Result<Volume> {
         let g = Group::open(self.zarr.clone(), &format!("/{name}"))
-            .map_err(|e| self.err(format!("no volume '{name}': {e}")))?;
+            .map_err(|e| self.err(self.missing(name, e)))?;
         let a = g.attributes();
         let shape: Vec<usize> = a
             .get("shape")
@@ -434,4 +497,66 @@ fn check_name(name: &str) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Swaps two paths in one step (Linux's `renameat2` with `RENAME_EXCHANGE`).
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    renameat2(a, b, RENAME_EXCHANGE)
+}
+
+/// Renames `a` to `b`, failing with `AlreadyExists` when `b` exists (`RENAME_NOREPLACE` where
+/// the file system has it; else a check, then a rename that fails on a non-empty folder).
+fn rename_new(a: &Path, b: &Path) -> std::io::Result<()> {
+    match renameat2(a, b, RENAME_NOREPLACE) {
+        Err(e)
+            if matches!(e.raw_os_error(), Some(EINVAL | ENOSYS))
+                || e.kind() == ErrorKind::Unsupported =>
+        {
+            if b.exists() {
+                return Err(ErrorKind::AlreadyExists.into());
+            }
+            std::fs::rename(a, b)
+        }
+        r => r,
+    }
+}
+
+#[cfg(target_os = "linux")]
+use libc::{EINVAL, ENOSYS, RENAME_EXCHANGE, RENAME_NOREPLACE};
+#[cfg(not(target_os = "linux"))]
+const EINVAL: i32 = 22;
+#[cfg(not(target_os = "linux"))]
+const ENOSYS: i32 = 38;
+#[cfg(not(target_os = "linux"))]
+const RENAME_EXCHANGE: u32 = 2;
+#[cfg(not(target_os = "linux"))]
+const RENAME_NOREPLACE: u32 = 1;
+
+#[cfg(target_os = "linux")]
+fn renameat2(a: &Path, b: &Path, flags: u32) -> std::io::Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        std::ffi::CString::new(p.as_os_str().as_bytes())
+            .map_err(|_| std::io::Error::from(ErrorKind::InvalidInput))
+    };
+    let (a, b) = (c(a)?, c(b)?);
+    // SAFETY: both are NUL-terminated paths that outlive the call.
+    let r = unsafe {
+        libc::renameat2(
+            libc::AT_FDCWD,
+            a.as_ptr(),
+            libc::AT_FDCWD,
+            b.as_ptr(),
+            flags,
+        )
+    };
+    match r {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn renameat2(_: &Path, _: &Path, _: u32) -> std::io::Result<()> {
+    Err(ErrorKind::Unsupported.into())
 }

@@ -34,12 +34,6 @@ pub fn histogram(volume: &str) -> String {
     format!("/{volume}/histogram")
 }
 
-/// The name a volume is computed under until it is complete and takes the place of `volume`.
-pub fn staging(volume: &str) -> String {
-    format!("{volume}.staging")
-}
-
-/// Whether `name` is a volume still being computed under [`staging`]'s name.
-pub fn is_staging(name: &str) -> bool {
-    name.ends_with(".staging")
-}
+/// The name a volume is computed under until it is complete and takes the place of `volume`,
+/// and whether a name is one.
+pub use bricks::store::{is_staging_name as is_staging, staging_name as staging};
