@@ -84,6 +84,7 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
         codec: BrickCodec::default(),
         overwrite: true,
         break_lock: false,
+        resume: false,
     }
 }
 

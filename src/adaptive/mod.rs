@@ -26,7 +26,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use bricks::{brick_with_halo, Boundary, BrickCache, BrickError, BrickSource, CachedSource, Store};
+use bricks::{brick_with_halo, Boundary, BrickCache, BrickError, BrickSource, CachedSource};
 
 use crate::occlusion::Mapping;
 use crate::occlusion::Normalisation;
@@ -208,7 +208,7 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
             "--bins must be 2..4096, --k and --sample at least 1".into()
         ));
     }
-    let store = Store::open_any(path)?;
+    let store = crate::store::open::open_complete(path)?;
     let volume = store.volume(&opts.input)?;
     let levels = volume.levels();
     let grid = *levels.get(opts.level).ok_or_else(|| {

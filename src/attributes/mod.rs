@@ -37,6 +37,8 @@ pub struct AttributeSummary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coherence: Option<CoherenceSpec>,
     pub traces: u64,
+    /// Brick columns a killed run had finished, kept (`--resume`).
+    pub resumed_at_column: Option<usize>,
     pub seconds: f64,
 }
 
@@ -74,10 +76,11 @@ pub fn compute(
         }
         Ok(data)
     };
-    store_columns(&prepared, name, attrs, column, progress)?;
+    let resumed = store_columns(&prepared, name, attrs, column, progress)?;
     Ok(summary(
         path,
         &prepared,
+        resumed,
         attribute.name(),
         attribute.unit(),
         None,
@@ -136,10 +139,11 @@ pub fn compute_coherence(
         ];
         Ok(coherence::column(spec, data.view(), inner))
     };
-    store_columns(&prepared, name, attrs, column, progress)?;
+    let resumed = store_columns(&prepared, name, attrs, column, progress)?;
     Ok(summary(
         path,
         &prepared,
+        resumed,
         spec.measure.name(),
         unit,
         Some(*spec),
@@ -153,6 +157,7 @@ pub fn compute_coherence(
 fn summary(
     path: &Path,
     prepared: &output::Prepared,
+    resumed_at_column: Option<usize>,
     attribute: &'static str,
     unit: &'static str,
     coherence: Option<CoherenceSpec>,
@@ -170,6 +175,7 @@ fn summary(
         sample_interval_ms: prepared.dt_ms,
         coherence,
         traces: (shape[0] * shape[1]) as u64,
+        resumed_at_column,
         seconds: start.elapsed().as_secs_f64(),
     }
 }

@@ -1,25 +1,22 @@
 //! Storing an attribute: the checks every attribute makes before it starts (a complete store,
 //! an input, a free output name), then its values column by column (brick columns, whole
 //! traces) into a volume with LODs, per-brick statistics and a histogram, as every derived
-//! volume is stored (`store::levels`). The volume is written under a staging name, with the
-//! output's lock held, and takes the place of an older volume of its name only once complete:
-//! an interrupted run leaves the store as it was.
+//! volume is stored (`store::staged`): under a staging name, with the output's lock held, in
+//! the place of an older volume of its name only once complete, so that an interrupted run
+//! leaves the store as it was, and a killed one can be resumed.
 
 use std::path::Path;
 
 use ndarray::Array3;
 use rayon::prelude::*;
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value};
 
-use bricks::{
-    BrickCodec, BrickGrid, BrickStats, Encoding, ShardWrite, Store, Volume, VolumeSpec, WriteLock,
-};
+use bricks::{BrickCodec, BrickGrid, Encoding, Store, Volume, VolumeSpec, WriteLock};
 
 use super::error::AttributeError;
-use crate::store::levels::{
-    cascade, column_stats, columns_in_order, write_statistics, Histograms, Pyramid,
-};
+use crate::store::levels::columns_in_order;
 use crate::store::names;
+use crate::store::staged::Staged;
 
 /// How an attribute may take its output's name.
 #[derive(Clone, Copy, Debug, Default)]
@@ -28,6 +25,8 @@ pub struct Claim {
     pub overwrite: bool,
     /// Take over the name's lock when a writer that was killed left it.
     pub break_lock: bool,
+    /// Continue the volume a killed run with the same parameters left (taking over its lock).
+    pub resume: bool,
 }
 
 /// An attribute's input, opened and checked, and its output name free (or to be replaced)
@@ -36,6 +35,8 @@ pub struct Prepared {
     pub lock: WriteLock,
     pub store: Store,
     pub source: Volume,
+    /// Continue a killed run's volume ([`Claim::resume`]).
+    pub resume: bool,
     /// The sample interval in ms (4 when the geometry does not say).
     pub dt_ms: f64,
 }
@@ -56,13 +57,7 @@ pub fn prepare(
     name: &str,
     claim: Claim,
 ) -> Result<Prepared, AttributeError> {
-    let store = Store::open_any(path)?;
-    if store.state()? != "complete" {
-        return Err(refused(
-            path,
-            "the store is not complete: run `seisocc ingest --resume` first",
-        ));
-    }
+    let store = crate::store::open::open_complete(path)?;
     if name == input {
         return Err(refused(path, "--name must differ from the input"));
     }
@@ -73,7 +68,7 @@ pub fn prepare(
             format!("a volume '{name}' exists: choose another --name, or --overwrite"),
         ));
     }
-    let lock = store.lock_volume(name, claim.break_lock)?;
+    let lock = store.lock_volume(name, claim.break_lock || claim.resume)?;
     let geometry = store
         .root_attributes()?
         .get(names::GEOMETRY)
@@ -86,95 +81,66 @@ pub fn prepare(
         lock,
         store,
         source,
+        resume: claim.resume,
         dt_ms,
     })
 }
 
 /// Stores volume `name` on the input's level-0 grid: `column(c, grid)` gives brick column `c`'s
 /// values (its extent's inlines × crosslines × every sample), columns in Morton order, a batch
-/// of them in parallel, under `name`'s staging name. `attrs` (what made it) are written with the
-/// state `computing`, then `complete` once every file is synced, and the staging volume takes
-/// `name`'s place. `progress` receives the traces of each column.
+/// of them in parallel, under `name`'s staging name ([`Staged`]), which takes `name`'s place
+/// once complete. `attrs` (what made it) are written with the state `computing`, then
+/// `complete` once every file is synced. With `resume`, the columns a killed run with the same
+/// `attrs` finished are kept. `progress` receives the traces of each column. Returns the
+/// columns kept from a killed run, if any.
 pub fn store_columns<F>(
     prepared: &Prepared,
     name: &str,
     attrs: Map<String, Value>,
     column: F,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<(), AttributeError>
+) -> Result<Option<usize>, AttributeError>
 where
     F: Fn([usize; 2], &BrickGrid) -> Result<Array3<f32>, AttributeError> + Sync,
 {
     let store = &prepared.store;
-    let staging = names::staging(name);
-    if store.exists(&staging) {
-        // A run that was killed left it (the lock is ours now): it is nobody's.
-        store.remove_volume(&staging)?;
-    }
-    let written = write_columns(prepared, &staging, attrs, column, progress)
-        .and_then(|()| Ok(store.replace_volume(&staging, name)?));
-    if written.is_err() {
-        // Best effort: the error is what the caller needs to hear.
-        let _ = store.remove_volume(&staging);
-    }
-    written
-}
-
-/// [`store_columns`] into volume `name`, complete when it returns.
-fn write_columns<F>(
-    prepared: &Prepared,
-    name: &str,
-    mut attrs: Map<String, Value>,
-    column: F,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<(), AttributeError>
-where
-    F: Fn([usize; 2], &BrickGrid) -> Result<Array3<f32>, AttributeError> + Sync,
-{
-    let store = &prepared.store;
-    let levels = prepared.source.levels().to_vec();
+    let levels = prepared.source.levels();
     let grid = levels[0];
-    attrs.insert(names::STATE.into(), json!(names::COMPUTING));
-    let out = store.create_volume(&VolumeSpec {
+    let spec = VolumeSpec {
         name: name.into(),
         grid,
         encoding: Encoding::F32,
         codec: BrickCodec::default(),
         attributes: attrs.clone(),
-    })?;
-    let columns = columns_in_order(&grid);
-    let histograms = Histograms::new();
-    let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), 0, &columns));
-    let mut base = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
+    };
+    let mut staged = Staged::begin(store, &spec, 0, columns_in_order(&grid), prepared.resume)?;
+    let resumed = staged.resumed_at();
     let batch = rayon::current_num_threads().max(1) * 2;
-    for chunk in columns.chunks(batch) {
-        let done: Vec<_> = chunk
-            .par_iter()
-            .map(|&c| -> Result<_, AttributeError> {
-                let data = column(c, &grid)?;
-                out.write_column(0, c, data.view())?;
-                histograms.add(data.view());
-                progress((data.shape()[0] * data.shape()[1]) as u64);
-                Ok((
-                    c,
-                    column_stats(&grid, data.view()),
-                    bricks::halve(data.view()),
-                ))
-            })
-            .collect::<Result<_, _>>()?;
-        let mut children = Vec::new();
-        for (c, stats, halved) in done {
-            for (k, s) in stats.into_iter().enumerate() {
-                base[[c[0], c[1], k]] = s;
-            }
-            children.push((c, halved));
+    let remaining = staged.remaining().to_vec();
+    let written = (|| {
+        for chunk in remaining.chunks(batch) {
+            let staged_ref = &staged;
+            let done: Vec<_> = chunk
+                .par_iter()
+                .map(|&c| -> Result<_, AttributeError> {
+                    let data = column(c, &grid)?;
+                    progress((data.shape()[0] * data.shape()[1]) as u64);
+                    Ok(staged_ref.write(c, data.view())?)
+                })
+                .collect::<Result<_, _>>()?;
+            staged.batch_done(done)?;
         }
-        cascade(&out, &pyramid, children, (1, ShardWrite::Buffered))?;
+        Ok::<_, AttributeError>(())
+    })();
+    match written {
+        Ok(()) => {
+            staged.finish(attrs)?;
+            Ok(resumed)
+        }
+        Err(e) => {
+            // Best effort: the error is what the caller needs to hear.
+            let _ = staged.abandon();
+            Err(e)
+        }
     }
-    write_statistics(store, &out, 0, base, &histograms.total())?;
-    store.sync_volume(name)?;
-    attrs.insert(names::STATE.into(), json!(names::COMPLETE));
-    store.set_volume_attributes(name, attrs)?;
-    store.sync_volume(name)?;
-    Ok(())
 }

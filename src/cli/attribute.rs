@@ -71,6 +71,10 @@ pub struct AttributeArgs {
     /// process still runs).
     #[arg(long)]
     pub break_lock: bool,
+    /// Continue the output a killed run with the same parameters left: its finished columns
+    /// are kept, the rest computed (the bytes of an uninterrupted run).
+    #[arg(long)]
+    pub resume: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -114,6 +118,7 @@ pub fn run(args: AttributeArgs) -> Result<()> {
     let claim = Claim {
         overwrite: args.overwrite,
         break_lock: args.break_lock,
+        resume: args.resume,
     };
     let summary = match which {
         Which::Trace(attribute) => compute(&args.store, attribute, input, &name, claim, &progress)?,
@@ -127,6 +132,9 @@ pub fn run(args: AttributeArgs) -> Result<()> {
         }
     };
     bar.finish_and_clear();
+    if let Some(c) = summary.resumed_at_column {
+        eprintln!("resumed after column {c}");
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

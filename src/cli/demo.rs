@@ -118,6 +118,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         codec: bricks::BrickCodec::default(),
         overwrite: true,
         break_lock: false,
+        resume: false,
     };
     // One device for the demo's GPU work, occlusion and rendering alike (a hardware one:
     // lavapipe is slower than the CPU here).
@@ -209,6 +210,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         seisocc::attributes::Claim {
             overwrite: true,
             break_lock: false,
+            resume: false,
         },
         &|_| {},
     )?;
@@ -229,6 +231,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         seisocc::attributes::Claim {
             overwrite: true,
             break_lock: false,
+            resume: false,
         },
         &|_| {},
     )?;

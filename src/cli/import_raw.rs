@@ -24,6 +24,7 @@ pub enum TypeArg {
   seisocc import-raw cube.raw -o cube.zarr                      dims and geometry from cube.raw.json
   seisocc import-raw volume.raw --dims 512,512,256 --dtype u8 -o volume.zarr
   seisocc import-raw volume.raw --dims 512,512,256 --subvolume 100:299,,0:127 -o part.zarr
+  seisocc import-raw cube.raw -o cube.zarr --resume             continue an interrupted import
 
 The file is samples in C order (inline, crossline, sample; the sample fastest), no header.")]
 pub struct ImportRawArgs {
@@ -52,6 +53,10 @@ pub struct ImportRawArgs {
     pub brick: usize,
     #[command(flatten)]
     pub codec: CodecArgs,
+    /// Continue an import that was stopped (same file and options): the brick columns it
+    /// finished are kept.
+    #[arg(long)]
+    pub resume: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -113,6 +118,7 @@ pub fn run(args: ImportRawArgs) -> Result<()> {
         spacing: [args.spacing[0], args.spacing[1], args.spacing[2]],
         brick: args.brick,
         codec: args.codec.codec(),
+        resume: args.resume,
     };
     let total = std::fs::metadata(&args.raw)
         .map(|m| m.len() / 4)

@@ -129,6 +129,10 @@ pub struct OcclusionArgs {
     /// process still runs).
     #[arg(long)]
     pub break_lock: bool,
+    /// Continue the output a killed run with the same parameters left: its finished columns
+    /// are kept, the rest computed (the bytes of an uninterrupted run).
+    #[arg(long)]
+    pub resume: bool,
     /// Memory budget (tiles in flight and the brick cache).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
@@ -206,6 +210,7 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
         name: args.name.clone(),
         overwrite: args.overwrite,
         break_lock: args.break_lock,
+        resume: args.resume,
         memory: args.memory,
     };
     if request.mapping == "auto" {
@@ -249,6 +254,9 @@ pub fn run(args: OcclusionArgs) -> Result<()> {
     bar.finish_and_clear();
     if let Some(owner) = &summary.took_over_lock {
         eprintln!("took over the stale lock of {owner}");
+    }
+    if let Some(c) = summary.resumed_at_column {
+        eprintln!("resumed after column {c} of {}", summary.columns);
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

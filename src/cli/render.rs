@@ -282,6 +282,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             codec: bricks::BrickCodec::default(),
             overwrite: false,
             break_lock: args.break_lock,
+            resume: false,
             device: Device::Cpu,
             vram: None,
         };

@@ -6,7 +6,6 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
-use bricks::Store;
 use seisocc::spectrum::{self, Plan, Spectrum, SpectrumOptions};
 use seisocc::store::region::RegionSpec;
 
@@ -55,7 +54,7 @@ struct Summary<'a> {
 }
 
 pub fn run(args: SpectrumArgs) -> Result<()> {
-    let store = Store::open_any(&args.store)?;
+    let store = seisocc::store::open::open_complete(&args.store)?;
     let region = match &args.region {
         Some(spec) => Some(spectrum::resolve_region(&store, &args.name, spec)?),
         None => None,

@@ -73,7 +73,7 @@ pub struct ExportPlan {
 impl ExportPlan {
     /// Checks the job: the arrays, level, region and output.
     pub fn new(job: ExportJob) -> Result<ExportPlan, ExportError> {
-        let store = Store::open_any(&job.store)?;
+        let store = crate::store::open::open_complete(&job.store)?;
         let arrays = match &job.arrays {
             Some(a) => a.clone(),
             None if job.format == Format::Vdb && store.exists(names::OCCLUSION) => {

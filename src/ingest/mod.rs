@@ -17,7 +17,6 @@
 pub mod columns;
 pub mod journal;
 pub mod options;
-pub mod pyramid;
 pub mod raw;
 pub mod setup;
 pub mod workers;
@@ -30,12 +29,10 @@ use bricks::{BrickGrid, BrickStats, Encoding, ShardWrite};
 
 use crate::segy::{infer_geometry, SegyFile};
 use crate::store::levels::{stats_grid, write_statistics, Histograms, Pyramid};
+use crate::store::resume::{rebuild_columns, rebuild_pyramid};
 use columns::columns_in_order;
 use journal::Journal;
-use setup::{
-    create_headers, create_store, rebuild, rebuild_pyramid, resume_store, sample_range,
-    source_record,
-};
+use setup::{create_headers, open_or_create, sample_range, source_record};
 use workers::{lock, Finished, Shared};
 
 pub use options::{IngestError, IngestOptions, IngestSummary, Quantize};
@@ -71,21 +68,16 @@ pub fn ingest(
     let source = source_record(segy, &file, options);
 
     // The lock is held until the store is complete.
-    let (store, volume, journal, _lock) = if options.resume {
-        resume_store(out, &source)?
-    } else {
-        if out.exists() {
-            return Err(IngestError::Refused { path: out.to_path_buf(), problem: "already exists: remove it, choose another name, or continue an unfinished ingest with --resume".into() });
-        }
-        let encoding = match options.quantize {
-            Quantize::None => Encoding::F32,
-            q => {
-                let (min, max) = sample_range(&file)?;
-                Encoding::quantised(if q == Quantize::I16 { 16 } else { 8 }, min, max)
-            }
-        };
-        create_store(out, &file, &geometry, grid, encoding, options, &source)?
-    };
+    let (store, volume, journal, _lock) =
+        open_or_create(out, &file, &geometry, grid, options, &source, || {
+            Ok(match options.quantize {
+                Quantize::None => Encoding::F32,
+                q => {
+                    let (min, max) = sample_range(&file)?;
+                    Encoding::quantised(if q == Quantize::I16 { 16 } else { 8 }, min, max)
+                }
+            })
+        })?;
     let levels = volume.levels().to_vec();
     let encoding = volume.encoding();
 
@@ -95,8 +87,11 @@ pub fn ingest(
     let accumulators = Histograms::new();
     let mut pyramid = Pyramid::new(levels.clone());
     if done > 0 {
-        rebuild(&volume, &order[..done], &mut brick_stats, &accumulators)?;
-        rebuild_pyramid(&volume, &order, done, &mut pyramid)?;
+        let rebuilt = rebuild_columns(&volume, 0, &order[..done], &accumulators)?;
+        for (n, s) in rebuilt.into_iter().enumerate() {
+            brick_stats[n] = Some(s);
+        }
+        rebuild_pyramid(&volume, 0, &order, done, &mut pyramid)?;
     }
     let quant_error = journal.quantisation.unwrap_or_default();
 
@@ -205,7 +200,7 @@ pub fn ingest(
         store_bytes,
         compression_ratio: raw as f64 / store_bytes.max(1) as f64,
         quantisation: (encoding != Encoding::F32).then_some(quant_error),
-        resumed_at_column: options.resume.then_some(done),
+        resumed_at_column: (options.resume && done > 0).then_some(done),
         columns: order.len(),
         workers,
         write_behind,

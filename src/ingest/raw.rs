@@ -14,15 +14,12 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    halve, BrickCodec, BrickError, BrickGrid, BrickStats, Encoding, FileError, ShardWrite, Store,
-    VolumeSpec,
+    BrickCodec, BrickError, BrickGrid, Encoding, FileError, Store, VolumeSpec, WriteLock,
 };
 
-use crate::store::levels::{
-    cascade, column_stats, columns_in_order, stats_grid, write_statistics, write_trace_mask,
-    Histograms, Pyramid,
-};
+use crate::store::levels::{columns_in_order, write_trace_mask};
 use crate::store::names;
+use crate::store::staged::Staged;
 use crate::util::json::number;
 
 /// Sample types of a RAW file.
@@ -91,6 +88,8 @@ pub struct RawImport {
     pub brick: usize,
     /// The bricks' byte shuffle and zstd level.
     pub codec: BrickCodec,
+    /// Continue the store a killed import of the same file and options left.
+    pub resume: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -128,6 +127,8 @@ pub struct ImportSummary {
     pub levels: usize,
     pub bricks_stored: u64,
     pub bricks_empty: u64,
+    /// Brick columns a killed import had finished, kept (`--resume`).
+    pub resumed_at_column: Option<usize>,
 }
 
 /// The sidecar beside `raw` (`FILE.json`), if any.
@@ -215,96 +216,140 @@ pub fn import_raw(
             format!("--brick {} is not a power of two from 16 to 256", job.brick),
         ));
     }
-    if job.out.exists() {
-        return Err(refused(
-            &job.out,
-            "already exists: remove it or choose another name",
-        ));
-    }
     // SAFETY: the file is only read, and a RAW file changed under us gives wrong values, not
     // unsafety in this process beyond what mmap of a shared file always implies.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .map_err(|e| ImportError::Io(FileError::at(&path, "cannot map")(e)))?;
     let shape = [0, 1, 2].map(|a| sub[a][1] - sub[a][0]);
     let grid = BrickGrid::new(shape, job.brick);
-
-    let geometry = geometry(side.as_ref(), sub, shape, job.spacing);
-    let mut attrs = Map::new();
-    attrs.insert("seisocc".into(), json!({"version": env!("CARGO_PKG_VERSION"), "source": {"raw": path.display().to_string(), "dims": dims, "dtype": dtype, "endian": if little {"little"} else {"big"}, "subvolume": sub, "brick": job.brick}}));
-    attrs.insert(names::GEOMETRY.into(), geometry);
-    let store = Store::create(&job.out, attrs)?;
-    let volume = store.create_volume(&VolumeSpec {
+    let source = json!({"raw": path.display().to_string(), "dims": dims, "dtype": dtype, "endian": if little {"little"} else {"big"}, "subvolume": sub, "brick": job.brick, "codec": job.codec});
+    let (store, _lock) = open_or_create(job, side.as_ref(), &source, sub, shape)?;
+    let spec = VolumeSpec {
         name: names::AMPLITUDE.into(),
         grid,
         encoding: Encoding::F32,
         codec: job.codec,
         attributes: Map::new(),
-    })?;
-
+    };
     let order = columns_in_order(&grid);
-    let levels = volume.levels().to_vec();
-    let pyramid = std::sync::Mutex::new(Pyramid::new(levels.clone()));
-    let histograms = Histograms::new();
-    let mut stats: Vec<(usize, Vec<BrickStats>)> = Vec::new();
-    let mut live = vec![0u8; shape[0] * shape[1]];
+    let mut staged = Staged::begin(&store, &spec, 0, order, job.resume)?;
     let size = dtype.size();
-    let batch = rayon::current_num_threads().max(1);
-    for (n0, chunk) in order.chunks(batch).enumerate() {
-        let done = chunk
-            .par_iter()
-            .enumerate()
-            .map(|(n, &c)| {
-                let e = grid.extent([c[0], c[1], 0]);
-                let cs = [e[0].1 - e[0].0, e[1].1 - e[1].0, shape[2]];
-                let data = Array3::from_shape_fn(cs, |(i, j, k)| {
-                    let g = [
-                        sub[0][0] + e[0].0 + i,
-                        sub[1][0] + e[1].0 + j,
-                        sub[2][0] + k,
-                    ];
-                    let at = ((g[0] * dims[1] + g[1]) * dims[2] + g[2]) * size;
-                    dtype.decode(little, &map[at..at + size])
-                });
-                volume.write_column(0, c, data.view())?;
-                histograms.add(data.view());
-                let s = column_stats(&grid, data.view());
-                let traces: Vec<(usize, bool)> = (0..cs[0])
-                    .flat_map(|i| (0..cs[1]).map(move |j| (i, j)))
-                    .map(|(i, j)| {
-                        (
-                            (e[0].0 + i) * shape[1] + e[1].0 + j,
-                            data.slice(ndarray::s![i, j, ..])
-                                .iter()
-                                .any(|v| v.is_finite()),
-                        )
-                    })
-                    .collect();
-                progress((cs[0] * cs[1] * cs[2]) as u64);
-                Ok((n0 * batch + n, c, s, halve(data.view()), traces))
-            })
-            .collect::<Result<Vec<_>, BrickError>>()?;
-        let mut children = Vec::new();
-        for (n, c, s, h, traces) in done {
-            stats.push((n, s));
-            children.push((c, h));
-            for (t, l) in traces {
-                live[t] = l as u8;
-            }
+    let column = |c: [usize; 2]| {
+        let e = grid.extent([c[0], c[1], 0]);
+        let cs = [e[0].1 - e[0].0, e[1].1 - e[1].0, shape[2]];
+        Array3::from_shape_fn(cs, |(i, j, k)| {
+            let g = [
+                sub[0][0] + e[0].0 + i,
+                sub[1][0] + e[1].0 + j,
+                sub[2][0] + k,
+            ];
+            let at = ((g[0] * dims[1] + g[1]) * dims[2] + g[2]) * size;
+            dtype.decode(little, &map[at..at + size])
+        })
+    };
+    // Which traces hold a finite sample: the trace mask.
+    let live = std::sync::Mutex::new(vec![0u8; shape[0] * shape[1]]);
+    let mark = |c: [usize; 2], data: &Array3<f32>| {
+        let e = grid.extent([c[0], c[1], 0]);
+        let mut live = live.lock().unwrap_or_else(|p| p.into_inner());
+        for (n, trace) in data.rows().into_iter().enumerate() {
+            let (i, j) = (n / data.shape()[1], n % data.shape()[1]);
+            live[(e[0].0 + i) * shape[1] + e[1].0 + j] = trace.iter().any(|v| v.is_finite()) as u8;
         }
-        cascade(&volume, &pyramid, children, (1, ShardWrite::Buffered))?;
+    };
+    let done = staged.order_done().to_vec();
+    done.par_iter().for_each(|&c| mark(c, &column(c)));
+    let remaining = staged.remaining().to_vec();
+    let batch = rayon::current_num_threads().max(1);
+    let written = (|| {
+        for chunk in remaining.chunks(batch) {
+            let staged_ref = &staged;
+            let done = chunk
+                .par_iter()
+                .map(|&c| {
+                    let data = column(c);
+                    mark(c, &data);
+                    progress(data.len() as u64);
+                    staged_ref.write(c, data.view())
+                })
+                .collect::<Result<Vec<_>, BrickError>>()?;
+            staged.batch_done(done)?;
+        }
+        Ok::<_, BrickError>(())
+    })();
+    if let Err(e) = written {
+        let _ = staged.abandon();
+        return Err(e.into());
     }
-    let grid0 = stats_grid(&grid, stats.into_iter().map(|(n, s)| (order[n], s)));
-    let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &histograms.total())?;
+    let (stored, empty) = staged.finish(Map::new())?;
+    let live = live.into_inner().unwrap_or_else(|p| p.into_inner());
     write_trace_mask(&store, &grid, live)?;
     store.mark_complete()?;
     Ok(ImportSummary {
         store: job.out.display().to_string(),
         dims,
         subvolume: sub.map(|[a, b]| [a, b - 1]),
-        levels: levels.len(),
+        levels: grid_levels(&store)?,
         bricks_stored: stored,
         bricks_empty: empty,
+        resumed_at_column: (job.resume && !done.is_empty()).then_some(done.len()),
     })
+}
+
+/// The levels of the store's amplitude volume.
+fn grid_levels(store: &Store) -> Result<usize, BrickError> {
+    Ok(store.volume(names::AMPLITUDE)?.levels().len())
+}
+
+/// The store `job.out`, created with its attributes (`source`: what it is imported from), or
+/// with `job.resume` reopened where an import of the same source was stopped (nothing there:
+/// a fresh start); and its amplitude lock.
+fn open_or_create(
+    job: &RawImport,
+    side: Option<&Value>,
+    source: &Value,
+    sub: [[usize; 2]; 3],
+    shape: [usize; 3],
+) -> Result<(Store, WriteLock), ImportError> {
+    if job.resume && job.out.exists() {
+        let store = Store::open_any(&job.out)?;
+        // A killed import's stale lock is what resuming is for; a running one is refused.
+        let lock = store.lock_volume(names::AMPLITUDE, true)?;
+        if store.state()? == "complete" {
+            return Err(refused(
+                &job.out,
+                "the store is complete: nothing to resume",
+            ));
+        }
+        let started = store.root_attributes()?["seisocc"]["source"].clone();
+        if &started != source {
+            return Err(refused(
+                &job.out,
+                format!("was started from {started}; resume with the same file and options"),
+            ));
+        }
+        // The killed import's half-written files (never renamed into place).
+        bricks::durable::remove_stale_partials(&job.out, None)?;
+        return Ok((store, lock));
+    }
+    if job.out.exists() {
+        return Err(refused(
+            &job.out,
+            "already exists: remove it, choose another name, or continue an unfinished import with --resume",
+        ));
+    }
+    let mut attrs = Map::new();
+    attrs.insert(
+        "seisocc".into(),
+        json!({"version": env!("CARGO_PKG_VERSION"), "source": source}),
+    );
+    attrs.insert(
+        names::GEOMETRY.into(),
+        geometry(side, sub, shape, job.spacing),
+    );
+    let store = Store::create(&job.out, attrs)?;
+    let lock = store.lock_volume(names::AMPLITUDE, false)?;
+    Ok((store, lock))
 }
 
 /// The store's geometry: the sidecar's (shifted to the subvolume) or unit lines with `spacing`.

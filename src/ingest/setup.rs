@@ -4,19 +4,14 @@
 
 use std::path::Path;
 
-use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
-use bricks::{
-    halve, BrickError, BrickGrid, BrickStats, Encoding, PlainSpec, Store, Volume, VolumeSpec,
-    WriteLock,
-};
+use bricks::{BrickGrid, Encoding, PlainSpec, Store, Volume, VolumeSpec, WriteLock};
 
 use super::journal::Journal;
 use super::options::{IngestError, IngestOptions};
-use super::pyramid::Progress;
 use crate::segy::{Geometry, SegyFile};
-use crate::store::levels::{column_stats, write_trace_mask, Histograms, Pyramid};
+use crate::store::levels::write_trace_mask;
 use crate::store::names;
 
 /// Finite min and max of every sample (the quantisation range).
@@ -63,15 +58,78 @@ pub(super) fn source_record(segy: &Path, file: &SegyFile, options: &IngestOption
     })
 }
 
-pub(super) fn create_store(
+/// The store at `out`, its amplitude volume, journal and writer's lock: created, or with
+/// `options.resume` reopened where an ingest of `source` was stopped (a stale lock taken over,
+/// the start made again where the kill came before the volume or its journal existed; nothing
+/// there at all: a fresh start). `encoding` is asked for only when the volume is created.
+pub(super) fn open_or_create(
     out: &Path,
     file: &SegyFile,
     geometry: &Geometry,
     grid: BrickGrid,
-    encoding: Encoding,
     options: &IngestOptions,
     source: &Value,
+    encoding: impl FnOnce() -> Result<Encoding, IngestError>,
 ) -> Result<(Store, Volume, Journal, WriteLock), IngestError> {
+    let refused = |problem: String| IngestError::Refused {
+        path: out.to_path_buf(),
+        problem,
+    };
+    let (store, lock) = if options.resume && out.exists() {
+        let store = Store::open_any(out)?;
+        // Resuming is what a killed ingest's stale lock asks for: taken over; a running one is not.
+        let lock = store.lock_volume(names::AMPLITUDE, true)?;
+        if store.state()? == "complete" {
+            return Err(refused("the store is complete: nothing to resume".into()));
+        }
+        let started = store.root_attributes()?["seisocc"]["source"].clone();
+        if &started != source {
+            return Err(refused(format!(
+                "was started from {started} with other options; resume with the same file and options"
+            )));
+        }
+        // The killed ingest's half-written files (never renamed into place).
+        bricks::durable::remove_stale_partials(out, None)?;
+        (store, lock)
+    } else {
+        if out.exists() {
+            return Err(refused("already exists: remove it, choose another name, or continue an unfinished ingest with --resume".into()));
+        }
+        let store = Store::create(out, store_attributes(file, geometry, source))?;
+        let lock = store.lock_volume(names::AMPLITUDE, false)?;
+        (store, lock)
+    };
+    if Journal::path(out).exists() {
+        let journal = Journal::load(out)?;
+        let volume = store.volume(names::AMPLITUDE)?;
+        return Ok((store, volume, journal, lock));
+    }
+    // No journal yet: no column was written. The volume and trace mask are (re)made, then the
+    // journal, which resume relies on from then on.
+    let mut produced = Map::new();
+    produced.insert(
+        "produced_by".into(),
+        json!({"command": "ingest", "source": source}),
+    );
+    let volume = store.create_volume(&VolumeSpec {
+        name: names::AMPLITUDE.into(),
+        grid,
+        encoding: encoding()?,
+        codec: options.codec,
+        attributes: produced,
+    })?;
+    write_trace_mask(&store, &grid, geometry.trace_mask().map(u8::from).collect())?;
+    let journal = Journal {
+        columns_done: 0,
+        quantisation: None,
+        source: source.clone(),
+    };
+    journal.save(out)?;
+    Ok((store, volume, journal, lock))
+}
+
+/// The store's root attributes: the tool and source, the geometry, the source's headers.
+fn store_attributes(file: &SegyFile, geometry: &Geometry, source: &Value) -> Map<String, Value> {
     let mut attrs = Map::new();
     attrs.insert(
         "seisocc".into(),
@@ -93,55 +151,7 @@ pub(super) fn create_store(
             "format": file.layout.format.code(),
         }),
     );
-    let store = Store::create(out, attrs)?;
-    let lock = store.lock_volume(names::AMPLITUDE, false)?;
-    let mut produced = Map::new();
-    produced.insert(
-        "produced_by".into(),
-        json!({"command": "ingest", "source": source}),
-    );
-    let volume = store.create_volume(&VolumeSpec {
-        name: names::AMPLITUDE.into(),
-        grid,
-        encoding,
-        codec: options.codec,
-        attributes: produced,
-    })?;
-    write_trace_mask(&store, &grid, geometry.trace_mask().map(u8::from).collect())?;
-    let journal = Journal {
-        columns_done: 0,
-        quantisation: None,
-        source: source.clone(),
-    };
-    journal.save(out)?;
-    Ok((store, volume, journal, lock))
-}
-
-pub(super) fn resume_store(
-    out: &Path,
-    source: &Value,
-) -> Result<(Store, Volume, Journal, WriteLock), IngestError> {
-    let store = Store::open_any(out)?;
-    // Resuming is what a killed ingest's stale lock asks for: taken over; a running one is not.
-    let lock = store.lock_volume(names::AMPLITUDE, true)?;
-    if store.state()? == "complete" {
-        return Err(IngestError::Refused {
-            path: out.to_path_buf(),
-            problem: "the store is complete: nothing to resume".into(),
-        });
-    }
-    let journal = Journal::load(out)?;
-    if &journal.source != source {
-        return Err(IngestError::Refused {
-            path: out.to_path_buf(),
-            problem: format!(
-                "was started from {} with other options; resume with the same file and options",
-                journal.source
-            ),
-        });
-    }
-    let volume = store.volume(names::AMPLITUDE)?;
-    Ok((store, volume, journal, lock))
+    attrs
 }
 
 /// The raw trace headers, one chunk per column (re-creating the metadata on resume keeps the
@@ -161,65 +171,6 @@ pub(super) fn create_headers(
         attrs: attrs.as_object().cloned().unwrap_or_default(),
     };
     Ok(store.create_plain::<u8>(&spec, 0)?)
-}
-
-/// Statistics and histogram of the columns already stored (resume).
-pub(super) fn rebuild(
-    volume: &Volume,
-    done: &[[usize; 2]],
-    brick_stats: &mut [Option<Vec<BrickStats>>],
-    accumulators: &Histograms,
-) -> Result<(), IngestError> {
-    let grid = volume.levels()[0];
-    let rebuilt: Vec<Vec<BrickStats>> = done
-        .par_iter()
-        .map(|&c| {
-            let e = grid.extent([c[0], c[1], 0]);
-            let voxels = volume.read_region(
-                0,
-                [e[0].0, e[1].0, 0],
-                [e[0].1 - e[0].0, e[1].1 - e[1].0, grid.shape[2]],
-            )?;
-            accumulators.add(voxels.view());
-            Ok(column_stats(&grid, voxels.view()))
-        })
-        .collect::<Result<_, BrickError>>()?;
-    for (n, s) in rebuilt.into_iter().enumerate() {
-        brick_stats[n] = Some(s);
-    }
-    Ok(())
-}
-
-/// Pending coarse columns of a partly done ingest, from the stored complete children.
-pub(super) fn rebuild_pyramid(
-    volume: &Volume,
-    order: &[[usize; 2]],
-    done: usize,
-    pyramid: &mut Pyramid,
-) -> Result<(), IngestError> {
-    let levels = volume.levels();
-    let progress = Progress::new(levels.len(), order, done);
-    for k in 1..levels.len() {
-        for parent in progress.partial(k) {
-            for child in pyramid.children(k, parent) {
-                if progress.is_complete(k - 1, child) {
-                    let g = levels[k - 1];
-                    let e = g.extent([child[0], child[1], 0]);
-                    let data = volume.read_region(
-                        k - 1,
-                        [e[0].0, e[1].0, 0],
-                        [e[0].1 - e[0].0, e[1].1 - e[1].0, g.shape[2]],
-                    )?;
-                    let completed = pyramid.feed(k, child, halve(data.view()));
-                    debug_assert!(
-                        completed.is_none(),
-                        "a partial parent cannot complete from stored children"
-                    );
-                }
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Geometry under the same keys as `info` on a SEG-Y file.

@@ -40,6 +40,9 @@ pub struct Job {
     pub overwrite: bool,
     /// Take over the output's lock when a killed writer left it (`bricks::lock`).
     pub break_lock: bool,
+    /// Continue the output a killed job with the same parameters left (its finished columns
+    /// are kept); a killed writer's lock is taken over.
+    pub resume: bool,
     /// Where the box sums run.
     pub device: Device,
     /// Bytes the GPU may hold at once (default: [`VramBudget::DEFAULT`], at most three
@@ -105,6 +108,9 @@ pub struct Summary {
     pub tile_columns: usize,
     pub slab_samples: usize,
     pub columns: usize,
+    /// Columns a killed job had finished, kept (`--resume`).
+    pub resumed_at_column: Option<usize>,
+    /// Voxels computed by this run.
     pub voxels: u64,
     /// Output voxels left invalid (their own sample is invalid: missing traces, NaN/Inf).
     pub invalid_voxels: u64,

@@ -74,6 +74,8 @@ pub struct JobRequest {
     /// Take over a stale lock (the CLI's `--break-lock`; never from a request body).
     #[serde(skip)]
     pub break_lock: bool,
+    /// Continue the output volume a killed job with the same parameters left.
+    pub resume: bool,
     /// Bytes for tiles in flight and the brick cache.
     pub memory: u64,
 }
@@ -99,6 +101,7 @@ impl Default for JobRequest {
             name: names::OCCLUSION.into(),
             overwrite: false,
             break_lock: false,
+            resume: false,
             memory: 1 << 30,
         }
     }
@@ -267,6 +270,7 @@ impl JobRequest {
             codec: bricks::BrickCodec::default(),
             overwrite: self.overwrite,
             break_lock: self.break_lock,
+            resume: self.resume,
             device: self.device,
             vram: None,
         })

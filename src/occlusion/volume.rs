@@ -24,8 +24,8 @@ use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 
 use bricks::{
-    window, Boundary, BrickCache, BrickError, BrickGrid, BrickSource, BrickStats, CachedSource,
-    Encoding, ShardWrite, Store, Volume, VolumeSpec,
+    window, Boundary, BrickCache, BrickError, BrickGrid, BrickSource, CachedSource, Encoding,
+    Volume, VolumeSpec,
 };
 
 use super::gpu::{occlusion_into_gpu, GpuOcclusion, Kernel};
@@ -35,11 +35,11 @@ use super::pipeline::occlusion_into;
 use super::prepare::Tile;
 use super::scratch;
 use crate::gpu::{AdapterChoice, GpuContext, GpuError};
-use crate::store::levels::{
-    cascade, column_stats, columns_in_order, morton, write_statistics, Histograms, Pyramid,
-};
+use crate::store::levels::{columns_in_order, morton};
 use crate::store::names;
+use crate::store::open::open_complete;
 use crate::store::region::VoxelRegion;
+use crate::store::staged::{Staged, Written};
 
 /// Computes `job` on the store at `path`. `progress` receives output voxels as they finish.
 pub fn run(
@@ -73,10 +73,7 @@ pub fn run_until(
     cancel: &AtomicBool,
 ) -> Result<Summary, OcclusionError> {
     let start = Instant::now();
-    let store = Store::open_any(path)?;
-    if store.state()? != "complete" {
-        return Err(refused(path, "the store is not complete (an ingest did not finish): run `seisocc ingest --resume` first"));
-    }
+    let store = open_complete(path)?;
     let input = store.volume(&job.input)?;
     let levels = input.levels().to_vec();
     let k = job.level;
@@ -129,26 +126,38 @@ pub fn run_until(
             return Err(refused(path, "--name must differ from --input"));
         }
     }
+    // The columns to compute, in Morton order (a region's only).
+    let needed: Vec<[usize; 2]> = columns_in_order(&grid)
+        .into_iter()
+        .filter(|c| {
+            let e = grid.extent([c[0], c[1], 0]);
+            region_k.overlaps(
+                [e[0].0, e[1].0, region_k.lo[2]],
+                [e[0].1, e[1].1, region_k.hi[2]],
+            )
+        })
+        .collect();
     // One writer per volume: held until the staging volume has taken the old one's place.
-    let lock = store.lock_volume(&job.name, job.break_lock)?;
-    let staging = names::staging(&job.name);
-    if store.exists(&staging) {
-        // A job that was killed left it (its lock says so): it is nobody's.
-        store.remove_volume(&staging)?;
-    }
+    // Resuming takes over a killed writer's lock, which is what resuming is for.
+    let lock = store.lock_volume(&job.name, job.break_lock || job.resume)?;
     let mut record = record(job, &params, &mask, (lo, hi))?;
     record["region"] = json!(region);
     let mut attrs = Map::new();
     attrs.insert(names::OCCLUSION.into(), record.clone());
     attrs.insert(names::BASE_LEVEL.into(), json!(k));
-    attrs.insert(names::STATE.into(), json!(names::COMPUTING));
-    let out = store.create_volume(&VolumeSpec {
-        name: staging.clone(),
-        grid: levels[0],
-        encoding: Encoding::F32,
-        codec: job.codec,
-        attributes: attrs.clone(),
-    })?;
+    let mut staged = Staged::begin(
+        &store,
+        &VolumeSpec {
+            name: job.name.clone(),
+            grid: levels[0],
+            encoding: Encoding::F32,
+            codec: job.codec,
+            attributes: attrs.clone(),
+        },
+        k,
+        needed.clone(),
+        job.resume,
+    )?;
     let computed = (|| {
         // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
         let b = grid.brick;
@@ -193,20 +202,13 @@ pub fn run_until(
         let (g, h) = best;
         let batch_size = in_flight(g);
 
-        let needed: Vec<[usize; 2]> = columns_in_order(&grid)
-            .into_iter()
-            .filter(|c| {
-                let e = grid.extent([c[0], c[1], 0]);
-                region_k.overlaps(
-                    [e[0].0, e[1].0, region_k.lo[2]],
-                    [e[0].1, e[1].1, region_k.hi[2]],
-                )
-            })
-            .collect();
-        let mut tiles: Vec<[usize; 2]> = needed.iter().map(|c| [c[0] / g, c[1] / g]).collect();
+        // Tiles of the columns still to compute (all of them, unless a killed run is resumed).
+        let remaining = staged.remaining();
+        let mut tiles: Vec<[usize; 2]> = remaining.iter().map(|c| [c[0] / g, c[1] / g]).collect();
         tiles.sort_by_key(|t| morton(t[0], t[1]));
         tiles.dedup();
-        let needed_set: std::collections::HashSet<[usize; 2]> = needed.iter().copied().collect();
+        let remaining_set: std::collections::HashSet<[usize; 2]> =
+            remaining.iter().copied().collect();
         let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
 
         let source = input.level(k);
@@ -251,49 +253,32 @@ pub fn run_until(
             z_bricks,
             in_flight: batch_size,
         };
-        let histograms = Histograms::new();
-        let pyramid = std::sync::Mutex::new(Pyramid::for_columns(levels.clone(), k, &needed));
-        let mut base_stats = Array3::from_elem(grid.bricks(), BrickStats::EMPTY);
         let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
         for batch in tiles.chunks(batch_size) {
             // Per column, in parallel: write it, take its statistics and histogram, halve it.
-            let results: Vec<(TileOutput, Vec<ColumnDone>)> = batch
+            let staged_ref = &staged;
+            let results: Vec<(TileOutput, Vec<Written>)> = batch
                 .par_iter()
                 .map(|&t| {
-                    let mut o = compute_tile(&ctx, t, &needed_set)?;
+                    let mut o = compute_tile(&ctx, t, &remaining_set)?;
                     let done = std::mem::take(&mut o.columns)
                         .into_par_iter()
-                        .map(|(c, data)| {
-                            out.write_column(k, c, data.view())?;
-                            histograms.add(data.view());
-                            Ok(ColumnDone {
-                                column: c,
-                                stats: column_stats(&grid, data.view()),
-                                halved: bricks::halve(data.view()),
-                            })
-                        })
+                        .map(|(c, data)| Ok(staged_ref.write(c, data.view())?))
                         .collect::<Result<Vec<_>, OcclusionError>>()?;
                     progress(o.voxels);
                     Ok((o, done))
                 })
                 .collect::<Result<_, OcclusionError>>()?;
-            let mut children = Vec::new();
+            let mut written = Vec::new();
             for (o, done) in results {
                 voxels += o.voxels;
                 invalid += o.invalid;
                 read += o.read;
-                for d in done {
-                    let c = d.column;
-                    for (kz, s) in d.stats.into_iter().enumerate() {
-                        base_stats[[c[0], c[1], kz]] = s;
-                    }
-                    children.push((c, d.halved));
-                }
+                written.extend(done);
             }
-            cascade(&out, &pyramid, children, (k + 1, ShardWrite::Buffered))?;
+            staged.batch_done(written)?;
         }
-        write_statistics(&store, &out, k, base_stats, &histograms.total())?;
-        let summary = Summary {
+        Ok(Summary {
             store: path.display().to_string(),
             name: job.name.clone(),
             input: job.input.clone(),
@@ -309,6 +294,7 @@ pub fn run_until(
             tile_columns: g,
             slab_samples: h,
             columns: needed.len(),
+            resumed_at_column: staged.resumed_at(),
             voxels,
             invalid_voxels: invalid,
             read_per_output: read as f64 / voxels.max(1) as f64,
@@ -317,27 +303,20 @@ pub fn run_until(
             gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
             took_over_lock: lock.broke.as_ref().map(|o| o.describe()),
             seconds: start.elapsed().as_secs_f64(),
-        };
-        attrs.insert(names::STATE.into(), json!(names::COMPLETE));
-        attrs.insert(
-            "summary".into(),
-            serde_json::to_value(&summary).unwrap_or(Value::Null),
-        );
-        // The volume's files reach the disk before its state says complete (the rest of the store
-        // is untouched, and already synced by the stage that wrote it).
-        store.sync_volume(&staging)?;
-        store.set_volume_attributes(&staging, attrs)?;
-        store.sync_volume(&staging)?;
-        Ok(summary)
+        })
     })();
     match computed {
         Ok(summary) => {
-            store.replace_volume(&staging, &job.name)?;
+            attrs.insert(
+                "summary".into(),
+                serde_json::to_value(&summary).unwrap_or(Value::Null),
+            );
+            staged.finish(attrs)?;
             Ok(summary)
         }
         Err(e) => {
             // Best effort: the error is what the caller needs to hear.
-            let _ = store.remove_volume(&staging);
+            let _ = staged.abandon();
             Err(e)
         }
     }
@@ -358,13 +337,6 @@ struct TileContext<'a> {
     z_bricks: (usize, usize),
     /// Tiles computed side by side.
     in_flight: usize,
-}
-
-/// A column written: its brick statistics and its half for the next level.
-struct ColumnDone {
-    column: [usize; 2],
-    stats: Vec<BrickStats>,
-    halved: Array3<f32>,
 }
 
 struct TileOutput {

@@ -107,7 +107,7 @@ impl Scene {
         z_scale: f64,
         cache_bytes: usize,
     ) -> Result<Scene, RenderError> {
-        let store = Store::open_any(path)?;
+        let store = crate::store::open::open_complete(path)?;
         let amplitude = store.volume(names::AMPLITUDE)?;
         let occlusion = match occlusion {
             Some(name) => {

@@ -123,7 +123,7 @@ pub fn slice_png(
     map: Colormap,
     out: &Path,
 ) -> Result<SliceSummary, RenderError> {
-    let store = Store::open_any(store_path)?;
+    let store = crate::store::open::open_complete(store_path)?;
     let volume = store.volume(array)?;
     let levels = volume.levels();
     if level >= levels.len() {

@@ -68,7 +68,7 @@ impl Survey {
             problem,
         };
         let root = path.canonicalize().map_err(|e| bad(e.to_string()))?;
-        let store = Store::open_any(&root).map_err(|e| bad(e.to_string()))?;
+        let store = crate::store::open::open_complete(&root).map_err(|e| bad(e.to_string()))?;
         let attrs = store.root_attributes().map_err(|e| bad(e.to_string()))?;
         let geometry = attrs.get(names::GEOMETRY).cloned().unwrap_or(Value::Null);
         let mut volumes = BTreeMap::new();

@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::Value;
 
-use bricks::{BrickError, Store};
+use bricks::BrickError;
 
 use super::names::{self, AMPLITUDE};
 
@@ -72,13 +72,7 @@ pub fn is_store(path: &Path) -> bool {
 }
 
 pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
-    let store = Store::open(
-        path,
-        &format!(
-            "continue it with `seisocc ingest SURVEY.sgy -o {} --resume` (same file and options)",
-            path.display()
-        ),
-    )?;
+    let store = super::open::open_complete(path)?;
     let attrs = store.root_attributes()?;
     let geometry = attrs.get(names::GEOMETRY).cloned().unwrap_or(Value::Null);
     let volume = store.volume(AMPLITUDE)?;
