@@ -77,7 +77,9 @@ pub fn write(
     put(&mut head, 10u32.to_le_bytes());
     put(&mut head, 0u32.to_le_bytes());
     head.push(1); // grid offsets follow each descriptor
-    head.extend_from_slice(uuid().as_bytes());
+    // The UUID is the content's (patched in at the end): the same export, the same bytes.
+    let uuid_at = out.position()? + head.len() as u64;
+    head.extend_from_slice(&[b'0'; 36]);
     put_meta(&mut head, &[("creator".into(), Meta::String(creator()))]);
     put(&mut head, (grids.layers.len() as i32).to_le_bytes());
     out.write(&head)?;
@@ -85,6 +87,8 @@ pub fn write(
     for layer in grids.layers {
         reports.push(write_grid(grids, layer, out, progress)?);
     }
+    let uuid = content_uuid(out)?;
+    out.patch(uuid_at, uuid.as_bytes())?;
     Ok(reports)
 }
 
@@ -332,28 +336,24 @@ fn grid_metadata(grids: &Grids<'_>, layer: &Layer, census: &Census) -> Vec<(Stri
     m
 }
 
-/// A random UUID as OpenVDB writes it: 36 characters, 8-4-4-4-12 hexadecimal digits.
-fn uuid() -> String {
-    use std::hash::{BuildHasher, Hasher};
-    let mut digits = String::new();
-    for i in 0..2u64 {
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u64(i);
-        h.write_u128(
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_nanos())
-                .unwrap_or(0),
-        );
-        h.write_u32(std::process::id());
-        digits.push_str(&format!("{:016X}", h.finish()));
-    }
-    format!(
+/// A UUID as OpenVDB writes it (36 characters, 8-4-4-4-12 hexadecimal digits) named by the
+/// file's content: four crc32c lanes over its 1 MiB chunks, taken in turn. OpenVDB draws a
+/// random one; one derived from the bytes tells files apart as well and keeps an export
+/// reproducible (a rerun writes the same file).
+fn content_uuid(out: &mut Staged) -> Result<String, ExportError> {
+    let mut lanes = [0u32, 1, 2, 3];
+    let mut n = 0usize;
+    out.read_back(|chunk| {
+        lanes[n % 4] = crc32c::crc32c_append(lanes[n % 4], chunk);
+        n += 1;
+    })?;
+    let digits: String = lanes.iter().map(|l| format!("{l:08X}")).collect();
+    Ok(format!(
         "{}-{}-{}-{}-{}",
         &digits[0..8],
         &digits[8..12],
         &digits[12..16],
         &digits[16..20],
         &digits[20..32]
-    )
+    ))
 }
