@@ -61,7 +61,9 @@ fn kill_points(command: &str, run: Duration) -> (u64, Vec<Duration>) {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(0x5e15_0cc)
-        ^ command.bytes().fold(0u64, |h, b| h.wrapping_mul(31) ^ b as u64);
+        ^ command
+            .bytes()
+            .fold(0u64, |h, b| h.wrapping_mul(31) ^ b as u64);
     let mut x = seed | 1;
     let points = (0..POINTS)
         .map(|i| {
@@ -86,7 +88,11 @@ fn seisocc() -> Command {
 
 /// Runs `cmd` to its end; panics with its stderr unless it succeeded; returns its stdout.
 fn ok(mut cmd: Command) -> String {
-    let o = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).output().unwrap();
+    let o = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
     assert!(
         o.status.success(),
         "{cmd:?}: {}",
@@ -156,13 +162,19 @@ fn read_slice(store: &Path, array: &str) -> (Option<i32>, String) {
         .arg(&png)
         .output()
         .unwrap();
-    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 /// A reader of a whole store (`info`): its exit code and stderr.
 fn read_store(store: &Path) -> (Option<i32>, String) {
     let o = common::seisocc().arg("info").arg(store).output().unwrap();
-    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 /// The resume's `resumed_at_column` (its `--json` summary).
@@ -187,11 +199,18 @@ fn check_derived(
         assert!(&volume_files(store, v) == *before, "volume '{v}' changed");
     }
     let (code, msg) = read_slice(store, name);
-    let now = store.join(name).join("zarr.json").exists().then(|| volume_files(store, name));
+    let now = store
+        .join(name)
+        .join("zarr.json")
+        .exists()
+        .then(|| volume_files(store, name));
     match (now, old) {
         (Some(now), _) if &now == whole => assert_eq!(code, Some(0), "{msg}"),
         (Some(now), Some(old)) => {
-            assert!(&now == old, "'{name}' is neither the old volume nor the new one");
+            assert!(
+                &now == old,
+                "'{name}' is neither the old volume nor the new one"
+            );
             assert_eq!(code, Some(0), "the old '{name}' is readable: {msg}");
         }
         (Some(_), None) => panic!("'{name}' exists but is not the uninterrupted run's"),
@@ -199,7 +218,11 @@ fn check_derived(
             assert_eq!(code, Some(2), "{msg}");
             let staged = store.join(format!("{name}.staging")).exists();
             assert!(
-                if staged { msg.contains("--resume") } else { msg.contains("no volume") },
+                if staged {
+                    msg.contains("--resume")
+                } else {
+                    msg.contains("no volume")
+                },
                 "{msg}"
             );
         }
@@ -234,11 +257,18 @@ fn fixture() -> Fixture {
     let root = dir.path().to_path_buf();
     let segy = root.join("c.sgy");
     let mut synth = common::seisocc();
-    synth.args(["synth", "channel", "--dims", "96,96,96", "-o"]).arg(&segy);
+    synth
+        .args(["synth", "channel", "--dims", "96,96,96", "-o"])
+        .arg(&segy);
     ok(synth);
     let store = root.join("base").join("c.zarr");
     let mut ingest = seisocc();
-    ingest.arg("ingest").arg(&segy).arg("-o").arg(&store).args(["--brick", "16"]);
+    ingest
+        .arg("ingest")
+        .arg(&segy)
+        .arg("-o")
+        .arg(&store)
+        .args(["--brick", "16"]);
     ok(ingest);
     let mut occ = seisocc();
     occ.arg("occlusion").arg(&store).args(["--radius", "2"]);
@@ -294,7 +324,11 @@ fn a_killed_ingest_or_import_resumes_to_the_same_store() {
     let fresh = |tag: &str| f.root.join(format!("ingest-{tag}.zarr"));
     let ingest = |out: &Path| {
         let mut c = seisocc();
-        c.arg("ingest").arg(&segy).arg("-o").arg(out).args(["--brick", "16"]);
+        c.arg("ingest")
+            .arg(&segy)
+            .arg("-o")
+            .arg(out)
+            .args(["--brick", "16"]);
         c
     };
     campaign(
@@ -313,12 +347,20 @@ fn a_killed_ingest_or_import_resumes_to_the_same_store() {
 
     let raw = f.root.join("c.raw");
     let mut export = seisocc();
-    export.arg("export").arg(&f.store).args(["--format", "raw", "-o"]).arg(&raw);
+    export
+        .arg("export")
+        .arg(&f.store)
+        .args(["--format", "raw", "-o"])
+        .arg(&raw);
     ok(export);
     let fresh = |tag: &str| f.root.join(format!("raw-{tag}.zarr"));
     let import = |out: &Path| {
         let mut c = seisocc();
-        c.arg("import-raw").arg(&raw).arg("-o").arg(out).args(["--brick", "16"]);
+        c.arg("import-raw")
+            .arg(&raw)
+            .arg("-o")
+            .arg(out)
+            .args(["--brick", "16"]);
         c
     };
     campaign(
@@ -348,7 +390,10 @@ fn a_killed_occlusion_or_attribute_leaves_the_store_whole_and_resumes() {
     };
     let occlusion = |store: &Path| {
         let mut c = seisocc();
-        c.arg("occlusion").arg(store).args(["--radius", "3", "--overwrite"]);
+        // A small budget: tiles of a few columns, so that kills fall between them too.
+        c.arg("occlusion")
+            .arg(store)
+            .args(["--radius", "3", "--overwrite", "--memory", "4MiB"]);
         c
     };
     campaign(
@@ -362,7 +407,13 @@ fn a_killed_occlusion_or_attribute_leaves_the_store_whole_and_resumes() {
         },
         &|store| volume_files(store, "occlusion"),
         &|store, whole| {
-            check_derived(store, "occlusion", &[("amplitude", &amplitude)], Some(&old), whole)
+            check_derived(
+                store,
+                "occlusion",
+                &[("amplitude", &amplitude)],
+                Some(&old),
+                whole,
+            )
         },
         &|_| false,
     );
@@ -490,8 +541,9 @@ fn a_killed_server_job_resumes_to_the_same_volume() {
     let f = fixture();
     let amplitude = volume_files(&f.store, "amplitude");
     let old = volume_files(&f.store, "occlusion");
-    let job = r#"{"radius": 3, "name": "occ", "device": "cpu"}"#;
-    let resumed = r#"{"radius": 3, "name": "occ", "device": "cpu", "resume": true}"#;
+    let job = r#"{"radius": 3, "name": "occ", "device": "cpu", "memory": 4000000}"#;
+    let resumed =
+        r#"{"radius": 3, "name": "occ", "device": "cpu", "memory": 4000000, "resume": true}"#;
     let fresh = |tag: &str| {
         let work = f.root.join(format!("serve-{tag}")).join("c.zarr");
         copy_tree(&f.store, &work);
