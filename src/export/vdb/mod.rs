@@ -76,7 +76,8 @@ pub fn write(
     put(&mut head, FILE_VERSION.to_le_bytes());
     put(&mut head, 10u32.to_le_bytes());
     put(&mut head, 0u32.to_le_bytes());
-    head.push(1); // grid offsets follow each descriptor
+    // Grid offsets follow each descriptor.
+    head.push(1);
     // The UUID is the content's (patched in at the end): the same export, the same bytes.
     let uuid_at = out.position()? + head.len() as u64;
     head.extend_from_slice(&[b'0'; 36]);
