@@ -380,3 +380,44 @@ fn ingest_refuses_bad_options_and_existing_outputs() {
     assert_eq!(info.code, 2, "{}", info.stderr);
     assert!(!info.stderr.contains("panicked"));
 }
+
+#[test]
+fn a_device_or_endless_file_given_as_a_small_file_is_refused() {
+    // A LUT, a TF or a RAW sidecar that is a device (endless, or never ending its read) is
+    // refused before it is read: no unbounded allocation, no hang.
+    let dir = tempfile::tempdir().unwrap();
+    let store = common::synth_store(
+        "channel",
+        "24,24,32",
+        &dir.path().join("c.sgy"),
+        &dir.path().join("c.zarr"),
+        "16",
+    );
+    let s = store.as_os_str();
+    let run = seisocc(&[
+        "occlusion".as_ref(),
+        s,
+        "--radius".as_ref(),
+        "2".as_ref(),
+        "--mapping".as_ref(),
+        "lut:/dev/zero".as_ref(),
+    ]);
+    assert_eq!(run.code, 2, "{}", run.stderr);
+    assert!(
+        run.stderr.contains("/dev/zero") && run.stderr.contains("not a regular file"),
+        "{}",
+        run.stderr
+    );
+    let png = dir.path().join("v.png");
+    let run = seisocc(&[
+        "render".as_ref(),
+        s,
+        "--tf".as_ref(),
+        "/dev/zero".as_ref(),
+        "-o".as_ref(),
+        png.as_os_str(),
+    ]);
+    assert_eq!(run.code, 2, "{}", run.stderr);
+    assert!(run.stderr.contains("not a regular file"), "{}", run.stderr);
+    assert!(!png.exists());
+}

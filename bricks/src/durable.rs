@@ -53,6 +53,32 @@ pub fn temp_path(path: &Path) -> PathBuf {
     PathBuf::from(temp)
 }
 
+/// The most a small file (a transfer function, LUT, sidecar, journal) may hold: 16 MiB.
+pub const SMALL_FILE_LIMIT: u64 = 16 << 20;
+
+/// Reads a small text file whole: refused (`InvalidData`) if it is not a regular file (a
+/// device, a FIFO) or holds more than [`SMALL_FILE_LIMIT`] bytes, so that no path makes a
+/// reader allocate without bound or wait forever; `InvalidData` too if it is not UTF-8.
+pub fn read_small_text(path: &Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let invalid = |why: String| std::io::Error::new(std::io::ErrorKind::InvalidData, why);
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(invalid("not a regular file".into()));
+    }
+    let mut bytes = Vec::new();
+    File::open(path)?
+        .take(SMALL_FILE_LIMIT + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > SMALL_FILE_LIMIT {
+        return Err(invalid(format!(
+            "larger than {} MiB: not a file of this kind",
+            SMALL_FILE_LIMIT >> 20
+        )));
+    }
+    String::from_utf8(bytes).map_err(|e| invalid(format!("not UTF-8 text: {e}")))
+}
+
 /// The process that wrote temporary file `name` ([`temp_path`]), if it is one.
 fn partial_pid(name: &std::ffi::OsStr) -> Option<u32> {
     let (_, pid) = name.to_str()?.rsplit_once(".partial-")?;

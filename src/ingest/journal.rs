@@ -40,7 +40,7 @@ impl Journal {
 
     pub fn load(store: &Path) -> Result<Journal, BrickError> {
         let path = Journal::path(store);
-        let text = std::fs::read_to_string(&path)
+        let text = bricks::durable::read_small_text(&path)
             .map_err(FileError::at(&path, "cannot read the ingest journal"))?;
         serde_json::from_str(&text).map_err(|e| BrickError::Format {
             path: path.clone(),

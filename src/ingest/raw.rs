@@ -139,9 +139,9 @@ fn sidecar(raw: &Path) -> Result<Option<Value>, ImportError> {
     if !p.exists() {
         return Ok(None);
     }
-    let text =
-        std::fs::read(&p).map_err(|e| ImportError::Io(FileError::at(&p, "cannot read")(e)))?;
-    serde_json::from_slice(&text)
+    let text = bricks::durable::read_small_text(&p)
+        .map_err(|e| ImportError::Io(FileError::at(&p, "cannot read")(e)))?;
+    serde_json::from_str(&text)
         .map(Some)
         .map_err(|e| refused(&p, format!("not a JSON sidecar: {e}")))
 }

@@ -210,7 +210,7 @@ impl TransferFunction {
 
     /// Reads and parses a TF file.
     pub fn load(path: &std::path::Path) -> Result<TransferFunction, RenderError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RenderError::Read {
+        let text = bricks::durable::read_small_text(path).map_err(|source| RenderError::Read {
             path: path.display().to_string(),
             source,
         })?;

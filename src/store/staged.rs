@@ -259,7 +259,7 @@ fn resumable(
         return Err(refuse("another grid or codec"));
     }
     let path = store.path().join(staging).join(PROGRESS);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match bricks::durable::read_small_text(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(FileError::at(&path, "cannot read")(e).into()),
