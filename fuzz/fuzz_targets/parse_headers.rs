@@ -14,8 +14,8 @@
 
 #![no_main]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+#[path = "common/mod.rs"]
+mod common;
 
 use libfuzzer_sys::fuzz_target;
 use seisocc::segy::{infer_geometry, Endian, GeometryOptions, ReadOptions, SegyError, SegyFile};
@@ -25,69 +25,11 @@ const ALLOC_PER_INPUT_BYTE: usize = 16;
 /// Fixed allowance: the geometry index may always hold 65536 cells (512 KiB), plus small buffers.
 const ALLOC_SLACK: usize = 1 << 20;
 
-struct Counting;
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = LIVE.fetch_add(layout.size(), Relaxed) + layout.size();
-            PEAK.fetch_max(now, Relaxed);
-        }
-        p
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc_zeroed(layout) };
-        if !p.is_null() {
-            let now = LIVE.fetch_add(layout.size(), Relaxed) + layout.size();
-            PEAK.fetch_max(now, Relaxed);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(p, layout) };
-        LIVE.fetch_sub(layout.size(), Relaxed);
-    }
-    unsafe fn realloc(&self, p: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let q = unsafe { System.realloc(p, layout, new_size) };
-        if !q.is_null() {
-            if new_size >= layout.size() {
-                let now = LIVE.fetch_add(new_size - layout.size(), Relaxed) + new_size
-                    - layout.size();
-                PEAK.fetch_max(now, Relaxed);
-            } else {
-                LIVE.fetch_sub(layout.size() - new_size, Relaxed);
-            }
-        }
-        q
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: Counting = Counting;
+static ALLOCATOR: common::Counting = common::Counting;
 
 fuzz_target!(|data: &[u8]| {
-    // One rayon worker: the machine is shared and libFuzzer runs one input at a time anyway.
-    static POOL: std::sync::Once = std::sync::Once::new();
-    POOL.call_once(|| {
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(1).build_global();
-    });
-    let base = LIVE.load(Relaxed);
-    PEAK.store(base, Relaxed);
-    run(data);
-    let used = PEAK.load(Relaxed).saturating_sub(base);
-    let allowed = ALLOC_PER_INPUT_BYTE * data.len() + ALLOC_SLACK;
-    static STATS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    if *STATS.get_or_init(|| std::env::var_os("SEISOCC_FUZZ_ALLOC_STATS").is_some()) {
-        eprintln!("alloc: input {} bytes, peak {used} heap bytes", data.len());
-    }
-    assert!(
-        used <= allowed,
-        "a {}-byte input made the parser hold {used} heap bytes at once (allowed {allowed})",
-        data.len()
-    );
+    common::bounded(data.len(), ALLOC_PER_INPUT_BYTE, ALLOC_SLACK, || run(data));
 });
 
 fn run(data: &[u8]) {

@@ -276,8 +276,8 @@ fn read_transfer_function(path: &Path) -> Result<Vec<(f64, f64)>, MappingError> 
         path: path.to_path_buf(),
         problem,
     };
-    let text = bricks::durable::read_small_text(path)
-        .map_err(|e| bad(format!("cannot read: {e}")))?;
+    let text =
+        bricks::durable::read_small_text(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     let json: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
     let list = json.get("points").unwrap_or(&json);
@@ -296,8 +296,8 @@ fn read_lut(path: &Path) -> Result<Vec<(f64, f64)>, MappingError> {
         path: path.to_path_buf(),
         problem,
     };
-    let text = bricks::durable::read_small_text(path)
-        .map_err(|e| bad(format!("cannot read: {e}")))?;
+    let text =
+        bricks::durable::read_small_text(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     let mut points = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
