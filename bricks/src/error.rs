@@ -14,6 +14,20 @@ pub struct FileError {
 }
 
 impl FileError {
+    /// A write under `path` that failed below this crate (zarrs' storage): `what` was being
+    /// written. An I/O failure, not bad input (a full disk, a failing one).
+    pub fn write(
+        path: &Path,
+        what: impl std::fmt::Display,
+        e: impl std::fmt::Display,
+    ) -> FileError {
+        FileError {
+            path: path.to_path_buf(),
+            action: "cannot write",
+            source: std::io::Error::other(format!("{what}: {e}")),
+        }
+    }
+
     /// What `map_err` takes to name `path` and `action` in an I/O error.
     pub fn at(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> FileError {
         let path = path.to_path_buf();

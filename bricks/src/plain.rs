@@ -11,7 +11,7 @@ use zarrs::array::{data_type, Array, ArrayBuilder, DataType, Element, ElementOwn
 use zarrs::group::GroupBuilder;
 
 use crate::codec::CHUNK_KEY_SEPARATOR;
-use crate::error::{BrickError, Result};
+use crate::error::{BrickError, FileError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::store::Store;
 
@@ -74,7 +74,9 @@ impl Store {
         let array = builder
             .build(self.zarr.clone(), spec.path)
             .map_err(|e| self.err(e))?;
-        array.store_metadata().map_err(|e| self.err(e))?;
+        array
+            .store_metadata()
+            .map_err(|e| FileError::write(&self.path, spec.path, e))?;
         Ok(PlainArray {
             path: self.path.clone(),
             array,
@@ -91,7 +93,7 @@ impl Store {
         let a = self.create_plain(spec, fill)?;
         a.array
             .store_array_subset(&a.array.subset_all(), data)
-            .map_err(|e| self.err(format!("{}: {e}", spec.path)))
+            .map_err(|e| FileError::write(&self.path, spec.path, e).into())
     }
 
     /// Creates the groups above `path` that do not exist yet.
@@ -104,7 +106,7 @@ impl Store {
                     .build(self.zarr.clone(), &group)
                     .map_err(|e| self.err(e))?
                     .store_metadata()
-                    .map_err(|e| self.err(e))?;
+                    .map_err(|e| FileError::write(&self.path, &group, e))?;
             }
         }
         Ok(())
@@ -156,11 +158,9 @@ pub struct PlainArray {
 impl PlainArray {
     /// Writes chunk `index` (a whole chunk's elements in C order; edge chunks padded).
     pub fn store_chunk<T: Element>(&self, index: &[u64], data: Vec<T>) -> Result<()> {
-        self.array
-            .store_chunk(index, data)
-            .map_err(|e| BrickError::Format {
-                path: self.path.clone(),
-                problem: format!("cannot write {} chunk {index:?}: {e}", self.array.path()),
-            })
+        self.array.store_chunk(index, data).map_err(|e| {
+            let what = format!("{} chunk {index:?}", self.array.path());
+            BrickError::Io(FileError::write(&self.path, what, e))
+        })
     }
 }

@@ -194,7 +194,7 @@ impl Store {
             .build(self.zarr.clone(), "/")
             .map_err(|e| self.err(e))?;
         g.store_metadata()
-            .map_err(|e| self.err(format!("cannot write the root group: {e}")))
+            .map_err(|e| FileError::write(&self.path, "the root group", e).into())
     }
 
     /// Syncs every file of the store to disk, then records the state `complete` (synced too).
@@ -241,13 +241,16 @@ impl Store {
                 .level_builder(spec, grid, k)
                 .build(self.zarr.clone(), &format!("/{}/{k}", spec.name))
                 .map_err(|e| self.err(e))?;
-            array.store_metadata().map_err(|e| self.err(e))?;
+            array
+                .store_metadata()
+                .map_err(|e| FileError::write(&self.path, format!("{}/{k}", spec.name), e))?;
         }
         let g = GroupBuilder::new()
             .attributes(attrs)
             .build(self.zarr.clone(), &format!("/{}", spec.name))
             .map_err(|e| self.err(e))?;
-        g.store_metadata().map_err(|e| self.err(e))?;
+        g.store_metadata()
+            .map_err(|e| FileError::write(&self.path, &spec.name, e))?;
         self.volume(&spec.name)
     }
 
@@ -339,7 +342,7 @@ impl Store {
             .build(self.zarr.clone(), &format!("/{name}"))
             .map_err(|e| self.err(e))?
             .store_metadata()
-            .map_err(|e| self.err(format!("cannot write volume '{name}': {e}")))
+            .map_err(|e| FileError::write(&self.path, format!("volume '{name}'"), e).into())
     }
 
     /// Takes the writer's lock of volume `name` (held until the guard drops): refused while

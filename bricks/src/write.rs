@@ -220,9 +220,9 @@ impl Volume {
     ) -> Result<()> {
         let index = [column[0] as u64, column[1] as u64, 0];
         let key = self.arrays[level].chunk_key(&index);
-        let failed = |e: String| BrickError::Format {
-            path: self.path.clone(),
-            problem: format!("cannot write {}/{level} column {column:?}: {e}", self.name),
+        let failed = |e: String| {
+            let what = format!("{}/{level} column {column:?}", self.name);
+            BrickError::Io(crate::error::FileError::write(&self.path, what, e))
         };
         let written = with_shard_encoder(chunks, b * b * b, self.codec, |w| {
             push(w)?;
