@@ -58,9 +58,13 @@ fn run(data: &[u8]) {
 
     let mut out = vec![0f32; samples];
     for t in [0, traces - 1] {
-        file.read_trace(t, &mut out).expect("an existing trace reads");
+        file.read_trace(t, &mut out)
+            .expect("an existing trace reads");
     }
-    assert!(file.read_trace(traces, &mut out).is_err(), "trace past the end reads");
+    assert!(
+        file.read_trace(traces, &mut out).is_err(),
+        "trace past the end reads"
+    );
 
     let default = GeometryOptions::default();
     match infer_geometry(&file, &default) {
