@@ -192,7 +192,7 @@ fn a_derived_volume_on_a_full_disk_leaves_the_store_as_it_was() {
     let occlusion_kib = kib_of(&f.store.join("occlusion"));
     // The reference outputs, written with room.
     let roomy = f.dir.path().join("roomy.zarr");
-    copy_tree(&f.store, &roomy);
+    common::copy_tree(&f.store, &roomy);
     let occ = [os("--radius"), os("3"), os("--name"), os("occ3")];
     let mut a = vec![os("occlusion"), roomy.as_os_str()];
     a.extend(occ);
@@ -215,7 +215,7 @@ fn a_derived_volume_on_a_full_disk_leaves_the_store_as_it_was() {
             return;
         };
         let store = disk.path.join("c.zarr");
-        copy_tree(&f.store, &store);
+        common::copy_tree(&f.store, &store);
         let args: Vec<&std::ffi::OsStr> = args
             .iter()
             .map(|a| if *a == "STORE" { store.as_os_str() } else { a })
@@ -292,17 +292,5 @@ fn an_export_onto_a_full_disk_leaves_no_file() {
             std::fs::read(&reference).unwrap(),
             "{format}"
         );
-    }
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let dst = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_tree(&e.path(), &dst);
-        } else {
-            std::fs::copy(e.path(), dst).unwrap();
-        }
     }
 }

@@ -140,18 +140,6 @@ fn files(dir: &Path) -> Files {
     f
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap().flatten() {
-        let dst = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_tree(&e.path(), &dst);
-        } else {
-            std::fs::copy(e.path(), dst).unwrap();
-        }
-    }
-}
-
 /// A reader of volume `array` of `store` (a slice through it): its exit code and stderr.
 fn read_slice(store: &Path, array: &str) -> (Option<i32>, String) {
     let png = store.with_extension("png");
@@ -385,7 +373,7 @@ fn a_killed_occlusion_or_attribute_leaves_the_store_whole_and_resumes() {
     let old = volume_files(&f.store, "occlusion");
     let fresh = |tag: &str| {
         let work = f.root.join(tag).join("c.zarr");
-        copy_tree(&f.store, &work);
+        common::copy_tree(&f.store, &work);
         work
     };
     let occlusion = |store: &Path| {
@@ -546,7 +534,7 @@ fn a_killed_server_job_resumes_to_the_same_volume() {
         r#"{"radius": 3, "name": "occ", "device": "cpu", "memory": 4000000, "resume": true}"#;
     let fresh = |tag: &str| {
         let work = f.root.join(format!("serve-{tag}")).join("c.zarr");
-        copy_tree(&f.store, &work);
+        common::copy_tree(&f.store, &work);
         work
     };
     let run_to_end = |store: &Path, body: &str| {

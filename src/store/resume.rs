@@ -3,7 +3,7 @@
 //! statistics and histogram counts ([`rebuild_columns`]) and the pyramid's pending coarse
 //! columns ([`rebuild_pyramid`]). Statistics and histograms are exact and merge in any order, so
 //! a resumed writer stores what an uninterrupted one would. Used by ingest and by every derived
-//! volume ([`super::staged`]).
+//! volume written under a staging name.
 
 use std::collections::HashMap;
 

@@ -301,3 +301,16 @@ pub fn volume_files(store: &Path, name: &str) -> std::collections::BTreeMap<Stri
     }
     files
 }
+
+/// Copies the folder `from` (every file below it) to `to`.
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let dst = to.join(e.file_name());
+        if e.path().is_dir() {
+            copy_tree(&e.path(), &dst);
+        } else {
+            std::fs::copy(e.path(), dst).unwrap();
+        }
+    }
+}
