@@ -182,8 +182,13 @@ pub fn ingest(
             .map(|(c, s)| (*c, s.unwrap_or_default())),
     );
     let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &accumulators.total())?;
+    // The journal goes first: a complete store holds none, and a kill between the two leaves
+    // an unfinished store without one, which a resume starts again (the same bytes).
+    let journal = Journal::path(out);
+    std::fs::remove_file(&journal).map_err(|e| {
+        bricks::BrickError::from(bricks::FileError::at(&journal, "cannot remove")(e))
+    })?;
     store.mark_complete()?;
-    let _ = std::fs::remove_file(Journal::path(out));
     let store_bytes = store.bytes_on_disk();
     let raw: u64 = levels
         .iter()

@@ -229,16 +229,28 @@ impl<'a> Staged<'a> {
     }
 }
 
-/// The staging volume `staging` and its columns done, when a killed writer left it with
-/// `spec`'s attributes, grid and codec and a progress file; `None` when there is nothing to
-/// continue (no progress recorded, or a volume complete but not yet renamed).
+/// The staging volume `staging` and its columns done, when a killed writer left it with a
+/// progress file (and `spec`'s attributes, grid and codec, else refused); `None` when there is
+/// nothing to continue.
 fn resumable(
     store: &Store,
     staging: &str,
     spec: &VolumeSpec,
     columns: usize,
 ) -> Result<Option<(Volume, usize)>, BrickError> {
+    // A complete one is a finished volume that was not renamed, or the older volume swapped
+    // out (`replace_volume`); one without a progress file was killed before its first batch:
+    // neither has columns to keep.
+    let path = store.path().join(staging).join(PROGRESS);
+    let text = match bricks::durable::read_small_text(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(FileError::at(&path, "cannot read")(e).into()),
+    };
     let out = store.volume(staging)?;
+    if out.attributes().get(names::STATE) == Some(&json!(names::COMPLETE)) {
+        return Ok(None);
+    }
     let refuse = |what: &str| {
         BrickError::Request(format!(
             "{}: the unfinished volume '{}' was started with {what}: give the same parameters \
@@ -258,12 +270,6 @@ fn resumable(
     if out.levels()[0] != spec.grid || out.codec() != spec.codec {
         return Err(refuse("another grid or codec"));
     }
-    let path = store.path().join(staging).join(PROGRESS);
-    let text = match bricks::durable::read_small_text(&path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(FileError::at(&path, "cannot read")(e).into()),
-    };
     let progress: Progress = serde_json::from_str(&text).map_err(|e| BrickError::Format {
         path: path.clone(),
         problem: format!("unreadable progress file: {e}"),
