@@ -22,7 +22,7 @@ impl Volume {
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
     pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
         self.check_level(level)?;
-        self.in_one_version(level, b, |cache| self.stored_in(level, b, cache))
+        self.in_one_version(level, b, |cache, _| self.stored_in(level, b, cache))
     }
 
     /// Whether brick `b` is stored, by the shard index in `cache`.
@@ -48,7 +48,7 @@ impl Volume {
         &self,
         level: usize,
         b: BrickIndex,
-        read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
+        read: impl Fn(&ArrayShardedReadableExtCache, u64) -> Result<T>,
     ) -> Result<T> {
         let shard = [b[0] as u64, b[1] as u64];
         self.indexes[level].read(&self.path, &self.arrays[level], shard, read, |p| {
@@ -56,12 +56,29 @@ impl Volume {
         })
     }
 
-    /// Brick `b`'s encoded bytes as stored, `None` where not stored.
+    /// Brick `b`'s encoded bytes as stored, `None` where not stored. The index's byte range is
+    /// checked against the shard file's length before anything is read or allocated: an index
+    /// whose checksum holds but whose range does not is corruption, not an allocation of
+    /// whatever it says.
     fn encoded(&self, level: usize, b: BrickIndex) -> Result<Option<Vec<u8>>> {
         self.check_level(level)?;
-        self.in_one_version(level, b, |cache| {
+        self.in_one_version(level, b, |cache, len| {
             if !self.stored_in(level, b, cache)? {
                 return Ok(None);
+            }
+            let range = self.arrays[level]
+                .subchunk_byte_range(cache, &b.map(|i| i as u64))
+                .map_err(|e| self.corrupt(level, b, e))?;
+            if let Some(ByteRange::FromStart(offset, Some(n))) = range {
+                if offset.checked_add(n).is_none_or(|end| end > len) {
+                    return Err(self.corrupt(
+                        level,
+                        b,
+                        format!(
+                            "the shard index puts it at bytes {offset}+{n}, past the file's {len}"
+                        ),
+                    ));
+                }
             }
             self.arrays[level]
                 .retrieve_encoded_subchunk(cache, &b.map(|i| i as u64))

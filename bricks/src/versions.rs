@@ -69,15 +69,15 @@ pub(crate) struct ShardIndexes {
 }
 
 impl ShardIndexes {
-    /// `read(cache)` for shard `shard` of `array` (a level of the store at `root`), with the index cache of the shard's current
-    /// file, run again while the file changes under it. `corrupt` names the failure when it
-    /// never holds still.
+    /// `read(cache, len)` for shard `shard` of `array` (a level of the store at `root`), with
+    /// the index cache of the shard's current file and that file's length, run again while the
+    /// file changes under it. `corrupt` names the failure when it never holds still.
     pub fn read<T>(
         &self,
         root: &Path,
         array: &Array<UnsyncedFilesystem>,
         shard: [u64; 2],
-        read: impl Fn(&ArrayShardedReadableExtCache) -> Result<T>,
+        read: impl Fn(&ArrayShardedReadableExtCache, u64) -> Result<T>,
         corrupt: impl Fn(String) -> BrickError,
     ) -> Result<T> {
         let key = array.chunk_key(&[shard[0], shard[1], 0]);
@@ -98,7 +98,7 @@ impl ShardIndexes {
                     }
                 }
             };
-            let result = read(&cache);
+            let result = read(&cache, before.map_or(0, |s| s.len));
             if stamp(&path) == before {
                 return result;
             }

@@ -202,6 +202,46 @@ fn a_corrupt_brick_is_named() {
 }
 
 #[test]
+fn a_shard_index_with_a_valid_checksum_but_a_range_past_the_file_is_corruption() {
+    // Found by the `shard` fuzz target: an index entry claiming ~2^56 bytes, its crc32c
+    // recomputed, made the read allocate what it claimed (an abort). Now: an error naming it.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.zarr");
+    let store = Store::create(&path, Map::new()).unwrap();
+    drop(write(
+        &store,
+        "amplitude",
+        &volume([20, 20, 40]),
+        Encoding::F32,
+    ));
+    let shard = path.join("amplitude/0/c.0.0.0");
+    let mut bytes = std::fs::read(&shard).unwrap();
+    // The index: one (offset, length) pair of little-endian u64 per brick (3 here; the middle
+    // one empty: u64::MAX twice), then a crc32c.
+    let at = bytes.len() - 3 * 16 - 4;
+    for (i, huge) in [(0usize, 0x00ff_0000_0000_358fu64), (2, u64::MAX - 7)] {
+        bytes[at + 16 * i + 8..at + 16 * i + 16].copy_from_slice(&huge.to_le_bytes());
+    }
+    let end = bytes.len() - 4;
+    let crc = crc32c::crc32c(&bytes[at..end]).to_le_bytes();
+    bytes[end..].copy_from_slice(&crc);
+    std::fs::write(&shard, bytes).unwrap();
+    let vol = store.volume("amplitude").unwrap();
+    for k in [0, 2] {
+        let e = vol.read_brick(0, [0, 0, k]).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("array amplitude, level 0, brick [0, 0, {k}]"))
+                && e.contains("past the file"),
+            "{e}"
+        );
+    }
+    assert!(
+        vol.read_brick(0, [0, 0, 1]).unwrap().is_none(),
+        "the empty brick stays empty"
+    );
+}
+
+#[test]
 fn halo_reads_through_the_store_equal_the_in_memory_volume() {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::create(&dir.path().join("h.zarr"), Map::new()).unwrap();
