@@ -133,8 +133,12 @@ fn kill_child(child: &mut Child, when: Instant) -> bool {
 }
 
 /// Every file under `dir` (group summaries left out), and none a writer left half-written.
+/// Lock files are left out too: a writer killed after its store was complete leaves its lock's
+/// record behind (stale: the kernel released the lock; `info` reports it), which is not part
+/// of what it wrote.
 fn files(dir: &Path) -> Files {
-    let f = volume_files(dir, "");
+    let mut f = volume_files(dir, "");
+    f.retain(|k, _| bricks::lock::volume_of(k).is_none());
     let partial: Vec<&String> = f.keys().filter(|k| k.contains(".partial-")).collect();
     assert!(partial.is_empty(), "temporary files left: {partial:?}");
     f
