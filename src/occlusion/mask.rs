@@ -108,7 +108,11 @@ impl Mask {
 
     /// Voxels in the bounding box of the mask.
     pub fn box_voxels(&self) -> u64 {
-        self.radii.iter().map(|&r| 2 * r as u64 + 1).product()
+        // Saturating: radii are checked against the supported maximum later (`Params`), and an
+        // unchecked mask must not overflow on the way there.
+        self.radii.iter().fold(1u64, |n, &r| {
+            n.saturating_mul((r as u64).saturating_mul(2).saturating_add(1))
+        })
     }
 
     /// The divisor of the `zero` boundary: the sum of the mask's weights.
