@@ -281,6 +281,7 @@ pub fn import_raw(
         let _ = staged.abandon();
         return Err(e.into());
     }
+    let levels = staged.levels();
     let (stored, empty) = staged.finish(Map::new())?;
     let live = live.into_inner().unwrap_or_else(|p| p.into_inner());
     write_trace_mask(&store, &grid, live)?;
@@ -289,16 +290,11 @@ pub fn import_raw(
         store: job.out.display().to_string(),
         dims,
         subvolume: sub.map(|[a, b]| [a, b - 1]),
-        levels: grid_levels(&store)?,
+        levels,
         bricks_stored: stored,
         bricks_empty: empty,
         resumed_at_column: (job.resume && !done.is_empty()).then_some(done.len()),
     })
-}
-
-/// The levels of the store's amplitude volume.
-fn grid_levels(store: &Store) -> Result<usize, BrickError> {
-    Ok(store.volume(names::AMPLITUDE)?.levels().len())
 }
 
 /// The store `job.out`, created with its attributes (`source`: what it is imported from), or

@@ -127,6 +127,11 @@ impl<'a> Staged<'a> {
         })
     }
 
+    /// The volume's levels.
+    pub fn levels(&self) -> usize {
+        self.out.levels().len()
+    }
+
     /// The columns done (kept from a killed writer), in order.
     pub fn order_done(&self) -> &[[usize; 2]] {
         &self.order[..self.done]
