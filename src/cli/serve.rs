@@ -21,7 +21,8 @@ use super::ingest::parse_size;
 Security: loopback only by default; any other --bind needs a token, checked on every request
 (?token=, a cookie the page then holds, or Authorization: Bearer). The Host header must name
 the server (against DNS rebinding; --allow-host adds names); no CORS unless --cors ORIGIN;
-only the stores named here are served.")]
+only the stores named here are served. A client that sends slowly, idles or stops reading is
+cut off after --client-timeout; at most --max-connections are open at once.")]
 pub struct ServeArgs {
     /// The stores to serve (each written by `seisocc ingest`).
     #[arg(required = true)]
@@ -47,6 +48,13 @@ pub struct ServeArgs {
     /// Default tile size of slices, in voxels.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u16).range(16..=1024))]
     pub tile: u16,
+    /// Connections open at once; one more is answered 503 (Retry-After) and closed.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub max_connections: u32,
+    /// Seconds a client may take to send a request, keep an idle connection open, or leave
+    /// its response unread, before its connection is closed.
+    #[arg(long, default_value_t = 10, value_name = "SECONDS", value_parser = clap::value_parser!(u32).range(1..=3600))]
+    pub client_timeout: u32,
     /// Open the page in the default browser.
     #[arg(long)]
     pub open: bool,
@@ -65,6 +73,8 @@ pub fn run(args: ServeArgs) -> Result<()> {
     options.cors = args.cors;
     options.allow_hosts = args.allow_hosts;
     options.tile = args.tile as usize;
+    options.limits.connections = args.max_connections as usize;
+    options.limits.client_timeout = std::time::Duration::from_secs(args.client_timeout.into());
     let server = Server::start(options)?;
     eprintln!(
         "seisocc serve: {} on {}",

@@ -1,6 +1,6 @@
 //! `seisocc serve`: an HTTP server for inspecting stores in a browser, out of core.
 //!
-//! The stages of a request: [`guard`] (Host, token, request size, a client's requests in
+//! The stages of a request: [`conn`] (connection limits and timeouts), [`guard`] (Host, token, request size, a client's requests in
 //! flight) → [`api`] (routes: parse, then run the work through [`jobs`] off the async threads,
 //! cancelled when the client drops the request) → [`tiles`] (slice and section tiles cut from
 //! the bricks they cross), [`stats`] (histogram, percentiles, spectrum, voxel picks) or
@@ -11,6 +11,7 @@
 
 pub mod api;
 pub mod catalog;
+pub mod conn;
 pub mod error;
 pub mod guard;
 pub mod jobs;
@@ -52,6 +53,8 @@ pub struct ServeOptions {
     pub tile: usize,
     /// Requests one client may have in flight.
     pub per_client: usize,
+    /// Connections open at once, and how long a client may keep one waiting.
+    pub limits: conn::Limits,
 }
 
 impl ServeOptions {
@@ -66,6 +69,7 @@ impl ServeOptions {
             allow_hosts: Vec::new(),
             tile: 256,
             per_client: 64,
+            limits: conn::Limits::default(),
         }
     }
 }
@@ -104,9 +108,20 @@ fn machine_name() -> Option<String> {
         .filter(|s| !s.is_empty())
 }
 
-impl Server {
-    /// Opens the stores, binds and starts serving in the background.
-    pub fn start(options: ServeOptions) -> Result<Server, ServeError> {
+/// The stores opened and the router over them, before any socket: what [`Server::start`]
+/// serves, and what the fuzz target drives request by request.
+pub struct Routes {
+    pub router: Router,
+    /// The page's URL (with the token when there is one).
+    pub url: String,
+    pub token: Option<String>,
+    pub ids: Vec<String>,
+    app: Arc<api::App>,
+}
+
+impl Routes {
+    /// Opens the stores and builds the router for a server listening on `port`.
+    pub fn build(options: &ServeOptions, port: u16) -> Result<Routes, ServeError> {
         let memory = options.memory as usize;
         // Of the memory: 5/8 decoded bricks, 1/4 transcoded shards, 1/8 a render's bricks.
         let catalog = Arc::new(catalog::Catalog::open(&options.stores, memory / 8 * 5)?);
@@ -116,16 +131,6 @@ impl Server {
             (None, false) => Some(new_token()),
             (None, true) => None,
         };
-        let listener = std::net::TcpListener::bind((options.bind, options.port)).map_err(|e| {
-            ServeError::Listen {
-                address: SocketAddr::new(options.bind, options.port).to_string(),
-                source: e,
-            }
-        })?;
-        let address = listener.local_addr().map_err(ServeError::Runtime)?;
-        listener
-            .set_nonblocking(true)
-            .map_err(ServeError::Runtime)?;
         let mut names: Vec<String> = options
             .allow_hosts
             .iter()
@@ -151,8 +156,8 @@ impl Server {
             options.bind.to_string()
         };
         let url = match &token {
-            Some(t) => format!("http://{host}:{}/?token={t}", address.port()),
-            None => format!("http://{host}:{}/", address.port()),
+            Some(t) => format!("http://{host}:{}/?token={t}", port),
+            None => format!("http://{host}:{}/", port),
         };
         let cors = match &options.cors {
             None => None,
@@ -211,13 +216,16 @@ impl Server {
         let guard = Arc::new(guard::Guard::new(
             token.clone(),
             hosts,
-            address.port(),
+            port,
             options.per_client,
         ));
         let mut router: Router = api::routes(app.clone())
             .merge(page::routes())
             .fallback(api::not_found)
             .layer(axum::middleware::from_fn_with_state(guard, guard::check))
+            .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
+                options.limits.client_timeout,
+            ))
             .layer(
                 CompressionLayer::new().compress_when(
                     // A resource served by byte range (the `/zarr/` files) goes as stored: its
@@ -231,6 +239,31 @@ impl Server {
         if let Some(c) = cors {
             router = router.layer(c);
         }
+        Ok(Routes {
+            router,
+            url,
+            token,
+            ids: catalog.ids(),
+            app,
+        })
+    }
+}
+
+impl Server {
+    /// Opens the stores, binds and starts serving in the background.
+    pub fn start(options: ServeOptions) -> Result<Server, ServeError> {
+        let listener = std::net::TcpListener::bind((options.bind, options.port)).map_err(|e| {
+            ServeError::Listen {
+                address: SocketAddr::new(options.bind, options.port).to_string(),
+                source: e,
+            }
+        })?;
+        let address = listener.local_addr().map_err(ServeError::Runtime)?;
+        listener
+            .set_nonblocking(true)
+            .map_err(ServeError::Runtime)?;
+        let routes = Routes::build(&options, address.port())?;
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(cores.clamp(2, 4))
             .max_blocking_threads(4 * cores + 8)
@@ -242,22 +275,20 @@ impl Server {
             let _enter = runtime.enter();
             tokio::net::TcpListener::from_std(listener).map_err(ServeError::Runtime)?
         };
-        runtime.spawn(async move {
-            let service = router.into_make_service_with_connect_info::<SocketAddr>();
-            let _ = axum::serve(listener, service)
-                .with_graceful_shutdown(async {
-                    let _ = stopped.await;
-                })
-                .await;
-        });
+        let mut limits = options.limits;
+        limits.connections = conn::descriptor_room(limits.connections);
+        let router = routes.router;
+        runtime.spawn(conn::serve(listener, router, limits, async {
+            let _ = stopped.await;
+        }));
         Ok(Server {
             address,
-            url,
-            token,
-            ids: catalog.ids(),
+            url: routes.url,
+            token: routes.token,
+            ids: routes.ids,
             runtime: Some(runtime),
             stop: Some(stop),
-            app,
+            app: routes.app,
         })
     }
 

@@ -234,10 +234,12 @@ pub(super) async fn zarr_file(
     } else {
         "application/octet-stream"
     };
+    // The body shares the cached bytes (a client slow to read holds a reference, not a copy).
+    let shared = axum::body::Bytes::from_owner(Held(bytes));
     let mut r = match range {
-        None => Response::new(Body::from(bytes.to_vec())),
+        None => Response::new(Body::from(shared)),
         Some((a, b)) => {
-            let mut r = Response::new(Body::from(bytes[a as usize..b as usize].to_vec()));
+            let mut r = Response::new(Body::from(shared.slice(a as usize..b as usize)));
             *r.status_mut() = StatusCode::PARTIAL_CONTENT;
             if let Ok(v) = HeaderValue::from_str(&format!("bytes {a}-{}/{len}", b - 1)) {
                 r.headers_mut().insert(header::CONTENT_RANGE, v);
@@ -250,6 +252,15 @@ pub(super) async fn zarr_file(
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     Ok(r)
+}
+
+/// A file's bytes as held by the shard cache, as a response body's owner.
+struct Held(Arc<Vec<u8>>);
+
+impl AsRef<[u8]> for Held {
+    fn as_ref(&self) -> &[u8] {
+        &self.0
+    }
 }
 
 /// Bricks per shard of a level array, from its metadata.
