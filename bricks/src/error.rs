@@ -28,6 +28,60 @@ impl FileError {
         }
     }
 
+    /// A read under `path` that the operating system failed (a failing disk: EIO), found in
+    /// `e` when `e` is one of zarrs' errors holding such a failure: `what` was being read.
+    /// `None` where `e` is anything else (bytes that do not decode are corruption, not I/O).
+    pub fn read(
+        path: &Path,
+        what: impl std::fmt::Display,
+        e: &dyn std::any::Any,
+    ) -> Option<FileError> {
+        use zarrs::array::{ArrayError, CodecError};
+        use zarrs::storage::StorageError;
+        fn storage(e: &StorageError) -> Option<&std::io::Error> {
+            match e {
+                StorageError::IOError(io) => Some(io),
+                _ => None,
+            }
+        }
+        fn codec(e: &CodecError) -> Option<&std::io::Error> {
+            match e {
+                CodecError::IOError(io) => Some(io),
+                CodecError::StorageError(s) => storage(s),
+                _ => None,
+            }
+        }
+        let io = if let Some(e) = e.downcast_ref::<StorageError>() {
+            storage(e)
+        } else if let Some(e) = e.downcast_ref::<CodecError>() {
+            codec(e)
+        } else if let Some(e) = e.downcast_ref::<ArrayError>() {
+            match e {
+                ArrayError::StorageError(s) => storage(s),
+                ArrayError::CodecError(c) => codec(c),
+                _ => None,
+            }
+        } else if let Some(e) = e.downcast_ref::<zarrs::array::ArrayCreateError>() {
+            match e {
+                zarrs::array::ArrayCreateError::StorageError(s) => storage(s),
+                _ => None,
+            }
+        } else if let Some(e) = e.downcast_ref::<zarrs::group::GroupCreateError>() {
+            match e {
+                zarrs::group::GroupCreateError::StorageError(s) => storage(s),
+                _ => None,
+            }
+        } else {
+            e.downcast_ref::<std::io::Error>()
+        }?;
+        io.raw_os_error()?;
+        Some(FileError {
+            path: path.to_path_buf(),
+            action: "cannot read",
+            source: std::io::Error::new(io.kind(), format!("{what}: {io}")),
+        })
+    }
+
     /// What `map_err` takes to name `path` and `action` in an I/O error.
     pub fn at(path: &Path, action: &'static str) -> impl FnOnce(std::io::Error) -> FileError {
         let path = path.to_path_buf();

@@ -73,7 +73,7 @@ impl Store {
             .attributes(spec.attrs.clone());
         let array = builder
             .build(self.zarr.clone(), spec.path)
-            .map_err(|e| self.err(e))?;
+            .map_err(|e| self.fail("", e))?;
         array
             .store_metadata()
             .map_err(|e| FileError::write(&self.path, spec.path, e))?;
@@ -104,7 +104,7 @@ impl Store {
             if !self.exists(&group) {
                 GroupBuilder::new()
                     .build(self.zarr.clone(), &group)
-                    .map_err(|e| self.err(e))?
+                    .map_err(|e| self.fail("", e))?
                     .store_metadata()
                     .map_err(|e| FileError::write(&self.path, &group, e))?;
             }
@@ -117,11 +117,10 @@ impl Store {
         &self,
         path: &str,
     ) -> Result<(Vec<usize>, Vec<T>, Map<String, Value>)> {
-        let array =
-            Array::open(self.zarr.clone(), path).map_err(|e| self.err(format!("{path}: {e}")))?;
+        let array = Array::open(self.zarr.clone(), path).map_err(|e| self.fail(path, e))?;
         let data: Vec<T> = array
             .retrieve_array_subset(&array.subset_all())
-            .map_err(|e| self.err(format!("{path}: {e}")))?;
+            .map_err(|e| self.fail(path, e))?;
         Ok((
             array.shape().iter().map(|&n| n as usize).collect(),
             data,
@@ -136,16 +135,15 @@ impl Store {
         start: &[usize],
         shape: &[usize],
     ) -> Result<Vec<T>> {
-        let array =
-            Array::open(self.zarr.clone(), path).map_err(|e| self.err(format!("{path}: {e}")))?;
+        let array = Array::open(self.zarr.clone(), path).map_err(|e| self.fail(path, e))?;
         let subset = zarrs::array::ArraySubset::new_with_start_shape(
             start.iter().map(|&n| n as u64).collect(),
             shape.iter().map(|&n| n as u64).collect(),
         )
-        .map_err(|e| self.err(format!("{path}: {e}")))?;
+        .map_err(|e| self.fail(path, e))?;
         array
             .retrieve_array_subset(&subset)
-            .map_err(|e| self.err(format!("{path}: {e}")))
+            .map_err(|e| self.fail(path, e))
     }
 }
 

@@ -68,6 +68,16 @@ pub struct Store {
 }
 
 impl Store {
+    /// Reading `what` failed with `e`: an I/O error where `e` is a failed read of the disk's,
+    /// else a format error.
+    pub(crate) fn fail<E: std::fmt::Display + 'static>(&self, what: &str, e: E) -> BrickError {
+        match FileError::read(&self.path, what, &e) {
+            Some(io) => BrickError::Io(io),
+            None if what.is_empty() => self.err(e),
+            None => self.err(format!("{what}: {e}")),
+        }
+    }
+
     pub(crate) fn err(&self, problem: impl std::fmt::Display) -> BrickError {
         BrickError::Format {
             path: self.path.clone(),
@@ -175,7 +185,7 @@ impl Store {
 
     pub fn root_attributes(&self) -> Result<Map<String, Value>> {
         let g = Group::open(self.zarr.clone(), "/")
-            .map_err(|e| self.err(format!("cannot read the root group: {e}")))?;
+            .map_err(|e| self.fail("cannot read the root group", e))?;
         Ok(g.attributes().clone())
     }
 
@@ -192,7 +202,7 @@ impl Store {
         let g = GroupBuilder::new()
             .attributes(attrs)
             .build(self.zarr.clone(), "/")
-            .map_err(|e| self.err(e))?;
+            .map_err(|e| self.fail("", e))?;
         g.store_metadata()
             .map_err(|e| FileError::write(&self.path, "the root group", e).into())
     }
@@ -240,7 +250,7 @@ impl Store {
             let array = self
                 .level_builder(spec, grid, k)
                 .build(self.zarr.clone(), &format!("/{}/{k}", spec.name))
-                .map_err(|e| self.err(e))?;
+                .map_err(|e| self.fail("", e))?;
             array
                 .store_metadata()
                 .map_err(|e| FileError::write(&self.path, format!("{}/{k}", spec.name), e))?;
@@ -248,7 +258,7 @@ impl Store {
         let g = GroupBuilder::new()
             .attributes(attrs)
             .build(self.zarr.clone(), &format!("/{}", spec.name))
-            .map_err(|e| self.err(e))?;
+            .map_err(|e| self.fail("", e))?;
         g.store_metadata()
             .map_err(|e| FileError::write(&self.path, &spec.name, e))?;
         self.volume(&spec.name)
@@ -331,7 +341,7 @@ impl Store {
     /// layout entries (shape, brick, levels, encoding).
     pub fn set_volume_attributes(&self, name: &str, mut attrs: Map<String, Value>) -> Result<()> {
         let g = Group::open(self.zarr.clone(), &format!("/{name}"))
-            .map_err(|e| self.err(format!("no volume '{name}': {e}")))?;
+            .map_err(|e| self.fail(&format!("no volume '{name}'"), e))?;
         for key in ["shape", "brick", "levels", "encoding"] {
             if let Some(v) = g.attributes().get(key) {
                 attrs.insert(key.into(), v.clone());
@@ -340,7 +350,7 @@ impl Store {
         GroupBuilder::new()
             .attributes(attrs)
             .build(self.zarr.clone(), &format!("/{name}"))
-            .map_err(|e| self.err(e))?
+            .map_err(|e| self.fail("", e))?
             .store_metadata()
             .map_err(|e| FileError::write(&self.path, format!("volume '{name}'"), e).into())
     }
@@ -416,8 +426,13 @@ impl Store {
 
     /// Opens volume `name`.
     pub fn volume(&self, name: &str) -> Result<Volume> {
-        let g = Group::open(self.zarr.clone(), &format!("/{name}"))
-            .map_err(|e| self.err(self.missing(name, e)))?;
+        let g =
+            Group::open(self.zarr.clone(), &format!("/{name}")).map_err(
+                |e| match FileError::read(&self.path, format!("volume '{name}'"), &e) {
+                    Some(io) => BrickError::Io(io),
+                    None => self.err(self.missing(name, e)),
+                },
+            )?;
         let a = g.attributes();
         let shape: Vec<usize> = a
             .get("shape")
@@ -439,7 +454,7 @@ impl Store {
         let mut arrays = Vec::new();
         for k in 0..levels.len() {
             let array = Array::open(self.zarr.clone(), &format!("/{name}/{k}"))
-                .map_err(|e| self.err(format!("volume '{name}' level {k}: {e}")))?;
+                .map_err(|e| self.fail(&format!("volume '{name}' level {k}"), e))?;
             arrays.push(array);
         }
         let indexes = arrays.iter().map(|_| ShardIndexes::default()).collect();

@@ -56,12 +56,18 @@ impl Volume {
         &self.attributes
     }
 
-    pub(crate) fn corrupt(
+    /// Brick `brick` of `level` could not be read: corruption, or an I/O error where
+    /// `problem` is a failed read of the disk's.
+    pub(crate) fn corrupt<P: std::fmt::Display + 'static>(
         &self,
         level: usize,
         brick: BrickIndex,
-        problem: impl std::fmt::Display,
+        problem: P,
     ) -> BrickError {
+        let what = || format!("array {}, level {level}, brick {brick:?}", self.name);
+        if let Some(e) = FileError::read(&self.path, what(), &problem) {
+            return BrickError::Io(e);
+        }
         BrickError::Corrupt {
             path: self.path.clone(),
             array: self.name.to_string(),

@@ -219,7 +219,7 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
             levels.len() - 1
         ))
     })?;
-    let (lo, hi, median) = stored_range(&store, &opts.input).ok_or_else(|| {
+    let (lo, hi, median) = stored_range(&store, &opts.input)?.ok_or_else(|| {
         bad(format!(
             "'{}' has no stored percentiles to normalise by",
             opts.input

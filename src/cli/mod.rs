@@ -100,7 +100,14 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("seisocc: error: {e:#}");
+            // The chain of causes, each once: a file error's message holds its cause already.
+            let mut text = e.to_string();
+            for cause in e.chain().skip(1).map(|c| c.to_string()) {
+                if !text.contains(&cause) {
+                    text = format!("{text}: {cause}");
+                }
+            }
+            eprintln!("seisocc: error: {text}");
             run::exit_code(&e)
         }
     }

@@ -84,9 +84,15 @@ impl Layer {
                 source: Source::Visibility { norm: Normalisation { lo, hi }, mapping },
             });
         }
-        let opened = (!name.is_empty() && !name.contains('/') && store.exists(name))
-            .then(|| store.volume(name).ok())
-            .flatten();
+        // A volume that is there but cannot be read is that error, not an absence.
+        let opened = match !name.is_empty() && !name.contains('/') && store.exists(name) {
+            true => match store.volume(name) {
+                Ok(v) => Some(v),
+                Err(e @ bricks::BrickError::Io(_)) => return Err(e.into()),
+                Err(_) => None,
+            },
+            false => None,
+        };
         let Some(volume) = opened else {
             let known = volume_names(store);
             return Err(refused(path, format!("--arrays: no array '{name}' in the store (it holds: {}; and visibility, from an occlusion volume)", known.join(", "))));

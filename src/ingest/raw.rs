@@ -220,6 +220,7 @@ pub fn import_raw(
     // unsafety in this process beyond what mmap of a shared file always implies.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .map_err(|e| ImportError::Io(FileError::at(&path, "cannot map")(e)))?;
+    crate::util::mapped::watch(&path);
     let shape = [0, 1, 2].map(|a| sub[a][1] - sub[a][0]);
     let grid = BrickGrid::new(shape, job.brick);
     let source = json!({"raw": path.display().to_string(), "dims": dims, "dtype": dtype, "endian": if little {"little"} else {"big"}, "subvolume": sub, "brick": job.brick, "codec": job.codec});

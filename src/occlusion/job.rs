@@ -153,7 +153,7 @@ pub fn resolve(store: &Store, job: &Job) -> Result<(Params, Mask, (f64, f64)), O
     let k = job.level;
     let (lo, hi, median) = match job.range {
         Some((lo, hi)) => (lo, hi, None),
-        None => stored_range(store, &job.input).ok_or_else(|| {
+        None => stored_range(store, &job.input)?.ok_or_else(|| {
             refused(
                 store.path(),
                 format!(

@@ -137,9 +137,12 @@ impl Scene {
                 .clone();
             Some((r.first()?.as_f64()?, r.get(1)?.as_f64()?))
         });
-        let range = match recorded.or_else(|| {
-            crate::store::ranges::stored_range(&store, names::AMPLITUDE).map(|(lo, hi, _)| (lo, hi))
-        }) {
+        let range = match recorded {
+            Some(r) => Some(r),
+            None => crate::store::ranges::stored_range(&store, names::AMPLITUDE)?
+                .map(|(lo, hi, _)| (lo, hi)),
+        };
+        let range = match range {
             Some(r) => r,
             None => {
                 return Err(RenderError::Request(format!(

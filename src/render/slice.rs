@@ -68,7 +68,7 @@ pub fn slice_range(store: &Store, array: &str) -> Result<(f64, f64), RenderError
     if volume.attributes().get(names::OCCLUSION).is_some() {
         return Ok((0.0, 1.0));
     }
-    crate::store::ranges::stored_range(store, array)
+    crate::store::ranges::stored_range(store, array)?
         .map(|(lo, hi, _)| (lo, hi))
         .ok_or_else(|| {
             RenderError::Request(format!(

@@ -71,7 +71,21 @@ impl SegyError {
     /// Whether the error is the input's fault (exit code 2), not the system's (exit code 1).
     pub fn is_bad_input(&self) -> bool {
         match self {
-            SegyError::Io(e) => matches!(e.action, "cannot open" | "cannot stat" | "cannot read"),
+            // A file that is missing, unreadable to this user, a folder or too short is the
+            // input's fault; a read the disk failed (EIO and the like) is not.
+            SegyError::Io(e) => {
+                use std::io::ErrorKind::*;
+                matches!(e.action, "cannot open" | "cannot stat" | "cannot read")
+                    && matches!(
+                        e.source.kind(),
+                        NotFound
+                            | PermissionDenied
+                            | IsADirectory
+                            | InvalidData
+                            | InvalidInput
+                            | UnexpectedEof
+                    )
+            }
             _ => true,
         }
     }

@@ -8,8 +8,10 @@
 //! few windows however large the file is.
 //!
 //! As with ripgrep, mapping is a choice with a known risk: if another process truncates or
-//! rewrites the file while it is mapped, reads may see the new bytes or the process may die of
-//! SIGBUS. A SEG-Y survey is not normally written while it is read; if yours may be, set
+//! rewrites the file while it is mapped, reads may see the new bytes, and a truncation (or a
+//! disk's read error on a mapped page) is SIGBUS, which `util::mapped` turns into a message
+//! naming the file and exit code 1. A SEG-Y survey is not normally written while it is read; if
+//! yours may be, or its disk is failing, set
 //! `SEISOCC_NO_MMAP=1` (or [`ReadOptions::mmap`] = false) to use positioned reads instead, which
 //! is also what happens when mapping fails (for example on some network file systems).
 
@@ -182,7 +184,10 @@ impl SegyFile {
             // SAFETY: see the module documentation: read-only map, the file is not expected to
             // change while it is read.
             match unsafe { Mmap::map(&file) } {
-                Ok(map) => Source::Map(map, file),
+                Ok(map) => {
+                    crate::util::mapped::watch(&path);
+                    Source::Map(map, file)
+                }
                 Err(_) => Source::Read(file),
             }
         } else {

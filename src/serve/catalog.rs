@@ -98,13 +98,12 @@ impl Survey {
             .ok_or_else(|| bad("it holds no volume".into()))?;
         let axes = survey_axes(&geometry, shape0);
         let version = content_version(&root);
-        let statistics = volumes
-            .keys()
-            .map(|n| {
-                let s = crate::store::ranges::stored_statistics(&store, n);
-                (n.clone(), s.unwrap_or(Value::Null))
-            })
-            .collect();
+        let mut statistics = BTreeMap::new();
+        for n in volumes.keys() {
+            let s = crate::store::ranges::stored_statistics(&store, n)
+                .map_err(|e| bad(e.to_string()))?;
+            statistics.insert(n.clone(), s.unwrap_or(Value::Null));
+        }
         let mut survey = Survey {
             id,
             root,

@@ -2,30 +2,46 @@
 //! intensity range read from them: the 0.1 / 99.9 percentiles (and the median), which map
 //! amplitudes to normalised intensity.
 
-use bricks::Store;
+use bricks::{BrickError, FileError, Store};
 use serde_json::Value;
 
 use super::names;
 
 /// The statistics recorded for volume `name` (its histogram's attributes: count, min, max,
-/// moments, percentiles), if any.
-pub fn stored_statistics(store: &Store, name: &str) -> Option<Value> {
+/// moments, percentiles); `None` where it has no histogram. A histogram whose metadata cannot
+/// be read or parsed is an error, not an absence.
+pub fn stored_statistics(store: &Store, name: &str) -> Result<Option<Value>, BrickError> {
     let path = store
         .path()
         .join(names::histogram(name).trim_start_matches('/'))
         .join("zarr.json");
-    let meta: Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
-    Some(meta["attributes"]["statistics"].clone()).filter(|s| s.is_object())
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(FileError::at(&path, "cannot read")(e).into()),
+    };
+    let meta: Value = serde_json::from_slice(&bytes).map_err(|e| BrickError::Format {
+        path: path.clone(),
+        problem: format!("not JSON: {e}"),
+    })?;
+    Ok(Some(meta["attributes"]["statistics"].clone()).filter(|s| s.is_object()))
 }
 
 /// The amplitude range (0.1 / 99.9 percentiles) and median recorded for volume `input`.
-pub fn stored_range(store: &Store, input: &str) -> Option<(f64, f64, Option<f64>)> {
-    let statistics = stored_statistics(store, input)?;
-    let pct = statistics["percentiles"].as_array()?;
+pub fn stored_range(
+    store: &Store,
+    input: &str,
+) -> Result<Option<(f64, f64, Option<f64>)>, BrickError> {
+    let Some(statistics) = stored_statistics(store, input)? else {
+        return Ok(None);
+    };
+    let Some(pct) = statistics["percentiles"].as_array() else {
+        return Ok(None);
+    };
     let at = |p: f64| {
         pct.iter()
             .find(|e| e["percent"].as_f64() == Some(p))
             .and_then(|e| e["value"].as_f64())
     };
-    Some((at(0.1)?, at(99.9)?, at(50.0)))
+    Ok(at(0.1).zip(at(99.9)).map(|(lo, hi)| (lo, hi, at(50.0))))
 }
