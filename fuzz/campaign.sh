@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-120}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(parse_headers specs tf store shard sidecar segy_ingest)
+[ ${#targets[@]} -gt 0 ] || targets=(parse_headers specs tf store shard sidecar segy_ingest serve)
 export RUSTC_BOOTSTRAP=1
 cargo fuzz build >/dev/null
 bin=target/release/seisocc
@@ -41,7 +41,7 @@ if [ -d fuzz/corpus/segy_ingest ]; then
     while read -r f; do cp "$f" "fuzz/corpus/segy_ingest/$(basename "$(dirname "$f")")__$(basename "$f")"; done
   [ -d fuzz/corpus/parse_headers ] && cp fuzz/corpus/segy_ingest/* fuzz/corpus/parse_headers/
 fi
-for t in specs tf sidecar; do
+for t in specs tf sidecar serve; do
   [ -d "fuzz/corpus/$t" ] && cp fuzz/seeds/$t/* "fuzz/corpus/$t/"
 done
 
@@ -50,8 +50,12 @@ echo "|---|---|---|---|---|---|---|---|---|"
 for t in "${targets[@]}"; do
   log="$work/$t.log"
   set +e
+  # The server keeps its caches (decoded bricks, shards) from one request to the next, by
+  # design: LeakSanitizer would take them for leaks.
+  extra=()
+  [ "$t" = serve ] && extra=(-detect_leaks=0)
   cargo fuzz run "$t" "fuzz/corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=2048 \
-    -malloc_limit_mb=512 -max_len=65536 -timeout=20 -print_final_stats=1 >"$log" 2>&1
+    -malloc_limit_mb=512 -max_len=65536 -timeout=20 -print_final_stats=1 "${extra[@]}" >"$log" 2>&1
   rc=$?
   set -e
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)

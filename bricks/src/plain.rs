@@ -1,5 +1,7 @@
 //! Plain arrays: unsharded Zarr arrays beside the volumes (statistics, histograms, masks, trace
 //! headers), zstd and crc32c, written whole or chunk by chunk, and read whole or by region.
+//! Reads decode whole chunks, so that every chunk's checksum is verified: zarrs reads a subset
+//! smaller than a chunk (any read of an edge chunk) through partial decoders that skip it.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -113,37 +115,112 @@ impl Store {
     }
 
     /// Reads a plain array: (shape, values in C order, attributes).
-    pub fn read_plain<T: ElementOwned>(
+    pub fn read_plain<T: ElementOwned + Default>(
         &self,
         path: &str,
     ) -> Result<(Vec<usize>, Vec<T>, Map<String, Value>)> {
         let array = Array::open(self.zarr.clone(), path).map_err(|e| self.fail(path, e))?;
-        let data: Vec<T> = array
-            .retrieve_array_subset(&array.subset_all())
+        let shape = array.shape().to_vec();
+        let data: Vec<T> = verified_region(&array, &vec![0; shape.len()], &shape)
             .map_err(|e| self.fail(path, e))?;
         Ok((
-            array.shape().iter().map(|&n| n as usize).collect(),
+            shape.iter().map(|&n| n as usize).collect(),
             data,
             array.attributes().clone(),
         ))
     }
 
     /// Reads `start .. start + shape` of a plain array, in C order.
-    pub fn read_plain_region<T: ElementOwned>(
+    pub fn read_plain_region<T: ElementOwned + Default>(
         &self,
         path: &str,
         start: &[usize],
         shape: &[usize],
     ) -> Result<Vec<T>> {
         let array = Array::open(self.zarr.clone(), path).map_err(|e| self.fail(path, e))?;
-        let subset = zarrs::array::ArraySubset::new_with_start_shape(
-            start.iter().map(|&n| n as u64).collect(),
-            shape.iter().map(|&n| n as u64).collect(),
-        )
-        .map_err(|e| self.fail(path, e))?;
-        array
-            .retrieve_array_subset(&subset)
-            .map_err(|e| self.fail(path, e))
+        let start: Vec<u64> = start.iter().map(|&n| n as u64).collect();
+        let shape: Vec<u64> = shape.iter().map(|&n| n as u64).collect();
+        let inside = start.len() == array.shape().len()
+            && shape.len() == start.len()
+            && (0..start.len()).all(|a| {
+                start[a]
+                    .checked_add(shape[a])
+                    .is_some_and(|end| end <= array.shape()[a])
+            });
+        if !inside {
+            return Err(self.err(format!(
+                "{path}: region {start:?} + {shape:?} is not inside its shape {:?}",
+                array.shape()
+            )));
+        }
+        verified_region(&array, &start, &shape).map_err(|e| self.fail(path, e))
+    }
+}
+
+/// `start .. start + shape` of `array` (inside it), in C order, from its chunks each decoded
+/// whole (which verifies its checksum), the part inside the region copied out row by row.
+fn verified_region<T: ElementOwned + Clone + Default>(
+    array: &Array<UnsyncedFilesystem>,
+    start: &[u64],
+    shape: &[u64],
+) -> std::result::Result<Vec<T>, zarrs::array::ArrayError> {
+    let d = shape.len();
+    let total: u64 = shape.iter().product();
+    let mut out = vec![T::default(); total as usize];
+    if total == 0 {
+        return Ok(out);
+    }
+    let chunk: Vec<u64> = array
+        .chunk_shape(&vec![0; d])?
+        .iter()
+        .map(|n| n.get())
+        .collect();
+    let first: Vec<u64> = (0..d).map(|a| start[a] / chunk[a]).collect();
+    let last: Vec<u64> = (0..d)
+        .map(|a| (start[a] + shape[a] - 1) / chunk[a])
+        .collect();
+    let mut index = first.clone();
+    loop {
+        let values: Vec<T> = array.retrieve_chunk(&index)?;
+        // The part of this chunk inside the region, in array coordinates.
+        let lo: Vec<u64> = (0..d)
+            .map(|a| (index[a] * chunk[a]).max(start[a]))
+            .collect();
+        let hi: Vec<u64> = (0..d)
+            .map(|a| ((index[a] + 1) * chunk[a]).min(start[a] + shape[a]))
+            .collect();
+        let run = (hi[d - 1] - lo[d - 1]) as usize;
+        let rows: u64 = (0..d - 1).map(|a| hi[a] - lo[a]).product();
+        for r in 0..rows {
+            // Row r's coordinates on every axis but the last (mixed radix), then its offsets
+            // in the chunk and in the region.
+            let mut at = lo.clone();
+            let mut rest = r;
+            for a in (0..d - 1).rev() {
+                at[a] = lo[a] + rest % (hi[a] - lo[a]);
+                rest /= hi[a] - lo[a];
+            }
+            let (mut from, mut to) = (0u64, 0u64);
+            for a in 0..d {
+                from = from * chunk[a] + (at[a] - index[a] * chunk[a]);
+                to = to * shape[a] + (at[a] - start[a]);
+            }
+            let (from, to) = (from as usize, to as usize);
+            out[to..to + run].clone_from_slice(&values[from..from + run]);
+        }
+        // The next chunk, odometer-wise.
+        let mut a = d;
+        loop {
+            if a == 0 {
+                return Ok(out);
+            }
+            a -= 1;
+            index[a] += 1;
+            if index[a] <= last[a] {
+                break;
+            }
+            index[a] = first[a];
+        }
     }
 }
 
