@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::path::Path;
 
-use common::{copy_tree, seisocc_ok, synth_store};
+use common::{copy_tree, seisocc_ok, synth_store, Rng};
 
 const FLIPS_PER_KIND: usize = 40;
 
@@ -78,16 +78,6 @@ fn kind(rel: &str, at: u64, len: u64, index_bytes: u64) -> &'static str {
         "shard index"
     } else {
         "brick frames"
-    }
-}
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
     }
 }
 

@@ -4,21 +4,21 @@
 //! they never read, an honest client keeps panning tiles and every one of its requests is
 //! answered. The attackers are cut off within the timeout, the server does not panic, its
 //! peak RSS stays within `--memory` plus a stated overhead, and a connection past
-//! `--max-connections` is answered 503 at once. The figures are printed for
-//! `tests/RELIABILITY.md`.
+//! `--max-connections` is answered 503 at once (on a second server, with a long timeout). The
+//! figures are printed for `tests/RELIABILITY.md`.
 
 mod common;
 #[path = "common/http.rs"]
 mod http;
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{os, seisocc, synth_store};
+use common::{peak_rss, serve_process, synth_store};
 
 const MEMORY: u64 = 64 << 20;
 /// What the server may hold beyond `--memory`: runtime and blocking threads' stacks, the
@@ -29,48 +29,19 @@ const CONNECTIONS: usize = 600;
 const ATTACK: Duration = Duration::from_secs(14);
 const SHARD: &str = "/zarr/c/amplitude/0/c.0.0.0";
 
-fn peak_rss(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let kb: u64 = status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .unwrap();
-    kb << 10
-}
-
 fn start(store: &std::path::Path) -> (Child, SocketAddr) {
-    let mut child = seisocc()
-        .args([
-            os("serve"),
-            store.as_os_str(),
-            os("--port"),
-            os("0"),
-            os("--memory"),
-            os("64MiB"),
-            os("--client-timeout"),
-            os(&TIMEOUT.to_string()),
-            os("--max-connections"),
-            os(&CONNECTIONS.to_string()),
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut url = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut url)
-        .unwrap();
-    let port: u16 = url
-        .trim()
-        .trim_end_matches('/')
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    (child, format!("127.0.0.1:{port}").parse().unwrap())
+    let (timeout, connections) = (TIMEOUT.to_string(), CONNECTIONS.to_string());
+    serve_process(
+        store,
+        &[
+            "--memory",
+            "64MiB",
+            "--client-timeout",
+            &timeout,
+            "--max-connections",
+            &connections,
+        ],
+    )
 }
 
 /// How long until the server closes a connection (reads to EOF or an error), at most `limit`.
@@ -251,17 +222,25 @@ fn hostile_clients_neither_starve_others_nor_crash_the_server() {
     }
     let unread: Vec<(bool, usize)> = unread.into_iter().map(|u| u.join().unwrap()).collect();
 
-    // Past the connection limit: answered 503 at once, served again once they close.
-    let held: Vec<TcpStream> = (0..CONNECTIONS)
-        .map(|_| TcpStream::connect(addr).unwrap())
+    // Past the connection limit, on a second server whose timeout outlasts this phase (so that
+    // none of the held connections is cut before the probe): answered 503 at once, served
+    // again once they close.
+    let (mut small, small_addr) = serve_process(
+        &store,
+        &["--client-timeout", "60", "--max-connections", "50"],
+    );
+    let held: Vec<TcpStream> = (0..50)
+        .map(|_| TcpStream::connect(small_addr).unwrap())
         .collect();
-    std::thread::sleep(Duration::from_millis(300));
+    std::thread::sleep(Duration::from_millis(500));
     let t = Instant::now();
-    let over = http::get(addr, "/api/stores");
+    let over = http::get(small_addr, "/api/stores");
     let refused_in = t.elapsed();
     drop(held);
-    std::thread::sleep(Duration::from_millis(300));
-    let after = http::get(addr, "/api/stores");
+    std::thread::sleep(Duration::from_millis(500));
+    let after = http::get(small_addr, "/api/stores");
+    let _ = small.kill();
+    let _ = small.wait();
 
     let rss = peak_rss(child.id());
     let alive = child.try_wait().unwrap().is_none();
@@ -302,7 +281,7 @@ fn hostile_clients_neither_starve_others_nor_crash_the_server() {
         unread.iter().map(|u| u.1).max().unwrap_or(0)
     );
     println!(
-        "past {CONNECTIONS} connections: {} in {:.0} ms; peak RSS {} MiB (--memory 64 MiB)",
+        "past 50 connections (a second server): {} in {:.0} ms; peak RSS {} MiB (--memory 64 MiB)",
         over.status,
         refused_in.as_secs_f64() * 1e3,
         rss >> 20

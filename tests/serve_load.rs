@@ -6,40 +6,17 @@ mod common;
 #[path = "common/http.rs"]
 mod http;
 
-use std::io::{BufRead, BufReader, Write};
-use std::net::{SocketAddr, TcpStream};
-use std::process::Stdio;
+use std::io::Write;
+use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
-use common::{os, seisocc, seisocc_ok};
+use common::{os, peak_rss, seisocc_ok, serve_process, Rng};
 
 /// What the server may hold beyond `--memory`: runtime and blocking threads' stacks, the jobs'
 /// bricks being decoded, responses in flight, the allocator's slack.
 const OVERHEAD: u64 = 192 << 20;
 const MEMORY: u64 = 256 << 20;
 const SECONDS: u64 = 20;
-
-fn peak_rss(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let kb: u64 = status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .unwrap();
-    kb << 10
-}
-
-/// A small deterministic generator (xorshift).
-struct Rng(u64);
-impl Rng {
-    fn below(&mut self, n: usize) -> usize {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 % n.max(1) as u64) as usize
-    }
-}
 
 #[test]
 fn eight_clients_over_a_gigabyte_store() {
@@ -62,32 +39,7 @@ fn eight_clients_over_a_gigabyte_store() {
     );
     seisocc_ok(&[os("ingest"), sgy.as_os_str(), os("-o"), store.as_os_str()]);
     std::fs::remove_file(&sgy).unwrap();
-    let mut child = seisocc()
-        .args([
-            os("serve"),
-            store.as_os_str(),
-            os("--port"),
-            os("0"),
-            os("--memory"),
-            os("256MiB"),
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut url = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut url)
-        .unwrap();
-    let port: u16 = url
-        .trim()
-        .trim_end_matches('/')
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let (mut child, addr) = serve_process(&store, &["--memory", "256MiB"]);
     let info = http::get(addr, "/api/stores/big").json();
     let amplitude = info["volumes"]
         .as_array()

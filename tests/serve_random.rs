@@ -9,27 +9,9 @@ mod common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{os, seisocc, synth_store};
-
-/// A small deterministic generator (xorshift).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
-        items[self.below(items.len())]
-    }
-}
+use common::{serve_process, synth_store, Rng};
 
 const SEGMENTS: &[&str] = &[
     "c",
@@ -395,25 +377,7 @@ fn random_requests_get_no_5xx_and_read_nothing_outside_the_store() {
     std::fs::write(dir.path().join("secret.txt"), &secret).unwrap();
     std::os::unix::fs::symlink("../../secret.txt", store.join("amplitude/evil")).unwrap();
     std::os::unix::fs::symlink("../secret.txt", store.join("link.json")).unwrap();
-    let mut child = seisocc()
-        .args([os("serve"), store.as_os_str(), os("--port"), os("0")])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut url = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut url)
-        .unwrap();
-    let port: u16 = url
-        .trim()
-        .trim_end_matches('/')
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let (mut child, addr) = serve_process(&store, &[]);
     let watch = Watch::new(dir.path());
 
     let t = Instant::now();

@@ -3,7 +3,7 @@
 //! template store. GET, HEAD and OPTIONS only: a POST could start a job that writes into the
 //! template (bodies are `tests/serve_random.rs`'s). Errors are fine; a panic, a 5xx on the intact
 //! store, or a peak of live heap beyond 64 × the input + 192 MiB (a render's image, the caches'
-//! 32 MiB) are bugs.
+//! 32 MiB) are bugs. Renders are kept to 64 × 64 (a larger one takes longer than an input may).
 
 #![no_main]
 
@@ -50,12 +50,26 @@ fuzz_target!(|data: &[u8]| {
     let Some((method, target)) = lines.next().and_then(|l| l.split_once(' ')) else {
         return;
     };
+    // A render at its default size (or any large one) takes seconds, under ASan more than the
+    // run's per-input timeout: renders here are at most 64 × 64, and get 32 × 32 by default.
+    let sizes = target.split(['?', '&']).filter_map(|kv| kv.strip_prefix("size="));
+    if sizes
+        .flat_map(|v| v.split('x'))
+        .any(|n| n.trim().parse::<u64>().map_or(true, |n| n > 64))
+    {
+        return;
+    }
+    let target = if target.contains("render") && !target.contains("size=") {
+        format!("{target}{}size=32x32", if target.contains('?') { '&' } else { '?' })
+    } else {
+        target.to_string()
+    };
     let method = match method {
         "HEAD" => Method::HEAD,
         "OPTIONS" => Method::OPTIONS,
         _ => Method::GET,
     };
-    let mut builder = Request::builder().method(method).uri(target);
+    let mut builder = Request::builder().method(method).uri(target.as_str());
     let mut host = false;
     for line in lines {
         if let Some((k, v)) = line.split_once(':') {
