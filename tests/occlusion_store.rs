@@ -90,7 +90,7 @@ fn job(mask: Mask, boundary: BoundaryMode, memory: u64) -> Job {
 
 fn reference(store: &Path, job: &Job) -> Array3<f32> {
     let s = Store::open_any(store).unwrap();
-    let (lo, hi, _) = stored_range(&s, "amplitude").unwrap();
+    let (lo, hi, _) = stored_range(&s, "amplitude").unwrap().unwrap();
     let params = Params {
         norm: Normalisation { lo, hi },
         mapping: job.mapping.clone(),

@@ -52,14 +52,23 @@ fuzz_target!(|data: &[u8]| {
     };
     // A render at its default size (or any large one) takes seconds, under ASan more than the
     // run's per-input timeout: renders here are at most 64 × 64, and get 32 × 32 by default.
-    let sizes = target.split(['?', '&']).filter_map(|kv| kv.strip_prefix("size="));
-    if sizes
-        .flat_map(|v| v.split('x'))
-        .any(|n| n.trim().parse::<u64>().map_or(true, |n| n > 64))
-    {
+    // What the URI keeps: no fragment.
+    let target = target.split('#').next().unwrap_or_default();
+    let query = target.split_once('?').map_or("", |(_, q)| q);
+    let sizes: Vec<String> = query
+        .split('&')
+        .filter_map(|kv| kv.split_once('=').or(Some((kv, ""))))
+        .filter(|(k, _)| seisocc::serve::guard::percent_decode(k) == "size")
+        .map(|(_, v)| seisocc::serve::guard::percent_decode(v))
+        .collect();
+    let large = |v: &String| {
+        v.split('x')
+            .any(|n| n.trim().parse::<u64>().map_or(true, |n| n > 64))
+    };
+    if sizes.iter().any(large) {
         return;
     }
-    let target = if target.contains("render") && !target.contains("size=") {
+    let target = if target.contains("render") && sizes.is_empty() {
         format!("{target}{}size=32x32", if target.contains('?') { '&' } else { '?' })
     } else {
         target.to_string()
