@@ -51,15 +51,17 @@ for t in "${targets[@]}"; do
   log="$work/$t.log"
   set +e
   # The server keeps its caches (decoded bricks, shards) from one request to the next, by
-  # design: LeakSanitizer would take them for leaks.
+  # design, and a GPU render loads the Vulkan loader, which leaks at exit: LeakSanitizer would
+  # report both.
   extra=()
-  [ "$t" = serve ] && extra=(-detect_leaks=0)
-  cargo fuzz run "$t" "fuzz/corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=2048 \
+  asan=${ASAN_OPTIONS:-}
+  [ "$t" = serve ] && extra=(-detect_leaks=0) && asan=detect_leaks=0
+  ASAN_OPTIONS=$asan cargo fuzz run "$t" "fuzz/corpus/$t" -- -max_total_time="$seconds" -rss_limit_mb=2048 \
     -malloc_limit_mb=512 -max_len=65536 -timeout=20 -print_final_stats=1 "${extra[@]}" >"$log" 2>&1
   rc=$?
   set -e
-  execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
-  rss=$(grep -o 'stat::peak_rss_mb: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo ?)
+  execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1 || echo 0)
+  rss=$(grep -o 'stat::peak_rss_mb: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1 || echo ?)
   last=$(grep -E '^#[0-9]+' "$log" | tail -1)
   cov=$(echo "$last" | grep -o 'cov: [0-9]*' | grep -o '[0-9]*' || echo ?)
   ft=$(echo "$last" | grep -o 'ft: [0-9]*' | grep -o '[0-9]*' || echo ?)
