@@ -1,7 +1,7 @@
 //! `seisocc serve`: an HTTP server for inspecting stores in a browser, out of core.
 //!
-//! The stages of a request: [`conn`] (connection limits and timeouts), [`guard`] (Host, token, request size, a client's requests in
-//! flight) → [`api`] (routes: parse, then run the work through [`jobs`] off the async threads,
+//! The stages of a request: [`conn`] (connection limits and timeouts), [`guard`] (Host, token,
+//! request size, a client's requests in flight) → [`api`] (routes: parse, then run the work through [`jobs`] off the async threads,
 //! cancelled when the client drops the request) → [`tiles`] (slice and section tiles cut from
 //! the bricks they cross), [`stats`] (histogram, percentiles, spectrum, voxel picks) or
 //! [`zarr`] (the store as a static Zarr v3 tree with OME-Zarr metadata, unshuffled where its
