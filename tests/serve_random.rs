@@ -1,5 +1,5 @@
-//! A bounded random-request run against a real `seisocc serve` process: 10⁵ requests (or
-//! `SEISOCC_RANDOM_REQUESTS`) of random methods, paths, queries, headers and bodies: the API's
+//! A bounded random-request run against a real `seisocc serve` process: 10⁵ requests in an
+//! optimised build, 2 × 10⁴ in a debug one (or `SEISOCC_RANDOM_REQUESTS`) of random methods, paths, queries, headers and bodies: the API's
 //! routes with hostile segment values, escapes out of the store (`..`, `%2e%2e`, absolute
 //! paths, a symlink planted in the store), random bytes. No answer is a 5xx, the server does
 //! not panic, and no file outside the served store is opened: the store lies beside a sentinel
@@ -361,7 +361,13 @@ fn random_requests_get_no_5xx_and_read_nothing_outside_the_store() {
     let total: usize = std::env::var("SEISOCC_RANDOM_REQUESTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(100_000);
+        // 10⁵ where the binaries are optimised; a debug build's server is many times slower,
+        // so its run is 2 × 10⁴ (`SEISOCC_RANDOM_REQUESTS` sets any count).
+        .unwrap_or(if cfg!(debug_assertions) {
+            20_000
+        } else {
+            100_000
+        });
     let dir = tempfile::tempdir().unwrap();
     let store = synth_store(
         "channel",
