@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::path::Path;
 
-use common::{copy_tree, seisocc_ok, synth_store, Rng};
+use common::{copy_tree, Rng};
 
 const FLIPS_PER_KIND: usize = 40;
 
@@ -84,19 +84,7 @@ fn kind(rel: &str, at: u64, len: u64, index_bytes: u64) -> &'static str {
 #[test]
 fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
     let dir = tempfile::tempdir().unwrap();
-    let store = synth_store(
-        "channel",
-        "48,40,64",
-        &dir.path().join("c.sgy"),
-        &dir.path().join("c.zarr"),
-        "16",
-    );
-    seisocc_ok(&[
-        "occlusion".as_ref(),
-        store.as_os_str(),
-        "--radius".as_ref(),
-        "2".as_ref(),
-    ]);
+    let store = common::channel_with_occlusion(dir.path());
     let work = dir.path().join("flipped.zarr");
     copy_tree(&store, &work);
     let baseline = observe(&work).expect("the intact store reads");

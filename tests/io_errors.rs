@@ -9,7 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{seisocc, seisocc_ok, synth_store, volume_files};
+use common::{seisocc, seisocc_ok, volume_files};
 
 /// Builds the preloaded library once per test process.
 fn shim() -> PathBuf {
@@ -67,19 +67,7 @@ fn files(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
 #[test]
 fn every_command_names_a_read_error_exits_1_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let store = synth_store(
-        "channel",
-        "48,40,64",
-        &dir.path().join("c.sgy"),
-        &dir.path().join("c.zarr"),
-        "16",
-    );
-    seisocc_ok(&[
-        "occlusion".as_ref(),
-        store.as_os_str(),
-        "--radius".as_ref(),
-        "2".as_ref(),
-    ]);
+    let store = common::channel_with_occlusion(dir.path());
     let out = dir.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
     let before = files(&store);

@@ -361,8 +361,8 @@ fn random_requests_get_no_5xx_and_read_nothing_outside_the_store() {
     let total: usize = std::env::var("SEISOCC_RANDOM_REQUESTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        // 10⁵ where the binaries are optimised; a debug build's server is many times slower,
-        // so its run is 2 × 10⁴ (`SEISOCC_RANDOM_REQUESTS` sets any count).
+        // 10⁵ where the binaries are optimised, 2 × 10⁴ in a debug build, to keep the test
+        // command's run short (`SEISOCC_RANDOM_REQUESTS` sets any count).
         .unwrap_or(if cfg!(debug_assertions) {
             20_000
         } else {

@@ -373,3 +373,22 @@ pub fn peak_rss(pid: u32) -> u64 {
         .unwrap();
     kb << 10
 }
+
+/// A 48 × 40 × 64 channel survey ingested under `dir` as `c.zarr` (16³ bricks), with an
+/// occlusion volume of radius 2.
+pub fn channel_with_occlusion(dir: &Path) -> PathBuf {
+    let store = synth_store(
+        "channel",
+        "48,40,64",
+        &dir.join("c.sgy"),
+        &dir.join("c.zarr"),
+        "16",
+    );
+    seisocc_ok(&[
+        std::ffi::OsStr::new("occlusion"),
+        store.as_os_str(),
+        std::ffi::OsStr::new("--radius"),
+        std::ffi::OsStr::new("2"),
+    ]);
+    store
+}
