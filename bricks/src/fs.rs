@@ -16,16 +16,21 @@
 //! listing, an erase or a plain write of a key still queued first waits for the queue, and
 //! [`UnsyncedFilesystem::after_writes`] runs a job (ingest's journal) only once every write
 //! queued before it is done.
+//!
+//! Metadata documents (`zarr.json`) are sealed with their checksum as they are written and
+//! verified as they are read ([`crate::seal`]), so every reader through zarrs gets only
+//! documents that are what was written.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::aligned::{recycle, AlignedBuffer, PAGE};
 use crate::writer::{writer, Queue};
 
 use zarrs::filesystem::{FilesystemStore, FilesystemStoreOptions};
-use zarrs::storage::byte_range::ByteRangeIterator;
+use zarrs::storage::byte_range::{ByteRange, ByteRangeIterator};
 use zarrs::storage::{
     Bytes, ListableStorageTraits, MaybeBytesIterator, OffsetBytesIterator, ReadableStorageTraits,
     StorageError, StoreKey, StoreKeys, StoreKeysPrefixes, StorePrefix, WritableStorageTraits,
@@ -37,6 +42,9 @@ pub struct UnsyncedFilesystem {
     inner: FilesystemStore,
     base: PathBuf,
     queue: Arc<Queue>,
+    /// Whether a metadata document without a checksum is refused (the store's format says
+    /// every document has one).
+    require_checksums: AtomicBool,
 }
 
 impl UnsyncedFilesystem {
@@ -49,7 +57,24 @@ impl UnsyncedFilesystem {
             inner,
             base: base.to_path_buf(),
             queue: Arc::default(),
+            require_checksums: AtomicBool::new(false),
         })
+    }
+
+    /// Refuses metadata documents without a checksum from now on (or not).
+    pub fn require_checksums(&self, required: bool) {
+        self.require_checksums.store(required, Ordering::Relaxed);
+    }
+
+    /// The metadata document at `key`, verified against its checksum; `None` if absent.
+    pub fn metadata(&self, key: &StoreKey) -> Result<Option<Bytes>, StorageError> {
+        self.wait_for(key)?;
+        let Some(bytes) = self.inner.get(key)? else {
+            return Ok(None);
+        };
+        crate::seal::verify(&bytes, self.require_checksums.load(Ordering::Relaxed))
+            .map_err(|problem| StorageError::Other(format!("{key}: {problem}")))?;
+        Ok(Some(bytes))
     }
 
     /// Queues `buffer[..len]` to be written whole at `key` by the writer thread (as
@@ -148,7 +173,28 @@ impl ReadableStorageTraits for UnsyncedFilesystem {
         byte_ranges: ByteRangeIterator<'a>,
     ) -> Result<MaybeBytesIterator<'a>, StorageError> {
         self.wait()?;
-        self.inner.get_partial_many(key, byte_ranges)
+        if !crate::seal::is_metadata(key.as_str()) {
+            return self.inner.get_partial_many(key, byte_ranges);
+        }
+        // A document is verified whole, then cut into the ranges asked for.
+        let Some(bytes) = self.metadata(key)? else {
+            return Ok(None);
+        };
+        let len = bytes.len() as u64;
+        let key = key.clone();
+        Ok(Some(Box::new(byte_ranges.map(move |r| {
+            let (start, end) = match r {
+                ByteRange::FromStart(at, None) => (Some(at), Some(len)),
+                ByteRange::FromStart(at, Some(n)) => (Some(at), at.checked_add(n)),
+                ByteRange::Suffix(n) => (len.checked_sub(n), Some(len)),
+            };
+            match (start, end) {
+                (Some(a), Some(b)) if a <= b && b <= len => Ok(bytes.slice(a as usize..b as usize)),
+                _ => Err(StorageError::Other(format!(
+                    "{key}: byte range {r:?} outside its {len} bytes"
+                ))),
+            }
+        }))))
     }
 
     fn size_key(&self, key: &StoreKey) -> Result<Option<u64>, StorageError> {
@@ -185,6 +231,11 @@ impl ListableStorageTraits for UnsyncedFilesystem {
 
 impl WritableStorageTraits for UnsyncedFilesystem {
     fn set(&self, key: &StoreKey, value: Bytes) -> Result<(), StorageError> {
+        if crate::seal::is_metadata(key.as_str()) {
+            let sealed = crate::seal::seal(&value)
+                .map_err(|problem| StorageError::Other(format!("{key}: {problem}")))?;
+            return self.write_value(key, &sealed);
+        }
         self.write_value(key, &value)
     }
 

@@ -13,7 +13,7 @@
 //! - [`fs`]: the file system under the store (atomic, unsynced whole-value writes);
 //!   [`writer`]: the writer thread those writes queue on; [`aligned`]: page-aligned buffers;
 //!   [`durable`]: syncing files and trees, and files staged under a temporary name;
-//!   [`lock`]: one writer per volume;
+//!   [`lock`]: one writer per volume; [`seal`]: the checksum in every metadata document;
 //!
 //! and what works on bricks:
 //! - [`grid`]: how a volume is cut into bricks, level by level (the LOD pyramid's shapes);
@@ -36,6 +36,7 @@ pub mod plain;
 pub mod planes;
 pub mod quantise;
 pub mod read;
+pub mod seal;
 pub mod shard;
 pub mod shuffle;
 pub mod store;

@@ -123,11 +123,30 @@ impl Store {
         let shape = array.shape().to_vec();
         let data: Vec<T> = verified_region(&array, &vec![0; shape.len()], &shape)
             .map_err(|e| self.fail(path, e))?;
-        Ok((
-            shape.iter().map(|&n| n as usize).collect(),
-            data,
-            array.attributes().clone(),
-        ))
+        let mut attrs = array.attributes().clone();
+        crate::seal::strip(&mut attrs);
+        Ok((shape.iter().map(|&n| n as usize).collect(), data, attrs))
+    }
+
+    /// Decodes every chunk of plain array `path`, whatever its element type, so that each
+    /// chunk's checksum is verified; returns the number of chunks.
+    pub fn verify_plain(&self, path: &str) -> Result<u64> {
+        let array = Array::open(self.zarr.clone(), path).map_err(|e| self.fail(path, e))?;
+        let grid = array.chunk_grid_shape().to_vec();
+        let total: u64 = grid.iter().product();
+        let mut index = vec![0u64; grid.len()];
+        for n in 0..total {
+            // Chunk n of the grid, the last axis fastest.
+            let mut rest = n;
+            for a in (0..grid.len()).rev() {
+                index[a] = rest % grid[a];
+                rest /= grid[a];
+            }
+            array
+                .retrieve_chunk::<zarrs::array::ArrayBytes<'static>>(&index)
+                .map_err(|e| self.fail(&format!("{path}, chunk {index:?}"), e))?;
+        }
+        Ok(total)
     }
 
     /// Reads `start .. start + shape` of a plain array, in C order.

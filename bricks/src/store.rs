@@ -92,6 +92,11 @@ impl Store {
             path: path.to_path_buf(),
             problem: format!("cannot open the store: {e}"),
         })?;
+        // The root's own checksum is verified when it is read; a flip in its format version
+        // that lowers it fails that check.
+        if let Ok(root) = std::fs::read(path.join("zarr.json")) {
+            zarr.require_checksums(crate::seal::requires_checksums(&root));
+        }
         Ok(Store {
             path: path.to_path_buf(),
             zarr: Arc::new(zarr),
@@ -127,7 +132,7 @@ impl Store {
             let mut attrs = attributes;
             attrs.insert(
                 "bricks".into(),
-                json!({"format_version": 1, "state": "writing"}),
+                json!({"format_version": crate::seal::FORMAT_VERSION, "state": "writing"}),
             );
             Store::at(&temp)?.write_root_attributes(attrs)?;
             sync_file(&temp.join("zarr.json"))
@@ -186,7 +191,36 @@ impl Store {
     pub fn root_attributes(&self) -> Result<Map<String, Value>> {
         let g = Group::open(self.zarr.clone(), "/")
             .map_err(|e| self.fail("cannot read the root group", e))?;
-        Ok(g.attributes().clone())
+        let mut attrs = g.attributes().clone();
+        crate::seal::strip(&mut attrs);
+        Ok(attrs)
+    }
+
+    /// The metadata document of the node at `path` (a group or array inside the store),
+    /// verified against its checksum; `None` where there is no such node.
+    pub fn metadata(&self, path: &str) -> Result<Option<Value>> {
+        let rel = path.trim_matches('/');
+        let key = if rel.is_empty() {
+            "zarr.json".to_string()
+        } else {
+            format!("{rel}/zarr.json")
+        };
+        let file = self.path.join(&key);
+        let store_key = zarrs::storage::StoreKey::new(key.clone())
+            .map_err(|e| self.err(format!("{key}: {e}")))?;
+        let Some(bytes) = self
+            .zarr
+            .metadata(&store_key)
+            .map_err(|e| self.fail("", e))?
+        else {
+            return Ok(None);
+        };
+        serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| BrickError::Format {
+                path: file,
+                problem: format!("not JSON: {e}"),
+            })
     }
 
     /// Replaces the root group's attributes (the `bricks` entry is kept).
@@ -212,9 +246,16 @@ impl Store {
         self.flush()?;
         sync_tree(&self.path)?;
         let mut attrs = self.root_attributes()?;
+        // A store keeps the format it was created with (an older one's documents have no
+        // checksums to require).
+        let version = attrs
+            .get("bricks")
+            .and_then(|b| b.get("format_version"))
+            .and_then(Value::as_u64)
+            .unwrap_or(1);
         attrs.insert(
             "bricks".into(),
-            json!({"format_version": 1, "state": "complete"}),
+            json!({"format_version": version, "state": "complete"}),
         );
         self.write_root_attributes(attrs)?;
         sync_file(&self.path.join("zarr.json"))?;
@@ -406,6 +447,10 @@ impl Store {
     /// Why volume `name` cannot be opened: absent, or still under its staging name, being
     /// written or left so by a writer that was stopped (then how to go on).
     fn missing(&self, name: &str, e: impl std::fmt::Display) -> String {
+        if self.path.join(name).join("zarr.json").is_file() {
+            // There, but unreadable (corrupt, say).
+            return format!("volume '{name}': {e}");
+        }
         let staging = staging_name(name);
         if !self.path.join(&staging).is_dir() {
             return format!("no volume '{name}': {e}");
@@ -479,7 +524,11 @@ impl Store {
             arrays,
             indexes,
             encoding,
-            attributes: a.clone(),
+            attributes: {
+                let mut a = a.clone();
+                crate::seal::strip(&mut a);
+                a
+            },
             brick_codecs,
         })
     }

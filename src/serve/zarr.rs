@@ -1,7 +1,9 @@
 //! `GET /zarr/{id}/…`: a store as a static Zarr v3 tree for other readers (zarr-python,
 //! zarr.js, neuroglancer), with byte ranges.
 //!
-//! What is served differs from the files in two ways. Each volume's group metadata gains
+//! What is served differs from the files in three ways. Metadata documents are served without
+//! the store's checksum attribute (the document served is not the file). Each volume's group
+//! metadata gains
 //! OME-Zarr 0.5 `multiscales` (its levels as datasets, level k scaled by 2^k), so that
 //! neuroglancer opens a volume as one multi-resolution layer. And a volume whose bricks are
 //! byte-shuffled (`numcodecs.shuffle`, which those readers lack) is served unshuffled: its
@@ -100,14 +102,13 @@ pub fn drop_shuffle(meta: &mut Value) -> bool {
     found
 }
 
-/// What `/zarr/{id}/{path}` serves for metadata documents: the file, changed as the module
-/// says. `None` when `path` is not a `zarr.json`.
-pub fn metadata(survey: &Survey, path: &str, bytes: &[u8]) -> Option<Vec<u8>> {
-    if !(path == "zarr.json" || path.ends_with("/zarr.json")) {
-        return None;
+/// What `/zarr/{id}/{parent}/zarr.json` serves: the node's metadata document (verified
+/// against its checksum when it was read), changed as the module says and without the
+/// checksum, which describes the file on disk, not the document served.
+pub fn metadata(survey: &Survey, parent: &str, mut meta: Value) -> Vec<u8> {
+    if let Some(attributes) = meta["attributes"].as_object_mut() {
+        bricks::seal::strip(attributes);
     }
-    let mut meta: Value = serde_json::from_slice(bytes).ok()?;
-    let parent = path.trim_end_matches("zarr.json").trim_end_matches('/');
     if let Some(volume) = survey.volumes.get(parent) {
         meta["attributes"]["ome"] = multiscales(parent, volume.levels().len());
     } else if let Some((v, level)) = parent.split_once('/') {
@@ -115,7 +116,7 @@ pub fn metadata(survey: &Survey, path: &str, bytes: &[u8]) -> Option<Vec<u8>> {
             drop_shuffle(&mut meta);
         }
     }
-    serde_json::to_vec_pretty(&meta).ok()
+    serde_json::to_vec_pretty(&meta).unwrap_or_default()
 }
 
 /// The shuffled array a shard path lies in: (volume, level, element size).

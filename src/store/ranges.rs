@@ -2,28 +2,18 @@
 //! intensity range read from them: the 0.1 / 99.9 percentiles (and the median), which map
 //! amplitudes to normalised intensity.
 
-use bricks::{BrickError, FileError, Store};
+use bricks::{BrickError, Store};
 use serde_json::Value;
 
 use super::names;
 
 /// The statistics recorded for volume `name` (its histogram's attributes: count, min, max,
 /// moments, percentiles); `None` where it has no histogram. A histogram whose metadata cannot
-/// be read or parsed is an error, not an absence.
+/// be read, parsed or verified against its checksum is an error, not an absence.
 pub fn stored_statistics(store: &Store, name: &str) -> Result<Option<Value>, BrickError> {
-    let path = store
-        .path()
-        .join(names::histogram(name).trim_start_matches('/'))
-        .join("zarr.json");
-    let bytes = match std::fs::read(&path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(FileError::at(&path, "cannot read")(e).into()),
+    let Some(meta) = store.metadata(&names::histogram(name))? else {
+        return Ok(None);
     };
-    let meta: Value = serde_json::from_slice(&bytes).map_err(|e| BrickError::Format {
-        path: path.clone(),
-        problem: format!("not JSON: {e}"),
-    })?;
     Ok(Some(meta["attributes"]["statistics"].clone()).filter(|s| s.is_object()))
 }
 

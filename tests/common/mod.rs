@@ -274,7 +274,7 @@ pub fn synth_store(kind: &str, dims: &str, sgy: &Path, zarr: &Path, brick: &str)
 }
 
 /// Every file of volume `name` (path → bytes), the `zarr.json` files with the run's own
-/// summary (its time, device, store path) left out.
+/// summary (its time, device, store path) and their checksums left out.
 pub fn volume_files(store: &Path, name: &str) -> std::collections::BTreeMap<String, Vec<u8>> {
     let mut files = std::collections::BTreeMap::new();
     let root = store.join(name);
@@ -292,6 +292,8 @@ pub fn volume_files(store: &Path, name: &str) -> std::collections::BTreeMap<Stri
                 if let Some(a) = v["attributes"].as_object_mut() {
                     a.remove("summary");
                     a.remove("produced_by");
+                    // The document's checksum covers the run's summary too.
+                    a.remove(bricks::seal::ATTRIBUTE);
                 }
                 bytes = serde_json::to_vec(&v).unwrap();
             }

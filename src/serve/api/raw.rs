@@ -220,8 +220,16 @@ pub(super) async fn zarr_file(
                         .map_err(|e| ApiError::store(format!("{path}: {e}")))
                 });
             }
-            let bytes = raw()?;
-            Ok(Arc::new(zarr::metadata(s, &path, &bytes).unwrap_or(bytes)))
+            if bricks::seal::is_metadata(&path) {
+                let parent = path.trim_end_matches("zarr.json").trim_end_matches('/');
+                let meta = s
+                    .store
+                    .metadata(parent)
+                    .map_err(ApiError::store)?
+                    .ok_or_else(|| ApiError::store(format!("{path}: no metadata")))?;
+                return Ok(Arc::new(zarr::metadata(s, parent, meta)));
+            }
+            Ok(Arc::new(raw()?))
         })
         .await?;
     let len = bytes.len() as u64;
@@ -265,15 +273,12 @@ impl AsRef<[u8]> for Held {
 
 /// Bricks per shard of a level array, from its metadata.
 fn chunks_per_shard(s: &Survey, volume: &str, level: usize) -> Result<usize, ApiError> {
-    let path = s
-        .root
-        .join(volume)
-        .join(level.to_string())
-        .join("zarr.json");
-    let meta: Value = std::fs::read(&path)
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .ok_or_else(|| ApiError::store(format!("{}: unreadable metadata", path.display())))?;
+    let path = format!("{volume}/{level}/zarr.json");
+    let meta = s
+        .store
+        .metadata(&format!("{volume}/{level}"))
+        .map_err(|e| ApiError::store(e.to_string()))?
+        .ok_or_else(|| ApiError::store(format!("{path}: no metadata")))?;
     let shape =
         |v: &Value| -> Option<Vec<u64>> { v.as_array()?.iter().map(Value::as_u64).collect() };
     let outer = shape(&meta["chunk_grid"]["configuration"]["chunk_shape"]);
@@ -283,8 +288,7 @@ fn chunks_per_shard(s: &Survey, volume: &str, level: usize) -> Result<usize, Api
             Ok(o.iter().zip(&i).map(|(a, b)| (a / b) as usize).product())
         }
         _ => Err(ApiError::store(format!(
-            "{}: no shard and brick shapes",
-            path.display()
+            "{path}: no shard and brick shapes"
         ))),
     }
 }
