@@ -5,8 +5,7 @@
 //! histograms, the recorded statistics, the trace mask and headers, every array's and group's
 //! metadata. Each flip must be detected (an error) or provably harmless (everything read is
 //! what it was); a flip that changes what is read without an error is silent corruption,
-//! which fails the test for every kind of file but the metadata (`zarr.json` has no checksum
-//! yet: its silent flips are counted and printed).
+//! which fails the test. `seisocc check` must name the file or brick of every detected flip.
 
 mod common;
 
@@ -166,8 +165,36 @@ fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
             bytes[*at as usize] ^= x;
             std::fs::write(&path, &bytes).unwrap();
             match observe(&work) {
-                Err(_) => detected += 1,
-                Ok(d) if d == baseline => harmless += 1,
+                Err(e) => {
+                    detected += 1;
+                    // `seisocc check` finds it too, and says where.
+                    let found = match seisocc::store::check::check(&work, false, &|_| {}) {
+                        Ok(report) => report.problems,
+                        Err(e) => vec![e.to_string()],
+                    };
+                    assert!(
+                        !found.is_empty(),
+                        "{k}: {rel} byte {at} ^ {x:#04x}: a reader failed ({e}) but check found nothing"
+                    );
+                }
+                Ok(d) if d == baseline => {
+                    harmless += 1;
+                    if rel.ends_with("zarr.json") {
+                        // A document may differ unseen only in JSON's whitespace, or where no
+                        // reader opens it (the groups above the statistics arrays), which
+                        // `seisocc check` still verifies.
+                        let (was, now) = (original[*at as usize], bytes[*at as usize]);
+                        let space = |c: u8| b" \t\n\r".contains(&c);
+                        let unread = rel.ends_with("/brick_stats/zarr.json");
+                        assert!(
+                            (space(was) && space(now)) || unread,
+                            "{rel} byte {at}: {was:?} → {now:?} changed nothing a reader sees"
+                        );
+                        let report = seisocc::store::check::check(&work, false, &|_| {}).unwrap();
+                        let changed = !(space(was) && space(now));
+                        assert_eq!(report.problems.is_empty(), !changed, "{rel}: {report:?}");
+                    }
+                }
                 Ok(_) => silent.push(format!("{k}: {rel} byte {at} ^ {x:#04x}")),
             }
             std::fs::write(&path, &original).unwrap();
@@ -191,13 +218,6 @@ fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
         "every kind of file was flipped: {:?}",
         by_kind.keys()
     );
-    for line in silent.iter().filter(|l| l.starts_with("metadata")) {
-        println!("silent: {line}");
-    }
-    // zarr.json files carry no checksum of their own: a flip in a number there can pass as
-    // another number. Those are counted above (and in tests/RELIABILITY.md), not refused; every
-    // other kind of file must hold.
-    silent.retain(|l| !l.starts_with("metadata"));
     assert!(
         silent.is_empty(),
         "{} flips changed what is read without an error:\n{}",

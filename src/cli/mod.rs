@@ -3,6 +3,7 @@
 
 mod args;
 mod attribute;
+mod check;
 mod demo;
 mod export;
 mod gpu_info;
@@ -37,6 +38,7 @@ const EXAMPLES: &str = "Examples:
   seisocc info survey.sgy --json | jq .stats     the same as one JSON object
   seisocc ingest survey.sgy -o survey.zarr       bricks, LODs and statistics for the later stages
   seisocc info survey.zarr                       what a store holds
+  seisocc check survey.zarr                      verify every checksum in a store
   seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
   seisocc spectrum survey.zarr -o spectrum.png   the occlusion spectrum (2D histogram) as an image
   seisocc export survey.zarr --format vdb -o survey.vdb    amplitude and occlusion for OpenVDB tools
@@ -55,6 +57,8 @@ enum Command {
     Ingest(ingest::IngestArgs),
     /// Write a synthetic survey (channel, spheres or layers) as SEG-Y.
     Synth(synth::SynthArgs),
+    /// Verify every checksum of a store (metadata, bricks, plain arrays); reseal intended edits.
+    Check(check::CheckArgs),
     /// Compute the occlusion attribute of a store, brick by brick (written to the same store).
     Occlusion(occlusion::OcclusionArgs),
     /// Draw the occlusion spectrum: the 2D histogram of (intensity, occlusion) of a store.
@@ -85,6 +89,7 @@ pub fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Ingest(a) => ingest::run(a),
+        Command::Check(a) => check::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Spectrum(a) => spectrum::run(a),
         Command::Occlusion(a) => occlusion::run(a),
