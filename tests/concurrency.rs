@@ -177,6 +177,19 @@ fn a_killed_writers_lock_is_stale_and_taken_over_only_with_the_flag() {
     let z = s(&zarr);
     let mut killed = slow_occlusion(&zarr, "occ");
     holds_lock(&zarr, "occ", &mut killed);
+    // Killed once its staging volume exists (it is made after the lock is taken).
+    let start = Instant::now();
+    while !zarr.join("occ.staging").join("zarr.json").exists() {
+        assert!(
+            killed.try_wait().unwrap().is_none(),
+            "the writer ended early"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no staging volume"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let pid = killed.id();
     killed.kill().unwrap(); // SIGKILL
     killed.wait().unwrap();

@@ -121,7 +121,12 @@ pub fn list(store: &Path) -> Vec<Found> {
             let owner = std::fs::read(e.path())
                 .ok()
                 .and_then(|b| serde_json::from_slice::<Owner>(&b).ok());
-            let running = owner.as_ref().and_then(Owner::running);
+            let running = match &owner {
+                Some(o) => o.running(),
+                // No record: a writer killed between creating the file and writing it, or
+                // one in that instant now; only its flock tells them apart.
+                None => unrecorded_held(&e.path()),
+            };
             Some(Found {
                 volume,
                 owner,
@@ -151,7 +156,7 @@ pub fn acquire(store: &Path, name: &str, break_stale: bool) -> Result<WriteLock>
     let at = |action| FileError::at(&path, action);
     // A writer that releases the lock between our open and our flock leaves us a deleted
     // file: try again on the new one.
-    for _ in 0..8 {
+    for attempt in 0..8 {
         let mut file = OpenOptions::new()
             .read(true)
             .write(true)
@@ -168,6 +173,12 @@ pub fn acquire(store: &Path, name: &str, break_stale: bool) -> Result<WriteLock>
             .map_err(at("cannot read the lock file"))?;
         let blank = text.iter().all(u8::is_ascii_whitespace);
         let previous = (!blank).then(|| serde_json::from_slice::<Owner>(&text));
+        if matches!(locked, Ok(false)) && blank && attempt + 1 < 8 {
+            // Flocked with no record: a writer in the instant before it writes one, or a
+            // reader's probe of a record-less file (`list`); both let go at once.
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            continue;
+        }
         let held = match (&locked, &previous) {
             (Ok(true), _) => false,
             (Ok(false), _) => true,
@@ -229,6 +240,32 @@ fn locked_error(path: &Path, problem: String) -> BrickError {
     BrickError::Locked {
         path: path.to_path_buf(),
         problem,
+    }
+}
+
+/// Whether the lock file at `path`, which holds no owner's record, is flocked by a writer
+/// (`None`: no flock here). Probed with a shared flock, released at once; a writer that meets
+/// the probe in the instant between creating the file and locking it tries again
+/// ([`acquire`]).
+fn unrecorded_held(path: &Path) -> Option<bool> {
+    let file = File::open(path).ok()?;
+    #[cfg(unix)]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: a valid open descriptor; flock has no memory effects.
+        let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_SH | libc::LOCK_NB) };
+        if rc == 0 {
+            return Some(false);
+        }
+        match std::io::Error::last_os_error().raw_os_error() {
+            Some(libc::EWOULDBLOCK) => Some(true),
+            _ => None,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = file;
+        None
     }
 }
 
@@ -411,6 +448,27 @@ mod tests {
             "{e}"
         );
         acquire(dir.path(), "x", true).expect("broken");
+    }
+
+    #[test]
+    fn a_lock_file_without_a_record_is_held_only_while_flocked() {
+        let dir = tempfile::tempdir().unwrap();
+        // What a writer killed between creating its lock file and writing its record leaves.
+        let path = lock_path(dir.path(), "amplitude");
+        std::fs::write(&path, b"").unwrap();
+        let found = list(dir.path());
+        assert_eq!(
+            (found[0].owner.is_none(), found[0].running),
+            (true, Some(false))
+        );
+        // The same file flocked by a writer in that instant: held.
+        let writer = File::open(&path).unwrap();
+        assert_eq!(try_flock(&writer).unwrap(), true);
+        assert_eq!(list(dir.path())[0].running, Some(true));
+        drop(writer);
+        // Taken without --break-lock: there is no owner to take it from.
+        let lock = acquire(dir.path(), "amplitude", false).expect("free");
+        assert!(lock.broke.is_none());
     }
 
     #[test]
