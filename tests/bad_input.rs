@@ -382,6 +382,32 @@ fn ingest_refuses_bad_options_and_existing_outputs() {
 }
 
 #[test]
+fn a_mapping_selection_radius_past_the_bound_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = common::synth_store(
+        "channel",
+        "24,24,32",
+        &dir.path().join("c.sgy"),
+        &dir.path().join("c.zarr"),
+        "16",
+    );
+    for radius in ["129", "9999999999999999999"] {
+        let run = seisocc(&[
+            "select-mapping".as_ref(),
+            store.as_os_str(),
+            "--radius".as_ref(),
+            radius.as_ref(),
+        ]);
+        assert_eq!(run.code, 2, "{}", run.stderr);
+        assert!(
+            run.stderr.contains("--radius") && run.stderr.contains("at most 128"),
+            "{}",
+            run.stderr
+        );
+    }
+}
+
+#[test]
 fn a_device_or_endless_file_given_as_a_small_file_is_refused() {
     // A LUT, a TF or a RAW sidecar that is a device (endless, or never ending its read) is
     // refused before it is read: no unbounded allocation, no hang.

@@ -558,6 +558,13 @@ fn bad_requests_get_4xx_naming_the_field() {
             400,
             "level",
         ),
+        // A neighbourhood no brick's halo can hold (it once ran for ever).
+        (
+            "/api/stores/layers/mappings?radius=9999999999999999999",
+            400,
+            "radius",
+        ),
+        ("/api/stores/layers/mappings?radius=129", 400, "radius"),
         (
             "/api/stores/layers/slice/amplitude/inline/120/0/0/0?size=5000",
             400,

@@ -187,6 +187,10 @@ struct Sampled {
     hist: Vec<u32>,
 }
 
+/// The largest neighbourhood radius: a brick of 64 with a halo of 128 is 320³ values (131 MB)
+/// per thread.
+pub const MAX_RADIUS: usize = 128;
+
 /// Runs the selection on the store at `path`.
 pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveError> {
     let start = Instant::now();
@@ -201,6 +205,13 @@ pub fn select(path: &Path, opts: &SelectOptions) -> Result<Selection, AdaptiveEr
         return Err(bad(format!(
             "--intensity-weight {}: needs a finite weight >= 0",
             opts.intensity_weight
+        )));
+    }
+    if opts.radius > MAX_RADIUS {
+        // Each sampled brick is read with a halo of the radius: (brick + 2r)³ values at once.
+        return Err(bad(format!(
+            "--radius {}: at most {MAX_RADIUS} (each sampled brick is read with a halo of the radius)",
+            opts.radius
         )));
     }
     if !(2..=4096).contains(&opts.bins) || opts.k == 0 || opts.sample == 0 {
