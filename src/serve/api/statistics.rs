@@ -88,7 +88,19 @@ pub(super) async fn percentiles(
     if ps.iter().any(|p| !(0.0..=100.0).contains(p)) {
         return Err(ApiError::bad("p", "p: percentiles are 0 to 100"));
     }
-    Ok(Json(stats::percentiles(s, &m["array"], &ps)?))
+    // The histogram (2^19 counts) is read and decoded off the async threads.
+    let key = format!("p|{}|{}|{ps:?}", s.key(), m["array"]);
+    let (app2, id, array) = (app.clone(), s.id.clone(), m["array"].clone());
+    let v = app
+        .jobs
+        .run(move |_| {
+            app2.catalog.memo(key, || {
+                let s = app2.catalog.survey(&id)?;
+                stats::percentiles(&s, &array, &ps)
+            })
+        })
+        .await?;
+    Ok(Json((*v).clone()))
 }
 
 pub(super) async fn spectrum(
