@@ -44,6 +44,11 @@ fn observe(store: &Path) -> Result<u64, String> {
                 .map_err(|e| e.to_string())?;
             (shape, format!("{attrs:?}")).hash(&mut h);
             stats.iter().for_each(|x| x.to_bits().hash(&mut h));
+            let (shape, reach, attrs) = s
+                .read_plain::<f32>(&format!("/{name}/brick_reach/{k}"))
+                .map_err(|e| e.to_string())?;
+            (shape, format!("{attrs:?}")).hash(&mut h);
+            reach.iter().for_each(|x| x.to_bits().hash(&mut h));
         }
         let (shape, counts, attrs) = s
             .read_plain::<u64>(&format!("/{name}/histogram"))
@@ -65,7 +70,7 @@ fn observe(store: &Path) -> Result<u64, String> {
 fn kind(rel: &str, at: u64, len: u64, index_bytes: u64) -> &'static str {
     if rel.ends_with("zarr.json") {
         "metadata (zarr.json)"
-    } else if rel.contains("/brick_stats/") {
+    } else if rel.contains("/brick_stats/") || rel.contains("/brick_reach/") {
         "per-brick statistics"
     } else if rel.contains("/histogram/") {
         "histogram"
@@ -181,11 +186,12 @@ fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
                     harmless += 1;
                     if rel.ends_with("zarr.json") {
                         // A document may differ unseen only in JSON's whitespace, or where no
-                        // reader opens it (the groups above the statistics arrays), which
+                        // reader opens it (the groups above the per-brick arrays), which
                         // `seisocc check` still verifies.
                         let (was, now) = (original[*at as usize], bytes[*at as usize]);
                         let space = |c: u8| b" \t\n\r".contains(&c);
-                        let unread = rel.ends_with("/brick_stats/zarr.json");
+                        let unread = rel.ends_with("/brick_stats/zarr.json")
+                            || rel.ends_with("/brick_reach/zarr.json");
                         assert!(
                             (space(was) && space(now)) || unread,
                             "{rel} byte {at}: {was:?} → {now:?} changed nothing a reader sees"

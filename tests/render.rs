@@ -7,6 +7,7 @@ mod common;
 mod render_common;
 
 use std::ffi::OsStr;
+use std::path::Path;
 
 use common::{seisocc, seisocc_ok};
 use render_common::*;
@@ -57,6 +58,72 @@ fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {
         assert!(skip.get(k).is_some(), "{k} missing from {skip}");
     }
     assert!(skip["device"].as_str().unwrap().starts_with("CPU"));
+}
+
+/// The thesis's own scene: the channel, occlusion r = 4 with the demo's seismic ramp, the
+/// demo's channel TF. The bricks a ray may not skip are bounded by those holding a voxel the
+/// TF selects, counted here from the stored voxels (each brick's reach is exact: its own
+/// voxels and its upper neighbours' first planes); skipping changes no pixel.
+#[test]
+fn on_the_channel_only_bricks_near_what_the_tf_selects_are_visible() {
+    let dir = tempfile::tempdir().unwrap();
+    let zarr = channel_store(dir.path(), "128,128,128", "32");
+    seisocc_ok(&[
+        os("occlusion"),
+        zarr.as_os_str(),
+        os("--radius"),
+        os("4"),
+        os("--mapping"),
+        os("seismic-ramp:0.02,0.3"),
+        os("--boundary"),
+        os("normalized"),
+    ]);
+    let tf = common::repo_root().join("examples/tf/channel.json");
+    let tf = tf.to_str().unwrap();
+    let (a, b) = (dir.path().join("skip.png"), dir.path().join("all.png"));
+    let size = ["--size", "200x150"];
+    let skip = render(&zarr, &a, &[&["--tf", tf][..], &size].concat());
+    let _ = render(&zarr, &b, &[&["--tf", tf, "--no-skip"][..], &size].concat());
+    assert!(
+        png_rgb(&a).2 == png_rgb(&b).2,
+        "skipping changed the picture"
+    );
+
+    // Bricks holding a voxel the TF gives opacity, from the stored amplitude and occlusion.
+    let scene =
+        seisocc::render::scene::Scene::open(&zarr, Some("occlusion"), 1.0, 1 << 28).unwrap();
+    let tables = seisocc::render::tf::TransferFunction::load(Path::new(tf))
+        .unwrap()
+        .bake();
+    let occlusion = scene.occlusion.as_ref().unwrap();
+    let [ni, nj, nk] = scene.amplitude.levels()[0].bricks();
+    let mut selected = 0;
+    for index in (0..ni * nj * nk).map(|n| [n / (nj * nk), n / nk % nj, n % nk]) {
+        let (Some(amp), Some(occ)) = (
+            scene.amplitude.read_brick(0, index).unwrap(),
+            occlusion.read_brick(0, index).unwrap(),
+        ) else {
+            continue;
+        };
+        let any = amp.iter().zip(occ.iter()).any(|(&x, &o)| {
+            !x.is_nan() && tables.lookup(scene.intensity(x), o.clamp(0.0, 1.0))[3] > 0.0
+        });
+        selected += any as u64;
+    }
+    let visible = skip["bricks_visible"].as_u64().unwrap();
+    let total = skip["bricks_total"].as_u64().unwrap();
+    println!(
+        "channel: {selected} of {} bricks hold a selected voxel; {visible} of {total} visible \
+         (both volumes), {} loaded",
+        total / 2,
+        skip["bricks_loaded"]
+    );
+    assert!(selected > 0);
+    // Both volumes' bricks are counted: at most 1.5 × 2 × the selected ones.
+    assert!(
+        visible * 2 <= 3 * 2 * selected,
+        "{visible} visible, {selected} selected: {skip}"
+    );
 }
 
 #[test]

@@ -188,6 +188,38 @@ pub struct BrickStats {
     /// Valid (non-NaN) voxels.
     pub valid: u64,
     pub sum: f64,
+    /// The (min, max) of the brick's lower faces, where known ([`Faces`]): what the trilinear
+    /// samples of its lower neighbours read of it. `None`: unknown (a coarse brick, merged from
+    /// its children), and then the whole brick's range stands for each.
+    pub faces: Option<Faces>,
+}
+
+/// The (min, max) of the valid voxels of a brick's lower faces and their meeting lines and
+/// corner: entry `c - 1` for `c` in 1..8 covers the voxels whose local index is 0 on every axis
+/// whose bit is set in `c` (4: inline, 2: crossline, 1: sample). [+∞, −∞]: none valid.
+pub type Faces = [[f32; 2]; 7];
+
+/// Faces with no valid voxel.
+pub const NO_FACES: Faces = [[f32::INFINITY, f32::NEG_INFINITY]; 7];
+
+/// Adds trace (i, j)'s segment of a brick (its valid range `whole` and its first voxel `first`)
+/// to the faces it lies on.
+pub fn add_to_faces(faces: &mut Faces, (i, j): (usize, usize), whole: [f32; 2], first: f32) {
+    for c in 1..8usize {
+        if (c & 4 != 0 && i != 0) || (c & 2 != 0 && j != 0) {
+            continue;
+        }
+        let [lo, hi] = if c & 1 != 0 {
+            if first.is_nan() {
+                continue;
+            }
+            [first, first]
+        } else {
+            whole
+        };
+        let f = &mut faces[c - 1];
+        *f = [f[0].min(lo), f[1].max(hi)];
+    }
 }
 
 impl BrickStats {
@@ -196,7 +228,17 @@ impl BrickStats {
         max: f32::NEG_INFINITY,
         valid: 0,
         sum: 0.0,
+        faces: None,
     };
+
+    /// What face `c` (1..8, as [`Faces`]) of this brick holds: its recorded range, else the
+    /// whole brick's (conservative). [+∞, −∞]: nothing valid.
+    pub fn face(&self, c: usize) -> [f32; 2] {
+        match &self.faces {
+            Some(f) => f[c - 1],
+            None => [self.min, self.max],
+        }
+    }
 
     pub fn of(values: impl IntoIterator<Item = f32>) -> BrickStats {
         let mut s = BrickStats::EMPTY;
@@ -211,13 +253,15 @@ impl BrickStats {
         s
     }
 
-    /// Combines two bricks' statistics (a coarse brick's min/max bound its children's).
+    /// Combines two bricks' statistics (a coarse brick's min/max bound its children's; its
+    /// faces are unknown: they average the children's first planes and more).
     pub fn merge(self, o: BrickStats) -> BrickStats {
         BrickStats {
             min: self.min.min(o.min),
             max: self.max.max(o.max),
             valid: self.valid + o.valid,
             sum: self.sum + o.sum,
+            faces: None,
         }
     }
 }

@@ -14,7 +14,9 @@ use super::error::RenderError;
 use crate::store::names;
 
 /// Per-brick min and max of one volume at one level, over the brick and the first voxel of
-/// its upper neighbours (what trilinear samples in the brick interpolate): conservative.
+/// its upper neighbours (what trilinear samples in the brick interpolate): conservative. Read
+/// from the stored `brick_reach` (exact: the neighbours' first planes); a store written before
+/// it joins each brick's own range with its upper neighbours' whole ones.
 #[derive(Clone, Debug)]
 pub struct BrickRanges {
     pub bricks: [usize; 3],
@@ -29,9 +31,22 @@ impl BrickRanges {
         level: usize,
         grid: &BrickGrid,
     ) -> Result<BrickRanges, RenderError> {
-        let (_, stats, _) = store.read_plain::<f64>(&names::brick_stats(name, level))?;
         let n = grid.bricks();
         let count: usize = n.iter().product();
+        let reach = names::brick_reach(name, level);
+        if store.exists(&reach) {
+            let (_, values, _) = store.read_plain::<f32>(&reach)?;
+            if values.len() != 2 * count {
+                return Err(RenderError::Request(format!(
+                    "{name}/brick_reach/{level} holds {} values, expected {} (2 per brick)",
+                    values.len(),
+                    2 * count
+                )));
+            }
+            let ranges = values.chunks(2).map(|r| [r[0], r[1]]).collect();
+            return Ok(BrickRanges { bricks: n, ranges });
+        }
+        let (_, stats, _) = store.read_plain::<f64>(&names::brick_stats(name, level))?;
         if stats.len() != 4 * count {
             return Err(RenderError::Request(format!(
                 "{name}/brick_stats/{level} holds {} values, expected {} (4 per brick)",

@@ -14,6 +14,7 @@ use ndarray::{s, Array3};
 use rayon::prelude::*;
 use serde_json::json;
 
+use bricks::lod::{add_to_faces, NO_FACES};
 use bricks::{halve, BrickError, BrickGrid, BrickStats, PlainSpec, ShardWrite, Store, Volume};
 
 use super::names;
@@ -142,12 +143,20 @@ impl Pyramid {
 pub fn column_stats(grid: &BrickGrid, voxels: ndarray::ArrayView3<f32>) -> Vec<BrickStats> {
     let b = grid.brick;
     let mut stats = vec![BrickStats::EMPTY; grid.bricks()[2]];
+    let mut faces = vec![NO_FACES; stats.len()];
     let mut bins = Vec::with_capacity(b);
-    for trace in voxels.rows() {
-        let t = trace.to_slice().expect("standard layout");
-        for (s, segment) in stats.iter_mut().zip(t.chunks(b)) {
-            *s = s.merge(segment_stats(segment, &mut bins, None));
+    for (i, plane) in voxels.outer_iter().enumerate() {
+        for (j, trace) in plane.outer_iter().enumerate() {
+            let t = trace.to_slice().expect("standard layout");
+            for ((s, f), segment) in stats.iter_mut().zip(&mut faces).zip(t.chunks(b)) {
+                let seg = segment_stats(segment, &mut bins, None);
+                add_to_faces(f, (i, j), [seg.min, seg.max], segment[0]);
+                *s = s.merge(seg);
+            }
         }
+    }
+    for (s, f) in stats.iter_mut().zip(faces) {
+        s.faces = Some(f);
     }
     stats
 }
@@ -167,15 +176,18 @@ pub fn brick_stats_into(
     valid.clear();
     valid.resize(n * n, false);
     let mut stats = BrickStats::EMPTY;
+    let mut faces = NO_FACES;
     let mut bins = Vec::with_capacity(len);
     for i in 0..extent[0] {
         for j in 0..extent[1] {
             let segment = &brick[(i * n + j) * n..][..len];
             let s = segment_stats(segment, &mut bins, Some(&mut *acc));
             valid[i * n + j] = len == n && s.valid == n as u64;
+            add_to_faces(&mut faces, (i, j), [s.min, s.max], segment[0]);
             stats = stats.merge(s);
         }
     }
+    stats.faces = Some(faces);
     stats
 }
 
@@ -203,6 +215,7 @@ fn segment_stats(
         max,
         valid: segment.len() as u64,
         sum,
+        faces: None,
     }
 }
 
@@ -345,6 +358,7 @@ pub fn write_statistics(
             attrs: attrs.as_object().cloned().unwrap_or_default(),
         };
         store.write_plain(&spec, flat, f64::NAN)?;
+        write_reach(store, name, k, st)?;
     }
     let summary = total.finish(&DEFAULT_PERCENTILES);
     let attrs = json!({
@@ -362,6 +376,64 @@ pub fn write_statistics(
     };
     store.write_plain(&spec, histogram, 0u64)?;
     Ok((stored, empty))
+}
+
+/// Per brick, the range of every voxel its trilinear samples read: its own voxels and its
+/// upper neighbours' lower faces (exact where the faces are known, at the level computed from
+/// voxels; coarser bricks stand for their faces with their whole range). NaN: nothing valid.
+pub fn reach_ranges(st: &Array3<BrickStats>) -> Vec<[f32; 2]> {
+    let n = st.shape().to_vec();
+    let mut out = Vec::with_capacity(st.len());
+    for ((i, j, k), own) in st.indexed_iter() {
+        let mut r = if own.valid > 0 {
+            [own.min, own.max]
+        } else {
+            [f32::INFINITY, f32::NEG_INFINITY]
+        };
+        for c in 1..8usize {
+            let at = [i + (c >> 2), j + ((c >> 1) & 1), k + (c & 1)];
+            if at[0] < n[0] && at[1] < n[1] && at[2] < n[2] {
+                let nb = &st[at];
+                if nb.valid > 0 {
+                    let f = nb.face(c);
+                    r = [r[0].min(f[0]), r[1].max(f[1])];
+                }
+            }
+        }
+        out.push(if r[0] <= r[1] { r } else { [f32::NAN; 2] });
+    }
+    out
+}
+
+/// Writes `NAME/brick_reach/k` ([`reach_ranges`]).
+fn write_reach(
+    store: &Store,
+    name: &str,
+    k: usize,
+    st: &Array3<BrickStats>,
+) -> Result<(), BrickError> {
+    let shape = st.shape();
+    let flat: Vec<f32> = reach_ranges(st).into_iter().flatten().collect();
+    let path = names::brick_reach(name, k);
+    let dims = [
+        format!("brick_inline_{k}"),
+        format!("brick_crossline_{k}"),
+        format!("brick_sample_{k}"),
+        "field".to_string(),
+    ];
+    let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
+    let attrs = json!({
+        "fields": ["min", "max"],
+        "note": "the range of every voxel a trilinear sample inside the brick reads: its own and its upper neighbours' first planes",
+    });
+    let spec = PlainSpec {
+        path: &path,
+        shape: &[shape[0], shape[1], shape[2], 2],
+        chunks: &[shape[0].min(64), shape[1].min(64), shape[2].min(64), 2],
+        dims: &dims,
+        attrs: attrs.as_object().cloned().unwrap_or_default(),
+    };
+    store.write_plain(&spec, flat, f32::NAN)
 }
 
 /// Level-0 brick statistics of a volume from its columns' statistics (one per brick down the

@@ -29,6 +29,12 @@ pub fn brick_stats(volume: &str, level: usize) -> String {
     format!("/{volume}/brick_stats/{level}")
 }
 
+/// Per brick of a volume's level, the (min, max) of every voxel a trilinear sample inside the
+/// brick reads: its own and its upper neighbours' first planes (empty-space skipping).
+pub fn brick_reach(volume: &str, level: usize) -> String {
+    format!("/{volume}/brick_reach/{level}")
+}
+
 /// A volume's histogram (its attributes hold the statistics: percentiles, moments).
 pub fn histogram(volume: &str) -> String {
     format!("/{volume}/histogram")

@@ -21,7 +21,7 @@ use serde_json::{json, Value};
 
 use crate::serve::error::ApiError;
 use images::{section, slice};
-use raw::{brick, brick_stats, zarr_file};
+use raw::{brick, brick_reach, brick_stats, zarr_file};
 pub use request::App;
 use request::{params, survey, Params, Shared};
 pub use statistics::MAX_POINTS;
@@ -47,6 +47,10 @@ pub fn routes(app: Arc<App>) -> Router {
         .route(
             "/api/stores/{id}/brick_stats/{array}/{level}",
             get(brick_stats),
+        )
+        .route(
+            "/api/stores/{id}/brick_reach/{array}/{level}",
+            get(brick_reach),
         )
         .route("/api/stores/{id}/histogram/{array}", get(histogram))
         .route("/api/stores/{id}/percentiles/{array}", get(percentiles))

@@ -197,6 +197,42 @@ pub(super) async fn brick_stats(State(app): Shared, p: Params) -> Result<Respons
         .into_response())
 }
 
+/// `GET …/brick_reach/{array}/{level}`: per brick, the (min, max) of every voxel its trilinear
+/// samples read (f32 pairs, C order; NaN: nothing valid). 404 for a volume written before the
+/// store kept them (the page then joins brick statistics).
+pub(super) async fn brick_reach(State(app): Shared, p: Params) -> Result<Response, ApiError> {
+    let m = params(p)?;
+    let s = &survey(&app, &m)?;
+    let volume = s.volume(&m["array"])?;
+    let level: usize = parse(&m, "level")?;
+    let grid = s.level(volume, level)?;
+    let path = names::brick_reach(volume.name(), level);
+    if !s.store.exists(&path) {
+        return Err(ApiError::missing(
+            "array",
+            format!("'{}' has no brick reach ranges", volume.name()),
+        ));
+    }
+    let (_, values, _) = s.store.read_plain::<f32>(&path)?;
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let b = grid.bricks();
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::HeaderName::from_static("x-seisocc-bricks"),
+                format!("{},{},{}", b[0], b[1], b[2]),
+            ),
+            (
+                header::HeaderName::from_static("x-seisocc-fields"),
+                "min,max".to_string(),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
 pub(super) async fn zarr_file(
     State(app): Shared,
     p: Params,

@@ -100,7 +100,11 @@ export class ClientRenderer {
       fetch('shaders/raycast.frag.glsl').then((r) => r.text()),
     ]);
     const ranges = [[], []];
+    // Each brick's reach (what its samples read) where the store keeps it, else its own
+    // statistics joined with its upper neighbours'.
     const stats = async (array, k) => {
+      const reach = await fetch(`${base}/brick_reach/${array}/${k}`);
+      if (reach.ok) return new Float32Array(await reach.arrayBuffer());
       const r = await fetch(`${base}/brick_stats/${array}/${k}`);
       if (!r.ok) throw new Error(`${array} level ${k}: ${(await r.json()).error}`);
       return brickRanges(new Float64Array(await r.arrayBuffer()), scene.levels[k].bricks);
