@@ -45,6 +45,7 @@ fn the_demo_runs_every_step() {
         "pixels on the surface",
         "seisocc serve",
         "eigenstructure coherence",
+        "every checksum holds",
     ] {
         assert!(text.contains(step), "'{step}' not in:\n{text}");
     }

@@ -15,6 +15,8 @@
 
 use serde_json::Value;
 
+use crate::error::{BrickError, FileError, Result};
+
 /// The attribute that holds a document's checksum.
 pub const ATTRIBUTE: &str = "metadata_crc32c";
 
@@ -86,13 +88,13 @@ pub fn strip(attributes: &mut serde_json::Map<String, Value>) {
 /// Rewrites the document at `path` with a checksum of what it holds now, if it has none or a
 /// stale one; returns whether it changed. The rewrite goes through a temporary file renamed
 /// into place, so the old document stays whole if it fails.
-pub fn reseal(path: &std::path::Path) -> crate::Result<bool> {
+pub fn reseal(path: &std::path::Path) -> Result<bool> {
     use std::io::Write;
-    let bytes = std::fs::read(path).map_err(crate::FileError::at(path, "cannot read"))?;
+    let bytes = std::fs::read(path).map_err(FileError::at(path, "cannot read"))?;
     if verify(&bytes, true).is_ok() {
         return Ok(false);
     }
-    let sealed = seal(&bytes).map_err(|problem| crate::BrickError::Format {
+    let sealed = seal(&bytes).map_err(|problem| BrickError::Format {
         path: path.to_path_buf(),
         problem,
     })?;
@@ -104,13 +106,13 @@ pub fn reseal(path: &std::path::Path) -> crate::Result<bool> {
 
 /// Raises the store whose root document is `root` to [`FORMAT_VERSION`] (once every other
 /// document has its checksum: from then on one without is refused). Returns whether it changed.
-pub fn raise_format(root: &std::path::Path) -> crate::Result<bool> {
+pub fn raise_format(root: &std::path::Path) -> Result<bool> {
     use std::io::Write;
-    let bytes = std::fs::read(root).map_err(crate::FileError::at(root, "cannot read"))?;
+    let bytes = std::fs::read(root).map_err(FileError::at(root, "cannot read"))?;
     if requires_checksums(&bytes) {
         return Ok(false);
     }
-    let format = |problem: String| crate::BrickError::Format {
+    let format = |problem: String| BrickError::Format {
         path: root.to_path_buf(),
         problem,
     };

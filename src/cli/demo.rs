@@ -6,8 +6,9 @@
 //! of the thesis's Fig. 8.1), and amplitude and occlusion slices through the channel, and store
 //! its sweetness and coherence attributes, draw it again on a hardware GPU where there is one through
 //! a brick pool of an eighth of the survey, draw it with per-brick level of detail (near bricks
-//! fine, far ones coarse), and rank the candidate visibility mappings for the channel's
-//! intensities. Later stages join as they land.
+//! fine, far ones coarse), rank the candidate visibility mappings for the channel's
+//! intensities, and verify every checksum of the store (`check`). Later stages join as they
+//! land.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -262,6 +263,22 @@ pub fn run(args: DemoArgs) -> Result<()> {
         sel.seconds,
         top.join(", "),
         thumbs.display()
+    );
+    // Everything written is read back against its checksums, as `seisocc check` does.
+    let check = seisocc::store::check::check(&store, false, &|_| {})?;
+    if !check.problems.is_empty() {
+        anyhow::bail!(
+            "the demo's store fails its checks: {}",
+            check.problems.join("; ")
+        );
+    }
+    println!(
+        "Checked {}: {} metadata documents, {} bricks of {} volumes and {} plain-array chunks, every checksum holds (`seisocc check`)",
+        store.display(),
+        check.documents,
+        check.bricks,
+        check.volumes.len(),
+        check.chunks
     );
     Ok(())
 }
