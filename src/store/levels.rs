@@ -339,25 +339,17 @@ pub fn write_statistics(
                 stored += 1;
             }
         }
-        let shape = st.shape();
         let attrs = json!({"fields": ["min", "max", "valid", "sum"], "note": format!("coarse bricks: statistics of the level-{base} voxels below them")});
-        let path = names::brick_stats(name, k);
-        let dims = [
-            format!("brick_inline_{k}"),
-            format!("brick_crossline_{k}"),
-            format!("brick_sample_{k}"),
-            "field".to_string(),
-        ];
-        let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
-        let chunks = [shape[0].min(64), shape[1].min(64), shape[2].min(64), 4];
-        let spec = PlainSpec {
-            path: &path,
-            shape: &[shape[0], shape[1], shape[2], 4],
-            chunks: &chunks,
-            dims: &dims,
-            attrs: attrs.as_object().cloned().unwrap_or_default(),
-        };
-        store.write_plain(&spec, flat, f64::NAN)?;
+        write_per_brick(
+            store,
+            &names::brick_stats(name, k),
+            k,
+            st.shape(),
+            4,
+            flat,
+            f64::NAN,
+            attrs,
+        )?;
         write_reach(store, name, k, st)?;
     }
     let summary = total.finish(&DEFAULT_PERCENTILES);
@@ -412,9 +404,36 @@ fn write_reach(
     k: usize,
     st: &Array3<BrickStats>,
 ) -> Result<(), BrickError> {
-    let shape = st.shape();
     let flat: Vec<f32> = reach_ranges(st).into_iter().flatten().collect();
-    let path = names::brick_reach(name, k);
+    let attrs = json!({
+        "fields": ["min", "max"],
+        "note": "the range of every voxel a trilinear sample inside the brick reads: its own and its upper neighbours' first planes",
+    });
+    write_per_brick(
+        store,
+        &names::brick_reach(name, k),
+        k,
+        st.shape(),
+        2,
+        flat,
+        f32::NAN,
+        attrs,
+    )
+}
+
+/// Writes `fields` values per brick of level `k` (`shape`: its bricks) as the plain array
+/// `path`, of shape bricks × fields.
+#[allow(clippy::too_many_arguments)]
+fn write_per_brick<T: bricks::plain::PlainElement>(
+    store: &Store,
+    path: &str,
+    k: usize,
+    shape: &[usize],
+    fields: usize,
+    values: Vec<T>,
+    fill: T,
+    attrs: serde_json::Value,
+) -> Result<(), BrickError> {
     let dims = [
         format!("brick_inline_{k}"),
         format!("brick_crossline_{k}"),
@@ -422,18 +441,14 @@ fn write_reach(
         "field".to_string(),
     ];
     let dims: Vec<&str> = dims.iter().map(String::as_str).collect();
-    let attrs = json!({
-        "fields": ["min", "max"],
-        "note": "the range of every voxel a trilinear sample inside the brick reads: its own and its upper neighbours' first planes",
-    });
     let spec = PlainSpec {
-        path: &path,
-        shape: &[shape[0], shape[1], shape[2], 2],
-        chunks: &[shape[0].min(64), shape[1].min(64), shape[2].min(64), 2],
+        path,
+        shape: &[shape[0], shape[1], shape[2], fields],
+        chunks: &[shape[0].min(64), shape[1].min(64), shape[2].min(64), fields],
         dims: &dims,
         attrs: attrs.as_object().cloned().unwrap_or_default(),
     };
-    store.write_plain(&spec, flat, f32::NAN)
+    store.write_plain(&spec, values, fill)
 }
 
 /// Level-0 brick statistics of a volume from its columns' statistics (one per brick down the

@@ -169,7 +169,6 @@ pub(super) async fn brick_stats(State(app): Shared, p: Params) -> Result<Respons
     let s = &survey(&app, &m)?;
     let volume = s.volume(&m["array"])?;
     let level: usize = parse(&m, "level")?;
-    let grid = s.level(volume, level)?;
     let path = names::brick_stats(volume.name(), level);
     if !s.store.exists(&path) {
         return Err(ApiError::missing(
@@ -178,23 +177,8 @@ pub(super) async fn brick_stats(State(app): Shared, p: Params) -> Result<Respons
         ));
     }
     let (_, values, _) = s.store.read_plain::<f64>(&path)?;
-    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let b = grid.bricks();
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (
-                header::HeaderName::from_static("x-seisocc-bricks"),
-                format!("{},{},{}", b[0], b[1], b[2]),
-            ),
-            (
-                header::HeaderName::from_static("x-seisocc-fields"),
-                "min,max,valid,sum".to_string(),
-            ),
-        ],
-        bytes,
-    )
-        .into_response())
+    let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    per_brick(s.level(volume, level)?, "min,max,valid,sum", bytes)
 }
 
 /// `GET …/brick_reach/{array}/{level}`: per brick, the (min, max) of every voxel its trilinear
@@ -205,7 +189,6 @@ pub(super) async fn brick_reach(State(app): Shared, p: Params) -> Result<Respons
     let s = &survey(&app, &m)?;
     let volume = s.volume(&m["array"])?;
     let level: usize = parse(&m, "level")?;
-    let grid = s.level(volume, level)?;
     let path = names::brick_reach(volume.name(), level);
     if !s.store.exists(&path) {
         return Err(ApiError::missing(
@@ -214,7 +197,12 @@ pub(super) async fn brick_reach(State(app): Shared, p: Params) -> Result<Respons
         ));
     }
     let (_, values, _) = s.store.read_plain::<f32>(&path)?;
-    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    per_brick(s.level(volume, level)?, "min,max", bytes)
+}
+
+/// A per-brick array's bytes, with the brick grid and the fields in its headers.
+fn per_brick(grid: bricks::BrickGrid, fields: &str, bytes: Vec<u8>) -> Result<Response, ApiError> {
     let b = grid.bricks();
     Ok((
         [
@@ -225,7 +213,7 @@ pub(super) async fn brick_reach(State(app): Shared, p: Params) -> Result<Respons
             ),
             (
                 header::HeaderName::from_static("x-seisocc-fields"),
-                "min,max".to_string(),
+                fields.to_string(),
             ),
         ],
         bytes,
