@@ -258,6 +258,8 @@ fn request(rng: &mut Rng, addr: SocketAddr) -> Vec<u8> {
 struct Client {
     addr: SocketAddr,
     conn: Option<BufReader<TcpStream>>,
+    /// Whether the last request got no answer within the read timeout (a server stuck on it).
+    timed_out: bool,
 }
 
 impl Client {
@@ -278,7 +280,11 @@ impl Client {
         let c = self.conn.as_mut()?;
         c.get_mut().write_all(req).ok()?;
         let mut line = String::new();
-        c.read_line(&mut line).ok()?;
+        if let Err(e) = c.read_line(&mut line) {
+            use std::io::ErrorKind::{TimedOut, WouldBlock};
+            self.timed_out = matches!(e.kind(), TimedOut | WouldBlock);
+            return None;
+        }
         let status: u16 = line.split(' ').nth(1)?.parse().ok()?;
         let (mut length, mut chunked, mut close) = (0usize, false, false);
         loop {
@@ -392,7 +398,11 @@ fn random_requests_get_no_5xx_and_read_nothing_outside_the_store() {
             let secret = secret.clone();
             std::thread::spawn(move || {
                 let mut rng = Rng(0x243f_6a88_85a3_08d3 ^ (k + 1).wrapping_mul(0x9e37_79b9));
-                let mut client = Client { addr, conn: None };
+                let mut client = Client {
+                    addr,
+                    conn: None,
+                    timed_out: false,
+                };
                 let (mut statuses, mut failures) = (std::collections::BTreeMap::new(), Vec::new());
                 for _ in 0..total / 4 {
                     let req = request(&mut rng, addr);
@@ -405,6 +415,13 @@ fn random_requests_get_no_5xx_and_read_nothing_outside_the_store() {
                             sent.elapsed().as_secs_f64(),
                             String::from_utf8_lossy(&req[..req.len().min(200)])
                         );
+                    }
+                    if std::mem::take(&mut client.timed_out) {
+                        // Every request is answered or refused in bounded time.
+                        failures.push(format!(
+                            "no answer within 30 s: {}",
+                            String::from_utf8_lossy(&req[..req.len().min(200)])
+                        ));
                     }
                     let Some((status, body)) = reply else {
                         *statuses.entry(0u16).or_insert(0usize) += 1; // closed by the server
