@@ -36,6 +36,11 @@ fn observe(store: &Path) -> Result<u64, String> {
                             Some(brick) => brick.iter().for_each(|x| x.to_bits().hash(&mut h)),
                             None => 0u8.hash(&mut h),
                         }
+                        v.has_faces(k).hash(&mut h);
+                        match v.read_faces(k, [i, j, l]).map_err(|e| e.to_string())? {
+                            Some(faces) => faces.iter().for_each(|x| x.to_bits().hash(&mut h)),
+                            None => 0u8.hash(&mut h),
+                        }
                     }
                 }
             }
@@ -78,6 +83,12 @@ fn kind(rel: &str, at: u64, len: u64, index_bytes: u64) -> &'static str {
         "trace mask"
     } else if rel.starts_with("trace_headers/") {
         "trace headers"
+    } else if rel.contains("/brick_faces/") {
+        if at >= len.saturating_sub(index_bytes) {
+            "faces' shard index"
+        } else {
+            "faces' frames"
+        }
     } else if at >= len.saturating_sub(index_bytes) {
         "shard index"
     } else {
@@ -190,8 +201,9 @@ fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
                         // `seisocc check` still verifies.
                         let (was, now) = (original[*at as usize], bytes[*at as usize]);
                         let space = |c: u8| b" \t\n\r".contains(&c);
-                        let unread = rel.ends_with("/brick_stats/zarr.json")
-                            || rel.ends_with("/brick_reach/zarr.json");
+                        let unread = ["brick_stats", "brick_reach", "brick_faces"]
+                            .iter()
+                            .any(|g| rel.ends_with(&format!("/{g}/zarr.json")));
                         assert!(
                             (space(was) && space(now)) || unread,
                             "{rel} byte {at}: {was:?} → {now:?} changed nothing a reader sees"
@@ -220,7 +232,7 @@ fn every_flip_in_every_kind_of_file_is_detected_or_harmless() {
     }
     assert_eq!(
         by_kind.len(),
-        7,
+        9,
         "every kind of file was flipped: {:?}",
         by_kind.keys()
     );

@@ -1,7 +1,9 @@
 //! `VOLUME/brick_reach/k`, the range of every voxel a trilinear sample inside a brick reads,
 //! against a brute force over the stored voxels: equal at the level a volume is computed from
-//! voxels (ingest's level 0, occlusion's, an attribute's), a superset at coarser levels; for a
-//! survey whose edges cut bricks and whose dead traces leave invalid voxels.
+//! voxels (ingest's level 0, occlusion's, an attribute's), a superset at coarser levels; and
+//! every brick with its apron from the stored faces (`VOLUME/brick_faces/k`) equal, bit for bit,
+//! to those voxels at every level; for a survey whose edges cut bricks, whose dead traces leave
+//! invalid voxels, and quantised.
 
 mod common;
 
@@ -55,8 +57,41 @@ fn stored(store: &bricks::Store, name: &str, level: usize) -> Vec<[f32; 2]> {
     values.chunks(2).map(|r| [r[0], r[1]]).collect()
 }
 
+/// Every brick of every level with its apron from the stored faces, against the level's
+/// voxels over the brick and one voxel more (bit for bit: NaN where invalid).
+fn check_aprons(store: &bricks::Store, name: &str) {
+    let v = store.volume(name).unwrap();
+    for (k, grid) in v.levels().iter().enumerate() {
+        assert!(v.has_faces(k), "{name} level {k} has no faces");
+        let all = v.read_region(k, [0; 3], grid.shape).unwrap();
+        let n = grid.brick;
+        let [a, b, c] = grid.bricks();
+        for idx in (0..a * b * c).map(|m| [m / (b * c), m / c % b, m % c]) {
+            let Some(own) = v.read_brick(k, idx).unwrap() else {
+                continue;
+            };
+            let apron = bricks::faces::with_apron(grid, idx, &own, |nb| {
+                Ok(v.read_faces(k, nb)?.map(std::sync::Arc::new))
+            })
+            .unwrap();
+            let lo = idx.map(|i| i * n);
+            let hi = [0, 1, 2].map(|d| (lo[d] + n + 1).min(grid.shape[d]));
+            assert_eq!(apron.shape(), [0, 1, 2].map(|d| hi[d] - lo[d]));
+            for ((x, y, z), &got) in apron.indexed_iter() {
+                let want = all[[lo[0] + x, lo[1] + y, lo[2] + z]];
+                assert!(
+                    got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                    "{name} level {k} brick {idx:?} at {:?}: {got} for {want}",
+                    [lo[0] + x, lo[1] + y, lo[2] + z]
+                );
+            }
+        }
+    }
+}
+
 fn check(store_path: &Path, name: &str, exact_level: usize) {
     let store = bricks::Store::open_any(store_path).unwrap();
+    check_aprons(&store, name);
     let levels = store.volume(name).unwrap().levels().len();
     for k in exact_level..levels {
         let (want, got) = (brute(&store, name, k), stored(&store, name, k));
@@ -142,6 +177,32 @@ fn dead_traces_leave_their_bricks_out_of_the_reach() {
         os("16"),
         os("-o"),
         zarr.as_os_str(),
+    ]);
+    check(&zarr, "amplitude", 0);
+}
+
+#[test]
+fn a_quantised_volume_s_aprons_hold_its_stored_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = dir.path().join("c.sgy");
+    seisocc_ok(&[
+        os("synth"),
+        os("channel"),
+        os("--dims"),
+        os("33,40,50"),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    let zarr = dir.path().join("q.zarr");
+    seisocc_ok(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        zarr.as_os_str(),
+        os("--brick"),
+        os("16"),
+        os("--quantize"),
+        os("i16"),
     ]);
     check(&zarr, "amplitude", 0);
 }

@@ -27,6 +27,7 @@ pub mod cache;
 pub mod codec;
 pub mod durable;
 pub mod error;
+pub mod faces;
 pub mod fs;
 pub mod grid;
 pub mod halo;

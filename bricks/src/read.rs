@@ -6,33 +6,57 @@ use std::sync::Arc;
 
 use ndarray::{s, Array3};
 use zarrs::array::{
-    ArrayShardedReadableExt, ArrayShardedReadableExtCache, ArrayToBytesCodecTraits, CodecOptions,
-    FromArrayBytes,
+    Array, ArrayShardedReadableExt, ArrayShardedReadableExtCache, ArrayToBytesCodecTraits,
+    CodecOptions, FromArrayBytes,
 };
 use zarrs::storage::byte_range::ByteRange;
 
 use crate::codec::nz;
 use crate::error::{BrickError, Result};
+use crate::fs::UnsyncedFilesystem;
 use crate::grid::{BrickGrid, BrickIndex};
 use crate::halo::BrickSource;
 use crate::quantise::{dequantise, Encoding};
-use crate::volume::Volume;
+use crate::versions::ShardIndexes;
+use crate::volume::{Part, Volume};
 
 impl Volume {
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
     pub fn is_stored(&self, level: usize, b: BrickIndex) -> Result<bool> {
         self.check_level(level)?;
-        self.in_one_version(level, b, |cache, _| self.stored_in(level, b, cache))
+        self.in_one_version((level, Part::Bricks), b, |cache, _| {
+            self.stored_in((level, Part::Bricks), b, cache)
+        })
     }
 
-    /// Whether brick `b` is stored, by the shard index in `cache`.
-    fn stored_in(
+    /// The array and shard indexes of `part` of `level`.
+    fn part(
         &self,
         level: usize,
+        part: Part,
+    ) -> Result<(&Array<UnsyncedFilesystem>, &ShardIndexes)> {
+        match part {
+            Part::Bricks => Ok((&self.arrays[level], &self.indexes[level])),
+            Part::Faces => match &self.faces[level] {
+                Some(a) => Ok((a, &self.face_indexes[level])),
+                None => Err(BrickError::Request(format!(
+                    "volume '{}' level {level} has no stored faces",
+                    self.name
+                ))),
+            },
+        }
+    }
+
+    /// Whether brick `b` is stored in `part`, by the shard index in `cache`.
+    fn stored_in(
+        &self,
+        (level, part): (usize, Part),
         b: BrickIndex,
         cache: &ArrayShardedReadableExtCache,
     ) -> Result<bool> {
-        let range = self.arrays[level]
+        let range = self
+            .part(level, part)?
+            .0
             .subchunk_byte_range(cache, &b.map(|i| i as u64))
             .map_err(|e| self.corrupt(level, b, e))?;
         // An empty brick inside a stored shard has the index entry (u64::MAX, u64::MAX).
@@ -42,31 +66,37 @@ impl Volume {
         ))
     }
 
-    /// `read` of brick `b` with its shard's index, all from one version of the shard's file
-    /// (`versions.rs`).
+    /// `read` of brick `b` in `part` with its shard's index, all from one version of the
+    /// shard's file (`versions.rs`).
     fn in_one_version<T>(
         &self,
-        level: usize,
+        (level, part): (usize, Part),
         b: BrickIndex,
         read: impl Fn(&ArrayShardedReadableExtCache, u64) -> Result<T>,
     ) -> Result<T> {
         let shard = [b[0] as u64, b[1] as u64];
-        self.indexes[level].read(&self.path, &self.arrays[level], shard, read, |p| {
+        let (array, indexes) = self.part(level, part)?;
+        indexes.read(&self.path, array, shard, read, |p| {
             self.corrupt(level, b, p)
         })
     }
 
-    /// Brick `b`'s encoded bytes as stored, `None` where not stored. The index's byte range is
-    /// checked against the shard file's length before anything is read or allocated: an index
-    /// whose checksum holds but whose range does not is corruption, not an allocation of
-    /// whatever it says.
-    fn encoded(&self, level: usize, b: BrickIndex) -> Result<Option<Vec<u8>>> {
+    /// Brick `b`'s encoded bytes in `part` as stored, `None` where not stored. The index's
+    /// byte range is checked against the shard file's length before anything is read or
+    /// allocated: an index whose checksum holds but whose range does not is corruption, not
+    /// an allocation of whatever it says.
+    pub(crate) fn encoded(
+        &self,
+        (level, part): (usize, Part),
+        b: BrickIndex,
+    ) -> Result<Option<Vec<u8>>> {
         self.check_level(level)?;
-        self.in_one_version(level, b, |cache, len| {
-            if !self.stored_in(level, b, cache)? {
+        let array = self.part(level, part)?.0;
+        self.in_one_version((level, part), b, |cache, len| {
+            if !self.stored_in((level, part), b, cache)? {
                 return Ok(None);
             }
-            let range = self.arrays[level]
+            let range = array
                 .subchunk_byte_range(cache, &b.map(|i| i as u64))
                 .map_err(|e| self.corrupt(level, b, e))?;
             if let Some(ByteRange::FromStart(offset, Some(n))) = range {
@@ -80,35 +110,34 @@ impl Volume {
                     ));
                 }
             }
-            self.arrays[level]
+            array
                 .retrieve_encoded_subchunk(cache, &b.map(|i| i as u64))
                 .map_err(|e| self.corrupt(level, b, e))
         })
     }
 
-    /// Brick `b` of `level` (its extent's shape, values decoded), or `None` where not stored.
-    /// A brick whose checksum fails is an error naming it.
-    pub fn read_brick(&self, level: usize, b: BrickIndex) -> Result<Option<Array3<f32>>> {
-        let grid = *self.check_level(level)?;
-        let Some(encoded) = self.encoded(level, b)? else {
-            return Ok(None);
-        };
-        let n = grid.brick;
+    /// Decodes brick `b`'s `encoded` bytes (`values` elements, checksum checked) to f32.
+    pub(crate) fn decode(
+        &self,
+        level: usize,
+        b: BrickIndex,
+        encoded: Vec<u8>,
+        values: usize,
+    ) -> Result<Vec<f32>> {
         let array = &self.arrays[level];
-        let shape = nz([n, n, n]);
         let decoded = self
             .brick_codecs
             .decode(
                 encoded.into(),
-                &shape,
+                &nz([values, 1, 1]),
                 array.data_type(),
                 array.fill_value(),
                 &CodecOptions::default(),
             )
             .map_err(|e| self.corrupt(level, b, e))?
             .into_owned();
-        let dims = [n as u64, n as u64, n as u64];
-        let full: Vec<f32> = match self.encoding {
+        let dims = [values as u64, 1, 1];
+        Ok(match self.encoding {
             Encoding::F32 => Vec::<f32>::from_array_bytes(decoded, &dims, array.data_type())
                 .map_err(|e| self.corrupt(level, b, e))?,
             Encoding::I16 { scale, offset } => {
@@ -125,7 +154,18 @@ impl Volume {
                     .map(|q| dequantise(q as i64, i8::MIN as i64, scale, offset))
                     .collect()
             }
+        })
+    }
+
+    /// Brick `b` of `level` (its extent's shape, values decoded), or `None` where not stored.
+    /// A brick whose checksum fails is an error naming it.
+    pub fn read_brick(&self, level: usize, b: BrickIndex) -> Result<Option<Array3<f32>>> {
+        let grid = *self.check_level(level)?;
+        let Some(encoded) = self.encoded((level, Part::Bricks), b)? else {
+            return Ok(None);
         };
+        let n = grid.brick;
+        let full = self.decode(level, b, encoded, n * n * n)?;
         let full =
             Array3::from_shape_vec([n, n, n], full).map_err(|e| self.corrupt(level, b, e))?;
         let e = grid.extent(b);
@@ -143,7 +183,7 @@ impl Volume {
         level: usize,
         b: BrickIndex,
     ) -> Result<Option<(Vec<u8>, u32)>> {
-        let Some(mut encoded) = self.encoded(level, b)? else {
+        let Some(mut encoded) = self.encoded((level, Part::Bricks), b)? else {
             return Ok(None);
         };
         let split = encoded.len().checked_sub(4).ok_or_else(|| {

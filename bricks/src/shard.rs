@@ -46,7 +46,8 @@ pub struct ShardEncoder<'e, T> {
     brick: &'e mut Vec<u64>,
     brick_values: usize,
     sink: Sink<'e>,
-    _element: std::marker::PhantomData<T>,
+    /// With [`ShardEncoder::keep_faces`]: the brick size, and each pushed brick's lower faces.
+    faces: Option<(usize, Vec<T>)>,
 }
 
 /// Where pushed bricks go: the zstd context and the shard's bytes so far, with its index.
@@ -126,7 +127,7 @@ pub fn with_shard_encoder<T: ShardElement, R, E: From<String>>(
                 pos: 0,
                 stored: 0,
             },
-            _element: std::marker::PhantomData,
+            faces: None,
         })
     })
 }
@@ -135,7 +136,23 @@ impl<T: ShardElement> ShardEncoder<'_, T> {
     /// Adds the next brick, `values` (brick³, C order): not stored when wholly the fill value.
     pub fn push(&mut self, values: &[T]) -> Result<(), String> {
         debug_assert_eq!(values.len(), self.brick_values);
+        if let Some((b, faces)) = &mut self.faces {
+            crate::faces::lower_faces(values, *b, faces);
+        }
         self.sink.add(values)
+    }
+
+    /// From now on keeps each pushed brick's lower faces (of bricks of `b`³), for
+    /// [`ShardEncoder::take_faces`].
+    pub fn keep_faces(&mut self, b: usize) {
+        debug_assert_eq!(b * b * b, self.brick_values);
+        self.faces = Some((b, Vec::with_capacity(self.brick_values)));
+    }
+
+    /// The lower faces of the bricks pushed since [`ShardEncoder::keep_faces`], brick after
+    /// brick ([`crate::faces::face_values`] each).
+    pub fn take_faces(&mut self) -> Option<Vec<T>> {
+        self.faces.take().map(|(_, f)| f)
     }
 
     /// Adds the next brick, made by `fill` in the encoder's own buffer.
@@ -149,6 +166,9 @@ impl<T: ShardElement> ShardEncoder<'_, T> {
             std::slice::from_raw_parts_mut(self.brick.as_mut_ptr().cast(), self.brick_values)
         };
         fill(values)?;
+        if let Some((b, faces)) = &mut self.faces {
+            crate::faces::lower_faces(values, *b, faces);
+        }
         self.sink.add(values).map_err(E::from)
     }
 

@@ -31,6 +31,7 @@ use zarrs::group::{Group, GroupBuilder};
 use crate::codec::{brick_bytes_codecs, brick_codec_of, nz, BrickCodec, CHUNK_KEY_SEPARATOR};
 use crate::durable::{sync_file, sync_tree, tree_bytes};
 use crate::error::{BrickError, FileError, Result};
+use crate::faces;
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{valid_brick_size, BrickGrid};
 use crate::quantise::Encoding;
@@ -295,7 +296,19 @@ impl Store {
             array
                 .store_metadata()
                 .map_err(|e| FileError::write(&self.path, format!("{}/{k}", spec.name), e))?;
+            let path = faces::faces_path(&spec.name, k);
+            self.faces_builder(spec, grid, k)
+                .build(self.zarr.clone(), &path)
+                .map_err(|e| self.fail("", e))?
+                .store_metadata()
+                .map_err(|e| FileError::write(&self.path, &path, e))?;
         }
+        let faces_group = format!("/{}/{}", spec.name, faces::FACES);
+        GroupBuilder::new()
+            .build(self.zarr.clone(), &faces_group)
+            .map_err(|e| self.fail("", e))?
+            .store_metadata()
+            .map_err(|e| FileError::write(&self.path, &faces_group, e))?;
         let g = GroupBuilder::new()
             .attributes(attrs)
             .build(self.zarr.clone(), &format!("/{}", spec.name))
@@ -309,73 +322,31 @@ impl Store {
     /// `inline_k`… at coarser levels, so xarray can open a volume's group with every level as a
     /// variable of its own shape.
     fn level_builder(&self, spec: &VolumeSpec, grid: &BrickGrid, k: usize) -> ArrayBuilder {
-        let b = grid.brick;
-        let depth = grid.shape[2].div_ceil(b) * b;
-        let (dtype, mut builder_attrs) = match spec.encoding {
-            Encoding::F32 => (data_type::float32(), Map::new()),
-            Encoding::I16 { scale, offset } | Encoding::I8 { scale, offset } => {
-                let t = if matches!(spec.encoding, Encoding::I16 { .. }) {
-                    data_type::int16()
-                } else {
-                    data_type::int8()
-                };
-                let mut m = Map::new();
-                m.insert("scale_factor".into(), json!(scale));
-                m.insert("add_offset".into(), json!(offset));
-                // xarray masks the invalid code only through this CF attribute.
-                let invalid = if matches!(spec.encoding, Encoding::I16 { .. }) {
-                    i16::MIN as i64
-                } else {
-                    i8::MIN as i64
-                };
-                m.insert("_FillValue".into(), json!(invalid));
-                (t, m)
-            }
-        };
-        builder_attrs.insert("brick".into(), json!(b));
-        let sharding = ShardingCodecBuilder::new(nz([b, b, b]), &dtype)
-            .array_to_bytes_codec(Arc::new(BytesCodec::little()))
-            .bytes_to_bytes_codecs(brick_bytes_codecs(spec.codec, spec.encoding.element_size()))
-            .index_array_to_bytes_codec(Arc::new(BytesCodec::little()))
-            .index_bytes_to_bytes_codecs(vec![Arc::new(Crc32cCodec::new())])
-            .index_location(ShardingIndexLocation::End)
-            .build_arc();
-        let shape: Vec<u64> = grid.shape.iter().map(|&n| n as u64).collect();
-        let mut builder = match spec.encoding {
-            Encoding::F32 => ArrayBuilder::new(
-                shape,
-                vec![b as u64, b as u64, depth as u64],
-                dtype,
-                f32::NAN,
-            ),
-            Encoding::I16 { .. } => ArrayBuilder::new(
-                shape,
-                vec![b as u64, b as u64, depth as u64],
-                dtype,
-                i16::MIN,
-            ),
-            Encoding::I8 { .. } => ArrayBuilder::new(
-                shape,
-                vec![b as u64, b as u64, depth as u64],
-                dtype,
-                i8::MIN,
-            ),
-        };
-        let names: [String; 3] = if k == 0 {
-            ["inline".into(), "crossline".into(), "sample".into()]
-        } else {
-            [
-                format!("inline_{k}"),
-                format!("crossline_{k}"),
-                format!("sample_{k}"),
-            ]
-        };
-        builder
-            .array_to_bytes_codec(sharding)
-            .chunk_key_encoding_default_separator(CHUNK_KEY_SEPARATOR)
-            .dimension_names(Some(names))
-            .attributes(builder_attrs);
-        builder
+        let b = grid.brick as u64;
+        let depth = grid.shape[2].div_ceil(grid.brick) as u64 * b;
+        let names = ["inline", "crossline", "sample"].map(|n| level_name(n, k));
+        sharded_builder(
+            spec.encoding,
+            spec.codec,
+            (grid.shape.map(|n| n as u64), [b, b, depth], [b, b, b]),
+            (names, grid.brick, Map::new()),
+        )
+    }
+
+    /// Level k's faces ([`crate::faces`]): per brick, its three lower planes, `3·brick²`
+    /// values as one inner chunk, a column's bricks one shard, encoded as the level's bricks.
+    fn faces_builder(&self, spec: &VolumeSpec, grid: &BrickGrid, k: usize) -> ArrayBuilder {
+        let [bi, bj, bk] = grid.bricks().map(|n| n as u64);
+        let face = faces::face_values(grid.brick) as u64;
+        let names = ["brick_inline", "brick_crossline", "face_value"].map(|n| level_name(n, k));
+        let mut attrs = Map::new();
+        attrs.insert("faces".into(), json!(faces::LAYOUT));
+        sharded_builder(
+            spec.encoding,
+            spec.codec,
+            ([bi, bj, bk * face], [1, 1, bk * face], [1, 1, face]),
+            (names, grid.brick, attrs),
+        )
     }
 
     /// Replaces volume `name`'s group attributes (what produced it, its state), keeping the
@@ -502,7 +473,20 @@ impl Store {
                 .map_err(|e| self.fail(&format!("volume '{name}' level {k}"), e))?;
             arrays.push(array);
         }
+        // Stores written before faces were stored have none: readers decode neighbours.
+        let mut faces = Vec::new();
+        for k in 0..levels.len() {
+            let path = faces::faces_path(name, k);
+            faces.push(match self.exists(&path) {
+                true => Some(
+                    Array::open(self.zarr.clone(), &path)
+                        .map_err(|e| self.fail(&format!("volume '{name}' faces {k}"), e))?,
+                ),
+                false => None,
+            });
+        }
         let indexes = arrays.iter().map(|_| ShardIndexes::default()).collect();
+        let face_indexes = arrays.iter().map(|_| ShardIndexes::default()).collect();
         let codec = arrays.first().map_or(
             BrickCodec {
                 shuffle: false,
@@ -523,6 +507,8 @@ impl Store {
             codec,
             arrays,
             indexes,
+            faces,
+            face_indexes,
             encoding,
             attributes: {
                 let mut a = a.clone();
@@ -554,6 +540,67 @@ impl Store {
             .wait()
             .map_err(|e| queued_write_failed(&self.path, e))
     }
+}
+
+/// Dimension `name` of level k: `name` at level 0, `name_k` at coarser ones.
+fn level_name(name: &str, k: usize) -> String {
+    if k == 0 {
+        name.to_string()
+    } else {
+        format!("{name}_{k}")
+    }
+}
+
+/// A sharded array of the volume's encoding and brick codec: (array, shard, inner chunk)
+/// shapes, dimension names, brick size and further attributes.
+fn sharded_builder(
+    encoding: Encoding,
+    codec: BrickCodec,
+    (shape, shard, inner): ([u64; 3], [u64; 3], [u64; 3]),
+    (names, brick, extra): ([String; 3], usize, Map<String, Value>),
+) -> ArrayBuilder {
+    let (dtype, mut attrs) = match encoding {
+        Encoding::F32 => (data_type::float32(), Map::new()),
+        Encoding::I16 { scale, offset } | Encoding::I8 { scale, offset } => {
+            let t = if matches!(encoding, Encoding::I16 { .. }) {
+                data_type::int16()
+            } else {
+                data_type::int8()
+            };
+            let mut m = Map::new();
+            m.insert("scale_factor".into(), json!(scale));
+            m.insert("add_offset".into(), json!(offset));
+            // xarray masks the invalid code only through this CF attribute.
+            let invalid = if matches!(encoding, Encoding::I16 { .. }) {
+                i16::MIN as i64
+            } else {
+                i8::MIN as i64
+            };
+            m.insert("_FillValue".into(), json!(invalid));
+            (t, m)
+        }
+    };
+    attrs.insert("brick".into(), json!(brick));
+    attrs.extend(extra);
+    let inner = inner.map(|n| n as usize);
+    let sharding = ShardingCodecBuilder::new(nz(inner), &dtype)
+        .array_to_bytes_codec(Arc::new(BytesCodec::little()))
+        .bytes_to_bytes_codecs(brick_bytes_codecs(codec, encoding.element_size()))
+        .index_array_to_bytes_codec(Arc::new(BytesCodec::little()))
+        .index_bytes_to_bytes_codecs(vec![Arc::new(Crc32cCodec::new())])
+        .index_location(ShardingIndexLocation::End)
+        .build_arc();
+    let mut builder = match encoding {
+        Encoding::F32 => ArrayBuilder::new(shape.to_vec(), shard.to_vec(), dtype, f32::NAN),
+        Encoding::I16 { .. } => ArrayBuilder::new(shape.to_vec(), shard.to_vec(), dtype, i16::MIN),
+        Encoding::I8 { .. } => ArrayBuilder::new(shape.to_vec(), shard.to_vec(), dtype, i8::MIN),
+    };
+    builder
+        .array_to_bytes_codec(sharding)
+        .chunk_key_encoding_default_separator(CHUNK_KEY_SEPARATOR)
+        .dimension_names(Some(names))
+        .attributes(attrs);
+    builder
 }
 
 /// A volume's name: one path component, not hidden (staging, lock and aside names are).

@@ -14,6 +14,15 @@ use crate::grid::{BrickGrid, BrickIndex};
 use crate::quantise::Encoding;
 use crate::versions::ShardIndexes;
 
+/// Which of a level's sharded arrays a read is of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Part {
+    /// The bricks.
+    Bricks,
+    /// The bricks' lower faces (`faces.rs`).
+    Faces,
+}
+
 /// One volume: its levels.
 pub struct Volume {
     pub(crate) path: PathBuf,
@@ -26,6 +35,10 @@ pub struct Volume {
     pub(crate) codec: BrickCodec,
     /// Per level, the shards' cached indexes, each with the version of the file it is from.
     pub(crate) indexes: Vec<ShardIndexes>,
+    /// Per level, the bricks' lower faces (`faces.rs`); `None` in older stores.
+    pub(crate) faces: Vec<Option<Array<UnsyncedFilesystem>>>,
+    /// Per level, the faces' shards' cached indexes.
+    pub(crate) face_indexes: Vec<ShardIndexes>,
     pub(crate) encoding: Encoding,
     pub(crate) attributes: Map<String, Value>,
     /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes

@@ -209,7 +209,9 @@ impl Volume {
     }
 
     /// Encodes and writes one column's shard, its bricks pushed by `push`, as `how` says; a
-    /// shard with no stored brick is removed rather than written.
+    /// shard with no stored brick is removed rather than written. Where the level has faces
+    /// ([`crate::faces`]), the bricks' lower faces are written beside it (through the page
+    /// cache: a few percent of the shard).
     fn store_bricks<T: ShardElement>(
         &self,
         level: usize,
@@ -224,9 +226,13 @@ impl Volume {
             let what = format!("{}/{level} column {column:?}", self.name);
             BrickError::Io(crate::error::FileError::write(&self.path, what, e))
         };
-        let written = with_shard_encoder(chunks, b * b * b, self.codec, |w| {
+        let keep = self.faces[level].is_some();
+        let (written, faces) = with_shard_encoder(chunks, b * b * b, self.codec, |w| {
+            if keep {
+                w.keep_faces(b);
+            }
             push(w)?;
-            w.finish(|buffer, len| {
+            let written = w.finish(|buffer, len| {
                 let done = match how {
                     ShardWrite::Buffered => self.storage.write_value(&key, &buffer.bytes()[..len]),
                     ShardWrite::Direct => self.storage.write_aligned(&key, buffer, len),
@@ -236,13 +242,32 @@ impl Volume {
                     }
                 };
                 done.map_err(|e| e.to_string())
-            })
+            })?;
+            Ok::<_, String>((written, w.take_faces()))
         })
         .map_err(failed)?;
         if !written {
             self.storage
                 .erase(&key)
                 .map_err(|e| failed(e.to_string()))?;
+        }
+        if let (Some(array), Some(faces)) = (&self.faces[level], faces) {
+            let key = array.chunk_key(&index);
+            let face = crate::faces::face_values(b);
+            let written = with_shard_encoder(chunks, face, self.codec, |w| {
+                faces.chunks_exact(face).try_for_each(|f| w.push(f))?;
+                w.finish(|buffer, len| {
+                    self.storage
+                        .write_value(&key, &buffer.bytes()[..len])
+                        .map_err(|e| e.to_string())
+                })
+            })
+            .map_err(failed)?;
+            if !written {
+                self.storage
+                    .erase(&key)
+                    .map_err(|e| failed(e.to_string()))?;
+            }
         }
         Ok(())
     }
