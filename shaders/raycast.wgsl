@@ -41,7 +41,8 @@ struct Frame {
     flags: vec4<u32>,     // mode (0 composite, 1 MIP, 2 iso), shading, skip, volumes (1 or 2)
     atlas: vec4<u32>,     // slots per atlas axis (x, y, z); w: TF rows (1 or 256)
     tile: vec4<u32>,      // the pixels of this pass: [x0, x1) × [y0, y1) as (x0, y0, x1, y1)
-    misc: vec4<u32>,      // x: brick size; y: page entries per volume; z: the iso value's bits
+    misc: vec4<u32>,      // x: brick size; y: page entries per volume; z: the iso value's bits;
+                          // w: a slot's edge (the brick size, + 1 where bricks have their apron)
     planes: array<vec4<f32>, 8>, // axis (0, 1, 2), position in level-0 voxels
     levels: array<Level, 16>,    // the cut's levels, finest first
 }
@@ -113,7 +114,7 @@ fn brick_flat(lv: u32, b: vec3<u32>) -> u32 {
 // The slot origin of page entry `slot` in the atlas (x: samples, y: crosslines, z: inlines).
 fn slot_origin(slot: u32) -> vec3<u32> {
     let a = frame.atlas;
-    return vec3<u32>(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * frame.misc.x;
+    return vec3<u32>(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * frame.misc.w;
 }
 
 // The page entry of brick `b` of level `lv` of volume `vol`, recording its use (or absence).
@@ -164,8 +165,9 @@ fn trilinear(c: array<f32, 8>, f: vec3<f32>) -> f32 {
 
 // A trilinear sample of level `lv` at continuous voxel coordinates u (voxel centres at
 // integers), with the CPU's rules (`Reader::sample`): corners in one brick are all read;
-// across bricks a corner of weight 0 is not. Every absent brick a corner needs is marked before
-// the sample gives up, so that one pass asks for all of them.
+// across bricks a corner of weight 0 is not. Where slots hold bricks with their apron, every
+// sample's corners are in the slot of its cell's brick. Every absent brick a corner needs is
+// marked before the sample gives up, so that one pass asks for all of them.
 fn sample(vol: u32, lv: u32, u: vec3<f32>) -> Sample {
     let n = frame.levels[lv].shape.xyz;
     let b = frame.misc.x;
@@ -181,7 +183,9 @@ fn sample(vol: u32, lv: u32, u: vec3<f32>) -> Sample {
     }
     let idx = base / b;
     let hi = base + vec3<u32>(1u);
-    let inside = all(hi < (idx + vec3<u32>(1u)) * b) && all(hi < n);
+    let crossing = any(hi >= (idx + vec3<u32>(1u)) * b);
+    let apron = frame.misc.w > b;
+    let inside = (apron || !crossing) && all(hi < n);
     var c: array<f32, 8>;
     if (inside) {
         let e = lookup(vol, lv, idx);
@@ -195,8 +199,13 @@ fn sample(vol: u32, lv: u32, u: vec3<f32>) -> Sample {
         var bad = false;
         for (var k = 0u; k < 8u; k++) {
             let d = vec3<u32>(k >> 2u, (k >> 1u) & 1u, k & 1u);
-            c[k] = texel(e, l + d);
-            bad = bad || !finite(c[k]);
+            let w = (d.x == 0u || f.x > 0.0) && (d.y == 0u || f.y > 0.0) && (d.z == 0u || f.z > 0.0);
+            c[k] = 0.0;
+            // Across bricks (from the apron) a corner of weight 0 is not read.
+            if (w || !crossing) {
+                c[k] = texel(e, l + d);
+                bad = bad || !finite(c[k]);
+            }
         }
         if (bad) {
             return Sample(0.0, INVALID);

@@ -61,9 +61,10 @@ fn skipping_changes_nothing_and_a_sparse_tf_loads_few_bricks() {
 }
 
 /// The thesis's own scene: the channel, occlusion r = 4 with the demo's seismic ramp, the
-/// demo's channel TF. The bricks a ray may not skip are bounded by those holding a voxel the
-/// TF selects, counted here from the stored voxels (each brick's reach is exact: its own
-/// voxels and its upper neighbours' first planes); skipping changes no pixel.
+/// demo's channel TF. The bricks a ray may not skip, and those it loads, are bounded by those
+/// holding a voxel the TF selects, counted here from the stored voxels (each brick's reach is
+/// exact: its own voxels and its upper neighbours' first planes, which its apron holds);
+/// skipping changes no pixel, nor does the apron (against a store without faces).
 #[test]
 fn on_the_channel_only_bricks_near_what_the_tf_selects_are_visible() {
     let dir = tempfile::tempdir().unwrap();
@@ -82,7 +83,11 @@ fn on_the_channel_only_bricks_near_what_the_tf_selects_are_visible() {
     let tf = tf.to_str().unwrap();
     let (a, b) = (dir.path().join("skip.png"), dir.path().join("all.png"));
     let size = ["--size", "200x150"];
-    let skip = render(&zarr, &a, &[&["--tf", tf][..], &size].concat());
+    let skip = render(
+        &zarr,
+        &a,
+        &[&["--tf", tf, "--count-selected"][..], &size].concat(),
+    );
     let _ = render(&zarr, &b, &[&["--tf", tf, "--no-skip"][..], &size].concat());
     assert!(
         png_rgb(&a).2 == png_rgb(&b).2,
@@ -90,40 +95,37 @@ fn on_the_channel_only_bricks_near_what_the_tf_selects_are_visible() {
     );
 
     // Bricks holding a voxel the TF gives opacity, from the stored amplitude and occlusion.
-    let scene =
-        seisocc::render::scene::Scene::open(&zarr, Some("occlusion"), 1.0, 1 << 28).unwrap();
-    let tables = seisocc::render::tf::TransferFunction::load(Path::new(tf))
-        .unwrap()
-        .bake();
-    let occlusion = scene.occlusion.as_ref().unwrap();
-    let [ni, nj, nk] = scene.amplitude.levels()[0].bricks();
-    let mut selected = 0;
-    for index in (0..ni * nj * nk).map(|n| [n / (nj * nk), n / nk % nj, n % nk]) {
-        let (Some(amp), Some(occ)) = (
-            scene.amplitude.read_brick(0, index).unwrap(),
-            occlusion.read_brick(0, index).unwrap(),
-        ) else {
-            continue;
-        };
-        let any = amp.iter().zip(occ.iter()).any(|(&x, &o)| {
-            !x.is_nan() && tables.lookup(scene.intensity(x), o.clamp(0.0, 1.0))[3] > 0.0
-        });
-        selected += any as u64;
-    }
+    let selected = skip["bricks_selected"].as_u64().unwrap();
     let visible = skip["bricks_visible"].as_u64().unwrap();
     let total = skip["bricks_total"].as_u64().unwrap();
     println!(
         "channel: {selected} of {} bricks hold a selected voxel; {visible} of {total} visible \
-         (both volumes), {} loaded",
+         (both volumes), {} loaded, {} bricks' faces read",
         total / 2,
-        skip["bricks_loaded"]
+        skip["bricks_loaded"],
+        skip["faces_loaded"]
     );
     assert!(selected > 0);
-    // Both volumes' bricks are counted: at most 1.5 × 2 × the selected ones.
+    // Both volumes' bricks are counted: at most 1.5 × 2 × the selected ones, visible and
+    // loaded (the stored faces give each brick its apron: no neighbour decoded for it).
+    let loaded = skip["bricks_loaded"].as_u64().unwrap();
     assert!(
-        visible * 2 <= 3 * 2 * selected,
-        "{visible} visible, {selected} selected: {skip}"
+        visible * 2 <= 3 * 2 * selected && loaded * 2 <= 3 * 2 * selected,
+        "{visible} visible, {loaded} loaded, {selected} selected: {skip}"
     );
+
+    // A store without faces (written before them): neighbours decoded, the same picture.
+    for volume in ["amplitude", "occlusion"] {
+        std::fs::remove_dir_all(zarr.join(volume).join("brick_faces")).unwrap();
+    }
+    let c = dir.path().join("old.png");
+    let old = render(&zarr, &c, &[&["--tf", tf][..], &size].concat());
+    assert!(
+        png_rgb(&a).2 == png_rgb(&c).2,
+        "the apron changed the picture"
+    );
+    assert!(old["bricks_loaded"].as_u64().unwrap() > loaded, "{old}");
+    assert_eq!(old["faces_loaded"].as_u64(), Some(0), "{old}");
 }
 
 #[test]

@@ -126,6 +126,11 @@ pub struct RenderArgs {
     /// Write the frame's statistics as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub stats: Option<PathBuf>,
+    /// Also count the bricks (of the finest level drawn) holding a voxel the TF gives any
+    /// opacity: the floor for the bricks any skipping must keep (`bricks_selected` in the
+    /// statistics). Decodes every brick after the frame: for judging skipping, not for speed.
+    #[arg(long)]
+    pub count_selected: bool,
     /// Print the statistics as JSON on stdout.
     #[arg(long)]
     pub json: bool,
@@ -326,6 +331,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
             bricks_computed: computed,
             bricks_held: held as u64,
         });
+    }
+    if args.count_selected {
+        stats.bricks_selected = Some(scene.bricks_with_opacity(&tables, stats.level)?);
     }
     if !args.no_frame {
         draw_outline(&mut image, &Frame::new(&scene, &opts), &scene.axes);

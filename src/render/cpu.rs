@@ -6,7 +6,6 @@
 
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -14,7 +13,7 @@ use rayon::prelude::*;
 use super::error::RenderError;
 use super::options::{Image, RenderOptions, RenderStats};
 use super::raycast::Mode;
-use super::reader::{Level, Reader};
+use super::reader::{Level, Loaded, Reader};
 use super::scene::{byte, Scene};
 use super::setup::{cut_counts, setup_frame, FrameSetup};
 use super::tf::Tables;
@@ -55,7 +54,7 @@ fn frame_cpu(
         tracer,
     } = setup_frame(scene, tables, opts, record)?;
     let eye = frame.eye;
-    let (amp_loaded, occ_loaded) = (Mutex::new(HashSet::new()), Mutex::new(HashSet::new()));
+    let (amp_loaded, occ_loaded) = (Loaded::default(), Loaded::default());
     let levels = |volume, loaded| -> Vec<Level> {
         tracer
             .views
@@ -131,13 +130,16 @@ fn frame_cpu(
     // Counted per volume read (amplitude, and occlusion when the TF classifies by it).
     let (bricks_total, bricks_visible, cells_per_level) =
         cut_counts(&tracer, 1 + occ.is_some() as u64);
-    let count = |m: Mutex<HashSet<_>>| m.into_inner().unwrap_or_else(|e| e.into_inner()).len();
+    let ((amp_bricks, amp_faces), (occ_bricks, occ_faces)) =
+        (amp_loaded.counts(), occ_loaded.counts());
     let stats = RenderStats {
         level: tracer.cut.kmin,
         cells_per_level,
         bricks_total,
         bricks_visible,
-        bricks_loaded: (count(amp_loaded) + count(occ_loaded)) as u64,
+        bricks_loaded: (amp_bricks + occ_bricks) as u64,
+        faces_loaded: (amp_faces + occ_faces) as u64,
+        bricks_selected: None,
         bricks_uploaded: 0,
         pool_slots: None,
         samples_taken: taken.into_inner(),

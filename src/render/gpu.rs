@@ -18,8 +18,7 @@
 //! arithmetic in f32 where the CPU uses f64 for ray positions, so images agree to a few 1/255
 //! at most (the tests bound it).
 
-use std::collections::HashSet;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -33,6 +32,7 @@ use super::lod::unflatten;
 use super::options::{Image, RenderOptions, RenderStats};
 use super::pool::{Pool, MISSING};
 use super::raycast::{Mode, Tracer};
+use super::reader::{load, Loaded};
 use super::scene::{byte, Scene};
 use super::setup::{cut_counts, setup_frame};
 use super::tf::{Tables, BINS};
@@ -68,6 +68,9 @@ struct FrameBuffers {
 /// The pool's layout: slots per atlas axis, and the bookkeeping.
 struct PoolShape {
     atlas: [usize; 3],
+    /// A slot's edge: the brick size, plus one for the apron where every level drawn has
+    /// stored faces ([`bricks::faces`]), so that a sample reads one brick.
+    slot: usize,
     pool: Pool,
 }
 
@@ -76,6 +79,7 @@ struct Streamed {
     passes: u32,
     uploaded: u64,
     loaded: usize,
+    faces: usize,
 }
 
 impl GpuRenderer {
@@ -161,8 +165,13 @@ impl GpuRenderer {
                 max_binding >> 20
             )));
         }
-        let mut shape = self.pool_shape(tracer, volumes.len(), pixels, vram.unwrap_or_default())?;
-        let mut words = frame_words(scene, &setup, opts, volumes.len(), shape.atlas, &offsets);
+        let apron = volumes
+            .iter()
+            .all(|v| tracer.views.iter().all(|view| v.has_faces(view.level)));
+        let budget = (pixels, vram.unwrap_or_default(), apron);
+        let mut shape = self.pool_shape(tracer, volumes.len(), budget)?;
+        let atlas = (shape.atlas, shape.slot);
+        let mut words = frame_words(scene, &setup, opts, volumes.len(), atlas, &offsets);
         let buffers = self.frame_buffers(tracer, &shape, &words, pixels);
         let frame = (scene, tracer, &volumes[..], &offsets[..]);
         let streamed = self.stream(frame, opts, &mut shape, &buffers, &mut words)?;
@@ -175,6 +184,8 @@ impl GpuRenderer {
             bricks_total,
             bricks_visible,
             bricks_loaded: streamed.loaded as u64,
+            faces_loaded: streamed.faces as u64,
+            bricks_selected: None,
             bricks_uploaded: streamed.uploaded,
             pool_slots: Some(shape.pool.slots() as u64),
             samples_taken: taken,
@@ -193,8 +204,7 @@ impl GpuRenderer {
         &self,
         tracer: &Tracer,
         volumes: usize,
-        pixels: usize,
-        vram: VramBudget,
+        (pixels, vram, apron): (usize, VramBudget, bool),
     ) -> Result<PoolShape, RenderError> {
         let views = &tracer.views;
         let count = entries_per_volume(tracer);
@@ -209,12 +219,13 @@ impl GpuRenderer {
             rows * views.len(),
             tracer.cut.leaf.len(),
         );
-        let slot_bytes = (b * b * b * 4) as u64;
-        let per_axis = (self.ctx.limits.max_texture_dimension_3d as usize / b).max(1);
+        let slot = b + apron as usize;
+        let slot_bytes = (slot * slot * slot * 4) as u64;
+        let per_axis = (self.ctx.limits.max_texture_dimension_3d as usize / slot).max(1);
         let slots = (vram.saturating_sub(fixed) / slot_bytes) as usize;
         if slots < MIN_SLOTS.min(entries) {
             return Err(RenderError::Request(format!(
-                "--vram {vram}: beside the frame's buffers ({fixed} bytes) it holds {slots} bricks of {b}³ f32 ({slot_bytes} bytes each); at least {MIN_SLOTS} are needed"
+                "--vram {vram}: beside the frame's buffers ({fixed} bytes) it holds {slots} bricks of {slot}³ f32 ({slot_bytes} bytes each); at least {MIN_SLOTS} are needed"
             )));
         }
         let slots = slots.min(entries).min(per_axis.pow(3));
@@ -223,6 +234,7 @@ impl GpuRenderer {
         let az = (slots / (ax * ay)).min(per_axis);
         Ok(PoolShape {
             atlas: [ax, ay, az],
+            slot,
             pool: Pool::new(ax * ay * az, entries),
         })
     }
@@ -236,15 +248,14 @@ impl GpuRenderer {
         pixels: usize,
     ) -> FrameBuffers {
         let views = &tracer.views;
-        let b = views[0].grid.brick;
         let entries = shape.pool.page.len();
-        let [ax, ay, az] = shape.atlas;
+        let ([ax, ay, az], e) = (shape.atlas, shape.slot);
         let atlas = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("brick pool"),
             size: wgpu::Extent3d {
-                width: (ax * b) as u32,
-                height: (ay * b) as u32,
-                depth_or_array_layers: (az * b) as u32,
+                width: (ax * e) as u32,
+                height: (ay * e) as u32,
+                depth_or_array_layers: (az * e) as u32,
             },
             mip_level_count: 1,
             sample_count: 1,
@@ -354,7 +365,8 @@ impl GpuRenderer {
         let entries = count * volumes.len();
         let e4 = (entries * 4) as u64;
         let pool = &mut shape.pool;
-        let loaded = Mutex::new(HashSet::new());
+        let loaded: Vec<Loaded> = volumes.iter().map(|_| Loaded::default()).collect();
+        let apron = shape.slot > b;
         let (mut uploaded, mut passes) = (0u64, 0u32);
         // Tiles of pixels still to finish, the current one last: [x0, y0, x1, y1).
         let mut tiles = vec![[0, 0, opts.width, opts.height]];
@@ -417,31 +429,29 @@ impl GpuRenderer {
                     let view = offsets.partition_point(|&o| o <= at) - 1;
                     let level = views[view].level;
                     let idx = unflatten(at - offsets[view], views[view].grid.bricks());
-                    let volume = volumes[vol];
-                    let key = (Arc::<str>::from(volume.name()), level, idx);
-                    scene.cache.get_or_load(key, || {
-                        loaded
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .insert((vol, level, idx));
-                        volume.read_brick(level, idx).map(|o| o.map(Arc::new))
-                    })
+                    let grid = (&views[view].grid, level);
+                    load(scene, volumes[vol], grid, idx, apron, &loaded[vol])
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             for ((entry, slot), brick) in placed.into_iter().zip(bricks) {
                 match brick {
                     None => pool.set_empty(entry, slot),
                     Some(data) => {
-                        self.upload(&buffers.atlas, shape.atlas, b, slot, &data);
+                        self.upload(&buffers.atlas, (shape.atlas, shape.slot), slot, &data);
                         uploaded += 1;
                     }
                 }
             }
         }
+        let (bricks, faces) = loaded
+            .into_iter()
+            .map(Loaded::counts)
+            .fold((0, 0), |(b, f), (x, y)| (b + x, f + y));
         Ok(Streamed {
             passes,
             uploaded,
-            loaded: loaded.into_inner().unwrap_or_else(|e| e.into_inner()).len(),
+            loaded: bricks,
+            faces,
         })
     }
 
@@ -449,13 +459,12 @@ impl GpuRenderer {
     fn upload(
         &self,
         atlas: &wgpu::Texture,
-        [ax, ay, _]: [usize; 3],
-        b: usize,
+        ([ax, ay, _], edge): ([usize; 3], usize),
         slot: usize,
         data: &ndarray::Array3<f32>,
     ) {
         let shape = data.shape();
-        let origin = [slot % ax, (slot / ax) % ay, slot / (ax * ay)].map(|s| (s * b) as u32);
+        let origin = [slot % ax, (slot / ax) % ay, slot / (ax * ay)].map(|s| (s * edge) as u32);
         let values = data.as_slice().expect("bricks are in standard layout");
         self.ctx.queue.write_texture(
             wgpu::TexelCopyTextureInfo {

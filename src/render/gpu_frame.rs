@@ -34,8 +34,9 @@ pub(super) fn frame_bytes(
         as u64
 }
 
-/// The `--vram` that holds a pool of `slots` bricks of `brick`³ beside the buffers of a frame
-/// of `pixels` drawn at one level of `bricks` bricks per volume, `volumes` volumes and a 2D TF.
+/// The `--vram` that holds a pool of `slots` bricks of `brick`³ with their apron beside the
+/// buffers of a frame of `pixels` drawn at one level of `bricks` bricks per volume, `volumes`
+/// volumes and a 2D TF.
 pub fn vram_for(
     slots: usize,
     brick: usize,
@@ -44,7 +45,8 @@ pub fn vram_for(
     volumes: usize,
 ) -> VramBudget {
     VramBudget(
-        frame_bytes(pixels, bricks, volumes, BINS, bricks) + (slots * brick.pow(3) * 4) as u64,
+        frame_bytes(pixels, bricks, volumes, BINS, bricks)
+            + (slots * (brick + 1).pow(3) * 4) as u64,
     )
 }
 
@@ -58,7 +60,7 @@ pub(super) fn frame_words(
     setup: &FrameSetup,
     opts: &RenderOptions,
     volumes: usize,
-    atlas: [usize; 3],
+    (atlas, slot): ([usize; 3], usize),
     offsets: &[usize],
 ) -> Vec<u32> {
     let (f, t) = (&setup.frame, &setup.tracer);
@@ -95,7 +97,7 @@ pub(super) fn frame_words(
             brick as u32,
             entries_per_volume(t) as u32,
             t.iso.to_bits(),
-            0,
+            slot as u32,
         ],
     ] {
         words.extend(w);

@@ -86,9 +86,12 @@ pub struct RenderStats {
     /// Cells the TF leaves any opacity in (empty-space skipping keeps the rest out); in iso
     /// mode, those whose range holds the iso value.
     pub bricks_visible: u64,
-    /// Distinct bricks decoded from the store, over all levels (visible ones, and the
-    /// neighbours whose first voxels their trilinear samples reach).
+    /// Distinct bricks decoded from the store, over all levels: those rays sampled, and where
+    /// the store has no faces, the neighbours whose first voxels their trilinear samples read.
     pub bricks_loaded: u64,
+    /// Bricks whose stored faces (3 planes, a few percent of a brick) were read to give
+    /// decoded bricks their apron (the CPU).
+    pub faces_loaded: u64,
     /// Bricks sent to a GPU (none on the CPU); more than loaded when a small pool evicted
     /// bricks that rays needed again.
     pub bricks_uploaded: u64,
@@ -102,6 +105,10 @@ pub struct RenderStats {
     pub frames: u64,
     pub seconds: f64,
     pub device: String,
+    /// With `--count-selected`: bricks of the finest level drawn holding a voxel the TF gives
+    /// opacity, per volume.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bricks_selected: Option<u64>,
     /// Occlusion on demand, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub occlusion_on_demand: Option<OnDemandStats>,

@@ -1,7 +1,7 @@
 //! Where the rays' samples come from: a level's bricks as a frame reads them (`Level`,
-//! decoded on first use through the scene's LRU cache, each recorded as loaded), and a row's
-//! readers (`Reader`) that keep the bricks they last used and take trilinear samples with
-//! the corner rules the shader repeats.
+//! decoded on first use through the scene's LRU cache with their apron where the store has
+//! faces, each recorded as loaded), and a row's readers (`Reader`) that keep the bricks they
+//! last used and take trilinear samples with the corner rules the shader repeats.
 
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
@@ -14,34 +14,94 @@ use super::error::RenderError;
 use super::scene::Scene;
 use super::vector::V3;
 
-/// One level's bricks as the rays read them.
+/// What a frame decoded from the store, per volume: distinct (level, brick) pairs (two
+/// threads missing one brick at once both decode it, and the cache may evict and reload).
+#[derive(Default)]
+pub(super) struct Loaded {
+    pub bricks: Mutex<HashSet<(usize, [usize; 3])>>,
+    /// Bricks whose stored faces were read for a neighbour's apron.
+    pub faces: Mutex<HashSet<(usize, [usize; 3])>>,
+}
+
+impl Loaded {
+    fn note(set: &Mutex<HashSet<(usize, [usize; 3])>>, key: (usize, [usize; 3])) {
+        set.lock().unwrap_or_else(|e| e.into_inner()).insert(key);
+    }
+
+    pub fn counts(self) -> (usize, usize) {
+        let n = |m: Mutex<HashSet<_>>| m.into_inner().unwrap_or_else(|e| e.into_inner()).len();
+        (n(self.bricks), n(self.faces))
+    }
+}
+
+/// One level's bricks as the rays read them: with their apron ([`bricks::faces`]) where the
+/// level has stored faces, so that most samples read one brick.
 pub(super) struct Level<'a> {
     pub volume: &'a Volume,
     pub grid: BrickGrid,
     pub level: usize,
     pub scene: &'a Scene,
-    /// Bricks decoded for this frame, by level (distinct: two threads missing one brick at
-    /// once both decode it, and the cache may evict and reload).
-    pub loaded: &'a Mutex<HashSet<(usize, [usize; 3])>>,
+    pub loaded: &'a Loaded,
 }
 
 impl Level<'_> {
     fn brick(&self, b: [usize; 3]) -> Result<Brick, RenderError> {
-        let key = (Arc::<str>::from(self.volume.name()), self.level, b);
-        Ok(self.scene.cache.get_or_load(key, || {
-            self.loaded
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .insert((self.level, b));
-            self.volume
-                .read_brick(self.level, b)
-                .map(|o| o.map(Arc::new))
-        })?)
+        let apron = self.volume.has_faces(self.level);
+        load(
+            self.scene,
+            self.volume,
+            (&self.grid, self.level),
+            b,
+            apron,
+            self.loaded,
+        )
     }
 }
 
+/// Cache key of brick `b` of `level` of `volume`: its name, with `+apron` for bricks with
+/// their apron (the GPU uploads plain bricks from the same cache where a store has no faces)
+/// and `+faces` for faces.
+fn key(volume: &Volume, suffix: &str, level: usize, b: [usize; 3]) -> bricks::cache::BrickKey {
+    (Arc::from(format!("{}{suffix}", volume.name())), level, b)
+}
+
+/// Brick `b` of `level` (of `grid`) through the scene's cache, decoded on first use and noted
+/// in `loaded`; with `apron`, with its apron from the neighbours' stored faces.
+pub(super) fn load(
+    scene: &Scene,
+    volume: &Volume,
+    (grid, level): (&BrickGrid, usize),
+    b: [usize; 3],
+    apron: bool,
+    loaded: &Loaded,
+) -> Result<Brick, RenderError> {
+    if !apron {
+        return Ok(scene.cache.get_or_load(key(volume, "", level, b), || {
+            Loaded::note(&loaded.bricks, (level, b));
+            volume.read_brick(level, b).map(|o| o.map(Arc::new))
+        })?);
+    }
+    Ok(scene
+        .cache
+        .get_or_load(key(volume, "+apron", level, b), || {
+            Loaded::note(&loaded.bricks, (level, b));
+            let Some(own) = volume.read_brick(level, b)? else {
+                return Ok(None);
+            };
+            let apron = bricks::faces::with_apron(grid, b, &own, |n| {
+                scene
+                    .cache
+                    .get_or_load(key(volume, "+faces", level, n), || {
+                        Loaded::note(&loaded.faces, (level, n));
+                        volume.read_faces(level, n).map(|o| o.map(Arc::new))
+                    })
+            })?;
+            Ok(Some(Arc::new(apron)))
+        })?)
+}
+
 /// A decoded brick (None: not stored, every voxel invalid).
-type Brick = Option<Arc<Array3<f32>>>;
+pub(super) type Brick = Option<Arc<Array3<f32>>>;
 
 /// A row of rays' view of one volume: the brick read last (most samples stay in it) and the
 /// few others the row has crossed, so that the shared cache's lock is rarely taken.
@@ -108,9 +168,12 @@ impl<'a, 'b> Reader<'a, 'b> {
             base[a] = i;
             f[a] = if n[a] > 1 { (x - i as f64) as f32 } else { 0.0 };
         }
-        // Most samples have all eight corners in one brick: index its voxels directly.
+        // Most samples have all eight corners in one brick (with its apron, where the level
+        // has one, every sample does): index its voxels directly.
         let idx = base.map(|i| i / b);
-        let inside = (0..3).all(|a| base[a] + 1 < (idx[a] + 1) * b && base[a] + 1 < n[a]);
+        let apron = self.level.volume.has_faces(self.level.level);
+        let crossing = (0..3).any(|a| base[a] + 1 >= (idx[a] + 1) * b);
+        let inside = (!crossing || apron) && (0..3).all(|a| base[a] + 1 < n[a]);
         if inside {
             if self.at != Some(idx) {
                 self.switch(idx)?;
@@ -122,7 +185,7 @@ impl<'a, 'b> Reader<'a, 'b> {
             let (sy, sx) = (d.shape()[2], d.shape()[1] * d.shape()[2]);
             let o =
                 (base[0] - idx[0] * b) * sx + (base[1] - idx[1] * b) * sy + base[2] - idx[2] * b;
-            let c = [
+            let mut c = [
                 s[o],
                 s[o + 1],
                 s[o + sy],
@@ -132,6 +195,14 @@ impl<'a, 'b> Reader<'a, 'b> {
                 s[o + sx + sy],
                 s[o + sx + sy + 1],
             ];
+            if crossing {
+                // Across bricks a corner of weight 0 is not read (as below).
+                for (k, v) in c.iter_mut().enumerate() {
+                    if (0..3).any(|a| (k >> (2 - a)) & 1 == 1 && f[a] == 0.0) {
+                        *v = 0.0;
+                    }
+                }
+            }
             if c.iter().any(|v| !v.is_finite()) {
                 return Ok(f32::NAN);
             }

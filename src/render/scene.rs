@@ -6,11 +6,13 @@ use crate::store::axes::{survey_axes, SurveyAxis};
 use std::path::Path;
 use std::sync::Arc;
 
+use rayon::prelude::*;
 use serde_json::Value;
 
 use bricks::{BrickCache, BrickGrid, Store, Volume};
 
 use super::error::RenderError;
+use super::tf::Tables;
 use crate::store::names;
 
 /// Per-brick min and max of one volume at one level, over the brick and the first voxel of
@@ -201,6 +203,35 @@ impl Scene {
     pub fn intensity(&self, a: f32) -> f32 {
         let (lo, inv) = self.intensity_map();
         ((a - lo) * inv).clamp(0.0, 1.0)
+    }
+
+    /// How many bricks of `level` hold a voxel that `tables` gives opacity (by its intensity
+    /// and, where the scene has an occlusion volume, its occlusion): the floor for the bricks
+    /// any skipping must keep. Decodes every brick (a measure for tests and benches, not for
+    /// a frame).
+    pub fn bricks_with_opacity(&self, tables: &Tables, level: usize) -> Result<u64, RenderError> {
+        let [ni, nj, nk] = self.amplitude.levels()[level].bricks();
+        let counts: Result<Vec<bool>, RenderError> = (0..ni * nj * nk)
+            .into_par_iter()
+            .map(|n| {
+                let index = [n / (nj * nk), n / nk % nj, n % nk];
+                let Some(amp) = self.amplitude.read_brick(level, index)? else {
+                    return Ok(false);
+                };
+                let occ = match &self.occlusion {
+                    Some(o) => o.read_brick(level, index)?,
+                    None => None,
+                };
+                Ok(amp.iter().enumerate().any(|(k, &x)| {
+                    let o = occ
+                        .as_ref()
+                        .and_then(|o| o.as_slice())
+                        .map_or(0.0, |o| o[k]);
+                    !x.is_nan() && tables.lookup(self.intensity(x), o.clamp(0.0, 1.0))[3] > 0.0
+                }))
+            })
+            .collect();
+        Ok(counts?.into_iter().filter(|&b| b).count() as u64)
     }
 }
 
