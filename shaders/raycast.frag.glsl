@@ -46,7 +46,8 @@ uniform uvec4 uImage;          // width, height, -, number of planes
 uniform uvec4 uFlags;          // mode (0 composite, 1 MIP, 2 iso), shading, skip, interim
 uniform uvec4 uAtlasN;         // slots per atlas axis; w: TF rows (1 or 256)
 uniform uvec4 uTile;           // the pixels of this pass: [x0, x1) × [y0, y1) as (x0, y0, x1, y1)
-uniform uvec4 uMisc;           // x: brick size; y: page entries per volume; z: volumes (1 or 2)
+uniform uvec4 uMisc;           // x: brick size; y: page entries per volume; z: volumes (1 or 2);
+                               // w: a slot's edge (the brick size, + 1 with the bricks' apron)
 uniform vec4 uPlanes[8];       // axis, position in level-0 voxels
 uniform uvec4 uLvShape[16];    // the cut's levels, finest first: voxels per axis
 uniform uvec4 uLvBricks[16];   // bricks per axis; w: the level's first page entry
@@ -102,7 +103,7 @@ uint brickFlat(uint lv, uvec3 b) {
 
 ivec3 slotOrigin(uint slot) {
     uvec4 a = uAtlasN;
-    return ivec3(uvec3(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * uMisc.x);
+    return ivec3(uvec3(slot % a.x, (slot / a.x) % a.y, slot / (a.x * a.y)) * uMisc.w);
 }
 
 // The page entry of brick b of level lv of volume vol.
@@ -139,6 +140,7 @@ float trilinear(float c[8], vec3 f) {
 
 // A trilinear sample of level lv at continuous voxel coordinates u, with the CPU's rules
 // (`Reader::sample`); absent when a corner's brick is not resident (and `waiting` says where).
+// Where slots hold bricks with their apron, every sample's corners are in its cell's slot.
 Sample sampleAt(uint vol, uint lv, vec3 u) {
     uvec3 n = uLvShape[lv].xyz;
     uint b = uMisc.x;
@@ -152,7 +154,8 @@ Sample sampleAt(uint vol, uint lv, vec3 u) {
     }
     uvec3 idx = base / b;
     uvec3 hi = base + uvec3(1u);
-    bool inside = all(lessThan(hi, (idx + uvec3(1u)) * b)) && all(lessThan(hi, n));
+    bool crossing = any(greaterThanEqual(hi, (idx + uvec3(1u)) * b));
+    bool inside = (uMisc.w > b || !crossing) && all(lessThan(hi, n));
     float c[8];
     Sample s = Sample(0.0, OK);
     if (inside) {
@@ -163,6 +166,10 @@ Sample sampleAt(uint vol, uint lv, vec3 u) {
             uvec3 l = base - idx * b;
             for (uint k = 0u; k < 8u; k++) {
                 uvec3 d = uvec3(k >> 2u, (k >> 1u) & 1u, k & 1u);
+                bool w = (d.x == 0u || f.x > 0.0) && (d.y == 0u || f.y > 0.0) && (d.z == 0u || f.z > 0.0);
+                c[k] = 0.0;
+                // Across bricks (from the apron) a corner of weight 0 is not read.
+                if (!w && crossing) continue;
                 c[k] = texel(e, l + d);
                 if (!finite_(c[k])) return Sample(0.0, INVALID);
             }

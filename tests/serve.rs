@@ -483,19 +483,38 @@ fn bricks_decode_to_the_stores_bricks() {
                 let mut bytes = vec![0u8; raw.len()];
                 bricks::shuffle::unshuffle(&raw, &mut bytes, 2);
                 assert_eq!(bytes.len(), 2 * n * n * n);
-                for ((i, j, k), w) in want.indexed_iter() {
-                    let at = 2 * ((i * n + j) * n + k);
-                    let q = u16::from_le_bytes([bytes[at], bytes[at + 1]]);
-                    if w.is_finite() {
-                        let v = lo + (q as f64 - 1.0) * step;
-                        assert!(
-                            q > 0 && (v - *w as f64).abs() <= 0.5001 * step,
-                            "{url} u16 ({i},{j},{k})"
-                        );
-                    } else {
-                        assert_eq!(q, 0, "{url} u16 ({i},{j},{k}): invalid is 0");
+                let check_u16 = |bytes: &[u8], m: usize, want: &ndarray::Array3<f32>, what| {
+                    for ((i, j, k), w) in want.indexed_iter() {
+                        let at = 2 * ((i * m + j) * m + k);
+                        let q = u16::from_le_bytes([bytes[at], bytes[at + 1]]);
+                        if w.is_finite() {
+                            let v = lo + (q as f64 - 1.0) * step;
+                            assert!(
+                                q > 0 && (v - *w as f64).abs() <= 0.5001 * step,
+                                "{url} {what} ({i},{j},{k})"
+                            );
+                        } else {
+                            assert_eq!(q, 0, "{url} {what} ({i},{j},{k}): invalid is 0");
+                        }
                     }
-                }
+                };
+                check_u16(&bytes, n, &want, "u16");
+                // With its apron: (n + 1)³, the brick and its upper neighbours' first voxels.
+                let r = get_with(
+                    addr(),
+                    &format!("{url}?format=u16&apron=1"),
+                    &[("Accept-Encoding", "zstd")],
+                );
+                assert_eq!(r.status, 200, "{url}?format=u16&apron=1");
+                assert_eq!(r.header("x-seisocc-apron"), Some("1"));
+                let raw = zstd::decode_all(&r.body[..]).unwrap();
+                let mut bytes = vec![0u8; raw.len()];
+                bricks::shuffle::unshuffle(&raw, &mut bytes, 2);
+                assert_eq!(bytes.len(), 2 * (n + 1).pow(3));
+                let start = b.map(|x| x * n);
+                let size = [0, 1, 2].map(|a| (start[a] + n + 1).min(grid.shape[a]) - start[a]);
+                let region = volume.read_region(level, start, size).unwrap();
+                check_u16(&bytes, n + 1, &region, "u16 with its apron");
             }
         }
         assert!(stored > 0, "{id} {array}: no stored brick");
@@ -581,6 +600,16 @@ fn bad_requests_get_4xx_naming_the_field() {
             "/api/stores/layers/brick/amplitude/0/0/0/0?format=png",
             400,
             "format",
+        ),
+        (
+            "/api/stores/layers/brick/amplitude/0/0/0/0?apron=1",
+            400,
+            "apron",
+        ),
+        (
+            "/api/stores/layers/brick/amplitude/0/0/0/0?format=u16&apron=2",
+            400,
+            "apron",
         ),
         ("/api/stores/layers/histogram/amplitude?bins=0", 400, "bins"),
         (

@@ -134,12 +134,13 @@ fn the_page_raycaster_draws_what_the_server_draws() {
         "the page's map view misses the channel"
     );
 
-    // 3. A pool of an eighth of the survey completes the same picture, over many passes.
+    // 3. A pool of an eighth of the survey completes the same picture, over many passes. Its
+    // slots hold bricks with their apron (from the stored faces): (brick + 1)³ each.
     let pool = &report["pool"];
     let slots = pool["slots"].as_u64().unwrap();
     assert_eq!(
         slots as usize,
-        (survey_bytes / 8) / (BRICK.pow(3) * 4),
+        (survey_bytes / 8) / ((BRICK + 1).pow(3) * 4),
         "{pool}"
     );
     assert!(pool["passes"].as_u64().unwrap() > 1, "{pool}");

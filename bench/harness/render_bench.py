@@ -9,7 +9,8 @@ synthetic survey.
 2. frames at full resolution (`--level 0`) with skipping and `--no-skip`, for a sparse 2D TF
    (the high cube: high intensity and high occlusion) and the dense default 1D TF: best wall
    time of N runs, samples taken and skipped, bricks visible and loaded, whether the two PNGs
-   are the same bytes;
+   are the same bytes; and the bricks holding a voxel the sparse TF selects (`--count-selected`,
+   one untimed run), the floor that bricks loaded are measured against;
 3. speed against error across `--quality` 1, 2, 4, 8 (automatic level of detail) against the
    `--level 0` frame: PSNR of the RGB pixels;
 4. the sparse frame under `--memory` of 1/8 of the survey's f32 bytes: completes, bricks
@@ -107,12 +108,12 @@ def main():
         run(c)
     voxels = 400 * 400 * 1500
 
-    def frame(name, extra):
+    def frame(name, extra, reps=None):
         png = os.path.join(work, f"render_{name}.png")
         stats = os.path.join(work, f"render_{name}.json")
         cmd = [a.seisocc, "render", a.store, "-o", png, "--size", SIZE, "--camera", CAMERA,
                "--stats", stats] + (extra if "--device" in extra else extra + ["--device", "cpu"])
-        runs = [run(cmd) for _ in range(max(1, a.reps))]
+        runs = [run(cmd) for _ in range(max(1, reps or a.reps))]
         best = min(r["wall_s"] for r in runs)
         s = json.load(open(stats))
         return {"cmd": cmd, "png": png, "best_s": best, "stats": s,
@@ -134,6 +135,11 @@ def main():
                          f"{s['bricks_loaded']} ({100 * s['bricks_loaded'] / s['bricks_total']:.0f}%)",
                          f"{r['rss_mb']:.0f}"])
         commands += [on["cmd"], off["cmd"]]
+
+    # The floor for skipping: bricks holding a voxel the sparse TF selects (decodes them all).
+    counted = frame("selected", ["--tf", tf, "--level", "0", "--count-selected"], reps=1)
+    commands.append(counted["cmd"])
+    selected = counted["stats"]["bricks_selected"]
 
     # Speed against error across quality levels (automatic LOD), dense TF.
     ref = pairs["dense 1D TF (default)"][0]
@@ -208,6 +214,10 @@ def main():
     loaded = sparse_on["stats"]["bricks_loaded"] / sparse_on["stats"]["bricks_total"]
     ok1 = speedup >= 3 and sparse_same
     ok2 = same_budget and loaded <= 0.2 and gpu_ok and gpu_loaded
+    # Both volumes' bricks are loaded (amplitude and occlusion): against twice the selected.
+    floor = sparse_on["stats"]["bricks_loaded"] / (2 * selected) if selected else float("inf")
+    gpu_floor = gpu[0]["stats"]["bricks_loaded"] / (2 * selected) if selected else float("inf")
+    ok3 = floor <= 1.5 and gpu_floor <= 1.5
     out.append("Goals:\n")
     out.append(f"- skipping ≥ 3× faster on a sparse TF at identical images: {speedup:.1f}×, "
                f"{'identical' if sparse_same else 'different'} → {'**met**' if ok1 else '**NOT met**'}")
@@ -216,8 +226,14 @@ def main():
                f"{gpu[1]['stats']['bricks_loaded']} bricks loaded, CPU {sparse_on['stats']['bricks_loaded']}; "
                f"every budget within the CPU bound, the same bytes: {'yes' if gpu_ok else 'no'}) → "
                f"{'**met**' if ok2 else '**NOT met**'}")
+    out.append(f"- bricks loaded ≤ 1.5× those holding a voxel the sparse TF selects ({selected} per volume, "
+               f"counted by `--count-selected` from the stored voxels; both volumes' bricks are loaded): "
+               f"CPU {sparse_on['stats']['bricks_loaded']} loaded ({floor:.2f}×, "
+               f"{sparse_on['stats'].get('faces_loaded', 0)} bricks' faces read for their aprons), "
+               f"GPU {gpu[0]['stats']['bricks_loaded']} ({gpu_floor:.2f}×) → "
+               f"{'**met**' if ok3 else '**NOT met**'}")
     open(a.out, "w").write("\n".join(out) + "\n")
-    return 0 if ok1 and ok2 else 1
+    return 0 if ok1 and ok2 and ok3 else 1
 
 
 if __name__ == "__main__":

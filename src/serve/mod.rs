@@ -181,6 +181,7 @@ impl Routes {
                     "x-seisocc-brick",
                     "x-seisocc-extent",
                     "x-seisocc-shuffle",
+                    "x-seisocc-apron",
                     "x-seisocc-encoding",
                     "x-seisocc-bricks",
                     "x-seisocc-stats",

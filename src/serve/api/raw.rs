@@ -1,5 +1,6 @@
 //! Raw routes: a stored brick's frame as stored, or for display as u16 over the array's range
-//! (`/brick/…?format=u16`), a level's brick statistics
+//! (`/brick/…?format=u16`, with its apron from the neighbours' faces with `apron=1`), a
+//! level's brick statistics
 //! (`/brick_stats/…`), and the store's files as a Zarr v3 tree (`/zarr/…`, see
 //! `serve::zarr`).
 
@@ -58,6 +59,21 @@ pub(super) async fn brick(
             ))
         }
     };
+    // With its apron (the upper neighbours' first voxels, from their stored faces): for display.
+    let apron = match q.get("apron").map(String::as_str) {
+        None | Some("0") => false,
+        Some("1") if quantised.is_none() => {
+            return Err(ApiError::bad("apron", "apron=1 needs format=u16"))
+        }
+        Some("1") if !volume.has_faces(level) => {
+            return Err(ApiError::bad(
+                "apron",
+                format!("'{array}' level {level} has no stored faces (written before them)"),
+            ))
+        }
+        Some("1") => true,
+        Some(a) => return Err(ApiError::bad("apron", format!("apron '{a}': 0 or 1"))),
+    };
     let (app2, id, name) = (app.clone(), s.id.clone(), array.clone());
     let frame = app
         .jobs
@@ -67,12 +83,23 @@ pub(super) async fn brick(
             let Some(q) = quantised else {
                 return Ok(volume.read_encoded_brick(level, b)?);
             };
-            let Some(data) = volume.read_brick(level, b)? else {
+            let Some(mut data) = volume.read_brick(level, b)? else {
                 return Ok(None);
             };
-            // The brick's whole shape, as stored bricks are: voxels past the survey's edge are
-            // invalid.
-            let n = volume.levels()[level].brick;
+            let grid = volume.levels()[level];
+            if apron {
+                let key = Arc::<str>::from(format!("{}/{name}+faces", s.key()));
+                data = bricks::faces::with_apron(&grid, b, &data, |nb| {
+                    app2.catalog
+                        .cache
+                        .get_or_load((key.clone(), level, nb), || {
+                            volume.read_faces(level, nb).map(|o| o.map(Arc::new))
+                        })
+                })?;
+            }
+            // The brick's whole shape (with the apron, one more along each axis), as stored
+            // bricks are: voxels past the survey's edge are invalid.
+            let n = grid.brick + apron as usize;
             let mut bytes = vec![0u8; 2 * n * n * n];
             for ((i, j, k), &v) in data.indexed_iter() {
                 let at = 2 * ((i * n + j) * n + k);
@@ -126,6 +153,7 @@ pub(super) async fn brick(
             ),
         ),
         ("x-seisocc-shuffle", shuffle.to_string()),
+        ("x-seisocc-apron", (apron as u8).to_string()),
         (
             "x-seisocc-encoding",
             match quantised {

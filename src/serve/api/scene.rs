@@ -55,10 +55,16 @@ pub(super) async fn scene(
                 .iter()
                 .map(|g| json!({ "shape": g.shape, "bricks": g.bricks() }))
                 .collect();
+            // Bricks with their apron (`/brick/…?apron=1`) where every level of the volumes
+            // a frame reads has stored faces.
+            let all_faces = |v: &bricks::Volume| (0..v.levels().len()).all(|k| v.has_faces(k));
+            let apron =
+                all_faces(&scene.amplitude) && scene.occlusion.as_ref().is_none_or(all_faces);
             let (lo, inv) = scene.intensity_map();
             let d = RenderOptions::default();
             Ok(json!({
                 "brick": scene.amplitude.levels()[0].brick,
+                "apron": apron,
                 "spacing": scene.spacing,
                 "intensity": [lo, inv],
                 "levels": levels,

@@ -147,12 +147,15 @@ export class ClientRenderer {
     // The page table's texture (both volumes' entries, rows of ROW) and its padded copy.
     this.pageRows = new Uint32Array(ROW * rowsOf(2 * this.entries));
     this.pageTexture = texture2d(gl, gl.R32UI, ROW, this.pageRows.length / ROW);
+    // A slot's edge: with the bricks' apron (their upper neighbours' first voxels, which the
+    // server gives from the stored faces) one more than a brick, so a sample reads one slot.
+    this.edge = scene.brick + (scene.apron ? 1 : 0);
     this.setBudget(budget);
   }
 
-  /// A pool of `bytes` (slots of brick³ f32); what was resident is dropped.
+  /// A pool of `bytes` (slots of edge³ f32); what was resident is dropped.
   setBudget(bytes) {
-    const gl = this.gl, b = this.scene.brick;
+    const gl = this.gl, b = this.edge;
     const perAxis = Math.max(1, Math.floor(gl.getParameter(gl.MAX_3D_TEXTURE_SIZE) / b));
     const wanted = Math.min(Math.floor(bytes / (4 * b ** 3)), 2 * this.entries, perAxis ** 3);
     if (wanted < MIN_SLOTS) {
@@ -249,7 +252,7 @@ export class ClientRenderer {
 
   /// Fetches the placed bricks and writes them into their slots.
   async load(placed) {
-    const gl = this.gl, b = this.scene.brick;
+    const gl = this.gl, b = this.edge, apron = b > this.scene.brick ? '&apron=1' : '';
     const names = ['amplitude', this.scene.occlusion?.name];
     await Promise.all(placed.map(async ([entry, slot]) => {
       const vol = Math.floor(entry / this.entries);
@@ -257,7 +260,7 @@ export class ClientRenderer {
       let k = this.offsets.length - 1;
       while (this.offsets[k] > at) k--;
       const [i, j, l] = unflatten(at - this.offsets[k], this.scene.levels[k].bricks);
-      const values = await this.stream.get(`${this.base}/brick/${names[vol]}/${k}/${i}/${j}/${l}?format=${this.format}`, b ** 3);
+      const values = await this.stream.get(`${this.base}/brick/${names[vol]}/${k}/${i}/${j}/${l}?format=${this.format}${apron}`, b ** 3);
       // Still this brick's slot (a newer round, or a new pool, may have taken it meanwhile).
       if (this.pool.page[entry] !== slot) return;
       if (values === null) { this.pool.setEmpty(entry, slot); return; }
@@ -309,7 +312,7 @@ export class ClientRenderer {
     gl.uniform4ui(u.uImage, view.width, view.height, 0, planes.length);
     gl.uniform4ui(u.uFlags, { composite: 0, mip: 1, iso: 2 }[view.mode], view.shading ? 1 : 0, view.skip === false ? 0 : 1, interim ? 1 : 0);
     gl.uniform4ui(u.uAtlasN, ...this.atlasN, rows);
-    gl.uniform4ui(u.uMisc, s.brick, this.entries, volumes, 0);
+    gl.uniform4ui(u.uMisc, s.brick, this.entries, volumes, this.edge);
     const pl = new Float32Array(4 * MAX_PLANES);
     planes.forEach((q, i) => pl.set([q.axis, q.at, 0, 0], 4 * i));
     gl.uniform4fv(u.uPlanes, pl);
@@ -556,7 +559,7 @@ export class ClientRenderer {
       }
       const placed = this.pool.place(wanted, this.tick);
       if (!placed.length) {
-        throw new Error(`the brick pool (${this.pool.slots} slots of ${this.scene.brick}³) cannot hold the bricks one ray needs: raise the budget`);
+        throw new Error(`the brick pool (${this.pool.slots} slots of ${this.edge}³) cannot hold the bricks one ray needs: raise the budget`);
       }
       await this.load(placed);
     }
