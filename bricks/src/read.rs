@@ -5,13 +5,9 @@
 use std::sync::Arc;
 
 use ndarray::{s, Array3};
-use zarrs::array::{
-    Array, ArrayShardedReadableExt, ArrayShardedReadableExtCache, ArrayToBytesCodecTraits,
-    CodecOptions, FromArrayBytes,
-};
+use zarrs::array::{Array, ArrayShardedReadableExt, ArrayShardedReadableExtCache};
 use zarrs::storage::byte_range::ByteRange;
 
-use crate::codec::nz;
 use crate::error::{BrickError, Result};
 use crate::fs::UnsyncedFilesystem;
 use crate::grid::{BrickGrid, BrickIndex};
@@ -19,6 +15,12 @@ use crate::halo::BrickSource;
 use crate::quantise::{dequantise, Encoding};
 use crate::versions::ShardIndexes;
 use crate::volume::{Part, Volume};
+
+thread_local! {
+    // Per-thread buffers of a brick's decompressed and unshuffled bytes.
+    static DECODED: std::cell::Cell<(Vec<u8>, Vec<u8>)> =
+        const { std::cell::Cell::new((Vec::new(), Vec::new())) };
+}
 
 impl Volume {
     /// Whether brick `b` of `level` is stored (holds any valid voxel).
@@ -116,7 +118,11 @@ impl Volume {
         })
     }
 
-    /// Decodes brick `b`'s `encoded` bytes (`values` elements, checksum checked) to f32.
+    /// Decodes brick `b`'s `encoded` bytes (`values` elements) to f32: the crc32c checked, the
+    /// zstd frame decompressed and the bytes unshuffled in this thread's buffers (no zeroing or
+    /// page faults per brick), dequantised where the volume is quantised. The codec chain the
+    /// metadata declares (`codec.rs`), done here because zarrs' generic shuffle decoder was a
+    /// fifth of a read's time.
     pub(crate) fn decode(
         &self,
         level: usize,
@@ -124,36 +130,62 @@ impl Volume {
         encoded: Vec<u8>,
         values: usize,
     ) -> Result<Vec<f32>> {
-        let array = &self.arrays[level];
-        let decoded = self
-            .brick_codecs
-            .decode(
-                encoded.into(),
-                &nz([values, 1, 1]),
-                array.data_type(),
-                array.fill_value(),
-                &CodecOptions::default(),
-            )
-            .map_err(|e| self.corrupt(level, b, e))?
-            .into_owned();
-        let dims = [values as u64, 1, 1];
-        Ok(match self.encoding {
-            Encoding::F32 => Vec::<f32>::from_array_bytes(decoded, &dims, array.data_type())
-                .map_err(|e| self.corrupt(level, b, e))?,
-            Encoding::I16 { scale, offset } => {
-                Vec::<i16>::from_array_bytes(decoded, &dims, array.data_type())
-                    .map_err(|e| self.corrupt(level, b, e))?
-                    .into_iter()
-                    .map(|q| dequantise(q as i64, i16::MIN as i64, scale, offset))
-                    .collect()
+        let bad = |problem: String| self.corrupt(level, b, problem);
+        let split = encoded.len().checked_sub(4).ok_or_else(|| {
+            bad(format!(
+                "{} bytes: shorter than its checksum",
+                encoded.len()
+            ))
+        })?;
+        let stored = u32::from_le_bytes(encoded[split..].try_into().expect("4 bytes"));
+        let actual = crc32c::crc32c(&encoded[..split]);
+        if stored != actual {
+            return Err(bad(format!(
+                "checksum failed: crc32c {actual:08x} where {stored:08x} is stored"
+            )));
+        }
+        let element = self.encoding.element_size();
+        let len = values * element;
+        DECODED.with(|cell| {
+            let mut buffers = cell.take();
+            let (raw, plain) = &mut buffers;
+            // Grown, never shrunk: a brick's worth stays allocated per thread.
+            if raw.len() < len {
+                raw.resize(len, 0);
+                plain.resize(len, 0);
             }
-            Encoding::I8 { scale, offset } => {
-                Vec::<i8>::from_array_bytes(decoded, &dims, array.data_type())
-                    .map_err(|e| self.corrupt(level, b, e))?
-                    .into_iter()
-                    .map(|q| dequantise(q as i64, i8::MIN as i64, scale, offset))
-                    .collect()
-            }
+            let result = (|| {
+                let n = zstd::bulk::decompress_to_buffer(&encoded[..split], &mut raw[..len])
+                    .map_err(|e| bad(format!("zstd: {e}")))?;
+                if n != len {
+                    return Err(bad(format!("{n} bytes decoded, {len} expected")));
+                }
+                let bytes: &[u8] = if self.codec.shuffle && element > 1 {
+                    crate::shuffle::unshuffle(&raw[..len], &mut plain[..len], element);
+                    &plain[..len]
+                } else {
+                    &raw[..len]
+                };
+                Ok(match self.encoding {
+                    Encoding::F32 => bytes
+                        .chunks_exact(4)
+                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect(),
+                    Encoding::I16 { scale, offset } => bytes
+                        .chunks_exact(2)
+                        .map(|c| {
+                            let q = i16::from_le_bytes([c[0], c[1]]);
+                            dequantise(q as i64, i16::MIN as i64, scale, offset)
+                        })
+                        .collect(),
+                    Encoding::I8 { scale, offset } => bytes
+                        .iter()
+                        .map(|&c| dequantise(c as i8 as i64, i8::MIN as i64, scale, offset))
+                        .collect(),
+                })
+            })();
+            cell.set(buffers);
+            result
         })
     }
 
@@ -169,8 +201,12 @@ impl Volume {
         let full =
             Array3::from_shape_vec([n, n, n], full).map_err(|e| self.corrupt(level, b, e))?;
         let e = grid.extent(b);
+        let shape = [e[0].1 - e[0].0, e[1].1 - e[1].0, e[2].1 - e[2].0];
+        if shape == [n, n, n] {
+            return Ok(Some(full));
+        }
         Ok(Some(
-            full.slice(s![..e[0].1 - e[0].0, ..e[1].1 - e[1].0, ..e[2].1 - e[2].0])
+            full.slice(s![..shape[0], ..shape[1], ..shape[2]])
                 .to_owned(),
         ))
     }

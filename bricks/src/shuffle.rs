@@ -9,9 +9,9 @@
 //! as the shard encoder sets zstd) stores bricks smaller than zstd 1 on interleaved ones, and
 //! faster.
 //!
-//! Reading goes through zarrs' own `numcodecs.shuffle` decoder, which is also what the tests
-//! check this against; [`unshuffle`], its plain inverse, serves stores' bricks to readers that
-//! have no shuffle codec.
+//! [`unshuffle`], its inverse (AVX2 for 2- and 4-byte elements, as the shuffle), is what the
+//! read path decodes bricks with (`read.rs`); the tests check the shuffle against zarrs' own
+//! `numcodecs.shuffle` decoder, which is what zarr-python and zarrs read it with.
 
 /// Writes `src` shuffled for elements of `element_size` bytes into `dst` (of the same length,
 /// a whole number of elements): `dst[k * n + i] = src[i * element_size + k]` for `n` elements.
@@ -44,12 +44,88 @@ pub fn unshuffle(src: &[u8], dst: &mut [u8], element_size: usize) {
         element_size > 0 && src.len() % element_size == 0,
         "unshuffle: element size"
     );
+    if element_size == 1 {
+        dst.copy_from_slice(src);
+        return;
+    }
+    if matches!(element_size, 2 | 4) && std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        let done = unsafe {
+            if element_size == 4 {
+                unshuffle4_avx2(src, dst)
+            } else {
+                unshuffle2_avx2(src, dst)
+            }
+        };
+        return unshuffle_tail(src, dst, element_size, done);
+    }
+    unshuffle_tail(src, dst, element_size, 0)
+}
+
+/// The scalar unshuffle of elements `from..` (the vector kernels' tail, or all of them).
+fn unshuffle_tail(src: &[u8], dst: &mut [u8], element_size: usize, from: usize) {
     let n = src.len() / element_size;
-    for (k, plane) in src.chunks_exact(n.max(1)).enumerate().take(element_size) {
-        for (i, &b) in plane.iter().enumerate() {
-            dst[i * element_size + k] = b;
+    for (i, element) in dst.chunks_exact_mut(element_size).enumerate().skip(from) {
+        for (k, byte) in element.iter_mut().enumerate() {
+            *byte = src[k * n + i];
         }
     }
+}
+
+/// Unshuffles 4-byte elements 32 at a time (a vector from each plane, bytes then words
+/// interleaved within 128-bit lanes, the lanes put in element order); returns how many
+/// elements it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn unshuffle4_avx2(src: &[u8], dst: &mut [u8]) -> usize {
+    use std::arch::x86_64::*;
+    let n = src.len() / 4;
+    let whole = n - n % 32;
+    let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+    for i in (0..whole).step_by(32) {
+        // SAFETY: i + 32 ≤ n, so each plane's 32 bytes and the 128 output bytes are in bounds.
+        unsafe {
+            let p = |k: usize| _mm256_loadu_si256(s.add(k * n + i).cast());
+            let (x0, x1, x2, x3) = (p(0), p(1), p(2), p(3));
+            // Per lane: 16-bit pairs (bytes 0, 1 and 2, 3 of each element), then elements.
+            let (lo01, hi01) = (_mm256_unpacklo_epi8(x0, x1), _mm256_unpackhi_epi8(x0, x1));
+            let (lo23, hi23) = (_mm256_unpacklo_epi8(x2, x3), _mm256_unpackhi_epi8(x2, x3));
+            // Lane 0 holds elements 0–3, 4–7, 8–11, 12–15; lane 1 the same + 16.
+            let e0 = _mm256_unpacklo_epi16(lo01, lo23);
+            let e1 = _mm256_unpackhi_epi16(lo01, lo23);
+            let e2 = _mm256_unpacklo_epi16(hi01, hi23);
+            let e3 = _mm256_unpackhi_epi16(hi01, hi23);
+            let o = d.add(4 * i);
+            _mm256_storeu_si256(o.cast(), _mm256_permute2x128_si256::<0x20>(e0, e1));
+            _mm256_storeu_si256(o.add(32).cast(), _mm256_permute2x128_si256::<0x20>(e2, e3));
+            _mm256_storeu_si256(o.add(64).cast(), _mm256_permute2x128_si256::<0x31>(e0, e1));
+            _mm256_storeu_si256(o.add(96).cast(), _mm256_permute2x128_si256::<0x31>(e2, e3));
+        }
+    }
+    whole
+}
+
+/// Unshuffles 2-byte elements 32 at a time; returns how many elements it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn unshuffle2_avx2(src: &[u8], dst: &mut [u8]) -> usize {
+    use std::arch::x86_64::*;
+    let n = src.len() / 2;
+    let whole = n - n % 32;
+    let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+    for i in (0..whole).step_by(32) {
+        // SAFETY: i + 32 ≤ n, so each plane's 32 bytes and the 64 output bytes are in bounds.
+        unsafe {
+            let x0 = _mm256_loadu_si256(s.add(i).cast());
+            let x1 = _mm256_loadu_si256(s.add(n + i).cast());
+            // Lane 0: elements 0–7 and 8–15; lane 1 the same + 16.
+            let (lo, hi) = (_mm256_unpacklo_epi8(x0, x1), _mm256_unpackhi_epi8(x0, x1));
+            let o = d.add(2 * i);
+            _mm256_storeu_si256(o.cast(), _mm256_permute2x128_si256::<0x20>(lo, hi));
+            _mm256_storeu_si256(o.add(32).cast(), _mm256_permute2x128_si256::<0x31>(lo, hi));
+        }
+    }
+    whole
 }
 
 /// The scalar shuffle of elements `from..` (the vector kernels' tail, or all of them).
@@ -194,13 +270,16 @@ mod tests {
 
     #[test]
     fn unshuffle_inverts_shuffle() {
+        // Lengths that are and are not whole vectors (the AVX2 kernels' and their tail's).
         for size in [1usize, 2, 4, 8] {
-            let src: Vec<u8> = (0..size * 37).map(|i| (i * 7 % 251) as u8).collect();
-            let mut shuffled = vec![0; src.len()];
-            let mut back = vec![0; src.len()];
-            shuffle(&src, &mut shuffled, size);
-            unshuffle(&shuffled, &mut back, size);
-            assert_eq!(back, src, "element size {size}");
+            for n in [0, 1, 31, 32, 33, 37, 64, 100, 4096 + 7] {
+                let src: Vec<u8> = (0..size * n).map(|i| (i * 7 % 251) as u8).collect();
+                let mut shuffled = vec![0; src.len()];
+                let mut back = vec![0; src.len()];
+                shuffle(&src, &mut shuffled, size);
+                unshuffle(&shuffled, &mut back, size);
+                assert_eq!(back, src, "element size {size}, {n} elements");
+            }
         }
     }
 }

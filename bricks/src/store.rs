@@ -25,7 +25,7 @@ use std::sync::Arc;
 
 use serde_json::{json, Map, Value};
 use zarrs::array::codec::{BytesCodec, Crc32cCodec, ShardingCodecBuilder, ShardingIndexLocation};
-use zarrs::array::{data_type, Array, ArrayBuilder, CodecChain};
+use zarrs::array::{data_type, Array, ArrayBuilder};
 use zarrs::group::{Group, GroupBuilder};
 
 use crate::codec::{brick_bytes_codecs, brick_codec_of, nz, BrickCodec, CHUNK_KEY_SEPARATOR};
@@ -494,11 +494,6 @@ impl Store {
             },
             brick_codec_of,
         );
-        let brick_codecs = CodecChain::new(
-            vec![],
-            Arc::new(BytesCodec::little()),
-            brick_bytes_codecs(codec, encoding.element_size()),
-        );
         Ok(Volume {
             path: self.path.clone(),
             name: name.into(),
@@ -515,7 +510,6 @@ impl Store {
                 crate::seal::strip(&mut a);
                 a
             },
-            brick_codecs,
         })
     }
 

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde_json::{Map, Value};
-use zarrs::array::{Array, CodecChain};
+use zarrs::array::Array;
 
 use crate::codec::BrickCodec;
 use crate::error::{BrickError, FileError, Result};
@@ -41,10 +41,6 @@ pub struct Volume {
     pub(crate) face_indexes: Vec<ShardIndexes>,
     pub(crate) encoding: Encoding,
     pub(crate) attributes: Map<String, Value>,
-    /// The bricks' codecs (bytes → [shuffle →] zstd → crc32c), to decode a brick's encoded bytes
-    /// ourselves: zarrs 0.23's partial shard decoding skips the inner crc32c, a full decode checks
-    /// it.
-    pub(crate) brick_codecs: CodecChain,
 }
 
 impl Volume {

@@ -5,8 +5,9 @@
 use std::cell::Cell;
 
 use ndarray::{s, Array3, ArrayView3};
-use zarrs::storage::WritableStorageTraits;
+use zarrs::storage::{StoreKey, WritableStorageTraits};
 
+use crate::aligned::AlignedBuffer;
 use crate::codec::ShardElement;
 use crate::error::{BrickError, Result};
 use crate::quantise::{quantise_brick, Encoding, QuantisationError, Quantised};
@@ -210,8 +211,8 @@ impl Volume {
 
     /// Encodes and writes one column's shard, its bricks pushed by `push`, as `how` says; a
     /// shard with no stored brick is removed rather than written. Where the level has faces
-    /// ([`crate::faces`]), the bricks' lower faces are written beside it (through the page
-    /// cache: a few percent of the shard).
+    /// ([`crate::faces`]), the bricks' lower faces are written beside it (a few percent of the
+    /// shard's bytes).
     fn store_bricks<T: ShardElement>(
         &self,
         level: usize,
@@ -226,23 +227,25 @@ impl Volume {
             let what = format!("{}/{level} column {column:?}", self.name);
             BrickError::Io(crate::error::FileError::write(&self.path, what, e))
         };
+        // The shard in `buffer`'s first `len` bytes, written to `key` as `how` says.
+        let write = |key: &StoreKey, buffer: &mut AlignedBuffer, len: usize| {
+            let done = match how {
+                ShardWrite::Buffered => self.storage.write_value(key, &buffer.bytes()[..len]),
+                ShardWrite::Direct => self.storage.write_aligned(key, buffer, len),
+                ShardWrite::Behind => {
+                    let full = std::mem::replace(buffer, crate::aligned::spare_buffer());
+                    self.storage.write_later(key, full, len)
+                }
+            };
+            done.map_err(|e| e.to_string())
+        };
         let keep = self.faces[level].is_some();
         let (written, faces) = with_shard_encoder(chunks, b * b * b, self.codec, |w| {
             if keep {
                 w.keep_faces(b);
             }
             push(w)?;
-            let written = w.finish(|buffer, len| {
-                let done = match how {
-                    ShardWrite::Buffered => self.storage.write_value(&key, &buffer.bytes()[..len]),
-                    ShardWrite::Direct => self.storage.write_aligned(&key, buffer, len),
-                    ShardWrite::Behind => {
-                        let full = std::mem::replace(buffer, crate::aligned::spare_buffer());
-                        self.storage.write_later(&key, full, len)
-                    }
-                };
-                done.map_err(|e| e.to_string())
-            })?;
+            let written = w.finish(|buffer, len| write(&key, buffer, len))?;
             Ok::<_, String>((written, w.take_faces()))
         })
         .map_err(failed)?;
@@ -256,6 +259,9 @@ impl Volume {
             let face = crate::faces::face_values(b);
             let written = with_shard_encoder(chunks, face, self.codec, |w| {
                 faces.chunks_exact(face).try_for_each(|f| w.push(f))?;
+                // Through the page cache whatever `how` says: a shard's buffer handed to the
+                // writer thread would be replaced by a fresh one, grown (and faulted in) for
+                // these few bytes.
                 w.finish(|buffer, len| {
                     self.storage
                         .write_value(&key, &buffer.bytes()[..len])
