@@ -160,7 +160,21 @@ impl Volume {
                 if n != len {
                     return Err(bad(format!("{n} bytes decoded, {len} expected")));
                 }
-                let bytes: &[u8] = if self.codec.shuffle && element > 1 {
+                let shuffled = self.codec.shuffle && element > 1;
+                if matches!(self.encoding, Encoding::F32) && cfg!(target_endian = "little") {
+                    // Unshuffled straight into the values.
+                    let mut out = vec![0f32; values];
+                    // SAFETY: any bits are an f32, and the slice is exactly `out`'s bytes.
+                    let dst = unsafe {
+                        std::slice::from_raw_parts_mut(out.as_mut_ptr().cast::<u8>(), len)
+                    };
+                    match shuffled {
+                        true => crate::shuffle::unshuffle(&raw[..len], dst, 4),
+                        false => dst.copy_from_slice(&raw[..len]),
+                    }
+                    return Ok(out);
+                }
+                let bytes: &[u8] = if shuffled {
                     crate::shuffle::unshuffle(&raw[..len], &mut plain[..len], element);
                     &plain[..len]
                 } else {
