@@ -7,7 +7,6 @@ mod common;
 mod render_common;
 
 use std::ffi::OsStr;
-use std::path::Path;
 
 use common::{seisocc, seisocc_ok};
 use render_common::*;
