@@ -48,6 +48,12 @@ fn an_intact_store_checks_clean() {
         "{report}"
     );
     assert!(report["chunks"].as_u64().unwrap() > 0, "{report}");
+    // Each stored brick's faces, through the volume: a brick with faces is itself stored.
+    let faces = report["faces"].as_u64().unwrap();
+    assert!(
+        faces > 0 && faces <= report["bricks"].as_u64().unwrap(),
+        "{report}"
+    );
     // Each document carries its checksum.
     let root: serde_json::Value =
         serde_json::from_slice(&std::fs::read(store.join("zarr.json")).unwrap()).unwrap();

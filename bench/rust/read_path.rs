@@ -8,7 +8,7 @@
 //! pass reads every shard): `Volume::read_brick` (shard index, the brick's bytes, crc32c, zstd,
 //! the AVX2 unshuffle, f32 or dequantised, the extent's copy); the same bytes read and checked
 //! (`read_encoded_brick`) then decoded by zarrs' codec chain (`numcodecs.shuffle` → zstd, as
-//! the metadata declares: what the read path used before); and the floor, the bytes read and
+//! the metadata declares); and the floor, the bytes read and
 //! checked and zstd decompressed alone into one reused buffer. Rates are f32 output bytes a second (4 a voxel, the
 //! bricks' whole extent). Times are best of `--reps` passes; nothing here asserts on a time.
 
@@ -194,7 +194,7 @@ fn main() {
         if worst_rate >= 1.5 { "**met**" } else { "**NOT met**" }
     ));
     md.push(format!(
-        "- against zarrs' decoder (the read path before): at least {worst_ratio:.2}× as fast"
+        "- against zarrs' codec chain: at least {worst_ratio:.2}× as fast"
     ));
     std::fs::write(&a.block, md.join("\n") + "\n").expect("the block is written");
     println!("{}", md.join("\n"));

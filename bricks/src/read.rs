@@ -120,9 +120,9 @@ impl Volume {
 
     /// Decodes brick `b`'s `encoded` bytes (`values` elements) to f32: the crc32c checked, the
     /// zstd frame decompressed and the bytes unshuffled in this thread's buffers (no zeroing or
-    /// page faults per brick), dequantised where the volume is quantised. The codec chain the
-    /// metadata declares (`codec.rs`), done here because zarrs' generic shuffle decoder was a
-    /// fifth of a read's time.
+    /// page faults per brick), dequantised where the volume is quantised: the codec chain the
+    /// metadata declares (`codec.rs`), here rather than through zarrs' generic decoder, which
+    /// `bench/run read` measures beside it.
     pub(crate) fn decode(
         &self,
         level: usize,

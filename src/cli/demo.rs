@@ -273,10 +273,11 @@ pub fn run(args: DemoArgs) -> Result<()> {
         );
     }
     println!(
-        "Checked {}: {} metadata documents, {} bricks of {} volumes and {} plain-array chunks, every checksum holds (`seisocc check`)",
+        "Checked {}: {} metadata documents, {} bricks ({} with stored faces) of {} volumes and {} plain-array chunks, every checksum holds (`seisocc check`)",
         store.display(),
         check.documents,
         check.bricks,
+        check.faces,
         check.volumes.len(),
         check.chunks
     );

@@ -59,13 +59,7 @@ fn frame_cpu(
         tracer
             .views
             .iter()
-            .map(|v| Level {
-                volume,
-                grid: v.grid,
-                level: v.level,
-                scene,
-                loaded,
-            })
+            .map(|v| Level::new((volume, scene), v.grid, v.level, loaded))
             .collect()
     };
     let amp = levels(&scene.amplitude, &amp_loaded);

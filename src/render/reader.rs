@@ -42,25 +42,36 @@ pub(super) struct Level<'a> {
     pub level: usize,
     pub scene: &'a Scene,
     pub loaded: &'a Loaded,
+    /// Whether the level has stored faces, so that its bricks come with their apron.
+    apron: bool,
 }
 
-impl Level<'_> {
+impl<'a> Level<'a> {
+    pub fn new(
+        (volume, scene): (&'a Volume, &'a Scene),
+        grid: BrickGrid,
+        level: usize,
+        loaded: &'a Loaded,
+    ) -> Self {
+        Level {
+            volume,
+            grid,
+            level,
+            scene,
+            loaded,
+            apron: volume.has_faces(level),
+        }
+    }
+
     fn brick(&self, b: [usize; 3]) -> Result<Brick, RenderError> {
-        let apron = self.volume.has_faces(self.level);
-        load(
-            self.scene,
-            self.volume,
-            (&self.grid, self.level),
-            b,
-            apron,
-            self.loaded,
-        )
+        let at = (&self.grid, self.level);
+        load(self.scene, self.volume, at, b, self.apron, self.loaded)
     }
 }
 
-/// Cache key of brick `b` of `level` of `volume`: its name, with `+apron` for bricks with
+/// Cache key of brick `b` of `level` of `volume`: its name, with `/apron` for bricks with
 /// their apron (the GPU uploads plain bricks from the same cache where a store has no faces)
-/// and `+faces` for faces.
+/// and `/faces` for faces (no volume's name holds a `/`).
 fn key(volume: &Volume, suffix: &str, level: usize, b: [usize; 3]) -> bricks::cache::BrickKey {
     (Arc::from(format!("{}{suffix}", volume.name())), level, b)
 }
@@ -83,7 +94,7 @@ pub(super) fn load(
     }
     Ok(scene
         .cache
-        .get_or_load(key(volume, "+apron", level, b), || {
+        .get_or_load(key(volume, "/apron", level, b), || {
             Loaded::note(&loaded.bricks, (level, b));
             let Some(own) = volume.read_brick(level, b)? else {
                 return Ok(None);
@@ -91,7 +102,7 @@ pub(super) fn load(
             let apron = bricks::faces::with_apron(grid, b, &own, |n| {
                 scene
                     .cache
-                    .get_or_load(key(volume, "+faces", level, n), || {
+                    .get_or_load(key(volume, "/faces", level, n), || {
                         Loaded::note(&loaded.faces, (level, n));
                         volume.read_faces(level, n).map(|o| o.map(Arc::new))
                     })
@@ -171,7 +182,7 @@ impl<'a, 'b> Reader<'a, 'b> {
         // Most samples have all eight corners in one brick (with its apron, where the level
         // has one, every sample does): index its voxels directly.
         let idx = base.map(|i| i / b);
-        let apron = self.level.volume.has_faces(self.level.level);
+        let apron = self.level.apron;
         let crossing = (0..3).any(|a| base[a] + 1 >= (idx[a] + 1) * b);
         let inside = (!crossing || apron) && (0..3).all(|a| base[a] + 1 < n[a]);
         if inside {

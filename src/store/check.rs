@@ -1,6 +1,6 @@
 //! `seisocc check STORE`: every checksum of a store verified — each metadata document's
-//! ([`bricks::seal`]), every brick of every level of every volume (shard index and frame,
-//! crc32c, decoded), every chunk of every plain array — and, with `reseal`, an intended edit of
+//! ([`bricks::seal`]), every brick of every level of every volume and its stored faces (shard
+//! index and frame, crc32c, decoded), every chunk of every plain array — and, with `reseal`, an intended edit of
 //! metadata (by zarr-python, say) recorded with its new checksum, and a store of the older
 //! format (documents without checksums) given them.
 
@@ -24,6 +24,8 @@ pub struct CheckReport {
     pub volumes: Vec<String>,
     /// Bricks read and verified (stored ones; absent bricks are all invalid voxels).
     pub bricks: u64,
+    /// Bricks' stored faces read and verified (`VOLUME/brick_faces/K`).
+    pub faces: u64,
     /// Chunks of plain arrays decoded and verified.
     pub chunks: u64,
     /// Everything that failed, each naming the file, array, level or brick.
@@ -33,10 +35,12 @@ pub struct CheckReport {
 impl CheckReport {
     pub fn render(&self) -> String {
         let mut out = format!(
-            "{}: {} metadata documents, {} bricks of {} volume(s) ({}), {} plain-array chunks\n",
+            "{}: {} metadata documents, {} bricks ({} with stored faces) of {} volume(s) ({}), \
+             {} plain-array chunks\n",
             self.store.display(),
             self.documents,
             self.bricks,
+            self.faces,
             self.volumes.len(),
             self.volumes.join(", "),
             self.chunks
@@ -130,21 +134,28 @@ pub fn check(
         };
         for (k, grid) in volume.levels().iter().enumerate() {
             let [a, b, c] = grid.bricks();
-            let found: Vec<(u64, Option<String>)> = (0..a * b * c)
+            let found: Vec<_> = (0..a * b * c)
                 .into_par_iter()
                 .map(|n| {
                     let index = [n / (b * c), n / c % b, n % c];
                     progress(grid.brick.pow(3) as u64);
-                    match volume.read_brick(k, index) {
-                        Ok(Some(_)) => (1, None),
-                        Ok(None) => (0, None),
-                        Err(e) => (0, Some(e.to_string())),
-                    }
+                    let brick = volume.read_brick(k, index).map(|o| o.is_some() as u64);
+                    let faces = match volume.has_faces(k) {
+                        true => volume.read_faces(k, index).map(|o| o.is_some() as u64),
+                        false => Ok(0),
+                    };
+                    (brick, faces)
                 })
                 .collect();
-            for (read, problem) in found {
-                report.bricks += read;
-                report.problems.extend(problem);
+            for (brick, faces) in found {
+                match brick {
+                    Ok(n) => report.bricks += n,
+                    Err(e) => report.problems.push(e.to_string()),
+                }
+                match faces {
+                    Ok(n) => report.faces += n,
+                    Err(e) => report.problems.push(e.to_string()),
+                }
             }
         }
         report.volumes.push(name);
@@ -204,15 +215,18 @@ fn volume_names(path: &Path) -> Vec<String> {
 }
 
 /// Whether the document at `node` is a plain array: an array that is not a volume's level
-/// (`VOLUME/K`, whose bricks are read through the volume).
+/// (`VOLUME/K`) nor its faces (`VOLUME/brick_faces/K`), which are read through the volume.
 fn is_plain_array(bytes: &[u8], node: &str) -> bool {
     let Ok(meta) = serde_json::from_slice::<Value>(bytes) else {
         return false;
     };
-    let level = node
-        .rsplit_once('/')
-        .is_some_and(|(parent, k)| !parent.contains('/') && k.parse::<usize>().is_ok());
-    meta["node_type"] == "array" && !level
+    let through_volume = node.rsplit_once('/').is_some_and(|(parent, k)| {
+        let faces = parent
+            .split_once('/')
+            .is_some_and(|(v, g)| !v.is_empty() && g == bricks::faces::FACES);
+        (!parent.contains('/') || faces) && k.parse::<usize>().is_ok()
+    });
+    meta["node_type"] == "array" && !through_volume
 }
 
 fn relative(root: &Path, file: &Path) -> String {

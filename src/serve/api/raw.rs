@@ -88,7 +88,7 @@ pub(super) async fn brick(
             };
             let grid = volume.levels()[level];
             if apron {
-                let key = Arc::<str>::from(format!("{}/{name}+faces", s.key()));
+                let key = Arc::<str>::from(format!("{}/{name}/faces", s.key()));
                 data = bricks::faces::with_apron(&grid, b, &data, |nb| {
                     app2.catalog
                         .cache
