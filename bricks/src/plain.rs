@@ -250,6 +250,16 @@ pub struct PlainArray {
 }
 
 impl PlainArray {
+    /// Syncs chunk `index`'s file to disk, where it was written (a chunk of fill values is
+    /// not stored).
+    pub fn sync_chunk(&self, index: &[u64]) -> Result<()> {
+        let file = self.path.join(self.array.chunk_key(index).as_str());
+        match file.exists() {
+            true => crate::durable::sync_file(&file),
+            false => Ok(()),
+        }
+    }
+
     /// Writes chunk `index` (a whole chunk's elements in C order; edge chunks padded).
     pub fn store_chunk<T: Element>(&self, index: &[u64], data: Vec<T>) -> Result<()> {
         self.array.store_chunk(index, data).map_err(|e| {

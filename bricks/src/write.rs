@@ -370,6 +370,32 @@ impl Volume {
         self.storage.after_writes(job)
     }
 
+    /// Syncs the files of `columns` ((level, column): each one's shard and faces, those
+    /// written) and their folders to disk, after the queued writes: what a task of a plan
+    /// does before it records its columns done, without syncing the rest of the store.
+    pub fn sync_columns(&self, columns: &[(usize, [usize; 2])]) -> Result<()> {
+        self.flush()?;
+        let mut folders = std::collections::BTreeSet::new();
+        for &(level, c) in columns {
+            let index = [c[0] as u64, c[1] as u64, 0];
+            let faces = self.faces[level].as_ref().map(|a| a.chunk_key(&index));
+            for key in std::iter::once(self.arrays[level].chunk_key(&index)).chain(faces) {
+                let file = self.path.join(key.as_str());
+                // A column of empty bricks has no shard.
+                if file.exists() {
+                    crate::durable::sync_file(&file)?;
+                }
+                if let Some(folder) = file.parent() {
+                    folders.insert(folder.to_path_buf());
+                }
+            }
+        }
+        folders
+            .iter()
+            .filter(|f| f.exists())
+            .try_for_each(|f| crate::durable::sync_file(f))
+    }
+
     /// Waits until every write this volume's store has queued is done; returns the first
     /// error among them.
     pub fn flush(&self) -> Result<()> {

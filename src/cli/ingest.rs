@@ -17,6 +17,16 @@ pub enum QuantizeArg {
     I8,
 }
 
+impl QuantizeArg {
+    pub fn quantize(self) -> Quantize {
+        match self {
+            QuantizeArg::None => Quantize::None,
+            QuantizeArg::I16 => Quantize::I16,
+            QuantizeArg::I8 => Quantize::I8,
+        }
+    }
+}
+
 #[derive(Args)]
 #[command(after_help = "Examples:
   seisocc ingest survey.sgy -o survey.zarr
@@ -59,11 +69,7 @@ pub fn run(args: IngestArgs) -> Result<()> {
         read: args.read.read_options(),
         geometry: args.read.geometry_options(),
         brick: args.brick,
-        quantize: match args.quantize {
-            QuantizeArg::None => Quantize::None,
-            QuantizeArg::I16 => Quantize::I16,
-            QuantizeArg::I8 => Quantize::I8,
-        },
+        quantize: args.quantize.quantize(),
         codec: args.codec.codec(),
         memory: args.memory,
         resume: args.resume,

@@ -11,6 +11,7 @@ mod import_raw;
 mod info;
 mod ingest;
 mod occlusion;
+mod plan;
 mod progress;
 mod render;
 mod run;
@@ -18,6 +19,7 @@ mod select_mapping;
 mod serve;
 mod spectrum;
 mod synth;
+mod task;
 
 use std::process::ExitCode;
 
@@ -37,6 +39,7 @@ const EXAMPLES: &str = "Examples:
   seisocc info survey.sgy                        headers, geometry, corners, amplitude statistics
   seisocc info survey.sgy --json | jq .stats     the same as one JSON object
   seisocc ingest survey.sgy -o survey.zarr       bricks, LODs and statistics for the later stages
+  seisocc plan ingest survey.sgy -o survey.zarr --task-columns 8    an ingest in tasks (array jobs)
   seisocc info survey.zarr                       what a store holds
   seisocc check survey.zarr                      verify every checksum in a store
   seisocc occlusion survey.zarr --radius 8      the occlusion attribute, brick by brick
@@ -55,6 +58,10 @@ enum Command {
     Info(info::InfoArgs),
     /// Convert a SEG-Y survey into a brick store (Zarr v3: zstd bricks, LODs, statistics).
     Ingest(ingest::IngestArgs),
+    /// Cut a stage into tasks (blocks of columns) that `seisocc task run` computes anywhere.
+    Plan(plan::PlanArgs),
+    /// Run, list or finalize the tasks of a store's plan.
+    Task(task::TaskArgs),
     /// Write a synthetic survey (channel, spheres or layers) as SEG-Y.
     Synth(synth::SynthArgs),
     /// Verify every checksum of a store (metadata, bricks, plain arrays); reseal intended edits.
@@ -91,6 +98,8 @@ pub fn main() -> ExitCode {
         Command::Ingest(a) => ingest::run(a),
         Command::Check(a) => check::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Plan(a) => plan::run(a),
+        Command::Task(a) => task::run(a),
         Command::Spectrum(a) => spectrum::run(a),
         Command::Occlusion(a) => occlusion::run(a),
         Command::Export(a) => export::run(a),

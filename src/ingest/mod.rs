@@ -19,6 +19,7 @@ pub mod journal;
 pub mod options;
 pub mod raw;
 pub mod setup;
+pub mod tasks;
 pub mod workers;
 
 use std::path::Path;
@@ -32,7 +33,7 @@ use crate::store::levels::{stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::resume::{rebuild_columns, rebuild_pyramid};
 use columns::columns_in_order;
 use journal::Journal;
-use setup::{create_headers, open_or_create, sample_range, source_record};
+use setup::{create_headers, encoding_for, open_or_create, source_record};
 use workers::{lock, Finished, Shared};
 
 pub use options::{IngestError, IngestOptions, IngestSummary, Quantize};
@@ -70,13 +71,7 @@ pub fn ingest(
     // The lock is held until the store is complete.
     let (store, volume, journal, _lock) =
         open_or_create(out, &file, &geometry, grid, options, &source, || {
-            Ok(match options.quantize {
-                Quantize::None => Encoding::F32,
-                q => {
-                    let (min, max) = sample_range(&file)?;
-                    Encoding::quantised(if q == Quantize::I16 { 16 } else { 8 }, min, max)
-                }
-            })
+            encoding_for(&file, options.quantize)
         })?;
     let levels = volume.levels().to_vec();
     let encoding = volume.encoding();
@@ -97,23 +92,7 @@ pub fn ingest(
 
     let headers = create_headers(&store, &grid, &file)?;
     let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
-    // A column in flight holds about six column-sized buffers at its peak (its voxels, the encoded
-    // shard and the one before it, queued for the store's writer thread with the coarse shards
-    // it completes, its half and its share of the coarse columns waiting in the pyramid; its
-    // traces are read into a small buffer, nothing of the file stays mapped): the number of
-    // workers, each holding one column at a time, is what the budget allows, at most one per
-    // thread.
-    //
-    // Shards a worker writes itself, with no queue behind it, leave about four per column. When
-    // the budget allows more workers that way than with the queue, they write their own shards:
-    // a tight budget buys a second core's work with the disk's time on the worker's.
-    let threads = rayon::current_num_threads();
-    let workers_for = |per_column: u64| {
-        ((options.memory / (per_column * column_bytes).max(1)) as usize).clamp(1, threads)
-    };
-    let (behind, direct) = (workers_for(6), workers_for(4));
-    let budget_workers = behind.max(direct);
-    let write_behind = behind >= direct;
+    let (budget_workers, write_behind) = worker_budget(options.memory, column_bytes);
     let pause_after = std::env::var("SEISOCC_INGEST_PAUSE_AFTER_COLUMNS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok());
@@ -153,7 +132,7 @@ pub fn ingest(
     let workers = budget_workers.min(limit.saturating_sub(done)).max(1);
     rayon::scope(|s| {
         for _ in 0..workers {
-            s.spawn(|_| shared.work(&order, limit, out, &journal, progress));
+            s.spawn(|_| shared.work(&order, limit, out, Some(&journal), progress));
         }
     });
     if let Some(e) = lock(&shared.failure).take() {
@@ -210,4 +189,26 @@ pub fn ingest(
         workers,
         write_behind,
     })
+}
+
+/// How many workers `memory` allows for columns of `column_bytes`, and whether their shards
+/// are written behind them by the store's writer thread.
+///
+/// A column in flight holds about six column-sized buffers at its peak (its voxels, the encoded
+/// shard and the one before it, queued for the store's writer thread with the coarse shards
+/// it completes, its half and its share of the coarse columns waiting in the pyramid; its
+/// traces are read into a small buffer, nothing of the file stays mapped): the number of
+/// workers, each holding one column at a time, is what the budget allows, at most one per
+/// thread.
+///
+/// Shards a worker writes itself, with no queue behind it, leave about four per column. When
+/// the budget allows more workers that way than with the queue, they write their own shards:
+/// a tight budget buys a second core's work with the disk's time on the worker's.
+pub(crate) fn worker_budget(memory: u64, column_bytes: u64) -> (usize, bool) {
+    let threads = rayon::current_num_threads();
+    let workers_for = |per_column: u64| {
+        ((memory / (per_column * column_bytes).max(1)) as usize).clamp(1, threads)
+    };
+    let (behind, direct) = (workers_for(6), workers_for(4));
+    (behind.max(direct), behind >= direct)
 }

@@ -9,7 +9,7 @@ use bricks::{BrickCodec, BrickError, QuantisationError};
 use crate::segy::{GeometryOptions, ReadOptions, SegyError};
 
 /// Sample storage.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Quantize {
     None,

@@ -9,13 +9,13 @@ use serde_json::{json, Map, Value};
 use bricks::{BrickGrid, Encoding, PlainSpec, Store, Volume, VolumeSpec, WriteLock};
 
 use super::journal::Journal;
-use super::options::{IngestError, IngestOptions};
+use super::options::{IngestError, IngestOptions, Quantize};
 use crate::segy::{Geometry, SegyFile};
 use crate::store::levels::write_trace_mask;
 use crate::store::names;
 
 /// Finite min and max of every sample (the quantisation range).
-pub(super) fn sample_range(file: &SegyFile) -> Result<(f64, f64), IngestError> {
+fn sample_range(file: &SegyFile) -> Result<(f64, f64), IngestError> {
     let parts = file.scan(
         0..file.traces(),
         || (f32::INFINITY, f32::NEG_INFINITY),
@@ -41,6 +41,17 @@ pub(super) fn sample_range(file: &SegyFile) -> Result<(f64, f64), IngestError> {
         });
     }
     Ok((lo as f64, hi as f64))
+}
+
+/// How samples are stored: f32, or quantised over the survey's range (a pass over the file).
+pub(super) fn encoding_for(file: &SegyFile, quantize: Quantize) -> Result<Encoding, IngestError> {
+    Ok(match quantize {
+        Quantize::None => Encoding::F32,
+        q => {
+            let (min, max) = sample_range(file)?;
+            Encoding::quantised(if q == Quantize::I16 { 16 } else { 8 }, min, max)
+        }
+    })
 }
 
 pub(super) fn source_record(segy: &Path, file: &SegyFile, options: &IngestOptions) -> Value {
@@ -106,19 +117,7 @@ pub(super) fn open_or_create(
     }
     // No journal yet: no column was written. The volume and trace mask are (re)made, then the
     // journal, which resume relies on from then on.
-    let mut produced = Map::new();
-    produced.insert(
-        "produced_by".into(),
-        json!({"command": "ingest", "source": source}),
-    );
-    let volume = store.create_volume(&VolumeSpec {
-        name: names::AMPLITUDE.into(),
-        grid,
-        encoding: encoding()?,
-        codec: options.codec,
-        attributes: produced,
-    })?;
-    write_trace_mask(&store, &grid, geometry.trace_mask().map(u8::from).collect())?;
+    let volume = make_volume(&store, geometry, grid, options, source, encoding()?)?;
     let journal = Journal {
         columns_done: 0,
         quantisation: None,
@@ -128,8 +127,37 @@ pub(super) fn open_or_create(
     Ok((store, volume, journal, lock))
 }
 
+/// The amplitude volume (no column written yet) and the trace mask.
+pub(super) fn make_volume(
+    store: &Store,
+    geometry: &Geometry,
+    grid: BrickGrid,
+    options: &IngestOptions,
+    source: &Value,
+    encoding: Encoding,
+) -> Result<Volume, IngestError> {
+    let mut produced = Map::new();
+    produced.insert(
+        "produced_by".into(),
+        json!({"command": "ingest", "source": source}),
+    );
+    let volume = store.create_volume(&VolumeSpec {
+        name: names::AMPLITUDE.into(),
+        grid,
+        encoding,
+        codec: options.codec,
+        attributes: produced,
+    })?;
+    write_trace_mask(store, &grid, geometry.trace_mask().map(u8::from).collect())?;
+    Ok(volume)
+}
+
 /// The store's root attributes: the tool and source, the geometry, the source's headers.
-fn store_attributes(file: &SegyFile, geometry: &Geometry, source: &Value) -> Map<String, Value> {
+pub(super) fn store_attributes(
+    file: &SegyFile,
+    geometry: &Geometry,
+    source: &Value,
+) -> Map<String, Value> {
     let mut attrs = Map::new();
     attrs.insert(
         "seisocc".into(),

@@ -72,7 +72,7 @@ impl Shared<'_> {
         order: &[[usize; 2]],
         limit: usize,
         out: &Path,
-        journal: &Journal,
+        journal: Option<&Journal>,
         progress: &(dyn Fn(u64) + Sync),
     ) {
         let mut buffer = None;
@@ -141,14 +141,15 @@ impl Shared<'_> {
         Ok((result, data.voxels))
     }
 
-    /// Records column `n` as finished, and saves the journal when the done prefix grows.
+    /// Records column `n` as finished, and saves the journal (where there is one: a task of a
+    /// plan has none) when the done prefix grows.
     fn finish(
         &self,
         n: usize,
         stats: Vec<BrickStats>,
         quant_error: QuantisationError,
         out: &Path,
-        journal: &Journal,
+        journal: Option<&Journal>,
     ) -> Result<(), IngestError> {
         let moved = {
             let mut f = lock(&self.finished);
@@ -159,7 +160,8 @@ impl Shared<'_> {
                 f.quant_error.merge(&e);
                 f.done += 1;
             }
-            (f.done > before).then(|| Journal {
+            let journal = journal.filter(|_| f.done > before);
+            journal.map(|journal| Journal {
                 columns_done: f.done,
                 quantisation: (self.encoding != Encoding::F32).then_some(f.quant_error),
                 ..journal.clone()

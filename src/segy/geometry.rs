@@ -18,7 +18,8 @@ use super::header::{self, TraceHeader};
 use super::reader::SegyFile;
 
 /// What to do when two traces share an (inline, crossline, offset).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum DuplicatePolicy {
     #[default]
     Error,

@@ -54,15 +54,26 @@ pub struct Pyramid {
     pending: HashMap<(usize, [usize; 2]), Partial>,
     /// Per level, the columns that will arrive (None: all of them).
     needed: Option<Vec<HashSet<[usize; 2]>>>,
+    /// The last level built: halves fed above it are dropped.
+    top: usize,
 }
 
 impl Pyramid {
     pub fn new(levels: Vec<BrickGrid>) -> Pyramid {
+        let top = levels.len().saturating_sub(1);
         Pyramid {
             levels,
             pending: HashMap::new(),
             needed: None,
+            top,
         }
+    }
+
+    /// This pyramid built only up to level `top` (a task's block, whose coarser columns take
+    /// children from other blocks): halves fed above it are dropped.
+    pub fn up_to(mut self, top: usize) -> Pyramid {
+        self.top = top.min(self.top);
+        self
     }
 
     /// A pyramid above level `base` of which only `columns` will be fed (a region): a coarse
@@ -73,10 +84,12 @@ impl Pyramid {
         for k in base + 1..levels.len() {
             needed[k] = needed[k - 1].iter().map(|c| [c[0] / 2, c[1] / 2]).collect();
         }
+        let top = levels.len().saturating_sub(1);
         Pyramid {
             levels,
             pending: HashMap::new(),
             needed: Some(needed),
+            top,
         }
     }
 
@@ -104,6 +117,9 @@ impl Pyramid {
         child: [usize; 2],
         halved: Array3<f32>,
     ) -> Option<([usize; 2], Array3<f32>)> {
+        if k > self.top {
+            return None;
+        }
         let parent = [child[0] / 2, child[1] / 2];
         let grid = self.levels[k];
         let remaining = self.children(k, parent).len();

@@ -14,3 +14,4 @@ pub mod region;
 pub mod report;
 pub mod resume;
 pub mod staged;
+pub mod tasks;

@@ -83,6 +83,23 @@ impl ExactSum {
         self.special += other.special;
     }
 
+    /// The sum's exact state: its carried digits (unique for a value) and the non-finite part,
+    /// for a record that another process merges ([`ExactSum::from_parts`]).
+    pub fn to_parts(&self) -> (Vec<i64>, f64) {
+        let mut s = self.clone();
+        s.carry();
+        (s.digits.to_vec(), s.special)
+    }
+
+    /// The sum [`ExactSum::to_parts`] gave; `None` for digits of another width.
+    pub fn from_parts(digits: &[i64], special: f64) -> Option<ExactSum> {
+        Some(ExactSum {
+            digits: digits.try_into().ok()?,
+            adds: 0,
+            special,
+        })
+    }
+
     /// The sum, rounded to f64 (from the unique carried digits: equal sums give equal bits).
     pub fn value(&self) -> f64 {
         let mut s = self.clone();

@@ -194,6 +194,56 @@ impl StatsAccumulator {
         self.counts().collect()
     }
 
+    /// The accumulator's exact state, for a record another process merges
+    /// ([`StatsAccumulator::from_record`]): merging the restored one gives the same bits as
+    /// merging this one.
+    pub fn to_record(&self) -> AccumulatorRecord {
+        let (bins, counts) = self
+            .counts()
+            .enumerate()
+            .filter(|&(_, c)| c > 0)
+            .map(|(b, c)| (b as u32, c))
+            .unzip();
+        let (sum, sum_special) = self.sum.to_parts();
+        let (sum_sq, sum_sq_special) = self.sum_sq.to_parts();
+        AccumulatorRecord {
+            finite: self.finite,
+            nan: self.nan,
+            inf: self.inf,
+            min_bits: self.min.to_bits(),
+            max_bits: self.max.to_bits(),
+            sum,
+            sum_special_bits: sum_special.to_bits(),
+            sum_sq,
+            sum_sq_special_bits: sum_sq_special.to_bits(),
+            bins,
+            counts,
+        }
+    }
+
+    /// The accumulator a record holds; `None` when it is not one [`to_record`] writes (a bin
+    /// out of range, digits of another width, counts that do not add up).
+    ///
+    /// [`to_record`]: StatsAccumulator::to_record
+    pub fn from_record(r: &AccumulatorRecord) -> Option<StatsAccumulator> {
+        if r.bins.len() != r.counts.len() || r.counts.iter().sum::<u64>() != r.finite {
+            return None;
+        }
+        let mut acc = StatsAccumulator::new();
+        acc.settled = vec![0; BINS];
+        for (&b, &c) in r.bins.iter().zip(&r.counts) {
+            *acc.settled.get_mut(b as usize)? += c;
+        }
+        acc.finite = r.finite;
+        acc.nan = r.nan;
+        acc.inf = r.inf;
+        acc.min = f32::from_bits(r.min_bits);
+        acc.max = f32::from_bits(r.max_bits);
+        acc.sum = ExactSum::from_parts(&r.sum, f64::from_bits(r.sum_special_bits))?;
+        acc.sum_sq = ExactSum::from_parts(&r.sum_sq, f64::from_bits(r.sum_sq_special_bits))?;
+        Some(acc)
+    }
+
     pub fn merge(&mut self, other: &StatsAccumulator) {
         self.finite += other.finite;
         self.nan += other.nan;
@@ -440,6 +490,22 @@ pub struct AmplitudeStats {
     pub percentiles: Vec<Percentile>,
 }
 
+/// A [`StatsAccumulator`]'s exact state (floats as their bits, the histogram's non-empty bins).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AccumulatorRecord {
+    pub finite: u64,
+    pub nan: u64,
+    pub inf: u64,
+    pub min_bits: u32,
+    pub max_bits: u32,
+    pub sum: Vec<i64>,
+    pub sum_special_bits: u64,
+    pub sum_sq: Vec<i64>,
+    pub sum_sq_special_bits: u64,
+    pub bins: Vec<u32>,
+    pub counts: Vec<u64>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -576,5 +642,30 @@ mod tests {
         assert_eq!(s.mean, Some(0.0));
         assert_eq!(s.rms, Some(1.0));
         assert_eq!(s.min, Some(-1.0));
+    }
+
+    #[test]
+    fn a_record_restores_the_accumulator_exactly() {
+        let values: Vec<f32> = (0..20_000)
+            .map(|i| ((i * 7919) % 10007) as f32 * 1e-3 - 5.0)
+            .chain([f32::NAN, f32::INFINITY, -0.0, 1e-40])
+            .collect();
+        let (a, b) = values.split_at(7000);
+        let (mut x, mut y) = (StatsAccumulator::new(), StatsAccumulator::new());
+        x.add(a);
+        y.add(b);
+        let record = serde_json::to_string(&x.to_record()).expect("serialisable");
+        let restored: AccumulatorRecord = serde_json::from_str(&record).expect("a record");
+        let restored = StatsAccumulator::from_record(&restored).expect("valid");
+        let (mut direct, mut via) = (y.clone(), y.clone());
+        direct.merge(&x);
+        via.merge(&restored);
+        assert_eq!(direct.histogram(), via.histogram());
+        let (d, v) = (direct.finish(&[1.0, 50.0]), via.finish(&[1.0, 50.0]));
+        assert_eq!(format!("{d:?}"), format!("{v:?}"));
+        assert_eq!(direct.sum.value().to_bits(), via.sum.value().to_bits());
+        let mut bad = x.to_record();
+        bad.counts[0] += 1;
+        assert!(StatsAccumulator::from_record(&bad).is_none());
     }
 }

@@ -1,0 +1,111 @@
+//! `seisocc plan ingest SURVEY.sgy -o SURVEY.zarr --task-columns 8`: a stage cut into tasks
+//! that `seisocc task run` computes, in any order and on any machine that sees the store.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+
+use seisocc::ingest::tasks::{plan_ingest, TaskSize};
+use seisocc::ingest::IngestOptions;
+
+use super::args::{CodecArgs, SegyReadArgs};
+use super::ingest::QuantizeArg;
+use super::run::{BadInput, IngestFailure};
+
+#[derive(Args)]
+pub struct PlanArgs {
+    #[command(subcommand)]
+    pub stage: PlanStage,
+}
+
+#[derive(Subcommand)]
+pub enum PlanStage {
+    /// Create the store for an ingest in tasks of G × G columns of bricks.
+    Ingest(PlanIngestArgs),
+}
+
+/// How big each task is.
+#[derive(Args)]
+#[group(required = false, multiple = false)]
+pub struct TaskSizeArgs {
+    /// Each task's block: G × G columns of bricks (a power of two; default 8).
+    #[arg(long, value_name = "G")]
+    pub task_columns: Option<usize>,
+    /// About this many tasks (the smallest power-of-two block with at most as many).
+    #[arg(long, value_name = "N")]
+    pub tasks: Option<usize>,
+}
+
+impl TaskSizeArgs {
+    fn size(&self) -> Result<TaskSize> {
+        Ok(match (self.task_columns, self.tasks) {
+            (_, Some(0)) => return Err(BadInput("--tasks must be at least 1".into()).into()),
+            (_, Some(n)) => TaskSize::Tasks(n),
+            (Some(g), None) => TaskSize::Columns(g),
+            (None, None) => TaskSize::Columns(8),
+        })
+    }
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc plan ingest survey.sgy -o survey.zarr --task-columns 8
+  seisocc task run survey.zarr --task 0          one task (e.g. --task $SLURM_ARRAY_TASK_ID)
+  seisocc task run survey.zarr --next            the next task without a record
+  seisocc task status survey.zarr                which tasks are done
+  seisocc task finalize survey.zarr              merge them: levels, statistics, histogram")]
+pub struct PlanIngestArgs {
+    /// The SEG-Y survey (tasks read it by its absolute path).
+    pub survey: PathBuf,
+    /// The store to create (a directory, NAME.zarr).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Brick edge in voxels: a power of two from 16 to 256.
+    #[arg(long, default_value_t = 64)]
+    pub brick: usize,
+    /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
+    #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
+    pub quantize: QuantizeArg,
+    #[command(flatten)]
+    pub codec: CodecArgs,
+    #[command(flatten)]
+    pub size: TaskSizeArgs,
+    /// Print the plan's summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub read: SegyReadArgs,
+}
+
+pub fn run(args: PlanArgs) -> Result<()> {
+    match args.stage {
+        PlanStage::Ingest(a) => run_ingest(a),
+    }
+}
+
+fn run_ingest(args: PlanIngestArgs) -> Result<()> {
+    let options = IngestOptions {
+        read: args.read.read_options(),
+        geometry: args.read.geometry_options(),
+        brick: args.brick,
+        quantize: args.quantize.quantize(),
+        codec: args.codec.codec(),
+        ..IngestOptions::default()
+    };
+    let summary = plan_ingest(&args.survey, &args.output, &options, args.size.size()?)
+        .map_err(IngestFailure)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    eprintln!(
+        "planned {}: {} tasks of {}² columns ({} columns in all); each builds levels 0–{} of {}, finalize the rest",
+        summary.store, summary.tasks, summary.task_columns, summary.columns, summary.task_top_level, summary.levels
+    );
+    eprintln!(
+        "next: seisocc task run {} --task I (0 ≤ I < {}), or --next; then seisocc task finalize {}",
+        summary.store, summary.tasks, summary.store
+    );
+    Ok(())
+}

@@ -1,0 +1,183 @@
+//! `seisocc task run|status|finalize STORE`: the tasks of a store's plan (`seisocc plan`), one
+//! at a time, from any engine (a shell loop, Slurm or Kubernetes array jobs, Dask).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+use serde_json::json;
+
+use seisocc::ingest::tasks::{finalize_ingest, run_ingest_task, STAGE as INGEST};
+use seisocc::store::tasks::Plan;
+
+use super::ingest::parse_size;
+use super::progress::bytes_bar;
+use super::run::{with_threads, BadInput, IngestFailure};
+
+#[derive(Args)]
+pub struct TaskArgs {
+    #[command(subcommand)]
+    pub action: TaskAction,
+}
+
+#[derive(Subcommand)]
+pub enum TaskAction {
+    /// Compute one task of the store's plan (nothing when it is done already).
+    Run(RunArgs),
+    /// Which tasks of the store's plan are done.
+    Status(StatusArgs),
+    /// Merge the finished tasks: coarse levels, statistics, histogram; mark the store complete.
+    Finalize(StatusArgs),
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc task run survey.zarr --task 3
+  seisocc task run survey.zarr --task $SLURM_ARRAY_TASK_ID --threads 4 --memory 4GiB
+  while seisocc task run survey.zarr --next --json | grep -q '\"ran\": true'; do :; done")]
+pub struct RunArgs {
+    /// The store a plan was made in.
+    pub store: PathBuf,
+    /// The task's index (0 to tasks − 1).
+    #[arg(long, conflicts_with = "next", required_unless_present = "next")]
+    pub task: Option<usize>,
+    /// The first task that has no record and that no other runner holds.
+    #[arg(long)]
+    pub next: bool,
+    /// Memory budget for columns in flight (e.g. 512MiB, 4GiB).
+    #[arg(long, default_value = "1GiB", value_parser = parse_size)]
+    pub memory: u64,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print the task's summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args)]
+pub struct StatusArgs {
+    /// The store a plan was made in.
+    pub store: PathBuf,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: TaskArgs) -> Result<()> {
+    match args.action {
+        TaskAction::Run(a) => run_task(a),
+        TaskAction::Status(a) => status(a),
+        TaskAction::Finalize(a) => finalize(a),
+    }
+}
+
+fn load(store: &std::path::Path) -> Result<Plan> {
+    let plan = Plan::load(store).map_err(|e| IngestFailure(e.into()))?;
+    if plan.stage != INGEST {
+        return Err(BadInput(format!(
+            "{}: a plan of stage '{}', which this version cannot run",
+            store.display(),
+            plan.stage
+        ))
+        .into());
+    }
+    Ok(plan)
+}
+
+fn run_task(args: RunArgs) -> Result<()> {
+    let plan = load(&args.store)?;
+    // The task's share of the survey's bytes, for the bar.
+    let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
+    let share = plan.task_columns * plan.task_columns;
+    let share = share.min(plan.columns[0] * plan.columns[1]) as f64
+        / (plan.columns[0] * plan.columns[1]).max(1) as f64;
+    let bar = bytes_bar((survey as f64 * share) as u64, "task");
+    let work = || run_ingest_task(&args.store, &plan, args.task, args.memory, &|n| bar.inc(n));
+    let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
+    bar.finish_and_clear();
+    let Some(summary) = summary else {
+        // No task is free: every one is done, or held by another runner.
+        let remaining = (0..plan.tasks)
+            .filter(|&i| !plan.is_done(&args.store, i))
+            .count();
+        if args.json {
+            let value = json!({"store": args.store, "ran": false, "remaining": remaining});
+            println!("{}", serde_json::to_string_pretty(&value)?);
+        } else if remaining == 0 {
+            eprintln!(
+                "{}: every task is done: run `seisocc task finalize`",
+                args.store.display()
+            );
+        } else {
+            eprintln!(
+                "{}: no task is free: {remaining} are being run by other runners",
+                args.store.display()
+            );
+        }
+        return Ok(());
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else if summary.ran {
+        eprintln!(
+            "task {} of {}: {} columns, {} traces written to {}",
+            summary.task, summary.tasks, summary.columns, summary.traces, summary.store
+        );
+    } else {
+        eprintln!(
+            "task {} of {} was done already",
+            summary.task, summary.tasks
+        );
+    }
+    Ok(())
+}
+
+fn status(args: StatusArgs) -> Result<()> {
+    let plan = load(&args.store)?;
+    let missing: Vec<usize> = (0..plan.tasks)
+        .filter(|&i| !plan.is_done(&args.store, i))
+        .collect();
+    if args.json {
+        let value = json!({
+            "store": args.store, "stage": plan.stage, "plan": plan.id, "tasks": plan.tasks,
+            "task_columns": plan.task_columns, "done": plan.tasks - missing.len(), "missing": missing,
+        });
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(());
+    }
+    println!(
+        "{}: plan {} ({}), {} of {} tasks done",
+        args.store.display(),
+        plan.id,
+        plan.stage,
+        plan.tasks - missing.len(),
+        plan.tasks
+    );
+    if !missing.is_empty() {
+        let shown: Vec<String> = missing.iter().take(20).map(|i| i.to_string()).collect();
+        let more = if missing.len() > 20 { " …" } else { "" };
+        println!("missing: {}{more}", shown.join(" "));
+    }
+    Ok(())
+}
+
+fn finalize(args: StatusArgs) -> Result<()> {
+    let plan = load(&args.store)?;
+    let summary = finalize_ingest(&args.store, &plan).map_err(IngestFailure)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    eprintln!(
+        "finalized {}: {} tasks, {} levels ({} built here), {} bricks stored, {} empty, {} bytes",
+        summary.store,
+        summary.tasks,
+        summary.levels,
+        summary.levels_built,
+        summary.bricks_stored,
+        summary.bricks_empty,
+        summary.store_bytes
+    );
+    Ok(())
+}

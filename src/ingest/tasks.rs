@@ -1,0 +1,543 @@
+//! Ingest as a plan of tasks (`seisocc plan ingest`, `seisocc task run`, `seisocc task
+//! finalize`): the same columns, kernels and bytes as one `seisocc ingest`, cut into blocks of
+//! G × G columns that separate processes or machines run in any order (`crate::store::tasks`).
+//!
+//! The plan creates the store as an ingest does (root attributes, amplitude volume, trace mask,
+//! trace headers' array) and, for a quantised store, fixes the range from one pass over the
+//! file, so that every task encodes alike. A task reads its block's traces, writes its level-0
+//! columns and the coarse columns inside its block (levels up to log2 G), syncs them, then
+//! writes its record. Finalize merges the records (exact: any order gives the same bits),
+//! builds the levels above the blocks from the stored level log2 G, writes the statistics and
+//! the histogram, and marks the store complete.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicUsize;
+use std::sync::{Arc, Mutex};
+
+use ndarray::Array3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use bricks::{BrickGrid, BrickStats, Encoding, QuantisationError, ShardWrite, Store, Volume};
+
+use super::options::{IngestError, IngestOptions, Quantize};
+use super::setup::{create_headers, encoding_for, make_volume, source_record, store_attributes};
+use super::worker_budget;
+use super::workers::{lock, Finished, Shared};
+use crate::segy::{
+    infer_geometry, Domain, DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat,
+    SegyFile,
+};
+use crate::store::levels::{
+    cascade, columns_in_order, stats_grid, write_statistics, Histograms, Pyramid,
+};
+use crate::store::names;
+use crate::store::tasks::{ColumnRecord, Plan, TaskRecord, TASKS_DIR};
+use crate::util::stats::StatsAccumulator;
+
+/// The stage's name in a plan.
+pub const STAGE: &str = "ingest";
+
+/// What a plan records of an ingest's options: everything that decides the bytes (not the
+/// memory budget or the threads, which each task's machine chooses).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct TaskOptions {
+    /// The survey, as an absolute path (tasks run in other folders).
+    survey: PathBuf,
+    endian: Option<Endian>,
+    format: Option<u16>,
+    iline_byte: usize,
+    xline_byte: usize,
+    offset_byte: usize,
+    duplicates: DuplicatePolicy,
+    offset: Option<i32>,
+    unstructured: bool,
+    domain: Domain,
+    brick: usize,
+    quantize: Quantize,
+    shuffle: bool,
+    zstd_level: i32,
+}
+
+impl TaskOptions {
+    fn new(survey: PathBuf, o: &IngestOptions) -> TaskOptions {
+        let g = &o.geometry;
+        TaskOptions {
+            survey,
+            endian: o.read.endian,
+            format: o.read.format.map(SampleFormat::code),
+            iline_byte: g.iline_byte,
+            xline_byte: g.xline_byte,
+            offset_byte: g.offset_byte,
+            duplicates: g.duplicates,
+            offset: g.offset,
+            unstructured: g.unstructured,
+            domain: g.domain,
+            brick: o.brick,
+            quantize: o.quantize,
+            shuffle: o.codec.shuffle,
+            zstd_level: o.codec.zstd_level,
+        }
+    }
+
+    /// The ingest options these stand for, with this machine's memory budget.
+    fn options(&self, memory: u64) -> Result<IngestOptions, IngestError> {
+        let format =
+            match self.format {
+                Some(code) => Some(SampleFormat::from_code(code as i64).ok_or_else(|| {
+                    IngestError::Refused {
+                        path: self.survey.clone(),
+                        problem: format!("the plan names sample format {code}, which is not one"),
+                    }
+                })?),
+                None => None,
+            };
+        Ok(IngestOptions {
+            read: ReadOptions {
+                endian: self.endian,
+                format,
+                ..ReadOptions::default()
+            },
+            geometry: GeometryOptions {
+                iline_byte: self.iline_byte,
+                xline_byte: self.xline_byte,
+                offset_byte: self.offset_byte,
+                duplicates: self.duplicates,
+                offset: self.offset,
+                unstructured: self.unstructured,
+                domain: self.domain,
+            },
+            brick: self.brick,
+            quantize: self.quantize,
+            codec: bricks::BrickCodec {
+                shuffle: self.shuffle,
+                zstd_level: self.zstd_level,
+            },
+            memory,
+            resume: false,
+        })
+    }
+}
+
+/// What `seisocc plan` reports.
+#[derive(Debug, Serialize)]
+pub struct PlanSummary {
+    pub store: String,
+    pub stage: String,
+    pub tasks: usize,
+    pub task_columns: usize,
+    /// Level-0 columns of bricks, in all.
+    pub columns: usize,
+    /// The levels each task builds (0 to this); finalize builds the rest.
+    pub task_top_level: usize,
+    pub levels: usize,
+    pub plan: String,
+}
+
+/// What a task reports.
+#[derive(Debug, Serialize)]
+pub struct TaskSummary {
+    pub store: String,
+    pub task: usize,
+    pub tasks: usize,
+    pub columns: usize,
+    /// False when the task already had its record (nothing was run).
+    pub ran: bool,
+    pub traces: u64,
+}
+
+/// What finalize reports.
+#[derive(Debug, Serialize)]
+pub struct FinalizeSummary {
+    pub store: String,
+    pub stage: String,
+    pub tasks: usize,
+    pub levels: usize,
+    /// The levels finalize built from the tasks' top level.
+    pub levels_built: usize,
+    pub bricks_stored: u64,
+    pub bricks_empty: u64,
+    pub store_bytes: u64,
+    pub quantisation: Option<QuantisationError>,
+}
+
+fn refused(path: &Path, problem: impl Into<String>) -> IngestError {
+    IngestError::Refused {
+        path: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+/// The survey opened as `options` say, its geometry and grid.
+fn open_survey(
+    segy: &Path,
+    options: &IngestOptions,
+) -> Result<(SegyFile, crate::segy::Geometry, BrickGrid), IngestError> {
+    let file = SegyFile::open(segy, &options.read)?;
+    let geometry = infer_geometry(&file, &options.geometry)?;
+    let grid = BrickGrid::new(
+        [
+            geometry.inlines.count,
+            geometry.crosslines.count,
+            geometry.samples.count,
+        ],
+        options.brick,
+    );
+    Ok((file, geometry, grid))
+}
+
+/// How big a plan's blocks are: G columns a side, or about N tasks.
+#[derive(Clone, Copy, Debug)]
+pub enum TaskSize {
+    Columns(usize),
+    Tasks(usize),
+}
+
+/// Creates the store at `out` for an ingest of `segy` in tasks, and its plan.
+pub fn plan_ingest(
+    segy: &Path,
+    out: &Path,
+    options: &IngestOptions,
+    size: TaskSize,
+) -> Result<PlanSummary, IngestError> {
+    if !bricks::grid::valid_brick_size(options.brick) {
+        return Err(refused(
+            out,
+            format!(
+                "--brick {} is not a power of two from 16 to 256",
+                options.brick
+            ),
+        ));
+    }
+    let survey = std::path::absolute(segy)
+        .map_err(|e| refused(segy, format!("cannot resolve the path: {e}")))?;
+    let (file, geometry, grid) = open_survey(&survey, options)?;
+    let task_columns = match size {
+        TaskSize::Columns(g) => g,
+        TaskSize::Tasks(n) => Plan::columns_for_tasks(&grid, n),
+    };
+    let source = source_record(&survey, &file, options);
+    let parameters = json!({
+        "source": source,
+        "options": TaskOptions::new(survey.clone(), options),
+    });
+    let plan = Plan::new(STAGE, names::AMPLITUDE, parameters, &grid, task_columns)?;
+    if out.exists() {
+        return Err(refused(
+            out,
+            "already exists: remove it or choose another name (a plan starts a new store)",
+        ));
+    }
+    // Before anything is created: a quantised store's range (a pass over the file).
+    let encoding = encoding_for(&file, options.quantize)?;
+    let store = Store::create(out, store_attributes(&file, &geometry, &source))?;
+    let _lock = store.lock_volume(names::AMPLITUDE, false)?;
+    let volume = make_volume(&store, &geometry, grid, options, &source, encoding)?;
+    create_headers(&store, &grid, &file)?;
+    store.flush()?;
+    bricks::durable::sync_tree(out)?;
+    plan.save(out)?;
+    Ok(PlanSummary {
+        store: out.display().to_string(),
+        stage: plan.stage.clone(),
+        tasks: plan.tasks,
+        task_columns,
+        columns: plan.columns[0] * plan.columns[1],
+        task_top_level: plan.task_top_level().min(volume.levels().len() - 1),
+        levels: volume.levels().len(),
+        plan: plan.id,
+    })
+}
+
+/// The plan's options and survey, checked against the file as it is now.
+fn planned_survey(
+    out: &Path,
+    plan: &Plan,
+    memory: u64,
+) -> Result<(SegyFile, crate::segy::Geometry, BrickGrid), IngestError> {
+    let bad = |e: serde_json::Error| refused(&Plan::path(out), format!("not an ingest plan: {e}"));
+    let task: TaskOptions =
+        serde_json::from_value(plan.parameters["options"].clone()).map_err(bad)?;
+    let options = task.options(memory)?;
+    let (file, geometry, grid) = open_survey(&task.survey, &options)?;
+    if source_record(&task.survey, &file, &options) != plan.parameters["source"] {
+        return Err(refused(
+            &task.survey,
+            "the survey is not the file the plan was made from (its size or format changed)",
+        ));
+    }
+    if [grid.bricks()[0], grid.bricks()[1]] != plan.columns {
+        return Err(refused(&task.survey, "the survey's grid is not the plan's"));
+    }
+    Ok((file, geometry, grid))
+}
+
+/// Runs task `task` of the plan in `out` (nothing when it has its record already), or with
+/// `None` the first task without a record that no other runner holds (`None` back when there
+/// is none).
+pub fn run_ingest_task(
+    out: &Path,
+    plan: &Plan,
+    task: Option<usize>,
+    memory: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Option<TaskSummary>, IngestError> {
+    let store = Store::open_any(out)?;
+    if store.state()? == "complete" {
+        return Err(refused(
+            out,
+            "the store is complete: its plan has been finalized",
+        ));
+    }
+    let (task, _lock) = match task {
+        Some(i) => {
+            plan.task_columns_of(i)?;
+            let lock = Plan::claim(&store, i)?
+                .ok_or_else(|| refused(out, format!("task {i} is being run by another runner")))?;
+            (i, lock)
+        }
+        None => match plan.claim_next(&store)? {
+            Some(claimed) => claimed,
+            None => return Ok(None),
+        },
+    };
+    let columns = plan.task_columns_of(task)?;
+    let summary = |ran, traces| TaskSummary {
+        store: out.display().to_string(),
+        task,
+        tasks: plan.tasks,
+        columns: columns.len(),
+        ran,
+        traces,
+    };
+    if plan.is_done(out, task) {
+        return Ok(Some(summary(false, 0)));
+    }
+    let (file, geometry, grid) = planned_survey(out, plan, memory)?;
+    let volume = store.volume(names::AMPLITUDE)?;
+    let levels = volume.levels().to_vec();
+    let top = plan.task_top_level().min(levels.len() - 1);
+    let headers = create_headers(&store, &grid, &file)?;
+    let column_bytes = (grid.brick * grid.brick * grid.shape[2] * 4) as u64;
+    let (budget_workers, write_behind) = worker_budget(memory, column_bytes);
+    let accumulators = Histograms::new();
+    let n = columns.len();
+    let shared = Shared {
+        file: &file,
+        geometry: &geometry,
+        grid: &grid,
+        volume: &volume,
+        headers: &headers,
+        encoding: volume.encoding(),
+        write: if write_behind {
+            ShardWrite::Behind
+        } else {
+            ShardWrite::Direct
+        },
+        accumulators: &accumulators,
+        pyramid: Mutex::new(Pyramid::for_columns(levels.clone(), 0, &columns).up_to(top)),
+        failure: Mutex::new(None),
+        finished: Mutex::new(Finished {
+            next: 0,
+            done: 0,
+            quant: vec![None; n],
+            stats: vec![None; n],
+            quant_error: QuantisationError::default(),
+        }),
+        saved: Arc::new(AtomicUsize::new(0)),
+    };
+    let bytes = std::sync::atomic::AtomicU64::new(0);
+    let counted = |b: u64| {
+        bytes.fetch_add(b, std::sync::atomic::Ordering::Relaxed);
+        progress(b)
+    };
+    // A test hook: stop after this many columns, so that a test can kill the task part-way.
+    let limit = std::env::var("SEISOCC_TASK_PAUSE_AFTER_COLUMNS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .map_or(n, |p| p.min(n));
+    rayon::scope(|s| {
+        for _ in 0..budget_workers.min(limit).max(1) {
+            s.spawn(|_| shared.work(&columns, limit, out, None, &counted));
+        }
+    });
+    if let Some(e) = lock(&shared.failure).take() {
+        return Err(e);
+    }
+    if limit < n {
+        volume.flush()?;
+        eprintln!("paused after {limit} columns");
+        loop {
+            std::thread::sleep(std::time::Duration::from_secs(60));
+        }
+    }
+    let finished = shared
+        .finished
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner());
+    // The task's files reach the disk before its record says it is done.
+    let mut written: Vec<(usize, [usize; 2])> = Vec::new();
+    for k in 0..=top {
+        let mut at_k: Vec<[usize; 2]> = columns.iter().map(|c| [c[0] >> k, c[1] >> k]).collect();
+        at_k.dedup();
+        at_k.sort();
+        at_k.dedup();
+        written.extend(at_k.into_iter().map(|c| (k, c)));
+    }
+    volume.sync_columns(&written)?;
+    for c in &columns {
+        headers.sync_chunk(&[c[0] as u64, c[1] as u64, 0])?;
+    }
+    let records = columns
+        .iter()
+        .zip(finished.stats.iter().zip(&finished.quant))
+        .map(|(c, (s, q))| {
+            let stats = s.as_deref().unwrap_or_default();
+            ColumnRecord::new(*c, stats, json!({ "quantisation": q }))
+        })
+        .collect();
+    let total = accumulators.total();
+    TaskRecord::new(plan, task, records, &total).save(out)?;
+    let traces = bytes.into_inner() / file.layout.trace_bytes.max(1) as u64;
+    Ok(Some(summary(true, traces)))
+}
+
+/// Merges the records of the plan in `out`, builds the levels above the tasks' blocks, writes
+/// statistics and histogram and marks the store complete.
+pub fn finalize_ingest(out: &Path, plan: &Plan) -> Result<FinalizeSummary, IngestError> {
+    let store = Store::open_any(out)?;
+    if store.state()? == "complete" {
+        return Err(refused(
+            out,
+            "the store is complete: its plan has been finalized",
+        ));
+    }
+    let _lock = store.lock_volume(names::AMPLITUDE, true)?;
+    let missing: Vec<usize> = (0..plan.tasks).filter(|&i| !plan.is_done(out, i)).collect();
+    if let Some(first) = missing.first() {
+        return Err(refused(
+            out,
+            format!(
+                "{} of {} tasks have no record yet (the first: task {first}): run them, e.g. `seisocc task run {} --next`",
+                missing.len(),
+                plan.tasks,
+                out.display()
+            ),
+        ));
+    }
+    let volume = store.volume(names::AMPLITUDE)?;
+    let levels = volume.levels().to_vec();
+    let records: Vec<TaskRecord> = (0..plan.tasks)
+        .into_par_iter()
+        .map(|i| TaskRecord::load(out, plan, i))
+        .collect::<Result<_, _>>()?;
+    let (columns, total, quant) = merge_records(out, plan, &levels[0], &records)?;
+    drop(records);
+    // A killed task's half-written files (never renamed into place).
+    bricks::durable::remove_stale_partials(out, None)?;
+    let top = plan.task_top_level().min(levels.len() - 1);
+    build_above(&volume, top)?;
+    let grid0 = stats_grid(&levels[0], columns);
+    let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &total)?;
+    store.mark_complete()?;
+    // A complete store needs no plan; what is left of it is only clutter.
+    let _ = std::fs::remove_dir_all(out.join(TASKS_DIR));
+    Ok(FinalizeSummary {
+        store: out.display().to_string(),
+        stage: plan.stage.clone(),
+        tasks: plan.tasks,
+        levels: levels.len(),
+        levels_built: levels.len() - 1 - top,
+        bricks_stored: stored,
+        bricks_empty: empty,
+        store_bytes: store.bytes_on_disk(),
+        quantisation: (volume.encoding() != Encoding::F32).then_some(quant),
+    })
+}
+
+/// Every column's statistics, the merged histogram accumulator and the quantisation error
+/// merged in Morton order (as one ingest merges it) from the tasks' records.
+#[allow(clippy::type_complexity)]
+fn merge_records(
+    out: &Path,
+    plan: &Plan,
+    grid: &BrickGrid,
+    records: &[TaskRecord],
+) -> Result<
+    (
+        Vec<([usize; 2], Vec<BrickStats>)>,
+        StatsAccumulator,
+        QuantisationError,
+    ),
+    IngestError,
+> {
+    let mut columns = Vec::new();
+    let mut quant = std::collections::HashMap::new();
+    let mut total = StatsAccumulator::new();
+    for r in records {
+        let bad = |what: &str| {
+            refused(
+                &Plan::record_path(out, r.task),
+                format!("a malformed task record: {what}"),
+            )
+        };
+        let expected = plan.task_columns_of(r.task)?;
+        if r.columns
+            .iter()
+            .map(|c| c.column)
+            .ne(expected.iter().copied())
+        {
+            return Err(bad("its columns are not its block's"));
+        }
+        for c in &r.columns {
+            let stats = c.stats().ok_or_else(|| bad("brick statistics"))?;
+            if stats.len() != grid.bricks()[2] {
+                return Err(bad("a column of another depth"));
+            }
+            let q: Option<QuantisationError> =
+                serde_json::from_value(c.extra["quantisation"].clone())
+                    .map_err(|_| bad("quantisation error"))?;
+            quant.insert(c.column, q.unwrap_or_default());
+            columns.push((c.column, stats));
+        }
+        let acc = StatsAccumulator::from_record(&r.histogram).ok_or_else(|| bad("histogram"))?;
+        total.merge(&acc);
+    }
+    let mut merged = QuantisationError::default();
+    for c in columns_in_order(grid) {
+        if let Some(q) = quant.get(&c) {
+            merged.merge(q);
+        }
+    }
+    Ok((columns, total, merged))
+}
+
+/// Builds the levels above `top` from the stored level `top`, its columns in Morton order (a
+/// batch at a time, read in parallel), as one ingest's pyramid builds them.
+fn build_above(volume: &Volume, top: usize) -> Result<(), IngestError> {
+    let levels = volume.levels().to_vec();
+    if top + 1 >= levels.len() {
+        return Ok(());
+    }
+    let base = levels[top];
+    let order = columns_in_order(&base);
+    let pyramid = Mutex::new(Pyramid::new(levels.clone()));
+    let batch = 4 * rayon::current_num_threads();
+    for part in order.chunks(batch) {
+        let children: Vec<([usize; 2], Array3<f32>)> = part
+            .par_iter()
+            .map(|&c| {
+                let e = base.extent([c[0], c[1], 0]);
+                let data = volume.read_region(
+                    top,
+                    [e[0].0, e[1].0, 0],
+                    [e[0].1 - e[0].0, e[1].1 - e[1].0, base.shape[2]],
+                )?;
+                Ok((c, bricks::halve(data.view())))
+            })
+            .collect::<Result<_, bricks::BrickError>>()?;
+        cascade(volume, &pyramid, children, (top + 1, ShardWrite::Buffered))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,346 @@
+//! A store's task plan and its tasks' records: a stage cut into independent tasks that any
+//! engine runs (array jobs, Dask, a loop), each writing whole shards of its own, then merged
+//! exactly by a finalize step.
+//!
+//! The plan (`seisocc_tasks/plan.json`) names the stage, the volume the tasks write, the
+//! stage's parameters and the block size G: task i is the i-th block, in Morton order, of
+//! G × G level-0 columns of bricks (G a power of two, so that a block holds whole columns of
+//! every level up to log2 G, which the task builds too; finalize builds the levels above).
+//! Its `id` is a hash of all of that, which every record carries: a record of another plan is
+//! refused.
+//!
+//! A task's record (`seisocc_tasks/task-NNNNNN.json.zst`) is written last, after the task's
+//! files are synced: per column its brick statistics, and the histogram accumulator, each
+//! float as its bits and the sums exact, so that finalize's merge is the same in any order
+//! and equals what one process would have accumulated. A task with a record is done; one
+//! without is rerun whole (it writes the same bytes).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use bricks::durable::{write_whole, Durability};
+use bricks::{BrickError, BrickGrid, BrickStats, FileError, Store, WriteLock};
+
+use super::levels::morton;
+use crate::util::stats::{AccumulatorRecord, StatsAccumulator};
+
+/// The folder of the plan and the records, inside the store.
+pub const TASKS_DIR: &str = "seisocc_tasks";
+
+/// The most tasks a plan may have (the records' names have six digits).
+pub const MAX_TASKS: usize = 1_000_000;
+
+/// A stage cut into tasks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// The stage: `ingest`.
+    pub stage: String,
+    /// The volume the tasks write.
+    pub volume: String,
+    /// The stage's parameters, as its single-process run records them.
+    pub parameters: Value,
+    /// Level-0 columns of bricks along the inlines and crosslines.
+    pub columns: [usize; 2],
+    /// G: each task's block is G × G columns.
+    pub task_columns: usize,
+    pub tasks: usize,
+    /// The hash of everything above, in hex.
+    pub id: String,
+}
+
+impl Plan {
+    /// The plan of `stage` writing `volume` over `grid` in blocks of `task_columns` (a power of
+    /// two) columns a side.
+    pub fn new(
+        stage: &str,
+        volume: &str,
+        parameters: Value,
+        grid: &BrickGrid,
+        task_columns: usize,
+    ) -> Result<Plan, BrickError> {
+        if !task_columns.is_power_of_two() || task_columns > 1 << 16 {
+            return Err(BrickError::Request(format!(
+                "--task-columns {task_columns} is not a power of two up to 65536"
+            )));
+        }
+        let [ni, nj, _] = grid.bricks();
+        let columns = [ni, nj];
+        let tasks = ni.div_ceil(task_columns) * nj.div_ceil(task_columns);
+        if tasks > MAX_TASKS {
+            return Err(BrickError::Request(format!(
+                "{tasks} tasks of {task_columns}² columns: at most {MAX_TASKS}; give a larger --task-columns"
+            )));
+        }
+        let mut plan = Plan {
+            stage: stage.into(),
+            volume: volume.into(),
+            parameters,
+            columns,
+            task_columns,
+            tasks,
+            id: String::new(),
+        };
+        plan.id = plan.hash();
+        Ok(plan)
+    }
+
+    /// The block size G for about `tasks` tasks: the smallest power of two with at most that
+    /// many blocks.
+    pub fn columns_for_tasks(grid: &BrickGrid, tasks: usize) -> usize {
+        let [ni, nj, _] = grid.bricks();
+        let mut g = 1usize;
+        while ni.div_ceil(g) * nj.div_ceil(g) > tasks.max(1) {
+            g *= 2;
+        }
+        g
+    }
+
+    /// FNV-1a (64 bits) of the plan's JSON without its id (serde_json's maps are sorted, so
+    /// the text is canonical).
+    fn hash(&self) -> String {
+        let text = serde_json::to_string(&Plan {
+            id: String::new(),
+            ..self.clone()
+        })
+        .expect("serialisable");
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in text.bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("{h:016x}")
+    }
+
+    /// The last level a task builds: log2 G (finalize builds those above).
+    pub fn task_top_level(&self) -> usize {
+        self.task_columns.trailing_zeros() as usize
+    }
+
+    /// Task `i`'s block (block coordinates) in Morton order of the blocks.
+    fn blocks(&self) -> Vec<[usize; 2]> {
+        let g = self.task_columns;
+        let (bi, bj) = (self.columns[0].div_ceil(g), self.columns[1].div_ceil(g));
+        let mut blocks: Vec<[usize; 2]> =
+            (0..bi).flat_map(|i| (0..bj).map(move |j| [i, j])).collect();
+        blocks.sort_by_key(|b| morton(b[0], b[1]));
+        blocks
+    }
+
+    /// Task `i`'s level-0 columns, in Morton order; an error for an index outside the plan.
+    pub fn task_columns_of(&self, i: usize) -> Result<Vec<[usize; 2]>, BrickError> {
+        let block = *self.blocks().get(i).ok_or_else(|| {
+            BrickError::Request(format!(
+                "task {i} is outside the plan: its tasks are 0 to {}",
+                self.tasks.saturating_sub(1)
+            ))
+        })?;
+        let g = self.task_columns;
+        let (i0, j0) = (block[0] * g, block[1] * g);
+        let mut cols: Vec<[usize; 2]> = (i0..(i0 + g).min(self.columns[0]))
+            .flat_map(|i| (j0..(j0 + g).min(self.columns[1])).map(move |j| [i, j]))
+            .collect();
+        cols.sort_by_key(|c| morton(c[0], c[1]));
+        Ok(cols)
+    }
+
+    pub fn path(store: &Path) -> PathBuf {
+        store.join(TASKS_DIR).join("plan.json")
+    }
+
+    pub fn record_path(store: &Path, i: usize) -> PathBuf {
+        store.join(TASKS_DIR).join(format!("task-{i:06}.json.zst"))
+    }
+
+    /// The lock a task's runner holds (one runner per task; a killed runner's is taken
+    /// over): `None` while another runner that still runs holds it.
+    pub fn claim(store: &Store, i: usize) -> Result<Option<WriteLock>, BrickError> {
+        match store.lock_volume(&format!("{TASKS_DIR}-{i:06}"), true) {
+            Ok(lock) => Ok(Some(lock)),
+            Err(BrickError::Locked { .. }) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The first task without a record that no other runner holds, claimed.
+    pub fn claim_next(&self, store: &Store) -> Result<Option<(usize, WriteLock)>, BrickError> {
+        for i in 0..self.tasks {
+            if self.is_done(store.path(), i) {
+                continue;
+            }
+            // Claimed, and not finished by its runner between the look and the lock.
+            if let Some(lock) = Plan::claim(store, i)? {
+                if !self.is_done(store.path(), i) {
+                    return Ok(Some((i, lock)));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Writes the plan into the store (synced: tasks on other machines read it).
+    pub fn save(&self, store: &Path) -> Result<(), BrickError> {
+        let dir = store.join(TASKS_DIR);
+        std::fs::create_dir_all(&dir).map_err(FileError::at(&dir, "cannot create"))?;
+        let text = serde_json::to_string_pretty(self).expect("serialisable");
+        write_whole(&Plan::path(store), Durability::Synced, |f| {
+            f.write_all(text.as_bytes())
+        })?;
+        Ok(())
+    }
+
+    /// The store's plan; an error naming the store when it has none.
+    pub fn load(store: &Path) -> Result<Plan, BrickError> {
+        let path = Plan::path(store);
+        let text = bricks::durable::read_small_text(&path).map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => BrickError::Request(format!(
+                "{}: the store has no task plan (make one with `seisocc plan`)",
+                store.display()
+            )),
+            _ => FileError::at(&path, "cannot read the task plan")(e).into(),
+        })?;
+        let plan: Plan = serde_json::from_str(&text).map_err(|e| BrickError::Format {
+            path: path.clone(),
+            problem: format!("unreadable task plan: {e}"),
+        })?;
+        if plan.id != plan.hash() {
+            return Err(BrickError::Format {
+                path,
+                problem: "the task plan was changed after it was made (its id does not match)"
+                    .into(),
+            });
+        }
+        Ok(plan)
+    }
+
+    /// Whether task `i` has a record.
+    pub fn is_done(&self, store: &Path, i: usize) -> bool {
+        Plan::record_path(store, i).exists()
+    }
+}
+
+/// One column's brick statistics, each brick as [min, max, valid, sum] bits and, where known,
+/// its faces' 14 bounds' bits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ColumnRecord {
+    pub column: [usize; 2],
+    pub bricks: Vec<Vec<u64>>,
+    /// Stage-specific per-column data (ingest: its quantisation error).
+    #[serde(default)]
+    pub extra: Value,
+}
+
+impl ColumnRecord {
+    pub fn new(column: [usize; 2], stats: &[BrickStats], extra: Value) -> ColumnRecord {
+        let bricks = stats
+            .iter()
+            .map(|s| {
+                let mut v = vec![
+                    s.min.to_bits() as u64,
+                    s.max.to_bits() as u64,
+                    s.valid,
+                    s.sum.to_bits(),
+                ];
+                if let Some(f) = s.faces {
+                    v.extend(f.iter().flatten().map(|x| x.to_bits() as u64));
+                }
+                v
+            })
+            .collect();
+        ColumnRecord {
+            column,
+            bricks,
+            extra,
+        }
+    }
+
+    /// The column's brick statistics; `None` for a malformed entry.
+    pub fn stats(&self) -> Option<Vec<BrickStats>> {
+        self.bricks
+            .iter()
+            .map(|v| {
+                let f32_at = |i: usize| Some(f32::from_bits(u32::try_from(*v.get(i)?).ok()?));
+                let faces = match v.len() {
+                    4 => None,
+                    18 => {
+                        let mut f = [[0f32; 2]; 7];
+                        for (n, x) in f.iter_mut().flatten().enumerate() {
+                            *x = f32_at(4 + n)?;
+                        }
+                        Some(f)
+                    }
+                    _ => return None,
+                };
+                Some(BrickStats {
+                    min: f32_at(0)?,
+                    max: f32_at(1)?,
+                    valid: v[2],
+                    sum: f64::from_bits(v[3]),
+                    faces,
+                })
+            })
+            .collect()
+    }
+}
+
+/// What a finished task leaves for finalize.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TaskRecord {
+    /// The plan's id.
+    pub plan: String,
+    pub task: usize,
+    /// Its level-0 columns, in Morton order.
+    pub columns: Vec<ColumnRecord>,
+    /// The histogram accumulator over its voxels.
+    pub histogram: AccumulatorRecord,
+}
+
+impl TaskRecord {
+    pub fn new(
+        plan: &Plan,
+        task: usize,
+        columns: Vec<ColumnRecord>,
+        acc: &StatsAccumulator,
+    ) -> TaskRecord {
+        TaskRecord {
+            plan: plan.id.clone(),
+            task,
+            columns,
+            histogram: acc.to_record(),
+        }
+    }
+
+    /// Writes the record (zstd-compressed JSON, synced, renamed into place).
+    pub fn save(&self, store: &Path) -> Result<(), BrickError> {
+        let path = Plan::record_path(store, self.task);
+        let json = serde_json::to_vec(self).expect("serialisable");
+        let packed = zstd::bulk::compress(&json, 3)
+            .map_err(|e| FileError::write(&path, "the task record", e.to_string()))?;
+        write_whole(&path, Durability::Synced, |f| f.write_all(&packed))?;
+        Ok(())
+    }
+
+    /// Task `i`'s record, checked against `plan`.
+    pub fn load(store: &Path, plan: &Plan, i: usize) -> Result<TaskRecord, BrickError> {
+        let path = Plan::record_path(store, i);
+        let bad = |problem: String| BrickError::Format {
+            path: path.clone(),
+            problem,
+        };
+        let packed = std::fs::read(&path).map_err(FileError::at(&path, "cannot read"))?;
+        // A record holds a few numbers per brick and the histogram's bins: 1 GiB is far past
+        // any real one, and bounds what a corrupt frame can make this allocate.
+        let json = zstd::bulk::decompress(&packed, 1 << 30)
+            .map_err(|e| bad(format!("not a task record: {e}")))?;
+        let record: TaskRecord = serde_json::from_slice(&json)
+            .map_err(|e| bad(format!("unreadable task record: {e}")))?;
+        if record.plan != plan.id || record.task != i {
+            return Err(bad(format!(
+                "a record of task {} of plan {}, not of task {i} of plan {}",
+                record.task, record.plan, plan.id
+            )));
+        }
+        Ok(record)
+    }
+}
