@@ -14,12 +14,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
 use std::sync::{Arc, Mutex};
 
-use ndarray::Array3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use bricks::{BrickGrid, BrickStats, Encoding, QuantisationError, ShardWrite, Store, Volume};
+use bricks::{BrickGrid, Encoding, QuantisationError, ShardWrite, Store};
 
 use super::options::{IngestError, IngestOptions, Quantize};
 use super::setup::{create_headers, encoding_for, make_volume, source_record, store_attributes};
@@ -29,12 +28,11 @@ use crate::segy::{
     infer_geometry, Domain, DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat,
     SegyFile,
 };
-use crate::store::levels::{
-    cascade, columns_in_order, stats_grid, write_statistics, Histograms, Pyramid,
-};
+use crate::store::levels::{columns_in_order, stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::names;
-use crate::store::tasks::{ColumnRecord, Plan, TaskRecord, TASKS_DIR};
-use crate::util::stats::StatsAccumulator;
+use crate::store::tasks::{
+    build_above, merge_records, task_columns_at_levels, ColumnRecord, Plan, TaskRecord, TASKS_DIR,
+};
 
 /// The stage's name in a plan.
 pub const STAGE: &str = "ingest";
@@ -377,15 +375,7 @@ pub fn run_ingest_task(
         .into_inner()
         .unwrap_or_else(|p| p.into_inner());
     // The task's files reach the disk before its record says it is done.
-    let mut written: Vec<(usize, [usize; 2])> = Vec::new();
-    for k in 0..=top {
-        let mut at_k: Vec<[usize; 2]> = columns.iter().map(|c| [c[0] >> k, c[1] >> k]).collect();
-        at_k.dedup();
-        at_k.sort();
-        at_k.dedup();
-        written.extend(at_k.into_iter().map(|c| (k, c)));
-    }
-    volume.sync_columns(&written)?;
+    volume.sync_columns(&task_columns_at_levels(&columns, 0, top))?;
     for c in &columns {
         headers.sync_chunk(&[c[0] as u64, c[1] as u64, 0])?;
     }
@@ -432,14 +422,29 @@ pub fn finalize_ingest(out: &Path, plan: &Plan) -> Result<FinalizeSummary, Inges
         .into_par_iter()
         .map(|i| TaskRecord::load(out, plan, i))
         .collect::<Result<_, _>>()?;
-    let (columns, total, quant) = merge_records(out, plan, &levels[0], &records)?;
+    let merged = merge_records(out, plan, levels[0].bricks()[2], &records)?;
     drop(records);
+    // The quantisation error merged in Morton order, as one ingest merges it.
+    let mut quant = QuantisationError::default();
+    for c in columns_in_order(&levels[0]) {
+        let q = merged.extra.get(&c).map(|e| e["quantisation"].clone());
+        let q: Option<QuantisationError> =
+            serde_json::from_value(q.unwrap_or_default()).map_err(|_| {
+                refused(
+                    &Plan::path(out),
+                    "a task record's quantisation error is malformed",
+                )
+            })?;
+        if let Some(q) = q {
+            quant.merge(&q);
+        }
+    }
     // A killed task's half-written files (never renamed into place).
     bricks::durable::remove_stale_partials(out, None)?;
     let top = plan.task_top_level().min(levels.len() - 1);
     build_above(&volume, top)?;
-    let grid0 = stats_grid(&levels[0], columns);
-    let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &total)?;
+    let grid0 = stats_grid(&levels[0], merged.columns);
+    let (stored, empty) = write_statistics(&store, &volume, 0, grid0, &merged.total)?;
     store.mark_complete()?;
     // A complete store needs no plan; what is left of it is only clutter.
     let _ = std::fs::remove_dir_all(out.join(TASKS_DIR));
@@ -454,90 +459,4 @@ pub fn finalize_ingest(out: &Path, plan: &Plan) -> Result<FinalizeSummary, Inges
         store_bytes: store.bytes_on_disk(),
         quantisation: (volume.encoding() != Encoding::F32).then_some(quant),
     })
-}
-
-/// Every column's statistics, the merged histogram accumulator and the quantisation error
-/// merged in Morton order (as one ingest merges it) from the tasks' records.
-#[allow(clippy::type_complexity)]
-fn merge_records(
-    out: &Path,
-    plan: &Plan,
-    grid: &BrickGrid,
-    records: &[TaskRecord],
-) -> Result<
-    (
-        Vec<([usize; 2], Vec<BrickStats>)>,
-        StatsAccumulator,
-        QuantisationError,
-    ),
-    IngestError,
-> {
-    let mut columns = Vec::new();
-    let mut quant = std::collections::HashMap::new();
-    let mut total = StatsAccumulator::new();
-    for r in records {
-        let bad = |what: &str| {
-            refused(
-                &Plan::record_path(out, r.task),
-                format!("a malformed task record: {what}"),
-            )
-        };
-        let expected = plan.task_columns_of(r.task)?;
-        if r.columns
-            .iter()
-            .map(|c| c.column)
-            .ne(expected.iter().copied())
-        {
-            return Err(bad("its columns are not its block's"));
-        }
-        for c in &r.columns {
-            let stats = c.stats().ok_or_else(|| bad("brick statistics"))?;
-            if stats.len() != grid.bricks()[2] {
-                return Err(bad("a column of another depth"));
-            }
-            let q: Option<QuantisationError> =
-                serde_json::from_value(c.extra["quantisation"].clone())
-                    .map_err(|_| bad("quantisation error"))?;
-            quant.insert(c.column, q.unwrap_or_default());
-            columns.push((c.column, stats));
-        }
-        let acc = StatsAccumulator::from_record(&r.histogram).ok_or_else(|| bad("histogram"))?;
-        total.merge(&acc);
-    }
-    let mut merged = QuantisationError::default();
-    for c in columns_in_order(grid) {
-        if let Some(q) = quant.get(&c) {
-            merged.merge(q);
-        }
-    }
-    Ok((columns, total, merged))
-}
-
-/// Builds the levels above `top` from the stored level `top`, its columns in Morton order (a
-/// batch at a time, read in parallel), as one ingest's pyramid builds them.
-fn build_above(volume: &Volume, top: usize) -> Result<(), IngestError> {
-    let levels = volume.levels().to_vec();
-    if top + 1 >= levels.len() {
-        return Ok(());
-    }
-    let base = levels[top];
-    let order = columns_in_order(&base);
-    let pyramid = Mutex::new(Pyramid::new(levels.clone()));
-    let batch = 4 * rayon::current_num_threads();
-    for part in order.chunks(batch) {
-        let children: Vec<([usize; 2], Array3<f32>)> = part
-            .par_iter()
-            .map(|&c| {
-                let e = base.extent([c[0], c[1], 0]);
-                let data = volume.read_region(
-                    top,
-                    [e[0].0, e[1].0, 0],
-                    [e[0].1 - e[0].0, e[1].1 - e[1].0, base.shape[2]],
-                )?;
-                Ok((c, bricks::halve(data.view())))
-            })
-            .collect::<Result<_, bricks::BrickError>>()?;
-        cascade(volume, &pyramid, children, (top + 1, ShardWrite::Buffered))?;
-    }
-    Ok(())
 }

@@ -15,16 +15,21 @@
 //! and equals what one process would have accumulated. A task with a record is done; one
 //! without is rerun whole (it writes the same bytes).
 
+use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ndarray::Array3;
+use rayon::prelude::*;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use bricks::durable::{write_whole, Durability};
-use bricks::{BrickError, BrickGrid, BrickStats, FileError, Store, WriteLock};
+use bricks::{BrickError, BrickGrid, BrickStats, FileError, ShardWrite, Store, Volume, WriteLock};
 
-use super::levels::morton;
+use super::levels::{cascade, columns_in_order, morton, Pyramid};
 use crate::util::stats::{AccumulatorRecord, StatsAccumulator};
 
 /// The folder of the plan and the records, inside the store.
@@ -343,4 +348,99 @@ impl TaskRecord {
         }
         Ok(record)
     }
+}
+
+/// The tasks' records merged: every column's brick statistics, the histogram accumulator
+/// (exact: the same in any order) and each column's stage-specific data.
+pub struct Merged {
+    pub columns: Vec<([usize; 2], Vec<BrickStats>)>,
+    pub total: StatsAccumulator,
+    pub extra: HashMap<[usize; 2], Value>,
+}
+
+/// Merges `records` (one per task of `plan`, from the store at `store`), each checked: its
+/// columns are its block's, each `depth` bricks deep.
+pub fn merge_records(
+    store: &Path,
+    plan: &Plan,
+    depth: usize,
+    records: &[TaskRecord],
+) -> Result<Merged, BrickError> {
+    let mut merged = Merged {
+        columns: Vec::new(),
+        total: StatsAccumulator::new(),
+        extra: HashMap::new(),
+    };
+    for r in records {
+        let bad = |what: &str| BrickError::Format {
+            path: Plan::record_path(store, r.task),
+            problem: format!("a malformed task record: {what}"),
+        };
+        let expected = plan.task_columns_of(r.task)?;
+        if r.columns
+            .iter()
+            .map(|c| c.column)
+            .ne(expected.iter().copied())
+        {
+            return Err(bad("its columns are not its block's"));
+        }
+        for c in &r.columns {
+            let stats = c.stats().ok_or_else(|| bad("brick statistics"))?;
+            if stats.len() != depth {
+                return Err(bad("a column of another depth"));
+            }
+            merged.extra.insert(c.column, c.extra.clone());
+            merged.columns.push((c.column, stats));
+        }
+        let acc = StatsAccumulator::from_record(&r.histogram).ok_or_else(|| bad("histogram"))?;
+        merged.total.merge(&acc);
+    }
+    Ok(merged)
+}
+
+/// Builds the levels above `top` from the stored level `top`, its columns in Morton order (a
+/// batch at a time, read in parallel), as one process's pyramid builds them.
+pub fn build_above(volume: &Volume, top: usize) -> Result<(), BrickError> {
+    let levels = volume.levels().to_vec();
+    if top + 1 >= levels.len() {
+        return Ok(());
+    }
+    let base = levels[top];
+    let order = columns_in_order(&base);
+    let pyramid = Mutex::new(Pyramid::new(levels.clone()));
+    let batch = 4 * rayon::current_num_threads();
+    for part in order.chunks(batch) {
+        let children: Vec<([usize; 2], Array3<f32>)> = part
+            .par_iter()
+            .map(|&c| {
+                let e = base.extent([c[0], c[1], 0]);
+                let data = volume.read_region(
+                    top,
+                    [e[0].0, e[1].0, 0],
+                    [e[0].1 - e[0].0, e[1].1 - e[1].0, base.shape[2]],
+                )?;
+                Ok((c, bricks::halve(data.view())))
+            })
+            .collect::<Result<_, BrickError>>()?;
+        cascade(volume, &pyramid, children, (top + 1, ShardWrite::Buffered))?;
+    }
+    Ok(())
+}
+
+/// The files a task over `columns` (of level `base`) writes: its columns at every level from
+/// `base` to `top` ((level, column) pairs).
+pub fn task_columns_at_levels(
+    columns: &[[usize; 2]],
+    base: usize,
+    top: usize,
+) -> Vec<(usize, [usize; 2])> {
+    let mut out = Vec::new();
+    for k in base..=top {
+        let up = k - base;
+        let mut at: Vec<[usize; 2]> = columns.iter().map(|c| [c[0] >> up, c[1] >> up]).collect();
+        at.sort();
+        at.dedup();
+        out.extend(at.into_iter().map(|c| (k, c)));
+    }
+    out
 }
