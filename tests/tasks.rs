@@ -359,3 +359,74 @@ fn bad_plans_indices_and_records_are_refused() {
     ok(&[os("task"), os("finalize"), store.as_os_str()]);
     refused(&[os("task"), os("finalize"), store.as_os_str()], "");
 }
+
+#[test]
+fn occlusion_in_tasks_by_two_processes_is_one_occlusion_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = synth(dir.path(), "spheres", "100,90,80");
+    let base = dir.path().join("base.zarr");
+    one_ingest(&sgy, &base, &["--brick", "16"]);
+    let cases: [(&[&str], &[&str]); 2] = [
+        (
+            &["--radius", "5", "--mapping", "seismic-ramp:0.05,0.3"],
+            &["--task-columns", "2"],
+        ),
+        (
+            &[
+                "--mask", "sphere", "--radius", "6", "--level", "1", "--name", "occ1",
+            ],
+            &["--tasks", "4"],
+        ),
+    ];
+    for (n, (options, size)) in cases.iter().enumerate() {
+        let (one, many) = (
+            dir.path().join(format!("one{n}.zarr")),
+            dir.path().join(format!("many{n}.zarr")),
+        );
+        common::copy_tree(&base, &one);
+        common::copy_tree(&base, &many);
+        let mut args = vec![os("occlusion"), one.as_os_str()];
+        args.extend(options.iter().map(|s| os(s)));
+        ok(&args);
+        let mut args = vec![os("plan"), os("occlusion"), many.as_os_str(), os("--json")];
+        args.extend(options.iter().chain(size.iter()).map(|s| os(s)));
+        let p: Value = serde_json::from_str(&ok(&args)).unwrap();
+        let tasks = p["tasks"].as_u64().unwrap() as usize;
+        assert!(tasks >= 2, "{p}");
+        refused(&args, "has a plan already");
+        let runners: Vec<_> = (0..2)
+            .map(|_| {
+                let many = many.clone();
+                std::thread::spawn(move || run_all(&many))
+            })
+            .collect();
+        let ran: usize = runners.into_iter().map(|r| r.join().unwrap()).sum();
+        assert_eq!(ran, tasks);
+        ok(&[os("task"), os("finalize"), many.as_os_str()]);
+        let name = if n == 0 { "occlusion" } else { "occ1" };
+        let (a, b) = (
+            common::volume_files(&one, name),
+            common::volume_files(&many, name),
+        );
+        assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+        for (k, v) in &a {
+            assert!(&b[k] == v, "{name}/{k} differs");
+        }
+        assert!(!many.join("seisocc_tasks").exists(), "the plan is cleared");
+        ok(&[os("check"), many.as_os_str()]);
+    }
+    // A region is a single run's.
+    refused(
+        &[
+            os("plan"),
+            os("occlusion"),
+            base.as_os_str(),
+            os("--radius"),
+            os("3"),
+            os("--region"),
+            os("0:10,0:10,0:100"),
+        ],
+        "whole levels",
+    );
+    assert!(!base.join("seisocc_tasks").exists(), "nothing written");
+}

@@ -66,7 +66,7 @@ pub const DEFAULT_ZSTD_LEVEL: i32 = -200;
 pub const ZSTD_LEVELS: std::ops::RangeInclusive<i32> = -(1 << 17)..=22;
 
 /// How a volume's bricks are encoded after their little-endian bytes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct BrickCodec {
     /// Whether the bytes are shuffled by element (`numcodecs.shuffle`) before zstd; an element
     /// of one byte is never shuffled.

@@ -177,6 +177,17 @@ fn parse_range(s: &str) -> Result<(f64, f64), String> {
 /// its flag).
 pub fn job(args: &OcclusionArgs) -> Result<Job> {
     let bad = |e: RequestError| BadInput(format!("--{}: {}", e.field, e.message));
+    let request = request(args)?;
+    let mut job = request.job().map_err(bad)?;
+    job.region = args.region;
+    job.codec = args.codec.codec();
+    job.vram = args.vram.map(seisocc::gpu::VramBudget);
+    Ok(job)
+}
+
+/// What the options ask for, `--mapping auto` resolved (by the selection it runs).
+pub fn request(args: &OcclusionArgs) -> Result<JobRequest> {
+    let bad = |e: RequestError| BadInput(format!("--{}: {}", e.field, e.message));
     let mut request = JobRequest {
         radius: args.radius,
         radii: args.radii,
@@ -230,11 +241,7 @@ pub fn job(args: &OcclusionArgs) -> Result<Job> {
         }
         request.mapping = sel.winner;
     }
-    let mut job = request.job().map_err(bad)?;
-    job.region = args.region;
-    job.codec = args.codec.codec();
-    job.vram = args.vram.map(seisocc::gpu::VramBudget);
-    Ok(job)
+    Ok(request)
 }
 
 pub fn run(args: OcclusionArgs) -> Result<()> {

@@ -6,11 +6,14 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 
-use seisocc::ingest::tasks::{plan_ingest, TaskSize};
+use seisocc::ingest::tasks::plan_ingest;
 use seisocc::ingest::IngestOptions;
+use seisocc::occlusion::tasks::plan_occlusion;
+use seisocc::store::tasks::{PlanSummary, TaskSize};
 
 use super::args::{CodecArgs, SegyReadArgs};
 use super::ingest::QuantizeArg;
+use super::occlusion::OcclusionArgs;
 use super::run::{BadInput, IngestFailure};
 
 #[derive(Args)]
@@ -23,6 +26,20 @@ pub struct PlanArgs {
 pub enum PlanStage {
     /// Create the store for an ingest in tasks of G × G columns of bricks.
     Ingest(PlanIngestArgs),
+    /// Start an occlusion volume in tasks of G × G columns of bricks of its level.
+    Occlusion(PlanOcclusionArgs),
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc plan occlusion survey.zarr --radius 8 --task-columns 4
+  seisocc task run survey.zarr --next
+  seisocc task finalize survey.zarr")]
+pub struct PlanOcclusionArgs {
+    #[command(flatten)]
+    pub occlusion: OcclusionArgs,
+    #[command(flatten)]
+    pub size: TaskSizeArgs,
 }
 
 /// How big each task is.
@@ -81,7 +98,37 @@ pub struct PlanIngestArgs {
 pub fn run(args: PlanArgs) -> Result<()> {
     match args.stage {
         PlanStage::Ingest(a) => run_ingest(a),
+        PlanStage::Occlusion(a) => run_occlusion(a),
     }
+}
+
+fn run_occlusion(args: PlanOcclusionArgs) -> Result<()> {
+    let o = &args.occlusion;
+    if o.region.is_some() {
+        return Err(BadInput(
+            "a plan computes whole levels: run a --region with `seisocc occlusion`".into(),
+        )
+        .into());
+    }
+    let request = super::occlusion::request(o)?;
+    let summary = plan_occlusion(&o.store, &request, o.codec.codec(), args.size.size()?)?;
+    print_plan(&summary, o.json)
+}
+
+fn print_plan(summary: &PlanSummary, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+        return Ok(());
+    }
+    eprintln!(
+        "planned {} ({}): {} tasks of {}² columns ({} columns in all); each builds levels up to {} of {}, finalize the rest",
+        summary.store, summary.stage, summary.tasks, summary.task_columns, summary.columns, summary.task_top_level, summary.levels
+    );
+    eprintln!(
+        "next: seisocc task run {} --task I (0 ≤ I < {}), or --next; then seisocc task finalize {}",
+        summary.store, summary.tasks, summary.store
+    );
+    Ok(())
 }
 
 fn run_ingest(args: PlanIngestArgs) -> Result<()> {
@@ -95,17 +142,5 @@ fn run_ingest(args: PlanIngestArgs) -> Result<()> {
     };
     let summary = plan_ingest(&args.survey, &args.output, &options, args.size.size()?)
         .map_err(IngestFailure)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-        return Ok(());
-    }
-    eprintln!(
-        "planned {}: {} tasks of {}² columns ({} columns in all); each builds levels 0–{} of {}, finalize the rest",
-        summary.store, summary.tasks, summary.task_columns, summary.columns, summary.task_top_level, summary.levels
-    );
-    eprintln!(
-        "next: seisocc task run {} --task I (0 ≤ I < {}), or --next; then seisocc task finalize {}",
-        summary.store, summary.tasks, summary.store
-    );
-    Ok(())
+    print_plan(&summary, args.json)
 }

@@ -8,10 +8,13 @@ use clap::{Args, Subcommand};
 use serde_json::json;
 
 use seisocc::ingest::tasks::{finalize_ingest, run_ingest_task, STAGE as INGEST};
+use seisocc::occlusion::tasks::{
+    finalize_occlusion, planned_job, run_occlusion_task, STAGE as OCCLUSION,
+};
 use seisocc::store::tasks::Plan;
 
 use super::ingest::parse_size;
-use super::progress::bytes_bar;
+use super::progress::{bytes_bar, count_bar};
 use super::run::{with_threads, BadInput, IngestFailure};
 
 #[derive(Args)]
@@ -34,7 +37,7 @@ pub enum TaskAction {
 #[command(after_help = "Examples:
   seisocc task run survey.zarr --task 3
   seisocc task run survey.zarr --task $SLURM_ARRAY_TASK_ID --threads 4 --memory 4GiB
-  while seisocc task run survey.zarr --next --json | grep -q '\"ran\": true'; do :; done")]
+  while seisocc task run survey.zarr --next --json | grep '\"ran\": true' > /dev/null; do :; done")]
 pub struct RunArgs {
     /// The store a plan was made in.
     pub store: PathBuf,
@@ -74,7 +77,7 @@ pub fn run(args: TaskArgs) -> Result<()> {
 
 fn load(store: &std::path::Path) -> Result<Plan> {
     let plan = Plan::load(store).map_err(|e| IngestFailure(e.into()))?;
-    if plan.stage != INGEST {
+    if plan.stage != INGEST && plan.stage != OCCLUSION {
         return Err(BadInput(format!(
             "{}: a plan of stage '{}', which this version cannot run",
             store.display(),
@@ -87,15 +90,35 @@ fn load(store: &std::path::Path) -> Result<Plan> {
 
 fn run_task(args: RunArgs) -> Result<()> {
     let plan = load(&args.store)?;
-    // The task's share of the survey's bytes, for the bar.
-    let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
-    let share = plan.task_columns * plan.task_columns;
-    let share = share.min(plan.columns[0] * plan.columns[1]) as f64
+    let share = (plan.task_columns * plan.task_columns).min(plan.columns[0] * plan.columns[1])
+        as f64
         / (plan.columns[0] * plan.columns[1]).max(1) as f64;
-    let bar = bytes_bar((survey as f64 * share) as u64, "task");
-    let work = || run_ingest_task(&args.store, &plan, args.task, args.memory, &|n| bar.inc(n));
-    let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
-    bar.finish_and_clear();
+    let summary = if plan.stage == OCCLUSION {
+        // The task's share of the level's voxels, for the bar.
+        let job = planned_job(&plan, args.memory)?;
+        let voxels = bricks::Store::open_any(&args.store)
+            .and_then(|s| s.volume(&job.input))
+            .ok()
+            .and_then(|v| {
+                v.levels()
+                    .get(job.level)
+                    .map(|g| g.shape.iter().product::<usize>())
+            })
+            .unwrap_or(0);
+        let bar = count_bar((voxels as f64 * share) as u64, "task");
+        let work = || run_occlusion_task(&args.store, &job, &plan, args.task, &|n| bar.inc(n));
+        let summary = with_threads(args.threads, work)??;
+        bar.finish_and_clear();
+        summary
+    } else {
+        // The task's share of the survey's bytes, for the bar.
+        let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
+        let bar = bytes_bar((survey as f64 * share) as u64, "task");
+        let work = || run_ingest_task(&args.store, &plan, args.task, args.memory, &|n| bar.inc(n));
+        let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
+        bar.finish_and_clear();
+        summary
+    };
     let Some(summary) = summary else {
         // No task is free: every one is done, or held by another runner.
         let remaining = (0..plan.tasks)
@@ -164,7 +187,11 @@ fn status(args: StatusArgs) -> Result<()> {
 
 fn finalize(args: StatusArgs) -> Result<()> {
     let plan = load(&args.store)?;
-    let summary = finalize_ingest(&args.store, &plan).map_err(IngestFailure)?;
+    let summary = if plan.stage == OCCLUSION {
+        finalize_occlusion(&args.store, &planned_job(&plan, 1 << 30)?, &plan)?
+    } else {
+        finalize_ingest(&args.store, &plan).map_err(IngestFailure)?
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());

@@ -31,7 +31,8 @@ use crate::segy::{
 use crate::store::levels::{columns_in_order, stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::names;
 use crate::store::tasks::{
-    build_above, merge_records, task_columns_at_levels, ColumnRecord, Plan, TaskRecord, TASKS_DIR,
+    build_above, merge_records, task_columns_at_levels, ColumnRecord, FinalizeSummary, Plan,
+    PlanSummary, TaskRecord, TaskSize, TaskSummary, TASKS_DIR,
 };
 
 /// The stage's name in a plan.
@@ -118,48 +119,6 @@ impl TaskOptions {
     }
 }
 
-/// What `seisocc plan` reports.
-#[derive(Debug, Serialize)]
-pub struct PlanSummary {
-    pub store: String,
-    pub stage: String,
-    pub tasks: usize,
-    pub task_columns: usize,
-    /// Level-0 columns of bricks, in all.
-    pub columns: usize,
-    /// The levels each task builds (0 to this); finalize builds the rest.
-    pub task_top_level: usize,
-    pub levels: usize,
-    pub plan: String,
-}
-
-/// What a task reports.
-#[derive(Debug, Serialize)]
-pub struct TaskSummary {
-    pub store: String,
-    pub task: usize,
-    pub tasks: usize,
-    pub columns: usize,
-    /// False when the task already had its record (nothing was run).
-    pub ran: bool,
-    pub traces: u64,
-}
-
-/// What finalize reports.
-#[derive(Debug, Serialize)]
-pub struct FinalizeSummary {
-    pub store: String,
-    pub stage: String,
-    pub tasks: usize,
-    pub levels: usize,
-    /// The levels finalize built from the tasks' top level.
-    pub levels_built: usize,
-    pub bricks_stored: u64,
-    pub bricks_empty: u64,
-    pub store_bytes: u64,
-    pub quantisation: Option<QuantisationError>,
-}
-
 fn refused(path: &Path, problem: impl Into<String>) -> IngestError {
     IngestError::Refused {
         path: path.to_path_buf(),
@@ -183,13 +142,6 @@ fn open_survey(
         options.brick,
     );
     Ok((file, geometry, grid))
-}
-
-/// How big a plan's blocks are: G columns a side, or about N tasks.
-#[derive(Clone, Copy, Debug)]
-pub enum TaskSize {
-    Columns(usize),
-    Tasks(usize),
 }
 
 /// Creates the store at `out` for an ingest of `segy` in tasks, and its plan.
@@ -288,17 +240,8 @@ pub fn run_ingest_task(
             "the store is complete: its plan has been finalized",
         ));
     }
-    let (task, _lock) = match task {
-        Some(i) => {
-            plan.task_columns_of(i)?;
-            let lock = Plan::claim(&store, i)?
-                .ok_or_else(|| refused(out, format!("task {i} is being run by another runner")))?;
-            (i, lock)
-        }
-        None => match plan.claim_next(&store)? {
-            Some(claimed) => claimed,
-            None => return Ok(None),
-        },
+    let Some((task, _lock)) = plan.claim_task(&store, task)? else {
+        return Ok(None);
     };
     let columns = plan.task_columns_of(task)?;
     let summary = |ran, traces| TaskSummary {

@@ -139,7 +139,7 @@ pub fn mask_at_level(mask: &Mask, k: usize) -> Mask {
     m
 }
 
-pub(super) fn refused(path: &Path, problem: impl Into<String>) -> OcclusionError {
+pub(crate) fn refused(path: &Path, problem: impl Into<String>) -> OcclusionError {
     OcclusionError::Refused {
         path: path.to_path_buf(),
         problem: problem.into(),

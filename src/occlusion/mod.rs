@@ -55,6 +55,7 @@ pub mod request;
 pub mod scratch;
 pub mod separable;
 pub mod sums;
+pub mod tasks;
 pub mod volume;
 
 pub use job::{mask_at_level, record, resolve, Device, Job, OcclusionError, Summary};

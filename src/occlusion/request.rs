@@ -5,7 +5,7 @@
 //! the flag), the server from a page's JSON body (the field is the key), so that both refuse
 //! the same things in the same words.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::job::{Device, Job};
 use super::mapping::Mapping;
@@ -16,7 +16,7 @@ use crate::store::names;
 use crate::store::region::RegionSpec;
 
 /// The mask's shape as asked for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MaskKind {
     /// The thesis's (2r+1)³ cube (anisotropic with radii).
@@ -31,7 +31,7 @@ pub enum MaskKind {
 }
 
 /// The kernel as asked for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum KernelKind {
     /// The fastest exact kernel for the mask.
@@ -46,7 +46,7 @@ pub enum KernelKind {
 }
 
 /// What a user asks to compute; every field has the CLI's default.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct JobRequest {
     pub radius: Option<usize>,

@@ -25,7 +25,7 @@ use serde_json::{json, Map, Value};
 
 use bricks::{
     window, Boundary, BrickCache, BrickError, BrickGrid, BrickSource, CachedSource, Encoding,
-    Volume, VolumeSpec,
+    Store, Volume, VolumeSpec,
 };
 
 use super::gpu::{occlusion_into_gpu, GpuOcclusion, Kernel};
@@ -73,6 +73,79 @@ pub fn run_until(
     cancel: &AtomicBool,
 ) -> Result<Summary, OcclusionError> {
     let start = Instant::now();
+    let p = prepare(path, job)?;
+    // One writer per volume: held until the staging volume has taken the old one's place.
+    // Resuming takes over a killed writer's lock, which is what resuming is for.
+    let lock = p
+        .store
+        .lock_volume(&job.name, job.break_lock || job.resume)?;
+    let mut staged = Staged::begin(
+        &p.store,
+        &p.spec(job),
+        job.level,
+        p.needed.clone(),
+        job.resume,
+    )?;
+    let took_over = lock.broke.as_ref().map(|o| o.describe());
+    let run = Run {
+        path,
+        job,
+        context,
+        progress,
+        cancel,
+        start,
+    };
+    match compute(&run, &p, &mut staged, took_over) {
+        Ok(summary) => {
+            let mut attrs = p.attrs.clone();
+            attrs.insert(
+                "summary".into(),
+                serde_json::to_value(&summary).unwrap_or(Value::Null),
+            );
+            staged.finish(attrs)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            // Best effort: the error is what the caller needs to hear.
+            let _ = staged.abandon();
+            Err(e)
+        }
+    }
+}
+
+/// A job resolved against its store: what every way of running it needs.
+pub(crate) struct Prepared {
+    pub(crate) store: Store,
+    input: Volume,
+    pub(crate) levels: Vec<BrickGrid>,
+    params: Params,
+    mask: super::mask::Mask,
+    range: (f64, f64),
+    algorithm: super::params::Algorithm,
+    region: Option<VoxelRegion>,
+    region_k: VoxelRegion,
+    /// The columns to compute, in Morton order (a region's only).
+    pub(crate) needed: Vec<[usize; 2]>,
+    /// The output's attributes: the parameters recorded, the base level.
+    pub(crate) attrs: Map<String, Value>,
+}
+
+impl Prepared {
+    /// The output volume's spec.
+    pub(crate) fn spec(&self, job: &Job) -> VolumeSpec {
+        VolumeSpec {
+            name: job.name.clone(),
+            grid: self.levels[0],
+            encoding: Encoding::F32,
+            codec: job.codec,
+            attributes: self.attrs.clone(),
+        }
+    }
+}
+
+/// Opens the store at `path` and resolves `job` against it (levels, parameters, range,
+/// region, the columns to compute, the attributes to record), refusing what cannot run.
+pub(crate) fn prepare(path: &Path, job: &Job) -> Result<Prepared, OcclusionError> {
     let store = open_complete(path)?;
     let input = store.volume(&job.input)?;
     let levels = input.levels().to_vec();
@@ -87,7 +160,7 @@ pub fn run_until(
             ),
         ));
     }
-    let (params, mask, (lo, hi)) = resolve(&store, job)?;
+    let (params, mask, range) = resolve(&store, job)?;
     // On the GPU a bilateral mask takes the level kernel: recorded as what runs.
     let params = match job.device {
         Device::Gpu => params.on_gpu(),
@@ -126,7 +199,6 @@ pub fn run_until(
             return Err(refused(path, "--name must differ from --input"));
         }
     }
-    // The columns to compute, in Morton order (a region's only).
     let needed: Vec<[usize; 2]> = columns_in_order(&grid)
         .into_iter()
         .filter(|c| {
@@ -137,189 +209,198 @@ pub fn run_until(
             )
         })
         .collect();
-    // One writer per volume: held until the staging volume has taken the old one's place.
-    // Resuming takes over a killed writer's lock, which is what resuming is for.
-    let lock = store.lock_volume(&job.name, job.break_lock || job.resume)?;
-    let mut record = record(job, &params, &mask, (lo, hi))?;
+    let mut record = record(job, &params, &mask, range)?;
     record["region"] = json!(region);
     let mut attrs = Map::new();
-    attrs.insert(names::OCCLUSION.into(), record.clone());
+    attrs.insert(names::OCCLUSION.into(), record);
     attrs.insert(names::BASE_LEVEL.into(), json!(k));
-    let mut staged = Staged::begin(
-        &store,
-        &VolumeSpec {
-            name: job.name.clone(),
-            grid: levels[0],
-            encoding: Encoding::F32,
-            codec: job.codec,
-            attributes: attrs.clone(),
-        },
-        k,
-        needed.clone(),
-        job.resume,
-    )?;
-    let computed = (|| {
-        // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
-        let b = grid.brick;
-        let r = mask.radii;
-        let threads = rayon::current_num_threads().max(1);
-        let cache = BrickCache::new((job.memory / 4) as usize);
-        let budget = (job.memory as f64 * 0.6).max(1.0);
-        // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
-        // sweep; the fixed-point fields and passes of the other kernels.
-        let sweep = params.is_box_sweep(algorithm);
-        let per_voxel = if sweep { 12.0 } else { 48.0 };
-        // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
-        // share the threads, so fewer tiles run side by side.
-        let in_flight = |g: usize| {
-            let strips = if sweep { (g * b).div_ceil(128) } else { 1 };
-            threads.div_ceil(strips).max(1)
-        };
-        let cost = |g: usize, h: usize| -> f64 {
-            let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
-            // The tile's output columns (f32), their halves and copies on the way to the store.
-            (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
-        };
-        let depth = grid.shape[2].div_ceil(b) * b;
-        // The tile (g columns square, slabs of h samples) that fits and reads the least halo per
-        // voxel: (gB + 2r)²(h + 2r) / ((gB)² h), no wider than the level nor deeper than it.
-        let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
-        let overhead = |g: usize, h: usize| {
-            let w = (g * b) as f64;
-            (w + 2.0 * r[0] as f64) * (w + 2.0 * r[1] as f64) * (h + 2 * r[2]) as f64
-                / (w * w * h as f64)
-        };
-        let mut best = (1, b);
-        for g in [1, 2, 4, 8].into_iter().filter(|&g| g <= widest) {
-            let mut h = b;
-            while h < depth && cost(g, h + b) <= budget {
-                h += b;
-            }
-            if cost(g, h) <= budget && overhead(g, h) < overhead(best.0, best.1) {
-                best = (g, h);
-            }
-        }
-        let (g, h) = best;
-        let batch_size = in_flight(g);
+    Ok(Prepared {
+        store,
+        input,
+        levels,
+        params,
+        mask,
+        range,
+        algorithm,
+        region,
+        region_k,
+        needed,
+        attrs,
+    })
+}
 
-        // Tiles of the columns still to compute (all of them, unless a killed run is resumed).
-        let remaining = staged.remaining();
-        let mut tiles: Vec<[usize; 2]> = remaining.iter().map(|c| [c[0] / g, c[1] / g]).collect();
-        tiles.sort_by_key(|t| morton(t[0], t[1]));
-        tiles.dedup();
-        let remaining_set: std::collections::HashSet<[usize; 2]> =
-            remaining.iter().copied().collect();
-        let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
+/// How a computation is run: where, for whom, and when to stop.
+pub(crate) struct Run<'a> {
+    pub(crate) path: &'a Path,
+    pub(crate) job: &'a Job,
+    pub(crate) context: Option<&'a Arc<GpuContext>>,
+    pub(crate) progress: &'a (dyn Fn(u64) + Sync),
+    pub(crate) cancel: &'a AtomicBool,
+    pub(crate) start: Instant,
+}
 
-        let source = input.level(k);
-        let cached = CachedSource {
-            source: &source,
-            cache: &cache,
-            array: job.input.as_str().into(),
-            level: k,
-        };
-        let open = |choice| {
-            let ctx = match context {
-                Some(ctx) => ctx.clone(),
-                None => GpuContext::open(choice)?,
-            };
-            Ok::<_, GpuError>(GpuOcclusion::new(ctx, job.vram))
-        };
-        let gpu = match job.device {
-            Device::Cpu => None,
-            Device::Gpu => {
-                Kernel::of(&params)?;
-                Some(open(AdapterChoice::AnyIncludingSoftware)?)
-            }
-            Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
-            Device::Auto => None,
-        };
-        let device = match &gpu {
-            Some(g) => format!(
-                "GPU: {} ({}, {})",
-                g.adapter.name, g.adapter.backend, g.adapter.device_type
-            ),
-            None => format!("CPU ({threads} threads)"),
-        };
-        let ctx = TileContext {
-            cancel,
-            gpu: gpu.as_ref(),
-            grid,
-            params: &params,
-            input: &input,
-            source: &cached,
-            g,
-            slab: h,
-            z_bricks,
-            in_flight: batch_size,
-        };
-        let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
-        for batch in tiles.chunks(batch_size) {
-            // Per column, in parallel: write it, take its statistics and histogram, halve it.
-            let staged_ref = &staged;
-            let results: Vec<(TileOutput, Vec<Written>)> = batch
-                .par_iter()
-                .map(|&t| {
-                    let mut o = compute_tile(&ctx, t, &remaining_set)?;
-                    let done = std::mem::take(&mut o.columns)
-                        .into_par_iter()
-                        .map(|(c, data)| Ok(staged_ref.write(c, data.view())?))
-                        .collect::<Result<Vec<_>, OcclusionError>>()?;
-                    progress(o.voxels);
-                    Ok((o, done))
-                })
-                .collect::<Result<_, OcclusionError>>()?;
-            let mut written = Vec::new();
-            for (o, done) in results {
-                voxels += o.voxels;
-                invalid += o.invalid;
-                read += o.read;
-                written.extend(done);
-            }
-            staged.batch_done(written)?;
+/// Computes the columns `staged` has still to do, tile by tile, and writes them.
+pub(crate) fn compute(
+    run: &Run,
+    p: &Prepared,
+    staged: &mut Staged,
+    took_over_lock: Option<String>,
+) -> Result<Summary, OcclusionError> {
+    let Run {
+        path,
+        job,
+        context,
+        progress,
+        cancel,
+        start,
+    } = *run;
+    let (params, mask, algorithm) = (&p.params, &p.mask, p.algorithm);
+    let (grid, region_k, (lo, hi)) = (p.levels[job.level], p.region_k, p.range);
+    let (input, k) = (&p.input, job.level);
+    // Tiles: g × g columns, slabs of whole bricks, sized by the memory budget.
+    let b = grid.brick;
+    let r = mask.radii;
+    let threads = rayon::current_num_threads().max(1);
+    let cache = BrickCache::new((job.memory / 4) as usize);
+    let budget = (job.memory as f64 * 0.6).max(1.0);
+    // Bytes per haloed voxel in flight: the window (f32) and its slab of output for the box
+    // sweep; the fixed-point fields and passes of the other kernels.
+    let sweep = params.is_box_sweep(algorithm);
+    let per_voxel = if sweep { 12.0 } else { 48.0 };
+    // Tiles in flight at once: a wide tile's crossline strips (~128 each, box sweep) already
+    // share the threads, so fewer tiles run side by side.
+    let in_flight = |g: usize| {
+        let strips = if sweep { (g * b).div_ceil(128) } else { 1 };
+        threads.div_ceil(strips).max(1)
+    };
+    let cost = |g: usize, h: usize| -> f64 {
+        let halo = ((g * b + 2 * r[0]) * (g * b + 2 * r[1]) * (h + 2 * r[2])) as f64;
+        // The tile's output columns (f32), their halves and copies on the way to the store.
+        (halo * per_voxel + (g * b * g * b * grid.shape[2]) as f64 * 8.0) * in_flight(g) as f64
+    };
+    let depth = grid.shape[2].div_ceil(b) * b;
+    // The tile (g columns square, slabs of h samples) that fits and reads the least halo per
+    // voxel: (gB + 2r)²(h + 2r) / ((gB)² h), no wider than the level nor deeper than it.
+    let widest = grid.bricks()[0].max(grid.bricks()[1]).next_power_of_two();
+    let overhead = |g: usize, h: usize| {
+        let w = (g * b) as f64;
+        (w + 2.0 * r[0] as f64) * (w + 2.0 * r[1] as f64) * (h + 2 * r[2]) as f64
+            / (w * w * h as f64)
+    };
+    let mut best = (1, b);
+    for g in [1, 2, 4, 8].into_iter().filter(|&g| g <= widest) {
+        let mut h = b;
+        while h < depth && cost(g, h + b) <= budget {
+            h += b;
         }
-        Ok(Summary {
-            store: path.display().to_string(),
-            name: job.name.clone(),
-            input: job.input.clone(),
-            level: k,
-            shape: grid.shape,
-            radii: r,
-            mask,
-            mapping: params.mapping.describe(),
-            boundary: job.boundary,
-            algorithm: algorithm.name(),
-            range: [lo, hi],
-            region,
-            tile_columns: g,
-            slab_samples: h,
-            columns: needed.len(),
-            resumed_at_column: staged.resumed_at(),
-            voxels,
-            invalid_voxels: invalid,
-            read_per_output: read as f64 / voxels.max(1) as f64,
-            bricks_decoded: cache.stats().misses,
-            device,
-            gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
-            took_over_lock: lock.broke.as_ref().map(|o| o.describe()),
-            seconds: start.elapsed().as_secs_f64(),
-        })
-    })();
-    match computed {
-        Ok(summary) => {
-            attrs.insert(
-                "summary".into(),
-                serde_json::to_value(&summary).unwrap_or(Value::Null),
-            );
-            staged.finish(attrs)?;
-            Ok(summary)
-        }
-        Err(e) => {
-            // Best effort: the error is what the caller needs to hear.
-            let _ = staged.abandon();
-            Err(e)
+        if cost(g, h) <= budget && overhead(g, h) < overhead(best.0, best.1) {
+            best = (g, h);
         }
     }
+    let (g, h) = best;
+    let batch_size = in_flight(g);
+
+    // Tiles of the columns still to compute (all of them, unless a killed run is resumed).
+    let remaining = staged.remaining();
+    let mut tiles: Vec<[usize; 2]> = remaining.iter().map(|c| [c[0] / g, c[1] / g]).collect();
+    tiles.sort_by_key(|t| morton(t[0], t[1]));
+    tiles.dedup();
+    let remaining_set: std::collections::HashSet<[usize; 2]> = remaining.iter().copied().collect();
+    let z_bricks = (region_k.lo[2] / b, region_k.hi[2].div_ceil(b));
+
+    let source = input.level(k);
+    let cached = CachedSource {
+        source: &source,
+        cache: &cache,
+        array: job.input.as_str().into(),
+        level: k,
+    };
+    let open = |choice| {
+        let ctx = match context {
+            Some(ctx) => ctx.clone(),
+            None => GpuContext::open(choice)?,
+        };
+        Ok::<_, GpuError>(GpuOcclusion::new(ctx, job.vram))
+    };
+    let gpu = match job.device {
+        Device::Cpu => None,
+        Device::Gpu => {
+            Kernel::of(&params)?;
+            Some(open(AdapterChoice::AnyIncludingSoftware)?)
+        }
+        Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
+        Device::Auto => None,
+    };
+    let device = match &gpu {
+        Some(g) => format!(
+            "GPU: {} ({}, {})",
+            g.adapter.name, g.adapter.backend, g.adapter.device_type
+        ),
+        None => format!("CPU ({threads} threads)"),
+    };
+    let ctx = TileContext {
+        cancel,
+        gpu: gpu.as_ref(),
+        grid,
+        params: &params,
+        input: &input,
+        source: &cached,
+        g,
+        slab: h,
+        z_bricks,
+        in_flight: batch_size,
+    };
+    let (mut voxels, mut invalid, mut read) = (0u64, 0u64, 0u64);
+    for batch in tiles.chunks(batch_size) {
+        // Per column, in parallel: write it, take its statistics and histogram, halve it.
+        let staged_ref = &staged;
+        let results: Vec<(TileOutput, Vec<Written>)> = batch
+            .par_iter()
+            .map(|&t| {
+                let mut o = compute_tile(&ctx, t, &remaining_set)?;
+                let done = std::mem::take(&mut o.columns)
+                    .into_par_iter()
+                    .map(|(c, data)| Ok(staged_ref.write(c, data.view())?))
+                    .collect::<Result<Vec<_>, OcclusionError>>()?;
+                progress(o.voxels);
+                Ok((o, done))
+            })
+            .collect::<Result<_, OcclusionError>>()?;
+        let mut written = Vec::new();
+        for (o, done) in results {
+            voxels += o.voxels;
+            invalid += o.invalid;
+            read += o.read;
+            written.extend(done);
+        }
+        staged.batch_done(written)?;
+    }
+    Ok(Summary {
+        store: path.display().to_string(),
+        name: job.name.clone(),
+        input: job.input.clone(),
+        level: k,
+        shape: grid.shape,
+        radii: r,
+        mask: *mask,
+        mapping: params.mapping.describe(),
+        boundary: job.boundary,
+        algorithm: algorithm.name(),
+        range: [lo, hi],
+        region: p.region,
+        tile_columns: g,
+        slab_samples: h,
+        columns: staged.order_done().len() + staged.remaining().len(),
+        resumed_at_column: staged.resumed_at(),
+        voxels,
+        invalid_voxels: invalid,
+        read_per_output: read as f64 / voxels.max(1) as f64,
+        bricks_decoded: cache.stats().misses,
+        device,
+        gpu_stages: gpu.as_ref().map(|g| g.take_timings()),
+        took_over_lock,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 struct TileContext<'a> {

@@ -23,6 +23,7 @@ use bricks::{BrickError, BrickStats, FileError, ShardWrite, Store, Volume, Volum
 use super::levels::{cascade, column_stats, write_statistics, Histograms, Pyramid};
 use super::names;
 use super::resume::{rebuild_columns, rebuild_pyramid};
+use crate::util::stats::StatsAccumulator;
 
 /// The progress file's name, inside the staging volume's folder.
 const PROGRESS: &str = "seisocc_progress.json";
@@ -57,6 +58,9 @@ pub struct Staged<'a> {
     histograms: Histograms,
     pyramid: Mutex<Pyramid>,
     stats: Array3<BrickStats>,
+    /// A task of a plan (`super::tasks`): it writes no progress file (its record says it is
+    /// done), and its pyramid stops at its block's top level.
+    task: bool,
 }
 
 impl<'a> Staged<'a> {
@@ -124,7 +128,99 @@ impl<'a> Staged<'a> {
             histograms,
             pyramid: Mutex::new(pyramid),
             stats,
+            task: false,
         })
+    }
+
+    /// Volume `name`'s staging volume, made by a plan, for a task that writes `columns` of
+    /// level `base` and the coarse columns inside its block up to level `top`.
+    pub fn for_task(
+        store: &'a Store,
+        name: &str,
+        base: usize,
+        columns: Vec<[usize; 2]>,
+        top: usize,
+    ) -> Result<Staged<'a>, BrickError> {
+        let staging = names::staging(name);
+        let out = planned(store, &staging)?;
+        let levels = out.levels().to_vec();
+        let pyramid = Pyramid::for_columns(levels.clone(), base, &columns).up_to(top);
+        Ok(Staged {
+            store,
+            name: name.into(),
+            staging,
+            stats: Array3::from_elem(levels[base].bricks(), BrickStats::EMPTY),
+            out,
+            base,
+            order: columns,
+            done: 0,
+            ahead: HashSet::new(),
+            resumed_at: None,
+            histograms: Histograms::new(),
+            pyramid: Mutex::new(pyramid),
+            task: true,
+        })
+    }
+
+    /// Syncs a task's columns (up to level `top`) to disk and returns each one's brick
+    /// statistics, in the task's order, with the histogram accumulator over them.
+    pub fn task_output(
+        self,
+        top: usize,
+    ) -> Result<(Vec<([usize; 2], Vec<BrickStats>)>, StatsAccumulator), BrickError> {
+        let written = super::tasks::task_columns_at_levels(&self.order, self.base, top);
+        self.out.sync_columns(&written)?;
+        let depth = self.stats.shape()[2];
+        let columns = self
+            .order
+            .iter()
+            .map(|c| {
+                let s = (0..depth).map(|z| self.stats[[c[0], c[1], z]]).collect();
+                (*c, s)
+            })
+            .collect();
+        Ok((columns, self.histograms.total()))
+    }
+
+    /// Volume `name`'s staging volume, made by a plan, every task done: their columns'
+    /// statistics and histogram accumulator merged, for [`Staged::finish`].
+    pub fn merged(
+        store: &'a Store,
+        name: &str,
+        base: usize,
+        columns: Vec<([usize; 2], Vec<BrickStats>)>,
+        total: &StatsAccumulator,
+    ) -> Result<Staged<'a>, BrickError> {
+        let staging = names::staging(name);
+        let out = planned(store, &staging)?;
+        let levels = out.levels().to_vec();
+        let mut stats = Array3::from_elem(levels[base].bricks(), BrickStats::EMPTY);
+        let order = columns.iter().map(|(c, _)| *c).collect();
+        for (c, s) in columns {
+            place(&mut stats, c, s);
+        }
+        let histograms = Histograms::new();
+        histograms.with(|a| a.merge(total));
+        Ok(Staged {
+            store,
+            name: name.into(),
+            staging,
+            out,
+            base,
+            order,
+            done: 0,
+            ahead: HashSet::new(),
+            resumed_at: None,
+            histograms,
+            pyramid: Mutex::new(Pyramid::new(levels)),
+            stats,
+            task: true,
+        })
+    }
+
+    /// The staging volume.
+    pub fn volume(&self) -> &Volume {
+        &self.out
     }
 
     /// The volume's levels.
@@ -178,7 +274,7 @@ impl<'a> Staged<'a> {
         while self.done < self.order.len() && self.ahead.remove(&self.order[self.done]) {
             self.done += 1;
         }
-        if self.done > before {
+        if self.done > before && !self.task {
             let text = serde_json::to_string(&Progress {
                 columns_done: self.done,
                 columns: self.order.len(),
@@ -283,6 +379,24 @@ fn resumable(
         return Err(refuse("another region or level"));
     }
     Ok(Some((out, progress.columns_done)))
+}
+
+/// The staging volume `staging` a plan made, still being computed.
+fn planned(store: &Store, staging: &str) -> Result<Volume, BrickError> {
+    let missing = || {
+        BrickError::Request(format!(
+            "{}: there is no volume '{staging}' being computed by a plan (was it finalized?)",
+            store.path().display()
+        ))
+    };
+    if !store.exists(staging) {
+        return Err(missing());
+    }
+    let out = store.volume(staging)?;
+    if out.attributes().get(names::STATE) != Some(&json!(names::COMPUTING)) {
+        return Err(missing());
+    }
+    Ok(out)
 }
 
 /// A column's brick statistics into the level's grid of them.

@@ -27,7 +27,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use bricks::durable::{write_whole, Durability};
-use bricks::{BrickError, BrickGrid, BrickStats, FileError, ShardWrite, Store, Volume, WriteLock};
+use bricks::{
+    BrickError, BrickGrid, BrickStats, FileError, QuantisationError, ShardWrite, Store, Volume,
+    WriteLock,
+};
 
 use super::levels::{cascade, columns_in_order, morton, Pyramid};
 use crate::util::stats::{AccumulatorRecord, StatsAccumulator};
@@ -165,6 +168,26 @@ impl Plan {
             Ok(lock) => Ok(Some(lock)),
             Err(BrickError::Locked { .. }) => Ok(None),
             Err(e) => Err(e),
+        }
+    }
+
+    /// Task `task` claimed (refused while another runner holds it), or with `None` the first
+    /// task without a record that no other runner holds (`None` back when there is none).
+    pub fn claim_task(
+        &self,
+        store: &Store,
+        task: Option<usize>,
+    ) -> Result<Option<(usize, WriteLock)>, BrickError> {
+        let Some(i) = task else {
+            return self.claim_next(store);
+        };
+        self.task_columns_of(i)?;
+        match Plan::claim(store, i)? {
+            Some(lock) => Ok(Some((i, lock))),
+            None => Err(BrickError::Locked {
+                path: store.path().to_path_buf(),
+                problem: format!("task {i} is being run by another runner"),
+            }),
         }
     }
 
@@ -443,4 +466,53 @@ pub fn task_columns_at_levels(
         out.extend(at.into_iter().map(|c| (k, c)));
     }
     out
+}
+
+/// What `seisocc plan` reports.
+#[derive(Debug, Serialize)]
+pub struct PlanSummary {
+    pub store: String,
+    pub stage: String,
+    pub tasks: usize,
+    pub task_columns: usize,
+    /// Level-0 columns of bricks, in all.
+    pub columns: usize,
+    /// The levels each task builds (0 to this); finalize builds the rest.
+    pub task_top_level: usize,
+    pub levels: usize,
+    pub plan: String,
+}
+
+/// What a task reports.
+#[derive(Debug, Serialize)]
+pub struct TaskSummary {
+    pub store: String,
+    pub task: usize,
+    pub tasks: usize,
+    pub columns: usize,
+    /// False when the task already had its record (nothing was run).
+    pub ran: bool,
+    pub traces: u64,
+}
+
+/// What finalize reports.
+#[derive(Debug, Serialize)]
+pub struct FinalizeSummary {
+    pub store: String,
+    pub stage: String,
+    pub tasks: usize,
+    pub levels: usize,
+    /// The levels finalize built from the tasks' top level.
+    pub levels_built: usize,
+    pub bricks_stored: u64,
+    pub bricks_empty: u64,
+    pub store_bytes: u64,
+    pub quantisation: Option<QuantisationError>,
+}
+
+/// How big a plan's blocks are: G columns a side, or about N tasks.
+#[derive(Clone, Copy, Debug)]
+pub enum TaskSize {
+    Columns(usize),
+    Tasks(usize),
 }
