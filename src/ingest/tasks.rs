@@ -293,11 +293,18 @@ pub fn run_ingest_task(
         bytes.fetch_add(b, std::sync::atomic::Ordering::Relaxed);
         progress(b)
     };
-    // A test hook: stop after this many columns, so that a test can kill the task part-way.
-    let limit = std::env::var("SEISOCC_TASK_PAUSE_AFTER_COLUMNS")
-        .ok()
-        .and_then(|v| v.parse::<usize>().ok())
-        .map_or(n, |p| p.min(n));
+    // A test hook: stop after this many columns (of task SEISOCC_TASK_PAUSE_TASK only, where
+    // it is set), so that a test can kill the task part-way.
+    let env = |name| {
+        std::env::var(name)
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+    };
+    let paused = env("SEISOCC_TASK_PAUSE_TASK").is_none_or(|t| t == task);
+    let limit = match env("SEISOCC_TASK_PAUSE_AFTER_COLUMNS") {
+        Some(p) if paused => p.min(n),
+        _ => n,
+    };
     rayon::scope(|s| {
         for _ in 0..budget_workers.min(limit).max(1) {
             s.spawn(|_| shared.work(&columns, limit, out, None, &counted));
