@@ -67,7 +67,12 @@ fn status(store: &Path) -> Value {
 
 /// Runs `task run --next` until none is left; returns how many tasks it ran.
 fn run_all(store: &Path) -> usize {
-    let mut ran = 0;
+    run_all_summaries(store).len()
+}
+
+/// Runs `task run --next` until none is left; returns the summaries of the tasks it ran.
+fn run_all_summaries(store: &Path) -> Vec<Value> {
+    let mut ran = Vec::new();
     loop {
         let out = ok(&[
             os("task"),
@@ -80,7 +85,7 @@ fn run_all(store: &Path) -> usize {
         if v["ran"] != true {
             return ran;
         }
-        ran += 1;
+        ran.push(v);
     }
 }
 
@@ -397,11 +402,25 @@ fn occlusion_in_tasks_by_two_processes_is_one_occlusion_byte_for_byte() {
         let runners: Vec<_> = (0..2)
             .map(|_| {
                 let many = many.clone();
-                std::thread::spawn(move || run_all(&many))
+                std::thread::spawn(move || run_all_summaries(&many))
             })
             .collect();
-        let ran: usize = runners.into_iter().map(|r| r.join().unwrap()).sum();
-        assert_eq!(ran, tasks);
+        let ran: Vec<Value> = runners
+            .into_iter()
+            .flat_map(|r| r.join().unwrap())
+            .collect();
+        assert_eq!(ran.len(), tasks);
+        // Each task reads its block's input and a ring of one column around it, each brick
+        // once: at most (G + 2)² columns' bricks.
+        let g = p["task_columns"].as_u64().unwrap();
+        for t in &ran {
+            let (input, own) = (
+                t["input_bricks"].as_u64().unwrap(),
+                t["own_bricks"].as_u64().unwrap(),
+            );
+            let depth = own / t["columns"].as_u64().unwrap();
+            assert!(input >= own && input <= (g + 2) * (g + 2) * depth, "{t}");
+        }
         ok(&[os("task"), os("finalize"), many.as_os_str()]);
         let name = if n == 0 { "occlusion" } else { "occ1" };
         let (a, b) = (

@@ -244,6 +244,7 @@ pub fn run_ingest_task(
         return Ok(None);
     };
     let columns = plan.task_columns_of(task)?;
+    let start = std::time::Instant::now();
     let summary = |ran, traces| TaskSummary {
         store: out.display().to_string(),
         task,
@@ -251,6 +252,9 @@ pub fn run_ingest_task(
         columns: columns.len(),
         ran,
         traces,
+        input_bricks: 0,
+        own_bricks: 0,
+        seconds: start.elapsed().as_secs_f64(),
     };
     if plan.is_done(out, task) {
         return Ok(Some(summary(false, 0)));

@@ -133,16 +133,24 @@ pub fn run_occlusion_task(
         return Ok(None);
     };
     let columns = plan.task_columns_of(task)?;
-    let summary = |ran| TaskSummary {
+    let depth = p.levels[job.level].bricks()[2];
+    let summary = |ran, input_bricks| TaskSummary {
         store: path.display().to_string(),
         task,
         tasks: plan.tasks,
         columns: columns.len(),
         ran,
         traces: 0,
+        input_bricks,
+        own_bricks: if ran {
+            (columns.len() * depth) as u64
+        } else {
+            0
+        },
+        seconds: start.elapsed().as_secs_f64(),
     };
     if plan.is_done(path, task) {
-        return Ok(Some(summary(false)));
+        return Ok(Some(summary(false, 0)));
     }
     let top = (job.level + plan.task_top_level()).min(p.levels.len() - 1);
     let mut staged = Staged::for_task(&p.store, &job.name, job.level, columns.clone(), top)?;
@@ -154,14 +162,14 @@ pub fn run_occlusion_task(
         cancel: &AtomicBool::new(false),
         start,
     };
-    compute(&run, &p, &mut staged, None)?;
+    let computed = compute(&run, &p, &mut staged, None)?;
     let (stats, total) = staged.task_output(top)?;
     let records = stats
         .iter()
         .map(|(c, s)| ColumnRecord::new(*c, s, Value::Null))
         .collect();
     TaskRecord::new(plan, task, records, &total).save(path)?;
-    Ok(Some(summary(true)))
+    Ok(Some(summary(true, computed.bricks_decoded)))
 }
 
 /// Merges the plan's records, builds the levels above the blocks, writes statistics and

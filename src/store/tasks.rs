@@ -492,7 +492,14 @@ pub struct TaskSummary {
     pub columns: usize,
     /// False when the task already had its record (nothing was run).
     pub ran: bool,
+    /// Ingest: the SEG-Y traces read.
     pub traces: u64,
+    /// Occlusion: the input bricks read (decoded, each once unless the brick cache was too
+    /// small), against the bricks of its own columns (`own_bricks`): the halo's cost.
+    pub input_bricks: u64,
+    pub own_bricks: u64,
+    /// Seconds the task took.
+    pub seconds: f64,
 }
 
 /// What finalize reports.
