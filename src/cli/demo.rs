@@ -53,7 +53,8 @@ pub struct DemoArgs {
 pub fn run(args: DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&args.dir)
         .with_context(|| format!("cannot create {}", args.dir.display()))?;
-    let survey = args.dir.join("channel.sgy");
+    // Absolute: a plan of tasks records its survey's path, and so does the store.
+    let survey = std::path::absolute(args.dir.join("channel.sgy"))?;
     let spec = SynthSpec {
         kind: SynthKind::Channel,
         dims: args.dims,
@@ -96,6 +97,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         summary.store_bytes,
         summary.compression_ratio
     );
+    tasks_step(&survey, &store)?;
 
     let radius = 4;
     eprintln!("\n[4/7] occlusion: box mask r = {radius}, seismic ramp about the median, normalized boundary, brick by brick (on a GPU where there is one)");
@@ -517,5 +519,64 @@ fn write_framed(
         &scene.axes,
     );
     write_png(path, framed.width, framed.height, &framed.rgb)?;
+    Ok(())
+}
+
+/// The same ingest as a plan of tasks (what array jobs or `seisocc.dask` run), compared file by
+/// file with the single process's store.
+fn tasks_step(survey: &std::path::Path, store: &std::path::Path) -> Result<()> {
+    use seisocc::ingest::tasks::{finalize_ingest, plan_ingest, run_ingest_task};
+    use seisocc::store::tasks::{Plan, TaskSize};
+
+    let planned = store.with_file_name("channel_tasks.zarr");
+    if planned.exists() {
+        std::fs::remove_dir_all(&planned)
+            .with_context(|| format!("cannot replace {}", planned.display()))?;
+    }
+    let options = IngestOptions::default();
+    let fail = super::run::IngestFailure;
+    let p = plan_ingest(survey, &planned, &options, TaskSize::Tasks(4)).map_err(fail)?;
+    eprintln!(
+        "      again as a plan of {} tasks of {}² columns (`seisocc plan ingest`, `seisocc task run --next`, `seisocc task finalize`) -> {}",
+        p.tasks,
+        p.task_columns,
+        planned.display()
+    );
+    let plan = Plan::load(&planned)?;
+    while run_ingest_task(&planned, &plan, None, options.memory, &|_| {})
+        .map_err(fail)?
+        .is_some()
+    {}
+    finalize_ingest(&planned, &plan).map_err(fail)?;
+    let files = |root: &std::path::Path| -> Result<Vec<(PathBuf, Vec<u8>)>> {
+        let mut out = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir)? {
+                let p = e?.path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    out.push((p.strip_prefix(root)?.to_path_buf(), std::fs::read(&p)?));
+                }
+            }
+        }
+        out.sort();
+        Ok(out)
+    };
+    let (a, b) = (files(store)?, files(&planned)?);
+    if a != b {
+        anyhow::bail!(
+            "the plan's store {} differs from {}",
+            planned.display(),
+            store.display()
+        );
+    }
+    println!(
+        "Plan of {} tasks: the same {} files, byte for byte",
+        p.tasks,
+        a.len()
+    );
+    std::fs::remove_dir_all(&planned)?;
     Ok(())
 }

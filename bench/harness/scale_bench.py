@@ -1,0 +1,155 @@
+#!/usr/bin/env python3
+"""bench section `scale`: plans of tasks on a dask.distributed LocalCluster of 1 and of 2
+worker processes (1 thread each), through the seisocc Python package (python/).
+
+    scale_bench.py --seisocc BIN --survey LAYERS.sgy --store STORE.zarr --reps N --out BLOCK.md
+
+For ingest (`plan ingest --task-columns 2`) and then occlusion of that store (`plan occlusion
+--radius 8 --task-columns 2`): runs with 1 and 2 workers alternated (N each; the cluster is
+started before the clock and a fresh store planned for every run), the median wall time of
+the tasks and of finalize, the speed-up of 2 workers over 1, and beside them one process of
+the binary (`seisocc ingest` / `seisocc occlusion`, `--threads 1` and `--threads 2`) on the
+same machine in the same run. Occlusion's reads: the input bricks the tasks decoded per
+brick of their own output (the halo's cost; the bound is (G+2)²/G²).
+"""
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import time
+import warnings
+
+from report import load_line, machine_lines, md_table, shell_line, store_bench_args, versions
+
+os.environ.setdefault("PYTHONWARNINGS", "ignore")
+warnings.simplefilter("ignore")
+
+G = 2
+RADIUS = 8
+
+
+def timed(cmd):
+    t = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{shell_line(cmd)}: {r.stderr}")
+    return time.perf_counter() - t
+
+
+def tasks_run(client, store, seisocc_dask):
+    """(seconds of the tasks, seconds of finalize, the tasks' summaries)."""
+    from seisocc import call
+
+    todo = seisocc_dask.missing(store)
+    t = time.perf_counter()
+    futures = client.map(
+        lambda i: call("task", "run", store, "--task", i, "--threads", 1),
+        todo,
+        pure=False,
+    )
+    summaries = client.gather(futures)
+    tasks_s = time.perf_counter() - t
+    t = time.perf_counter()
+    call("task", "finalize", store)
+    return tasks_s, time.perf_counter() - t, summaries
+
+
+def main():
+    a = store_bench_args()
+    os.environ["SEISOCC_BIN"] = a.seisocc
+    from distributed import Client, LocalCluster
+
+    import seisocc.dask as seisocc_dask
+    from seisocc import call
+
+    start = os.getloadavg()
+    work = os.path.dirname(os.path.abspath(a.out))
+    base = a.store
+    occ_args = ["--radius", RADIUS]
+
+    # One process of the binary, as the peer of each cluster size.
+    single = {}
+    for threads in (1, 2):
+        ingest_t, occ_t = [], []
+        for _ in range(a.reps):
+            shutil.rmtree(base, ignore_errors=True)
+            ingest_t.append(timed([a.seisocc, "ingest", a.survey, "-o", base, "--threads", str(threads)]))
+            occ_t.append(timed([a.seisocc, "occlusion", base, *map(str, occ_args), "--threads", str(threads)]))
+        single[threads] = (statistics.median(ingest_t), statistics.median(occ_t))
+
+    clusters = {}
+    for w in (1, 2):
+        c = LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None)
+        clusters[w] = (c, Client(c))
+    runs = {(stage, w): [] for stage in ("ingest", "occlusion") for w in (1, 2)}
+    reads = []
+    tasks = {}
+    try:
+        for rep in range(a.reps):
+            for w in ((1, 2) if rep % 2 == 0 else (2, 1)):
+                client = clusters[w][1]
+                store = os.path.join(work, f"scale_{w}.zarr")
+                shutil.rmtree(store, ignore_errors=True)
+                t = time.perf_counter()
+                p = call("plan", "ingest", a.survey, "-o", store, "--task-columns", G)
+                plan_s = time.perf_counter() - t
+                tasks_s, fin_s, _ = tasks_run(client, store, seisocc_dask)
+                runs[("ingest", w)].append((plan_s, tasks_s, fin_s))
+                tasks["ingest"] = p["tasks"]
+                t = time.perf_counter()
+                p = call("plan", "occlusion", store, *occ_args, "--task-columns", G)
+                plan_s = time.perf_counter() - t
+                tasks_s, fin_s, summaries = tasks_run(client, store, seisocc_dask)
+                runs[("occlusion", w)].append((plan_s, tasks_s, fin_s))
+                tasks["occlusion"] = p["tasks"]
+                reads.append(sum(s["input_bricks"] for s in summaries) / max(1, sum(s["own_bricks"] for s in summaries)))
+                shutil.rmtree(store, ignore_errors=True)
+    finally:
+        for c, client in clusters.values():
+            client.close()
+            c.close()
+    shutil.rmtree(base, ignore_errors=True)
+
+    rows = []
+    for stage, k in (("ingest", 0), ("occlusion", 1)):
+        med = {w: [statistics.median(x[i] for x in runs[(stage, w)]) for i in range(3)] for w in (1, 2)}
+        for w in (1, 2):
+            plan_s, tasks_s, fin_s = med[w]
+            total = plan_s + tasks_s + fin_s
+            one = single[w][k]
+            rows.append([
+                stage, tasks[stage], w, f"{plan_s:.2f}", f"{tasks_s:.2f}", f"{fin_s:.2f}", f"{total:.2f}",
+                f"{med[1][1] / tasks_s:.2f}×", f"{one:.2f}", f"{one / total:.2f}×",
+            ])
+    lines = [
+        "## scale: plans of tasks on a Dask cluster of 1 and 2 worker processes",
+        "",
+        *machine_lines(),
+        *versions(a.seisocc, ["dask", "distributed"]),
+        load_line(start),
+        "",
+        f"`seisocc synth layers` survey `{os.path.basename(a.survey)}`; tasks of {G}² columns of 64³ bricks "
+        f"(`seisocc plan ingest … --task-columns {G}`, then `seisocc plan occlusion STORE --radius {RADIUS} "
+        f"--task-columns {G}`), run by `seisocc.dask` on a `LocalCluster` of W worker processes of 1 thread "
+        f"(each task `seisocc task run --threads 1`), finalized by `seisocc task finalize`; medians of "
+        f"{a.reps} runs per W, the two sizes alternated, every run from a fresh plan. *speed-up*: the "
+        "tasks' time with 1 worker over this one's. *one process*: `seisocc ingest` / `seisocc occlusion` "
+        "with `--threads W`, in the same run; *its time / total*: above 1× the cluster is faster.",
+        "",
+        md_table(["stage", "tasks", "workers", "plan s", "tasks s", "finalize s", "total s",
+                  "speed-up (tasks)", "one process s", "one process / total"], rows),
+        "",
+        f"- occlusion's input read per output brick (bricks decoded by the tasks over their own): "
+        f"{statistics.median(reads):.2f} (bound (G+2)²/G² = {(G + 2) ** 2 / G ** 2:.2f}; the survey's "
+        "faces need no halo)",
+        "- the stores the cluster wrote are the single process's byte for byte (tests/tasks.rs, "
+        "tests/dask.rs); on a local file system there are no requests to count (S3: not yet)",
+    ]
+    with open(a.out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print(json.dumps({"single": single, "runs": {f"{k[0]}/{k[1]}": v for k, v in runs.items()}}))
+
+
+if __name__ == "__main__":
+    main()
