@@ -38,14 +38,8 @@ pub struct IngestArgs {
     /// The store to write (a directory, NAME.zarr).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Brick edge in voxels: a power of two from 16 to 256.
-    #[arg(long, default_value_t = 64)]
-    pub brick: usize,
-    /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
-    #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
-    pub quantize: QuantizeArg,
     #[command(flatten)]
-    pub codec: CodecArgs,
+    pub storage: StorageArgs,
     /// Memory budget for columns in flight (e.g. 512MiB, 4GiB).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
@@ -58,21 +52,44 @@ pub struct IngestArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// How a survey is read and stored: what decides a store's bytes (`ingest`, `plan ingest`).
+#[derive(Args)]
+pub struct StorageArgs {
+    /// Brick edge in voxels: a power of two from 16 to 256.
+    #[arg(long, default_value_t = 64)]
+    pub brick: usize,
+    /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
+    #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
+    pub quantize: QuantizeArg,
+    #[command(flatten)]
+    pub codec: CodecArgs,
     #[command(flatten)]
     pub read: SegyReadArgs,
+}
+
+impl StorageArgs {
+    /// The ingest options these ask for (the rest at their defaults).
+    pub fn options(&self) -> IngestOptions {
+        IngestOptions {
+            read: self.read.read_options(),
+            geometry: self.read.geometry_options(),
+            brick: self.brick,
+            quantize: self.quantize.quantize(),
+            codec: self.codec.codec(),
+            ..IngestOptions::default()
+        }
+    }
 }
 
 pub use seisocc::util::size::parse_size;
 
 pub fn run(args: IngestArgs) -> Result<()> {
     let options = IngestOptions {
-        read: args.read.read_options(),
-        geometry: args.read.geometry_options(),
-        brick: args.brick,
-        quantize: args.quantize.quantize(),
-        codec: args.codec.codec(),
         memory: args.memory,
         resume: args.resume,
+        ..args.storage.options()
     };
     let size = std::fs::metadata(&args.survey)
         .map(|m| m.len())

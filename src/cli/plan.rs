@@ -7,12 +7,10 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 
 use seisocc::ingest::tasks::plan_ingest;
-use seisocc::ingest::IngestOptions;
 use seisocc::occlusion::tasks::plan_occlusion;
 use seisocc::store::tasks::{PlanSummary, TaskSize};
 
-use super::args::{CodecArgs, SegyReadArgs};
-use super::ingest::QuantizeArg;
+use super::ingest::StorageArgs;
 use super::occlusion::OcclusionArgs;
 use super::run::{BadInput, IngestFailure};
 
@@ -27,7 +25,7 @@ pub enum PlanStage {
     /// Create the store for an ingest in tasks of G × G columns of bricks.
     Ingest(PlanIngestArgs),
     /// Start an occlusion volume in tasks of G × G columns of bricks of its level.
-    Occlusion(PlanOcclusionArgs),
+    Occlusion(Box<PlanOcclusionArgs>),
 }
 
 #[derive(Args)]
@@ -78,27 +76,19 @@ pub struct PlanIngestArgs {
     /// The store to create (a directory, NAME.zarr).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Brick edge in voxels: a power of two from 16 to 256.
-    #[arg(long, default_value_t = 64)]
-    pub brick: usize,
-    /// Store samples as f32 (none) or quantised to 16 or 8 bits over the survey's range.
-    #[arg(long, value_enum, default_value_t = QuantizeArg::None)]
-    pub quantize: QuantizeArg,
     #[command(flatten)]
-    pub codec: CodecArgs,
+    pub storage: StorageArgs,
     #[command(flatten)]
     pub size: TaskSizeArgs,
     /// Print the plan's summary as JSON.
     #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
-    pub read: SegyReadArgs,
 }
 
 pub fn run(args: PlanArgs) -> Result<()> {
     match args.stage {
         PlanStage::Ingest(a) => run_ingest(a),
-        PlanStage::Occlusion(a) => run_occlusion(a),
+        PlanStage::Occlusion(a) => run_occlusion(*a),
     }
 }
 
@@ -132,14 +122,7 @@ fn print_plan(summary: &PlanSummary, json: bool) -> Result<()> {
 }
 
 fn run_ingest(args: PlanIngestArgs) -> Result<()> {
-    let options = IngestOptions {
-        read: args.read.read_options(),
-        geometry: args.read.geometry_options(),
-        brick: args.brick,
-        quantize: args.quantize.quantize(),
-        codec: args.codec.codec(),
-        ..IngestOptions::default()
-    };
+    let options = args.storage.options();
     let summary = plan_ingest(&args.survey, &args.output, &options, args.size.size()?)
         .map_err(IngestFailure)?;
     print_plan(&summary, args.json)

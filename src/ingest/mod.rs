@@ -26,14 +26,13 @@ use std::path::Path;
 use std::sync::atomic::AtomicUsize;
 use std::sync::{Arc, Mutex};
 
-use bricks::{BrickGrid, BrickStats, Encoding, ShardWrite};
+use bricks::{BrickStats, Encoding, ShardWrite};
 
-use crate::segy::{infer_geometry, SegyFile};
 use crate::store::levels::{stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::resume::{rebuild_columns, rebuild_pyramid};
 use columns::columns_in_order;
 use journal::Journal;
-use setup::{create_headers, encoding_for, open_or_create, source_record};
+use setup::{create_headers, encoding_for, open_or_create, open_survey, source_record};
 use workers::{lock, Finished, Shared};
 
 pub use options::{IngestError, IngestOptions, IngestSummary, Quantize};
@@ -46,25 +45,7 @@ pub fn ingest(
     options: &IngestOptions,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<IngestSummary, IngestError> {
-    if !bricks::grid::valid_brick_size(options.brick) {
-        return Err(IngestError::Refused {
-            path: out.to_path_buf(),
-            problem: format!(
-                "--brick {} is not a power of two from 16 to 256",
-                options.brick
-            ),
-        });
-    }
-    let file = SegyFile::open(segy, &options.read)?;
-    let geometry = infer_geometry(&file, &options.geometry)?;
-    let grid = BrickGrid::new(
-        [
-            geometry.inlines.count,
-            geometry.crosslines.count,
-            geometry.samples.count,
-        ],
-        options.brick,
-    );
+    let (file, geometry, grid) = open_survey(segy, out, options)?;
     let order = columns_in_order(&grid);
     let source = source_record(segy, &file, options);
 

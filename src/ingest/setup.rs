@@ -43,6 +43,35 @@ fn sample_range(file: &SegyFile) -> Result<(f64, f64), IngestError> {
     Ok((lo as f64, hi as f64))
 }
 
+/// The survey opened as `options` say, its geometry and the store's grid (`out`: the store
+/// named in a refusal of the brick size).
+pub(super) fn open_survey(
+    segy: &Path,
+    out: &Path,
+    options: &IngestOptions,
+) -> Result<(SegyFile, crate::segy::Geometry, BrickGrid), IngestError> {
+    if !bricks::grid::valid_brick_size(options.brick) {
+        return Err(IngestError::Refused {
+            path: out.to_path_buf(),
+            problem: format!(
+                "--brick {} is not a power of two from 16 to 256",
+                options.brick
+            ),
+        });
+    }
+    let file = SegyFile::open(segy, &options.read)?;
+    let geometry = crate::segy::infer_geometry(&file, &options.geometry)?;
+    let grid = BrickGrid::new(
+        [
+            geometry.inlines.count,
+            geometry.crosslines.count,
+            geometry.samples.count,
+        ],
+        options.brick,
+    );
+    Ok((file, geometry, grid))
+}
+
 /// How samples are stored: f32, or quantised over the survey's range (a pass over the file).
 pub(super) fn encoding_for(file: &SegyFile, quantize: Quantize) -> Result<Encoding, IngestError> {
     Ok(match quantize {

@@ -21,12 +21,13 @@ use serde_json::json;
 use bricks::{BrickGrid, Encoding, QuantisationError, ShardWrite, Store};
 
 use super::options::{IngestError, IngestOptions, Quantize};
-use super::setup::{create_headers, encoding_for, make_volume, source_record, store_attributes};
+use super::setup::{
+    create_headers, encoding_for, make_volume, open_survey, source_record, store_attributes,
+};
 use super::worker_budget;
 use super::workers::{lock, Finished, Shared};
 use crate::segy::{
-    infer_geometry, Domain, DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat,
-    SegyFile,
+    Domain, DuplicatePolicy, Endian, GeometryOptions, ReadOptions, SampleFormat, SegyFile,
 };
 use crate::store::levels::{columns_in_order, stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::names;
@@ -126,24 +127,6 @@ fn refused(path: &Path, problem: impl Into<String>) -> IngestError {
     }
 }
 
-/// The survey opened as `options` say, its geometry and grid.
-fn open_survey(
-    segy: &Path,
-    options: &IngestOptions,
-) -> Result<(SegyFile, crate::segy::Geometry, BrickGrid), IngestError> {
-    let file = SegyFile::open(segy, &options.read)?;
-    let geometry = infer_geometry(&file, &options.geometry)?;
-    let grid = BrickGrid::new(
-        [
-            geometry.inlines.count,
-            geometry.crosslines.count,
-            geometry.samples.count,
-        ],
-        options.brick,
-    );
-    Ok((file, geometry, grid))
-}
-
 /// Creates the store at `out` for an ingest of `segy` in tasks, and its plan.
 pub fn plan_ingest(
     segy: &Path,
@@ -151,18 +134,9 @@ pub fn plan_ingest(
     options: &IngestOptions,
     size: TaskSize,
 ) -> Result<PlanSummary, IngestError> {
-    if !bricks::grid::valid_brick_size(options.brick) {
-        return Err(refused(
-            out,
-            format!(
-                "--brick {} is not a power of two from 16 to 256",
-                options.brick
-            ),
-        ));
-    }
     let survey = std::path::absolute(segy)
         .map_err(|e| refused(segy, format!("cannot resolve the path: {e}")))?;
-    let (file, geometry, grid) = open_survey(&survey, options)?;
+    let (file, geometry, grid) = open_survey(&survey, out, options)?;
     let task_columns = match size {
         TaskSize::Columns(g) => g,
         TaskSize::Tasks(n) => Plan::columns_for_tasks(&grid, n),
@@ -188,16 +162,7 @@ pub fn plan_ingest(
     store.flush()?;
     bricks::durable::sync_tree(out)?;
     plan.save(out)?;
-    Ok(PlanSummary {
-        store: out.display().to_string(),
-        stage: plan.stage.clone(),
-        tasks: plan.tasks,
-        task_columns,
-        columns: plan.columns[0] * plan.columns[1],
-        task_top_level: plan.task_top_level().min(volume.levels().len() - 1),
-        levels: volume.levels().len(),
-        plan: plan.id,
-    })
+    Ok(PlanSummary::new(out, &plan, 0, volume.levels().len()))
 }
 
 /// The plan's options and survey, checked against the file as it is now.
@@ -210,7 +175,7 @@ fn planned_survey(
     let task: TaskOptions =
         serde_json::from_value(plan.parameters["options"].clone()).map_err(bad)?;
     let options = task.options(memory)?;
-    let (file, geometry, grid) = open_survey(&task.survey, &options)?;
+    let (file, geometry, grid) = open_survey(&task.survey, out, &options)?;
     if source_record(&task.survey, &file, &options) != plan.parameters["source"] {
         return Err(refused(
             &task.survey,
@@ -304,7 +269,7 @@ pub fn run_ingest_task(
             .ok()
             .and_then(|v| v.parse::<usize>().ok())
     };
-    let paused = env("SEISOCC_TASK_PAUSE_TASK").is_none_or(|t| t == task);
+    let paused = env("SEISOCC_TASK_PAUSE_TASK").map_or(true, |t| t == task);
     let limit = match env("SEISOCC_TASK_PAUSE_AFTER_COLUMNS") {
         Some(p) if paused => p.min(n),
         _ => n,

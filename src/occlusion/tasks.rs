@@ -105,17 +105,7 @@ pub fn plan_occlusion(
             .sync_volume(&crate::store::names::staging(&job.name))?;
     }
     plan.save(path)?;
-    let levels = p.levels.len();
-    Ok(PlanSummary {
-        store: path.display().to_string(),
-        stage: plan.stage.clone(),
-        tasks: plan.tasks,
-        task_columns,
-        columns: plan.columns[0] * plan.columns[1],
-        task_top_level: (job.level + plan.task_top_level()).min(levels - 1),
-        levels,
-        plan: plan.id,
-    })
+    Ok(PlanSummary::new(path, &plan, job.level, p.levels.len()))
 }
 
 /// Runs task `task` of the plan (nothing when it has its record already), or with `None` the

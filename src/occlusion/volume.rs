@@ -325,10 +325,10 @@ pub(crate) fn compute(
     let gpu = match job.device {
         Device::Cpu => None,
         Device::Gpu => {
-            Kernel::of(&params)?;
+            Kernel::of(params)?;
             Some(open(AdapterChoice::AnyIncludingSoftware)?)
         }
-        Device::Auto if Kernel::of(&params).is_ok() => open(AdapterChoice::Hardware).ok(),
+        Device::Auto if Kernel::of(params).is_ok() => open(AdapterChoice::Hardware).ok(),
         Device::Auto => None,
     };
     let device = match &gpu {
@@ -342,8 +342,8 @@ pub(crate) fn compute(
         cancel,
         gpu: gpu.as_ref(),
         grid,
-        params: &params,
-        input: &input,
+        params,
+        input,
         source: &cached,
         g,
         slab: h,

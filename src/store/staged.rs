@@ -35,6 +35,9 @@ struct Progress {
     columns: usize,
 }
 
+/// Columns and each one's brick statistics down the samples.
+pub type ColumnStats = Vec<([usize; 2], Vec<BrickStats>)>;
+
 /// One column computed and written: its brick statistics and its half for the next level.
 pub struct Written {
     column: [usize; 2],
@@ -164,10 +167,7 @@ impl<'a> Staged<'a> {
 
     /// Syncs a task's columns (up to level `top`) to disk and returns each one's brick
     /// statistics, in the task's order, with the histogram accumulator over them.
-    pub fn task_output(
-        self,
-        top: usize,
-    ) -> Result<(Vec<([usize; 2], Vec<BrickStats>)>, StatsAccumulator), BrickError> {
+    pub fn task_output(self, top: usize) -> Result<(ColumnStats, StatsAccumulator), BrickError> {
         let written = super::tasks::task_columns_at_levels(&self.order, self.base, top);
         self.out.sync_columns(&written)?;
         let depth = self.stats.shape()[2];
@@ -188,7 +188,7 @@ impl<'a> Staged<'a> {
         store: &'a Store,
         name: &str,
         base: usize,
-        columns: Vec<([usize; 2], Vec<BrickStats>)>,
+        columns: ColumnStats,
         total: &StatsAccumulator,
     ) -> Result<Staged<'a>, BrickError> {
         let staging = names::staging(name);

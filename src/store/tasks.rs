@@ -483,6 +483,23 @@ pub struct PlanSummary {
     pub plan: String,
 }
 
+impl PlanSummary {
+    /// The summary of `plan`, made in the store at `store` for a volume of `levels` levels
+    /// computed from level `base`.
+    pub fn new(store: &Path, plan: &Plan, base: usize, levels: usize) -> PlanSummary {
+        PlanSummary {
+            store: store.display().to_string(),
+            stage: plan.stage.clone(),
+            tasks: plan.tasks,
+            task_columns: plan.task_columns,
+            columns: plan.columns[0] * plan.columns[1],
+            task_top_level: (base + plan.task_top_level()).min(levels - 1),
+            levels,
+            plan: plan.id.clone(),
+        }
+    }
+}
+
 /// What a task reports.
 #[derive(Debug, Serialize)]
 pub struct TaskSummary {
