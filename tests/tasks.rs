@@ -449,3 +449,51 @@ fn occlusion_in_tasks_by_two_processes_is_one_occlusion_byte_for_byte() {
     );
     assert!(!base.join("seisocc_tasks").exists(), "nothing written");
 }
+
+#[test]
+fn attributes_in_tasks_are_one_attribute_run_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = synth(dir.path(), "layers", "80,70,64");
+    let base = dir.path().join("base.zarr");
+    one_ingest(&sgy, &base, &["--brick", "16"]);
+    let (one, many) = (dir.path().join("one.zarr"), dir.path().join("many.zarr"));
+    common::copy_tree(&base, &one);
+    common::copy_tree(&base, &many);
+    let cases: [(&str, &[&str]); 2] = [
+        ("sweetness", &[]),
+        ("coherence", &["--window", "1,1,3", "--name", "c3"]),
+    ];
+    for (attribute, options) in cases {
+        let mut args = vec![os("attribute"), one.as_os_str(), os(attribute)];
+        args.extend(options.iter().map(|s| os(s)));
+        ok(&args);
+        let mut args = vec![os("plan"), os("attribute"), many.as_os_str(), os(attribute)];
+        args.extend(options.iter().map(|s| os(s)));
+        args.extend([os("--task-columns"), os("2"), os("--json")]);
+        let p: Value = serde_json::from_str(&ok(&args)).unwrap();
+        assert!(p["tasks"].as_u64().unwrap() >= 4, "{p}");
+        let runners: Vec<_> = (0..2)
+            .map(|_| {
+                let many = many.clone();
+                std::thread::spawn(move || run_all(&many))
+            })
+            .collect();
+        let ran: usize = runners.into_iter().map(|r| r.join().unwrap()).sum();
+        assert_eq!(ran as u64, p["tasks"].as_u64().unwrap());
+        ok(&[os("task"), os("finalize"), many.as_os_str()]);
+        let name = if attribute == "coherence" {
+            "c3"
+        } else {
+            attribute
+        };
+        let (a, b) = (
+            common::volume_files(&one, name),
+            common::volume_files(&many, name),
+        );
+        assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+        for (k, v) in &a {
+            assert!(&b[k] == v, "{name}/{k} differs");
+        }
+    }
+    ok(&[os("check"), many.as_os_str()]);
+}

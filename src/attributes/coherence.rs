@@ -42,7 +42,7 @@ use rayon::prelude::*;
 use super::eigen::Eigen;
 
 /// C2 or C3.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Measure {
     /// Marfurt et al. 1998's C2.
@@ -61,7 +61,7 @@ impl Measure {
 }
 
 /// Half-widths of the window: traces along inlines and crosslines, samples.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Window {
     pub inline: usize,
     pub crossline: usize,
@@ -143,7 +143,7 @@ impl Window {
 }
 
 /// What to compute.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CoherenceSpec {
     pub measure: Measure,
     pub window: Window,

@@ -11,6 +11,7 @@ pub mod coherence;
 pub mod eigen;
 pub mod error;
 pub mod output;
+pub mod tasks;
 pub mod trace;
 
 use std::path::Path;
@@ -42,6 +43,117 @@ pub struct AttributeSummary {
     pub seconds: f64,
 }
 
+/// Which attribute, with its parameters: what a plan of tasks records.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// Trace by trace, from the analytic signal.
+    Trace(Attribute),
+    /// Over a window of traces.
+    Window(CoherenceSpec),
+}
+
+impl Kind {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Kind::Trace(a) => a.name(),
+            Kind::Window(s) => s.measure.name(),
+        }
+    }
+
+    fn unit(&self) -> &'static str {
+        match self {
+            Kind::Trace(a) => a.unit(),
+            Kind::Window(_) => "dimensionless, 0..1",
+        }
+    }
+
+    fn coherence(&self) -> Option<CoherenceSpec> {
+        match self {
+            Kind::Trace(_) => None,
+            Kind::Window(s) => Some(*s),
+        }
+    }
+
+    /// Refuses what cannot run on a level-0 grid of `shape`.
+    fn check(&self, path: &Path, shape: [usize; 3]) -> Result<(), AttributeError> {
+        match self {
+            Kind::Trace(_) => Ok(()),
+            Kind::Window(s) => s
+                .window
+                .check(shape)
+                .map_err(|p| refused(path, format!("--window: {p}"))),
+        }
+    }
+
+    /// What the output volume records of what made it.
+    fn attributes(&self, input: &str, dt_ms: f64) -> Map<String, serde_json::Value> {
+        let record = match self {
+            Kind::Trace(attribute) => {
+                json!({"kind": attribute, "input": input, "unit": attribute.unit(), "sample_interval_ms": dt_ms,
+               "method": "analytic signal by an N-point FFT per trace (scipy.signal.hilbert's weights); frequency from arg(z[n+1]·conj z[n−1]); sweetness a/√max(|f|, 1% of Nyquist)"})
+            }
+            Kind::Window(spec) => json!({"kind": spec.measure, "input": input, "unit": self.unit(),
+            "window": [spec.window.inline, spec.window.crossline, spec.window.samples],
+            "dip_steered": spec.dip_steered,
+            "dips": spec.dip_steered.then(|| json!({"max": DIP_MAX, "step": DIP_STEP, "unit": "samples per trace"})),
+            "zero_energy": 1.0,
+            "method": match spec.measure {
+                Measure::Semblance => "Marfurt et al. 1998 C2: Σk(Σj u)² / (J ΣkΣj u²); invalid traces left out of J, window clipped at the survey's edges, 1 where the window has no energy",
+                Measure::Coherence => "Gersztenkorn & Marfurt 1999 C3: λmax(C) / trace(C), C the J×J uncentred covariance (Householder + bisection, f64); invalid traces left out of J, window clipped at the survey's edges, 1 where the window has no energy",
+            }}),
+        };
+        let mut attrs = Map::new();
+        attrs.insert("attribute".into(), record);
+        attrs
+    }
+
+    /// Brick column `c` of the attribute of `source` (level 0, grid `grid`): its extent's
+    /// inlines × crosslines × every sample; a window reads a lateral halo of its half-widths.
+    fn column(
+        &self,
+        source: &bricks::Volume,
+        dt_ms: f64,
+        c: [usize; 2],
+        grid: &bricks::BrickGrid,
+    ) -> Result<ndarray::Array3<f32>, AttributeError> {
+        let e = grid.extent([c[0], c[1], 0]);
+        match self {
+            Kind::Trace(attribute) => {
+                let ns = grid.shape[2];
+                let shape = [e[0].1 - e[0].0, e[1].1 - e[1].0, ns];
+                let mut data = source.read_region(0, [e[0].0, e[1].0, 0], shape)?;
+                let mut a = Analytic::new(ns);
+                let (mut trace, mut out) = (vec![0f32; ns], vec![0f32; ns]);
+                for mut row in data.rows_mut() {
+                    row.iter().zip(trace.iter_mut()).for_each(|(v, t)| *t = *v);
+                    a.attribute(*attribute, &trace, dt_ms / 1000.0, &mut out);
+                    row.iter_mut().zip(&out).for_each(|(r, o)| *r = *o);
+                }
+                Ok(data)
+            }
+            Kind::Window(spec) => {
+                let (a, b) = (spec.window.inline, spec.window.crossline);
+                let lo = [e[0].0.saturating_sub(a), e[1].0.saturating_sub(b)];
+                let hi = [
+                    (e[0].1 + a).min(grid.shape[0]),
+                    (e[1].1 + b).min(grid.shape[1]),
+                ];
+                let data = source.read_region(
+                    0,
+                    [lo[0], lo[1], 0],
+                    [hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]],
+                )?;
+                let inner = [
+                    e[0].0 - lo[0]..e[0].1 - lo[0],
+                    e[1].0 - lo[1]..e[1].1 - lo[1],
+                ];
+                Ok(coherence::column(spec, data.view(), inner))
+            }
+        }
+    }
+}
+
 /// Computes `attribute` of `input` (level 0) into volume `name` of the store at `path`.
 /// `progress` receives traces as they finish.
 pub fn compute(
@@ -52,42 +164,7 @@ pub fn compute(
     claim: Claim,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<AttributeSummary, AttributeError> {
-    let start = Instant::now();
-    let prepared = prepare(path, input, name, claim)?;
-    let dt_ms = prepared.dt_ms;
-    let mut attrs = Map::new();
-    attrs.insert(
-        "attribute".into(),
-        json!({"kind": attribute, "input": input, "unit": attribute.unit(), "sample_interval_ms": dt_ms,
-               "method": "analytic signal by an N-point FFT per trace (scipy.signal.hilbert's weights); frequency from arg(z[n+1]·conj z[n−1]); sweetness a/√max(|f|, 1% of Nyquist)"}),
-    );
-    let source = &prepared.source;
-    let column = |c: [usize; 2], grid: &bricks::BrickGrid| -> Result<_, AttributeError> {
-        let ns = grid.shape[2];
-        let e = grid.extent([c[0], c[1], 0]);
-        let shape = [e[0].1 - e[0].0, e[1].1 - e[1].0, ns];
-        let mut data = source.read_region(0, [e[0].0, e[1].0, 0], shape)?;
-        let mut a = Analytic::new(ns);
-        let (mut trace, mut out) = (vec![0f32; ns], vec![0f32; ns]);
-        for mut row in data.rows_mut() {
-            row.iter().zip(trace.iter_mut()).for_each(|(v, t)| *t = *v);
-            a.attribute(attribute, &trace, dt_ms / 1000.0, &mut out);
-            row.iter_mut().zip(&out).for_each(|(r, o)| *r = *o);
-        }
-        Ok(data)
-    };
-    let resumed = store_columns(&prepared, name, attrs, column, progress)?;
-    Ok(summary(
-        path,
-        &prepared,
-        resumed,
-        attribute.name(),
-        attribute.unit(),
-        None,
-        input,
-        name,
-        start,
-    ))
+    compute_kind(path, Kind::Trace(attribute), input, name, claim, progress)
 }
 
 /// Computes semblance or coherence (`spec`) of `input` (level 0) into volume `name`.
@@ -99,54 +176,32 @@ pub fn compute_coherence(
     claim: Claim,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<AttributeSummary, AttributeError> {
+    compute_kind(path, Kind::Window(*spec), input, name, claim, progress)
+}
+
+/// Computes `kind` of `input` (level 0) into volume `name` of the store at `path`.
+pub fn compute_kind(
+    path: &Path,
+    kind: Kind,
+    input: &str,
+    name: &str,
+    claim: Claim,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<AttributeSummary, AttributeError> {
     let start = Instant::now();
     let prepared = prepare(path, input, name, claim)?;
-    let grid = prepared.source.levels()[0];
-    spec.window
-        .check(grid.shape)
-        .map_err(|p| refused(path, format!("--window: {p}")))?;
-    let unit = "dimensionless, 0..1";
-    let mut attrs = Map::new();
-    attrs.insert(
-        "attribute".into(),
-        json!({"kind": spec.measure, "input": input, "unit": unit,
-               "window": [spec.window.inline, spec.window.crossline, spec.window.samples],
-               "dip_steered": spec.dip_steered,
-               "dips": spec.dip_steered.then(|| json!({"max": DIP_MAX, "step": DIP_STEP, "unit": "samples per trace"})),
-               "zero_energy": 1.0,
-               "method": match spec.measure {
-                   Measure::Semblance => "Marfurt et al. 1998 C2: Σk(Σj u)² / (J ΣkΣj u²); invalid traces left out of J, window clipped at the survey's edges, 1 where the window has no energy",
-                   Measure::Coherence => "Gersztenkorn & Marfurt 1999 C3: λmax(C) / trace(C), C the J×J uncentred covariance (Householder + bisection, f64); invalid traces left out of J, window clipped at the survey's edges, 1 where the window has no energy",
-               }}),
-    );
-    let (a, b) = (spec.window.inline, spec.window.crossline);
-    let source = &prepared.source;
-    let column = |c: [usize; 2], grid: &bricks::BrickGrid| -> Result<_, AttributeError> {
-        let e = grid.extent([c[0], c[1], 0]);
-        let lo = [e[0].0.saturating_sub(a), e[1].0.saturating_sub(b)];
-        let hi = [
-            (e[0].1 + a).min(grid.shape[0]),
-            (e[1].1 + b).min(grid.shape[1]),
-        ];
-        let data = source.read_region(
-            0,
-            [lo[0], lo[1], 0],
-            [hi[0] - lo[0], hi[1] - lo[1], grid.shape[2]],
-        )?;
-        let inner = [
-            e[0].0 - lo[0]..e[0].1 - lo[0],
-            e[1].0 - lo[1]..e[1].1 - lo[1],
-        ];
-        Ok(coherence::column(spec, data.view(), inner))
-    };
+    kind.check(path, prepared.source.levels()[0].shape)?;
+    let attrs = kind.attributes(input, prepared.dt_ms);
+    let (source, dt_ms) = (&prepared.source, prepared.dt_ms);
+    let column = |c: [usize; 2], grid: &bricks::BrickGrid| kind.column(source, dt_ms, c, grid);
     let resumed = store_columns(&prepared, name, attrs, column, progress)?;
     Ok(summary(
         path,
         &prepared,
         resumed,
-        spec.measure.name(),
-        unit,
-        Some(*spec),
+        kind.name(),
+        kind.unit(),
+        kind.coherence(),
         input,
         name,
         start,

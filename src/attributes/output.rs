@@ -57,11 +57,10 @@ pub fn prepare(
     name: &str,
     claim: Claim,
 ) -> Result<Prepared, AttributeError> {
-    let store = crate::store::open::open_complete(path)?;
     if name == input {
         return Err(refused(path, "--name must differ from the input"));
     }
-    let source = store.volume(input)?;
+    let (store, source, dt_ms) = open_input(path, input)?;
     if store.exists(name) && !claim.overwrite {
         return Err(refused(
             path,
@@ -69,6 +68,20 @@ pub fn prepare(
         ));
     }
     let lock = store.lock_volume(name, claim.break_lock || claim.resume)?;
+    Ok(Prepared {
+        lock,
+        store,
+        source,
+        resume: claim.resume,
+        dt_ms,
+    })
+}
+
+/// The complete store at `path`, its volume `input` and the sample interval in ms (4 when the
+/// geometry does not say).
+pub fn open_input(path: &Path, input: &str) -> Result<(Store, Volume, f64), AttributeError> {
+    let store = crate::store::open::open_complete(path)?;
+    let source = store.volume(input)?;
     let geometry = store
         .root_attributes()?
         .get(names::GEOMETRY)
@@ -77,13 +90,7 @@ pub fn prepare(
     let dt_ms = geometry["samples"]["interval_us"]
         .as_f64()
         .map_or(4.0, |us| us / 1000.0);
-    Ok(Prepared {
-        lock,
-        store,
-        source,
-        resume: claim.resume,
-        dt_ms,
-    })
+    Ok((store, source, dt_ms))
 }
 
 /// Stores volume `name` on the input's level-0 grid: `column(c, grid)` gives brick column `c`'s
@@ -115,24 +122,7 @@ where
     };
     let mut staged = Staged::begin(store, &spec, 0, columns_in_order(&grid), prepared.resume)?;
     let resumed = staged.resumed_at();
-    let batch = rayon::current_num_threads().max(1) * 2;
-    let remaining = staged.remaining().to_vec();
-    let written = (|| {
-        for chunk in remaining.chunks(batch) {
-            let staged_ref = &staged;
-            let done: Vec<_> = chunk
-                .par_iter()
-                .map(|&c| -> Result<_, AttributeError> {
-                    let data = column(c, &grid)?;
-                    progress((data.shape()[0] * data.shape()[1]) as u64);
-                    Ok(staged_ref.write(c, data.view())?)
-                })
-                .collect::<Result<_, _>>()?;
-            staged.batch_done(done)?;
-        }
-        Ok::<_, AttributeError>(())
-    })();
-    match written {
+    match write_columns(&mut staged, &grid, &column, progress) {
         Ok(()) => {
             staged.finish(attrs)?;
             Ok(resumed)
@@ -143,4 +133,32 @@ where
             Err(e)
         }
     }
+}
+
+/// Computes and writes the columns `staged` has still to do, `column(c, grid)` giving each
+/// one's values, a batch of them in parallel.
+pub fn write_columns<F>(
+    staged: &mut Staged,
+    grid: &BrickGrid,
+    column: &F,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(), AttributeError>
+where
+    F: Fn([usize; 2], &BrickGrid) -> Result<Array3<f32>, AttributeError> + Sync,
+{
+    let batch = rayon::current_num_threads().max(1) * 2;
+    let remaining = staged.remaining().to_vec();
+    for chunk in remaining.chunks(batch) {
+        let staged_ref = &*staged;
+        let done: Vec<_> = chunk
+            .par_iter()
+            .map(|&c| -> Result<_, AttributeError> {
+                let data = column(c, grid)?;
+                progress((data.shape()[0] * data.shape()[1]) as u64);
+                Ok(staged_ref.write(c, data.view())?)
+            })
+            .collect::<Result<_, _>>()?;
+        staged.batch_done(done)?;
+    }
+    Ok(())
 }

@@ -17,7 +17,7 @@ use rustfft::num_complex::Complex;
 use rustfft::FftPlanner;
 
 /// Which attribute.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Attribute {
     Envelope,

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use seisocc::attributes::{
-    compute, compute_coherence, Attribute, AttributeError, Claim, CoherenceSpec, Measure, Window,
+    compute_kind, Attribute, AttributeError, Claim, CoherenceSpec, Kind, Measure, Window,
     DEFAULT_WINDOW,
 };
 
@@ -80,57 +80,51 @@ pub struct AttributeArgs {
     pub json: bool,
 }
 
-enum Which {
-    Trace(Attribute),
-    Window(Measure),
-}
-
-pub fn run(args: AttributeArgs) -> Result<()> {
-    let which = match args.attribute {
-        AttributeArg::Envelope => Which::Trace(Attribute::Envelope),
-        AttributeArg::Phase => Which::Trace(Attribute::Phase),
-        AttributeArg::Frequency => Which::Trace(Attribute::Frequency),
-        AttributeArg::Sweetness => Which::Trace(Attribute::Sweetness),
-        AttributeArg::Coherence => Which::Window(Measure::Coherence),
-        AttributeArg::Semblance => Which::Window(Measure::Semblance),
+/// The attribute the options ask for, its output's name and how it may take it.
+pub fn request(args: &AttributeArgs) -> Result<(Kind, String, Claim)> {
+    let kind = match args.attribute {
+        AttributeArg::Envelope => Kind::Trace(Attribute::Envelope),
+        AttributeArg::Phase => Kind::Trace(Attribute::Phase),
+        AttributeArg::Frequency => Kind::Trace(Attribute::Frequency),
+        AttributeArg::Sweetness => Kind::Trace(Attribute::Sweetness),
+        AttributeArg::Coherence | AttributeArg::Semblance => Kind::Window(CoherenceSpec {
+            measure: match args.attribute {
+                AttributeArg::Coherence => Measure::Coherence,
+                _ => Measure::Semblance,
+            },
+            window: args.window.unwrap_or(DEFAULT_WINDOW),
+            dip_steered: args.dip_steered,
+        }),
     };
-    let label = match which {
-        Which::Trace(a) => a.name(),
-        Which::Window(m) => m.name(),
-    };
-    if matches!(which, Which::Trace(_)) && (args.window.is_some() || args.dip_steered) {
+    if matches!(kind, Kind::Trace(_)) && (args.window.is_some() || args.dip_steered) {
         return Err(AttributeError::Refused {
             path: args.store.display().to_string(),
             problem: format!(
-                "--window and --dip-steered are for coherence and semblance, not {label}"
+                "--window and --dip-steered are for coherence and semblance, not {}",
+                kind.name()
             ),
         }
         .into());
     }
-    let name = args.name.clone().unwrap_or_else(|| label.into());
+    let name = args.name.clone().unwrap_or_else(|| kind.name().into());
+    let claim = Claim {
+        overwrite: args.overwrite,
+        break_lock: args.break_lock,
+        resume: args.resume,
+    };
+    Ok((kind, name, claim))
+}
+
+pub fn run(args: AttributeArgs) -> Result<()> {
+    let (kind, name, claim) = request(&args)?;
+    let label = kind.name();
     let store = bricks::Store::open_any(&args.store)?;
     let shape = store.volume(&args.input)?.levels()[0].shape;
     // Progress in bytes of f32 traces (a trace is all its samples).
     let trace_bytes = 4 * shape[2] as u64;
     let bar = bytes_bar(shape[0] as u64 * shape[1] as u64 * trace_bytes, label);
     let progress = |n| bar.inc(n * trace_bytes);
-    let input = &args.input;
-    let claim = Claim {
-        overwrite: args.overwrite,
-        break_lock: args.break_lock,
-        resume: args.resume,
-    };
-    let summary = match which {
-        Which::Trace(attribute) => compute(&args.store, attribute, input, &name, claim, &progress)?,
-        Which::Window(measure) => {
-            let spec = CoherenceSpec {
-                measure,
-                window: args.window.unwrap_or(DEFAULT_WINDOW),
-                dip_steered: args.dip_steered,
-            };
-            compute_coherence(&args.store, &spec, input, &name, claim, &progress)?
-        }
-    };
+    let summary = compute_kind(&args.store, kind, &args.input, &name, claim, &progress)?;
     bar.finish_and_clear();
     if let Some(c) = summary.resumed_at_column {
         eprintln!("resumed after column {c}");

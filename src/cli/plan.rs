@@ -6,10 +6,12 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 
+use seisocc::attributes::tasks::plan_attribute;
 use seisocc::ingest::tasks::plan_ingest;
 use seisocc::occlusion::tasks::plan_occlusion;
 use seisocc::store::tasks::{PlanSummary, TaskSize};
 
+use super::attribute::AttributeArgs;
 use super::ingest::StorageArgs;
 use super::occlusion::OcclusionArgs;
 use super::run::{BadInput, IngestFailure};
@@ -26,6 +28,20 @@ pub enum PlanStage {
     Ingest(PlanIngestArgs),
     /// Start an occlusion volume in tasks of G × G columns of bricks of its level.
     Occlusion(Box<PlanOcclusionArgs>),
+    /// Start an attribute volume in tasks of G × G columns of bricks.
+    Attribute(PlanAttributeArgs),
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:
+  seisocc plan attribute survey.zarr coherence --window 1,1,5 --task-columns 4
+  seisocc task run survey.zarr --next
+  seisocc task finalize survey.zarr")]
+pub struct PlanAttributeArgs {
+    #[command(flatten)]
+    pub attribute: AttributeArgs,
+    #[command(flatten)]
+    pub size: TaskSizeArgs,
 }
 
 #[derive(Args)]
@@ -89,6 +105,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
     match args.stage {
         PlanStage::Ingest(a) => run_ingest(a),
         PlanStage::Occlusion(a) => run_occlusion(*a),
+        PlanStage::Attribute(a) => run_attribute(a),
     }
 }
 
@@ -103,6 +120,14 @@ fn run_occlusion(args: PlanOcclusionArgs) -> Result<()> {
     let request = super::occlusion::request(o)?;
     let summary = plan_occlusion(&o.store, &request, o.codec.codec(), args.size.size()?)?;
     print_plan(&summary, o.json)
+}
+
+fn run_attribute(args: PlanAttributeArgs) -> Result<()> {
+    let a = &args.attribute;
+    let (kind, name, claim) = super::attribute::request(a)?;
+    let size = args.size.size()?;
+    let summary = plan_attribute(&a.store, kind, &a.input, &name, claim, size)?;
+    print_plan(&summary, a.json)
 }
 
 fn print_plan(summary: &PlanSummary, json: bool) -> Result<()> {

@@ -7,6 +7,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use serde_json::json;
 
+use seisocc::attributes::tasks::{finalize_attribute, run_attribute_task, STAGE as ATTRIBUTE};
 use seisocc::ingest::tasks::{finalize_ingest, run_ingest_task, STAGE as INGEST};
 use seisocc::occlusion::tasks::{
     finalize_occlusion, planned_job, run_occlusion_task, STAGE as OCCLUSION,
@@ -77,7 +78,7 @@ pub fn run(args: TaskArgs) -> Result<()> {
 
 fn load(store: &std::path::Path) -> Result<Plan> {
     let plan = Plan::load(store).map_err(|e| IngestFailure(e.into()))?;
-    if plan.stage != INGEST && plan.stage != OCCLUSION {
+    if ![INGEST, OCCLUSION, ATTRIBUTE].contains(&plan.stage.as_str()) {
         return Err(BadInput(format!(
             "{}: a plan of stage '{}', which this version cannot run",
             store.display(),
@@ -93,7 +94,13 @@ fn run_task(args: RunArgs) -> Result<()> {
     let share = (plan.task_columns * plan.task_columns).min(plan.columns[0] * plan.columns[1])
         as f64
         / (plan.columns[0] * plan.columns[1]).max(1) as f64;
-    let summary = if plan.stage == OCCLUSION {
+    let summary = if plan.stage == ATTRIBUTE {
+        let bar = count_bar(0, "task");
+        let work = || run_attribute_task(&args.store, &plan, args.task, &|n| bar.inc(n));
+        let summary = with_threads(args.threads, work)??;
+        bar.finish_and_clear();
+        summary
+    } else if plan.stage == OCCLUSION {
         // The task's share of the level's voxels, for the bar.
         let job = planned_job(&plan, args.memory)?;
         let voxels = bricks::Store::open_any(&args.store)
@@ -187,7 +194,9 @@ fn status(args: StatusArgs) -> Result<()> {
 
 fn finalize(args: StatusArgs) -> Result<()> {
     let plan = load(&args.store)?;
-    let summary = if plan.stage == OCCLUSION {
+    let summary = if plan.stage == ATTRIBUTE {
+        finalize_attribute(&args.store, &plan)?
+    } else if plan.stage == OCCLUSION {
         finalize_occlusion(&args.store, &planned_job(&plan, 1 << 30)?, &plan)?
     } else {
         finalize_ingest(&args.store, &plan).map_err(IngestFailure)?

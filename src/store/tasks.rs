@@ -44,7 +44,7 @@ pub const MAX_TASKS: usize = 1_000_000;
 /// A stage cut into tasks.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
-    /// The stage: `ingest`.
+    /// The stage: `ingest`, `occlusion` or `attribute`.
     pub stage: String,
     /// The volume the tasks write.
     pub volume: String,
