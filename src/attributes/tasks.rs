@@ -18,8 +18,7 @@ use super::Kind;
 use crate::store::levels::columns_in_order;
 use crate::store::staged::Staged;
 use crate::store::tasks::{
-    build_above, merge_records, ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord,
-    TaskSize, TaskSummary, TASKS_DIR,
+    ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary,
 };
 
 /// The stage's name in a plan.
@@ -153,45 +152,14 @@ pub fn run_attribute_task(
 pub fn finalize_attribute(path: &Path, plan: &Plan) -> Result<FinalizeSummary, AttributeError> {
     let (store, source, dt_ms, request) = opened(path, plan)?;
     let _lock = store.lock_volume(&request.name, true)?;
-    let missing: Vec<usize> = (0..plan.tasks)
-        .filter(|&i| !plan.is_done(path, i))
-        .collect();
-    if let Some(first) = missing.first() {
-        return Err(refused(
-            path,
-            format!(
-                "{} of {} tasks have no record yet (the first: task {first}): run them, e.g. `seisocc task run {} --next`",
-                missing.len(),
-                plan.tasks,
-                path.display()
-            ),
-        ));
-    }
-    let levels = source.levels().to_vec();
-    let records: Vec<TaskRecord> = (0..plan.tasks)
-        .map(|i| TaskRecord::load(path, plan, i))
-        .collect::<Result<_, _>>()?;
-    let merged = merge_records(path, plan, levels[0].bricks()[2], &records)?;
-    drop(records);
-    let staging = store
-        .path()
-        .join(crate::store::names::staging(&request.name));
-    bricks::durable::remove_stale_partials(&staging, None)?;
-    let staged = Staged::merged(&store, &request.name, 0, merged.columns, &merged.total)?;
-    let top = plan.task_top_level().min(levels.len() - 1);
-    build_above(staged.volume(), top)?;
     let attrs = request.kind.attributes(&request.input, dt_ms);
-    let (stored, empty) = staged.finish(attrs)?;
-    let _ = std::fs::remove_dir_all(path.join(TASKS_DIR));
-    Ok(FinalizeSummary {
-        store: path.display().to_string(),
-        stage: plan.stage.clone(),
-        tasks: plan.tasks,
-        levels: levels.len(),
-        levels_built: levels.len() - 1 - top,
-        bricks_stored: stored,
-        bricks_empty: empty,
-        store_bytes: store.bytes_on_disk(),
-        quantisation: None,
-    })
+    let (counts, top) = Staged::finalize_plan(&store, plan, (&request.name, 0), attrs)?;
+    let levels = source.levels().len();
+    Ok(FinalizeSummary::new(
+        &store,
+        plan,
+        (levels, top),
+        counts,
+        None,
+    ))
 }

@@ -14,7 +14,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicUsize;
 use std::sync::{Arc, Mutex};
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -323,24 +322,10 @@ pub fn finalize_ingest(out: &Path, plan: &Plan) -> Result<FinalizeSummary, Inges
         ));
     }
     let _lock = store.lock_volume(names::AMPLITUDE, true)?;
-    let missing: Vec<usize> = (0..plan.tasks).filter(|&i| !plan.is_done(out, i)).collect();
-    if let Some(first) = missing.first() {
-        return Err(refused(
-            out,
-            format!(
-                "{} of {} tasks have no record yet (the first: task {first}): run them, e.g. `seisocc task run {} --next`",
-                missing.len(),
-                plan.tasks,
-                out.display()
-            ),
-        ));
-    }
+    plan.require_done(out)?;
     let volume = store.volume(names::AMPLITUDE)?;
     let levels = volume.levels().to_vec();
-    let records: Vec<TaskRecord> = (0..plan.tasks)
-        .into_par_iter()
-        .map(|i| TaskRecord::load(out, plan, i))
-        .collect::<Result<_, _>>()?;
+    let records = plan.records(out)?;
     let merged = merge_records(out, plan, levels[0].bricks()[2], &records)?;
     drop(records);
     // The quantisation error merged in Morton order, as one ingest merges it.
@@ -367,15 +352,13 @@ pub fn finalize_ingest(out: &Path, plan: &Plan) -> Result<FinalizeSummary, Inges
     store.mark_complete()?;
     // A complete store needs no plan; what is left of it is only clutter.
     let _ = std::fs::remove_dir_all(out.join(TASKS_DIR));
-    Ok(FinalizeSummary {
-        store: out.display().to_string(),
-        stage: plan.stage.clone(),
-        tasks: plan.tasks,
-        levels: levels.len(),
-        levels_built: levels.len() - 1 - top,
-        bricks_stored: stored,
-        bricks_empty: empty,
-        store_bytes: store.bytes_on_disk(),
-        quantisation: (volume.encoding() != Encoding::F32).then_some(quant),
-    })
+    let quant = (volume.encoding() != Encoding::F32).then_some(quant);
+    let levels = (levels.len(), top);
+    Ok(FinalizeSummary::new(
+        &store,
+        plan,
+        levels,
+        (stored, empty),
+        quant,
+    ))
 }

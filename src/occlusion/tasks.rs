@@ -22,8 +22,7 @@ use super::request::JobRequest;
 use super::volume::{compute, prepare, Prepared, Run};
 use crate::store::staged::Staged;
 use crate::store::tasks::{
-    build_above, merge_records, ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord,
-    TaskSize, TaskSummary, TASKS_DIR,
+    ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary,
 };
 
 /// The stage's name in a plan.
@@ -171,55 +170,18 @@ pub fn finalize_occlusion(
 ) -> Result<FinalizeSummary, OcclusionError> {
     let p = prepared_for(path, job, plan)?;
     let _lock = p.store.lock_volume(&job.name, true)?;
-    let missing: Vec<usize> = (0..plan.tasks)
-        .filter(|&i| !plan.is_done(path, i))
-        .collect();
-    if let Some(first) = missing.first() {
-        return Err(refused(
-            path,
-            format!(
-                "{} of {} tasks have no record yet (the first: task {first}): run them, e.g. `seisocc task run {} --next`",
-                missing.len(),
-                plan.tasks,
-                path.display()
-            ),
-        ));
-    }
-    let records: Vec<TaskRecord> = (0..plan.tasks)
-        .map(|i| TaskRecord::load(path, plan, i))
-        .collect::<Result<_, _>>()?;
-    let depth = p.levels[job.level].bricks()[2];
-    let merged = merge_records(path, plan, depth, &records)?;
-    drop(records);
-    let staging = p.store.path().join(crate::store::names::staging(&job.name));
-    bricks::durable::remove_stale_partials(&staging, None)?;
-    let staged = Staged::merged(
-        &p.store,
-        &job.name,
-        job.level,
-        merged.columns,
-        &merged.total,
-    )?;
-    let top = (job.level + plan.task_top_level()).min(p.levels.len() - 1);
-    build_above(staged.volume(), top)?;
-    let levels = p.levels.len();
     let mut attrs = p.attrs.clone();
     attrs.insert(
         "summary".into(),
         json!({"plan": plan.id, "tasks": plan.tasks, "task_columns": plan.task_columns}),
     );
-    let (stored, empty) = staged.finish(attrs)?;
-    // A finished plan is only clutter.
-    let _ = std::fs::remove_dir_all(path.join(TASKS_DIR));
-    Ok(FinalizeSummary {
-        store: path.display().to_string(),
-        stage: plan.stage.clone(),
-        tasks: plan.tasks,
-        levels,
-        levels_built: levels - 1 - top,
-        bricks_stored: stored,
-        bricks_empty: empty,
-        store_bytes: p.store.bytes_on_disk(),
-        quantisation: None,
-    })
+    let (counts, top) = Staged::finalize_plan(&p.store, plan, (&job.name, job.level), attrs)?;
+    let levels = p.levels.len();
+    Ok(FinalizeSummary::new(
+        &p.store,
+        plan,
+        (levels, top),
+        counts,
+        None,
+    ))
 }

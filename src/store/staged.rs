@@ -218,6 +218,35 @@ impl<'a> Staged<'a> {
         })
     }
 
+    /// Finalizes `plan`, every task of which wrote columns of level `base` of volume `name`'s
+    /// staging volume: merges the records, builds the levels above the tasks' top level,
+    /// writes statistics and histogram with `attrs`, puts the volume in its name's place and
+    /// removes the plan. Returns (bricks stored, bricks empty) and the tasks' top level.
+    pub fn finalize_plan(
+        store: &'a Store,
+        plan: &super::tasks::Plan,
+        (name, base): (&str, usize),
+        attrs: Map<String, Value>,
+    ) -> Result<((u64, u64), usize), BrickError> {
+        use super::tasks::{build_above, merge_records, TASKS_DIR};
+        let path = store.path();
+        plan.require_done(path)?;
+        let records = plan.records(path)?;
+        let staging = names::staging(name);
+        let out = planned(store, &staging)?;
+        let levels = out.levels().len();
+        let merged = merge_records(path, plan, out.levels()[base].bricks()[2], &records)?;
+        drop(records);
+        bricks::durable::remove_stale_partials(&path.join(&staging), None)?;
+        let staged = Staged::merged(store, name, base, merged.columns, &merged.total)?;
+        let top = (base + plan.task_top_level()).min(levels - 1);
+        build_above(staged.volume(), top)?;
+        let counts = staged.finish(attrs)?;
+        // A finished plan is only clutter.
+        let _ = std::fs::remove_dir_all(path.join(TASKS_DIR));
+        Ok((counts, top))
+    }
+
     /// The staging volume.
     pub fn volume(&self) -> &Volume {
         &self.out

@@ -242,6 +242,32 @@ impl Plan {
         Ok(plan)
     }
 
+    /// Refuses (naming how many and the first) while tasks have no record: what finalize
+    /// checks first.
+    pub fn require_done(&self, store: &Path) -> Result<(), BrickError> {
+        let missing: Vec<usize> = (0..self.tasks)
+            .filter(|&i| !self.is_done(store, i))
+            .collect();
+        match missing.first() {
+            None => Ok(()),
+            Some(first) => Err(BrickError::Request(format!(
+                "{}: {} of {} tasks have no record yet (the first: task {first}): run them, e.g. `seisocc task run {} --next`",
+                store.display(),
+                missing.len(),
+                self.tasks,
+                store.display()
+            ))),
+        }
+    }
+
+    /// Every task's record, checked against the plan.
+    pub fn records(&self, store: &Path) -> Result<Vec<TaskRecord>, BrickError> {
+        (0..self.tasks)
+            .into_par_iter()
+            .map(|i| TaskRecord::load(store, self, i))
+            .collect()
+    }
+
     /// Whether task `i` has a record.
     pub fn is_done(&self, store: &Path, i: usize) -> bool {
         Plan::record_path(store, i).exists()
@@ -496,6 +522,30 @@ impl PlanSummary {
             task_top_level: (base + plan.task_top_level()).min(levels - 1),
             levels,
             plan: plan.id.clone(),
+        }
+    }
+}
+
+impl FinalizeSummary {
+    /// The summary of finalizing `plan` in the store at `store`: a volume of `levels` levels
+    /// whose tasks built up to level `top`, its bricks (stored, empty) and the store's bytes.
+    pub fn new(
+        store: &Store,
+        plan: &Plan,
+        (levels, top): (usize, usize),
+        (stored, empty): (u64, u64),
+        quantisation: Option<QuantisationError>,
+    ) -> FinalizeSummary {
+        FinalizeSummary {
+            store: store.path().display().to_string(),
+            stage: plan.stage.clone(),
+            tasks: plan.tasks,
+            levels,
+            levels_built: levels - 1 - top,
+            bricks_stored: stored,
+            bricks_empty: empty,
+            store_bytes: store.bytes_on_disk(),
+            quantisation,
         }
     }
 }
