@@ -38,17 +38,12 @@ def timed(cmd):
 
 
 def tasks_run(client, store, seisocc_dask):
-    """(seconds of the tasks, seconds of finalize, the tasks' summaries)."""
+    """(seconds of the tasks, seconds of finalize, the tasks' summaries): `seisocc.dask.run`
+    without its finalize, then finalize timed apart."""
     from seisocc import call
 
-    todo = seisocc_dask.missing(store)
     t = time.perf_counter()
-    futures = client.map(
-        lambda i: call("task", "run", store, "--task", i, "--threads", 1),
-        todo,
-        pure=False,
-    )
-    summaries = client.gather(futures)
+    summaries = seisocc_dask.run(store, client, threads=1, finalize=False)["summaries"]
     tasks_s = time.perf_counter() - t
     t = time.perf_counter()
     call("task", "finalize", store)
@@ -143,6 +138,10 @@ def main():
         f"- occlusion's input read per output brick (bricks decoded by the tasks over their own): "
         f"{statistics.median(reads):.2f} (bound (G+2)²/G² = {(G + 2) ** 2 / G ** 2:.2f}; the survey's "
         "faces need no halo)",
+        *[f"- {stage}: each task's cost beyond one process's share (its process, the survey's geometry "
+          f"from every trace header for ingest, its syncs and halo): "
+          f"{(statistics.median(x[1] for x in runs[(stage, 1)]) - single[1][k]) / tasks[stage]:.3f} s"
+          for stage, k in (("ingest", 0), ("occlusion", 1))],
         "- the stores the cluster wrote are the single process's byte for byte (tests/tasks.rs, "
         "tests/dask.rs); on a local file system there are no requests to count (S3: not yet)",
     ]

@@ -29,8 +29,8 @@ def _run_task(store, task, threads, memory):
 
 def run(store, client, retries=3, threads=1, memory="1GiB", finalize=True):
     """Runs every task of ``store``'s plan that has no record on ``client``'s workers, then
-    (``finalize``) finalizes the store; returns ``{"tasks": N, "ran": [indices], "finalized":
-    summary or None}``. ``threads`` and ``memory`` are each task's (``--threads``,
+    (``finalize``) finalizes the store; returns ``{"tasks": N, "ran": [indices], "summaries":
+    [each task's], "finalized": summary or None}``. ``threads`` and ``memory`` are each task's (``--threads``,
     ``--memory``); ``retries``: how often Dask reruns a task whose worker died."""
     store = os.path.abspath(store)
     plan = plan_of(store)
@@ -48,4 +48,4 @@ def run(store, client, retries=3, threads=1, memory="1GiB", finalize=True):
     results = client.gather(futures)
     ran = sorted(r["task"] for r in results if r.get("ran"))
     summary = call("task", "finalize", store) if finalize else None
-    return {"tasks": plan["tasks"], "ran": ran, "finalized": summary}
+    return {"tasks": plan["tasks"], "ran": ran, "summaries": results, "finalized": summary}

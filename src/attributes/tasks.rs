@@ -17,9 +17,7 @@ use super::output::{open_input, prepare, refused, write_columns, Claim};
 use super::Kind;
 use crate::store::levels::columns_in_order;
 use crate::store::staged::Staged;
-use crate::store::tasks::{
-    ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary,
-};
+use crate::store::tasks::{FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary};
 
 /// The stage's name in a plan.
 pub const STAGE: &str = "attribute";
@@ -119,19 +117,13 @@ pub fn run_attribute_task(
     };
     let columns = plan.task_columns_of(task)?;
     let levels = source.levels().to_vec();
-    let summary = |ran| TaskSummary {
-        store: path.display().to_string(),
-        task,
-        tasks: plan.tasks,
-        columns: columns.len(),
-        ran,
-        traces: 0,
-        input_bricks: 0,
-        own_bricks: 0,
-        seconds: start.elapsed().as_secs_f64(),
-    };
     if plan.is_done(path, task) {
-        return Ok(Some(summary(false)));
+        return Ok(Some(TaskSummary::new(
+            path,
+            plan,
+            (task, columns.len()),
+            start,
+        )));
     }
     let top = plan.task_top_level().min(levels.len() - 1);
     let mut staged = Staged::for_task(&store, &request.name, 0, columns.clone(), top)?;
@@ -139,12 +131,11 @@ pub fn run_attribute_task(
     let column = |c: [usize; 2], grid: &bricks::BrickGrid| kind.column(&source, dt_ms, c, grid);
     write_columns(&mut staged, &levels[0], &column, progress)?;
     let (stats, total) = staged.task_output(top)?;
-    let records = stats
-        .iter()
-        .map(|(c, s)| ColumnRecord::new(*c, s, Value::Null))
-        .collect();
-    TaskRecord::new(plan, task, records, &total).save(path)?;
-    Ok(Some(summary(true)))
+    TaskRecord::of_stats(plan, task, &stats, &total).save(path)?;
+    Ok(Some(TaskSummary {
+        ran: true,
+        ..TaskSummary::new(path, plan, (task, columns.len()), start)
+    }))
 }
 
 /// Merges the plan's records, builds the levels above the blocks, writes statistics and

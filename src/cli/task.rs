@@ -128,9 +128,7 @@ fn run_task(args: RunArgs) -> Result<()> {
     };
     let Some(summary) = summary else {
         // No task is free: every one is done, or held by another runner.
-        let remaining = (0..plan.tasks)
-            .filter(|&i| !plan.is_done(&args.store, i))
-            .count();
+        let remaining = plan.missing(&args.store).len();
         if args.json {
             let value = json!({"store": args.store, "ran": false, "remaining": remaining});
             println!("{}", serde_json::to_string_pretty(&value)?);
@@ -165,9 +163,7 @@ fn run_task(args: RunArgs) -> Result<()> {
 
 fn status(args: StatusArgs) -> Result<()> {
     let plan = load(&args.store)?;
-    let missing: Vec<usize> = (0..plan.tasks)
-        .filter(|&i| !plan.is_done(&args.store, i))
-        .collect();
+    let missing = plan.missing(&args.store);
     if args.json {
         let value = json!({
             "store": args.store, "stage": plan.stage, "plan": plan.id, "tasks": plan.tasks,

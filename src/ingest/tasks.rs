@@ -209,19 +209,13 @@ pub fn run_ingest_task(
     };
     let columns = plan.task_columns_of(task)?;
     let start = std::time::Instant::now();
-    let summary = |ran, traces| TaskSummary {
-        store: out.display().to_string(),
-        task,
-        tasks: plan.tasks,
-        columns: columns.len(),
-        ran,
-        traces,
-        input_bricks: 0,
-        own_bricks: 0,
-        seconds: start.elapsed().as_secs_f64(),
-    };
     if plan.is_done(out, task) {
-        return Ok(Some(summary(false, 0)));
+        return Ok(Some(TaskSummary::new(
+            out,
+            plan,
+            (task, columns.len()),
+            start,
+        )));
     }
     let (file, geometry, grid) = planned_survey(out, plan, memory)?;
     let volume = store.volume(names::AMPLITUDE)?;
@@ -308,7 +302,11 @@ pub fn run_ingest_task(
     let total = accumulators.total();
     TaskRecord::new(plan, task, records, &total).save(out)?;
     let traces = bytes.into_inner() / file.layout.trace_bytes.max(1) as u64;
-    Ok(Some(summary(true, traces)))
+    Ok(Some(TaskSummary {
+        ran: true,
+        traces,
+        ..TaskSummary::new(out, plan, (task, columns.len()), start)
+    }))
 }
 
 /// Merges the records of the plan in `out`, builds the levels above the tasks' blocks, writes

@@ -21,9 +21,7 @@ use super::job::{refused, Job, OcclusionError};
 use super::request::JobRequest;
 use super::volume::{compute, prepare, Prepared, Run};
 use crate::store::staged::Staged;
-use crate::store::tasks::{
-    ColumnRecord, FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary,
-};
+use crate::store::tasks::{FinalizeSummary, Plan, PlanSummary, TaskRecord, TaskSize, TaskSummary};
 
 /// The stage's name in a plan.
 pub const STAGE: &str = "occlusion";
@@ -122,24 +120,13 @@ pub fn run_occlusion_task(
         return Ok(None);
     };
     let columns = plan.task_columns_of(task)?;
-    let depth = p.levels[job.level].bricks()[2];
-    let summary = |ran, input_bricks| TaskSummary {
-        store: path.display().to_string(),
-        task,
-        tasks: plan.tasks,
-        columns: columns.len(),
-        ran,
-        traces: 0,
-        input_bricks,
-        own_bricks: if ran {
-            (columns.len() * depth) as u64
-        } else {
-            0
-        },
-        seconds: start.elapsed().as_secs_f64(),
-    };
     if plan.is_done(path, task) {
-        return Ok(Some(summary(false, 0)));
+        return Ok(Some(TaskSummary::new(
+            path,
+            plan,
+            (task, columns.len()),
+            start,
+        )));
     }
     let top = (job.level + plan.task_top_level()).min(p.levels.len() - 1);
     let mut staged = Staged::for_task(&p.store, &job.name, job.level, columns.clone(), top)?;
@@ -153,12 +140,14 @@ pub fn run_occlusion_task(
     };
     let computed = compute(&run, &p, &mut staged, None)?;
     let (stats, total) = staged.task_output(top)?;
-    let records = stats
-        .iter()
-        .map(|(c, s)| ColumnRecord::new(*c, s, Value::Null))
-        .collect();
-    TaskRecord::new(plan, task, records, &total).save(path)?;
-    Ok(Some(summary(true, computed.bricks_decoded)))
+    TaskRecord::of_stats(plan, task, &stats, &total).save(path)?;
+    let depth = p.levels[job.level].bricks()[2];
+    Ok(Some(TaskSummary {
+        ran: true,
+        input_bricks: computed.bricks_decoded,
+        own_bricks: (columns.len() * depth) as u64,
+        ..TaskSummary::new(path, plan, (task, columns.len()), start)
+    }))
 }
 
 /// Merges the plan's records, builds the levels above the blocks, writes statistics and

@@ -126,8 +126,8 @@ impl Plan {
         self.task_columns.trailing_zeros() as usize
     }
 
-    /// Task `i`'s block (block coordinates) in Morton order of the blocks.
-    fn blocks(&self) -> Vec<[usize; 2]> {
+    /// Every task's block (block coordinates), task i's at i: the blocks in Morton order.
+    pub fn blocks(&self) -> Vec<[usize; 2]> {
         let g = self.task_columns;
         let (bi, bj) = (self.columns[0].div_ceil(g), self.columns[1].div_ceil(g));
         let mut blocks: Vec<[usize; 2]> =
@@ -144,13 +144,18 @@ impl Plan {
                 self.tasks.saturating_sub(1)
             ))
         })?;
+        Ok(self.block_columns(block))
+    }
+
+    /// The level-0 columns of `block` (one of [`Plan::blocks`]), in Morton order.
+    pub fn block_columns(&self, block: [usize; 2]) -> Vec<[usize; 2]> {
         let g = self.task_columns;
         let (i0, j0) = (block[0] * g, block[1] * g);
         let mut cols: Vec<[usize; 2]> = (i0..(i0 + g).min(self.columns[0]))
             .flat_map(|i| (j0..(j0 + g).min(self.columns[1])).map(move |j| [i, j]))
             .collect();
         cols.sort_by_key(|c| morton(c[0], c[1]));
-        Ok(cols)
+        cols
     }
 
     pub fn path(store: &Path) -> PathBuf {
@@ -245,9 +250,7 @@ impl Plan {
     /// Refuses (naming how many and the first) while tasks have no record: what finalize
     /// checks first.
     pub fn require_done(&self, store: &Path) -> Result<(), BrickError> {
-        let missing: Vec<usize> = (0..self.tasks)
-            .filter(|&i| !self.is_done(store, i))
-            .collect();
+        let missing = self.missing(store);
         match missing.first() {
             None => Ok(()),
             Some(first) => Err(BrickError::Request(format!(
@@ -265,6 +268,13 @@ impl Plan {
         (0..self.tasks)
             .into_par_iter()
             .map(|i| TaskRecord::load(store, self, i))
+            .collect()
+    }
+
+    /// The tasks without a record, in order.
+    pub fn missing(&self, store: &Path) -> Vec<usize> {
+        (0..self.tasks)
+            .filter(|&i| !self.is_done(store, i))
             .collect()
     }
 
@@ -365,6 +375,20 @@ impl TaskRecord {
         }
     }
 
+    /// The record of columns with only their brick statistics (no stage-specific data).
+    pub fn of_stats(
+        plan: &Plan,
+        task: usize,
+        columns: &[([usize; 2], Vec<BrickStats>)],
+        acc: &StatsAccumulator,
+    ) -> TaskRecord {
+        let columns = columns
+            .iter()
+            .map(|(c, s)| ColumnRecord::new(*c, s, Value::Null))
+            .collect();
+        TaskRecord::new(plan, task, columns, acc)
+    }
+
     /// Writes the record (zstd-compressed JSON, synced, renamed into place).
     pub fn save(&self, store: &Path) -> Result<(), BrickError> {
         let path = Plan::record_path(store, self.task);
@@ -420,12 +444,16 @@ pub fn merge_records(
         total: StatsAccumulator::new(),
         extra: HashMap::new(),
     };
+    let blocks = plan.blocks();
     for r in records {
         let bad = |what: &str| BrickError::Format {
             path: Plan::record_path(store, r.task),
             problem: format!("a malformed task record: {what}"),
         };
-        let expected = plan.task_columns_of(r.task)?;
+        let block = *blocks
+            .get(r.task)
+            .ok_or_else(|| bad("a task outside the plan"))?;
+        let expected = plan.block_columns(block);
         if r.columns
             .iter()
             .map(|c| c.column)
@@ -567,6 +595,28 @@ pub struct TaskSummary {
     pub own_bricks: u64,
     /// Seconds the task took.
     pub seconds: f64,
+}
+
+impl TaskSummary {
+    /// Task `task` of `plan` over `columns` columns, not run (yet), started at `start`.
+    pub fn new(
+        store: &Path,
+        plan: &Plan,
+        (task, columns): (usize, usize),
+        start: std::time::Instant,
+    ) -> TaskSummary {
+        TaskSummary {
+            store: store.display().to_string(),
+            task,
+            tasks: plan.tasks,
+            columns,
+            ran: false,
+            traces: 0,
+            input_bricks: 0,
+            own_bricks: 0,
+            seconds: start.elapsed().as_secs_f64(),
+        }
+    }
 }
 
 /// What finalize reports.
