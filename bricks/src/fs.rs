@@ -69,6 +69,7 @@ impl UnsyncedFilesystem {
     /// The metadata document at `key`, verified against its checksum; `None` if absent.
     pub fn metadata(&self, key: &StoreKey) -> Result<Option<Bytes>, StorageError> {
         self.wait_for(key)?;
+        self.fetch(key)?;
         let Some(bytes) = self.inner.get(key)? else {
             return Ok(None);
         };
@@ -137,6 +138,13 @@ impl UnsyncedFilesystem {
         Ok(())
     }
 
+    /// Brings `key` from the store's origin when the folder is a working copy
+    /// ([`crate::origin`]) that does not hold it yet.
+    pub fn fetch(&self, key: &StoreKey) -> Result<(), StorageError> {
+        crate::origin::ensure_local(&self.base.join(key.as_str()))?;
+        Ok(())
+    }
+
     /// Writes `value` whole at `key`: into a temporary file renamed into place, its writeback
     /// started but not waited for.
     pub fn write_value(&self, key: &StoreKey, value: &[u8]) -> Result<(), StorageError> {
@@ -174,6 +182,7 @@ impl ReadableStorageTraits for UnsyncedFilesystem {
     ) -> Result<MaybeBytesIterator<'a>, StorageError> {
         self.wait()?;
         if !crate::seal::is_metadata(key.as_str()) {
+            self.fetch(key)?;
             return self.inner.get_partial_many(key, byte_ranges);
         }
         // A document is verified whole, then cut into the ranges asked for.
@@ -199,6 +208,7 @@ impl ReadableStorageTraits for UnsyncedFilesystem {
 
     fn size_key(&self, key: &StoreKey) -> Result<Option<u64>, StorageError> {
         self.wait()?;
+        self.fetch(key)?;
         self.inner.size_key(key)
     }
 

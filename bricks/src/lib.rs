@@ -33,6 +33,7 @@ pub mod grid;
 pub mod halo;
 pub mod lock;
 pub mod lod;
+pub mod origin;
 pub mod plain;
 pub mod planes;
 pub mod quantise;

@@ -165,7 +165,8 @@ impl Store {
 
     /// Opens a store whatever its state (for resuming a writer).
     pub fn open_any(path: &Path) -> Result<Store> {
-        if !path.join("zarr.json").exists() {
+        let root = path.join("zarr.json");
+        if !crate::origin::ensure_local(&root).map_err(FileError::at(&root, "cannot fetch"))? {
             return Err(BrickError::Format {
                 path: path.to_path_buf(),
                 problem: "not a store (no zarr.json)".into(),
@@ -418,7 +419,7 @@ impl Store {
     /// Why volume `name` cannot be opened: absent, or still under its staging name, being
     /// written or left so by a writer that was stopped (then how to go on).
     fn missing(&self, name: &str, e: impl std::fmt::Display) -> String {
-        if self.path.join(name).join("zarr.json").is_file() {
+        if crate::origin::ensure_local(&self.path.join(name).join("zarr.json")).unwrap_or(false) {
             // There, but unreadable (corrupt, say).
             return format!("volume '{name}': {e}");
         }
@@ -515,10 +516,11 @@ impl Store {
 
     /// Whether a node (group or array) exists at `path`.
     pub fn exists(&self, path: &str) -> bool {
-        self.path
+        let doc = self
+            .path
             .join(path.trim_start_matches('/'))
-            .join("zarr.json")
-            .exists()
+            .join("zarr.json");
+        crate::origin::ensure_local(&doc).unwrap_or(false)
     }
 
     /// Bytes of every file under the store.

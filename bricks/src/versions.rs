@@ -82,6 +82,8 @@ impl ShardIndexes {
     ) -> Result<T> {
         let key = array.chunk_key(&[shard[0], shard[1], 0]);
         let path = root.join(key.as_str());
+        crate::origin::ensure_local(&path)
+            .map_err(crate::error::FileError::at(&path, "cannot fetch"))?;
         for t in 0..TRIES {
             if t > 0 {
                 std::thread::sleep(std::time::Duration::from_millis(1 << (t - 1).min(6)));

@@ -161,3 +161,21 @@ pub fn parse_interval(s: &str) -> Result<(f64, f64), String> {
     }
     Ok((a, b))
 }
+
+/// Where a store on S3-compatible object storage is served (commands that take a store's URL).
+#[derive(Args, Clone, Default)]
+pub struct RemoteArgs {
+    /// The S3 server for s3:// URLs (an S3-compatible server's http(s)://HOST:PORT); default
+    /// AWS_ENDPOINT_URL, else AWS itself. Credentials come from AWS_ACCESS_KEY_ID and
+    /// AWS_SECRET_ACCESS_KEY or AWS_PROFILE, the region from AWS_REGION.
+    #[arg(long, value_name = "URL")]
+    pub endpoint: Option<String>,
+}
+
+impl RemoteArgs {
+    /// The store at `store` (a path or URL); a URL that cannot be reached is bad input.
+    pub fn open(&self, store: &std::path::Path) -> anyhow::Result<seisocc::store::working::Target> {
+        seisocc::store::working::Target::open(store, self.endpoint.as_deref())
+            .map_err(|e| super::run::BadInput(e.to_string()).into())
+    }
+}

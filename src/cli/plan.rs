@@ -11,6 +11,10 @@ use seisocc::ingest::tasks::plan_ingest;
 use seisocc::occlusion::tasks::plan_occlusion;
 use seisocc::store::tasks::{PlanSummary, TaskSize};
 
+use seisocc::store::tasks::plan_key;
+use seisocc::store::working::{Push, Target};
+
+use super::args::RemoteArgs;
 use super::attribute::AttributeArgs;
 use super::ingest::StorageArgs;
 use super::occlusion::OcclusionArgs;
@@ -42,6 +46,8 @@ pub struct PlanAttributeArgs {
     pub attribute: AttributeArgs,
     #[command(flatten)]
     pub size: TaskSizeArgs,
+    #[command(flatten)]
+    pub remote: RemoteArgs,
 }
 
 #[derive(Args)]
@@ -54,6 +60,8 @@ pub struct PlanOcclusionArgs {
     pub occlusion: OcclusionArgs,
     #[command(flatten)]
     pub size: TaskSizeArgs,
+    #[command(flatten)]
+    pub remote: RemoteArgs,
 }
 
 /// How big each task is.
@@ -89,13 +97,15 @@ impl TaskSizeArgs {
 pub struct PlanIngestArgs {
     /// The SEG-Y survey (tasks read it by its absolute path).
     pub survey: PathBuf,
-    /// The store to create (a directory, NAME.zarr).
+    /// The store to create (a directory NAME.zarr, or s3://BUCKET/PREFIX/NAME.zarr).
     #[arg(short, long)]
     pub output: PathBuf,
     #[command(flatten)]
     pub storage: StorageArgs,
     #[command(flatten)]
     pub size: TaskSizeArgs,
+    #[command(flatten)]
+    pub remote: RemoteArgs,
     /// Print the plan's summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -118,21 +128,36 @@ fn run_occlusion(args: PlanOcclusionArgs) -> Result<()> {
         .into());
     }
     let request = super::occlusion::request(o)?;
-    let summary = plan_occlusion(&o.store, &request, o.codec.codec(), args.size.size()?)?;
-    print_plan(&summary, o.json)
+    let target = args.remote.open(&o.store)?;
+    let summary = plan_occlusion(target.path(), &request, o.codec.codec(), args.size.size()?)?;
+    print_plan(summary, &target, o.json)
 }
 
 fn run_attribute(args: PlanAttributeArgs) -> Result<()> {
     let a = &args.attribute;
     let (kind, name, claim) = super::attribute::request(a)?;
     let size = args.size.size()?;
-    let summary = plan_attribute(&a.store, kind, &a.input, &name, claim, size)?;
-    print_plan(&summary, a.json)
+    let target = args.remote.open(&a.store)?;
+    let summary = plan_attribute(target.path(), kind, &a.input, &name, claim, size)?;
+    print_plan(summary, &target, a.json)
 }
 
-fn print_plan(summary: &PlanSummary, json: bool) -> Result<()> {
+/// Writes a remote store's plan back (its staging volume anew, the plan last) and prints the
+/// plan's summary.
+fn print_plan(mut summary: PlanSummary, target: &Target, json: bool) -> Result<()> {
+    let plan = seisocc::store::tasks::Plan::load(target.path())?;
+    let staging = match plan.stage.as_str() {
+        seisocc::ingest::tasks::STAGE => vec![],
+        _ => vec![seisocc::store::names::staging(&plan.volume)],
+    };
+    target.push(Push {
+        last: &[plan_key()],
+        replaced: &staging,
+        ..Push::default()
+    })?;
+    summary.store = target.name();
     if json {
-        println!("{}", serde_json::to_string_pretty(summary)?);
+        println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());
     }
     eprintln!(
@@ -148,7 +173,15 @@ fn print_plan(summary: &PlanSummary, json: bool) -> Result<()> {
 
 fn run_ingest(args: PlanIngestArgs) -> Result<()> {
     let options = args.storage.options();
-    let summary = plan_ingest(&args.survey, &args.output, &options, args.size.size()?)
+    let target = args.remote.open(&args.output)?;
+    if target.path().join("zarr.json").exists() && target.working().is_some() {
+        return Err(BadInput(format!(
+            "{}: already exists: remove it or choose another name (a plan starts a new store)",
+            target.name()
+        ))
+        .into());
+    }
+    let summary = plan_ingest(&args.survey, target.path(), &options, args.size.size()?)
         .map_err(IngestFailure)?;
-    print_plan(&summary, args.json)
+    print_plan(summary, &target, args.json)
 }

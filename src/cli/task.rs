@@ -12,7 +12,10 @@ use seisocc::ingest::tasks::{finalize_ingest, run_ingest_task, STAGE as INGEST};
 use seisocc::occlusion::tasks::{
     finalize_occlusion, planned_job, run_occlusion_task, STAGE as OCCLUSION,
 };
-use seisocc::store::tasks::Plan;
+use seisocc::store::tasks::{record_key, Plan, TASKS_DIR};
+use seisocc::store::working::{Push, Pushed, Target};
+
+use super::args::RemoteArgs;
 
 use super::ingest::parse_size;
 use super::progress::{bytes_bar, count_bar};
@@ -40,8 +43,10 @@ pub enum TaskAction {
   seisocc task run survey.zarr --task $SLURM_ARRAY_TASK_ID --threads 4 --memory 4GiB
   while seisocc task run survey.zarr --next --json | grep '\"ran\": true' > /dev/null; do :; done")]
 pub struct RunArgs {
-    /// The store a plan was made in.
+    /// The store a plan was made in (a path, or s3://BUCKET/PREFIX).
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: RemoteArgs,
     /// The task's index (0 to tasks − 1).
     #[arg(long, conflicts_with = "next", required_unless_present = "next")]
     pub task: Option<usize>,
@@ -61,8 +66,10 @@ pub struct RunArgs {
 
 #[derive(Args)]
 pub struct StatusArgs {
-    /// The store a plan was made in.
+    /// The store a plan was made in (a path, or s3://BUCKET/PREFIX).
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: RemoteArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -76,12 +83,12 @@ pub fn run(args: TaskArgs) -> Result<()> {
     }
 }
 
-fn load(store: &std::path::Path) -> Result<Plan> {
-    let plan = Plan::load(store).map_err(|e| IngestFailure(e.into()))?;
+fn load(target: &Target) -> Result<Plan> {
+    let plan = Plan::load(target.path()).map_err(|e| IngestFailure(e.into()))?;
     if ![INGEST, OCCLUSION, ATTRIBUTE].contains(&plan.stage.as_str()) {
         return Err(BadInput(format!(
             "{}: a plan of stage '{}', which this version cannot run",
-            store.display(),
+            target.name(),
             plan.stage
         ))
         .into());
@@ -89,21 +96,47 @@ fn load(store: &std::path::Path) -> Result<Plan> {
     Ok(plan)
 }
 
+/// `summary` as JSON, with the store as its user named it and a remote store's requests.
+fn with_store(
+    summary: &impl serde::Serialize,
+    target: &Target,
+    pushed: Option<&Pushed>,
+) -> Result<serde_json::Value> {
+    let mut value = serde_json::to_value(summary)?;
+    value["store"] = json!(target.name());
+    if let Some(p) = pushed {
+        value["remote"] = serde_json::to_value(p)?;
+    }
+    Ok(value)
+}
+
 fn run_task(args: RunArgs) -> Result<()> {
-    let plan = load(&args.store)?;
+    let target = args.remote.open(&args.store)?;
+    let plan = load(&target)?;
+    if let Some(copy) = target.working() {
+        let Some(i) = args.task else {
+            return Err(BadInput(format!(
+                "{}: --next claims tasks with locks in the store's folder, which object storage has not: give each runner its --task I (array jobs, seisocc.dask.run)",
+                target.name()
+            ))
+            .into());
+        };
+        copy.pull(&record_key(i))?;
+    }
+    let store = target.path().to_path_buf();
     let share = (plan.task_columns * plan.task_columns).min(plan.columns[0] * plan.columns[1])
         as f64
         / (plan.columns[0] * plan.columns[1]).max(1) as f64;
     let summary = if plan.stage == ATTRIBUTE {
         let bar = count_bar(0, "task");
-        let work = || run_attribute_task(&args.store, &plan, args.task, &|n| bar.inc(n));
+        let work = || run_attribute_task(&store, &plan, args.task, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)??;
         bar.finish_and_clear();
         summary
     } else if plan.stage == OCCLUSION {
         // The task's share of the level's voxels, for the bar.
         let job = planned_job(&plan, args.memory)?;
-        let voxels = bricks::Store::open_any(&args.store)
+        let voxels = bricks::Store::open_any(&store)
             .and_then(|s| s.volume(&job.input))
             .ok()
             .and_then(|v| {
@@ -113,7 +146,7 @@ fn run_task(args: RunArgs) -> Result<()> {
             })
             .unwrap_or(0);
         let bar = count_bar((voxels as f64 * share) as u64, "task");
-        let work = || run_occlusion_task(&args.store, &job, &plan, args.task, &|n| bar.inc(n));
+        let work = || run_occlusion_task(&store, &job, &plan, args.task, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)??;
         bar.finish_and_clear();
         summary
@@ -121,36 +154,47 @@ fn run_task(args: RunArgs) -> Result<()> {
         // The task's share of the survey's bytes, for the bar.
         let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
         let bar = bytes_bar((survey as f64 * share) as u64, "task");
-        let work = || run_ingest_task(&args.store, &plan, args.task, args.memory, &|n| bar.inc(n));
+        let work = || run_ingest_task(&store, &plan, args.task, args.memory, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
         bar.finish_and_clear();
         summary
     };
     let Some(summary) = summary else {
         // No task is free: every one is done, or held by another runner.
-        let remaining = plan.missing(&args.store).len();
+        let remaining = plan.missing(&store).len();
         if args.json {
-            let value = json!({"store": args.store, "ran": false, "remaining": remaining});
+            let value = json!({"store": target.name(), "ran": false, "remaining": remaining});
             println!("{}", serde_json::to_string_pretty(&value)?);
         } else if remaining == 0 {
             eprintln!(
                 "{}: every task is done: run `seisocc task finalize`",
-                args.store.display()
+                target.name()
             );
         } else {
             eprintln!(
                 "{}: no task is free: {remaining} are being run by other runners",
-                args.store.display()
+                target.name()
             );
         }
         return Ok(());
     };
+    // The task's files, then its record: a record is never there without what it describes.
+    let record = [record_key(summary.task)];
+    let pushed = target.push(Push {
+        last: &record,
+        ..Push::default()
+    })?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        let value = with_store(&summary, &target, pushed.as_ref())?;
+        println!("{}", serde_json::to_string_pretty(&value)?);
     } else if summary.ran {
         eprintln!(
             "task {} of {}: {} columns, {} traces written to {}",
-            summary.task, summary.tasks, summary.columns, summary.traces, summary.store
+            summary.task,
+            summary.tasks,
+            summary.columns,
+            summary.traces,
+            target.name()
         );
     } else {
         eprintln!(
@@ -161,12 +205,22 @@ fn run_task(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
+/// The store and its plan, with every record (a remote store's brought here).
+fn with_records(args: &StatusArgs) -> Result<(Target, Plan)> {
+    let target = args.remote.open(&args.store)?;
+    let plan = load(&target)?;
+    if let Some(copy) = target.working() {
+        copy.pull_prefix(TASKS_DIR)?;
+    }
+    Ok((target, plan))
+}
+
 fn status(args: StatusArgs) -> Result<()> {
-    let plan = load(&args.store)?;
-    let missing = plan.missing(&args.store);
+    let (target, plan) = with_records(&args)?;
+    let missing = plan.missing(target.path());
     if args.json {
         let value = json!({
-            "store": args.store, "stage": plan.stage, "plan": plan.id, "tasks": plan.tasks,
+            "store": target.name(), "stage": plan.stage, "plan": plan.id, "tasks": plan.tasks,
             "task_columns": plan.task_columns, "done": plan.tasks - missing.len(), "missing": missing,
         });
         println!("{}", serde_json::to_string_pretty(&value)?);
@@ -174,7 +228,7 @@ fn status(args: StatusArgs) -> Result<()> {
     }
     println!(
         "{}: plan {} ({}), {} of {} tasks done",
-        args.store.display(),
+        target.name(),
         plan.id,
         plan.stage,
         plan.tasks - missing.len(),
@@ -189,21 +243,42 @@ fn status(args: StatusArgs) -> Result<()> {
 }
 
 fn finalize(args: StatusArgs) -> Result<()> {
-    let plan = load(&args.store)?;
+    let (target, plan) = with_records(&args)?;
+    let store = target.path();
     let summary = if plan.stage == ATTRIBUTE {
-        finalize_attribute(&args.store, &plan)?
+        finalize_attribute(store, &plan)?
     } else if plan.stage == OCCLUSION {
-        finalize_occlusion(&args.store, &planned_job(&plan, 1 << 30)?, &plan)?
+        finalize_occlusion(store, &planned_job(&plan, 1 << 30)?, &plan)?
     } else {
-        finalize_ingest(&args.store, &plan).map_err(IngestFailure)?
+        finalize_ingest(store, &plan).map_err(IngestFailure)?
     };
+    // A derived volume leaves its staging name for its own; the root document (the store's
+    // completion marker) goes last, then the plan is removed.
+    let moved = match plan.stage.as_str() {
+        INGEST => vec![],
+        _ => vec![(
+            seisocc::store::names::staging(&plan.volume),
+            plan.volume.clone(),
+        )],
+    };
+    let last = [
+        format!("{}/zarr.json", plan.volume),
+        "zarr.json".to_string(),
+    ];
+    let pushed = target.push(Push {
+        last: &last,
+        moved: &moved,
+        removed: &[TASKS_DIR.to_string()],
+        ..Push::default()
+    })?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        let value = with_store(&summary, &target, pushed.as_ref())?;
+        println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
     }
     eprintln!(
         "finalized {}: {} tasks, {} levels ({} built here), {} bricks stored, {} empty, {} bytes",
-        summary.store,
+        target.name(),
         summary.tasks,
         summary.levels,
         summary.levels_built,

@@ -38,6 +38,16 @@ use crate::util::stats::{AccumulatorRecord, StatsAccumulator};
 /// The folder of the plan and the records, inside the store.
 pub const TASKS_DIR: &str = "seisocc_tasks";
 
+/// The plan's key in the store (a `/`-separated path under its folder).
+pub fn plan_key() -> String {
+    format!("{TASKS_DIR}/plan.json")
+}
+
+/// Task `i`'s record's key in the store.
+pub fn record_key(i: usize) -> String {
+    format!("{TASKS_DIR}/task-{i:06}.json.zst")
+}
+
 /// The most tasks a plan may have (the records' names have six digits).
 pub const MAX_TASKS: usize = 1_000_000;
 
@@ -159,11 +169,11 @@ impl Plan {
     }
 
     pub fn path(store: &Path) -> PathBuf {
-        store.join(TASKS_DIR).join("plan.json")
+        store.join(plan_key())
     }
 
     pub fn record_path(store: &Path, i: usize) -> PathBuf {
-        store.join(TASKS_DIR).join(format!("task-{i:06}.json.zst"))
+        store.join(record_key(i))
     }
 
     /// The lock a task's runner holds (one runner per task; a killed runner's is taken

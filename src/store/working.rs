@@ -1,0 +1,313 @@
+//! A remote store's local working copy: a temporary folder the store's code reads and writes as
+//! it would any store, filled from object storage on demand (each file whole, once, through
+//! [`bricks::origin`]) and written back by [`WorkingCopy::push`]: every file the command
+//! created or changed uploaded whole, the keys that mark progress (a task's record, the store's
+//! root document) last, then the moves and removals the command made.
+//!
+//! The folder holds only what the command touched: a task's block of shards and its halo, the
+//! metadata documents, the plan and records. It is deleted when the copy drops.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use serde::Serialize;
+
+use super::remote::{Remote, RemoteError, Requests};
+
+/// Each file brought from the remote: its length and checksum as it arrived.
+type Pulled = Arc<Mutex<HashMap<String, (u64, u32)>>>;
+
+/// The origin the bricks crate fetches from.
+struct Fetcher {
+    remote: Arc<Remote>,
+    pulled: Pulled,
+}
+
+impl bricks::origin::Origin for Fetcher {
+    fn fetch(&self, key: &str) -> Result<Option<Vec<u8>>, String> {
+        let bytes = self.remote.get(key).map_err(|e| e.to_string())?;
+        if let Some(b) = &bytes {
+            self.pulled
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(key.to_string(), (b.len() as u64, crc32c::crc32c(b)));
+        }
+        Ok(bytes)
+    }
+}
+
+/// A remote store's working copy, registered as a working copy of it while this lives.
+pub struct WorkingCopy {
+    remote: Arc<Remote>,
+    base: PathBuf,
+    root: PathBuf,
+    pulled: Pulled,
+    _registration: bricks::origin::Registration,
+}
+
+/// What a push sent, and every request of the command.
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
+pub struct Pushed {
+    pub uploaded: u64,
+    pub copied: u64,
+    pub deleted: u64,
+    pub requests: Requests,
+}
+
+/// What a push does beside uploading the changed files.
+#[derive(Default)]
+pub struct Push<'a> {
+    /// Uploaded after everything else, in this order (the keys that mark progress).
+    pub last: &'a [String],
+    /// Folders the command moved (`from` → `to`, relative keys): the remote objects under
+    /// `from` the copy never held are copied on the server, and whatever else `to` held
+    /// remotely is deleted.
+    pub moved: &'a [(String, String)],
+    /// Folders the command removed: deleted remotely after everything else.
+    pub removed: &'a [String],
+    /// Folders the command made anew: the remote objects under them that the copy does not
+    /// hold (an older version's) are deleted before anything is uploaded.
+    pub replaced: &'a [String],
+}
+
+impl WorkingCopy {
+    /// A new, empty working copy of `remote`'s store, in a temporary folder (under
+    /// `SEISOCC_WORK_DIR` when it is set).
+    pub fn new(remote: Arc<Remote>) -> Result<WorkingCopy, RemoteError> {
+        let parent = std::env::var_os("SEISOCC_WORK_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(std::env::temp_dir);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let base = parent.join(format!("seisocc-work-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&base).map_err(|e| RemoteError::Request {
+            url: remote.url().to_string(),
+            problem: format!("cannot create the working copy {}: {e}", base.display()),
+        })?;
+        let name = remote
+            .url()
+            .prefix
+            .rsplit('/')
+            .next()
+            .unwrap_or("store")
+            .to_string();
+        let root = base.join(name);
+        let pulled = Pulled::default();
+        let fetcher = Fetcher {
+            remote: remote.clone(),
+            pulled: pulled.clone(),
+        };
+        let registration = bricks::origin::register(&root, Arc::new(fetcher));
+        Ok(WorkingCopy {
+            remote,
+            base,
+            root,
+            pulled,
+            _registration: registration,
+        })
+    }
+
+    /// The store's folder in the copy (absent until something is fetched or written).
+    pub fn path(&self) -> &Path {
+        &self.root
+    }
+
+    pub fn remote(&self) -> &Remote {
+        &self.remote
+    }
+
+    /// Brings the file at `rel` (when the remote has it); returns whether it is here now.
+    pub fn pull(&self, rel: &str) -> Result<bool, RemoteError> {
+        bricks::origin::ensure_local(&self.root.join(rel)).map_err(|e| RemoteError::Request {
+            url: self.remote.url().to_string(),
+            problem: e.to_string(),
+        })
+    }
+
+    /// Brings every file under `rel/`; returns how many.
+    pub fn pull_prefix(&self, rel: &str) -> Result<usize, RemoteError> {
+        let keys = self.remote.list(rel)?;
+        use rayon::prelude::*;
+        keys.par_iter()
+            .map(|(k, _)| self.pull(k))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(keys.len())
+    }
+
+    /// Writes back what the command changed ([`Push`]).
+    pub fn push(&self, push: Push<'_>) -> Result<Pushed, RemoteError> {
+        use rayon::prelude::*;
+        let pulled = self
+            .pulled
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        let here = files(&self.root).map_err(|e| RemoteError::Request {
+            url: self.remote.url().to_string(),
+            problem: format!("cannot list the working copy {}: {e}", self.root.display()),
+        })?;
+        let changed: Vec<&String> = here
+            .iter()
+            .filter(|k| !push.last.contains(k))
+            .filter(
+                |k| match (pulled.get(*k), std::fs::read(self.root.join(k))) {
+                    (Some(&(len, crc)), Ok(b)) => {
+                        b.len() as u64 != len || crc32c::crc32c(&b) != crc
+                    }
+                    _ => true,
+                },
+            )
+            .collect();
+        let mut deleted = 0u64;
+        for prefix in push.replaced {
+            let old: Vec<String> = self
+                .remote
+                .list(prefix)?
+                .into_keys()
+                .filter(|k| !here.contains(k))
+                .collect();
+            old.par_iter().try_for_each(|k| self.remote.delete(k))?;
+            deleted += old.len() as u64;
+        }
+        let upload = |k: &String| -> Result<(), RemoteError> {
+            let path = self.root.join(k);
+            let bytes = std::fs::read(&path).map_err(|e| RemoteError::Request {
+                url: self.remote.url().to_string(),
+                problem: format!("cannot read {}: {e}", path.display()),
+            })?;
+            self.remote.put(k, bytes)
+        };
+        changed.par_iter().try_for_each(|k| upload(k))?;
+        let mut pushed = Pushed {
+            uploaded: changed.len() as u64,
+            deleted,
+            ..Pushed::default()
+        };
+        let mut stale_prefixes = Vec::new();
+        for (from, to) in push.moved {
+            let source = self.remote.list(from)?;
+            let target = self.remote.list(to)?;
+            let mut kept: HashSet<String> = here
+                .iter()
+                .filter(|k| k.starts_with(&format!("{to}/")))
+                .cloned()
+                .collect();
+            let copies: Vec<(String, String)> = source
+                .keys()
+                .filter_map(|k| {
+                    let moved = format!("{to}{}", &k[from.len()..]);
+                    (!kept.contains(&moved)).then(|| (k.clone(), moved))
+                })
+                .collect();
+            copies
+                .par_iter()
+                .try_for_each(|(f, t)| self.remote.copy(f, t))?;
+            pushed.copied += copies.len() as u64;
+            kept.extend(copies.into_iter().map(|(_, t)| t));
+            let stale: Vec<&String> = target.keys().filter(|k| !kept.contains(*k)).collect();
+            stale.par_iter().try_for_each(|k| self.remote.delete(k))?;
+            pushed.deleted += stale.len() as u64;
+            stale_prefixes.push(from.clone());
+        }
+        for k in push.last {
+            if here.contains(k) {
+                upload(k)?;
+                pushed.uploaded += 1;
+            }
+        }
+        for prefix in stale_prefixes.iter().chain(push.removed) {
+            let gone: Vec<String> = self.remote.list(prefix)?.into_keys().collect();
+            gone.par_iter().try_for_each(|k| self.remote.delete(k))?;
+            pushed.deleted += gone.len() as u64;
+        }
+        pushed.requests = self.remote.requests();
+        Ok(pushed)
+    }
+}
+
+impl Drop for WorkingCopy {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.base);
+    }
+}
+
+/// Every file under `root` as a `/`-separated relative key, but a writer's locks and partial
+/// files (which are the copy's own, never the store's content).
+fn files(root: &Path) -> std::io::Result<HashSet<String>> {
+    let mut out = HashSet::new();
+    if !root.exists() {
+        return Ok(out);
+    }
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir)? {
+            let entry = entry?;
+            let path = entry.path();
+            if entry.file_type()?.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name.ends_with(".lock") || name.contains(".partial-") {
+                continue;
+            }
+            if let Ok(rel) = path.strip_prefix(root) {
+                out.insert(rel.to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A store named on the command line: a local folder, or a remote store's working copy.
+pub enum Target {
+    Local(PathBuf),
+    Remote(WorkingCopy),
+}
+
+impl Target {
+    /// The store at `store` (a path, `file://…` or `s3://…`; [`super::remote::Location`]),
+    /// with `endpoint` for an S3-compatible server. A remote store's root document and plan
+    /// are brought at once (two requests), the rest as the command reads it.
+    pub fn open(store: &Path, endpoint: Option<&str>) -> Result<Target, RemoteError> {
+        match super::remote::Location::parse(&store.to_string_lossy())? {
+            super::remote::Location::Local(p) => Ok(Target::Local(p)),
+            super::remote::Location::S3(url) => {
+                let copy = WorkingCopy::new(Remote::connect(&url, endpoint)?)?;
+                copy.pull("zarr.json")?;
+                copy.pull(&super::tasks::plan_key())?;
+                Ok(Target::Remote(copy))
+            }
+        }
+    }
+
+    /// The folder the command works in.
+    pub fn path(&self) -> &Path {
+        match self {
+            Target::Local(p) => p,
+            Target::Remote(c) => c.path(),
+        }
+    }
+
+    /// The store as its user named it (a path or URL), for messages and summaries.
+    pub fn name(&self) -> String {
+        match self {
+            Target::Local(p) => p.display().to_string(),
+            Target::Remote(c) => c.remote().url().to_string(),
+        }
+    }
+
+    pub fn working(&self) -> Option<&WorkingCopy> {
+        match self {
+            Target::Local(_) => None,
+            Target::Remote(c) => Some(c),
+        }
+    }
+
+    /// Writes back what the command changed (nothing to do for a local store).
+    pub fn push(&self, push: Push<'_>) -> Result<Option<Pushed>, RemoteError> {
+        self.working().map(|c| c.push(push)).transpose()
+    }
+}
