@@ -5,22 +5,28 @@ record yet (each one a process on a worker, with its own thread count and memory
 with Dask's retries for workers that die, then runs ``seisocc task finalize``. Rerunning it
 after a crash runs only the tasks without a record; a rerun task writes the same bytes, and
 finalize merges the records exactly, so the store is the one a single process writes.
+
+``store`` is a path or a URL (``s3://bucket/prefix/x.zarr``; the workers need the same AWS
+settings, e.g. ``AWS_ENDPOINT_URL``, in their environment).
 """
-import json
 import os
 
 from ._binary import call
 
 
+def is_url(store):
+    return "://" in str(store)
+
+
 def plan_of(store):
-    """The store's plan (``seisocc_tasks/plan.json``)."""
-    with open(os.path.join(store, "seisocc_tasks", "plan.json")) as f:
-        return json.load(f)
+    """The store's plan (``seisocc_tasks/plan.json``) as ``seisocc task status`` reports it:
+    ``{"plan": id, "stage", "tasks", "task_columns", "done", "missing"}``."""
+    return call("task", "status", store)
 
 
 def missing(store):
     """The tasks of the store's plan that have no record yet."""
-    return call("task", "status", store)["missing"]
+    return plan_of(store)["missing"]
 
 
 def _run_task(store, task, threads, memory):
@@ -32,16 +38,16 @@ def run(store, client, retries=3, threads=1, memory="1GiB", finalize=True):
     (``finalize``) finalizes the store; returns ``{"tasks": N, "ran": [indices], "summaries":
     [each task's], "finalized": summary or None}``. ``threads`` and ``memory`` are each task's (``--threads``,
     ``--memory``); ``retries``: how often Dask reruns a task whose worker died."""
-    store = os.path.abspath(store)
+    store = store if is_url(store) else os.path.abspath(store)
     plan = plan_of(store)
-    todo = missing(store)
+    todo = plan["missing"]
     futures = client.map(
         _run_task,
         [store] * len(todo),
         todo,
         [threads] * len(todo),
         [memory] * len(todo),
-        key=[f"seisocc-task-{plan['id']}-{i}" for i in todo],
+        key=[f"seisocc-task-{plan['plan']}-{i}" for i in todo],
         retries=retries,
         pure=False,
     )

@@ -84,7 +84,14 @@ pub fn run(args: TaskArgs) -> Result<()> {
 }
 
 fn load(target: &Target) -> Result<Plan> {
-    let plan = Plan::load(target.path()).map_err(|e| IngestFailure(e.into()))?;
+    let plan = Plan::load(target.path()).map_err(|e| match target.working() {
+        // Named by the store's URL, not by its working copy's folder.
+        Some(_) => anyhow::Error::from(BadInput(
+            e.to_string()
+                .replace(&target.path().display().to_string(), &target.name()),
+        )),
+        None => IngestFailure(e.into()).into(),
+    })?;
     if ![INGEST, OCCLUSION, ATTRIBUTE].contains(&plan.stage.as_str()) {
         return Err(BadInput(format!(
             "{}: a plan of stage '{}', which this version cannot run",

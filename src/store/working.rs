@@ -46,12 +46,17 @@ pub struct WorkingCopy {
     _registration: bricks::origin::Registration,
 }
 
-/// What a push sent, and every request of the command.
+/// What a push sent, what the command fetched (documents: metadata, the plan and records;
+/// data: shards and chunks), and every request of the command.
 #[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 pub struct Pushed {
     pub uploaded: u64,
     pub copied: u64,
     pub deleted: u64,
+    pub fetched_documents: u64,
+    pub fetched_document_bytes: u64,
+    pub fetched_data: u64,
+    pub fetched_data_bytes: u64,
     pub requests: Requests,
 }
 
@@ -221,6 +226,15 @@ impl WorkingCopy {
             let gone: Vec<String> = self.remote.list(prefix)?.into_keys().collect();
             gone.par_iter().try_for_each(|k| self.remote.delete(k))?;
             pushed.deleted += gone.len() as u64;
+        }
+        for (k, (len, _)) in &pulled {
+            if k.ends_with("zarr.json") || k.starts_with(super::tasks::TASKS_DIR) {
+                pushed.fetched_documents += 1;
+                pushed.fetched_document_bytes += len;
+            } else {
+                pushed.fetched_data += 1;
+                pushed.fetched_data_bytes += len;
+            }
         }
         pushed.requests = self.remote.requests();
         Ok(pushed)

@@ -1,0 +1,312 @@
+//! Stores on a real S3-compatible server (s3s-fs on 127.0.0.1, `common/s3.rs`): plans and tasks
+//! of ingest and occlusion run on a dask.distributed LocalCluster of 2 worker processes write
+//! the store one process writes on disk, bit for bit, within the stated bound of bytes read; a
+//! worker killed mid-task and its driver leave only the unfinished tasks to rerun; a wrong
+//! endpoint, wrong credentials, a missing bucket, a task outside the plan and a plan edited
+//! after it was made are refused with clear errors, and nothing is written.
+
+mod common;
+#[path = "common/s3.rs"]
+mod s3;
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use common::{oracle_python, os, repo_root, seisocc};
+use s3::S3Server;
+use serde_json::Value;
+
+fn survey(dir: &Path) -> PathBuf {
+    let sgy = dir.join("layers.sgy");
+    common::seisocc_ok(&[
+        os("synth"),
+        os("layers"),
+        os("--dims"),
+        os("90,100,64"),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    sgy
+}
+
+fn refs(v: &[std::ffi::OsString]) -> Vec<&OsStr> {
+    v.iter().map(|s| s.as_os_str()).collect()
+}
+
+fn on(server: &S3Server, args: &[&OsStr], env: &[(&str, &str)]) -> Output {
+    let mut c = seisocc();
+    c.args(args).envs(server.env());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run seisocc")
+}
+
+/// Exit code 2, `needle` in the message, and the server's objects as they were.
+fn refused(server: &S3Server, args: &[&OsStr], env: &[(&str, &str)], needle: &str) {
+    let before = server.objects();
+    let out = on(server, args, env);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(needle), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    assert!(server.objects() == before, "{args:?} wrote to the bucket");
+}
+
+fn oracle(server: &S3Server, python: &Path, args: &[&OsStr], work: &Path) -> Value {
+    let out = Command::new(python)
+        .arg(repo_root().join("tests/oracles/dask_tasks.py"))
+        .args(args)
+        .envs(server.env())
+        .env("SEISOCC_BIN", env!("CARGO_BIN_EXE_seisocc"))
+        .env("SEISOCC_WORK_DIR", work)
+        .output()
+        .expect("run the Dask oracle");
+    assert!(
+        out.status.success(),
+        "dask_tasks.py {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("its JSON")
+}
+
+#[test]
+fn tasks_on_s3_by_a_dask_cluster_write_the_store_one_process_writes() {
+    let Some(server) = S3Server::start("s3 tasks") else {
+        return;
+    };
+    let Some(python) = oracle_python("s3 tasks", "seisocc.dask, distributed") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = survey(dir.path());
+    let work = dir.path().join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    let url = format!("s3://{}/runs/many.zarr", s3::BUCKET);
+    let on_server = server.bucket_dir().join("runs/many.zarr");
+    let v = oracle(
+        &server,
+        &python,
+        &[
+            os("s3same"),
+            sgy.as_os_str(),
+            work.as_os_str(),
+            os(&url),
+            on_server.as_os_str(),
+        ],
+        &work,
+    );
+    for stage in ["ingest", "occlusion"] {
+        let s = &v[stage];
+        let tasks = s["tasks"].as_u64().unwrap();
+        assert!(tasks >= 4, "{v}");
+        assert_eq!(s["ran"].as_array().unwrap().len() as u64, tasks, "{v}");
+        assert_eq!(s["identical"], true, "{stage}: {v}");
+    }
+    // Occlusion's tasks read their block and a ring of halo columns: at most (G+2)²/G² of
+    // the input shards of their own columns, plus the metadata documents (and no more than
+    // once each).
+    let o = &v["occlusion"];
+    let g = o["task_columns"].as_f64().unwrap();
+    let bound = (g + 2.0).powi(2) / (g * g);
+    let (read, own, headers) = (
+        o["input_shard_bytes_read"].as_f64().unwrap(),
+        o["own_input_shard_bytes"].as_f64().unwrap(),
+        o["header_bytes_read"].as_f64().unwrap(),
+    );
+    assert!(read > 0.0 && own > 0.0, "{v}");
+    assert!(
+        read <= bound * own,
+        "read {read} of {own} own bytes, bound {bound}: {v}"
+    );
+    let total = o["bytes_in"].as_f64().unwrap();
+    assert!(total <= read + headers + 1.0, "{v}");
+    assert!(o["bytes_in_per_voxel"].as_f64().unwrap() > 0.0, "{v}");
+    // Nothing of the plans is left on the server, and no working copy is left behind.
+    assert!(!common::files_below(&on_server)
+        .iter()
+        .any(|p| p.to_string_lossy().contains("seisocc_tasks")
+            || p.to_string_lossy().contains(".staging")));
+    assert!(
+        common::files_below(&work)
+            .iter()
+            .all(|p| !p.to_string_lossy().contains("seisocc-work-")),
+        "working copies left"
+    );
+}
+
+#[test]
+fn a_killed_worker_and_driver_on_s3_leave_only_the_unfinished_tasks_to_rerun() {
+    let Some(server) = S3Server::start("s3 killed") else {
+        return;
+    };
+    let Some(python) = oracle_python("s3 killed", "seisocc.dask, distributed") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = survey(dir.path());
+    let work = dir.path().join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    let url = format!("s3://{}/killed.zarr", s3::BUCKET);
+    let on_server = server.bucket_dir().join("killed.zarr");
+    let v = oracle(
+        &server,
+        &python,
+        &[
+            os("s3killed"),
+            sgy.as_os_str(),
+            work.as_os_str(),
+            os(&url),
+            on_server.as_os_str(),
+        ],
+        &work,
+    );
+    let missing = v["missing_after_kill"].as_array().unwrap();
+    assert!(
+        missing.contains(&Value::from(3)),
+        "the killed task has no record: {v}"
+    );
+    assert!(missing.len() < v["tasks"].as_u64().unwrap() as usize, "{v}");
+    assert_eq!(
+        &v["ran_on_rerun"], &v["missing_after_kill"],
+        "only those rerun: {v}"
+    );
+    assert_eq!(v["identical"], true, "{v}");
+}
+
+#[test]
+fn bad_endpoints_credentials_buckets_tasks_and_plans_are_refused_and_nothing_is_written() {
+    let Some(server) = S3Server::start("s3 bad inputs") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = {
+        let sgy = dir.path().join("small.sgy");
+        common::seisocc_ok(&[
+            os("synth"),
+            os("layers"),
+            os("--dims"),
+            os("40,30,32"),
+            os("-o"),
+            sgy.as_os_str(),
+        ]);
+        sgy
+    };
+    let url = format!("s3://{}/bad.zarr", s3::BUCKET);
+    let plan = |target: &str| {
+        vec![
+            os("plan").to_owned(),
+            os("ingest").to_owned(),
+            sgy.as_os_str().to_owned(),
+            os("-o").to_owned(),
+            os(target).to_owned(),
+            os("--brick").to_owned(),
+            os("16").to_owned(),
+            os("--task-columns").to_owned(),
+            os("1").to_owned(),
+        ]
+    };
+    let closed = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        format!("http://{}", l.local_addr().unwrap())
+    };
+    refused(
+        &server,
+        &refs(&plan(&url)),
+        &[("AWS_ENDPOINT_URL", &closed)],
+        "cannot reach the S3 server",
+    );
+    let mut with_flag = plan(&url);
+    with_flag.extend([os("--endpoint").to_owned(), os(&closed).to_owned()]);
+    refused(
+        &server,
+        &refs(&with_flag),
+        &[],
+        "cannot reach the S3 server",
+    );
+    refused(
+        &server,
+        &refs(&plan(&url)),
+        &[("AWS_SECRET_ACCESS_KEY", "wrong")],
+        "access denied",
+    );
+    refused(
+        &server,
+        &refs(&plan("s3://no-such-bucket/x.zarr")),
+        &[],
+        "does not exist",
+    );
+    refused(
+        &server,
+        &refs(&plan("s3://Bad_Bucket/x.zarr")),
+        &[],
+        "not a bucket name",
+    );
+    refused(
+        &server,
+        &refs(&plan("gs://bucket/x.zarr")),
+        &[],
+        "unknown scheme",
+    );
+    refused(
+        &server,
+        &[os("task"), os("status"), os(&url)],
+        &[],
+        "has no task plan",
+    );
+
+    // A plan, then a task outside it, --next (which needs a file system's locks), a second
+    // plan over the first, and the plan edited on the server.
+    let out = on(&server, &refs(&plan(&url)), &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    refused(&server, &refs(&plan(&url)), &[], "already exists");
+    let status: Value = serde_json::from_slice(
+        &on(
+            &server,
+            &[os("task"), os("status"), os(&url), os("--json")],
+            &[],
+        )
+        .stdout,
+    )
+    .unwrap();
+    let tasks = status["tasks"].as_u64().unwrap();
+    assert_eq!(status["done"], 0);
+    let outside = tasks.to_string();
+    refused(
+        &server,
+        &[os("task"), os("run"), os(&url), os("--task"), os(&outside)],
+        &[],
+        "outside the plan",
+    );
+    refused(
+        &server,
+        &[os("task"), os("run"), os(&url), os("--next")],
+        &[],
+        "--task I",
+    );
+    refused(
+        &server,
+        &[os("task"), os("finalize"), os(&url)],
+        &[],
+        "have no record yet",
+    );
+    let plan_file = server.bucket_dir().join("bad.zarr/seisocc_tasks/plan.json");
+    let text = std::fs::read_to_string(&plan_file).unwrap();
+    std::fs::write(
+        &plan_file,
+        text.replace("\"task_columns\": 1", "\"task_columns\": 2"),
+    )
+    .unwrap();
+    refused(
+        &server,
+        &[os("task"), os("run"), os(&url), os("--task"), os("0")],
+        &[],
+        "changed after it was made",
+    );
+}
