@@ -2,7 +2,7 @@
 //! `s3://bucket/prefix/x.zarr`), the S3 client behind one (the `object_store` crate, with the
 //! usual AWS settings: environment, `AWS_PROFILE`'s keys in `~/.aws/credentials`,
 //! `AWS_ENDPOINT_URL` or `--endpoint` for S3-compatible servers), and every request it makes,
-//! counted. [`super::working`] builds a store's local working copy over it.
+//! counted; a remote store is used through its local working copy (`working.rs`).
 //!
 //! Requests are whole-object GETs and PUTs (a shard is written once, complete), ranged GETs (a
 //! SEG-Y file's traces), listings, server-side copies and deletes; nothing is ever written in

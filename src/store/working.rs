@@ -86,6 +86,7 @@ impl WorkingCopy {
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos());
+        remove_abandoned(&parent);
         let base = parent.join(format!("seisocc-work-{}-{nanos}", std::process::id()));
         std::fs::create_dir_all(&base).map_err(|e| RemoteError::Request {
             url: remote.url().to_string(),
@@ -153,17 +154,13 @@ impl WorkingCopy {
             url: self.remote.url().to_string(),
             problem: format!("cannot list the working copy {}: {e}", self.root.display()),
         })?;
+        let is_changed = |k: &String| match (pulled.get(k), std::fs::read(self.root.join(k))) {
+            (Some(&(len, crc)), Ok(b)) => b.len() as u64 != len || crc32c::crc32c(&b) != crc,
+            _ => true,
+        };
         let changed: Vec<&String> = here
             .iter()
-            .filter(|k| !push.last.contains(k))
-            .filter(
-                |k| match (pulled.get(*k), std::fs::read(self.root.join(k))) {
-                    (Some(&(len, crc)), Ok(b)) => {
-                        b.len() as u64 != len || crc32c::crc32c(&b) != crc
-                    }
-                    _ => true,
-                },
-            )
+            .filter(|k| !push.last.contains(k) && is_changed(k))
             .collect();
         let mut deleted = 0u64;
         for prefix in push.replaced {
@@ -217,7 +214,7 @@ impl WorkingCopy {
             stale_prefixes.push(from.clone());
         }
         for k in push.last {
-            if here.contains(k) {
+            if here.contains(k) && is_changed(k) {
                 upload(k)?;
                 pushed.uploaded += 1;
             }
@@ -244,6 +241,27 @@ impl WorkingCopy {
 impl Drop for WorkingCopy {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.base);
+    }
+}
+
+/// Removes the working copies that killed commands left in `parent` (named by their process,
+/// which no longer runs).
+fn remove_abandoned(parent: &Path) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name
+            .strip_prefix("seisocc-work-")
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
     }
 }
 
