@@ -117,6 +117,35 @@ pub fn ensure_local(path: &Path) -> std::io::Result<bool> {
     }
 }
 
+/// [`ensure_local`] for each of `paths`, up to `concurrency` at a time: what a reader that
+/// knows what it will read asks for first, so that a store whose origin answers each request
+/// after tens of milliseconds is not read one request at a time.
+pub fn prefetch(paths: &[PathBuf], concurrency: usize) -> std::io::Result<()> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let first_error = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..concurrency.clamp(1, paths.len().max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(path) = paths.get(i) else {
+                    return;
+                };
+                if let Err(e) = ensure_local(path) {
+                    first_error
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .get_or_insert(e);
+                    return;
+                }
+            });
+        }
+    });
+    match first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,8 +182,15 @@ mod tests {
         assert_eq!(origin.0.load(Ordering::SeqCst), 2);
         let e = ensure_local(&dir.path().join("bad")).unwrap_err();
         assert!(e.to_string().contains("bad: refused"), "{e}");
+        let many: Vec<PathBuf> = (0..5).map(|i| dir.path().join(format!("m{i}"))).collect();
+        prefetch(&many, 3).unwrap();
+        assert_eq!(origin.0.load(Ordering::SeqCst), 8);
+        assert!(
+            prefetch(&[dir.path().join("bad")], 3).is_err(),
+            "a failure is remembered"
+        );
         drop(guard);
         assert!(!ensure_local(&dir.path().join("other")).unwrap());
-        assert_eq!(origin.0.load(Ordering::SeqCst), 3);
+        assert_eq!(origin.0.load(Ordering::SeqCst), 8);
     }
 }

@@ -65,6 +65,13 @@ impl Volume {
         &self.attributes
     }
 
+    /// The file that holds column `c` of `level`'s bricks (absent where the column is all
+    /// empty: such a shard is not stored).
+    pub fn column_file(&self, level: usize, c: [usize; 2]) -> PathBuf {
+        let key = self.arrays[level].chunk_key(&[c[0] as u64, c[1] as u64, 0]);
+        self.path.join(key.as_str())
+    }
+
     /// Brick `brick` of `level` could not be read: corruption, or an I/O error where
     /// `problem` is a failed read of the disk's.
     pub(crate) fn corrupt<P: std::fmt::Display + 'static>(

@@ -150,6 +150,9 @@ fn print_plan(mut summary: PlanSummary, target: &Target, json: bool) -> Result<(
         seisocc::ingest::tasks::STAGE => vec![],
         _ => vec![seisocc::store::names::staging(&plan.volume)],
     };
+    if let Some(copy) = target.working() {
+        copy.write_documents()?;
+    }
     target.push(Push {
         last: &[plan_key()],
         replaced: &staging,

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use serde_json::{json, Value};
 
-use bricks::{BrickCodec, BrickError};
+use bricks::{BrickCodec, BrickError, FileError};
 
 use super::job::{refused, Job, OcclusionError};
 use super::request::JobRequest;
@@ -128,6 +128,8 @@ pub fn run_occlusion_task(
             start,
         )));
     }
+    p.prefetch(job.level, &columns)
+        .map_err(|e| BrickError::from(FileError::at(path, "cannot fetch the task's input")(e)))?;
     let top = (job.level + plan.task_top_level()).min(p.levels.len() - 1);
     let mut staged = Staged::for_task(&p.store, &job.name, job.level, columns.clone(), top)?;
     let run = Run {

@@ -131,6 +131,30 @@ pub(crate) struct Prepared {
 }
 
 impl Prepared {
+    /// Brings the input's files for `columns` of `level` and the ring of halo columns around
+    /// them from a remote store's origin, 16 at a time (nothing to do for a local store):
+    /// the reads that follow find them on disk.
+    pub(crate) fn prefetch(&self, level: usize, columns: &[[usize; 2]]) -> std::io::Result<()> {
+        let grid = self.levels[level];
+        let ring = self.mask.radii[0]
+            .max(self.mask.radii[1])
+            .div_ceil(grid.brick);
+        let [nx, ny, _] = grid.bricks();
+        let mut wanted = std::collections::BTreeSet::new();
+        for c in columns {
+            for i in c[0].saturating_sub(ring)..(c[0] + ring + 1).min(nx) {
+                for j in c[1].saturating_sub(ring)..(c[1] + ring + 1).min(ny) {
+                    wanted.insert([i, j]);
+                }
+            }
+        }
+        let files: Vec<_> = wanted
+            .into_iter()
+            .map(|c| self.input.column_file(level, c))
+            .collect();
+        bricks::origin::prefetch(&files, 16)
+    }
+
     /// The output volume's spec.
     pub(crate) fn spec(&self, job: &Job) -> VolumeSpec {
         VolumeSpec {

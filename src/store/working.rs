@@ -132,6 +132,43 @@ impl WorkingCopy {
         })
     }
 
+    /// Records the metadata documents the copy holds now in `seisocc_tasks/documents.json`
+    /// (uploaded by the next push), for the commands that follow to fetch all at once
+    /// ([`Target::open`]) rather than one request at a time as they are read.
+    pub fn write_documents(&self) -> Result<(), RemoteError> {
+        let fail = |e: std::io::Error| RemoteError::Request {
+            url: self.remote.url().to_string(),
+            problem: format!("cannot write the documents' list: {e}"),
+        };
+        let mut docs: Vec<String> = files(&self.root)
+            .map_err(fail)?
+            .into_iter()
+            .filter(|k| k.ends_with("zarr.json"))
+            .collect();
+        docs.sort();
+        let path = self.root.join(documents_key());
+        std::fs::create_dir_all(path.parent().expect("under the tasks' folder")).map_err(fail)?;
+        std::fs::write(&path, serde_json::to_vec(&docs).expect("serialisable")).map_err(fail)
+    }
+
+    /// Fetches the documents [`WorkingCopy::write_documents`] listed, 16 at a time.
+    fn prefetch_documents(&self) -> Result<(), RemoteError> {
+        if !self.pull(&documents_key())? {
+            return Ok(());
+        }
+        let text = std::fs::read(self.root.join(documents_key())).unwrap_or_default();
+        let docs: Vec<String> = serde_json::from_slice(&text).unwrap_or_default();
+        let paths: Vec<PathBuf> = docs
+            .iter()
+            .filter(|k| !k.split('/').any(|p| p == ".." || p.is_empty()))
+            .map(|k| self.root.join(k))
+            .collect();
+        bricks::origin::prefetch(&paths, 16).map_err(|e| RemoteError::Request {
+            url: self.remote.url().to_string(),
+            problem: e.to_string(),
+        })
+    }
+
     /// Brings every file under `rel/`; returns how many.
     pub fn pull_prefix(&self, rel: &str) -> Result<usize, RemoteError> {
         let keys = self.remote.list(rel)?;
@@ -244,6 +281,11 @@ impl Drop for WorkingCopy {
     }
 }
 
+/// The list of a plan's metadata documents (`WorkingCopy::write_documents`).
+fn documents_key() -> String {
+    format!("{}/documents.json", super::tasks::TASKS_DIR)
+}
+
 /// Removes the working copies that killed commands left in `parent` (named by their process,
 /// which no longer runs).
 fn remove_abandoned(parent: &Path) {
@@ -309,7 +351,9 @@ impl Target {
             super::remote::Location::S3(url) => {
                 let copy = WorkingCopy::new(Remote::connect(&url, endpoint)?)?;
                 copy.pull("zarr.json")?;
-                copy.pull(&super::tasks::plan_key())?;
+                if copy.pull(&super::tasks::plan_key())? {
+                    copy.prefetch_documents()?;
+                }
                 Ok(Target::Remote(copy))
             }
         }
