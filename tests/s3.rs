@@ -124,6 +124,65 @@ fn tasks_on_s3_by_a_dask_cluster_write_the_store_one_process_writes() {
     let total = o["bytes_in"].as_f64().unwrap();
     assert!(total <= read + headers + 1.0, "{v}");
     assert!(o["bytes_in_per_voxel"].as_f64().unwrap() > 0.0, "{v}");
+    // The read commands take the URL and see what they see on disk: the same pictures,
+    // spectrum, export and report as of the single process's store.
+    let one = work.join("one.zarr");
+    let views = dir.path().join("views");
+    std::fs::create_dir_all(&views).unwrap();
+    // (the file compared, the command; the spectrum's picture names its store, its CSV not)
+    let commands: [(&str, Vec<&str>); 4] = [
+        (
+            "slice.png",
+            vec!["slice", "--inline", "140", "--array", "occlusion"],
+        ),
+        ("spectrum.csv", vec!["spectrum", "--csv", "{compared}"]),
+        (
+            "render.png",
+            vec!["render", "--device", "cpu", "--size", "96x64"],
+        ),
+        ("cube.raw", vec!["export", "--format", "raw"]),
+    ];
+    for (file, args) in commands {
+        let mut outputs = Vec::new();
+        for (tag, store) in [("disk", one.as_os_str()), ("s3", OsStr::new(&url))] {
+            let compared = views.join(format!("{tag}-{file}"));
+            let output = if file.ends_with(".csv") {
+                views.join(format!("{tag}-{file}.png"))
+            } else {
+                compared.clone()
+            };
+            let mut all: Vec<&OsStr> = vec![os(args[0]), store];
+            all.extend(args[1..].iter().map(|a| match *a {
+                "{compared}" => compared.as_os_str(),
+                a => os(a),
+            }));
+            all.extend([os("-o"), output.as_os_str()]);
+            let out = on(&server, &all, &[]);
+            assert!(
+                out.status.success(),
+                "{all:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            outputs.push(std::fs::read(&compared).unwrap());
+        }
+        assert!(
+            outputs[0].len() > 100 && outputs[0] == outputs[1],
+            "{file} differs"
+        );
+    }
+    let info = |store: &OsStr| -> Value {
+        serde_json::from_slice(&on(&server, &[os("info"), store, os("--json")], &[]).stdout)
+            .unwrap()
+    };
+    let (disk, remote) = (info(one.as_os_str()), info(OsStr::new(&url)));
+    assert_eq!(disk["arrays"], remote["arrays"]);
+    assert_eq!(remote["path"], url.as_str());
+    let served: u64 = common::files_below(&on_server)
+        .iter()
+        .map(|p| std::fs::metadata(p).unwrap().len())
+        .sum();
+    assert_eq!(remote["bytes_on_disk"], served, "the server's bytes");
+
     // Nothing of the plans is left on the server, and no working copy is left behind.
     assert!(!common::files_below(&on_server)
         .iter()

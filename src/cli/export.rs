@@ -45,8 +45,10 @@ mapped intensity M(S) an occlusion volume was computed from (its recorded range 
 VDB index (i, j, k) is (inline, crossline, sample) of the level; its transform places voxels at
 the survey's world coordinates, z the sample axis in its unit (ms for time).")]
 pub struct ExportArgs {
-    /// The store (written by `seisocc ingest` or `import-raw`).
+    /// The store (written by `seisocc ingest` or `import-raw`): a path or s3://BUCKET/PREFIX.
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: super::args::RemoteArgs,
     #[arg(long, value_enum)]
     pub format: FormatArg,
     /// The file to write (written under a temporary name, renamed when complete).
@@ -82,8 +84,10 @@ pub struct ExportArgs {
 }
 
 pub fn run(args: ExportArgs) -> Result<()> {
+    // Kept until the export is written: a remote store's working copy.
+    let target = args.remote.open(&args.store)?;
     let job = ExportJob {
-        store: args.store.clone(),
+        store: target.path().to_path_buf(),
         output: args.output.clone(),
         format: match args.format {
             FormatArg::Vdb => Format::Vdb,

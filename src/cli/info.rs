@@ -17,8 +17,10 @@ use super::progress::bytes_bar;
   seisocc info gathers.sgy --offset 250          one offset of a pre-stack file
   seisocc info survey.sgy --iline-byte 9 --xline-byte 21")]
 pub struct InfoArgs {
-    /// The SEG-Y file, or a store written by `seisocc ingest`.
+    /// The SEG-Y file, or a store written by `seisocc ingest` (a path or s3://BUCKET/PREFIX).
     pub file: PathBuf,
+    #[command(flatten)]
+    pub remote: super::args::RemoteArgs,
     /// Print one JSON object instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -27,8 +29,15 @@ pub struct InfoArgs {
 }
 
 pub fn run(args: InfoArgs) -> Result<()> {
-    if seisocc::store::report::is_store(&args.file) {
-        let report = seisocc::store::report::store_report(&args.file)?;
+    let remote = args.file.to_string_lossy().starts_with("s3://");
+    if remote || seisocc::store::report::is_store(&args.file) {
+        let target = args.remote.open(&args.file)?;
+        let mut report = seisocc::store::report::store_report(target.path())?;
+        if let Some(copy) = target.working() {
+            // The store's size is the server's, not the working copy's.
+            report.path = target.name();
+            report.set_size(copy.remote().list("")?.values().sum());
+        }
         if args.json {
             println!("{}", serde_json::to_string_pretty(&report)?);
         } else {

@@ -46,8 +46,10 @@ Without --tf: the seismic colour map, strong amplitudes of either polarity opaqu
 On a GPU, bricks stream into a pool of --vram bytes as the rays ask for them; the stats'
 `frames` counts the passes until no ray waited for a brick.")]
 pub struct RenderArgs {
-    /// The store (from `seisocc ingest`).
+    /// The store (from `seisocc ingest`): a path or s3://BUCKET/PREFIX.
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: super::args::RemoteArgs,
     /// The PNG to write.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -208,7 +210,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let on_demand = iso.is_none() && tf.uses_occlusion() && args.occlusion_radius.is_some();
     let occlusion =
         (iso.is_none() && tf.uses_occlusion() && !on_demand).then_some(args.occlusion.as_str());
-    let mut scene = Scene::open(&args.store, occlusion, args.z_scale, args.memory as usize)?;
+    let target = args.remote.open(&args.store)?;
+    let mut scene = Scene::open(target.path(), occlusion, args.z_scale, args.memory as usize)?;
     let shape = scene.amplitude.levels()[0].shape;
     let geometry = scene
         .store
@@ -291,7 +294,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             device: Device::Cpu,
             vram: None,
         };
-        match OnDemand::open(&args.store, &job)? {
+        match OnDemand::open(target.path(), &job)? {
             // A complete volume with these parameters: render from it.
             // (Its range is the stored percentiles the scene already maps with: the parameters
             // were compared.)
@@ -376,8 +379,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
 Reads only the bricks the slice crosses. Colours come from the TF's colour map (default
 seismic) over the amplitude's 0.1..99.9 percentile range, or occlusion's 0..1.")]
 pub struct SliceArgs {
-    /// The store.
+    /// The store: a path or s3://BUCKET/PREFIX.
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: super::args::RemoteArgs,
     /// The PNG to write.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -415,7 +420,15 @@ pub fn run_slice(args: SliceArgs) -> Result<()> {
         Some(p) => TransferFunction::load(p)?.colormap,
         None => Colormap::Seismic,
     };
-    let summary = slice_png(&args.store, &args.array, at, args.level, map, &args.output)?;
+    let target = args.remote.open(&args.store)?;
+    let summary = slice_png(
+        target.path(),
+        &args.array,
+        at,
+        args.level,
+        map,
+        &args.output,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -20,8 +20,11 @@ use seisocc::store::names;
 
 The image shows log10(1 + count) per bin; the CSV has one row per bin, zeros included.")]
 pub struct SpectrumArgs {
-    /// The store, holding an occlusion volume (written by `seisocc occlusion`).
+    /// The store, holding an occlusion volume (written by `seisocc occlusion`): a path or
+    /// s3://BUCKET/PREFIX.
     pub store: PathBuf,
+    #[command(flatten)]
+    pub remote: super::args::RemoteArgs,
     /// The PNG to write.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -54,7 +57,8 @@ struct Summary<'a> {
 }
 
 pub fn run(args: SpectrumArgs) -> Result<()> {
-    let store = seisocc::store::open::open_complete(&args.store)?;
+    let target = args.remote.open(&args.store)?;
+    let store = seisocc::store::open::open_complete(target.path())?;
     let region = match &args.region {
         Some(spec) => Some(spectrum::resolve_region(&store, &args.name, spec)?),
         None => None,

@@ -137,6 +137,14 @@ pub fn store_report(path: &Path) -> Result<StoreReport, BrickError> {
 }
 
 impl StoreReport {
+    /// The report of a store whose objects take `bytes` (a remote store's, which its working
+    /// copy holds only part of).
+    pub fn set_size(&mut self, bytes: u64) {
+        let raw = self.compression_ratio * self.bytes_on_disk.max(1) as f64;
+        self.bytes_on_disk = bytes;
+        self.compression_ratio = raw / bytes.max(1) as f64;
+    }
+
     pub fn render(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(
