@@ -179,3 +179,17 @@ impl RemoteArgs {
             .map_err(|e| super::run::BadInput(e.to_string()).into())
     }
 }
+
+/// Refuses a store's URL where a command works on stores on disk only, saying what does take
+/// one (`instead`).
+pub fn local_only(store: &std::path::Path, instead: &str) -> anyhow::Result<()> {
+    match seisocc::store::remote::Location::parse(&store.to_string_lossy()) {
+        Ok(seisocc::store::remote::Location::Local(_)) => Ok(()),
+        Ok(_) => Err(super::run::BadInput(format!(
+            "{}: this command works on a store on disk; {instead}",
+            store.display()
+        ))
+        .into()),
+        Err(e) => Err(super::run::BadInput(e.to_string()).into()),
+    }
+}

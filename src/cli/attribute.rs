@@ -116,6 +116,10 @@ pub fn request(args: &AttributeArgs) -> Result<(Kind, String, Claim)> {
 }
 
 pub fn run(args: AttributeArgs) -> Result<()> {
+    super::args::local_only(
+        &args.store,
+        "on object storage, write through a plan (`seisocc plan …`, `seisocc task run`)",
+    )?;
     let (kind, name, claim) = request(&args)?;
     let label = kind.name();
     let store = bricks::Store::open_any(&args.store)?;

@@ -35,6 +35,10 @@ pub struct CheckArgs {
 }
 
 pub fn run(args: CheckArgs) -> Result<()> {
+    super::args::local_only(
+        &args.store,
+        "copy the store to disk to check every checksum",
+    )?;
     let bar = count_bar(voxel_count(&args.store), "checking");
     let report = super::run::with_threads(args.threads, || {
         check(&args.store, args.reseal, &|n| bar.inc(n))

@@ -89,6 +89,10 @@ fn subvolume(text: &str) -> Result<[Option<(usize, usize)>; 3], BadInput> {
 }
 
 pub fn run(args: ImportRawArgs) -> Result<()> {
+    super::args::local_only(
+        &args.output,
+        "import to disk, then use plans on object storage",
+    )?;
     if args.dims.as_ref().is_some_and(|d| d.len() != 3) {
         bail!(BadInput("--dims: expected three sizes NI,NJ,NK".into()));
     }

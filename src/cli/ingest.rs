@@ -86,6 +86,10 @@ impl StorageArgs {
 pub use seisocc::util::size::parse_size;
 
 pub fn run(args: IngestArgs) -> Result<()> {
+    super::args::local_only(
+        &args.output,
+        "ingest into object storage with `seisocc plan ingest` and `seisocc task run`",
+    )?;
     let options = IngestOptions {
         memory: args.memory,
         resume: args.resume,

@@ -245,6 +245,10 @@ pub fn request(args: &OcclusionArgs) -> Result<JobRequest> {
 }
 
 pub fn run(args: OcclusionArgs) -> Result<()> {
+    super::args::local_only(
+        &args.store,
+        "on object storage, write through a plan (`seisocc plan …`, `seisocc task run`)",
+    )?;
     let job = job(&args)?;
     let total = bricks::Store::open_any(&args.store)
         .and_then(|s| s.volume(&args.input))

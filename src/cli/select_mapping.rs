@@ -118,6 +118,10 @@ pub fn print_ranking(sel: &Selection) {
 }
 
 pub fn run(args: SelectMappingArgs) -> Result<()> {
+    super::args::local_only(
+        &args.store,
+        "copy the store to disk, or read it with info, slice, render, spectrum or export",
+    )?;
     let opts = SelectOptions {
         bins: args.bins,
         k: args.k,

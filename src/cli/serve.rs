@@ -61,6 +61,12 @@ pub struct ServeArgs {
 }
 
 pub fn run(args: ServeArgs) -> Result<()> {
+    for store in &args.stores {
+        super::args::local_only(
+            store,
+            "copy it to disk, or read it with info, slice, render, spectrum or export",
+        )?;
+    }
     let bind: IpAddr = args
         .bind
         .parse()
