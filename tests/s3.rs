@@ -316,8 +316,8 @@ fn bad_endpoints_credentials_buckets_tasks_and_plans_are_refused_and_nothing_is_
         "has no task plan",
     );
 
-    // A plan, then a task outside it, --next (which needs a file system's locks), a second
-    // plan over the first, and the plan edited on the server.
+    // A plan, then a second plan over the first, a task outside it, finalize too early, and
+    // the plan edited on the server.
     let out = on(&server, &refs(&plan(&url)), &[]);
     assert!(
         out.status.success(),
@@ -345,12 +345,6 @@ fn bad_endpoints_credentials_buckets_tasks_and_plans_are_refused_and_nothing_is_
     );
     refused(
         &server,
-        &[os("task"), os("run"), os(&url), os("--next")],
-        &[],
-        "--task I",
-    );
-    refused(
-        &server,
         &[os("task"), os("finalize"), os(&url)],
         &[],
         "have no record yet",
@@ -368,4 +362,96 @@ fn bad_endpoints_credentials_buckets_tasks_and_plans_are_refused_and_nothing_is_
         &[],
         "changed after it was made",
     );
+}
+
+#[test]
+fn next_claims_each_task_once_and_takes_over_a_stale_claim() {
+    let Some(server) = S3Server::start("s3 next") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = survey(dir.path());
+    let url = format!("s3://{}/next.zarr", s3::BUCKET);
+    let run = |args: &[&str]| -> Value {
+        let all: Vec<&OsStr> = args.iter().map(|a| os(a)).collect();
+        let out = on(&server, &all, &[]);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let plan = run(&[
+        "plan",
+        "ingest",
+        sgy.to_str().unwrap(),
+        "-o",
+        &url,
+        "--brick",
+        "16",
+        "--task-columns",
+        "2",
+        "--json",
+    ]);
+    let tasks = plan["tasks"].as_u64().unwrap() as usize;
+    assert!(tasks >= 4);
+    // A runner that claimed task 0 a moment ago and still runs: --next leaves it alone.
+    let claims = server.bucket_dir().join("next.zarr/seisocc_tasks/claims");
+    std::fs::create_dir_all(&claims).unwrap();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    let claim = format!(r#"{{"task": 0, "host": "elsewhere", "pid": 1, "claimed_at": {now}}}"#);
+    std::fs::write(claims.join("task-000000.json"), claim).unwrap();
+    // Two runners, each a loop of --next, side by side.
+    let runners: Vec<_> = (0..2)
+        .map(|_| {
+            let env = server.env();
+            let url = url.clone();
+            std::thread::spawn(move || {
+                let mut ran = Vec::new();
+                loop {
+                    let out = seisocc()
+                        .args(["task", "run", &url, "--next", "--json"])
+                        .envs(env.clone())
+                        .output()
+                        .unwrap();
+                    assert!(
+                        out.status.success(),
+                        "{}",
+                        String::from_utf8_lossy(&out.stderr)
+                    );
+                    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+                    if v["ran"] != true {
+                        return ran;
+                    }
+                    ran.push(v["task"].as_u64().unwrap() as usize);
+                }
+            })
+        })
+        .collect();
+    let mut ran: Vec<usize> = runners
+        .into_iter()
+        .flat_map(|r| r.join().unwrap())
+        .collect();
+    ran.sort();
+    assert_eq!(
+        ran,
+        (1..tasks).collect::<Vec<_>>(),
+        "each task but the claimed one, once"
+    );
+    let status = run(&["task", "status", &url, "--json"]);
+    assert_eq!(status["missing"], serde_json::json!([0]));
+    // The claim is older than the lease now: taken to be a killed runner's, and taken over.
+    let v = run(&["task", "run", &url, "--next", "--lease", "0", "--json"]);
+    assert_eq!(
+        (v["task"].as_u64(), v["ran"].as_bool()),
+        (Some(0), Some(true)),
+        "{v}"
+    );
+    assert!(!claims.join("task-000000.json").exists(), "released");
+    let v = run(&["task", "finalize", &url, "--json"]);
+    assert_eq!(v["tasks"].as_u64(), Some(tasks as u64));
 }

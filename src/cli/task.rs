@@ -53,6 +53,10 @@ pub struct RunArgs {
     /// The first task that has no record and that no other runner holds.
     #[arg(long)]
     pub next: bool,
+    /// On object storage: how long a --next claim holds off other runners (seconds; an older
+    /// claim is taken to be a killed runner's, and its task claimed again).
+    #[arg(long, default_value_t = 3600, value_name = "SECONDS")]
+    pub lease: u64,
     /// Memory budget for columns in flight (e.g. 512MiB, 4GiB).
     #[arg(long, default_value = "1GiB", value_parser = parse_size)]
     pub memory: u64,
@@ -120,15 +124,28 @@ fn with_store(
 fn run_task(args: RunArgs) -> Result<()> {
     let target = args.remote.open(&args.store)?;
     let plan = load(&target)?;
+    // On object storage `--next` claims its task with a claim object on the server.
+    let mut claim = None;
+    let mut task = args.task;
     if let Some(copy) = target.working() {
-        let Some(i) = args.task else {
-            return Err(BadInput(format!(
-                "{}: --next claims tasks with locks in the store's folder, which object storage has not: give each runner its --task I (array jobs, seisocc.dask.run)",
-                target.name()
-            ))
-            .into());
-        };
-        copy.pull(&record_key(i))?;
+        if task.is_none() {
+            claim = copy.claim_next(plan.tasks, args.lease)?;
+            match &claim {
+                Some(c) => task = Some(c.task),
+                None => {
+                    let value = json!({"store": target.name(), "ran": false, "remaining": null});
+                    if args.json {
+                        println!("{}", serde_json::to_string_pretty(&value)?);
+                    } else {
+                        eprintln!("{}: every task is done or claimed", target.name());
+                    }
+                    return Ok(());
+                }
+            }
+        }
+        if let Some(i) = task {
+            copy.pull(&record_key(i))?;
+        }
     }
     let store = target.path().to_path_buf();
     let share = (plan.task_columns * plan.task_columns).min(plan.columns[0] * plan.columns[1])
@@ -136,7 +153,7 @@ fn run_task(args: RunArgs) -> Result<()> {
         / (plan.columns[0] * plan.columns[1]).max(1) as f64;
     let summary = if plan.stage == ATTRIBUTE {
         let bar = count_bar(0, "task");
-        let work = || run_attribute_task(&store, &plan, args.task, &|n| bar.inc(n));
+        let work = || run_attribute_task(&store, &plan, task, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)??;
         bar.finish_and_clear();
         summary
@@ -153,7 +170,7 @@ fn run_task(args: RunArgs) -> Result<()> {
             })
             .unwrap_or(0);
         let bar = count_bar((voxels as f64 * share) as u64, "task");
-        let work = || run_occlusion_task(&store, &job, &plan, args.task, &|n| bar.inc(n));
+        let work = || run_occlusion_task(&store, &job, &plan, task, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)??;
         bar.finish_and_clear();
         summary
@@ -161,7 +178,7 @@ fn run_task(args: RunArgs) -> Result<()> {
         // The task's share of the survey's bytes, for the bar.
         let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
         let bar = bytes_bar((survey as f64 * share) as u64, "task");
-        let work = || run_ingest_task(&store, &plan, args.task, args.memory, &|n| bar.inc(n));
+        let work = || run_ingest_task(&store, &plan, task, args.memory, &|n| bar.inc(n));
         let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
         bar.finish_and_clear();
         summary
@@ -191,6 +208,9 @@ fn run_task(args: RunArgs) -> Result<()> {
         last: &record,
         ..Push::default()
     })?;
+    if let Some(c) = claim {
+        c.release()?;
+    }
     if args.json {
         let value = with_store(&summary, &target, pushed.as_ref())?;
         println!("{}", serde_json::to_string_pretty(&value)?);

@@ -18,7 +18,9 @@ use std::time::Duration;
 use futures_util::StreamExt;
 use object_store::aws::{AmazonS3, AmazonS3Builder};
 use object_store::path::Path as Key;
-use object_store::{ClientOptions, ObjectStore, ObjectStoreExt, PutPayload, RetryConfig};
+use object_store::{
+    ClientOptions, ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload, RetryConfig,
+};
 use serde::Serialize;
 
 /// Where a store (or a SEG-Y file) is.
@@ -328,6 +330,26 @@ impl Remote {
             .map_err(|e| self.fail(rel, "cannot write", e))?;
         self.counts.bytes_out.fetch_add(len, Ordering::Relaxed);
         Ok(())
+    }
+
+    /// Writes `bytes` at `rel` only if no object is there (`If-None-Match: *`); returns whether
+    /// it was written.
+    pub fn put_new(&self, rel: &str, bytes: Vec<u8>) -> Result<bool, RemoteError> {
+        let key = Key::from(self.url.key(rel));
+        let len = bytes.len() as u64;
+        self.counts.puts.fetch_add(1, Ordering::Relaxed);
+        let options = PutOptions::from(PutMode::Create);
+        match self
+            .runtime
+            .block_on(self.store.put_opts(&key, PutPayload::from(bytes), options))
+        {
+            Ok(_) => {
+                self.counts.bytes_out.fetch_add(len, Ordering::Relaxed);
+                Ok(true)
+            }
+            Err(object_store::Error::AlreadyExists { .. }) => Ok(false),
+            Err(e) => Err(self.fail(rel, "cannot create", e)),
+        }
     }
 
     /// Every object under `rel/` (keys relative to the store's prefix) with its size.

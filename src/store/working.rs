@@ -169,6 +169,48 @@ impl WorkingCopy {
         })
     }
 
+    /// Claims the first task of `tasks` that has no record on the server and no claim younger
+    /// than `lease` seconds: its claim object (`seisocc_tasks/claims/task-NNNNNN.json`: host,
+    /// process, time) is created only where none is (`If-None-Match: *`), so two runners never
+    /// claim one task at once; an older claim (a runner killed, or slower than the lease) is
+    /// deleted and claimed anew. A task run twice all the same writes the same bytes. `None`:
+    /// every task is done or claimed.
+    pub fn claim_next(&self, tasks: usize, lease: u64) -> Result<Option<Claim<'_>>, RemoteError> {
+        let listed = self.remote.list(super::tasks::TASKS_DIR)?;
+        let now = unix_now();
+        for i in 0..tasks {
+            if listed.contains_key(&super::tasks::record_key(i)) {
+                continue;
+            }
+            let key = claim_key(i);
+            if listed.contains_key(&key) {
+                let age = self
+                    .remote
+                    .get(&key)?
+                    .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+                    .and_then(|v| v["claimed_at"].as_u64())
+                    .map_or(u64::MAX, |t| now.saturating_sub(t));
+                if age < lease {
+                    continue;
+                }
+                self.remote.delete(&key)?;
+            }
+            let body = serde_json::json!({
+                "task": i,
+                "host": hostname(),
+                "pid": std::process::id(),
+                "claimed_at": now,
+            });
+            if self.remote.put_new(&key, body.to_string().into_bytes())? {
+                return Ok(Some(Claim {
+                    copy: self,
+                    task: i,
+                }));
+            }
+        }
+        Ok(None)
+    }
+
     /// Brings every file under `rel/`; returns how many.
     pub fn pull_prefix(&self, rel: &str) -> Result<usize, RemoteError> {
         let keys = self.remote.list(rel)?;
@@ -279,6 +321,35 @@ impl Drop for WorkingCopy {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.base);
     }
+}
+
+/// A task claimed on the server by [`WorkingCopy::claim_next`]: released (its claim object
+/// deleted) once the task's record is up, by [`Claim::release`].
+pub struct Claim<'a> {
+    copy: &'a WorkingCopy,
+    pub task: usize,
+}
+
+impl Claim<'_> {
+    pub fn release(self) -> Result<(), RemoteError> {
+        self.copy.remote.delete(&claim_key(self.task))
+    }
+}
+
+fn claim_key(i: usize) -> String {
+    format!("{}/claims/task-{i:06}.json", super::tasks::TASKS_DIR)
+}
+
+fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default()
 }
 
 /// The list of a plan's metadata documents (`WorkingCopy::write_documents`).
