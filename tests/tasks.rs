@@ -497,3 +497,50 @@ fn attributes_in_tasks_are_one_attribute_run_byte_for_byte() {
     }
     ok(&[os("check"), many.as_os_str()]);
 }
+
+#[test]
+fn a_regular_surveys_tasks_take_its_geometry_from_the_plan_not_every_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = synth(dir.path(), "layers", "48,40,32");
+    let store = dir.path().join("a.zarr");
+    plan(&sgy, &store, &["--brick", "16", "--task-columns", "1"]);
+    let text = std::fs::read_to_string(store.join("seisocc_tasks/plan.json")).unwrap();
+    let recorded: Value = serde_json::from_str(&text).unwrap();
+    let rule = &recorded["parameters"]["geometry"]["trace_rule"];
+    assert_eq!(
+        (
+            rule["first"].as_u64(),
+            rule["per_inline"].as_i64(),
+            rule["per_crossline"].as_i64()
+        ),
+        (Some(0), Some(40), Some(1)),
+        "{recorded}"
+    );
+    // The last trace's inline number made the first's: a survey with a duplicate trace, which
+    // an ingest that reads every header refuses, but task 0 (far from that trace) does not
+    // read it.
+    let mut bytes = std::fs::read(&sgy).unwrap();
+    let trace = 240 + 32 * 4;
+    let last = 3600 + 47 * 40 * trace + 39 * trace;
+    let first_inline = bytes[3600 + 188..3600 + 192].to_vec();
+    bytes[last + 188..last + 192].copy_from_slice(&first_inline);
+    std::fs::write(&sgy, &bytes).unwrap();
+    let scanned = run(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        dir.path().join("b.zarr").as_os_str(),
+    ]);
+    assert_eq!(scanned.status.code(), Some(2), "a scan sees the duplicate");
+    let done: Value = serde_json::from_str(&ok(&[
+        os("task"),
+        os("run"),
+        store.as_os_str(),
+        os("--task"),
+        os("0"),
+        os("--json"),
+    ]))
+    .unwrap();
+    assert_eq!(done["ran"], true, "{done}");
+    assert_eq!(done["traces"], 16 * 16, "{done}");
+}

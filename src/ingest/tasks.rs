@@ -141,9 +141,11 @@ pub fn plan_ingest(
         TaskSize::Tasks(n) => Plan::columns_for_tasks(&grid, n),
     };
     let source = source_record(&survey, &file, options);
+    // A regular survey's geometry, so that no task infers it from every trace header again.
     let parameters = json!({
         "source": source,
         "options": TaskOptions::new(survey.clone(), options),
+        "geometry": geometry.record(),
     });
     let plan = Plan::new(STAGE, names::AMPLITUDE, parameters, &grid, task_columns)?;
     if out.exists() {
@@ -174,7 +176,20 @@ fn planned_survey(
     let task: TaskOptions =
         serde_json::from_value(plan.parameters["options"].clone()).map_err(bad)?;
     let options = task.options(memory)?;
-    let (file, geometry, grid) = open_survey(&task.survey, out, &options)?;
+    let recorded: Option<crate::segy::GeometryRecord> =
+        serde_json::from_value(plan.parameters["geometry"].clone()).map_err(bad)?;
+    let (file, geometry, grid) = match recorded {
+        Some(r) => {
+            let file = SegyFile::open(&task.survey, &options.read)?;
+            let geometry = crate::segy::Geometry::from_record(&r);
+            let grid = BrickGrid::new(
+                [r.inlines.count, r.crosslines.count, r.samples.count],
+                options.brick,
+            );
+            (file, geometry, grid)
+        }
+        None => open_survey(&task.survey, out, &options)?,
+    };
     if source_record(&task.survey, &file, &options) != plan.parameters["source"] {
         return Err(refused(
             &task.survey,

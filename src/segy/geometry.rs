@@ -57,7 +57,7 @@ impl Default for GeometryOptions {
 }
 
 /// One regular axis of line numbers, in file order (the step is negative for a descending axis).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LineAxis {
     pub first: i32,
     pub last: i32,
@@ -117,7 +117,7 @@ fn gcd(a: u64, b: u64) -> u64 {
 }
 
 /// The order of traces in the file.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Sorting {
     /// Each inline is contiguous (crossline numbers vary fastest).
@@ -131,7 +131,7 @@ pub enum Sorting {
 }
 
 /// What kind of survey the headers describe.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum SurveyKind {
     #[serde(rename = "3d")]
     Volume3d,
@@ -160,7 +160,7 @@ impl Domain {
 }
 
 /// The vertical axis.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SampleAxis {
     pub count: usize,
     /// Sample interval in microseconds (or the file's vertical unit × 1000).
@@ -169,13 +169,13 @@ pub struct SampleAxis {
     /// scaled).
     pub start: f64,
     /// Time or depth (written only for depth: a store without it is in time).
-    #[serde(skip_serializing_if = "Domain::is_time")]
+    #[serde(default, skip_serializing_if = "Domain::is_time")]
     pub domain: Domain,
 }
 
 /// World coordinates of (inline, crossline):
 /// `origin + (il - il0)·per_inline + (xl - xl0)·per_crossline`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Affine {
     pub inline0: i32,
     pub crossline0: i32,
@@ -197,8 +197,7 @@ impl Affine {
     }
 }
 
-/// Marks an empty cell of the trace index.
-const NO_TRACE: u64 = u64::MAX;
+use super::trace_index::{AffineIndex, TraceIndex, NO_TRACE};
 
 /// The geometry of a survey file.
 #[derive(Clone, Debug)]
@@ -219,15 +218,76 @@ pub struct Geometry {
     /// Traces dropped by the duplicate policy.
     pub duplicates: u64,
     pub affine: Option<Affine>,
-    /// Trace number of each cell, inline-major; [`NO_TRACE`] where missing.
-    index: Vec<u64>,
+    /// Trace number of each cell.
+    index: TraceIndex,
+}
+
+/// A full, regular survey's geometry as a plan of tasks records it: every field, and the
+/// affine rule of its trace table in place of the table.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GeometryRecord {
+    pub kind: SurveyKind,
+    pub inlines: LineAxis,
+    pub crosslines: LineAxis,
+    pub sorting: Sorting,
+    pub offsets: Vec<i32>,
+    pub selected_offset: Option<i32>,
+    pub samples: SampleAxis,
+    pub traces: u64,
+    pub missing: u64,
+    pub duplicates: u64,
+    pub affine: Option<Affine>,
+    pub trace_rule: AffineIndex,
 }
 
 impl Geometry {
     /// The trace at grid cell (inline index, crossline index).
     pub fn trace_at(&self, il: usize, xl: usize) -> Option<u64> {
-        let t = *self.index.get(il * self.crosslines.count + xl)?;
-        (t != NO_TRACE).then_some(t)
+        self.index.get(il, xl, self.crosslines.count)
+    }
+
+    /// The geometry in a few numbers, when every cell holds a trace and the table follows an
+    /// affine rule (`None` otherwise: a task must infer it from the headers).
+    pub fn record(&self) -> Option<GeometryRecord> {
+        let trace_rule = self
+            .index
+            .affine(self.inlines.count, self.crosslines.count)?;
+        Some(GeometryRecord {
+            kind: self.kind,
+            inlines: self.inlines,
+            crosslines: self.crosslines,
+            sorting: self.sorting,
+            offsets: self.offsets.clone(),
+            selected_offset: self.selected_offset,
+            samples: self.samples,
+            traces: self.traces,
+            missing: self.missing,
+            duplicates: self.duplicates,
+            affine: self.affine,
+            trace_rule,
+        })
+    }
+
+    /// The geometry a record describes.
+    pub fn from_record(r: &GeometryRecord) -> Geometry {
+        Geometry {
+            kind: r.kind,
+            inlines: r.inlines,
+            crosslines: r.crosslines,
+            sorting: r.sorting,
+            offsets: r.offsets.clone(),
+            selected_offset: r.selected_offset,
+            samples: r.samples,
+            traces: r.traces,
+            missing: r.missing,
+            duplicates: r.duplicates,
+            affine: r.affine,
+            index: TraceIndex::Affine {
+                rule: r.trace_rule,
+                inlines: r.inlines.count,
+                crosslines: r.crosslines.count,
+            },
+        }
     }
 
     /// Cells in the grid.
@@ -237,7 +297,7 @@ impl Geometry {
 
     /// Whether each cell, inline-major, holds a trace.
     pub fn trace_mask(&self) -> impl Iterator<Item = bool> + '_ {
-        self.index.iter().map(|&t| t != NO_TRACE)
+        (0..self.cells()).map(|c| self.index.has(c))
     }
 
     /// World coordinates of the four corner cells: (inline, crossline, x, y).
@@ -443,7 +503,7 @@ pub fn geometry_from_keys(
         missing: cells as u64 - traces,
         duplicates,
         affine: None,
-        index,
+        index: TraceIndex::Listed(index),
     };
     geometry.affine = fit_affine(file, &geometry)?;
     Ok(geometry)
@@ -494,7 +554,7 @@ fn unstructured(traces: u64, samples: SampleAxis) -> Geometry {
         missing: 0,
         duplicates: 0,
         affine: None,
-        index: (0..traces).collect(),
+        index: TraceIndex::Listed((0..traces).collect()),
     }
 }
 

@@ -21,13 +21,14 @@ pub mod ibm;
 pub mod reader;
 pub mod report;
 pub mod text;
+pub mod trace_index;
 pub mod writer;
 
 pub use error::SegyError;
 pub use format::{Endian, SampleFormat};
 pub use geometry::{
-    infer_geometry, Domain, DuplicatePolicy, Geometry, GeometryOptions, LineAxis, Sorting,
-    SurveyKind,
+    infer_geometry, Domain, DuplicatePolicy, Geometry, GeometryOptions, GeometryRecord, LineAxis,
+    Sorting, SurveyKind,
 };
 pub use header::{byte as trace_header_byte, TRACE_HEADER_SIZE};
 pub use reader::{ReadOptions, SegyFile, TraceLayout};
