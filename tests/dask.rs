@@ -28,26 +28,13 @@ fn oracle(python: &Path, args: &[&std::ffi::OsStr]) -> Value {
     serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("its JSON")
 }
 
-fn survey(dir: &Path) -> std::path::PathBuf {
-    let sgy = dir.join("layers.sgy");
-    common::seisocc_ok(&[
-        os("synth"),
-        os("layers"),
-        os("--dims"),
-        os("90,100,64"),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    sgy
-}
-
 #[test]
 fn a_dask_cluster_writes_the_stores_one_process_writes() {
     let Some(python) = oracle_python("dask_tasks", "seisocc.dask, distributed") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let sgy = survey(dir.path());
+    let sgy = common::dask_survey(dir.path());
     let work = dir.path().join("same");
     std::fs::create_dir_all(&work).unwrap();
     let v = oracle(&python, &[os("same"), sgy.as_os_str(), work.as_os_str()]);
@@ -66,21 +53,11 @@ fn a_killed_worker_and_driver_leave_only_the_unfinished_tasks_to_rerun() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let sgy = survey(dir.path());
+    let sgy = common::dask_survey(dir.path());
     let work = dir.path().join("killed");
     std::fs::create_dir_all(&work).unwrap();
     let v = oracle(&python, &[os("killed"), sgy.as_os_str(), work.as_os_str()]);
-    let missing = v["missing_after_kill"].as_array().unwrap();
-    assert!(
-        missing.contains(&Value::from(3)),
-        "the killed task has no record: {v}"
-    );
-    assert!(missing.len() < v["tasks"].as_u64().unwrap() as usize, "{v}");
-    assert_eq!(
-        &v["ran_on_rerun"], &v["missing_after_kill"],
-        "only those rerun: {v}"
-    );
-    assert_eq!(v["identical"], true, "{v}");
+    common::assert_only_the_unfinished_reran(&v);
 }
 
 #[test]

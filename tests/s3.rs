@@ -10,25 +10,12 @@ mod common;
 mod s3;
 
 use std::ffi::OsStr;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use common::{oracle_python, os, repo_root, seisocc};
 use s3::S3Server;
 use serde_json::Value;
-
-fn survey(dir: &Path) -> PathBuf {
-    let sgy = dir.join("layers.sgy");
-    common::seisocc_ok(&[
-        os("synth"),
-        os("layers"),
-        os("--dims"),
-        os("90,100,64"),
-        os("-o"),
-        sgy.as_os_str(),
-    ]);
-    sgy
-}
 
 fn refs(v: &[std::ffi::OsString]) -> Vec<&OsStr> {
     v.iter().map(|s| s.as_os_str()).collect()
@@ -81,7 +68,7 @@ fn tasks_on_s3_by_a_dask_cluster_write_the_store_one_process_writes() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let sgy = survey(dir.path());
+    let sgy = common::dask_survey(dir.path());
     let work = dir.path().join("work");
     std::fs::create_dir_all(&work).unwrap();
     let url = format!("s3://{}/runs/many.zarr", s3::BUCKET);
@@ -205,7 +192,7 @@ fn a_killed_worker_and_driver_on_s3_leave_only_the_unfinished_tasks_to_rerun() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let sgy = survey(dir.path());
+    let sgy = common::dask_survey(dir.path());
     let work = dir.path().join("work");
     std::fs::create_dir_all(&work).unwrap();
     let url = format!("s3://{}/killed.zarr", s3::BUCKET);
@@ -222,17 +209,7 @@ fn a_killed_worker_and_driver_on_s3_leave_only_the_unfinished_tasks_to_rerun() {
         ],
         &work,
     );
-    let missing = v["missing_after_kill"].as_array().unwrap();
-    assert!(
-        missing.contains(&Value::from(3)),
-        "the killed task has no record: {v}"
-    );
-    assert!(missing.len() < v["tasks"].as_u64().unwrap() as usize, "{v}");
-    assert_eq!(
-        &v["ran_on_rerun"], &v["missing_after_kill"],
-        "only those rerun: {v}"
-    );
-    assert_eq!(v["identical"], true, "{v}");
+    common::assert_only_the_unfinished_reran(&v);
 }
 
 #[test]
@@ -370,7 +347,7 @@ fn next_claims_each_task_once_and_takes_over_a_stale_claim() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let sgy = survey(dir.path());
+    let sgy = common::dask_survey(dir.path());
     let url = format!("s3://{}/next.zarr", s3::BUCKET);
     let run = |args: &[&str]| -> Value {
         let all: Vec<&OsStr> = args.iter().map(|a| os(a)).collect();

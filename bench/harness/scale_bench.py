@@ -217,8 +217,8 @@ def main():
         f"- occlusion's input read per output brick (bricks decoded by the tasks over their own): "
         f"{statistics.median(reads):.2f} (bound (G+2)²/G² = {(G + 2) ** 2 / G ** 2:.2f}; the survey's "
         "faces need no halo)",
-        *[f"- {stage}: each task's cost beyond one process's share (its process, the survey's geometry "
-          f"from every trace header for ingest, its syncs and halo): "
+        *[f"- {stage}: each task's cost beyond one process's share (its process, the survey opened, "
+          f"its syncs and halo): "
           f"{(statistics.median(x[1] for x in runs[(stage, 1)]) - single[1][k]) / tasks[stage]:.3f} s"
           for stage, k in (("ingest", 0), ("occlusion", 1))],
         "- the stores the cluster wrote are the single process's byte for byte (tests/tasks.rs, "
@@ -246,7 +246,10 @@ def main():
             "uploaded over the level-0 voxels (4 bytes each as f32); *requests per 10⁶ voxels*: the tasks' GETs, "
             "PUTs and listings; *input fetched / level 0*: occlusion's input shard bytes fetched over the "
             f"input level's (the bound (G+2)²/G² = {(G + 2) ** 2 / G ** 2:.2f}); finalize's requests include "
-            "the server-side copies of the volume from its staging name.",
+            "the server-side copies of the volume from its staging name. s3s-fs answers each request's body "
+            "about 40 ms after its head (seen with strace: its two writes meet the client's delayed "
+            "acknowledgement), so the times here are bound by requests one after the other, not bytes; the "
+            "bytes and requests are what carry over to S3.",
             "",
             md_table(["stage", "tasks", "tasks s", "vs file system", "finalize s", "vs file system",
                       "bytes in / voxel", "bytes out / voxel", "requests / 10⁶ voxels",

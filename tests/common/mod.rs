@@ -394,3 +394,33 @@ pub fn channel_with_occlusion(dir: &Path) -> PathBuf {
     ]);
     store
 }
+
+/// The survey the Dask tests plan: `seisocc synth layers` of 90 × 100 × 64.
+pub fn dask_survey(dir: &Path) -> PathBuf {
+    let sgy = dir.join("layers.sgy");
+    seisocc_ok(&[
+        os("synth"),
+        os("layers"),
+        os("--dims"),
+        os("90,100,64"),
+        os("-o"),
+        sgy.as_os_str(),
+    ]);
+    sgy
+}
+
+/// What `dask_tasks.py killed` reports after a worker and its driver were killed mid-task:
+/// the stuck task (3) had no record, only the tasks without one reran, the store is the same.
+pub fn assert_only_the_unfinished_reran(v: &serde_json::Value) {
+    let missing = v["missing_after_kill"].as_array().unwrap();
+    assert!(
+        missing.contains(&serde_json::Value::from(3)),
+        "the killed task has no record: {v}"
+    );
+    assert!(missing.len() < v["tasks"].as_u64().unwrap() as usize, "{v}");
+    assert_eq!(
+        &v["ran_on_rerun"], &v["missing_after_kill"],
+        "only those rerun: {v}"
+    );
+    assert_eq!(v["identical"], true, "{v}");
+}

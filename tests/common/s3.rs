@@ -4,7 +4,7 @@
 //! plain file at ROOT/BUCKET/KEY, which is how the tests compare a store on it with one on disk.
 
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
