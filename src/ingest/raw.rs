@@ -172,7 +172,7 @@ pub fn import_raw(
     let little = !job.big_endian
         && side
             .as_ref()
-            .map_or(true, |s| s["endian"].as_str() != Some("big"));
+            .is_none_or(|s| s["endian"].as_str() != Some("big"));
     if dims.contains(&0) {
         return Err(refused(
             path,

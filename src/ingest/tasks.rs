@@ -277,7 +277,7 @@ pub fn run_ingest_task(
             .ok()
             .and_then(|v| v.parse::<usize>().ok())
     };
-    let paused = env("SEISOCC_TASK_PAUSE_TASK").map_or(true, |t| t == task);
+    let paused = env("SEISOCC_TASK_PAUSE_TASK").is_none_or(|t| t == task);
     let limit = match env("SEISOCC_TASK_PAUSE_AFTER_COLUMNS") {
         Some(p) if paused => p.min(n),
         _ => n,

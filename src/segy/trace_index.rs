@@ -110,8 +110,8 @@ mod tests {
             inlines: 3,
             crosslines: 4,
         };
-        for c in 0..12 {
-            assert_eq!(affine.get(c / 4, c % 4, 4), Some(by_crossline[c]));
+        for (c, &t) in by_crossline.iter().enumerate() {
+            assert_eq!(affine.get(c / 4, c % 4, 4), Some(t));
         }
         assert_eq!(affine.get(3, 0, 4), None);
         let mut holed = by_crossline.clone();

@@ -100,7 +100,7 @@ impl Pyramid {
         for a in 0..2 {
             for b in 0..2 {
                 let c = [2 * parent[0] + a, 2 * parent[1] + b];
-                let wanted = self.needed.as_ref().map_or(true, |n| n[k - 1].contains(&c));
+                let wanted = self.needed.as_ref().is_none_or(|n| n[k - 1].contains(&c));
                 if c[0] < ni && c[1] < nj && wanted {
                     out.push(c);
                 }

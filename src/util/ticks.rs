@@ -27,7 +27,7 @@ pub fn nice_ticks(lo: f64, hi: f64, max: usize) -> (Vec<f64>, f64) {
                 n.abs_diff(6),
                 std::cmp::Reverse(n),
             );
-            if best.as_ref().map_or(true, |b| score < b.0) {
+            if best.as_ref().is_none_or(|b| score < b.0) {
                 best = Some((score, step, first, last));
             }
         }
