@@ -10,7 +10,7 @@ mod common;
 mod s3;
 
 use std::ffi::OsStr;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use common::{oracle_python, os, repo_root, seisocc};
@@ -431,4 +431,113 @@ fn next_claims_each_task_once_and_takes_over_a_stale_claim() {
     assert!(!claims.join("task-000000.json").exists(), "released");
     let v = run(&["task", "finalize", &url, "--json"]);
     assert_eq!(v["tasks"].as_u64(), Some(tasks as u64));
+}
+
+#[test]
+fn a_survey_on_s3_is_ingested_by_tasks_that_fetch_only_their_traces() {
+    let Some(server) = S3Server::start("s3 survey") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let sgy = common::dask_survey(dir.path());
+    // The survey put on the server (s3s-fs serves the files under its bucket's folder).
+    std::fs::create_dir_all(server.bucket_dir().join("raw")).unwrap();
+    std::fs::copy(&sgy, server.bucket_dir().join("raw/layers.sgy")).unwrap();
+    let survey = format!("s3://{}/raw/layers.sgy", s3::BUCKET);
+    let url = format!("s3://{}/from_s3.zarr", s3::BUCKET);
+    let run = |args: &[&str]| -> Value {
+        let all: Vec<&OsStr> = args.iter().map(|a| os(a)).collect();
+        let out = on(&server, &all, &[]);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let size = std::fs::metadata(&sgy).unwrap().len();
+    let plan = run(&[
+        "plan",
+        "ingest",
+        &survey,
+        "-o",
+        &url,
+        "--brick",
+        "16",
+        "--task-columns",
+        "1",
+        "--json",
+    ]);
+    let tasks = plan["tasks"].as_u64().unwrap() as usize;
+    assert!(tasks >= 20, "{plan}");
+    let trace = (240 + 64 * 4) as u64;
+    for i in 0..tasks {
+        let s = run(&["task", "run", &url, "--task", &i.to_string(), "--json"]);
+        let fetched = s["survey_requests"]["bytes_in"].as_u64().unwrap();
+        // The headers, and at most the whole lines of its 16 inlines.
+        assert!(fetched <= (1 << 20) + 16 * 100 * trace, "task {i}: {s}");
+        assert!(fetched < size, "task {i} read the whole survey: {s}");
+        assert!(s["traces"].as_u64().unwrap() <= 16 * 16, "{s}");
+    }
+    run(&["task", "finalize", &url, "--json"]);
+    // The store one process writes from the file on disk, but the source's name.
+    let one = dir.path().join("one.zarr");
+    common::seisocc_ok(&[
+        os("ingest"),
+        sgy.as_os_str(),
+        os("-o"),
+        one.as_os_str(),
+        os("--brick"),
+        os("16"),
+    ]);
+    let served = server.bucket_dir().join("from_s3.zarr");
+    let read = |root: &Path, p: &Path| -> Vec<u8> {
+        let bytes = std::fs::read(root.join(p)).unwrap();
+        if p.ends_with("zarr.json") {
+            // Without the checksum, and the survey's name wherever it is recorded.
+            fn unnamed(v: &mut Value) {
+                match v {
+                    Value::Object(m) => {
+                        m.remove("metadata_crc32c");
+                        for (k, x) in m.iter_mut() {
+                            match x {
+                                Value::String(s) if k == "path" && s.ends_with(".sgy") => {
+                                    *x = Value::Null
+                                }
+                                _ => unnamed(x),
+                            }
+                        }
+                    }
+                    Value::Array(a) => a.iter_mut().for_each(unnamed),
+                    _ => {}
+                }
+            }
+            let mut doc: Value = serde_json::from_slice(&bytes).unwrap();
+            unnamed(&mut doc);
+            return serde_json::to_vec(&doc).unwrap();
+        }
+        bytes
+    };
+    let files: Vec<PathBuf> = common::files_below(&one)
+        .into_iter()
+        .map(|p| p.strip_prefix(&one).unwrap().to_path_buf())
+        .filter(|p| !p.to_string_lossy().ends_with(".lock"))
+        .collect();
+    assert!(files.len() > 20);
+    for p in &files {
+        assert!(read(&one, p) == read(&served, p), "{} differs", p.display());
+    }
+    // A survey that is not there is refused, and nothing is written.
+    refused(
+        &server,
+        &refs(&[
+            os("plan").into(),
+            os("ingest").into(),
+            os(&format!("s3://{}/raw/none.sgy", s3::BUCKET)).into(),
+            os("-o").into(),
+            os(&format!("s3://{}/none.zarr", s3::BUCKET)).into(),
+        ]),
+        &[],
+        "no such object",
+    );
 }

@@ -141,7 +141,7 @@ impl UnsyncedFilesystem {
     /// Brings `key` from the store's origin when the folder is a working copy
     /// ([`crate::origin`]) that does not hold it yet.
     pub fn fetch(&self, key: &StoreKey) -> Result<(), StorageError> {
-        crate::origin::ensure_local(&self.base.join(key.as_str()))?;
+        crate::origin::fetch_if_remote(&self.base.join(key.as_str()))?;
         Ok(())
     }
 

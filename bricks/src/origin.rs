@@ -8,10 +8,11 @@
 //! reader needs crosses the network once. Writing back what changed is the origin's owner's
 //! work (seisocc's `store::remote`), not the crate's.
 //!
-//! An origin is registered for a folder ([`register`]); [`ensure_local`] is called by every read
-//! of a file under it (`fs.rs` for zarrs' reads, `versions.rs` before a shard's stamp, `store.rs`
-//! and `seal.rs` for the root document). A file the origin does not have is remembered as
-//! absent, so that a store's empty shards cost one request each, not one per read.
+//! An origin is registered for a folder ([`register`]); every read of the crate first asks for
+//! its file ([`fetch_if_remote`]: `fs.rs` for zarrs' reads, `versions.rs` before a shard's
+//! stamp; [`ensure_local`] where a file's existence is asked, `store.rs`). A file the origin
+//! does not have is remembered as absent, so that a store's empty shards cost one request
+//! each, not one per read. A process with no working copy pays one atomic load per read.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -34,6 +35,9 @@ struct Copy {
     fetches: Mutex<HashMap<String, Fetch>>,
 }
 
+/// How many working copies are registered: reads of a process with none skip the lookup.
+static REGISTERED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 fn copies() -> &'static RwLock<Vec<Arc<Copy>>> {
     static COPIES: OnceLock<RwLock<Vec<Arc<Copy>>>> = OnceLock::new();
     COPIES.get_or_init(RwLock::default)
@@ -50,6 +54,7 @@ pub fn register(root: &Path, origin: Arc<dyn Origin>) -> Registration {
         .write()
         .unwrap_or_else(|e| e.into_inner())
         .push(copy.clone());
+    REGISTERED.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
     Registration { copy }
 }
 
@@ -64,7 +69,17 @@ impl Drop for Registration {
             .write()
             .unwrap_or_else(|e| e.into_inner())
             .retain(|c| !Arc::ptr_eq(c, &self.copy));
+        REGISTERED.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
     }
+}
+
+/// [`ensure_local`] where a working copy is registered; nothing at all (not even a look at the
+/// disk) in a process with none: what every read of the crate calls first.
+pub fn fetch_if_remote(path: &Path) -> std::io::Result<()> {
+    if REGISTERED.load(std::sync::atomic::Ordering::Relaxed) > 0 {
+        ensure_local(path)?;
+    }
+    Ok(())
 }
 
 /// Brings the file at `path` into its working copy from the origin when `path` is under a

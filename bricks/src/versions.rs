@@ -82,7 +82,7 @@ impl ShardIndexes {
     ) -> Result<T> {
         let key = array.chunk_key(&[shard[0], shard[1], 0]);
         let path = root.join(key.as_str());
-        crate::origin::ensure_local(&path)
+        crate::origin::fetch_if_remote(&path)
             .map_err(crate::error::FileError::at(&path, "cannot fetch"))?;
         for t in 0..TRIES {
             if t > 0 {

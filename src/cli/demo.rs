@@ -535,7 +535,7 @@ fn tasks_step(survey: &std::path::Path, store: &std::path::Path) -> Result<()> {
     }
     let options = IngestOptions::default();
     let fail = super::run::IngestFailure;
-    let p = plan_ingest(survey, &planned, &options, TaskSize::Tasks(4)).map_err(fail)?;
+    let p = plan_ingest(survey, &planned, &options, TaskSize::Tasks(4), None).map_err(fail)?;
     eprintln!(
         "      again as a plan of {} tasks of {}² columns (`seisocc plan ingest`, `seisocc task run --next`, `seisocc task finalize`) -> {}",
         p.tasks,
@@ -543,7 +543,7 @@ fn tasks_step(survey: &std::path::Path, store: &std::path::Path) -> Result<()> {
         planned.display()
     );
     let plan = Plan::load(&planned)?;
-    while run_ingest_task(&planned, &plan, None, options.memory, &|_| {})
+    while run_ingest_task(&planned, &plan, None, options.memory, &|_| {}, None)
         .map_err(fail)?
         .is_some()
     {}

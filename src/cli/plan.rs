@@ -184,7 +184,14 @@ fn run_ingest(args: PlanIngestArgs) -> Result<()> {
         ))
         .into());
     }
-    let summary = plan_ingest(&args.survey, target.path(), &options, args.size.size()?)
-        .map_err(IngestFailure)?;
+    let endpoint = args.remote.endpoint.as_deref();
+    let summary = plan_ingest(
+        &args.survey,
+        target.path(),
+        &options,
+        args.size.size()?,
+        endpoint,
+    )
+    .map_err(IngestFailure)?;
     print_plan(summary, &target, args.json)
 }

@@ -178,7 +178,16 @@ fn run_task(args: RunArgs) -> Result<()> {
         // The task's share of the survey's bytes, for the bar.
         let survey = plan.parameters["source"]["bytes"].as_u64().unwrap_or(0);
         let bar = bytes_bar((survey as f64 * share) as u64, "task");
-        let work = || run_ingest_task(&store, &plan, task, args.memory, &|n| bar.inc(n));
+        let work = || {
+            run_ingest_task(
+                &store,
+                &plan,
+                task,
+                args.memory,
+                &|n| bar.inc(n),
+                args.remote.endpoint.as_deref(),
+            )
+        };
         let summary = with_threads(args.threads, work)?.map_err(IngestFailure)?;
         bar.finish_and_clear();
         summary
@@ -298,6 +307,11 @@ fn finalize(args: StatusArgs) -> Result<()> {
         removed: &[TASKS_DIR.to_string()],
         ..Push::default()
     })?;
+    let mut summary = summary;
+    if let Some(copy) = target.working() {
+        // The store's size is the server's, not the working copy's.
+        summary.store_bytes = copy.remote().list("")?.values().sum();
+    }
     if args.json {
         let value = with_store(&summary, &target, pushed.as_ref())?;
         println!("{}", serde_json::to_string_pretty(&value)?);

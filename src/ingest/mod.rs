@@ -18,6 +18,7 @@ pub mod columns;
 pub mod journal;
 pub mod options;
 pub mod raw;
+pub mod remote_survey;
 pub mod setup;
 pub mod tasks;
 pub mod workers;

@@ -55,6 +55,9 @@ pub enum IngestError {
     Store(#[from] BrickError),
     #[error("{path}: {problem}")]
     Refused { path: PathBuf, problem: String },
+    /// A survey on S3 could not be read (an unreachable server, a refused request).
+    #[error(transparent)]
+    Remote(#[from] crate::store::remote::RemoteError),
 }
 
 impl IngestError {

@@ -20,6 +20,7 @@ use serde_json::json;
 use bricks::{BrickGrid, Encoding, QuantisationError, ShardWrite, Store};
 
 use super::options::{IngestError, IngestOptions, Quantize};
+use super::remote_survey::RemoteSurvey;
 use super::setup::{
     create_headers, encoding_for, make_volume, open_survey, source_record, store_attributes,
 };
@@ -30,10 +31,12 @@ use crate::segy::{
 };
 use crate::store::levels::{columns_in_order, stats_grid, write_statistics, Histograms, Pyramid};
 use crate::store::names;
+use crate::store::remote::Requests;
 use crate::store::tasks::{
     build_above, merge_records, task_columns_at_levels, ColumnRecord, FinalizeSummary, Plan,
     PlanSummary, TaskRecord, TaskSize, TaskSummary, TASKS_DIR,
 };
+use crate::store::working::Scratch;
 
 /// The stage's name in a plan.
 pub const STAGE: &str = "ingest";
@@ -127,15 +130,36 @@ fn refused(path: &Path, problem: impl Into<String>) -> IngestError {
 }
 
 /// Creates the store at `out` for an ingest of `segy` in tasks, and its plan.
+/// `segy` may be on S3 (`s3://bucket/key.sgy`, through `endpoint`): the plan then reads it
+/// whole into a temporary copy once, and each task fetches its own traces.
 pub fn plan_ingest(
     segy: &Path,
     out: &Path,
     options: &IngestOptions,
     size: TaskSize,
+    endpoint: Option<&str>,
 ) -> Result<PlanSummary, IngestError> {
-    let survey = std::path::absolute(segy)
-        .map_err(|e| refused(segy, format!("cannot resolve the path: {e}")))?;
-    let (file, geometry, grid) = open_survey(&survey, out, options)?;
+    let scratch;
+    let (survey, local) = match super::remote_survey::url_of(segy)? {
+        Some(url) => {
+            scratch = Scratch::new().map_err(|e| refused(segy, e.to_string()))?;
+            let remote = RemoteSurvey::open(&url, endpoint, &scratch.path().join("survey.sgy"))?;
+            remote.fetch_all()?;
+            (segy.to_path_buf(), remote.local)
+        }
+        None => {
+            let survey = std::path::absolute(segy)
+                .map_err(|e| refused(segy, format!("cannot resolve the path: {e}")))?;
+            (survey.clone(), survey)
+        }
+    };
+    let (file, geometry, grid) = open_survey(&local, out, options)?;
+    if local != survey && geometry.record().is_none() {
+        return Err(refused(
+            segy,
+            "its traces are not in a regular order (holes, or traces out of line order), so each task would read every header: copy it to a file system every runner sees",
+        ));
+    }
     let task_columns = match size {
         TaskSize::Columns(g) => g,
         TaskSize::Tasks(n) => Plan::columns_for_tasks(&grid, n),
@@ -166,29 +190,62 @@ pub fn plan_ingest(
     Ok(PlanSummary::new(out, &plan, 0, volume.levels().len()))
 }
 
-/// The plan's options and survey, checked against the file as it is now.
+/// A task's survey: the file opened, its geometry and grid; for a survey on S3 the local copy
+/// of its headers and the task's traces (deleted with this) and the requests that made it.
+struct TaskSurvey {
+    file: SegyFile,
+    geometry: crate::segy::Geometry,
+    grid: BrickGrid,
+    requests: Option<Requests>,
+    _scratch: Option<Scratch>,
+}
+
+/// The plan's options and survey, checked against the file as it is now; a survey on S3 is
+/// fetched for `columns` only.
 fn planned_survey(
     out: &Path,
     plan: &Plan,
     memory: u64,
-) -> Result<(SegyFile, crate::segy::Geometry, BrickGrid), IngestError> {
+    columns: &[[usize; 2]],
+    endpoint: Option<&str>,
+) -> Result<TaskSurvey, IngestError> {
     let bad = |e: serde_json::Error| refused(&Plan::path(out), format!("not an ingest plan: {e}"));
     let task: TaskOptions =
         serde_json::from_value(plan.parameters["options"].clone()).map_err(bad)?;
     let options = task.options(memory)?;
     let recorded: Option<crate::segy::GeometryRecord> =
         serde_json::from_value(plan.parameters["geometry"].clone()).map_err(bad)?;
-    let (file, geometry, grid) = match recorded {
-        Some(r) => {
-            let file = SegyFile::open(&task.survey, &options.read)?;
+    let url = super::remote_survey::url_of(&task.survey)?;
+    let (mut requests, mut scratch) = (None, None);
+    let (file, geometry, grid) = match (recorded, url) {
+        (Some(r), url) => {
             let geometry = crate::segy::Geometry::from_record(&r);
+            let file = match url {
+                Some(url) => {
+                    let dir = Scratch::new().map_err(|e| refused(&task.survey, e.to_string()))?;
+                    let local = dir.path().join("survey.sgy");
+                    let remote = RemoteSurvey::open(&url, endpoint, &local)?;
+                    let file =
+                        remote.fetch_columns(&options.read, &geometry, columns, options.brick)?;
+                    requests = Some(remote.requests());
+                    scratch = Some(dir);
+                    file
+                }
+                None => SegyFile::open(&task.survey, &options.read)?,
+            };
             let grid = BrickGrid::new(
                 [r.inlines.count, r.crosslines.count, r.samples.count],
                 options.brick,
             );
             (file, geometry, grid)
         }
-        None => open_survey(&task.survey, out, &options)?,
+        (None, Some(_)) => {
+            return Err(refused(
+                &task.survey,
+                "a survey on S3 whose traces are not in a regular order (holes, or traces out of line order): its tasks would each read every header; copy it to a file system every runner sees",
+            ))
+        }
+        (None, None) => open_survey(&task.survey, out, &options)?,
     };
     if source_record(&task.survey, &file, &options) != plan.parameters["source"] {
         return Err(refused(
@@ -199,7 +256,13 @@ fn planned_survey(
     if [grid.bricks()[0], grid.bricks()[1]] != plan.columns {
         return Err(refused(&task.survey, "the survey's grid is not the plan's"));
     }
-    Ok((file, geometry, grid))
+    Ok(TaskSurvey {
+        file,
+        geometry,
+        grid,
+        requests,
+        _scratch: scratch,
+    })
 }
 
 /// Runs task `task` of the plan in `out` (nothing when it has its record already), or with
@@ -211,6 +274,7 @@ pub fn run_ingest_task(
     task: Option<usize>,
     memory: u64,
     progress: &(dyn Fn(u64) + Sync),
+    endpoint: Option<&str>,
 ) -> Result<Option<TaskSummary>, IngestError> {
     let store = Store::open_any(out)?;
     if store.state()? == "complete" {
@@ -232,7 +296,8 @@ pub fn run_ingest_task(
             start,
         )));
     }
-    let (file, geometry, grid) = planned_survey(out, plan, memory)?;
+    let survey = planned_survey(out, plan, memory, &columns, endpoint)?;
+    let (file, geometry, grid) = (&survey.file, &survey.geometry, survey.grid);
     let volume = store.volume(names::AMPLITUDE)?;
     let levels = volume.levels().to_vec();
     let top = plan.task_top_level().min(levels.len() - 1);
@@ -320,6 +385,7 @@ pub fn run_ingest_task(
     Ok(Some(TaskSummary {
         ran: true,
         traces,
+        survey_requests: survey.requests,
         ..TaskSummary::new(out, plan, (task, columns.len()), start)
     }))
 }

@@ -605,6 +605,9 @@ pub struct TaskSummary {
     pub own_bricks: u64,
     /// Seconds the task took.
     pub seconds: f64,
+    /// Ingest of a survey on S3: the requests that fetched its headers and the task's traces.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub survey_requests: Option<super::remote::Requests>,
 }
 
 impl TaskSummary {
@@ -625,6 +628,7 @@ impl TaskSummary {
             input_bricks: 0,
             own_bricks: 0,
             seconds: start.elapsed().as_secs_f64(),
+            survey_requests: None,
         }
     }
 }

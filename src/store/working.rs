@@ -40,10 +40,11 @@ impl bricks::origin::Origin for Fetcher {
 /// A remote store's working copy, registered as a working copy of it while this lives.
 pub struct WorkingCopy {
     remote: Arc<Remote>,
-    base: PathBuf,
     root: PathBuf,
     pulled: Pulled,
     _registration: bricks::origin::Registration,
+    /// Last: the folder goes once the registration has.
+    _base: Scratch,
 }
 
 /// What a push sent, what the command fetched (documents: metadata, the plan and records;
@@ -77,20 +78,11 @@ pub struct Push<'a> {
 }
 
 impl WorkingCopy {
-    /// A new, empty working copy of `remote`'s store, in a temporary folder (under
-    /// `SEISOCC_WORK_DIR` when it is set).
+    /// A new, empty working copy of `remote`'s store, in a [`Scratch`] folder.
     pub fn new(remote: Arc<Remote>) -> Result<WorkingCopy, RemoteError> {
-        let parent = std::env::var_os("SEISOCC_WORK_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(std::env::temp_dir);
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        remove_abandoned(&parent);
-        let base = parent.join(format!("seisocc-work-{}-{nanos}", std::process::id()));
-        std::fs::create_dir_all(&base).map_err(|e| RemoteError::Request {
+        let base = Scratch::new().map_err(|e| RemoteError::Request {
             url: remote.url().to_string(),
-            problem: format!("cannot create the working copy {}: {e}", base.display()),
+            problem: format!("cannot create the working copy: {e}"),
         })?;
         let name = remote
             .url()
@@ -99,7 +91,7 @@ impl WorkingCopy {
             .next()
             .unwrap_or("store")
             .to_string();
-        let root = base.join(name);
+        let root = base.path().join(name);
         let pulled = Pulled::default();
         let fetcher = Fetcher {
             remote: remote.clone(),
@@ -108,7 +100,7 @@ impl WorkingCopy {
         let registration = bricks::origin::register(&root, Arc::new(fetcher));
         Ok(WorkingCopy {
             remote,
-            base,
+            _base: base,
             root,
             pulled,
             _registration: registration,
@@ -317,9 +309,34 @@ impl WorkingCopy {
     }
 }
 
-impl Drop for WorkingCopy {
+/// A temporary folder of this process's (under `SEISOCC_WORK_DIR` when it is set, else the
+/// system's temporary folder), deleted when dropped; one a killed process left is deleted by
+/// the next one made.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    pub fn new() -> std::io::Result<Scratch> {
+        let parent = std::env::var_os("SEISOCC_WORK_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(std::env::temp_dir);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        remove_abandoned(&parent);
+        let dir = parent.join(format!("seisocc-work-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", dir.display())))?;
+        Ok(Scratch(dir))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.base);
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
