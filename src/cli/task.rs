@@ -241,7 +241,8 @@ fn run_task(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// The store and its plan, with every record (a remote store's brought here).
+/// The store and its plan, with every record (a remote store's brought here): what finalize
+/// merges.
 fn with_records(args: &StatusArgs) -> Result<(Target, Plan)> {
     let target = args.remote.open(&args.store)?;
     let plan = load(&target)?;
@@ -252,8 +253,18 @@ fn with_records(args: &StatusArgs) -> Result<(Target, Plan)> {
 }
 
 fn status(args: StatusArgs) -> Result<()> {
-    let (target, plan) = with_records(&args)?;
-    let missing = plan.missing(target.path());
+    let target = args.remote.open(&args.store)?;
+    let plan = load(&target)?;
+    // On S3 the records' names are enough: one listing, not a GET per record.
+    let missing = match target.working() {
+        Some(copy) => {
+            let listed = copy.remote().list(TASKS_DIR)?;
+            (0..plan.tasks)
+                .filter(|&i| !listed.contains_key(&record_key(i)))
+                .collect()
+        }
+        None => plan.missing(target.path()),
+    };
     if args.json {
         let value = json!({
             "store": target.name(), "stage": plan.stage, "plan": plan.id, "tasks": plan.tasks,
